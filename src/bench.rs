@@ -1,0 +1,145 @@
+//! `swarmtrace bench`: throughput of the simulator and the trace writer.
+//!
+//! Figures are robot-steps per second, measured in this process against each other, with
+//! the conditions printed alongside (threads, steps, genome shape).
+
+use std::time::Instant;
+
+use anyhow::Result;
+use rayon::prelude::*;
+
+use crate::genome::{Genome, LinkGene, NodeGene, NodeKind};
+use crate::network::Network;
+use crate::rng::{Purpose, stream};
+use crate::sim::simulate_network;
+use crate::simulate::{SimulateConfig, condition_seed};
+use crate::task::Task;
+use crate::trace::TraceBatch;
+
+/// Arguments of `swarmtrace bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// Simulations per measurement.
+    #[arg(long, default_value_t = 16)]
+    pub sims: u32,
+    /// Steps per simulation.
+    #[arg(long, default_value_t = crate::sim::DEFAULT_STEPS)]
+    pub steps: u32,
+    /// Only this task (default: both).
+    #[arg(long)]
+    pub task: Option<String>,
+}
+
+/// A grown genome: the initial genome plus `hidden` hidden nodes, each fed by
+/// `fan_in` inputs and feeding every output, one self link each and a few recurrent links
+/// from outputs back to hidden nodes. With hidden = 10 this is about 100 extra links.
+pub fn grown_genome(task: Task, seed: u64, hidden: u32, fan_in: u32) -> Genome {
+    let mut g = Genome::random(task, seed);
+    let mut rng = stream(seed, Purpose::Reproduction, &[u64::MAX]);
+    let n_in = task.n_inputs() as u32;
+    let mut innov = g.links.iter().map(|l| l.innovation).max().unwrap_or(0) + 1;
+    let mut link = |g: &mut Genome, source: u32, target: u32, w: f64| {
+        g.links.push(LinkGene {
+            innovation: innov,
+            source,
+            target,
+            weight: w,
+            enabled: true,
+        });
+        innov += 1;
+    };
+    for h in 0..hidden {
+        let id = n_in + 3 + h;
+        g.nodes.push(NodeGene {
+            id,
+            kind: NodeKind::Hidden,
+            bias: rng.uniform(-1.0, 1.0),
+        });
+        for k in 0..fan_in {
+            let src = (h * 7 + k * 3) % n_in;
+            link(&mut g, src, id, rng.uniform(-1.0, 1.0));
+        }
+        for o in 0..3 {
+            link(&mut g, id, n_in + o, rng.uniform(-1.0, 1.0));
+        }
+        link(&mut g, id, id, rng.uniform(-1.0, 1.0));
+        if h % 3 == 0 {
+            link(&mut g, n_in + (h % 3), id, rng.uniform(-1.0, 1.0));
+        }
+    }
+    g
+}
+
+fn measure(label: &str, robot_steps: u64, f: impl FnOnce()) -> f64 {
+    let t = Instant::now();
+    f();
+    let s = t.elapsed().as_secs_f64();
+    let rate = robot_steps as f64 / s;
+    println!("{label:<58} {:>8.3} M robot-steps/s  ({s:.3} s)", rate / 1e6);
+    rate
+}
+
+/// Runs the benchmark and prints its figures.
+pub fn run(a: BenchArgs) -> Result<()> {
+    let tasks: Vec<Task> = match &a.task {
+        Some(t) => vec![crate::cli::parse_task(t)?],
+        None => Task::ALL.to_vec(),
+    };
+    let threads = rayon::current_num_threads();
+    println!(
+        "swarmtrace bench: {} sims x {} steps per figure; rayon threads available: {threads}",
+        a.sims, a.steps
+    );
+    for task in tasks {
+        let initial = Genome::random(task, 1);
+        let grown = grown_genome(task, 1, 10, 2);
+        println!(
+            "\n{task}: {} robots; initial genome {} links, grown genome {} hidden / {} links",
+            task.robots(),
+            initial.links.len(),
+            grown.nodes.len() - task.n_inputs() - 3,
+            grown.links.len()
+        );
+        let rs = a.sims as u64 * a.steps as u64 * task.robots() as u64;
+        for (name, g) in [("initial", &initial), ("grown", &grown)] {
+            let net = Network::new(g);
+            let one = |k: u32| {
+                let mut b = TraceBatch::with_capacity(task, a.steps as usize * task.robots());
+                simulate_network(task, &net, condition_seed(9, k), a.steps, (0, k), &mut b);
+                std::hint::black_box(task.fitness(&b));
+            };
+            let r1 = measure(&format!("{name}: in memory, 1 thread"), rs, || {
+                (0..a.sims).for_each(one)
+            });
+            let rn = measure(&format!("{name}: in memory, {threads} threads"), rs, || {
+                (0..a.sims).into_par_iter().for_each(one)
+            });
+            println!("{name}: parallel speed-up {:.2}x on {threads} threads", rn / r1);
+        }
+        let dir = std::env::temp_dir().join(format!("swarmtrace-bench-{}", std::process::id()));
+        std::fs::create_dir_all(&dir)?;
+        let out = dir.join("bench.parquet");
+        let cfg = SimulateConfig {
+            task,
+            genome: initial.clone(),
+            genome_spec: "random:1".into(),
+            sims: a.sims,
+            seed: 9,
+            steps: a.steps,
+        };
+        let mut bytes = 0;
+        let pool1 = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+        measure("initial: written to Parquet, 1 thread", rs, || {
+            bytes = pool1.install(|| crate::simulate::run(&cfg, &out)).map(|r| r.bytes).unwrap_or(0)
+        });
+        measure(&format!("initial: written to Parquet, {threads} threads"), rs, || {
+            bytes = crate::simulate::run(&cfg, &out).map(|r| r.bytes).unwrap_or(0)
+        });
+        println!(
+            "initial: {bytes} bytes on disk, {:.2} bytes per robot-step",
+            bytes as f64 / rs as f64
+        );
+        std::fs::remove_dir_all(&dir)?;
+    }
+    Ok(())
+}

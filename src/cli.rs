@@ -1,0 +1,108 @@
+//! The command line: plain `Args` structs of what the user typed (clap), each turned into
+//! a validated stage configuration before any work starts.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+
+use crate::genome::Genome;
+use crate::simulate::{self, SimulateConfig};
+use crate::task::Task;
+
+/// swarmtrace: evolutionary swarm robotics over recorded sensor-effector traces.
+#[derive(Debug, Parser)]
+#[command(name = "swarmtrace", version, about)]
+pub struct Args {
+    /// The command to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Simulate one genome on a task and write the trace to Parquet.
+    Simulate(SimulateArgs),
+    /// Measure simulator and trace-writer throughput (prints figures and conditions).
+    Bench(crate::bench::BenchArgs),
+}
+
+/// Arguments of `swarmtrace simulate`.
+#[derive(Debug, clap::Args)]
+pub struct SimulateArgs {
+    /// Task: aggregation or resource-sharing.
+    #[arg(long)]
+    pub task: String,
+    /// Controller: a genome JSON file, or random:SEED for an initial-population genome.
+    #[arg(long)]
+    pub genome: String,
+    /// Number of simulations (≥ 1).
+    #[arg(long, default_value_t = 10)]
+    pub sims: u32,
+    /// Seed of the simulations' initial conditions.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output Parquet file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Control steps per simulation (0.1 s each).
+    #[arg(long, default_value_t = crate::sim::DEFAULT_STEPS)]
+    pub steps: u32,
+}
+
+/// Parses a task name, with an error listing the known ones.
+pub fn parse_task(name: &str) -> Result<Task> {
+    Task::from_name(name).with_context(|| {
+        format!("unknown task `{name}`: expected one of aggregation, resource-sharing")
+    })
+}
+
+fn simulate_cmd(a: SimulateArgs) -> Result<()> {
+    let task = parse_task(&a.task)?;
+    let genome = Genome::load(&a.genome, task)?;
+    let cfg = SimulateConfig {
+        task,
+        genome,
+        genome_spec: a.genome.clone(),
+        sims: a.sims,
+        seed: a.seed,
+        steps: a.steps,
+    };
+    cfg.validate()?;
+    let out = simulate::check_output_path(&a.out)?;
+    let report = simulate::run(&cfg, &out)?;
+    for (k, f) in report.fitness.iter().enumerate() {
+        println!("sim {k}\tfitness {f:.6}");
+    }
+    println!("harmonic mean fitness {:.6}", report.harmonic_mean);
+    eprintln!(
+        "wrote {} ({} rows, {} bytes, {:.1} bytes/row)",
+        out.display(),
+        report.rows,
+        report.bytes,
+        report.bytes as f64 / report.rows.max(1) as f64
+    );
+    Ok(())
+}
+
+/// Runs the command line; errors are returned for `main` to print.
+pub fn run(args: Args) -> Result<()> {
+    match args.command {
+        Command::Simulate(a) => simulate_cmd(a),
+        Command::Bench(a) => crate::bench::run(a),
+    }
+}
+
+/// Entry point of the binary: parse, run, print errors, and exit non-zero on failure.
+pub fn main() -> std::process::ExitCode {
+    let args = Args::parse();
+    match run(args) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}
+

@@ -1,0 +1,313 @@
+//! The portable genome format (JSON) and initial-population genomes.
+//!
+//! ```json
+//! {"format": "swarmtrace-genome/1",
+//!  "nodes": [{"id": 0, "kind": "input", "bias": 0.0}, ...],
+//!  "links": [{"innovation": 0, "source": 0, "target": 17, "weight": 0.31, "enabled": true}, ...]}
+//! ```
+//!
+//! Input nodes carry the task's sensors in order (ids 0..n_in), output nodes `left`,
+//! `right`, `halt` (ids n_in..n_in+3); hidden nodes take any other id.
+
+use std::collections::BTreeSet;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::rng::{Purpose, stream};
+use crate::task::{N_OUTPUTS, Task};
+
+/// Format tag written in every genome file.
+pub const FORMAT: &str = "swarmtrace-genome/1";
+
+/// Errors reading or checking a genome.
+#[derive(Debug, thiserror::Error)]
+pub enum GenomeError {
+    /// The genome file could not be read.
+    #[error("genome file {path}: {source}")]
+    Io {
+        /// File at fault.
+        path: String,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// The file is not valid genome JSON.
+    #[error("genome file {path}: malformed genome JSON: {message}")]
+    Malformed {
+        /// File at fault.
+        path: String,
+        /// What the JSON parser said.
+        message: String,
+    },
+    /// The genome is well-formed but inconsistent, or does not fit the task.
+    #[error("genome {source_name}: {what}")]
+    Invalid {
+        /// File or origin of the genome.
+        source_name: String,
+        /// What is wrong.
+        what: String,
+    },
+    /// A `random:SEED` spec with a bad seed.
+    #[error("genome spec `{0}`: expected FILE.json or random:SEED with SEED an unsigned integer")]
+    BadSpec(String),
+}
+
+/// The role of a node.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NodeKind {
+    /// A sensor value; linear, no bias.
+    Input,
+    /// A hidden neuron.
+    Hidden,
+    /// An effector.
+    Output,
+}
+
+/// One node gene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NodeGene {
+    /// Node id, unique in the genome.
+    pub id: u32,
+    /// Role of the node.
+    pub kind: NodeKind,
+    /// Bias added before the activation (ignored for inputs).
+    pub bias: f64,
+}
+
+/// One link gene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkGene {
+    /// Global innovation number of the structural mutation that made this link.
+    pub innovation: u32,
+    /// Source node id.
+    pub source: u32,
+    /// Target node id.
+    pub target: u32,
+    /// Connection weight.
+    pub weight: f64,
+    /// Disabled links are kept for crossover but not expressed.
+    pub enabled: bool,
+}
+
+/// A NEAT genome.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Genome {
+    /// Format tag, [`FORMAT`].
+    pub format: String,
+    /// Node genes, ordered by id.
+    pub nodes: Vec<NodeGene>,
+    /// Link genes, ordered by innovation.
+    pub links: Vec<LinkGene>,
+}
+
+impl Genome {
+    /// Number of input nodes.
+    pub fn n_inputs(&self) -> usize {
+        self.nodes.iter().filter(|n| n.kind == NodeKind::Input).count()
+    }
+
+    /// Number of output nodes.
+    pub fn n_outputs(&self) -> usize {
+        self.nodes.iter().filter(|n| n.kind == NodeKind::Output).count()
+    }
+
+    /// The initial-population genome of `random:SEED`: every input linked to every output,
+    /// weights and biases uniform in [−1, 1), drawn from the seed's own stream.
+    pub fn random(task: Task, seed: u64) -> Genome {
+        let mut rng = stream(seed, Purpose::Genome, &[]);
+        Genome::initial(task, &mut || rng.uniform(-1.0, 1.0))
+    }
+
+    /// A fully connected input→output genome whose weights and biases come from `draw`
+    /// (links first, in innovation order, then the output biases).
+    pub fn initial(task: Task, draw: &mut dyn FnMut() -> f64) -> Genome {
+        let n_in = task.n_inputs() as u32;
+        let mut links = Vec::with_capacity((n_in as usize) * N_OUTPUTS);
+        for o in 0..N_OUTPUTS as u32 {
+            for i in 0..n_in {
+                links.push(LinkGene {
+                    innovation: o * n_in + i,
+                    source: i,
+                    target: n_in + o,
+                    weight: draw(),
+                    enabled: true,
+                });
+            }
+        }
+        let mut nodes: Vec<NodeGene> = (0..n_in)
+            .map(|id| NodeGene {
+                id,
+                kind: NodeKind::Input,
+                bias: 0.0,
+            })
+            .collect();
+        for o in 0..N_OUTPUTS as u32 {
+            nodes.push(NodeGene {
+                id: n_in + o,
+                kind: NodeKind::Output,
+                bias: draw(),
+            });
+        }
+        Genome {
+            format: FORMAT.to_string(),
+            nodes,
+            links,
+        }
+    }
+
+    /// Parses genome JSON; `source_name` names the origin in errors.
+    pub fn from_json(text: &str, source_name: &str) -> Result<Genome, GenomeError> {
+        serde_json::from_str(text).map_err(|e| GenomeError::Malformed {
+            path: source_name.to_string(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Reads a genome file.
+    pub fn read(path: &Path) -> Result<Genome, GenomeError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| GenomeError::Io {
+            path: name.clone(),
+            source,
+        })?;
+        Genome::from_json(&text, &name)
+    }
+
+    /// Reads `FILE.json` or makes `random:SEED`, and checks it against the task.
+    pub fn load(spec: &str, task: Task) -> Result<Genome, GenomeError> {
+        let (g, name) = match spec.strip_prefix("random:") {
+            Some(seed) => {
+                let seed: u64 = seed.parse().map_err(|_| GenomeError::BadSpec(spec.into()))?;
+                (Genome::random(task, seed), spec.to_string())
+            }
+            None => (Genome::read(Path::new(spec))?, spec.to_string()),
+        };
+        g.validate(task, &name)?;
+        Ok(g)
+    }
+
+    /// The canonical JSON text (compact, fields in declaration order).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("genome serialises")
+    }
+
+    /// blake3 hash (hex) of the canonical JSON text.
+    pub fn hash(&self) -> String {
+        blake3::hash(self.to_json().as_bytes()).to_hex().to_string()
+    }
+
+    /// Checks the genome's consistency and that it fits `task`.
+    pub fn validate(&self, task: Task, source_name: &str) -> Result<(), GenomeError> {
+        let bad = |what: String| GenomeError::Invalid {
+            source_name: source_name.to_string(),
+            what,
+        };
+        if self.format != FORMAT {
+            return Err(bad(format!("format `{}`, expected `{FORMAT}`", self.format)));
+        }
+        let n_in = task.n_inputs();
+        if self.n_inputs() != n_in {
+            return Err(bad(format!(
+                "has {} input nodes but task {task} has {n_in} sensors",
+                self.n_inputs()
+            )));
+        }
+        if self.n_outputs() != N_OUTPUTS {
+            return Err(bad(format!(
+                "has {} output nodes but task {task} has {N_OUTPUTS} effectors",
+                self.n_outputs()
+            )));
+        }
+        let mut ids = BTreeSet::new();
+        for n in &self.nodes {
+            if !ids.insert(n.id) {
+                return Err(bad(format!("node id {} appears twice", n.id)));
+            }
+            if !n.bias.is_finite() {
+                return Err(bad(format!("node {} has a non-finite bias", n.id)));
+            }
+            let expected = if (n.id as usize) < n_in {
+                NodeKind::Input
+            } else if (n.id as usize) < n_in + N_OUTPUTS {
+                NodeKind::Output
+            } else {
+                NodeKind::Hidden
+            };
+            if n.kind != expected {
+                return Err(bad(format!(
+                    "node {} is {:?} but ids 0..{n_in} are inputs and {n_in}..{} outputs",
+                    n.id,
+                    n.kind,
+                    n_in + N_OUTPUTS
+                )));
+            }
+        }
+        let mut innovations = BTreeSet::new();
+        for l in &self.links {
+            if !innovations.insert(l.innovation) {
+                return Err(bad(format!("innovation {} appears twice", l.innovation)));
+            }
+            for end in [l.source, l.target] {
+                if !ids.contains(&end) {
+                    return Err(bad(format!(
+                        "link {} refers to missing node {end}",
+                        l.innovation
+                    )));
+                }
+            }
+            if (l.target as usize) < n_in {
+                return Err(bad(format!(
+                    "link {} targets input node {}",
+                    l.innovation, l.target
+                )));
+            }
+            if !l.weight.is_finite() {
+                return Err(bad(format!("link {} has a non-finite weight", l.innovation)));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn random_genome_is_full_and_reproducible() {
+        let g = Genome::random(Task::Aggregation, 3);
+        assert_eq!(g.links.len(), 17 * 3);
+        assert!(g.links.iter().all(|l| (-1.0..1.0).contains(&l.weight) && l.enabled));
+        assert_eq!(g, Genome::random(Task::Aggregation, 3));
+        assert_ne!(g.hash(), Genome::random(Task::Aggregation, 4).hash());
+        g.validate(Task::Aggregation, "t").unwrap();
+        let back = Genome::from_json(&g.to_json(), "t").unwrap();
+        assert_eq!(back, g);
+    }
+
+    #[test]
+    fn genome_for_the_other_task_is_refused() {
+        let g = Genome::random(Task::ResourceSharing, 1);
+        let e = g.validate(Task::Aggregation, "rs.json").unwrap_err().to_string();
+        assert!(e.contains("rs.json") && e.contains("26 input") && e.contains("17"), "{e}");
+    }
+
+    #[test]
+    fn inconsistent_genomes_are_refused() {
+        let mut g = Genome::random(Task::Aggregation, 1);
+        g.links[0].target = 99;
+        assert!(g.validate(Task::Aggregation, "x").unwrap_err().to_string().contains("missing node 99"));
+        let mut g = Genome::random(Task::Aggregation, 1);
+        g.links[1].innovation = g.links[0].innovation;
+        assert!(g.validate(Task::Aggregation, "x").unwrap_err().to_string().contains("twice"));
+        let mut g = Genome::random(Task::Aggregation, 1);
+        g.links[0].target = 3;
+        assert!(g.validate(Task::Aggregation, "x").unwrap_err().to_string().contains("targets input"));
+        assert!(Genome::from_json("{\"format\":1}", "f.json").unwrap_err().to_string().contains("f.json"));
+        assert!(matches!(Genome::load("random:x", Task::Aggregation), Err(GenomeError::BadSpec(_))));
+    }
+}

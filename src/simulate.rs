@@ -1,0 +1,176 @@
+//! The `simulate` command: run one genome in N simulations and stream the trace to Parquet.
+//!
+//! Simulations run in parallel (rayon) in chunks; while one chunk is encoded and written,
+//! the next is simulated. Each simulation is one row group, written in simulation order,
+//! so the file does not depend on the thread count, and memory is bounded by a chunk.
+
+use std::path::PathBuf;
+
+use rayon::prelude::*;
+use serde_json::json;
+
+use crate::genome::Genome;
+use crate::network::Network;
+use crate::rng::{Purpose, stream};
+use crate::sim::{WorldParams, simulate_network};
+use crate::task::{Task, harmonic_mean};
+use crate::trace::{TraceBatch, TraceError, TraceWriter, created_by};
+
+/// File metadata key holding the per-simulation fitness (JSON array).
+pub const FITNESS_KEY: &str = "swarmtrace.fitness";
+
+/// Errors of the `simulate` stage.
+#[derive(Debug, thiserror::Error)]
+pub enum SimulateError {
+    /// A parameter is out of range.
+    #[error("{0}")]
+    Param(String),
+    /// Writing the trace failed.
+    #[error(transparent)]
+    Trace(#[from] TraceError),
+}
+
+/// What to simulate.
+#[derive(Clone, Debug)]
+pub struct SimulateConfig {
+    /// The task.
+    pub task: Task,
+    /// The controller (already validated against the task).
+    pub genome: Genome,
+    /// How the genome was given (`FILE.json` or `random:SEED`), for provenance.
+    pub genome_spec: String,
+    /// Number of simulations, ≥ 1.
+    pub sims: u32,
+    /// Seed of the simulations' initial conditions.
+    pub seed: u64,
+    /// Control steps per simulation, ≥ 1.
+    pub steps: u32,
+}
+
+/// What a simulate run produced.
+#[derive(Clone, Debug)]
+pub struct SimulateReport {
+    /// Fitness of each simulation, in order.
+    pub fitness: Vec<f64>,
+    /// Harmonic mean of the fitnesses (each floored at 1e−4).
+    pub harmonic_mean: f64,
+    /// Rows written.
+    pub rows: u64,
+    /// Bytes of the written file.
+    pub bytes: u64,
+}
+
+/// The condition seed of simulation `sim` of a `simulate --seed seed` command.
+pub fn condition_seed(seed: u64, sim: u32) -> u64 {
+    stream(seed, Purpose::Conditions, &[sim as u64]).next_u64()
+}
+
+impl SimulateConfig {
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<(), SimulateError> {
+        if self.sims == 0 {
+            return Err(SimulateError::Param("--sims must be at least 1 (got 0)".into()));
+        }
+        if self.steps == 0 {
+            return Err(SimulateError::Param("--steps must be at least 1 (got 0)".into()));
+        }
+        Ok(())
+    }
+
+    /// The provenance stored in the trace's file metadata.
+    pub fn metadata(&self) -> serde_json::Value {
+        let seeds: Vec<u64> = (0..self.sims).map(|k| condition_seed(self.seed, k)).collect();
+        json!({
+            "task": self.task.name(),
+            "software": created_by(),
+            "seed": self.seed,
+            "sims": self.sims,
+            "steps": self.steps,
+            "robots": self.task.robots(),
+            "condition_seeds": seeds,
+            "genome_spec": self.genome_spec,
+            "genome_hashes": [self.genome.hash()],
+            "genomes": [serde_json::to_value(&self.genome).expect("genome serialises")],
+            "params": serde_json::to_value(WorldParams::default()).expect("params serialise"),
+        })
+    }
+
+    fn run_one(&self, net: &Network, k: u32) -> (TraceBatch, f64) {
+        let rows = self.steps as usize * self.task.robots();
+        let mut b = TraceBatch::with_capacity(self.task, rows);
+        simulate_network(self.task, net, condition_seed(self.seed, k), self.steps, (0, k), &mut b);
+        let f = self.task.fitness(&b);
+        (b, f)
+    }
+}
+
+/// Simulations per parallel chunk (fixed, so memory stays bounded; output does not
+/// depend on it).
+const CHUNK: u32 = 8;
+
+/// Runs the simulations and streams the trace to `out`. The file appears only when
+/// complete (written to a temporary name, then renamed).
+pub fn run(cfg: &SimulateConfig, out: &std::path::Path) -> Result<SimulateReport, SimulateError> {
+    cfg.validate()?;
+    let net = Network::new(&cfg.genome);
+    let mut writer = TraceWriter::create(out, cfg.task, &cfg.metadata())?;
+    let mut fitness = Vec::with_capacity(cfg.sims as usize);
+    let mut pending: Vec<TraceBatch> = Vec::new();
+    let chunks: Vec<(u32, u32)> = (0..cfg.sims)
+        .step_by(CHUNK as usize)
+        .map(|s| (s, (s + CHUNK).min(cfg.sims)))
+        .collect();
+    for &(a, b) in chunks.iter().chain(std::iter::once(&(cfg.sims, cfg.sims))) {
+        let to_write = std::mem::take(&mut pending);
+        let (written, produced) = rayon::join(
+            || -> Result<(), TraceError> {
+                for batch in &to_write {
+                    writer.write(batch)?;
+                }
+                Ok(())
+            },
+            || {
+                (a..b)
+                    .into_par_iter()
+                    .map(|k| cfg.run_one(&net, k))
+                    .collect::<Vec<_>>()
+            },
+        );
+        written?;
+        for (batch, f) in produced {
+            fitness.push(f);
+            pending.push(batch);
+        }
+    }
+    writer.append_metadata(FITNESS_KEY, serde_json::to_string(&fitness).expect("floats"));
+    let rows = writer.rows();
+    let bytes = writer.finish()?;
+    Ok(SimulateReport {
+        harmonic_mean: harmonic_mean(&fitness),
+        fitness,
+        rows,
+        bytes,
+    })
+}
+
+/// Output path helper: refuses a directory or a path whose parent does not exist, with a
+/// message naming it.
+pub fn check_output_path(out: &std::path::Path) -> Result<PathBuf, SimulateError> {
+    if out.is_dir() {
+        return Err(SimulateError::Param(format!(
+            "--out {}: is a directory, expected a .parquet file path",
+            out.display()
+        )));
+    }
+    let parent = out.parent().filter(|p| !p.as_os_str().is_empty());
+    if let Some(p) = parent {
+        if !p.is_dir() {
+            return Err(SimulateError::Param(format!(
+                "--out {}: directory {} does not exist",
+                out.display(),
+                p.display()
+            )));
+        }
+    }
+    Ok(out.to_path_buf())
+}

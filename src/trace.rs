@@ -1,0 +1,528 @@
+//! Sensor-effector traces: the in-memory columnar batch, its Arrow schema, and the
+//! streaming Parquet writer and reader (DESIGN section 5).
+//!
+//! One row per (individual, sim, step, robot), ordered by those keys. The schema is
+//! described in `schemas/trace.json`; `tests/schema.rs` checks this module against it.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::{Array, ArrayRef, BooleanArray, Float32Array, RecordBatch, UInt32Array};
+use arrow_schema::{DataType, Field, Metadata, Schema, SchemaRef};
+use parquet::arrow::ArrowWriter;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::basic::{Compression, Encoding, ZstdLevel};
+use parquet::file::properties::{EnabledStatistics, WriterProperties};
+use parquet::file::metadata::KeyValue;
+use parquet::schema::types::ColumnPath;
+
+use crate::task::{EFFECTOR_NAMES, Task};
+
+/// Errors of the trace stage; each names the file and, where it applies, the column or
+/// row group at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum TraceError {
+    /// The file could not be created, written or renamed into place.
+    #[error("{path}: {source}")]
+    Io {
+        /// File at fault.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// The Parquet or Arrow layer refused the file.
+    #[error("{path}: not a readable Parquet trace: {message}")]
+    Parquet {
+        /// File at fault.
+        path: PathBuf,
+        /// What the Parquet layer said.
+        message: String,
+    },
+    /// The file is Parquet but not a swarmtrace trace of the expected shape.
+    #[error("{path}: {what}")]
+    Schema {
+        /// File at fault.
+        path: PathBuf,
+        /// What is wrong, naming the field or key.
+        what: String,
+    },
+}
+
+/// Names of the id columns.
+pub const ID_COLUMNS: [&str; 4] = ["individual", "sim", "step", "robot"];
+
+/// Key of the file metadata entry holding the trace's provenance (JSON).
+pub const META_KEY: &str = "swarmtrace.trace";
+/// Version string written as Parquet `created_by` (pinned, so files are byte-identical).
+pub fn created_by() -> String {
+    format!("swarmtrace {}", env!("CARGO_PKG_VERSION"))
+}
+
+/// A columnar batch of trace rows, as the simulator records them.
+///
+/// `energy` is empty for aggregation. `sensors` holds one column per name of
+/// [`Task::sensor_names`], in that order; `effectors` the three of [`EFFECTOR_NAMES`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TraceBatch {
+    /// Individual id (index in its population or file).
+    pub individual: Vec<u32>,
+    /// Simulation index of the individual.
+    pub sim: Vec<u32>,
+    /// Control step, from 0.
+    pub step: Vec<u32>,
+    /// Robot index.
+    pub robot: Vec<u32>,
+    /// Robot centre x, metres.
+    pub x: Vec<f32>,
+    /// Robot centre y, metres.
+    pub y: Vec<f32>,
+    /// Heading, radians in [0, 2π).
+    pub heading: Vec<f32>,
+    /// Energy units (resource sharing only).
+    pub energy: Vec<f32>,
+    /// Whether the robot is alive.
+    pub alive: Vec<bool>,
+    /// Sensor columns, in the task's sensor order.
+    pub sensors: Vec<Vec<f32>>,
+    /// Effector columns: left, right, halt.
+    pub effectors: [Vec<f32>; 3],
+}
+
+impl TraceBatch {
+    /// An empty batch for `task` with room for `rows` rows.
+    pub fn with_capacity(task: Task, rows: usize) -> Self {
+        let v = || Vec::with_capacity(rows);
+        let u = || Vec::with_capacity(rows);
+        TraceBatch {
+            individual: u(),
+            sim: u(),
+            step: u(),
+            robot: u(),
+            x: v(),
+            y: v(),
+            heading: v(),
+            energy: if task.has_energy() { v() } else { Vec::new() },
+            alive: Vec::with_capacity(rows),
+            sensors: (0..task.n_inputs()).map(|_| v()).collect(),
+            effectors: [v(), v(), v()],
+        }
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.step.len()
+    }
+
+    /// Whether the batch has no rows.
+    pub fn is_empty(&self) -> bool {
+        self.step.is_empty()
+    }
+
+    /// Removes all rows, keeping the allocations.
+    pub fn clear(&mut self) {
+        for c in [&mut self.individual, &mut self.sim, &mut self.step, &mut self.robot] {
+            c.clear();
+        }
+        for c in [&mut self.x, &mut self.y, &mut self.heading, &mut self.energy] {
+            c.clear();
+        }
+        self.alive.clear();
+        self.sensors.iter_mut().for_each(Vec::clear);
+        self.effectors.iter_mut().for_each(Vec::clear);
+    }
+
+    /// Index of a sensor or effector column by name (`s_…` or `e_…`).
+    pub fn value_column(&self, task: Task, name: &str) -> Option<&[f32]> {
+        if let Some(i) = task.sensor_names().iter().position(|&n| n == name) {
+            return Some(&self.sensors[i]);
+        }
+        EFFECTOR_NAMES
+            .iter()
+            .position(|&n| n == name)
+            .map(|i| &self.effectors[i][..])
+    }
+
+    /// The Arrow record batch of these rows (copies the columns).
+    pub fn to_record_batch(&self, schema: &SchemaRef) -> RecordBatch {
+        let mut cols: Vec<ArrayRef> = Vec::with_capacity(schema.fields().len());
+        for c in [&self.individual, &self.sim, &self.step, &self.robot] {
+            cols.push(Arc::new(UInt32Array::from(c.clone())));
+        }
+        for c in [&self.x, &self.y, &self.heading] {
+            cols.push(Arc::new(Float32Array::from(c.clone())));
+        }
+        if !self.energy.is_empty() || schema.field_with_name("energy").is_ok() {
+            cols.push(Arc::new(Float32Array::from(self.energy.clone())));
+        }
+        cols.push(Arc::new(BooleanArray::from(self.alive.clone())));
+        for c in self.sensors.iter().chain(self.effectors.iter()) {
+            cols.push(Arc::new(Float32Array::from(c.clone())));
+        }
+        RecordBatch::try_new(schema.clone(), cols).expect("trace batch matches its schema")
+    }
+}
+
+/// Range metadata of one sensor or effector field.
+fn value_field(name: &str, role: &str) -> Field {
+    let md = Metadata::new()
+        .with("role", role)
+        .with("min", "0")
+        .with("max", "1");
+    Field::new(name, DataType::Float32, false).with_metadata(md)
+}
+
+/// The Arrow schema of a trace of `task` (without file metadata).
+pub fn schema(task: Task) -> Schema {
+    let mut fields: Vec<Field> = ID_COLUMNS
+        .iter()
+        .map(|n| Field::new(*n, DataType::UInt32, false))
+        .collect();
+    for n in ["x", "y", "heading"] {
+        fields.push(Field::new(n, DataType::Float32, false));
+    }
+    if task.has_energy() {
+        fields.push(Field::new("energy", DataType::Float32, false));
+    }
+    fields.push(Field::new("alive", DataType::Boolean, false));
+    for n in task.sensor_names() {
+        fields.push(value_field(n, "sensor"));
+    }
+    for n in EFFECTOR_NAMES {
+        fields.push(value_field(n, "effector"));
+    }
+    Schema::new(fields)
+}
+
+/// Writer properties for traces: ZSTD, pinned `created_by`, encodings chosen per column
+/// (see `docs/trace-encoding.md` for the measurements behind them).
+pub fn writer_properties(task: Task, kv: Vec<KeyValue>) -> WriterProperties {
+    let mut b = WriterProperties::builder()
+        .set_created_by(created_by())
+        .set_compression(Compression::ZSTD(ZstdLevel::try_new(1).expect("level 1")))
+        .set_max_row_group_row_count(None)
+        .set_statistics_enabled(EnabledStatistics::Chunk)
+        .set_key_value_metadata(Some(kv));
+    let s = schema(task);
+    for f in s.fields() {
+        if matches!(f.data_type(), DataType::Float32) {
+            let path = ColumnPath::from(f.name().as_str());
+            b = b
+                .set_column_dictionary_enabled(path.clone(), false)
+                .set_column_encoding(path, Encoding::BYTE_STREAM_SPLIT);
+        }
+    }
+    b.build()
+}
+
+/// A file written to a temporary name beside its destination and renamed into place on
+/// [`AtomicFile::commit`]; dropped uncommitted, the temporary file is removed.
+#[derive(Debug)]
+pub struct AtomicFile {
+    tmp: PathBuf,
+    dest: PathBuf,
+    committed: bool,
+}
+
+impl AtomicFile {
+    /// Creates the temporary file for `dest`.
+    pub fn create(dest: &Path) -> Result<(Self, File), TraceError> {
+        let name = dest
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp = dest.with_file_name(format!(".{name}.partial"));
+        let file = File::create(&tmp).map_err(|source| TraceError::Io {
+            path: dest.to_path_buf(),
+            source,
+        })?;
+        Ok((
+            AtomicFile {
+                tmp,
+                dest: dest.to_path_buf(),
+                committed: false,
+            },
+            file,
+        ))
+    }
+
+    /// Renames the temporary file into place.
+    pub fn commit(mut self) -> Result<(), TraceError> {
+        std::fs::rename(&self.tmp, &self.dest).map_err(|source| TraceError::Io {
+            path: self.dest.clone(),
+            source,
+        })?;
+        self.committed = true;
+        Ok(())
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Streams trace batches into a Parquet file, one row group per [`TraceWriter::write`].
+pub struct TraceWriter {
+    writer: ArrowWriter<File>,
+    file: AtomicFile,
+    schema: SchemaRef,
+    path: PathBuf,
+    rows: u64,
+}
+
+impl TraceWriter {
+    /// Opens `path` for a trace of `task`; `metadata` is stored under [`META_KEY`].
+    pub fn create(path: &Path, task: Task, metadata: &serde_json::Value) -> Result<Self, TraceError> {
+        let (file, handle) = AtomicFile::create(path)?;
+        let schema = Arc::new(schema(task));
+        let kv = vec![KeyValue::new(META_KEY.to_string(), metadata.to_string())];
+        let writer = ArrowWriter::try_new(handle, schema.clone(), Some(writer_properties(task, kv)))
+            .map_err(|e| parquet_err(path, e))?;
+        Ok(TraceWriter {
+            writer,
+            file,
+            schema,
+            path: path.to_path_buf(),
+            rows: 0,
+        })
+    }
+
+    /// Writes one batch as its own row group.
+    pub fn write(&mut self, batch: &TraceBatch) -> Result<(), TraceError> {
+        let rb = batch.to_record_batch(&self.schema);
+        self.writer.write(&rb).map_err(|e| parquet_err(&self.path, e))?;
+        self.writer.flush().map_err(|e| parquet_err(&self.path, e))?;
+        self.rows += batch.len() as u64;
+        Ok(())
+    }
+
+    /// Adds a file metadata entry (written in the footer by [`TraceWriter::finish`]).
+    pub fn append_metadata(&mut self, key: &str, value: String) {
+        self.writer
+            .append_key_value_metadata(KeyValue::new(key.to_string(), value));
+    }
+
+    /// Rows written so far.
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// Finishes the file and renames it into place; returns its size in bytes.
+    pub fn finish(self) -> Result<u64, TraceError> {
+        let TraceWriter {
+            writer, file, path, ..
+        } = self;
+        let handle = writer.into_inner().map_err(|e| parquet_err(&path, e))?;
+        handle.sync_all().map_err(|source| TraceError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let size = handle
+            .metadata()
+            .map_err(|source| TraceError::Io {
+                path: path.clone(),
+                source,
+            })?
+            .len();
+        drop(handle);
+        file.commit()?;
+        Ok(size)
+    }
+}
+
+fn parquet_err(path: &Path, e: impl std::fmt::Display) -> TraceError {
+    TraceError::Parquet {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// A trace file opened for reading, row group by row group.
+pub struct TraceReader {
+    path: PathBuf,
+    task: Task,
+    metadata: serde_json::Value,
+    ranges: BTreeMap<String, (f64, f64)>,
+    builder_file: File,
+    num_row_groups: usize,
+}
+
+impl TraceReader {
+    /// Opens and validates a trace: its task, columns and `min`/`max` field metadata.
+    pub fn open(path: &Path) -> Result<Self, TraceError> {
+        let file = File::open(path).map_err(|source| TraceError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let builder = ParquetRecordBatchReaderBuilder::try_new(
+            file.try_clone().map_err(|source| TraceError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?,
+        )
+        .map_err(|e| parquet_err(path, e))?;
+        let schema_err = |what: String| TraceError::Schema {
+            path: path.to_path_buf(),
+            what,
+        };
+        let kv = builder.metadata().file_metadata().key_value_metadata();
+        let raw = kv
+            .and_then(|kv| kv.iter().find(|k| k.key == META_KEY))
+            .and_then(|k| k.value.clone())
+            .ok_or_else(|| schema_err(format!("missing file metadata key `{META_KEY}`")))?;
+        let metadata: serde_json::Value = serde_json::from_str(&raw)
+            .map_err(|e| schema_err(format!("file metadata `{META_KEY}` is not JSON: {e}")))?;
+        let task_name = metadata
+            .get("task")
+            .and_then(|t| t.as_str())
+            .ok_or_else(|| schema_err(format!("file metadata `{META_KEY}` has no `task`")))?;
+        let task = Task::from_name(task_name)
+            .ok_or_else(|| schema_err(format!("unknown task `{task_name}` in file metadata")))?;
+        let found = builder.schema().clone();
+        let expected = schema(task);
+        let mut ranges = BTreeMap::new();
+        for f in expected.fields() {
+            let g = found
+                .field_with_name(f.name())
+                .map_err(|_| schema_err(format!("missing column `{}`", f.name())))?;
+            if g.data_type() != f.data_type() {
+                return Err(schema_err(format!(
+                    "column `{}` has type {}, expected {}",
+                    f.name(),
+                    g.data_type(),
+                    f.data_type()
+                )));
+            }
+            if f.metadata().contains_key("role") {
+                let get = |key: &str| -> Result<f64, TraceError> {
+                    let v = g.metadata().get(key).ok_or_else(|| {
+                        schema_err(format!("column `{}` has no `{key}` metadata", f.name()))
+                    })?;
+                    v.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
+                        schema_err(format!(
+                            "column `{}` has a non-numeric `{key}` metadata value `{v}`",
+                            f.name()
+                        ))
+                    })
+                };
+                let (lo, hi) = (get("min")?, get("max")?);
+                if hi <= lo {
+                    return Err(schema_err(format!(
+                        "column `{}` has `max` {hi} not above `min` {lo}",
+                        f.name()
+                    )));
+                }
+                ranges.insert(f.name().to_string(), (lo, hi));
+            }
+        }
+        let num_row_groups = builder.metadata().num_row_groups();
+        Ok(TraceReader {
+            path: path.to_path_buf(),
+            task,
+            metadata,
+            ranges,
+            builder_file: file,
+            num_row_groups,
+        })
+    }
+
+    /// The trace's task.
+    pub fn task(&self) -> Task {
+        self.task
+    }
+
+    /// The provenance stored under [`META_KEY`].
+    pub fn metadata(&self) -> &serde_json::Value {
+        &self.metadata
+    }
+
+    /// `(min, max)` of every sensor and effector column, from its field metadata.
+    pub fn ranges(&self) -> &BTreeMap<String, (f64, f64)> {
+        &self.ranges
+    }
+
+    /// Number of row groups.
+    pub fn num_row_groups(&self) -> usize {
+        self.num_row_groups
+    }
+
+    /// Reads one row group into a batch.
+    pub fn read_row_group(&self, index: usize) -> Result<TraceBatch, TraceError> {
+        let path = &self.path;
+        let file = self.builder_file.try_clone().map_err(|source| TraceError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+            .map_err(|e| parquet_err(path, e))?
+            .with_row_groups(vec![index])
+            .with_batch_size(1 << 20)
+            .build()
+            .map_err(|e| parquet_err(path, e))?;
+        let mut out = TraceBatch::with_capacity(self.task, 0);
+        for rb in reader {
+            let rb = rb.map_err(|e| TraceError::Parquet {
+                path: path.clone(),
+                message: format!("row group {index}: {e}"),
+            })?;
+            append_record_batch(&mut out, self.task, &rb).map_err(|what| TraceError::Schema {
+                path: path.clone(),
+                what: format!("row group {index}: {what}"),
+            })?;
+        }
+        Ok(out)
+    }
+}
+
+fn append_record_batch(out: &mut TraceBatch, task: Task, rb: &RecordBatch) -> Result<(), String> {
+    fn col<'a, T: 'static>(rb: &'a RecordBatch, name: &str) -> Result<&'a T, String> {
+        rb.column_by_name(name)
+            .ok_or_else(|| format!("missing column `{name}`"))?
+            .as_any()
+            .downcast_ref::<T>()
+            .ok_or_else(|| format!("column `{name}` has the wrong type"))
+    }
+    fn f32s(rb: &RecordBatch, name: &str, dst: &mut Vec<f32>) -> Result<(), String> {
+        let a = col::<Float32Array>(rb, name)?;
+        if a.null_count() > 0 {
+            return Err(format!("column `{name}` holds nulls"));
+        }
+        dst.extend_from_slice(a.values());
+        Ok(())
+    }
+    for (name, dst) in ID_COLUMNS.iter().zip([
+        &mut out.individual,
+        &mut out.sim,
+        &mut out.step,
+        &mut out.robot,
+    ]) {
+        let a = col::<UInt32Array>(rb, name)?;
+        if a.null_count() > 0 {
+            return Err(format!("column `{name}` holds nulls"));
+        }
+        dst.extend_from_slice(a.values());
+    }
+    f32s(rb, "x", &mut out.x)?;
+    f32s(rb, "y", &mut out.y)?;
+    f32s(rb, "heading", &mut out.heading)?;
+    if task.has_energy() {
+        f32s(rb, "energy", &mut out.energy)?;
+    }
+    let alive = col::<BooleanArray>(rb, "alive")?;
+    if alive.null_count() > 0 {
+        return Err("column `alive` holds nulls".into());
+    }
+    out.alive.extend(alive.values().iter());
+    for (name, dst) in task.sensor_names().iter().zip(out.sensors.iter_mut()) {
+        f32s(rb, name, dst)?;
+    }
+    for (name, dst) in EFFECTOR_NAMES.iter().zip(out.effectors.iter_mut()) {
+        f32s(rb, name, dst)?;
+    }
+    Ok(())
+}
