@@ -83,7 +83,18 @@ fn simulate_cmd(a: SimulateArgs) -> Result<()> {
         report.bytes,
         report.bytes as f64 / report.rows.max(1) as f64
     );
+    if let Some(kb) = peak_rss_kb() {
+        eprintln!("peak RSS {:.1} MB", kb as f64 / 1024.0);
+    }
     Ok(())
+}
+
+/// Peak resident set size of this process in KiB (`VmHWM` of `/proc/self/status`), where
+/// the platform has it.
+pub fn peak_rss_kb() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 /// Runs the command line; errors are returned for `main` to print.
