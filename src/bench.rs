@@ -28,6 +28,12 @@ pub struct BenchArgs {
     /// Only this task (default: both).
     #[arg(long)]
     pub task: Option<String>,
+    /// Only this genome shape: initial or grown (default: both).
+    #[arg(long)]
+    pub genome: Option<String>,
+    /// Skip the Parquet-writing figures.
+    #[arg(long)]
+    pub no_parquet: bool,
 }
 
 /// A grown genome: the initial genome plus `hidden` hidden nodes, each fed by
@@ -102,6 +108,9 @@ pub fn run(a: BenchArgs) -> Result<()> {
         );
         let rs = a.sims as u64 * a.steps as u64 * task.robots() as u64;
         for (name, g) in [("initial", &initial), ("grown", &grown)] {
+            if a.genome.as_deref().is_some_and(|only| only != name) {
+                continue;
+            }
             let net = Network::new(g);
             let one = |k: u32| {
                 let mut b = TraceBatch::with_capacity(task, a.steps as usize * task.robots());
@@ -115,6 +124,9 @@ pub fn run(a: BenchArgs) -> Result<()> {
                 (0..a.sims).into_par_iter().for_each(one)
             });
             println!("{name}: parallel speed-up {:.2}x on {threads} threads", rn / r1);
+        }
+        if a.no_parquet {
+            continue;
         }
         let dir = std::env::temp_dir().join(format!("swarmtrace-bench-{}", std::process::id()));
         std::fs::create_dir_all(&dir)?;

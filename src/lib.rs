@@ -8,8 +8,11 @@
 
 pub mod bench;
 pub mod cli;
+pub mod fmath;
 pub mod genome;
+pub mod neat;
 pub mod network;
+pub mod novelty;
 pub mod rng;
 pub mod sim;
 pub mod simulate;

@@ -16,6 +16,11 @@ use crate::genome::{Genome, NodeKind};
 pub const SIGMOID_SLOPE: f64 = 4.9;
 
 /// A compiled network, shared (immutably) by all robots that run it.
+///
+/// A node linked from at least half of the inputs keeps its input links as a dense row
+/// over all inputs (zeros where there is no link), summed with independent lanes; its
+/// other links, and all links of the other nodes, are kept sparse. Which form a node
+/// takes depends on the genome alone, so results are reproducible.
 #[derive(Clone, Debug)]
 pub struct Network {
     n_inputs: usize,
@@ -23,16 +28,22 @@ pub struct Network {
     n_nodes: usize,
     /// Non-input nodes in evaluation order.
     order: Vec<NodeEval>,
-    /// Feed-forward links as (source dense index, weight), grouped by target in `order`.
-    ff: Vec<(u32, f64)>,
-    /// Recurrent links as (source dense index, weight), grouped by target in `order`.
-    rec: Vec<(u32, f64)>,
+    /// Dense input rows (`n_inputs` weights each) of the nodes that have one.
+    dense: Vec<f64>,
+    /// Sparse feed-forward links, grouped by target in `order`: sources and weights.
+    ff_src: Vec<u32>,
+    ff_w: Vec<f64>,
+    /// Recurrent links, grouped by target in `order`: sources and weights.
+    rec_src: Vec<u32>,
+    rec_w: Vec<f64>,
 }
 
 #[derive(Clone, Copy, Debug)]
 struct NodeEval {
     node: u32,
     bias: f64,
+    /// Offset of the node's dense input row in `dense`, or `u32::MAX`.
+    dense: u32,
     ff_end: u32,
     rec_end: u32,
 }
@@ -50,22 +61,22 @@ impl Network {
         let n_inputs = g.n_inputs();
         let n_outputs = g.n_outputs();
         // Dense indices: inputs and outputs keep their ids, hidden nodes follow by id.
-        let mut dense: BTreeMap<u32, u32> = BTreeMap::new();
+        let mut dense_id: BTreeMap<u32, u32> = BTreeMap::new();
         let mut bias = Vec::new();
         let mut nodes: Vec<_> = g.nodes.iter().collect();
         nodes.sort_by_key(|n| (n.kind == NodeKind::Hidden, n.id));
         for n in nodes {
-            dense.insert(n.id, dense.len() as u32);
+            dense_id.insert(n.id, dense_id.len() as u32);
             bias.push(n.bias);
         }
-        let n_nodes = dense.len();
+        let n_nodes = dense_id.len();
         let mut links: Vec<_> = g.links.iter().filter(|l| l.enabled).collect();
         links.sort_by_key(|l| l.innovation);
         let mut succ: Vec<Vec<u32>> = vec![Vec::new(); n_nodes];
         let mut in_ff: Vec<Vec<(u32, f64)>> = vec![Vec::new(); n_nodes];
         let mut in_rec: Vec<Vec<(u32, f64)>> = vec![Vec::new(); n_nodes];
         for l in links {
-            let (s, t) = (dense[&l.source], dense[&l.target]);
+            let (s, t) = (dense_id[&l.source], dense_id[&l.target]);
             if s == t || reaches(&succ, t, s) {
                 in_rec[t as usize].push((s, l.weight));
             } else {
@@ -92,26 +103,48 @@ impl Network {
                 }
             }
         }
-        let mut order = Vec::new();
-        let (mut ff, mut rec) = (Vec::new(), Vec::new());
-        for i in topo.into_iter().filter(|&i| (i as usize) >= n_inputs) {
-            ff.extend_from_slice(&in_ff[i as usize]);
-            rec.extend_from_slice(&in_rec[i as usize]);
-            order.push(NodeEval {
-                node: i,
-                bias: bias[i as usize],
-                ff_end: ff.len() as u32,
-                rec_end: rec.len() as u32,
-            });
-        }
-        Network {
+        let mut net = Network {
             n_inputs,
             n_outputs,
             n_nodes,
-            order,
-            ff,
-            rec,
+            order: Vec::new(),
+            dense: Vec::new(),
+            ff_src: Vec::new(),
+            ff_w: Vec::new(),
+            rec_src: Vec::new(),
+            rec_w: Vec::new(),
+        };
+        for i in topo.into_iter().filter(|&i| (i as usize) >= n_inputs) {
+            let ff = &in_ff[i as usize];
+            let from_inputs = ff.iter().filter(|l| (l.0 as usize) < n_inputs).count();
+            let mut dense = u32::MAX;
+            if n_inputs > 0 && 2 * from_inputs >= n_inputs {
+                dense = net.dense.len() as u32;
+                let mut row = vec![0.0; n_inputs.div_ceil(4) * 4];
+                for &(s, w) in ff.iter().filter(|l| (l.0 as usize) < n_inputs) {
+                    row[s as usize] += w;
+                }
+                net.dense.extend_from_slice(&row);
+            }
+            for &(s, w) in ff {
+                if dense == u32::MAX || (s as usize) >= n_inputs {
+                    net.ff_src.push(s);
+                    net.ff_w.push(w);
+                }
+            }
+            for &(s, w) in &in_rec[i as usize] {
+                net.rec_src.push(s);
+                net.rec_w.push(w);
+            }
+            net.order.push(NodeEval {
+                node: i,
+                bias: bias[i as usize],
+                dense,
+                ff_end: net.ff_src.len() as u32,
+                rec_end: net.rec_src.len() as u32,
+            });
         }
+        net
     }
 
     /// Number of inputs.
@@ -121,7 +154,7 @@ impl Network {
 
     /// Whether any link is recurrent.
     pub fn has_recurrent(&self) -> bool {
-        !self.rec.is_empty()
+        !self.rec_src.is_empty()
     }
 
     /// A fresh (all-zero) activation state.
@@ -134,8 +167,9 @@ impl Network {
 
     /// One update: reads `inputs`, returns the output activations.
     pub fn step(&self, s: &mut NetState, inputs: &[f64], outputs: &mut [f64]) {
-        debug_assert_eq!(inputs.len(), self.n_inputs);
-        if !self.rec.is_empty() {
+        assert_eq!(inputs.len(), self.n_inputs, "network input count");
+        assert_eq!(s.act.len(), self.n_nodes, "state of another network");
+        if self.has_recurrent() {
             s.prev.copy_from_slice(&s.act);
         }
         s.act[..self.n_inputs].copy_from_slice(inputs);
@@ -143,11 +177,17 @@ impl Network {
         for n in &self.order {
             let (f1, r1) = (n.ff_end as usize, n.rec_end as usize);
             let mut sum = n.bias;
-            for &(src, w) in &self.ff[f0..f1] {
-                sum += w * s.act[src as usize];
+            if n.dense != u32::MAX {
+                let d = n.dense as usize;
+                sum += dense_dot(&self.dense[d..d + self.n_inputs.div_ceil(4) * 4], inputs);
             }
-            for &(src, w) in &self.rec[r0..r1] {
-                sum += w * s.prev[src as usize];
+            if f1 > f0 {
+                // SAFETY: sources are dense indices < n_nodes = act.len() (asserted above).
+                sum += unsafe { dot(&self.ff_src[f0..f1], &self.ff_w[f0..f1], &s.act) };
+            }
+            if r1 > r0 {
+                // SAFETY: as above; prev.len() = act.len().
+                sum += unsafe { dot(&self.rec_src[r0..r1], &self.rec_w[r0..r1], &s.prev) };
             }
             s.act[n.node as usize] = sigmoid(sum);
             f0 = f1;
@@ -157,10 +197,50 @@ impl Network {
     }
 }
 
-/// The steepened logistic function of NEAT.
+/// Dot product with four lanes (a fixed order). `w` holds whole chunks of four (the
+/// row is zero-padded); `x` may be shorter than `w` by up to three values.
+#[inline]
+fn dense_dot(w: &[f64], x: &[f64]) -> f64 {
+    let (wc, _) = w.as_chunks::<4>();
+    let (xc, xr) = x.as_chunks::<4>();
+    let mut acc = [0.0f64; 4];
+    for (a, b) in wc.iter().zip(xc) {
+        for j in 0..4 {
+            acc[j] += a[j] * b[j];
+        }
+    }
+    if let Some(a) = wc.get(xc.len()) {
+        for (j, b) in xr.iter().enumerate() {
+            acc[j] += a[j] * b;
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
+/// Σ w·act[src] with four independent accumulators (a fixed summation order, so results
+/// are reproducible; the order only differs from a left fold in rounding).
+///
+/// # Safety
+/// Every value of `src` must be a valid index of `act`. [`Network::new`] builds sources
+/// below `n_nodes`, and [`Network::step`] asserts that the state has `n_nodes` values.
+#[inline]
+unsafe fn dot(src: &[u32], w: &[f64], act: &[f64]) -> f64 {
+    debug_assert!(src.iter().all(|&i| (i as usize) < act.len()));
+    let n = src.len().min(w.len());
+    let mut acc = [0.0f64; 4];
+    for k in 0..n {
+        // SAFETY: k < n ≤ src.len(), w.len(); src values < act.len() (contract).
+        unsafe {
+            acc[k & 3] += *w.get_unchecked(k) * *act.get_unchecked(*src.get_unchecked(k) as usize);
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
+/// The steepened logistic function of NEAT, `1/(1+e^(−4.9x))`, with [`crate::fmath::exp`].
 #[inline]
 pub fn sigmoid(x: f64) -> f64 {
-    1.0 / (1.0 + (-SIGMOID_SLOPE * x).exp())
+    1.0 / (1.0 + crate::fmath::exp(-SIGMOID_SLOPE * x))
 }
 
 /// Whether `to` is reachable from `from` along `succ`.
@@ -234,6 +314,31 @@ mod tests {
         let mut out = [0.0];
         net.step(&mut s, &[1.0], &mut out);
         assert!((out[0] - 1.0 / (1.0 + (-4.9 * (0.1 + 1.5 * h0)).exp())).abs() < 1e-15);
+    }
+
+    #[test]
+    fn sigmoid_is_bounded() {
+        assert_eq!(sigmoid(0.0), 0.5);
+        assert!(sigmoid(-1e6) >= 0.0 && sigmoid(1e6) <= 1.0);
+    }
+
+    #[test]
+    fn dense_and_sparse_rows_agree() {
+        // A full genome (dense rows) and the same genome with hidden detours (sparse).
+        let g = Genome::random(crate::task::Task::Aggregation, 5);
+        let net = Network::new(&g);
+        let inputs: Vec<f64> = (0..17).map(|i| (i as f64 * 0.37).sin().abs()).collect();
+        let mut out = [0.0; 3];
+        net.step(&mut net.state(), &inputs, &mut out);
+        for (o, node) in out.iter().zip(17..20u32) {
+            let sum: f64 = g.nodes[node as usize].bias
+                + g.links
+                    .iter()
+                    .filter(|l| l.target == node)
+                    .map(|l| l.weight * inputs[l.source as usize])
+                    .sum::<f64>();
+            assert!((o - sigmoid(sum)).abs() < 1e-14);
+        }
     }
 
     #[test]

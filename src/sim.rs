@@ -284,8 +284,8 @@ impl World {
             task,
             x: poses.iter().map(|p| p.x).collect(),
             y: poses.iter().map(|p| p.y).collect(),
-            cos: heading.iter().map(|h| h.cos()).collect(),
-            sin: heading.iter().map(|h| h.sin()).collect(),
+            cos: heading.iter().map(|&h| crate::fmath::sin_cos(h).1).collect(),
+            sin: heading.iter().map(|&h| crate::fmath::sin_cos(h).0).collect(),
             heading,
             alive: vec![true; n],
             energy: vec![ENERGY_MAX; n],
@@ -402,27 +402,27 @@ impl World {
         self.advance();
     }
 
+    /// Appends the rows of this step, column by column (one pass per column over the
+    /// robots, so each column's buffer is touched once per step).
     fn record(&self, inputs: &[f64], step: u32, ids: (u32, u32), out: &mut TraceBatch) {
+        let n = self.len();
         let ni = self.task.n_inputs();
-        let energy = self.task.has_energy();
-        for i in 0..self.len() {
-            out.individual.push(ids.0);
-            out.sim.push(ids.1);
-            out.step.push(step);
-            out.robot.push(i as u32);
-            out.x.push(self.x[i] as f32);
-            out.y.push(self.y[i] as f32);
-            out.heading.push(self.heading[i] as f32);
-            if energy {
-                out.energy.push(self.energy[i] as f32);
-            }
-            out.alive.push(self.alive[i]);
-            for (col, &v) in out.sensors.iter_mut().zip(&inputs[i * ni..(i + 1) * ni]) {
-                col.push(v as f32);
-            }
-            for (col, &v) in out.effectors.iter_mut().zip(&self.outputs[i]) {
-                col.push(v as f32);
-            }
+        out.individual.extend(std::iter::repeat_n(ids.0, n));
+        out.sim.extend(std::iter::repeat_n(ids.1, n));
+        out.step.extend(std::iter::repeat_n(step, n));
+        out.robot.extend(0..n as u32);
+        out.x.extend(self.x.iter().map(|&v| v as f32));
+        out.y.extend(self.y.iter().map(|&v| v as f32));
+        out.heading.extend(self.heading.iter().map(|&v| v as f32));
+        if self.task.has_energy() {
+            out.energy.extend(self.energy.iter().map(|&v| v as f32));
+        }
+        out.alive.extend_from_slice(&self.alive);
+        for (c, col) in out.sensors.iter_mut().enumerate() {
+            col.extend((0..n).map(|i| inputs[i * ni + c] as f32));
+        }
+        for (c, col) in out.effectors.iter_mut().enumerate() {
+            col.extend(self.outputs.iter().map(|o| o[c] as f32));
         }
     }
 
@@ -450,10 +450,15 @@ impl World {
             }
             let (vl, vr) = self.wheel_speeds(i);
             if vl != vr {
-                let h = (self.heading[i] + (vr - vl) / WHEEL_SEPARATION * DT)
-                    .rem_euclid(std::f64::consts::TAU);
+                // |Δθ| ≤ 2·MAX_SPEED/WHEEL_SEPARATION·DT < 2π: one wrap suffices.
+                let mut h = self.heading[i] + (vr - vl) / WHEEL_SEPARATION * DT;
+                if h >= std::f64::consts::TAU {
+                    h -= std::f64::consts::TAU;
+                } else if h < 0.0 {
+                    h += std::f64::consts::TAU;
+                }
                 self.heading[i] = h;
-                let (s, c) = h.sin_cos();
+                let (s, c) = crate::fmath::sin_cos(h);
                 self.sin[i] = s;
                 self.cos[i] = c;
             }

@@ -1,0 +1,1886 @@
+//! The characterisation stage (DESIGN section 6): behaviour characterisations computed from
+//! trace rows alone, so they can be recomputed with any parameters without re-simulating.
+//!
+//! Three measures, each a pure function over a [`TraceBatch`] holding one individual's
+//! simulations (the evolution loop calls them on in-memory batches; the `characterise`
+//! command on row groups read from Parquet):
+//!
+//! - [`state_count`]: the combined state count, a sparse map from the Jenkins hash of the
+//!   discretised canonical state vector to the time the swarm spent in that state;
+//! - [`average_state`]: the sampled average state, the canonical vector averaged over
+//!   robots and `W` time windows;
+//! - [`domain`]: the task's hand-made characterisation (DESIGN section 4).
+//!
+//! Each measure is split into a per-simulation part ([`sim_state_counts`],
+//! [`sim_average_states`], [`sim_domain_vectors`]) and a merge
+//! ([`merge_state_counts`], [`merge_vectors`]), so a caller can characterise simulations
+//! as they arrive and keep only their small partial results.
+//!
+//! The canonical state vector ([`Canonical`]) compresses each 8-sector array to four
+//! values (the highest normalised proximity of the overlapping triples front {7,0,1},
+//! left {1,2,3}, back {3,4,5}, right {5,6,7}) and normalises every value to [0, 1] with
+//! its field's `min`/`max`: v' = clamp((v − min)/(max − min), 0, 1), in f64 from the
+//! stored f32. Sectors are normalised before the maximum is taken (the two orders agree
+//! whenever the sectors of an array share their range, as they do in every trace the
+//! simulator writes).
+//!
+//! Rows must be ordered by (individual, sim, step, robot), every step holding the task's
+//! robots 0..N, every simulation starting at step 0; [`sim_spans`] checks this and the
+//! measures return an [`InputError`] rather than panic on any other input. Values are not
+//! checked for being finite here (the simulator only writes finite values); the
+//! `characterise` command checks them when it reads a file.
+
+pub mod command;
+pub mod io;
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::sim::{ARENA, ENERGY_MAX, MAX_SPEED, RADIUS, ROBOT_RANGE, STATION};
+use crate::task::{EFFECTOR_NAMES, SECTORS, Task, half_diagonal, mean_distance_to_centre};
+use crate::trace::TraceBatch;
+
+/// Errors of the pure characterisation functions: the rows or ranges given do not have the
+/// shape a characterisation needs. Row numbers are indices into the batch.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum InputError {
+    /// The batch has no rows.
+    #[error("no trace rows")]
+    Empty,
+    /// A column the measure reads is missing or has the wrong length.
+    #[error("column `{column}` has {len} values, expected {expected} (one per row)")]
+    ColumnLength {
+        /// Column name.
+        column: String,
+        /// Values found.
+        len: usize,
+        /// Rows of the batch.
+        expected: usize,
+    },
+    /// The batch has a different number of sensor columns than the task.
+    #[error("{found} sensor columns, expected the {expected} of task {task}")]
+    SensorColumns {
+        /// Columns found.
+        found: usize,
+        /// Columns of the task.
+        expected: usize,
+        /// The task.
+        task: Task,
+    },
+    /// A sensor or effector column has no usable `min`/`max` range.
+    #[error("column `{column}`: {what}")]
+    Range {
+        /// Column name.
+        column: String,
+        /// What is wrong with its range.
+        what: String,
+    },
+    /// A row's step or robot breaks the (step, robot) order of its simulation.
+    #[error(
+        "row {row} (individual {individual}, sim {sim}): step {step} robot {robot}, expected \
+         step {expected_step} robot {expected_robot} (rows ordered by step then robot, \
+         {robots} robots per step, from step 0)"
+    )]
+    Order {
+        /// Row index in the batch.
+        row: usize,
+        /// Individual of the row.
+        individual: u32,
+        /// Simulation of the row.
+        sim: u32,
+        /// Step found.
+        step: u32,
+        /// Robot found.
+        robot: u32,
+        /// Step expected.
+        expected_step: u32,
+        /// Robot expected.
+        expected_robot: u32,
+        /// Robots per step of the task.
+        robots: usize,
+    },
+    /// A simulation ends in the middle of a step.
+    #[error(
+        "row {row}: simulation (individual {individual}, sim {sim}) ends inside step {step} \
+         with {seen} of {robots} robots"
+    )]
+    Incomplete {
+        /// Index of the simulation's last row.
+        row: usize,
+        /// Individual.
+        individual: u32,
+        /// Simulation.
+        sim: u32,
+        /// The incomplete step.
+        step: u32,
+        /// Robots seen in it.
+        seen: usize,
+        /// Robots per step of the task.
+        robots: usize,
+    },
+    /// Simulations are not in increasing (individual, sim) order.
+    #[error(
+        "row {row}: (individual {individual}, sim {sim}) follows (individual \
+         {prev_individual}, sim {prev_sim}); rows must be ordered by individual then sim, \
+         each simulation contiguous"
+    )]
+    SimOrder {
+        /// First row of the offending simulation.
+        row: usize,
+        /// Its individual.
+        individual: u32,
+        /// Its simulation.
+        sim: u32,
+        /// The previous simulation's individual.
+        prev_individual: u32,
+        /// The previous simulation's index.
+        prev_sim: u32,
+    },
+    /// A per-individual function was given rows of several individuals.
+    #[error("rows of individuals {first} and {other}: one individual's rows expected")]
+    SeveralIndividuals {
+        /// The first individual.
+        first: u32,
+        /// Another one.
+        other: u32,
+    },
+    /// A simulation's steps do not divide into the requested windows.
+    #[error(
+        "simulation (individual {individual}, sim {sim}) has {steps} steps, not divisible \
+         by the {windows} windows"
+    )]
+    Windows {
+        /// Individual.
+        individual: u32,
+        /// Simulation.
+        sim: u32,
+        /// Its steps.
+        steps: u32,
+        /// Windows requested.
+        windows: u32,
+    },
+    /// A simulation is shorter than the domain characterisation's samples.
+    #[error(
+        "simulation (individual {individual}, sim {sim}) has {steps} steps, fewer than the \
+         {samples} samples of the domain characterisation"
+    )]
+    TooShort {
+        /// Individual.
+        individual: u32,
+        /// Simulation.
+        sim: u32,
+        /// Its steps.
+        steps: u32,
+        /// Samples needed.
+        samples: u32,
+    },
+}
+
+/// Errors of measure parameters; each names the parameter (the pipeline key, which is also
+/// the command-line flag) and the accepted range.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    /// A parameter is out of its range.
+    #[error("{name} = {value} is out of range: expected {expected}")]
+    Range {
+        /// Parameter name.
+        name: &'static str,
+        /// The value given.
+        value: String,
+        /// The accepted range.
+        expected: &'static str,
+    },
+}
+
+// ---------------------------------------------------------------------------------------
+// Parameters and results
+
+/// Where the state-count filter is applied.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FilterStage {
+    /// On the merged map of all simulations (DESIGN section 6; the authors' code).
+    #[default]
+    Merged,
+    /// On each simulation's map before merging (a reading of the paper's Algorithm 1).
+    PerSim,
+}
+
+impl FilterStage {
+    /// The name used on the command line and in file metadata.
+    pub fn name(self) -> &'static str {
+        match self {
+            FilterStage::Merged => "merged",
+            FilterStage::PerSim => "per-sim",
+        }
+    }
+}
+
+/// Parameters of the combined state count.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct StateCountParams {
+    /// Discretisation levels K per value, in 2..=255 (default 3). Each normalised value v'
+    /// becomes round(v'·(K − 1)), half away from zero; 0xFF is left for the dead state.
+    pub k: u32,
+    /// Filter threshold T, a fraction of the total count in [0, 1) (default 0.01): states
+    /// with count ≤ T·(sum of counts) are dropped.
+    pub filter: f64,
+    /// Where the filter applies (default [`FilterStage::Merged`]).
+    #[serde(default)]
+    pub filter_stage: FilterStage,
+}
+
+impl Default for StateCountParams {
+    fn default() -> Self {
+        StateCountParams {
+            k: 3,
+            filter: 0.01,
+            filter_stage: FilterStage::Merged,
+        }
+    }
+}
+
+impl StateCountParams {
+    /// Checks K ∈ 2..=255 and T ∈ [0, 1).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        if !(2..=255).contains(&self.k) {
+            return Err(ParamError::Range {
+                name: "k",
+                value: self.k.to_string(),
+                expected: "an integer in 2..=255",
+            });
+        }
+        if !(0.0..1.0).contains(&self.filter) {
+            return Err(ParamError::Range {
+                name: "filter",
+                value: self.filter.to_string(),
+                expected: "a fraction in [0, 1)",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Parameters of the sampled average state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct AverageStateParams {
+    /// Number of time windows W, ≥ 1 (default 10; the paper tries 1, 10 and 50). Every
+    /// simulation's step count must be divisible by W.
+    pub windows: u32,
+}
+
+impl Default for AverageStateParams {
+    fn default() -> Self {
+        AverageStateParams { windows: 10 }
+    }
+}
+
+impl AverageStateParams {
+    /// Checks W ≥ 1.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        if self.windows == 0 {
+            return Err(ParamError::Range {
+                name: "windows",
+                value: "0".into(),
+                expected: "an integer ≥ 1 that divides the steps",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A measure with its parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "measure", content = "params", rename_all = "kebab-case")]
+pub enum Measure {
+    /// Combined state count.
+    StateCount(StateCountParams),
+    /// Sampled average state.
+    AverageState(AverageStateParams),
+    /// The task's domain-dependent vector.
+    Domain,
+}
+
+impl Measure {
+    /// The measure's name (`state-count`, `average-state`, `domain`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Measure::StateCount(_) => "state-count",
+            Measure::AverageState(_) => "average-state",
+            Measure::Domain => "domain",
+        }
+    }
+
+    /// The measure's parameters as JSON (`{}` for the domain measure).
+    pub fn params_json(&self) -> serde_json::Value {
+        match self {
+            Measure::StateCount(p) => serde_json::to_value(p).expect("params serialise"),
+            Measure::AverageState(p) => serde_json::to_value(p).expect("params serialise"),
+            Measure::Domain => serde_json::json!({}),
+        }
+    }
+
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        match self {
+            Measure::StateCount(p) => p.validate(),
+            Measure::AverageState(p) => p.validate(),
+            Measure::Domain => Ok(()),
+        }
+    }
+
+    /// The distance paired with the measure (DESIGN section 6).
+    pub fn distance(&self) -> crate::distance::DistanceKind {
+        use crate::distance::DistanceKind;
+        match self {
+            Measure::StateCount(_) => DistanceKind::BrayCurtis,
+            Measure::AverageState(_) => DistanceKind::Manhattan,
+            Measure::Domain => DistanceKind::Euclidean,
+        }
+    }
+
+    /// Element names of the measure's vector (one window's worth for the average state);
+    /// the canonical state vector's for the state count.
+    pub fn element_names(&self, task: Task) -> &'static [&'static str] {
+        match self {
+            Measure::StateCount(_) | Measure::AverageState(_) => canonical_names(task),
+            Measure::Domain => domain_names(task),
+        }
+    }
+
+    /// Length of one characterisation vector (`None` for the state count's maps).
+    pub fn vector_len(&self, task: Task) -> Option<usize> {
+        match self {
+            Measure::StateCount(_) => None,
+            Measure::AverageState(p) => Some(canonical_names(task).len() * p.windows as usize),
+            Measure::Domain => Some(domain_names(task).len()),
+        }
+    }
+}
+
+/// A state-count characterisation: `(state hash, count)` sorted by state, counts > 0.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StateCounts {
+    /// The states and their counts (robot-steps / N, summed over simulations and divided by
+    /// their number), sorted by state, each state once.
+    pub states: Vec<(u32, f64)>,
+}
+
+/// One characterisation, of any measure.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Characterisation {
+    /// A state-count map.
+    StateCounts(StateCounts),
+    /// An average-state or domain vector.
+    Vector(Vec<f64>),
+}
+
+// ---------------------------------------------------------------------------------------
+// Jenkins one-at-a-time
+
+/// Jenkins' one-at-a-time hash of `bytes` (u32, wrapping arithmetic, start 0).
+pub fn jenkins_one_at_a_time(bytes: &[u8]) -> u32 {
+    let mut h = 0u32;
+    for &b in bytes {
+        h = jenkins_mix(h, b as u32);
+    }
+    jenkins_finish(h)
+}
+
+#[inline(always)]
+fn jenkins_mix(h: u32, b: u32) -> u32 {
+    let h = h.wrapping_add(b);
+    let h = h.wrapping_add(h << 10);
+    h ^ (h >> 6)
+}
+
+#[inline(always)]
+fn jenkins_finish(h: u32) -> u32 {
+    let h = h.wrapping_add(h << 3);
+    let h = h ^ (h >> 11);
+    h.wrapping_add(h << 15)
+}
+
+/// The state of a dead robot: the hash of `len` bytes 0xFF (no live state can produce a
+/// 0xFF byte, since K ≤ 255 gives levels 0..=254).
+pub fn dead_state(len: usize) -> u32 {
+    let mut h = 0u32;
+    for _ in 0..len {
+        h = jenkins_mix(h, 0xFF);
+    }
+    jenkins_finish(h)
+}
+
+// ---------------------------------------------------------------------------------------
+// The canonical state vector
+
+/// Sector triples of the compression, in element order: front, left, back, right.
+pub const TRIPLES: [[usize; 3]; 4] = [[7, 0, 1], [1, 2, 3], [3, 4, 5], [5, 6, 7]];
+
+const AGGREGATION_CANONICAL: [&str; 12] = [
+    "wall_front",
+    "wall_left",
+    "wall_back",
+    "wall_right",
+    "robot_front",
+    "robot_left",
+    "robot_back",
+    "robot_right",
+    "near",
+    "left",
+    "right",
+    "halt",
+];
+
+const RESOURCE_SHARING_CANONICAL: [&str; 17] = [
+    "wall_front",
+    "wall_left",
+    "wall_back",
+    "wall_right",
+    "robot_front",
+    "robot_left",
+    "robot_back",
+    "robot_right",
+    "station_front",
+    "station_left",
+    "station_back",
+    "station_right",
+    "on_station",
+    "energy",
+    "left",
+    "right",
+    "halt",
+];
+
+/// Names of the canonical state vector's elements of `task`, in order.
+pub fn canonical_names(task: Task) -> &'static [&'static str] {
+    match task {
+        Task::Aggregation => &AGGREGATION_CANONICAL,
+        Task::ResourceSharing => &RESOURCE_SHARING_CANONICAL,
+    }
+}
+
+/// A value column of a trace batch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Column {
+    Sensor(usize),
+    Effector(usize),
+}
+
+/// One source column of an element, with its normalisation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Source {
+    column: Column,
+    /// Field `min`.
+    lo: f64,
+    /// Field `max − min` (> 0).
+    span: f64,
+}
+
+/// One element of the canonical vector: one column, or the maximum of a sector triple.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Element {
+    One(Source),
+    Max3([Source; 3]),
+}
+
+/// The canonical state vector of a task with the value ranges of one trace: which columns
+/// each element reads and how each is normalised.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Canonical {
+    task: Task,
+    elements: Vec<Element>,
+    /// Source column names, for error messages and projections.
+    columns: Vec<&'static str>,
+}
+
+impl Canonical {
+    /// The canonical vector of `task` with the `(min, max)` ranges of the trace's sensor
+    /// and effector fields (as [`crate::trace::TraceReader::ranges`] gives them).
+    pub fn new(task: Task, ranges: &BTreeMap<String, (f64, f64)>) -> Result<Self, InputError> {
+        let sensors = task.sensor_names();
+        let source = |name: &'static str| -> Result<Source, InputError> {
+            let column = match sensors.iter().position(|&n| n == name) {
+                Some(i) => Column::Sensor(i),
+                None => Column::Effector(
+                    EFFECTOR_NAMES
+                        .iter()
+                        .position(|&n| n == name)
+                        .expect("canonical sources are task columns"),
+                ),
+            };
+            let &(lo, hi) = ranges.get(name).ok_or_else(|| InputError::Range {
+                column: name.to_string(),
+                what: "no `min`/`max` range".into(),
+            })?;
+            if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+                return Err(InputError::Range {
+                    column: name.to_string(),
+                    what: format!("range [{lo}, {hi}] is not a finite interval with max > min"),
+                });
+            }
+            Ok(Source {
+                column,
+                lo,
+                span: hi - lo,
+            })
+        };
+        let find = |prefix: &str, sector: usize| -> &'static str {
+            let name = format!("{prefix}{sector}");
+            sensors
+                .iter()
+                .copied()
+                .find(|&n| n == name)
+                .expect("task has the sector column")
+        };
+        let mut arrays = vec!["s_wall_", "s_robot_"];
+        if task.has_energy() {
+            arrays.push("s_station_");
+        }
+        let mut names: Vec<&'static str> = Vec::new();
+        let mut elements = Vec::new();
+        for prefix in arrays {
+            for t in TRIPLES {
+                let cols = t.map(|s| find(prefix, s));
+                names.extend(cols);
+                elements.push(Element::Max3([
+                    source(cols[0])?,
+                    source(cols[1])?,
+                    source(cols[2])?,
+                ]));
+            }
+        }
+        let singles: &[&'static str] = match task {
+            Task::Aggregation => &["s_near", "e_left", "e_right", "e_halt"],
+            Task::ResourceSharing => &["s_on_station", "s_energy", "e_left", "e_right", "e_halt"],
+        };
+        for &n in singles {
+            names.push(n);
+            elements.push(Element::One(source(n)?));
+        }
+        debug_assert_eq!(elements.len(), canonical_names(task).len());
+        let mut columns: Vec<&'static str> = Vec::new();
+        for n in names {
+            if !columns.contains(&n) {
+                columns.push(n);
+            }
+        }
+        Ok(Canonical {
+            task,
+            elements,
+            columns,
+        })
+    }
+
+    /// The canonical vector of `task` with the ranges the simulator writes in its trace
+    /// schema ([`crate::trace::schema`]), for in-memory batches.
+    pub fn for_task(task: Task) -> Self {
+        let schema = crate::trace::schema(task);
+        let mut ranges = BTreeMap::new();
+        for f in schema.fields() {
+            let md = f.metadata();
+            if let (Some(lo), Some(hi)) = (md.get("min"), md.get("max")) {
+                let lo: f64 = lo.parse().expect("schema min is numeric");
+                let hi: f64 = hi.parse().expect("schema max is numeric");
+                ranges.insert(f.name().to_string(), (lo, hi));
+            }
+        }
+        Canonical::new(task, &ranges).expect("the trace schema has every range")
+    }
+
+    /// The task.
+    pub fn task(&self) -> Task {
+        self.task
+    }
+
+    /// Number of elements n (12 for aggregation, 17 for resource sharing).
+    pub fn len(&self) -> usize {
+        self.elements.len()
+    }
+
+    /// Whether the vector has no elements (never, for a task).
+    pub fn is_empty(&self) -> bool {
+        self.elements.is_empty()
+    }
+
+    /// Element names, in order.
+    pub fn names(&self) -> &'static [&'static str] {
+        canonical_names(self.task)
+    }
+
+    /// The trace columns the vector reads (sensors and effectors), each once.
+    pub fn columns(&self) -> &[&'static str] {
+        &self.columns
+    }
+
+    /// The normalised canonical vector of row `row` (for tests and inspection; the
+    /// measures compute it column-wise).
+    pub fn vector(&self, rows: &TraceBatch, row: usize) -> Vec<f64> {
+        self.elements
+            .iter()
+            .map(|e| match *e {
+                Element::One(s) => norm(col(rows, s.column)[row], s),
+                Element::Max3(s) => s
+                    .iter()
+                    .map(|s| norm(col(rows, s.column)[row], *s))
+                    .fold(f64::NEG_INFINITY, f64::max),
+            })
+            .collect()
+    }
+
+    /// Checks that the batch has the task's columns with one value per row.
+    fn check_columns(&self, rows: &TraceBatch) -> Result<(), InputError> {
+        let n = rows.len();
+        if rows.sensors.len() != self.task.n_inputs() {
+            return Err(InputError::SensorColumns {
+                found: rows.sensors.len(),
+                expected: self.task.n_inputs(),
+                task: self.task,
+            });
+        }
+        for (name, c) in self.task.sensor_names().iter().zip(&rows.sensors) {
+            check_len(name, c.len(), n)?;
+        }
+        for (name, c) in EFFECTOR_NAMES.iter().zip(&rows.effectors) {
+            check_len(name, c.len(), n)?;
+        }
+        Ok(())
+    }
+}
+
+#[inline(always)]
+fn col(rows: &TraceBatch, c: Column) -> &[f32] {
+    match c {
+        Column::Sensor(i) => &rows.sensors[i],
+        Column::Effector(i) => &rows.effectors[i],
+    }
+}
+
+/// v' = clamp((v − min)/(max − min), 0, 1) in f64.
+#[inline(always)]
+fn norm(v: f32, s: Source) -> f64 {
+    ((v as f64 - s.lo) / s.span).clamp(0.0, 1.0)
+}
+
+/// round(x) half away from zero, for x ≥ 0 (x − trunc(x) is exact).
+#[inline(always)]
+fn level(x: f64) -> u32 {
+    let t = x as u32;
+    t + ((x - t as f64) >= 0.5) as u32
+}
+
+fn check_len(column: &str, len: usize, expected: usize) -> Result<(), InputError> {
+    if len != expected {
+        return Err(InputError::ColumnLength {
+            column: column.to_string(),
+            len,
+            expected,
+        });
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------
+// Row layout
+
+/// The rows of one simulation in a batch: `steps · robots` rows from `start`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SimSpan {
+    /// The individual.
+    pub individual: u32,
+    /// The simulation index.
+    pub sim: u32,
+    /// First row.
+    pub start: usize,
+    /// Steps (rows = steps · robots).
+    pub steps: u32,
+}
+
+/// Splits a batch into its simulations, checking the row order: (individual, sim)
+/// strictly increasing from one simulation to the next, and within a simulation every
+/// step from 0 holding robots 0..`robots` in order.
+pub fn sim_spans(rows: &TraceBatch, robots: usize) -> Result<Vec<SimSpan>, InputError> {
+    let n = rows.len();
+    if n == 0 {
+        return Err(InputError::Empty);
+    }
+    for (name, len) in [
+        ("individual", rows.individual.len()),
+        ("sim", rows.sim.len()),
+        ("robot", rows.robot.len()),
+    ] {
+        check_len(name, len, n)?;
+    }
+    let (ind, sim, step, robot) = (&rows.individual, &rows.sim, &rows.step, &rows.robot);
+    let nr = robots as u32;
+    let mut spans = Vec::new();
+    let mut i = 0;
+    while i < n {
+        let (a, s) = (ind[i], sim[i]);
+        if let Some(p) = spans.last().map(|p: &SimSpan| (p.individual, p.sim)) {
+            if (a, s) <= p {
+                return Err(InputError::SimOrder {
+                    row: i,
+                    individual: a,
+                    sim: s,
+                    prev_individual: p.0,
+                    prev_sim: p.1,
+                });
+            }
+        }
+        let start = i;
+        let (mut t, mut r) = (0u32, 0u32);
+        while i < n && ind[i] == a && sim[i] == s {
+            if step[i] != t || robot[i] != r {
+                return Err(InputError::Order {
+                    row: i,
+                    individual: a,
+                    sim: s,
+                    step: step[i],
+                    robot: robot[i],
+                    expected_step: t,
+                    expected_robot: r,
+                    robots,
+                });
+            }
+            r += 1;
+            if r == nr {
+                r = 0;
+                t += 1;
+            }
+            i += 1;
+        }
+        if r != 0 {
+            return Err(InputError::Incomplete {
+                row: i - 1,
+                individual: a,
+                sim: s,
+                step: t,
+                seen: r as usize,
+                robots,
+            });
+        }
+        spans.push(SimSpan {
+            individual: a,
+            sim: s,
+            start,
+            steps: t,
+        });
+    }
+    Ok(spans)
+}
+
+// ---------------------------------------------------------------------------------------
+// Combined state count
+
+/// One simulation's state count before merging: integer robot-step counts per state.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SimStateCount {
+    /// The individual.
+    pub individual: u32,
+    /// The simulation.
+    pub sim: u32,
+    /// Robot-steps of the simulation (steps · N, dead robots included).
+    pub robot_steps: u64,
+    /// `(state, robot-steps in it)`, sorted by state.
+    pub counts: Vec<(u32, u32)>,
+}
+
+/// Rows hashed per pass over the columns (keeps the scratch buffers in L1).
+const CHUNK: usize = 1024;
+
+/// An open-addressing counter of u32 keys (count 0 marks an empty slot). Its iteration
+/// order never reaches an output: [`CountTable::drain_sorted`] sorts by key.
+struct CountTable {
+    keys: Vec<u32>,
+    counts: Vec<u32>,
+    used: Vec<u32>,
+    bits: u32,
+}
+
+impl CountTable {
+    fn new() -> Self {
+        let bits = 10;
+        CountTable {
+            keys: vec![0; 1 << bits],
+            counts: vec![0; 1 << bits],
+            used: Vec::new(),
+            bits,
+        }
+    }
+
+    #[inline(always)]
+    fn slot(&self, key: u32) -> usize {
+        (key.wrapping_mul(0x9E37_79B9) >> (32 - self.bits)) as usize
+    }
+
+    #[inline]
+    fn add(&mut self, key: u32) {
+        let mask = (1usize << self.bits) - 1;
+        let mut i = self.slot(key);
+        loop {
+            let c = self.counts[i];
+            if c == 0 {
+                self.keys[i] = key;
+                self.counts[i] = 1;
+                self.used.push(i as u32);
+                if self.used.len() * 2 > self.keys.len() {
+                    self.grow();
+                }
+                return;
+            }
+            if self.keys[i] == key {
+                self.counts[i] = c + 1;
+                return;
+            }
+            i = (i + 1) & mask;
+        }
+    }
+
+    fn grow(&mut self) {
+        let entries: Vec<(u32, u32)> = self
+            .used
+            .iter()
+            .map(|&i| (self.keys[i as usize], self.counts[i as usize]))
+            .collect();
+        self.bits += 1;
+        self.keys = vec![0; 1 << self.bits];
+        self.counts = vec![0; 1 << self.bits];
+        self.used.clear();
+        let mask = (1usize << self.bits) - 1;
+        for (k, c) in entries {
+            let mut i = self.slot(k);
+            while self.counts[i] != 0 {
+                i = (i + 1) & mask;
+            }
+            self.keys[i] = k;
+            self.counts[i] = c;
+            self.used.push(i as u32);
+        }
+    }
+
+    /// Moves the entries into `out`, sorted by key, and empties the table.
+    fn drain_sorted(&mut self, out: &mut Vec<(u32, u32)>) {
+        out.clear();
+        for &i in &self.used {
+            let i = i as usize;
+            out.push((self.keys[i], self.counts[i]));
+            self.counts[i] = 0;
+        }
+        self.used.clear();
+        out.sort_unstable_by_key(|&(k, _)| k);
+    }
+}
+
+/// Hashes rows `start..start + len` (len ≤ [`CHUNK`]) into `h`: the Jenkins hash of the
+/// discretised canonical vector, or the dead state.
+#[inline]
+fn hash_chunk(
+    rows: &TraceBatch,
+    canon: &Canonical,
+    km1: f64,
+    dead: u32,
+    start: usize,
+    h: &mut [u32],
+) {
+    let len = h.len();
+    h.fill(0);
+    for e in &canon.elements {
+        match *e {
+            Element::One(s) => {
+                let c = &col(rows, s.column)[start..start + len];
+                for (hv, &v) in h.iter_mut().zip(c) {
+                    *hv = jenkins_mix(*hv, level(norm(v, s) * km1));
+                }
+            }
+            Element::Max3([s0, s1, s2]) => {
+                let c0 = &col(rows, s0.column)[start..start + len];
+                let c1 = &col(rows, s1.column)[start..start + len];
+                let c2 = &col(rows, s2.column)[start..start + len];
+                for (((hv, &a), &b), &c) in h.iter_mut().zip(c0).zip(c1).zip(c2) {
+                    let v = norm(a, s0).max(norm(b, s1)).max(norm(c, s2));
+                    *hv = jenkins_mix(*hv, level(v * km1));
+                }
+            }
+        }
+    }
+    let alive = &rows.alive[start..start + len];
+    for (hv, &a) in h.iter_mut().zip(alive) {
+        let f = jenkins_finish(*hv);
+        *hv = if a { f } else { dead };
+    }
+}
+
+/// Per-simulation state counts of every simulation in `rows` (any individuals, ordered),
+/// at K levels (`k` in 2..=255). Reads the id columns, `alive`, the sensors and effectors.
+pub fn sim_state_counts(
+    rows: &TraceBatch,
+    canon: &Canonical,
+    k: u32,
+) -> Result<Vec<SimStateCount>, InputError> {
+    let spans = sim_spans(rows, canon.task.robots())?;
+    canon.check_columns(rows)?;
+    check_len("alive", rows.alive.len(), rows.len())?;
+    let km1 = (k.clamp(2, 255) - 1) as f64;
+    let dead = dead_state(canon.len());
+    let robots = canon.task.robots();
+    let mut table = CountTable::new();
+    let mut h = [0u32; CHUNK];
+    let mut out = Vec::with_capacity(spans.len());
+    for sp in spans {
+        let end = sp.start + sp.steps as usize * robots;
+        let mut a = sp.start;
+        while a < end {
+            let len = CHUNK.min(end - a);
+            let hs = &mut h[..len];
+            hash_chunk(rows, canon, km1, dead, a, hs);
+            for &v in hs.iter() {
+                table.add(v);
+            }
+            a += len;
+        }
+        let mut counts = Vec::new();
+        table.drain_sorted(&mut counts);
+        out.push(SimStateCount {
+            individual: sp.individual,
+            sim: sp.sim,
+            robot_steps: (end - sp.start) as u64,
+            counts,
+        });
+    }
+    Ok(out)
+}
+
+/// Merges one individual's simulations (DESIGN section 6): counts are summed and divided
+/// by the number of simulations, each robot-step weighing 1/N (`robots`); states with
+/// count ≤ T·(sum of counts) are dropped, on the merged map or on each simulation's map
+/// as `p.filter_stage` says.
+///
+/// Counts are kept as integer robot-steps until the end, so the filter compares exact
+/// integers (n ≤ T·total, one f64 product) and each count is one division,
+/// n / (N · sims): the result does not depend on the order of simulations or rows.
+pub fn merge_state_counts(
+    sims: &[SimStateCount],
+    robots: usize,
+    p: &StateCountParams,
+) -> StateCounts {
+    if sims.is_empty() {
+        return StateCounts::default();
+    }
+    let mut all: Vec<(u32, u64)> = Vec::new();
+    for s in sims {
+        match p.filter_stage {
+            FilterStage::Merged => all.extend(s.counts.iter().map(|&(h, n)| (h, n as u64))),
+            FilterStage::PerSim => {
+                let thr = p.filter * s.robot_steps as f64;
+                all.extend(
+                    s.counts
+                        .iter()
+                        .filter(|&&(_, n)| n as f64 > thr)
+                        .map(|&(h, n)| (h, n as u64)),
+                );
+            }
+        }
+    }
+    all.sort_unstable_by_key(|&(h, _)| h);
+    let mut merged: Vec<(u32, u64)> = Vec::with_capacity(all.len());
+    for (h, n) in all {
+        match merged.last_mut() {
+            Some((lh, ln)) if *lh == h => *ln += n,
+            _ => merged.push((h, n)),
+        }
+    }
+    if p.filter_stage == FilterStage::Merged {
+        let total: u64 = sims.iter().map(|s| s.robot_steps).sum();
+        let thr = p.filter * total as f64;
+        merged.retain(|&(_, n)| n as f64 > thr);
+    }
+    let denom = robots as f64 * sims.len() as f64;
+    StateCounts {
+        states: merged
+            .into_iter()
+            .map(|(h, n)| (h, n as f64 / denom))
+            .collect(),
+    }
+}
+
+/// The combined state count of one individual's simulations in `rows`.
+pub fn state_count(
+    rows: &TraceBatch,
+    canon: &Canonical,
+    p: &StateCountParams,
+) -> Result<StateCounts, InputError> {
+    let sims = sim_state_counts(rows, canon, p.k)?;
+    one_individual_sims(&sims.iter().map(|s| s.individual).collect::<Vec<_>>())?;
+    Ok(merge_state_counts(&sims, canon.task.robots(), p))
+}
+
+fn one_individual_sims(individuals: &[u32]) -> Result<(), InputError> {
+    let first = individuals[0];
+    match individuals.iter().find(|&&i| i != first) {
+        Some(&other) => Err(InputError::SeveralIndividuals { first, other }),
+        None => Ok(()),
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Vectors: sampled average state and domain
+
+/// One simulation's characterisation vector before merging.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SimVector {
+    /// The individual.
+    pub individual: u32,
+    /// The simulation.
+    pub sim: u32,
+    /// The vector.
+    pub values: Vec<f64>,
+}
+
+/// Sum of `f(i)` over `i in a..b`, with four interleaved accumulators added in a fixed
+/// order (deterministic, and lets the compiler pipeline the additions).
+#[inline(always)]
+fn sum4(a: usize, b: usize, f: impl Fn(usize) -> f64) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let mut i = a;
+    while i + 4 <= b {
+        acc[0] += f(i);
+        acc[1] += f(i + 1);
+        acc[2] += f(i + 2);
+        acc[3] += f(i + 3);
+        i += 4;
+    }
+    while i < b {
+        acc[0] += f(i);
+        i += 1;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
+/// Per-simulation sampled average states of every simulation in `rows`: for window w and
+/// element i, the mean of v' over the window's steps and all robots; window-major, length
+/// n · W. Every simulation's steps must be divisible by W. Reads the id columns, the
+/// sensors and effectors (dead robots' rows count with the values they hold).
+pub fn sim_average_states(
+    rows: &TraceBatch,
+    canon: &Canonical,
+    p: &AverageStateParams,
+) -> Result<Vec<SimVector>, InputError> {
+    let spans = sim_spans(rows, canon.task.robots())?;
+    canon.check_columns(rows)?;
+    let w = p.windows.max(1);
+    let n = canon.len();
+    let robots = canon.task.robots();
+    let mut out = Vec::with_capacity(spans.len());
+    for sp in spans {
+        if sp.steps % w != 0 {
+            return Err(InputError::Windows {
+                individual: sp.individual,
+                sim: sp.sim,
+                steps: sp.steps,
+                windows: w,
+            });
+        }
+        let per = (sp.steps / w) as usize * robots;
+        let mut values = vec![0.0; n * w as usize];
+        for (i, e) in canon.elements.iter().enumerate() {
+            for win in 0..w as usize {
+                let a = sp.start + win * per;
+                let b = a + per;
+                let sum = match *e {
+                    Element::One(s) => {
+                        let c = col(rows, s.column);
+                        sum4(a, b, |r| norm(c[r], s))
+                    }
+                    Element::Max3([s0, s1, s2]) => {
+                        let (c0, c1, c2) =
+                            (col(rows, s0.column), col(rows, s1.column), col(rows, s2.column));
+                        sum4(a, b, |r| {
+                            norm(c0[r], s0).max(norm(c1[r], s1)).max(norm(c2[r], s2))
+                        })
+                    }
+                };
+                values[win * n + i] = sum / per as f64;
+            }
+        }
+        out.push(SimVector {
+            individual: sp.individual,
+            sim: sp.sim,
+            values,
+        });
+    }
+    Ok(out)
+}
+
+/// Element-wise mean of one individual's simulation vectors (all of one length).
+pub fn merge_vectors(sims: &[SimVector]) -> Vec<f64> {
+    let Some(first) = sims.first() else {
+        return Vec::new();
+    };
+    let mut out = vec![0.0; first.values.len()];
+    for s in sims {
+        for (o, v) in out.iter_mut().zip(&s.values) {
+            *o += v;
+        }
+    }
+    let k = sims.len() as f64;
+    out.iter_mut().for_each(|o| *o /= k);
+    out
+}
+
+/// The sampled average state of one individual's simulations in `rows`.
+pub fn average_state(
+    rows: &TraceBatch,
+    canon: &Canonical,
+    p: &AverageStateParams,
+) -> Result<Vec<f64>, InputError> {
+    let sims = sim_average_states(rows, canon, p)?;
+    one_individual_sims(&sims.iter().map(|s| s.individual).collect::<Vec<_>>())?;
+    Ok(merge_vectors(&sims))
+}
+
+/// Samples of the aggregation domain characterisation.
+pub const DOMAIN_SAMPLES: u32 = 10;
+
+const AGGREGATION_DOMAIN: [&str; 20] = [
+    "cm_0", "cm_1", "cm_2", "cm_3", "cm_4", "cm_5", "cm_6", "cm_7", "cm_8", "cm_9", "cl_0",
+    "cl_1", "cl_2", "cl_3", "cl_4", "cl_5", "cl_6", "cl_7", "cl_8", "cl_9",
+];
+
+const RESOURCE_SHARING_DOMAIN: [&str; 4] = ["alive", "energy", "movement", "station_distance"];
+
+/// Names of the domain vector's elements of `task`, in order.
+pub fn domain_names(task: Task) -> &'static [&'static str] {
+    match task {
+        Task::Aggregation => &AGGREGATION_DOMAIN,
+        Task::ResourceSharing => &RESOURCE_SHARING_DOMAIN,
+    }
+}
+
+/// Number of clusters of the discs at (xs, ys), by single linkage over surface gap
+/// < [`ROBOT_RANGE`] (centre distance − 2·[`RADIUS`]).
+pub fn cluster_count(xs: &[f32], ys: &[f32]) -> usize {
+    let n = xs.len();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(p: &mut [usize], mut i: usize) -> usize {
+        while p[i] != i {
+            p[i] = p[p[i]];
+            i = p[i];
+        }
+        i
+    }
+    let mut clusters = n;
+    for i in 0..n {
+        for j in i + 1..n {
+            let dx = xs[i] as f64 - xs[j] as f64;
+            let dy = ys[i] as f64 - ys[j] as f64;
+            if (dx * dx + dy * dy).sqrt() - 2.0 * RADIUS < ROBOT_RANGE {
+                let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                if a != b {
+                    parent[a.max(b)] = a.min(b);
+                    clusters -= 1;
+                }
+            }
+        }
+    }
+    clusters
+}
+
+/// Per-simulation domain vectors of every simulation in `rows` (DESIGN section 4).
+///
+/// Aggregation (reads `x`, `y`): at steps t_k = ⌊(k+1)·T/10⌋ − 1, k = 0..10, cm_k = mean
+/// distance to the centre of mass / half diagonal and cl_k = clusters / N; the vector is
+/// [cm_0..cm_9, cl_0..cl_9]. Simulations need at least 10 steps.
+///
+/// Resource sharing (reads `x`, `y`, `alive`, `energy`, the effectors): alive robots at
+/// the last step / N; mean energy / 1000 over alive robot-steps; mean movement
+/// (|vl| + |vr|)/(2·0.12) of the applied wheel speeds (0 when halted) over alive
+/// robot-steps; mean distance to the station / half diagonal over alive robot-steps
+/// (the three means are 0 when no robot-step is alive).
+pub fn sim_domain_vectors(rows: &TraceBatch, task: Task) -> Result<Vec<SimVector>, InputError> {
+    let robots = task.robots();
+    let spans = sim_spans(rows, robots)?;
+    let n = rows.len();
+    check_len("x", rows.x.len(), n)?;
+    check_len("y", rows.y.len(), n)?;
+    let hd = half_diagonal(ARENA);
+    let mut out = Vec::with_capacity(spans.len());
+    match task {
+        Task::Aggregation => {
+            for sp in spans {
+                if sp.steps < DOMAIN_SAMPLES {
+                    return Err(InputError::TooShort {
+                        individual: sp.individual,
+                        sim: sp.sim,
+                        steps: sp.steps,
+                        samples: DOMAIN_SAMPLES,
+                    });
+                }
+                let s = DOMAIN_SAMPLES as usize;
+                let mut values = vec![0.0; 2 * s];
+                for k in 0..s {
+                    let t = ((k as u64 + 1) * sp.steps as u64 / DOMAIN_SAMPLES as u64 - 1) as usize;
+                    let a = sp.start + t * robots;
+                    let (xs, ys) = (&rows.x[a..a + robots], &rows.y[a..a + robots]);
+                    values[k] = mean_distance_to_centre(xs, ys) / hd;
+                    values[s + k] = cluster_count(xs, ys) as f64 / robots as f64;
+                }
+                out.push(SimVector {
+                    individual: sp.individual,
+                    sim: sp.sim,
+                    values,
+                });
+            }
+        }
+        Task::ResourceSharing => {
+            check_len("alive", rows.alive.len(), n)?;
+            check_len("energy", rows.energy.len(), n)?;
+            for (name, c) in EFFECTOR_NAMES.iter().zip(&rows.effectors) {
+                check_len(name, c.len(), n)?;
+            }
+            let [left, right, halt] = &rows.effectors;
+            for sp in spans {
+                let end = sp.start + sp.steps as usize * robots;
+                let alive_t = rows.alive[end - robots..end].iter().filter(|&&a| a).count();
+                let (mut count, mut energy, mut movement, mut dist) = (0u64, 0.0, 0.0, 0.0);
+                for r in sp.start..end {
+                    if !rows.alive[r] {
+                        continue;
+                    }
+                    count += 1;
+                    energy += rows.energy[r] as f64 / ENERGY_MAX;
+                    if halt[r] as f64 <= 0.5 {
+                        let vl = (2.0 * left[r] as f64 - 1.0) * MAX_SPEED;
+                        let vr = (2.0 * right[r] as f64 - 1.0) * MAX_SPEED;
+                        movement += (vl.abs() + vr.abs()) / (2.0 * MAX_SPEED);
+                    }
+                    let dx = rows.x[r] as f64 - STATION.0;
+                    let dy = rows.y[r] as f64 - STATION.1;
+                    dist += (dx * dx + dy * dy).sqrt() / hd;
+                }
+                let mean = |s: f64| if count == 0 { 0.0 } else { s / count as f64 };
+                out.push(SimVector {
+                    individual: sp.individual,
+                    sim: sp.sim,
+                    values: vec![
+                        alive_t as f64 / robots as f64,
+                        mean(energy),
+                        mean(movement),
+                        mean(dist),
+                    ],
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The domain vector of one individual's simulations in `rows`.
+pub fn domain(rows: &TraceBatch, task: Task) -> Result<Vec<f64>, InputError> {
+    let sims = sim_domain_vectors(rows, task)?;
+    one_individual_sims(&sims.iter().map(|s| s.individual).collect::<Vec<_>>())?;
+    Ok(merge_vectors(&sims))
+}
+
+// ---------------------------------------------------------------------------------------
+// Any measure
+
+/// One simulation's partial characterisation, of any measure.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SimPartial {
+    /// A state-count partial.
+    States(SimStateCount),
+    /// A vector partial.
+    Vector(SimVector),
+}
+
+impl SimPartial {
+    /// The individual.
+    pub fn individual(&self) -> u32 {
+        match self {
+            SimPartial::States(s) => s.individual,
+            SimPartial::Vector(v) => v.individual,
+        }
+    }
+
+    /// The simulation.
+    pub fn sim(&self) -> u32 {
+        match self {
+            SimPartial::States(s) => s.sim,
+            SimPartial::Vector(v) => v.sim,
+        }
+    }
+}
+
+/// Per-simulation partials of `measure` for every simulation in `rows`.
+pub fn sim_partials(
+    rows: &TraceBatch,
+    canon: &Canonical,
+    measure: &Measure,
+) -> Result<Vec<SimPartial>, InputError> {
+    Ok(match measure {
+        Measure::StateCount(p) => sim_state_counts(rows, canon, p.k)?
+            .into_iter()
+            .map(SimPartial::States)
+            .collect(),
+        Measure::AverageState(p) => sim_average_states(rows, canon, p)?
+            .into_iter()
+            .map(SimPartial::Vector)
+            .collect(),
+        Measure::Domain => sim_domain_vectors(rows, canon.task)?
+            .into_iter()
+            .map(SimPartial::Vector)
+            .collect(),
+    })
+}
+
+/// Merges one individual's partials (all of `measure`'s kind).
+pub fn merge_partials(partials: &[SimPartial], task: Task, measure: &Measure) -> Characterisation {
+    match measure {
+        Measure::StateCount(p) => {
+            let sims: Vec<SimStateCount> = partials
+                .iter()
+                .filter_map(|s| match s {
+                    SimPartial::States(s) => Some(s.clone()),
+                    SimPartial::Vector(_) => None,
+                })
+                .collect();
+            Characterisation::StateCounts(merge_state_counts(&sims, task.robots(), p))
+        }
+        Measure::AverageState(_) | Measure::Domain => {
+            let sims: Vec<SimVector> = partials
+                .iter()
+                .filter_map(|s| match s {
+                    SimPartial::Vector(v) => Some(v.clone()),
+                    SimPartial::States(_) => None,
+                })
+                .collect();
+            Characterisation::Vector(merge_vectors(&sims))
+        }
+    }
+}
+
+/// The characterisation of one individual's simulations in `rows` by `measure`.
+pub fn characterise(
+    rows: &TraceBatch,
+    canon: &Canonical,
+    measure: &Measure,
+) -> Result<Characterisation, InputError> {
+    Ok(match measure {
+        Measure::StateCount(p) => Characterisation::StateCounts(state_count(rows, canon, p)?),
+        Measure::AverageState(p) => Characterisation::Vector(average_state(rows, canon, p)?),
+        Measure::Domain => Characterisation::Vector(domain(rows, canon.task)?),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jenkins_test_vectors() {
+        assert_eq!(jenkins_one_at_a_time(b""), 0);
+        assert_eq!(jenkins_one_at_a_time(b"a"), 0xca2e_9442);
+        assert_eq!(
+            jenkins_one_at_a_time(b"The quick brown fox jumps over the lazy dog"),
+            0x519e_91f5
+        );
+        assert_eq!(dead_state(12), jenkins_one_at_a_time(&[0xFF; 12]));
+        assert_eq!(dead_state(17), jenkins_one_at_a_time(&[0xFF; 17]));
+    }
+
+    #[test]
+    fn level_rounds_half_away_from_zero() {
+        for x in [0.0, 0.25, 0.5, 0.49999999999999994, 1.5, 2.5, 1.0, 253.5, 254.0] {
+            assert_eq!(level(x), x.round() as u32, "{x}");
+        }
+        let mut rng = crate::rng::stream(3, crate::rng::Purpose::Reproduction, &[77]);
+        for _ in 0..100_000 {
+            let x = rng.uniform(0.0, 254.0);
+            assert_eq!(level(x), x.round() as u32, "{x}");
+        }
+        // Exact halves of the f32 grid scaled by K − 1.
+        for k in 2..=255u32 {
+            for i in 0..=64 {
+                let x = (i as f32 / 64.0) as f64 * (k - 1) as f64;
+                assert_eq!(level(x), x.round() as u32, "{x}");
+            }
+        }
+    }
+
+    #[test]
+    fn params_validate() {
+        let ok = StateCountParams::default();
+        assert!(ok.validate().is_ok());
+        for k in [0, 1, 256] {
+            let e = StateCountParams { k, ..ok }.validate().unwrap_err();
+            assert!(e.to_string().contains("k = "), "{e}");
+        }
+        for t in [-0.1, 1.0, f64::NAN] {
+            let e = StateCountParams { filter: t, ..ok }.validate().unwrap_err();
+            assert!(e.to_string().contains("filter"), "{e}");
+        }
+        assert!(StateCountParams { k: 255, filter: 0.0, ..ok }.validate().is_ok());
+        assert!(AverageStateParams { windows: 0 }.validate().is_err());
+        let m = Measure::StateCount(ok);
+        let j = serde_json::to_string(&m).unwrap();
+        assert_eq!(
+            j,
+            r#"{"measure":"state-count","params":{"k":3,"filter":0.01,"filter-stage":"merged"}}"#
+        );
+        assert_eq!(serde_json::from_str::<Measure>(&j).unwrap(), m);
+        assert!(serde_json::from_str::<StateCountParams>(r#"{"k":3,"filter":0.1,"x":1}"#).is_err());
+    }
+
+    /// A batch of `task` with `steps` steps of every robot, all values 0, all alive, for
+    /// individual `ind` and sims `0..sims`.
+    fn blank(task: Task, ind: u32, sims: u32, steps: u32) -> TraceBatch {
+        let n = task.robots();
+        let mut b = TraceBatch::with_capacity(task, 0);
+        for s in 0..sims {
+            for t in 0..steps {
+                for r in 0..n {
+                    b.individual.push(ind);
+                    b.sim.push(s);
+                    b.step.push(t);
+                    b.robot.push(r as u32);
+                    b.x.push(0.5 + r as f32 * 0.3);
+                    b.y.push(1.0);
+                    b.heading.push(0.0);
+                    if task.has_energy() {
+                        b.energy.push(1000.0);
+                    }
+                    b.alive.push(true);
+                    b.sensors.iter_mut().for_each(|c| c.push(0.0));
+                    b.effectors.iter_mut().for_each(|c| c.push(0.0));
+                }
+            }
+        }
+        b
+    }
+
+    fn set(b: &mut TraceBatch, task: Task, row: usize, name: &str, v: f32) {
+        if let Some(i) = task.sensor_names().iter().position(|&n| n == name) {
+            b.sensors[i][row] = v;
+        } else {
+            let i = EFFECTOR_NAMES.iter().position(|&n| n == name).unwrap();
+            b.effectors[i][row] = v;
+        }
+    }
+
+    #[test]
+    fn canonical_compresses_triples_in_order() {
+        let task = Task::Aggregation;
+        let mut b = blank(task, 0, 1, 1);
+        set(&mut b, task, 0, "s_wall_0", 0.2);
+        set(&mut b, task, 0, "s_wall_7", 0.6); // front and right
+        set(&mut b, task, 0, "s_wall_3", 0.9); // left and back
+        set(&mut b, task, 0, "s_robot_5", 0.4); // back and right
+        set(&mut b, task, 0, "s_robot_2", 0.3); // left
+        set(&mut b, task, 0, "s_near", 0.5);
+        set(&mut b, task, 0, "e_left", 0.1);
+        set(&mut b, task, 0, "e_right", 0.7);
+        set(&mut b, task, 0, "e_halt", 1.0);
+        let c = Canonical::for_task(task);
+        let v = c.vector(&b, 0);
+        let f = |x: f32| x as f64;
+        assert_eq!(
+            v,
+            vec![
+                f(0.6),
+                f(0.9),
+                f(0.9),
+                f(0.6),
+                0.0,
+                f(0.3),
+                f(0.4),
+                f(0.4),
+                0.5,
+                f(0.1),
+                f(0.7),
+                1.0
+            ]
+        );
+        assert_eq!(c.names().len(), 12);
+        assert_eq!(c.columns().len(), 20);
+        assert_eq!(Canonical::for_task(Task::ResourceSharing).columns().len(), 29);
+    }
+
+    #[test]
+    fn canonical_normalises_by_field_range() {
+        let task = Task::Aggregation;
+        let mut ranges = BTreeMap::new();
+        for n in task.sensor_names().iter().chain(&EFFECTOR_NAMES) {
+            ranges.insert(n.to_string(), (0.0, 1.0));
+        }
+        ranges.insert("s_near".into(), (-1.0, 3.0));
+        ranges.insert("e_halt".into(), (0.5, 1.0));
+        let c = Canonical::new(task, &ranges).unwrap();
+        let mut b = blank(task, 0, 1, 1);
+        set(&mut b, task, 0, "s_near", 1.0); // (1 + 1)/4
+        set(&mut b, task, 0, "e_halt", 0.25); // below min: clamped to 0
+        let v = c.vector(&b, 0);
+        assert_eq!(v[8], 0.5);
+        assert_eq!(v[11], 0.0);
+        ranges.remove("s_robot_4");
+        let e = Canonical::new(task, &ranges).unwrap_err();
+        assert!(e.to_string().contains("s_robot_4"), "{e}");
+        ranges.insert("s_robot_4".into(), (1.0, 1.0));
+        assert!(Canonical::new(task, &ranges).is_err());
+    }
+
+    /// Discretised canonical bytes of a row, computed directly from the definition.
+    fn bytes_of(c: &Canonical, b: &TraceBatch, row: usize, k: u32) -> Vec<u8> {
+        c.vector(b, row)
+            .iter()
+            .map(|v| (v * (k - 1) as f64).round() as u8)
+            .collect()
+    }
+
+    #[test]
+    fn state_count_of_a_hand_built_trace() {
+        let task = Task::Aggregation;
+        let c = Canonical::for_task(task);
+        // 2 sims of 4 steps. Sim 0: all robots in the zero state except robot 3 at step 1,
+        // whose front wall reads 0.8 and whose halt is 0.75. Sim 1: robot 0 has near 0.25
+        // (rounds to level 1 of K = 3: 0.25·2 = 0.5, half away from zero) at every step.
+        let mut b = blank(task, 5, 2, 4);
+        let r = 7 + 3; // sim 0, step 1, robot 3
+        set(&mut b, task, r, "s_wall_1", 0.8);
+        set(&mut b, task, r, "e_halt", 0.75);
+        for t in 0..4 {
+            set(&mut b, task, 28 + t * 7, "s_near", 0.25);
+        }
+        let zero = jenkins_one_at_a_time(&[0; 12]);
+        let mut odd = [0u8; 12];
+        odd[0] = 2; // front wall: 0.8·2 = 1.6 → 2
+        odd[1] = 2; // left wall holds sector 1 too
+        odd[11] = 2; // halt 0.75·2 = 1.5 → 2
+        let odd = jenkins_one_at_a_time(&odd);
+        assert_eq!(odd, jenkins_one_at_a_time(&bytes_of(&c, &b, r, 3)));
+        let mut near = [0u8; 12];
+        near[8] = 1;
+        let near = jenkins_one_at_a_time(&near);
+
+        let sims = sim_state_counts(&b, &c, 3).unwrap();
+        assert_eq!(sims.len(), 2);
+        let mut want0 = vec![(zero, 27), (odd, 1)];
+        want0.sort();
+        assert_eq!(sims[0].counts, want0);
+        assert_eq!(sims[0].robot_steps, 28);
+        let mut want1 = vec![(zero, 24), (near, 4)];
+        want1.sort();
+        assert_eq!(sims[1].counts, want1);
+
+        // Merged, no filter: (27 + 24)/(7·2), 1/14, 4/14.
+        let p = StateCountParams {
+            k: 3,
+            filter: 0.0,
+            filter_stage: FilterStage::Merged,
+        };
+        let m = state_count(&b, &c, &p).unwrap();
+        let mut want = vec![(zero, 51.0 / 14.0), (odd, 1.0 / 14.0), (near, 4.0 / 14.0)];
+        want.sort_by_key(|s| s.0);
+        assert_eq!(m.states, want);
+        // Sum of counts = steps (each step adds N·1/N), averaged over sims.
+        let total: f64 = m.states.iter().map(|s| s.1).sum();
+        assert!((total - 4.0).abs() < 1e-12);
+
+        // Merged filter T = 0.05: threshold 0.05·56 = 2.8 robot-steps drops `odd` (1).
+        let m = state_count(&b, &c, &StateCountParams { filter: 0.05, ..p }).unwrap();
+        let mut want = vec![(zero, 51.0 / 14.0), (near, 4.0 / 14.0)];
+        want.sort_by_key(|s| s.0);
+        assert_eq!(m.states, want);
+        // Per-sim filter T = 0.15: threshold 4.2 per sim drops `odd` (1) and `near` (4).
+        let ps = StateCountParams {
+            filter: 0.15,
+            filter_stage: FilterStage::PerSim,
+            ..p
+        };
+        assert_eq!(state_count(&b, &c, &ps).unwrap().states, vec![(zero, 51.0 / 14.0)]);
+        // Merged T = 0.07: threshold 3.92 keeps `near` (4 in total).
+        let m = state_count(&b, &c, &StateCountParams { filter: 0.07, ..p }).unwrap();
+        assert_eq!(m.states.len(), 2);
+
+        // K = 2: 0.25 rounds to 0 (0.25·1), 0.8 → 1, 0.75 → 1.
+        let m = state_count(&b, &c, &StateCountParams { k: 2, ..p }).unwrap();
+        let mut odd2 = [0u8; 12];
+        odd2[0] = 1;
+        odd2[1] = 1;
+        odd2[11] = 1;
+        let mut want = vec![
+            (jenkins_one_at_a_time(&[0; 12]), 55.0 / 14.0),
+            (jenkins_one_at_a_time(&odd2), 1.0 / 14.0),
+        ];
+        want.sort_by_key(|s| s.0);
+        assert_eq!(m.states, want);
+    }
+
+    #[test]
+    fn dead_robots_share_one_state() {
+        let task = Task::ResourceSharing;
+        let c = Canonical::for_task(task);
+        let mut b = blank(task, 0, 1, 3);
+        // Robot 2 dies after step 0: sensors 0, energy 0, left = right = 0.5, halt = 1.
+        // Robot 1 is dead at step 2 only (an arbitrary hand-built trace).
+        for row in [5, 8, 7] {
+            b.alive[row] = false;
+            set(&mut b, task, row, "e_left", 0.5);
+            set(&mut b, task, row, "e_right", 0.5);
+            set(&mut b, task, row, "e_halt", 1.0);
+            b.energy[row] = 0.0;
+        }
+        // A live robot with the same sensor values as a dead one is in a live state.
+        set(&mut b, task, 0, "e_left", 0.5);
+        set(&mut b, task, 0, "e_right", 0.5);
+        set(&mut b, task, 0, "e_halt", 1.0);
+        let sims = sim_state_counts(&b, &c, 3).unwrap();
+        let dead = jenkins_one_at_a_time(&[0xFF; 17]);
+        let zero = jenkins_one_at_a_time(&[0; 17]);
+        let mut halted = [0u8; 17];
+        halted[14] = 1;
+        halted[15] = 1;
+        halted[16] = 2;
+        let halted = jenkins_one_at_a_time(&halted);
+        let mut want = vec![(dead, 3), (zero, 5), (halted, 1)];
+        want.sort();
+        assert_eq!(sims[0].counts, want);
+        let m = merge_state_counts(&sims, 3, &StateCountParams { filter: 0.0, ..Default::default() });
+        assert!(m.states.contains(&(dead, 1.0)));
+    }
+
+    #[test]
+    fn average_state_windows_are_window_major() {
+        let task = Task::Aggregation;
+        let c = Canonical::for_task(task);
+        // 2 sims × 4 steps, W = 2. In sim 0, e_left = step / 4 for robot 0 only; in sim
+        // 1, s_near = 1 for every robot in steps 2 and 3.
+        let mut b = blank(task, 1, 2, 4);
+        for t in 0..4 {
+            set(&mut b, task, t * 7, "e_left", t as f32 / 4.0);
+            if t >= 2 {
+                for r in 0..7 {
+                    set(&mut b, task, 28 + t * 7 + r, "s_near", 1.0);
+                }
+            }
+        }
+        set(&mut b, task, 3, "s_robot_4", 0.5); // sim 0, step 0, robot 3: back
+        let sims = sim_average_states(&b, &c, &AverageStateParams { windows: 2 }).unwrap();
+        let n = 12;
+        let mut w0 = vec![0.0; 2 * n];
+        w0[9] = (0.0 + 0.25) / 14.0; // window 0: steps 0, 1 of robot 0
+        w0[n + 9] = (0.5 + 0.75) / 14.0;
+        w0[6] = 0.5 / 14.0;
+        assert_eq!(sims[0].values.len(), 24);
+        for (a, e) in sims[0].values.iter().zip(&w0) {
+            assert!((a - e).abs() < 1e-15, "{:?}", sims[0].values);
+        }
+        let mut w1 = vec![0.0; 2 * n];
+        w1[n + 8] = 1.0;
+        assert_eq!(sims[1].values, w1);
+        let merged = average_state(&b, &c, &AverageStateParams { windows: 2 }).unwrap();
+        for i in 0..2 * n {
+            assert!((merged[i] - (w0[i] + w1[i]) / 2.0).abs() < 1e-15);
+        }
+        // W = 1 is the mean over the whole simulation; W = 3 does not divide 4 steps.
+        let one = average_state(&b, &c, &AverageStateParams { windows: 1 }).unwrap();
+        assert!((one[8] - 0.25).abs() < 1e-15);
+        let e = average_state(&b, &c, &AverageStateParams { windows: 3 }).unwrap_err();
+        assert!(matches!(e, InputError::Windows { steps: 4, windows: 3, .. }), "{e}");
+    }
+
+    #[test]
+    fn aggregation_domain_vector() {
+        let task = Task::Aggregation;
+        // 10 steps: samples at t_k = k. At every step robots 0..3 sit in a tight row and
+        // robots 3..7 far apart, except at step 9, where all are at one point's ring.
+        let steps = 10;
+        let mut b = blank(task, 0, 1, steps);
+        let pos = |t: u32, r: usize| -> (f32, f32) {
+            if t == 9 {
+                return (1.0 + 0.09 * r as f32, 1.0);
+            }
+            match r {
+                0..=2 => (0.5 + 0.1 * r as f32, 0.5),
+                _ => (0.5 + 0.6 * (r - 2) as f32, 2.5),
+            }
+        };
+        for t in 0..steps {
+            for r in 0..7 {
+                let (x, y) = pos(t, r);
+                b.x[t as usize * 7 + r] = x;
+                b.y[t as usize * 7 + r] = y;
+            }
+        }
+        let v = domain(&b, task).unwrap();
+        assert_eq!(v.len(), 20);
+        let hd = 3.0 * 2f64.sqrt() / 2.0;
+        for k in 0..10 {
+            let a = k * 7;
+            let md = mean_distance_to_centre(&b.x[a..a + 7], &b.y[a..a + 7]);
+            assert_eq!(v[k], md / hd);
+            // Steps 0..9: one cluster of 3 (gaps 0.02) and 4 singletons (gaps 0.52).
+            let cl = if k == 9 { 1.0 } else { 5.0 / 7.0 };
+            assert_eq!(v[10 + k], cl, "k {k}");
+        }
+        // 25 steps: samples at ⌊(k+1)·2.5⌋ − 1 = 1, 4, 6, 9, 11, 14, 16, 19, 21, 24. Robot
+        // 0 moves away with t; the others stay in one cluster (gaps 0.22 < 0.25).
+        let mut b = blank(task, 0, 1, 25);
+        for t in 0..25 {
+            b.x[t * 7] = 0.5 - 0.3 + 0.01 * t as f32;
+            b.y[t * 7] = 2.0;
+        }
+        let v = domain(&b, task).unwrap();
+        for (k, t) in [1, 4, 6, 9, 11, 14, 16, 19, 21, 24].into_iter().enumerate() {
+            let a = t * 7;
+            let md = mean_distance_to_centre(&b.x[a..a + 7], &b.y[a..a + 7]);
+            assert_eq!(v[k], md / hd, "k {k}");
+            assert_eq!(v[10 + k], 2.0 / 7.0);
+        }
+        let short = blank(task, 0, 1, 9);
+        assert!(matches!(domain(&short, task), Err(InputError::TooShort { .. })));
+    }
+
+    #[test]
+    fn resource_sharing_domain_vector_with_a_dead_robot() {
+        let task = Task::ResourceSharing;
+        // 2 steps, 3 robots. Robot 2 is dead at step 1 (and so at the end).
+        let mut b = blank(task, 0, 1, 2);
+        // Robot 0: full speed forward (left = right = 1), energy 800, at the station.
+        // Robot 1: halted, energy 500, at (1.5, 0.5). Robot 2: left 0.75 right 0.5,
+        // energy 200 at step 0, at (0, 0); dead at step 1.
+        for t in 0..2 {
+            let a = t * 3;
+            set(&mut b, task, a, "e_left", 1.0);
+            set(&mut b, task, a, "e_right", 1.0);
+            b.energy[a] = 800.0;
+            b.x[a] = 1.5;
+            b.y[a] = 1.5;
+            set(&mut b, task, a + 1, "e_halt", 1.0);
+            set(&mut b, task, a + 1, "e_left", 1.0);
+            b.energy[a + 1] = 500.0;
+            b.x[a + 1] = 1.5;
+            b.y[a + 1] = 0.5;
+            b.x[a + 2] = 0.0;
+            b.y[a + 2] = 0.0;
+        }
+        set(&mut b, task, 2, "e_left", 0.75);
+        set(&mut b, task, 2, "e_right", 0.5);
+        b.energy[2] = 200.0;
+        b.alive[5] = false;
+        b.energy[5] = 0.0;
+        let v = domain(&b, task).unwrap();
+        let hd = 3.0 * 2f64.sqrt() / 2.0;
+        let want = [
+            2.0 / 3.0,
+            (0.8 * 2.0 + 0.5 * 2.0 + 0.2) / 5.0,
+            (1.0 * 2.0 + 0.0 * 2.0 + 0.25) / 5.0,
+            (0.0 + 1.0 * 2.0 / hd + hd / hd) / 5.0,
+        ];
+        for (a, e) in v.iter().zip(want) {
+            assert!((a - e).abs() < 1e-12, "{v:?} vs {want:?}");
+        }
+    }
+
+    #[test]
+    fn layout_errors_are_reported_not_panicked() {
+        let task = Task::Aggregation;
+        let c = Canonical::for_task(task);
+        let p = StateCountParams::default();
+        assert_eq!(
+            state_count(&TraceBatch::with_capacity(task, 0), &c, &p),
+            Err(InputError::Empty)
+        );
+        let mut b = blank(task, 0, 1, 2);
+        b.robot.swap(1, 2);
+        assert!(matches!(state_count(&b, &c, &p), Err(InputError::Order { row: 1, .. })));
+        let mut b = blank(task, 0, 1, 2);
+        truncate(&mut b, 10);
+        assert!(matches!(
+            state_count(&b, &c, &p),
+            Err(InputError::Incomplete { seen: 3, .. })
+        ));
+        let mut b = blank(task, 0, 2, 2);
+        b.sensors[4].pop();
+        let e = state_count(&b, &c, &p).unwrap_err();
+        assert!(e.to_string().contains("s_wall_4"), "{e}");
+        let mut b = blank(task, 0, 2, 2);
+        b.individual[14..].iter_mut().for_each(|i| *i = 1);
+        assert!(matches!(
+            state_count(&b, &c, &p),
+            Err(InputError::SeveralIndividuals { first: 0, other: 1 })
+        ));
+        assert_eq!(sim_state_counts(&b, &c, 3).unwrap().len(), 2);
+        let mut b = blank(task, 0, 2, 2);
+        b.sim[14..].iter_mut().for_each(|i| *i = 0);
+        b.sim[..14].iter_mut().for_each(|i| *i = 1);
+        assert!(matches!(state_count(&b, &c, &p), Err(InputError::SimOrder { .. })));
+        let rs = blank(Task::ResourceSharing, 0, 1, 2);
+        assert!(state_count(&rs, &c, &p).is_err());
+    }
+
+    fn truncate(b: &mut TraceBatch, n: usize) {
+        for c in [&mut b.individual, &mut b.sim, &mut b.step, &mut b.robot] {
+            c.truncate(n);
+        }
+        for c in [&mut b.x, &mut b.y, &mut b.heading, &mut b.energy] {
+            c.truncate(n);
+        }
+        b.alive.truncate(n);
+        b.sensors.iter_mut().for_each(|c| c.truncate(n));
+        b.effectors.iter_mut().for_each(|c| c.truncate(n));
+    }
+
+    #[test]
+    fn count_table_grows_and_sorts() {
+        let mut t = CountTable::new();
+        let mut want = BTreeMap::new();
+        let mut rng = crate::rng::stream(5, crate::rng::Purpose::Reproduction, &[78]);
+        for _ in 0..50_000 {
+            let k = rng.below(3000) as u32 * 7919;
+            t.add(k);
+            *want.entry(k).or_insert(0u32) += 1;
+        }
+        let mut out = Vec::new();
+        t.drain_sorted(&mut out);
+        assert_eq!(out, want.into_iter().collect::<Vec<_>>());
+        t.add(3);
+        t.drain_sorted(&mut out);
+        assert_eq!(out, vec![(3, 1)]);
+    }
+
+    #[test]
+    fn in_memory_simulation_matches_row_by_row_definition() {
+        let task = Task::ResourceSharing;
+        let g = crate::genome::Genome::random(task, 11);
+        let net = crate::network::Network::new(&g);
+        let mut b = TraceBatch::with_capacity(task, 0);
+        for k in 0..2 {
+            crate::sim::simulate_network(task, &net, 40 + k as u64, 120, (0, k), &mut b);
+        }
+        let c = Canonical::for_task(task);
+        for k in [2, 3, 5] {
+            let mut want: BTreeMap<u32, u64> = BTreeMap::new();
+            for r in 0..b.len() {
+                let h = if b.alive[r] {
+                    jenkins_one_at_a_time(&bytes_of(&c, &b, r, k))
+                } else {
+                    dead_state(17)
+                };
+                *want.entry(h).or_default() += 1;
+            }
+            let p = StateCountParams {
+                k,
+                filter: 0.0,
+                filter_stage: FilterStage::Merged,
+            };
+            let got = state_count(&b, &c, &p).unwrap();
+            let want: Vec<(u32, f64)> =
+                want.into_iter().map(|(h, n)| (h, n as f64 / 6.0)).collect();
+            assert_eq!(got.states, want, "k {k}");
+        }
+    }
+}
