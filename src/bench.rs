@@ -14,7 +14,8 @@ use crate::rng::{Purpose, stream};
 use crate::sim::simulate_network;
 use crate::simulate::{SimulateConfig, condition_seed};
 use crate::task::Task;
-use crate::trace::TraceBatch;
+use crate::trace::{TraceBatch, TraceWriter};
+use parquet::file::properties::WriterProperties;
 
 /// Arguments of `swarmtrace bench`.
 #[derive(Debug, clap::Args)]
@@ -34,6 +35,149 @@ pub struct BenchArgs {
     /// Skip the Parquet-writing figures.
     #[arg(long)]
     pub no_parquet: bool,
+    /// Also compare trace encodings (dictionary, byte-stream-split, ZSTD levels).
+    #[arg(long)]
+    pub encodings: bool,
+}
+
+/// The encoding variants compared by `bench --encodings`.
+fn encoding_variants(task: Task) -> Vec<(&'static str, WriterProperties)> {
+    use parquet::basic::{Compression, Encoding, ZstdLevel};
+    use parquet::file::properties::EnabledStatistics;
+    use parquet::schema::types::ColumnPath;
+    let zstd = |l| Compression::ZSTD(ZstdLevel::try_new(l).expect("zstd level"));
+    let base = || {
+        WriterProperties::builder()
+            .set_created_by(crate::trace::created_by())
+            .set_max_row_group_row_count(None)
+    };
+    let floats: Vec<ColumnPath> = crate::trace::schema(task)
+        .fields()
+        .iter()
+        .filter(|f| matches!(f.data_type(), arrow_schema::DataType::Float32))
+        .map(|f| ColumnPath::from(f.name().as_str()))
+        .collect();
+    let per_float = |mut b: parquet::file::properties::WriterPropertiesBuilder,
+                     dict: bool,
+                     enc: Option<Encoding>| {
+        for c in &floats {
+            b = b.set_column_dictionary_enabled(c.clone(), dict);
+            if let Some(e) = enc {
+                b = b.set_column_encoding(c.clone(), e);
+            }
+        }
+        b
+    };
+    vec![
+        (
+            "defaults (dictionary everywhere), zstd 1",
+            base().set_compression(zstd(1)).build(),
+        ),
+        (
+            "floats PLAIN, no dictionary, zstd 1",
+            per_float(
+                base().set_compression(zstd(1)),
+                false,
+                Some(Encoding::PLAIN),
+            )
+            .build(),
+        ),
+        (
+            "floats PLAIN, no dictionary, stats on ids only, zstd 1 (chosen)",
+            crate::trace::writer_properties(task, Vec::new()),
+        ),
+        (
+            "floats BYTE_STREAM_SPLIT, zstd 1",
+            per_float(
+                base().set_compression(zstd(1)),
+                false,
+                Some(Encoding::BYTE_STREAM_SPLIT),
+            )
+            .build(),
+        ),
+        (
+            "floats BYTE_STREAM_SPLIT, zstd 3",
+            per_float(
+                base().set_compression(zstd(3)),
+                false,
+                Some(Encoding::BYTE_STREAM_SPLIT),
+            )
+            .build(),
+        ),
+        (
+            "floats BYTE_STREAM_SPLIT, zstd 1, no statistics",
+            per_float(
+                base()
+                    .set_compression(zstd(1))
+                    .set_statistics_enabled(EnabledStatistics::None),
+                false,
+                Some(Encoding::BYTE_STREAM_SPLIT),
+            )
+            .build(),
+        ),
+        (
+            "floats BYTE_STREAM_SPLIT, uncompressed",
+            per_float(
+                base().set_compression(Compression::UNCOMPRESSED),
+                false,
+                Some(Encoding::BYTE_STREAM_SPLIT),
+            )
+            .build(),
+        ),
+    ]
+}
+
+/// Encodes the same simulated batches with each variant on one thread; prints rows/s
+/// of encoding alone and bytes per row.
+fn encodings(task: Task, sims: u32, steps: u32, dir: &std::path::Path) -> Result<()> {
+    let net = Network::new(&Genome::random(task, 1));
+    let batches: Vec<TraceBatch> = (0..sims)
+        .into_par_iter()
+        .map(|k| {
+            let mut b = TraceBatch::with_capacity(task, steps as usize * task.robots());
+            simulate_network(task, &net, condition_seed(9, k), steps, (0, k), &mut b);
+            b
+        })
+        .collect();
+    let rows: usize = batches.iter().map(TraceBatch::len).sum();
+    let pool1 = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    println!("\n{task}: encodings, {rows} rows, 1 thread (encoding and writing only)");
+    println!(
+        "  {:<64} {:>7.3} M rows/s",
+        "(copying the batches, subtracted from nothing)",
+        {
+            let t = Instant::now();
+            let c = std::hint::black_box(batches.clone());
+            let r = rows as f64 / t.elapsed().as_secs_f64() / 1e6;
+            drop(c);
+            r
+        }
+    );
+    for (name, props) in encoding_variants(task) {
+        let path = dir.join("enc.parquet");
+        let copies = batches.clone();
+        let (t, c) = (Instant::now(), process_cpu_seconds());
+        let bytes = pool1.install(|| -> Result<u64> {
+            let mut w = TraceWriter::create_with(
+                &path,
+                task,
+                &serde_json::json!({"task": task.name()}),
+                props,
+            )?;
+            for b in copies {
+                w.write(b)?;
+            }
+            Ok(w.finish()?)
+        })?;
+        let (secs, cpu) = (t.elapsed().as_secs_f64(), process_cpu_seconds() - c);
+        println!(
+            "  {name:<64} {:>6.2} M rows/s wall {:>6.2} M per CPU-s {:>6.2} bytes/row",
+            rows as f64 / secs / 1e6,
+            rows as f64 / cpu / 1e6,
+            bytes as f64 / rows as f64
+        );
+    }
+    Ok(())
 }
 
 /// A grown genome: the initial genome plus `hidden` hidden nodes, each fed by
@@ -76,12 +220,30 @@ pub fn grown_genome(task: Task, seed: u64, hidden: u32, fan_in: u32) -> Genome {
     g
 }
 
+/// CPU time of this process (all threads), seconds.
+pub fn process_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// Runs `f`, prints robot-steps per second of wall time and of process CPU time (the
+/// CPU figure is the per-core rate, robust to other load on a shared machine), and
+/// returns the wall rate.
 fn measure(label: &str, robot_steps: u64, f: impl FnOnce()) -> f64 {
-    let t = Instant::now();
+    let (t, c) = (Instant::now(), process_cpu_seconds());
     f();
-    let s = t.elapsed().as_secs_f64();
+    let (s, cpu) = (t.elapsed().as_secs_f64(), process_cpu_seconds() - c);
     let rate = robot_steps as f64 / s;
-    println!("{label:<58} {:>8.3} M robot-steps/s  ({s:.3} s)", rate / 1e6);
+    println!(
+        "{label:<46} {:>7.3} M robot-steps/s wall ({s:.3} s), {:>7.3} M per CPU-second",
+        rate / 1e6,
+        robot_steps as f64 / cpu / 1e6
+    );
     rate
 }
 
@@ -123,13 +285,19 @@ pub fn run(a: BenchArgs) -> Result<()> {
             let rn = measure(&format!("{name}: in memory, {threads} threads"), rs, || {
                 (0..a.sims).into_par_iter().for_each(one)
             });
-            println!("{name}: parallel speed-up {:.2}x on {threads} threads", rn / r1);
+            println!(
+                "{name}: parallel speed-up {:.2}x on {threads} threads",
+                rn / r1
+            );
         }
         if a.no_parquet {
             continue;
         }
         let dir = std::env::temp_dir().join(format!("swarmtrace-bench-{}", std::process::id()));
         std::fs::create_dir_all(&dir)?;
+        if a.encodings {
+            encodings(task, a.sims, a.steps, &dir)?;
+        }
         let out = dir.join("bench.parquet");
         let cfg = SimulateConfig {
             task,
@@ -142,11 +310,20 @@ pub fn run(a: BenchArgs) -> Result<()> {
         let mut bytes = 0;
         let pool1 = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
         measure("initial: written to Parquet, 1 thread", rs, || {
-            bytes = pool1.install(|| crate::simulate::run(&cfg, &out)).map(|r| r.bytes).unwrap_or(0)
+            bytes = pool1
+                .install(|| crate::simulate::run(&cfg, &out))
+                .map(|r| r.bytes)
+                .unwrap_or(0)
         });
-        measure(&format!("initial: written to Parquet, {threads} threads"), rs, || {
-            bytes = crate::simulate::run(&cfg, &out).map(|r| r.bytes).unwrap_or(0)
-        });
+        measure(
+            &format!("initial: written to Parquet, {threads} threads"),
+            rs,
+            || {
+                bytes = crate::simulate::run(&cfg, &out)
+                    .map(|r| r.bytes)
+                    .unwrap_or(0)
+            },
+        );
         println!(
             "initial: {bytes} bytes on disk, {:.2} bytes per robot-step",
             bytes as f64 / rs as f64

@@ -15,8 +15,8 @@ fn round_even(x: f64) -> f64 {
 /// by 2^k through the exponent bits; clamped to [−700, 700].
 #[inline]
 pub fn exp(x: f64) -> f64 {
-    const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
-    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    const LN2_HI: f64 = f64::from_bits(0x3FE6_2E42_FEE0_0000);
+    const LN2_LO: f64 = f64::from_bits(0x3DEA_39EF_3579_3C76);
     const C: [f64; 14] = [
         1.0 / 6_227_020_800.0,
         1.0 / 479_001_600.0,
@@ -47,9 +47,9 @@ pub fn exp(x: f64) -> f64 {
 /// (to r^15 and r^16). Accurate for |x| up to about 10^5.
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
-    const PIO2_HI: f64 = 1.570_796_326_734_125_6;
-    const PIO2_MID: f64 = 6.077_100_506_303_966e-11;
-    const PIO2_LO: f64 = 2.022_266_248_795_950_6e-21;
+    const PIO2_HI: f64 = f64::from_bits(0x3FF9_21FB_5440_0000);
+    const PIO2_MID: f64 = f64::from_bits(0x3DD0_B461_1A60_0000);
+    const PIO2_LO: f64 = f64::from_bits(0x3BA3_198A_2E03_7073);
     let q = round_even(x * std::f64::consts::FRAC_2_PI);
     let r = ((x - q * PIO2_HI) - q * PIO2_MID) - q * PIO2_LO;
     let r2 = r * r;

@@ -123,8 +123,10 @@ pub struct NeatParams {
     pub disjoint_coefficient: f64,
     /// Coefficient of the mean weight difference of matching genes. Default 0.4.
     pub weight_coefficient: f64,
-    /// Compatibility threshold of the first generation. Default 0.3 (see the crate docs:
-    /// Stanley & Miikkulainen's 3.0 is calibrated for δ without the 1/N normalisation).
+    /// Compatibility threshold of the first generation. Default 0.3, not Stanley &
+    /// Miikkulainen's 3.0, which suits their δ without the 1/N normalisation: here the
+    /// initial genomes are about 0.27 apart (0.4 × the mean |Δw| of U[−1, 1] weights), so
+    /// 3.0 would keep one species for the ~28 generations the threshold takes to come down.
     pub initial_threshold: f64,
     /// The threshold moves by this much per generation toward `target_species`.
     /// Default 0.1.
@@ -885,8 +887,9 @@ fn speciate(pop: &[Individual], state: &mut NeatState, params: &NeatParams) -> V
 /// [`mutate`]d. In a crossover the fitter parent is the higher score, then the one with
 /// fewer links, then the first parent. Species that get no offspring go extinct.
 ///
-/// Scores must be finite and ≥ 0, one per individual. The result has exactly
-/// `params.population` children with fresh ids.
+/// Scores must be finite and ≥ 0, one per individual; `params` must have passed
+/// [`NeatParams::validate`]. The result has exactly `params.population` children with
+/// fresh ids. On an error nothing in `state` has changed.
 pub fn reproduce(
     pop: &[Individual],
     scores: &[f64],
@@ -949,7 +952,7 @@ pub fn reproduce(
     let stagnant: Vec<bool> = state
         .species
         .iter()
-        .map(|s| generation - s.last_improved >= params.stagnation)
+        .map(|s| generation.saturating_sub(s.last_improved) >= params.stagnation)
         .collect();
     let eligible: Vec<bool> = (0..n_species)
         .map(|k| !stagnant[k] || assign[best] == k)
@@ -1728,18 +1731,17 @@ mod tests {
         );
     }
 
-    /// Everything a resumed run needs is in the serialised state and population. (Through
-    /// `serde_json::Value`, which keeps every f64 exactly; JSON *text* needs serde_json's
-    /// `float_roundtrip` feature for that.)
+    /// Everything a resumed run needs is in the serialised state and population, and JSON
+    /// text keeps every f64 exactly (serde_json's `float_roundtrip`).
     #[test]
     fn resumed_state_continues_identically() {
         let params = busy_params();
         let whole = run(Task::ResourceSharing, &params, 8, 14);
         let half = run(Task::ResourceSharing, &params, 8, 7);
         let state: NeatState =
-            serde_json::from_value(serde_json::to_value(&half.state).unwrap()).unwrap();
+            serde_json::from_str(&serde_json::to_string(&half.state).unwrap()).unwrap();
         let pop: Vec<Individual> =
-            serde_json::from_value(serde_json::to_value(&half.pop).unwrap()).unwrap();
+            serde_json::from_str(&serde_json::to_string(&half.pop).unwrap()).unwrap();
         assert!(state == half.state);
         let resumed = continue_run(
             Run {
@@ -1805,26 +1807,5 @@ mod tests {
         // All-zero scores: offspring are still allotted.
         let rep = reproduce(&pop, &[0.0; 4], &mut state, &params, &mut r).unwrap();
         assert_eq!(rep.children.len(), 4);
-    }
-
-    #[test]
-    fn zz_experiment_threshold() {
-        for task in Task::ALL {
-            for t in [0.15, 0.2, 0.25, 0.28, 0.3, 0.35, 0.5, 1.0, 3.0] {
-                let params = NeatParams { initial_threshold: t, ..Default::default() };
-                let pop = initial_population(task, &params, 1, 0);
-                let mut state = NeatState::new(&pop, &params);
-                let scores = vec![1.0; pop.len()];
-                let mut r = rng(1);
-                let mut counts = vec![];
-                let mut p = pop.clone();
-                for _ in 0..30 {
-                    let rep = reproduce(&p, &scores, &mut state, &params, &mut r).unwrap();
-                    counts.push(rep.summary.len());
-                    p = rep.children.iter().map(Child::individual).collect();
-                }
-                eprintln!("EXP {task} t={t}: {counts:?}");
-            }
-        }
     }
 }

@@ -91,8 +91,9 @@ impl Network {
                 indeg[t as usize] += 1;
             }
         }
-        let mut ready: std::collections::BTreeSet<u32> =
-            (0..n_nodes as u32).filter(|&i| indeg[i as usize] == 0).collect();
+        let mut ready: std::collections::BTreeSet<u32> = (0..n_nodes as u32)
+            .filter(|&i| indeg[i as usize] == 0)
+            .collect();
         let mut topo = Vec::with_capacity(n_nodes);
         while let Some(i) = ready.pop_first() {
             topo.push(i);
@@ -345,7 +346,10 @@ mod tests {
     fn disabled_links_are_not_expressed() {
         let mut g = Genome {
             format: FORMAT.into(),
-            nodes: vec![node(0, NodeKind::Input, 0.0), node(1, NodeKind::Output, 0.0)],
+            nodes: vec![
+                node(0, NodeKind::Input, 0.0),
+                node(1, NodeKind::Output, 0.0),
+            ],
             links: vec![link(0, 0, 1, 3.0)],
         };
         g.links[0].enabled = false;

@@ -196,7 +196,16 @@ const BOUNDARY: [(f64, f64); SECTORS] = {
     // cos, sin of (k·π/4 − π/8), k = 0..7, written out (const fn trig is unavailable).
     const C: f64 = 0.923_879_532_511_286_7; // cos(π/8)
     const S: f64 = 0.382_683_432_365_089_8; // sin(π/8)
-    [(C, -S), (C, S), (S, C), (-S, C), (-C, S), (-C, -S), (-S, -C), (S, -C)]
+    [
+        (C, -S),
+        (C, S),
+        (S, C),
+        (-S, C),
+        (-C, S),
+        (-C, -S),
+        (-S, -C),
+        (S, -C),
+    ]
 };
 
 /// Sector (0..8) of a direction given in the robot's frame: sector i spans
@@ -284,8 +293,14 @@ impl World {
             task,
             x: poses.iter().map(|p| p.x).collect(),
             y: poses.iter().map(|p| p.y).collect(),
-            cos: heading.iter().map(|&h| crate::fmath::sin_cos(h).1).collect(),
-            sin: heading.iter().map(|&h| crate::fmath::sin_cos(h).0).collect(),
+            cos: heading
+                .iter()
+                .map(|&h| crate::fmath::sin_cos(h).1)
+                .collect(),
+            sin: heading
+                .iter()
+                .map(|&h| crate::fmath::sin_cos(h).0)
+                .collect(),
             heading,
             alive: vec![true; n],
             energy: vec![ENERGY_MAX; n],
@@ -382,7 +397,13 @@ impl World {
     }
 
     /// One control step: sense, act, record row `step` into `out`, then move.
-    pub fn step<C: Controller>(&mut self, ctrl: &mut C, step: u32, ids: (u32, u32), out: &mut TraceBatch) {
+    pub fn step<C: Controller>(
+        &mut self,
+        ctrl: &mut C,
+        step: u32,
+        ids: (u32, u32),
+        out: &mut TraceBatch,
+    ) {
         let n = self.len();
         let ni = self.task.n_inputs();
         let mut inputs = std::mem::take(&mut self.inputs);
@@ -432,7 +453,10 @@ impl World {
         if !self.alive[i] || o[2] > 0.5 {
             (0.0, 0.0)
         } else {
-            ((2.0 * o[0] - 1.0) * MAX_SPEED, (2.0 * o[1] - 1.0) * MAX_SPEED)
+            (
+                (2.0 * o[0] - 1.0) * MAX_SPEED,
+                (2.0 * o[1] - 1.0) * MAX_SPEED,
+            )
         }
     }
 
@@ -472,7 +496,8 @@ impl World {
                 }
             }
             if energy {
-                let drain = (DRAIN_REST + DRAIN_MOVE * (vl.abs() + vr.abs()) / (2.0 * MAX_SPEED)) * DT;
+                let drain =
+                    (DRAIN_REST + DRAIN_MOVE * (vl.abs() + vr.abs()) / (2.0 * MAX_SPEED)) * DT;
                 let mut e = self.energy[i] - drain;
                 if self.charger == Some(i) {
                     e += CHARGE_RATE * DT;
@@ -494,10 +519,10 @@ impl World {
     /// halted; otherwise the closest halted robot on the station (lowest index on ties).
     fn update_charger(&mut self) {
         let eligible = |w: &World, i: usize| w.alive[i] && w.outputs[i][2] > 0.5 && w.on_station(i);
-        if let Some(c) = self.charger {
-            if eligible(self, c) {
-                return;
-            }
+        if let Some(c) = self.charger
+            && eligible(self, c)
+        {
+            return;
         }
         self.charger = None;
         let mut best: Option<(f64, usize)> = None;

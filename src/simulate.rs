@@ -69,17 +69,23 @@ impl SimulateConfig {
     /// Checks the parameters.
     pub fn validate(&self) -> Result<(), SimulateError> {
         if self.sims == 0 {
-            return Err(SimulateError::Param("--sims must be at least 1 (got 0)".into()));
+            return Err(SimulateError::Param(
+                "--sims must be at least 1 (got 0)".into(),
+            ));
         }
         if self.steps == 0 {
-            return Err(SimulateError::Param("--steps must be at least 1 (got 0)".into()));
+            return Err(SimulateError::Param(
+                "--steps must be at least 1 (got 0)".into(),
+            ));
         }
         Ok(())
     }
 
     /// The provenance stored in the trace's file metadata.
     pub fn metadata(&self) -> serde_json::Value {
-        let seeds: Vec<u64> = (0..self.sims).map(|k| condition_seed(self.seed, k)).collect();
+        let seeds: Vec<u64> = (0..self.sims)
+            .map(|k| condition_seed(self.seed, k))
+            .collect();
         json!({
             "task": self.task.name(),
             "software": created_by(),
@@ -98,7 +104,14 @@ impl SimulateConfig {
     fn run_one(&self, net: &Network, k: u32) -> (TraceBatch, f64) {
         let rows = self.steps as usize * self.task.robots();
         let mut b = TraceBatch::with_capacity(self.task, rows);
-        simulate_network(self.task, net, condition_seed(self.seed, k), self.steps, (0, k), &mut b);
+        simulate_network(
+            self.task,
+            net,
+            condition_seed(self.seed, k),
+            self.steps,
+            (0, k),
+            &mut b,
+        );
         let f = self.task.fitness(&b);
         (b, f)
     }
@@ -124,7 +137,7 @@ pub fn run(cfg: &SimulateConfig, out: &std::path::Path) -> Result<SimulateReport
         let to_write = std::mem::take(&mut pending);
         let (written, produced) = rayon::join(
             || -> Result<(), TraceError> {
-                for batch in &to_write {
+                for batch in to_write {
                     writer.write(batch)?;
                 }
                 Ok(())
@@ -142,7 +155,10 @@ pub fn run(cfg: &SimulateConfig, out: &std::path::Path) -> Result<SimulateReport
             pending.push(batch);
         }
     }
-    writer.append_metadata(FITNESS_KEY, serde_json::to_string(&fitness).expect("floats"));
+    writer.append_metadata(
+        FITNESS_KEY,
+        serde_json::to_string(&fitness).expect("floats"),
+    );
     let rows = writer.rows();
     let bytes = writer.finish()?;
     Ok(SimulateReport {
@@ -163,14 +179,14 @@ pub fn check_output_path(out: &std::path::Path) -> Result<PathBuf, SimulateError
         )));
     }
     let parent = out.parent().filter(|p| !p.as_os_str().is_empty());
-    if let Some(p) = parent {
-        if !p.is_dir() {
-            return Err(SimulateError::Param(format!(
-                "--out {}: directory {} does not exist",
-                out.display(),
-                p.display()
-            )));
-        }
+    if let Some(p) = parent
+        && !p.is_dir()
+    {
+        return Err(SimulateError::Param(format!(
+            "--out {}: directory {} does not exist",
+            out.display(),
+            p.display()
+        )));
     }
     Ok(out.to_path_buf())
 }

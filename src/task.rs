@@ -17,16 +17,52 @@ pub const EFFECTOR_NAMES: [&str; N_OUTPUTS] = ["e_left", "e_right", "e_halt"];
 pub const FITNESS_FLOOR: f64 = 1e-4;
 
 const AGGREGATION_SENSORS: [&str; 17] = [
-    "s_wall_0", "s_wall_1", "s_wall_2", "s_wall_3", "s_wall_4", "s_wall_5", "s_wall_6",
-    "s_wall_7", "s_robot_0", "s_robot_1", "s_robot_2", "s_robot_3", "s_robot_4", "s_robot_5",
-    "s_robot_6", "s_robot_7", "s_near",
+    "s_wall_0",
+    "s_wall_1",
+    "s_wall_2",
+    "s_wall_3",
+    "s_wall_4",
+    "s_wall_5",
+    "s_wall_6",
+    "s_wall_7",
+    "s_robot_0",
+    "s_robot_1",
+    "s_robot_2",
+    "s_robot_3",
+    "s_robot_4",
+    "s_robot_5",
+    "s_robot_6",
+    "s_robot_7",
+    "s_near",
 ];
 
 const RESOURCE_SHARING_SENSORS: [&str; 26] = [
-    "s_wall_0", "s_wall_1", "s_wall_2", "s_wall_3", "s_wall_4", "s_wall_5", "s_wall_6",
-    "s_wall_7", "s_robot_0", "s_robot_1", "s_robot_2", "s_robot_3", "s_robot_4", "s_robot_5",
-    "s_robot_6", "s_robot_7", "s_station_0", "s_station_1", "s_station_2", "s_station_3",
-    "s_station_4", "s_station_5", "s_station_6", "s_station_7", "s_on_station", "s_energy",
+    "s_wall_0",
+    "s_wall_1",
+    "s_wall_2",
+    "s_wall_3",
+    "s_wall_4",
+    "s_wall_5",
+    "s_wall_6",
+    "s_wall_7",
+    "s_robot_0",
+    "s_robot_1",
+    "s_robot_2",
+    "s_robot_3",
+    "s_robot_4",
+    "s_robot_5",
+    "s_robot_6",
+    "s_robot_7",
+    "s_station_0",
+    "s_station_1",
+    "s_station_2",
+    "s_station_3",
+    "s_station_4",
+    "s_station_5",
+    "s_station_6",
+    "s_station_7",
+    "s_on_station",
+    "s_energy",
 ];
 
 /// A task of the paper.
@@ -119,7 +155,10 @@ pub fn mean_distance_to_centre(xs: &[f32], ys: &[f32]) -> f64 {
 
 fn aggregation_fitness(rows: &TraceBatch, n: usize) -> f64 {
     let len = rows.len();
-    assert!(len >= n && len % n == 0, "trace of one simulation expected");
+    assert!(
+        len >= n && len.is_multiple_of(n),
+        "trace of one simulation expected"
+    );
     let last = len - n;
     let md = mean_distance_to_centre(&rows.x[last..], &rows.y[last..]);
     1.0 - md / half_diagonal(crate::sim::ARENA)
@@ -127,7 +166,10 @@ fn aggregation_fitness(rows: &TraceBatch, n: usize) -> f64 {
 
 fn resource_sharing_fitness(rows: &TraceBatch, n: usize) -> f64 {
     let len = rows.len();
-    assert!(len >= n && len % n == 0, "trace of one simulation expected");
+    assert!(
+        len >= n && len.is_multiple_of(n),
+        "trace of one simulation expected"
+    );
     let steps = (len / n) as f64;
     let alive_t = rows.alive[len - n..].iter().filter(|&&a| a).count() as f64;
     let energy: f64 = rows.energy.iter().map(|&e| e as f64).sum();

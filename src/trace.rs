@@ -13,10 +13,13 @@ use arrow_array::{Array, ArrayRef, BooleanArray, Float32Array, RecordBatch, UInt
 use arrow_schema::{DataType, Field, Metadata, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::arrow_writer::{ArrowColumnChunk, ArrowRowGroupWriterFactory, compute_leaves};
 use parquet::basic::{Compression, Encoding, ZstdLevel};
-use parquet::file::properties::{EnabledStatistics, WriterProperties};
 use parquet::file::metadata::KeyValue;
+use parquet::file::properties::{EnabledStatistics, WriterProperties};
+use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::types::ColumnPath;
+use rayon::prelude::*;
 
 use crate::task::{EFFECTOR_NAMES, Task};
 
@@ -122,10 +125,20 @@ impl TraceBatch {
 
     /// Removes all rows, keeping the allocations.
     pub fn clear(&mut self) {
-        for c in [&mut self.individual, &mut self.sim, &mut self.step, &mut self.robot] {
+        for c in [
+            &mut self.individual,
+            &mut self.sim,
+            &mut self.step,
+            &mut self.robot,
+        ] {
             c.clear();
         }
-        for c in [&mut self.x, &mut self.y, &mut self.heading, &mut self.energy] {
+        for c in [
+            &mut self.x,
+            &mut self.y,
+            &mut self.heading,
+            &mut self.energy,
+        ] {
             c.clear();
         }
         self.alive.clear();
@@ -146,19 +159,25 @@ impl TraceBatch {
 
     /// The Arrow record batch of these rows (copies the columns).
     pub fn to_record_batch(&self, schema: &SchemaRef) -> RecordBatch {
+        self.clone().into_record_batch(schema)
+    }
+
+    /// The Arrow record batch of these rows, moving the column buffers (no copy).
+    pub fn into_record_batch(self, schema: &SchemaRef) -> RecordBatch {
+        let has_energy = schema.field_with_name("energy").is_ok();
         let mut cols: Vec<ArrayRef> = Vec::with_capacity(schema.fields().len());
-        for c in [&self.individual, &self.sim, &self.step, &self.robot] {
-            cols.push(Arc::new(UInt32Array::from(c.clone())));
+        for c in [self.individual, self.sim, self.step, self.robot] {
+            cols.push(Arc::new(UInt32Array::from(c)));
         }
-        for c in [&self.x, &self.y, &self.heading] {
-            cols.push(Arc::new(Float32Array::from(c.clone())));
+        for c in [self.x, self.y, self.heading] {
+            cols.push(Arc::new(Float32Array::from(c)));
         }
-        if !self.energy.is_empty() || schema.field_with_name("energy").is_ok() {
-            cols.push(Arc::new(Float32Array::from(self.energy.clone())));
+        if has_energy {
+            cols.push(Arc::new(Float32Array::from(self.energy)));
         }
-        cols.push(Arc::new(BooleanArray::from(self.alive.clone())));
-        for c in self.sensors.iter().chain(self.effectors.iter()) {
-            cols.push(Arc::new(Float32Array::from(c.clone())));
+        cols.push(Arc::new(BooleanArray::from(self.alive)));
+        for c in self.sensors.into_iter().chain(self.effectors) {
+            cols.push(Arc::new(Float32Array::from(c)));
         }
         RecordBatch::try_new(schema.clone(), cols).expect("trace batch matches its schema")
     }
@@ -195,22 +214,25 @@ pub fn schema(task: Task) -> Schema {
     Schema::new(fields)
 }
 
-/// Writer properties for traces: ZSTD, pinned `created_by`, encodings chosen per column
-/// (see `docs/trace-encoding.md` for the measurements behind them).
+/// Writer properties for traces: ZSTD level 1, pinned `created_by`, float columns PLAIN
+/// without dictionary and without statistics, id columns with chunk statistics (so
+/// readers can prune row groups by individual and sim). `docs/trace-encoding.md` has the
+/// measurements behind the choice (`swarmtrace bench --encodings`).
 pub fn writer_properties(task: Task, kv: Vec<KeyValue>) -> WriterProperties {
     let mut b = WriterProperties::builder()
         .set_created_by(created_by())
         .set_compression(Compression::ZSTD(ZstdLevel::try_new(1).expect("level 1")))
         .set_max_row_group_row_count(None)
         .set_statistics_enabled(EnabledStatistics::Chunk)
-        .set_key_value_metadata(Some(kv));
+        .set_key_value_metadata((!kv.is_empty()).then_some(kv));
     let s = schema(task);
     for f in s.fields() {
-        if matches!(f.data_type(), DataType::Float32) {
+        if matches!(f.data_type(), DataType::Float32 | DataType::Boolean) {
             let path = ColumnPath::from(f.name().as_str());
             b = b
                 .set_column_dictionary_enabled(path.clone(), false)
-                .set_column_encoding(path, Encoding::BYTE_STREAM_SPLIT);
+                .set_column_encoding(path.clone(), Encoding::PLAIN)
+                .set_column_statistics_enabled(path, EnabledStatistics::None);
         }
     }
     b.build()
@@ -267,37 +289,88 @@ impl Drop for AtomicFile {
 }
 
 /// Streams trace batches into a Parquet file, one row group per [`TraceWriter::write`].
+///
+/// The columns of a row group are encoded in parallel (rayon) and appended in schema
+/// order, so the bytes do not depend on the thread count.
 pub struct TraceWriter {
-    writer: ArrowWriter<File>,
+    writer: SerializedFileWriter<File>,
+    factory: ArrowRowGroupWriterFactory,
     file: AtomicFile,
     schema: SchemaRef,
     path: PathBuf,
     rows: u64,
+    row_groups: usize,
 }
 
 impl TraceWriter {
     /// Opens `path` for a trace of `task`; `metadata` is stored under [`META_KEY`].
-    pub fn create(path: &Path, task: Task, metadata: &serde_json::Value) -> Result<Self, TraceError> {
+    pub fn create(
+        path: &Path,
+        task: Task,
+        metadata: &serde_json::Value,
+    ) -> Result<Self, TraceError> {
+        Self::create_with(path, task, metadata, writer_properties(task, Vec::new()))
+    }
+
+    /// As [`TraceWriter::create`], with explicit writer properties (used by the encoding
+    /// benchmark); `props` must not already carry the [`META_KEY`] entry.
+    pub fn create_with(
+        path: &Path,
+        task: Task,
+        metadata: &serde_json::Value,
+        props: WriterProperties,
+    ) -> Result<Self, TraceError> {
         let (file, handle) = AtomicFile::create(path)?;
         let schema = Arc::new(schema(task));
-        let kv = vec![KeyValue::new(META_KEY.to_string(), metadata.to_string())];
-        let writer = ArrowWriter::try_new(handle, schema.clone(), Some(writer_properties(task, kv)))
+        let mut arrow = ArrowWriter::try_new(handle, schema.clone(), Some(props))
+            .map_err(|e| parquet_err(path, e))?;
+        arrow.append_key_value_metadata(KeyValue::new(META_KEY.to_string(), metadata.to_string()));
+        let (writer, factory) = arrow
+            .into_serialized_writer()
             .map_err(|e| parquet_err(path, e))?;
         Ok(TraceWriter {
             writer,
+            factory,
             file,
             schema,
             path: path.to_path_buf(),
             rows: 0,
+            row_groups: 0,
         })
     }
 
     /// Writes one batch as its own row group.
-    pub fn write(&mut self, batch: &TraceBatch) -> Result<(), TraceError> {
-        let rb = batch.to_record_batch(&self.schema);
-        self.writer.write(&rb).map_err(|e| parquet_err(&self.path, e))?;
-        self.writer.flush().map_err(|e| parquet_err(&self.path, e))?;
-        self.rows += batch.len() as u64;
+    pub fn write(&mut self, batch: TraceBatch) -> Result<(), TraceError> {
+        let rows = batch.len() as u64;
+        let rb = batch.into_record_batch(&self.schema);
+        let path = &self.path;
+        let writers = self
+            .factory
+            .create_column_writers(self.row_groups)
+            .map_err(|e| parquet_err(path, e))?;
+        let chunks: Vec<ArrowColumnChunk> = writers
+            .into_par_iter()
+            .zip(rb.columns().par_iter())
+            .zip(self.schema.fields().par_iter())
+            .map(|((mut w, array), field)| {
+                for leaf in compute_leaves(field, array)? {
+                    w.write(&leaf)?;
+                }
+                w.close()
+            })
+            .collect::<Result<_, _>>()
+            .map_err(|e| parquet_err(path, e))?;
+        let mut rg = self
+            .writer
+            .next_row_group()
+            .map_err(|e| parquet_err(path, e))?;
+        for c in chunks {
+            c.append_to_row_group(&mut rg)
+                .map_err(|e| parquet_err(path, e))?;
+        }
+        rg.close().map_err(|e| parquet_err(path, e))?;
+        self.rows += rows;
+        self.row_groups += 1;
         Ok(())
     }
 
@@ -359,13 +432,14 @@ impl TraceReader {
             path: path.to_path_buf(),
             source,
         })?;
-        let builder = ParquetRecordBatchReaderBuilder::try_new(
-            file.try_clone().map_err(|source| TraceError::Io {
-                path: path.to_path_buf(),
-                source,
-            })?,
-        )
-        .map_err(|e| parquet_err(path, e))?;
+        let builder =
+            ParquetRecordBatchReaderBuilder::try_new(file.try_clone().map_err(|source| {
+                TraceError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                }
+            })?)
+            .map_err(|e| parquet_err(path, e))?;
         let schema_err = |what: String| TraceError::Schema {
             path: path.to_path_buf(),
             what,
@@ -403,12 +477,15 @@ impl TraceReader {
                     let v = g.metadata().get(key).ok_or_else(|| {
                         schema_err(format!("column `{}` has no `{key}` metadata", f.name()))
                     })?;
-                    v.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
-                        schema_err(format!(
-                            "column `{}` has a non-numeric `{key}` metadata value `{v}`",
-                            f.name()
-                        ))
-                    })
+                    v.parse::<f64>()
+                        .ok()
+                        .filter(|v| v.is_finite())
+                        .ok_or_else(|| {
+                            schema_err(format!(
+                                "column `{}` has a non-numeric `{key}` metadata value `{v}`",
+                                f.name()
+                            ))
+                        })
                 };
                 let (lo, hi) = (get("min")?, get("max")?);
                 if hi <= lo {
@@ -454,10 +531,13 @@ impl TraceReader {
     /// Reads one row group into a batch.
     pub fn read_row_group(&self, index: usize) -> Result<TraceBatch, TraceError> {
         let path = &self.path;
-        let file = self.builder_file.try_clone().map_err(|source| TraceError::Io {
-            path: path.clone(),
-            source,
-        })?;
+        let file = self
+            .builder_file
+            .try_clone()
+            .map_err(|source| TraceError::Io {
+                path: path.clone(),
+                source,
+            })?;
         let reader = ParquetRecordBatchReaderBuilder::try_new(file)
             .map_err(|e| parquet_err(path, e))?
             .with_row_groups(vec![index])
