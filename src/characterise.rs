@@ -38,7 +38,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::sim::{ARENA, ENERGY_MAX, MAX_SPEED, RADIUS, ROBOT_RANGE, STATION};
-use crate::task::{EFFECTOR_NAMES, SECTORS, Task, half_diagonal, mean_distance_to_centre};
+use crate::task::{EFFECTOR_NAMES, Task, half_diagonal, mean_distance_to_centre};
 use crate::trace::TraceBatch;
 
 /// Errors of the pure characterisation functions: the rows or ranges given do not have the
@@ -190,6 +190,14 @@ pub enum ParamError {
         value: String,
         /// The accepted range.
         expected: &'static str,
+    },
+    /// A parameter was given to a measure that does not use it.
+    #[error("{name} applies only to --measure {measure}")]
+    NotApplicable {
+        /// Parameter (flag) name.
+        name: &'static str,
+        /// The measure that uses it.
+        measure: &'static str,
     },
 }
 
@@ -715,7 +723,6 @@ pub fn sim_spans(rows: &TraceBatch, robots: usize) -> Result<Vec<SimSpan>, Input
         check_len(name, len, n)?;
     }
     let (ind, sim, step, robot) = (&rows.individual, &rows.sim, &rows.step, &rows.robot);
-    let nr = robots as u32;
     let mut spans = Vec::new();
     let mut i = 0;
     while i < n {
@@ -732,37 +739,29 @@ pub fn sim_spans(rows: &TraceBatch, robots: usize) -> Result<Vec<SimSpan>, Input
             }
         }
         let start = i;
-        let (mut t, mut r) = (0u32, 0u32);
-        while i < n && ind[i] == a && sim[i] == s {
-            if step[i] != t || robot[i] != r {
-                return Err(InputError::Order {
-                    row: i,
-                    individual: a,
-                    sim: s,
-                    step: step[i],
-                    robot: robot[i],
-                    expected_step: t,
-                    expected_robot: r,
-                    robots,
-                });
-            }
-            r += 1;
-            if r == nr {
-                r = 0;
-                t += 1;
-            }
-            i += 1;
+        let mut end = i;
+        while end < n && ind[end] == a && sim[end] == s {
+            end += 1;
         }
-        if r != 0 {
-            return Err(InputError::Incomplete {
-                row: i - 1,
-                individual: a,
-                sim: s,
-                step: t,
-                seen: r as usize,
-                robots,
-            });
+        let len = end - start;
+        // Fast check, branch-free per step; the slow loop below finds the exact fault.
+        let mut bad = robots == 0 || len % robots != 0;
+        if !bad {
+            let steps = step[start..end].chunks_exact(robots);
+            let bots = robot[start..end].chunks_exact(robots);
+            for (t, (sc, rc)) in steps.zip(bots).enumerate() {
+                let mut b = false;
+                for (r, (&st, &ro)) in sc.iter().zip(rc).enumerate() {
+                    b |= (st != t as u32) | (ro != r as u32);
+                }
+                bad |= b;
+            }
         }
+        if bad {
+            return Err(layout_fault(rows, start, end, robots));
+        }
+        let t = (len / robots) as u32;
+        i = end;
         spans.push(SimSpan {
             individual: a,
             sim: s,
@@ -771,6 +770,41 @@ pub fn sim_spans(rows: &TraceBatch, robots: usize) -> Result<Vec<SimSpan>, Input
         });
     }
     Ok(spans)
+}
+
+/// The exact ordering fault of the simulation in rows `start..end` (which the fast check
+/// found faulty).
+fn layout_fault(rows: &TraceBatch, start: usize, end: usize, robots: usize) -> InputError {
+    let (a, s) = (rows.individual[start], rows.sim[start]);
+    let nr = robots as u32;
+    let (mut t, mut r) = (0u32, 0u32);
+    for i in start..end {
+        if rows.step[i] != t || rows.robot[i] != r {
+            return InputError::Order {
+                row: i,
+                individual: a,
+                sim: s,
+                step: rows.step[i],
+                robot: rows.robot[i],
+                expected_step: t,
+                expected_robot: r,
+                robots,
+            };
+        }
+        r += 1;
+        if r == nr {
+            r = 0;
+            t += 1;
+        }
+    }
+    InputError::Incomplete {
+        row: end - 1,
+        individual: a,
+        sim: s,
+        step: t,
+        seen: r as usize,
+        robots,
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -875,10 +909,150 @@ impl CountTable {
     }
 }
 
-/// Hashes rows `start..start + len` (len ≤ [`CHUNK`]) into `h`: the Jenkins hash of the
-/// discretised canonical vector, or the dead state.
-#[inline]
-fn hash_chunk(
+/// Most thresholds a source keeps: K ≤ [`MAX_THRESHOLDS`] + 1 uses the threshold kernel,
+/// larger K the direct f64 kernel (same results, slower).
+const MAX_THRESHOLDS: usize = 8;
+
+/// The level of a stored value at K levels, by the definition: round(v'·(K − 1)) half away
+/// from zero, v' = clamp((v − min)/(max − min), 0, 1) in f64.
+#[inline(always)]
+fn level_of(v: f32, s: Source, km1: f64) -> u32 {
+    level(norm(v, s) * km1)
+}
+
+/// f32 → u32 preserving the order of finite values (and of ±0 as −0 < +0).
+fn ordered_key(v: f32) -> u32 {
+    let b = v.to_bits();
+    if b >> 31 == 1 { !b } else { b | 0x8000_0000 }
+}
+
+fn from_ordered_key(k: u32) -> f32 {
+    if k >> 31 == 1 {
+        f32::from_bits(k & 0x7fff_ffff)
+    } else {
+        f32::from_bits(!k)
+    }
+}
+
+/// Thresholds t_1..t_{K−1} of a source such that, for every finite stored value v,
+/// level_of(v) = #{j : v ≥ t_j}. level_of is non-decreasing in v (each step of the
+/// normalisation is a correctly rounded monotone operation), so t_j is the smallest
+/// finite f32 with level ≥ j, found by bisection over the ordered f32 values.
+fn thresholds(s: Source, km1: u32) -> [f32; MAX_THRESHOLDS] {
+    let mut t = [f32::INFINITY; MAX_THRESHOLDS];
+    let k = km1 as f64;
+    for (j, tj) in t.iter_mut().enumerate().take(km1 as usize) {
+        let want = j as u32 + 1;
+        let (mut lo, mut hi) = (ordered_key(-f32::MAX), ordered_key(f32::MAX));
+        if level_of(f32::MAX, s, k) < want {
+            continue;
+        }
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            if level_of(from_ordered_key(mid), s, k) >= want {
+                hi = mid;
+            } else {
+                lo = mid + 1;
+            }
+        }
+        *tj = from_ordered_key(lo);
+    }
+    t
+}
+
+/// An element of the canonical vector prepared for the threshold kernel.
+#[derive(Clone, Copy, Debug)]
+enum LevelElement {
+    One(Column, [f32; MAX_THRESHOLDS]),
+    /// A triple whose sources share their range: the level of the f32 maximum.
+    Max3Shared([Column; 3], [f32; MAX_THRESHOLDS]),
+    /// A triple of different ranges: the maximum of the three levels.
+    Max3([Column; 3], [[f32; MAX_THRESHOLDS]; 3]),
+}
+
+fn level_elements(canon: &Canonical, km1: u32) -> Vec<LevelElement> {
+    canon
+        .elements
+        .iter()
+        .map(|e| match *e {
+            Element::One(s) => LevelElement::One(s.column, thresholds(s, km1)),
+            Element::Max3(s) => {
+                let cols = s.map(|s| s.column);
+                if s.iter().all(|x| (x.lo, x.span) == (s[0].lo, s[0].span)) {
+                    LevelElement::Max3Shared(cols, thresholds(s[0], km1))
+                } else {
+                    LevelElement::Max3(cols, s.map(|s| thresholds(s, km1)))
+                }
+            }
+        })
+        .collect()
+}
+
+#[inline(always)]
+fn count_at_least<const L: usize>(v: f32, t: &[f32; MAX_THRESHOLDS]) -> u32 {
+    let mut d = 0;
+    for tj in &t[..L] {
+        d += (v >= *tj) as u32;
+    }
+    d
+}
+
+/// Hashes rows `start..start + h.len()` into `h` with the threshold kernel at K = L + 1:
+/// the Jenkins hash of the discretised canonical vector, or `dead`.
+#[inline(always)]
+fn hash_chunk_levels<const L: usize>(
+    rows: &TraceBatch,
+    elems: &[LevelElement],
+    dead: u32,
+    start: usize,
+    h: &mut [u32],
+) {
+    let len = h.len();
+    h.fill(0);
+    for e in elems {
+        match e {
+            LevelElement::One(c, t) => {
+                let c = &col(rows, *c)[start..start + len];
+                for (hv, &v) in h.iter_mut().zip(c) {
+                    *hv = jenkins_mix(*hv, count_at_least::<L>(v, t));
+                }
+            }
+            LevelElement::Max3Shared([c0, c1, c2], t) => {
+                let c0 = &col(rows, *c0)[start..start + len];
+                let c1 = &col(rows, *c1)[start..start + len];
+                let c2 = &col(rows, *c2)[start..start + len];
+                for (((hv, &a), &b), &c) in h.iter_mut().zip(c0).zip(c1).zip(c2) {
+                    *hv = jenkins_mix(*hv, count_at_least::<L>(a.max(b).max(c), t));
+                }
+            }
+            LevelElement::Max3([c0, c1, c2], [t0, t1, t2]) => {
+                let c0 = &col(rows, *c0)[start..start + len];
+                let c1 = &col(rows, *c1)[start..start + len];
+                let c2 = &col(rows, *c2)[start..start + len];
+                for (((hv, &a), &b), &c) in h.iter_mut().zip(c0).zip(c1).zip(c2) {
+                    let d = count_at_least::<L>(a, t0)
+                        .max(count_at_least::<L>(b, t1))
+                        .max(count_at_least::<L>(c, t2));
+                    *hv = jenkins_mix(*hv, d);
+                }
+            }
+        }
+    }
+    finish_chunk(rows, dead, start, h);
+}
+
+#[inline(always)]
+fn finish_chunk(rows: &TraceBatch, dead: u32, start: usize, h: &mut [u32]) {
+    let alive = &rows.alive[start..start + h.len()];
+    for (hv, &a) in h.iter_mut().zip(alive) {
+        let f = jenkins_finish(*hv);
+        *hv = if a { f } else { dead };
+    }
+}
+
+/// The direct kernel (any K): the definition, computed per value in f64.
+#[inline(always)]
+fn hash_chunk_direct(
     rows: &TraceBatch,
     canon: &Canonical,
     km1: f64,
@@ -907,10 +1081,48 @@ fn hash_chunk(
             }
         }
     }
-    let alive = &rows.alive[start..start + len];
-    for (hv, &a) in h.iter_mut().zip(alive) {
-        let f = jenkins_finish(*hv);
-        *hv = if a { f } else { dead };
+    finish_chunk(rows, dead, start, h);
+}
+
+/// How a chunk is hashed: the threshold kernel for small K, the direct one otherwise.
+enum Hasher<'a> {
+    Levels(u32, Vec<LevelElement>),
+    Direct(&'a Canonical, f64),
+}
+
+impl Hasher<'_> {
+    #[inline(always)]
+    fn hash_generic(&self, rows: &TraceBatch, dead: u32, start: usize, h: &mut [u32]) {
+        match self {
+            Hasher::Levels(km1, e) => match km1 {
+                1 => hash_chunk_levels::<1>(rows, e, dead, start, h),
+                2 => hash_chunk_levels::<2>(rows, e, dead, start, h),
+                3 => hash_chunk_levels::<3>(rows, e, dead, start, h),
+                4 => hash_chunk_levels::<4>(rows, e, dead, start, h),
+                5 => hash_chunk_levels::<5>(rows, e, dead, start, h),
+                6 => hash_chunk_levels::<6>(rows, e, dead, start, h),
+                7 => hash_chunk_levels::<7>(rows, e, dead, start, h),
+                _ => hash_chunk_levels::<8>(rows, e, dead, start, h),
+            },
+            Hasher::Direct(c, km1) => hash_chunk_direct(rows, c, *km1, dead, start, h),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn hash_avx2(&self, rows: &TraceBatch, dead: u32, start: usize, h: &mut [u32]) {
+        self.hash_generic(rows, dead, start, h)
+    }
+
+    /// Hashes a chunk, with AVX2 code where the CPU has it (same results: the kernels use
+    /// only exactly rounded operations, in the same order).
+    fn hash(&self, rows: &TraceBatch, dead: u32, start: usize, h: &mut [u32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { self.hash_avx2(rows, dead, start, h) };
+        }
+        self.hash_generic(rows, dead, start, h)
     }
 }
 
@@ -924,7 +1136,16 @@ pub fn sim_state_counts(
     let spans = sim_spans(rows, canon.task.robots())?;
     canon.check_columns(rows)?;
     check_len("alive", rows.alive.len(), rows.len())?;
-    let km1 = (k.clamp(2, 255) - 1) as f64;
+    let km1 = k.clamp(2, 255) - 1;
+    let hasher = if km1 as usize <= MAX_THRESHOLDS {
+        Hasher::Levels(km1, level_elements(canon, km1))
+    } else {
+        Hasher::Direct(canon, km1 as f64)
+    };
+    Ok(count_spans(rows, canon, &spans, &hasher))
+}
+
+fn count_spans(rows: &TraceBatch, canon: &Canonical, spans: &[SimSpan], hasher: &Hasher) -> Vec<SimStateCount> {
     let dead = dead_state(canon.len());
     let robots = canon.task.robots();
     let mut table = CountTable::new();
@@ -936,7 +1157,7 @@ pub fn sim_state_counts(
         while a < end {
             let len = CHUNK.min(end - a);
             let hs = &mut h[..len];
-            hash_chunk(rows, canon, km1, dead, a, hs);
+            hasher.hash(rows, dead, a, hs);
             for &v in hs.iter() {
                 table.add(v);
             }
@@ -951,7 +1172,21 @@ pub fn sim_state_counts(
             counts,
         });
     }
-    Ok(out)
+    out
+}
+
+/// [`sim_state_counts`] with the direct f64 kernel at every K (a reference for tests and
+/// benchmarks; same results).
+pub fn sim_state_counts_direct(
+    rows: &TraceBatch,
+    canon: &Canonical,
+    k: u32,
+) -> Result<Vec<SimStateCount>, InputError> {
+    let spans = sim_spans(rows, canon.task.robots())?;
+    canon.check_columns(rows)?;
+    check_len("alive", rows.alive.len(), rows.len())?;
+    let km1 = (k.clamp(2, 255) - 1) as f64;
+    Ok(count_spans(rows, canon, &spans, &Hasher::Direct(canon, km1)))
 }
 
 /// Merges one individual's simulations (DESIGN section 6): counts are summed and divided
@@ -1040,24 +1275,94 @@ pub struct SimVector {
     pub values: Vec<f64>,
 }
 
-/// Sum of `f(i)` over `i in a..b`, with four interleaved accumulators added in a fixed
-/// order (deterministic, and lets the compiler pipeline the additions).
+/// Sum of `f(i)` over `i in 0..len`, with eight interleaved accumulators added in a fixed
+/// order (deterministic, and vectorisable).
 #[inline(always)]
-fn sum4(a: usize, b: usize, f: impl Fn(usize) -> f64) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let mut i = a;
-    while i + 4 <= b {
-        acc[0] += f(i);
-        acc[1] += f(i + 1);
-        acc[2] += f(i + 2);
-        acc[3] += f(i + 3);
-        i += 4;
+fn sum8(len: usize, f: impl Fn(usize) -> f64) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let full = len / 8 * 8;
+    let mut i = 0;
+    while i < full {
+        for (k, a) in acc.iter_mut().enumerate() {
+            *a += f(i + k);
+        }
+        i += 8;
     }
-    while i < b {
-        acc[0] += f(i);
-        i += 1;
+    for (k, a) in acc.iter_mut().enumerate().take(len - full) {
+        *a += f(full + k);
     }
-    (acc[0] + acc[1]) + (acc[2] + acc[3])
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+}
+
+impl Source {
+    /// Whether the range is [0, 1], where v' = clamp(v, 0, 1) exactly.
+    fn is_unit(&self) -> bool {
+        self.lo == 0.0 && self.span == 1.0
+    }
+}
+
+/// clamp(v, 0, 1) in f64: [`norm`] of a [0, 1] field, exactly.
+#[inline(always)]
+fn unit(v: f32) -> f64 {
+    (v as f64).clamp(0.0, 1.0)
+}
+
+/// Σ v' of an element over rows `a..b`. A triple whose sources share their range takes
+/// the f32 maximum first (equal, since the normalisation is monotone).
+#[inline(always)]
+fn window_sum(rows: &TraceBatch, e: &Element, a: usize, b: usize) -> f64 {
+    let len = b - a;
+    match *e {
+        Element::One(s) => {
+            let c = &col(rows, s.column)[a..b];
+            if s.is_unit() {
+                sum8(len, |r| unit(c[r]))
+            } else {
+                sum8(len, |r| norm(c[r], s))
+            }
+        }
+        Element::Max3([s0, s1, s2]) => {
+            let c0 = &col(rows, s0.column)[a..b];
+            let c1 = &col(rows, s1.column)[a..b];
+            let c2 = &col(rows, s2.column)[a..b];
+            let shared = (s1.lo, s1.span) == (s0.lo, s0.span) && (s2.lo, s2.span) == (s0.lo, s0.span);
+            if shared && s0.is_unit() {
+                sum8(len, |r| unit(c0[r].max(c1[r]).max(c2[r])))
+            } else if shared {
+                sum8(len, |r| norm(c0[r].max(c1[r]).max(c2[r]), s0))
+            } else {
+                sum8(len, |r| norm(c0[r], s0).max(norm(c1[r], s1)).max(norm(c2[r], s2)))
+            }
+        }
+    }
+}
+
+/// The window means of one simulation, window-major, into `values` (n · W).
+#[inline(always)]
+fn average_span_generic(rows: &TraceBatch, canon: &Canonical, start: usize, per: usize, values: &mut [f64]) {
+    let n = canon.len();
+    for (i, e) in canon.elements.iter().enumerate() {
+        for (win, chunk) in values.chunks_exact_mut(n).enumerate() {
+            let a = start + win * per;
+            chunk[i] = window_sum(rows, e, a, a + per) / per as f64;
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn average_span_avx2(rows: &TraceBatch, canon: &Canonical, start: usize, per: usize, values: &mut [f64]) {
+    average_span_generic(rows, canon, start, per, values)
+}
+
+/// [`average_span_generic`] with AVX2 code where the CPU has it (same results).
+fn average_span(rows: &TraceBatch, canon: &Canonical, start: usize, per: usize, values: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { average_span_avx2(rows, canon, start, per, values) };
+    }
+    average_span_generic(rows, canon, start, per, values)
 }
 
 /// Per-simulation sampled average states of every simulation in `rows`: for window w and
@@ -1086,26 +1391,7 @@ pub fn sim_average_states(
         }
         let per = (sp.steps / w) as usize * robots;
         let mut values = vec![0.0; n * w as usize];
-        for (i, e) in canon.elements.iter().enumerate() {
-            for win in 0..w as usize {
-                let a = sp.start + win * per;
-                let b = a + per;
-                let sum = match *e {
-                    Element::One(s) => {
-                        let c = col(rows, s.column);
-                        sum4(a, b, |r| norm(c[r], s))
-                    }
-                    Element::Max3([s0, s1, s2]) => {
-                        let (c0, c1, c2) =
-                            (col(rows, s0.column), col(rows, s1.column), col(rows, s2.column));
-                        sum4(a, b, |r| {
-                            norm(c0[r], s0).max(norm(c1[r], s1)).max(norm(c2[r], s2))
-                        })
-                    }
-                };
-                values[win * n + i] = sum / per as f64;
-            }
-        }
+        average_span(rows, canon, sp.start, per, &mut values);
         out.push(SimVector {
             individual: sp.individual,
             sim: sp.sim,
@@ -1723,7 +2009,7 @@ mod tests {
             let md = mean_distance_to_centre(&b.x[a..a + 7], &b.y[a..a + 7]);
             assert_eq!(v[k], md / hd);
             // Steps 0..9: one cluster of 3 (gaps 0.02) and 4 singletons (gaps 0.52).
-            let cl = if k == 9 { 1.0 } else { 5.0 / 7.0 };
+            let cl = if k == 9 { 1.0 / 7.0 } else { 5.0 / 7.0 };
             assert_eq!(v[10 + k], cl, "k {k}");
         }
         // 25 steps: samples at ⌊(k+1)·2.5⌋ − 1 = 1, 4, 6, 9, 11, 14, 16, 19, 21, 24. Robot

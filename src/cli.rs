@@ -24,8 +24,16 @@ pub struct Args {
 pub enum Command {
     /// Simulate one genome on a task and write the trace to Parquet.
     Simulate(SimulateArgs),
+    /// Evolve one run of one treatment of a pipeline (NEAT with novelty search).
+    Evolve(crate::evolve::command::EvolveArgs),
     /// Measure simulator and trace-writer throughput (prints figures and conditions).
     Bench(crate::bench::BenchArgs),
+    /// Characterise every individual of a trace: state-count, average-state or domain.
+    Characterise(crate::characterise::command::CharacteriseArgs),
+    /// Distance matrix between characterisations (and a second file, e.g. an archive).
+    Distances(crate::distance::command::DistancesArgs),
+    /// Measure characterisation and distance throughput (prints figures and conditions).
+    BenchCharacterise(crate::bench_characterise::BenchCharacteriseArgs),
 }
 
 /// Arguments of `swarmtrace simulate`.
@@ -101,7 +109,11 @@ pub fn peak_rss_kb() -> Option<u64> {
 pub fn run(args: Args) -> Result<()> {
     match args.command {
         Command::Simulate(a) => simulate_cmd(a),
+        Command::Evolve(a) => crate::evolve::command::cli(a),
         Command::Bench(a) => crate::bench::run(a),
+        Command::Characterise(a) => crate::characterise::command::cli(a),
+        Command::Distances(a) => crate::distance::command::cli(a),
+        Command::BenchCharacterise(a) => crate::bench_characterise::run(a),
     }
 }
 
@@ -116,4 +128,3 @@ pub fn main() -> std::process::ExitCode {
         }
     }
 }
-

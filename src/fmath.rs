@@ -33,14 +33,24 @@ pub fn exp(x: f64) -> f64 {
         1.0,
         1.0,
     ];
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
     let x = x.clamp(-700.0, 700.0);
-    let k = round_even(x * std::f64::consts::LOG2_E);
+    // k = round_even(x·log2 e); t = MAGIC + k holds k in its low mantissa bits, so 2^k
+    // is built with integer adds and a shift (no float-to-int conversion, which keeps
+    // the function vectorisable with baseline SSE2).
+    let t = x * std::f64::consts::LOG2_E + MAGIC;
+    let k = t - MAGIC;
     let r = (x - k * LN2_HI) - k * LN2_LO;
     let mut p = C[0];
     for &c in &C[1..] {
         p = p * r + c;
     }
-    p * f64::from_bits(((k as i64 + 1023) as u64) << 52)
+    let scale = t
+        .to_bits()
+        .wrapping_sub(MAGIC.to_bits())
+        .wrapping_add(1023)
+        << 52;
+    p * f64::from_bits(scale)
 }
 
 /// (sin x, cos x): Cody-Waite reduction by π/2 to |r| ≤ π/4 and Taylor polynomials

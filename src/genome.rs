@@ -107,12 +107,18 @@ pub struct Genome {
 impl Genome {
     /// Number of input nodes.
     pub fn n_inputs(&self) -> usize {
-        self.nodes.iter().filter(|n| n.kind == NodeKind::Input).count()
+        self.nodes
+            .iter()
+            .filter(|n| n.kind == NodeKind::Input)
+            .count()
     }
 
     /// Number of output nodes.
     pub fn n_outputs(&self) -> usize {
-        self.nodes.iter().filter(|n| n.kind == NodeKind::Output).count()
+        self.nodes
+            .iter()
+            .filter(|n| n.kind == NodeKind::Output)
+            .count()
     }
 
     /// The initial-population genome of `random:SEED`: every input linked to every output,
@@ -181,7 +187,9 @@ impl Genome {
     pub fn load(spec: &str, task: Task) -> Result<Genome, GenomeError> {
         let (g, name) = match spec.strip_prefix("random:") {
             Some(seed) => {
-                let seed: u64 = seed.parse().map_err(|_| GenomeError::BadSpec(spec.into()))?;
+                let seed: u64 = seed
+                    .parse()
+                    .map_err(|_| GenomeError::BadSpec(spec.into()))?;
                 (Genome::random(task, seed), spec.to_string())
             }
             None => (Genome::read(Path::new(spec))?, spec.to_string()),
@@ -207,7 +215,10 @@ impl Genome {
             what,
         };
         if self.format != FORMAT {
-            return Err(bad(format!("format `{}`, expected `{FORMAT}`", self.format)));
+            return Err(bad(format!(
+                "format `{}`, expected `{FORMAT}`",
+                self.format
+            )));
         }
         let n_in = task.n_inputs();
         if self.n_inputs() != n_in {
@@ -266,7 +277,10 @@ impl Genome {
                 )));
             }
             if !l.weight.is_finite() {
-                return Err(bad(format!("link {} has a non-finite weight", l.innovation)));
+                return Err(bad(format!(
+                    "link {} has a non-finite weight",
+                    l.innovation
+                )));
             }
         }
         Ok(())
@@ -281,7 +295,11 @@ mod tests {
     fn random_genome_is_full_and_reproducible() {
         let g = Genome::random(Task::Aggregation, 3);
         assert_eq!(g.links.len(), 17 * 3);
-        assert!(g.links.iter().all(|l| (-1.0..1.0).contains(&l.weight) && l.enabled));
+        assert!(
+            g.links
+                .iter()
+                .all(|l| (-1.0..1.0).contains(&l.weight) && l.enabled)
+        );
         assert_eq!(g, Genome::random(Task::Aggregation, 3));
         assert_ne!(g.hash(), Genome::random(Task::Aggregation, 4).hash());
         g.validate(Task::Aggregation, "t").unwrap();
@@ -292,22 +310,51 @@ mod tests {
     #[test]
     fn genome_for_the_other_task_is_refused() {
         let g = Genome::random(Task::ResourceSharing, 1);
-        let e = g.validate(Task::Aggregation, "rs.json").unwrap_err().to_string();
-        assert!(e.contains("rs.json") && e.contains("26 input") && e.contains("17"), "{e}");
+        let e = g
+            .validate(Task::Aggregation, "rs.json")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("rs.json") && e.contains("26 input") && e.contains("17"),
+            "{e}"
+        );
     }
 
     #[test]
     fn inconsistent_genomes_are_refused() {
         let mut g = Genome::random(Task::Aggregation, 1);
         g.links[0].target = 99;
-        assert!(g.validate(Task::Aggregation, "x").unwrap_err().to_string().contains("missing node 99"));
+        assert!(
+            g.validate(Task::Aggregation, "x")
+                .unwrap_err()
+                .to_string()
+                .contains("missing node 99")
+        );
         let mut g = Genome::random(Task::Aggregation, 1);
         g.links[1].innovation = g.links[0].innovation;
-        assert!(g.validate(Task::Aggregation, "x").unwrap_err().to_string().contains("twice"));
+        assert!(
+            g.validate(Task::Aggregation, "x")
+                .unwrap_err()
+                .to_string()
+                .contains("twice")
+        );
         let mut g = Genome::random(Task::Aggregation, 1);
         g.links[0].target = 3;
-        assert!(g.validate(Task::Aggregation, "x").unwrap_err().to_string().contains("targets input"));
-        assert!(Genome::from_json("{\"format\":1}", "f.json").unwrap_err().to_string().contains("f.json"));
-        assert!(matches!(Genome::load("random:x", Task::Aggregation), Err(GenomeError::BadSpec(_))));
+        assert!(
+            g.validate(Task::Aggregation, "x")
+                .unwrap_err()
+                .to_string()
+                .contains("targets input")
+        );
+        assert!(
+            Genome::from_json("{\"format\":1}", "f.json")
+                .unwrap_err()
+                .to_string()
+                .contains("f.json")
+        );
+        assert!(matches!(
+            Genome::load("random:x", Task::Aggregation),
+            Err(GenomeError::BadSpec(_))
+        ));
     }
 }

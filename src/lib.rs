@@ -2,17 +2,24 @@
 //! recorded sensor-effector traces (Gomes & Christensen, GECCO 2013).
 //!
 //! One module per stage: [`sim`] (the simulator), [`trace`] (trace batches and Parquet),
-//! [`simulate`] (the `simulate` command), plus the controller ([`genome`], [`network`]),
-//! the task definitions ([`task`]) and the seeded random streams ([`rng`]).
+//! [`simulate`] (the `simulate` command), [`characterise`] (state-count, average-state and
+//! domain characterisations of traces), [`distance`] (distance matrices), plus the
+//! controller ([`genome`], [`network`]), the task definitions ([`task`]) and the seeded
+//! random streams ([`rng`]).
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod bench_characterise;
+pub mod characterise;
 pub mod cli;
+pub mod distance;
+pub mod evolve;
 pub mod fmath;
 pub mod genome;
 pub mod neat;
 pub mod network;
 pub mod novelty;
+pub mod pipeline;
 pub mod rng;
 pub mod sim;
 pub mod simulate;

@@ -17,42 +17,74 @@ pub const SIGMOID_SLOPE: f64 = 4.9;
 
 /// A compiled network, shared (immutably) by all robots that run it.
 ///
-/// A node linked from at least half of the inputs keeps its input links as a dense row
-/// over all inputs (zeros where there is no link), summed with independent lanes; its
-/// other links, and all links of the other nodes, are kept sparse. Which form a node
-/// takes depends on the genome alone, so results are reproducible.
+/// Each non-input node keeps three link lists, each in innovation order: its links from
+/// inputs, its feed-forward links from other nodes, and its recurrent links (which read
+/// the previous step). A node's sum is the left fold `bias + Σ inputs + Σ nodes + Σ
+/// recurrent`, one fixed order, so a robot's activations do not depend on how many robots
+/// are evaluated together ([`Network::step`] or [`Network::step_batch`]).
 #[derive(Clone, Debug)]
 pub struct Network {
     n_inputs: usize,
     n_outputs: usize,
-    n_nodes: usize,
+    /// Number of non-input nodes (rows of the activation state).
+    n_rows: usize,
     /// Non-input nodes in evaluation order.
     order: Vec<NodeEval>,
-    /// Dense input rows (`n_inputs` weights each) of the nodes that have one.
-    dense: Vec<f64>,
-    /// Sparse feed-forward links, grouped by target in `order`: sources and weights.
+    /// Links from inputs, grouped by target in `order`: input index and weight.
+    in_src: Vec<u32>,
+    in_w: Vec<f64>,
+    /// Feed-forward links from non-input nodes, grouped by target: source row and weight.
     ff_src: Vec<u32>,
     ff_w: Vec<f64>,
-    /// Recurrent links, grouped by target in `order`: sources and weights.
+    /// Recurrent links, grouped by target: source row and weight.
     rec_src: Vec<u32>,
     rec_w: Vec<f64>,
 }
 
 #[derive(Clone, Copy, Debug)]
 struct NodeEval {
-    node: u32,
+    /// Row of the node in the activation state (dense index − number of inputs).
+    row: u32,
     bias: f64,
-    /// Offset of the node's dense input row in `dense`, or `u32::MAX`.
-    dense: u32,
+    in_end: u32,
     ff_end: u32,
     rec_end: u32,
 }
 
-/// The activation state of one robot's network.
+/// The activation state of one robot's network (see [`Network::step`]).
 #[derive(Clone, Debug)]
 pub struct NetState {
-    act: Vec<f64>,
+    cur: Vec<f64>,
     prev: Vec<f64>,
+}
+
+/// The activation states of one network for a group of robots that are evaluated
+/// together, one lane per robot (see [`Network::step_batch`]). Row `r` of the state
+/// holds node `r`'s activation in every lane.
+#[derive(Clone, Debug)]
+pub struct NetBatch {
+    lanes: usize,
+    cur: Vec<f64>,
+    prev: Vec<f64>,
+}
+
+/// Number of lanes [`Network::step_batch`] evaluates for `robots` robots: `robots`
+/// rounded up to a multiple of 4 (the padding lanes compute on zero inputs). An input
+/// buffer for [`Network::step_batch`] needs a row stride of at least this.
+pub fn lanes(robots: usize) -> usize {
+    robots.max(1).next_multiple_of(4)
+}
+
+impl NetBatch {
+    /// Number of lanes.
+    pub fn lanes(&self) -> usize {
+        self.lanes
+    }
+
+    /// Activations of output `k` in every lane (valid after a [`Network::step_batch`]).
+    pub fn output(&self, k: usize) -> &[f64] {
+        &self.cur[k * self.lanes..(k + 1) * self.lanes]
+    }
 }
 
 impl Network {
@@ -104,43 +136,38 @@ impl Network {
                 }
             }
         }
+        let ni = n_inputs as u32;
         let mut net = Network {
             n_inputs,
             n_outputs,
-            n_nodes,
+            n_rows: n_nodes - n_inputs,
             order: Vec::new(),
-            dense: Vec::new(),
+            in_src: Vec::new(),
+            in_w: Vec::new(),
             ff_src: Vec::new(),
             ff_w: Vec::new(),
             rec_src: Vec::new(),
             rec_w: Vec::new(),
         };
-        for i in topo.into_iter().filter(|&i| (i as usize) >= n_inputs) {
-            let ff = &in_ff[i as usize];
-            let from_inputs = ff.iter().filter(|l| (l.0 as usize) < n_inputs).count();
-            let mut dense = u32::MAX;
-            if n_inputs > 0 && 2 * from_inputs >= n_inputs {
-                dense = net.dense.len() as u32;
-                let mut row = vec![0.0; n_inputs.div_ceil(4) * 4];
-                for &(s, w) in ff.iter().filter(|l| (l.0 as usize) < n_inputs) {
-                    row[s as usize] += w;
-                }
-                net.dense.extend_from_slice(&row);
-            }
-            for &(s, w) in ff {
-                if dense == u32::MAX || (s as usize) >= n_inputs {
-                    net.ff_src.push(s);
+        for i in topo.into_iter().filter(|&i| i >= ni) {
+            for &(s, w) in &in_ff[i as usize] {
+                if s < ni {
+                    net.in_src.push(s);
+                    net.in_w.push(w);
+                } else {
+                    net.ff_src.push(s - ni);
                     net.ff_w.push(w);
                 }
             }
+            // Links cannot target inputs, so a recurrent link never leaves an input.
             for &(s, w) in &in_rec[i as usize] {
-                net.rec_src.push(s);
+                net.rec_src.push(s - ni);
                 net.rec_w.push(w);
             }
             net.order.push(NodeEval {
-                node: i,
+                row: i - ni,
                 bias: bias[i as usize],
-                dense,
+                in_end: net.in_src.len() as u32,
                 ff_end: net.ff_src.len() as u32,
                 rec_end: net.rec_src.len() as u32,
             });
@@ -161,81 +188,103 @@ impl Network {
     /// A fresh (all-zero) activation state.
     pub fn state(&self) -> NetState {
         NetState {
-            act: vec![0.0; self.n_nodes],
-            prev: vec![0.0; self.n_nodes],
+            cur: vec![0.0; self.n_rows],
+            prev: vec![0.0; self.n_rows],
+        }
+    }
+
+    /// Fresh (all-zero) activation states for `robots` robots evaluated together.
+    pub fn batch(&self, robots: usize) -> NetBatch {
+        let lanes = lanes(robots);
+        NetBatch {
+            lanes,
+            cur: vec![0.0; self.n_rows * lanes],
+            prev: vec![0.0; self.n_rows * lanes],
         }
     }
 
     /// One update: reads `inputs`, returns the output activations.
     pub fn step(&self, s: &mut NetState, inputs: &[f64], outputs: &mut [f64]) {
         assert_eq!(inputs.len(), self.n_inputs, "network input count");
-        assert_eq!(s.act.len(), self.n_nodes, "state of another network");
+        assert_eq!(s.cur.len(), self.n_rows, "state of another network");
         if self.has_recurrent() {
-            s.prev.copy_from_slice(&s.act);
+            std::mem::swap(&mut s.cur, &mut s.prev);
         }
-        s.act[..self.n_inputs].copy_from_slice(inputs);
-        let (mut f0, mut r0) = (0usize, 0usize);
+        self.eval::<1>(inputs, 1, &mut s.cur, &s.prev, 1, 0);
+        outputs.copy_from_slice(&s.cur[..self.n_outputs]);
+    }
+
+    /// One update of every lane of `s`: lane `r` reads input `k` at
+    /// `inputs[k·stride + r]` (`stride` ≥ [`NetBatch::lanes`]). Each lane computes
+    /// exactly what [`Network::step`] computes for the same inputs; read the outputs with
+    /// [`NetBatch::output`].
+    pub fn step_batch(&self, s: &mut NetBatch, inputs: &[f64], stride: usize) {
+        let lanes = s.lanes;
+        assert!(stride >= lanes, "input stride below the lane count");
+        assert!(
+            inputs.len() >= self.n_inputs.saturating_sub(1) * stride + lanes,
+            "network input buffer too short"
+        );
+        assert_eq!(s.cur.len(), self.n_rows * lanes, "state of another network");
+        if self.has_recurrent() {
+            std::mem::swap(&mut s.cur, &mut s.prev);
+        }
+        if lanes % 8 == 0 {
+            for o in (0..lanes).step_by(8) {
+                self.eval::<8>(inputs, stride, &mut s.cur, &s.prev, lanes, o);
+            }
+        } else {
+            for o in (0..lanes).step_by(4) {
+                self.eval::<4>(inputs, stride, &mut s.cur, &s.prev, lanes, o);
+            }
+        }
+    }
+
+    /// Evaluates every node for lanes `o..o + W`: input `k` of lane `o + j` is
+    /// `inputs[k·in_stride + o + j]`, row `r` of lane `o + j` is `cur[r·stride + o + j]`.
+    #[inline(always)]
+    fn eval<const W: usize>(
+        &self,
+        inputs: &[f64],
+        in_stride: usize,
+        cur: &mut [f64],
+        prev: &[f64],
+        stride: usize,
+        o: usize,
+    ) {
+        let lanes = |buf: &[f64], at: usize| -> [f64; W] {
+            *buf[at..at + W].as_array::<W>().expect("W lanes")
+        };
+        let (mut i0, mut f0, mut r0) = (0usize, 0usize, 0usize);
         for n in &self.order {
-            let (f1, r1) = (n.ff_end as usize, n.rec_end as usize);
-            let mut sum = n.bias;
-            if n.dense != u32::MAX {
-                let d = n.dense as usize;
-                sum += dense_dot(&self.dense[d..d + self.n_inputs.div_ceil(4) * 4], inputs);
+            let (i1, f1, r1) = (n.in_end as usize, n.ff_end as usize, n.rec_end as usize);
+            let mut acc = [n.bias; W];
+            for (&s, &w) in self.in_src[i0..i1].iter().zip(&self.in_w[i0..i1]) {
+                let x = lanes(inputs, s as usize * in_stride + o);
+                for j in 0..W {
+                    acc[j] += w * x[j];
+                }
             }
-            if f1 > f0 {
-                // SAFETY: sources are dense indices < n_nodes = act.len() (asserted above).
-                sum += unsafe { dot(&self.ff_src[f0..f1], &self.ff_w[f0..f1], &s.act) };
+            for (&s, &w) in self.ff_src[f0..f1].iter().zip(&self.ff_w[f0..f1]) {
+                let x = lanes(cur, s as usize * stride + o);
+                for j in 0..W {
+                    acc[j] += w * x[j];
+                }
             }
-            if r1 > r0 {
-                // SAFETY: as above; prev.len() = act.len().
-                sum += unsafe { dot(&self.rec_src[r0..r1], &self.rec_w[r0..r1], &s.prev) };
+            for (&s, &w) in self.rec_src[r0..r1].iter().zip(&self.rec_w[r0..r1]) {
+                let x = lanes(prev, s as usize * stride + o);
+                for j in 0..W {
+                    acc[j] += w * x[j];
+                }
             }
-            s.act[n.node as usize] = sigmoid(sum);
-            f0 = f1;
-            r0 = r1;
-        }
-        outputs.copy_from_slice(&s.act[self.n_inputs..self.n_inputs + self.n_outputs]);
-    }
-}
-
-/// Dot product with four lanes (a fixed order). `w` holds whole chunks of four (the
-/// row is zero-padded); `x` may be shorter than `w` by up to three values.
-#[inline]
-fn dense_dot(w: &[f64], x: &[f64]) -> f64 {
-    let (wc, _) = w.as_chunks::<4>();
-    let (xc, xr) = x.as_chunks::<4>();
-    let mut acc = [0.0f64; 4];
-    for (a, b) in wc.iter().zip(xc) {
-        for j in 0..4 {
-            acc[j] += a[j] * b[j];
+            let at = n.row as usize * stride + o;
+            let out = cur[at..at + W].as_mut_array::<W>().expect("W lanes");
+            for j in 0..W {
+                out[j] = sigmoid(acc[j]);
+            }
+            (i0, f0, r0) = (i1, f1, r1);
         }
     }
-    if let Some(a) = wc.get(xc.len()) {
-        for (j, b) in xr.iter().enumerate() {
-            acc[j] += a[j] * b;
-        }
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3])
-}
-
-/// Σ w·act[src] with four independent accumulators (a fixed summation order, so results
-/// are reproducible; the order only differs from a left fold in rounding).
-///
-/// # Safety
-/// Every value of `src` must be a valid index of `act`. [`Network::new`] builds sources
-/// below `n_nodes`, and [`Network::step`] asserts that the state has `n_nodes` values.
-#[inline]
-unsafe fn dot(src: &[u32], w: &[f64], act: &[f64]) -> f64 {
-    debug_assert!(src.iter().all(|&i| (i as usize) < act.len()));
-    let n = src.len().min(w.len());
-    let mut acc = [0.0f64; 4];
-    for k in 0..n {
-        // SAFETY: k < n ≤ src.len(), w.len(); src values < act.len() (contract).
-        unsafe {
-            acc[k & 3] += *w.get_unchecked(k) * *act.get_unchecked(*src.get_unchecked(k) as usize);
-        }
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
 /// The steepened logistic function of NEAT, `1/(1+e^(−4.9x))`, with [`crate::fmath::exp`].

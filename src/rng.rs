@@ -84,7 +84,9 @@ mod tests {
 
     #[test]
     fn streams_are_reproducible_and_distinct() {
-        let a: Vec<u64> = (0..4).map(|_| stream(7, Purpose::Genome, &[1]).next_u64()).collect();
+        let a: Vec<u64> = (0..4)
+            .map(|_| stream(7, Purpose::Genome, &[1]).next_u64())
+            .collect();
         assert!(a.windows(2).all(|w| w[0] == w[1]));
         let b = stream(7, Purpose::Genome, &[2]).next_u64();
         let c = stream(7, Purpose::InitialConditions, &[1]).next_u64();

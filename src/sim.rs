@@ -8,7 +8,7 @@
 
 use serde::Serialize;
 
-use crate::network::{NetState, Network};
+use crate::network::{NetBatch, NetState, Network};
 use crate::rng::{Purpose, stream};
 use crate::task::{N_OUTPUTS, SECTORS, Task};
 use crate::trace::TraceBatch;
@@ -132,13 +132,40 @@ pub fn initial_poses(task: Task, condition_seed: u64) -> Vec<Pose> {
 
 /// What drives the robots: given a robot's sensor values, set its three effectors.
 pub trait Controller {
-    /// Called once per alive robot per step, in robot order.
+    /// Called once per alive robot per step, in robot order (by the default
+    /// [`Controller::act_all`]).
     fn act(&mut self, robot: usize, inputs: &[f64], outputs: &mut [f64; N_OUTPUTS]);
+
+    /// Sets the effectors of every alive robot of one step. `inputs` holds
+    /// `n_inputs · stride` values, sensor `k` of robot `i` at `inputs[k·stride + i]`; `outputs[i]` of dead robots is ignored (the world sets the
+    /// dead values), and a dead robot never comes back to life, so a controller may
+    /// compute it anyway. The default calls [`Controller::act`] for each alive robot in
+    /// robot order.
+    fn act_all(
+        &mut self,
+        alive: &[bool],
+        inputs: &[f64],
+        stride: usize,
+        outputs: &mut [[f64; N_OUTPUTS]],
+    ) {
+        let mut buf = vec![0.0; inputs.len() / stride.max(1)];
+        for (i, o) in outputs.iter_mut().enumerate() {
+            if alive[i] {
+                for (k, v) in buf.iter_mut().enumerate() {
+                    *v = inputs[k * stride + i];
+                }
+                self.act(i, &buf, o);
+            }
+        }
+    }
 }
 
-/// One network, with its own activation state per robot.
+/// One network driving all robots, with its own activation state per robot; the robots
+/// of a step are evaluated together ([`Network::step_batch`]).
 pub struct NetController<'a> {
     net: &'a Network,
+    batch: NetBatch,
+    /// Per-robot states, used only by [`Controller::act`].
     states: Vec<NetState>,
 }
 
@@ -147,15 +174,36 @@ impl<'a> NetController<'a> {
     pub fn new(net: &'a Network, robots: usize) -> Self {
         NetController {
             net,
-            states: (0..robots).map(|_| net.state()).collect(),
+            batch: net.batch(robots),
+            states: Vec::new(),
         }
     }
 }
 
 impl Controller for NetController<'_> {
-    #[inline]
+    /// One robot on its own state (independent of [`Controller::act_all`]'s states; a
+    /// controller should be driven by one or the other).
     fn act(&mut self, robot: usize, inputs: &[f64], outputs: &mut [f64; N_OUTPUTS]) {
+        if self.states.len() <= robot {
+            self.states.resize_with(robot + 1, || self.net.state());
+        }
         self.net.step(&mut self.states[robot], inputs, outputs);
+    }
+
+    fn act_all(
+        &mut self,
+        alive: &[bool],
+        inputs: &[f64],
+        stride: usize,
+        outputs: &mut [[f64; N_OUTPUTS]],
+    ) {
+        self.net.step_batch(&mut self.batch, inputs, stride);
+        let (l, r, h) = (self.batch.output(0), self.batch.output(1), self.batch.output(2));
+        for (i, o) in outputs.iter_mut().enumerate() {
+            if alive[i] {
+                *o = [l[i], r[i], h[i]];
+            }
+        }
     }
 }
 
@@ -185,8 +233,10 @@ pub struct World {
     pub energy: Vec<f64>,
     /// The robot holding the charging station, if any.
     pub charger: Option<usize>,
-    /// Scratch: sensor values of every robot, `n × n_inputs`.
+    /// Scratch: sensor values of every robot, sensor `k` of robot `i` at `k·stride + i`.
     inputs: Vec<f64>,
+    /// Row stride of `inputs` ([`crate::network::lanes`] of the robot count).
+    stride: usize,
     /// Scratch: effectors of every robot.
     outputs: Vec<[f64; N_OUTPUTS]>,
 }
@@ -305,7 +355,8 @@ impl World {
             alive: vec![true; n],
             energy: vec![ENERGY_MAX; n],
             charger: None,
-            inputs: vec![0.0; n * task.n_inputs()],
+            inputs: vec![0.0; crate::network::lanes(n) * task.n_inputs()],
+            stride: crate::network::lanes(n),
             outputs: vec![[0.0; N_OUTPUTS]; n],
         }
     }
@@ -322,56 +373,105 @@ impl World {
 
     /// Sensor values of robot `i` at the current poses, in the task's input order.
     pub fn sense(&self, i: usize, inp: &mut [f64]) {
+        let mut all = vec![0.0; self.inputs.len()];
+        self.sense_all(&mut all);
+        for (k, v) in inp.iter_mut().enumerate() {
+            *v = all[k * self.stride + i];
+        }
+    }
+
+    /// Sensor values of every robot at the current poses: sensor `k` of robot `i` at
+    /// `inp[k·stride + i]`. Each pair of robots is visited once; the values are exactly
+    /// those of a robot-by-robot computation (negating a difference is exact).
+    fn sense_all(&self, inp: &mut [f64]) {
+        let n = self.len();
+        let st = self.stride;
         inp.fill(0.0);
-        if !self.alive[i] {
-            return;
-        }
-        let (cx, cy, c, s) = (self.x[i], self.y[i], self.cos[i], self.sin[i]);
         let reach = RADIUS + WALL_RANGE;
-        let (wall, rest) = inp.split_at_mut(SECTORS);
-        if cx < reach {
-            wall_sectors(cx, cy, c, s, (0.0, 0.0), (0.0, 1.0), wall);
-        }
-        if ARENA - cx < reach {
-            wall_sectors(cx, cy, c, s, (ARENA, 0.0), (0.0, 1.0), wall);
-        }
-        if cy < reach {
-            wall_sectors(cx, cy, c, s, (0.0, 0.0), (1.0, 0.0), wall);
-        }
-        if ARENA - cy < reach {
-            wall_sectors(cx, cy, c, s, (0.0, ARENA), (1.0, 0.0), wall);
-        }
-        let (robot, rest) = rest.split_at_mut(SECTORS);
-        let far = 2.0 * RADIUS + ROBOT_RANGE;
-        let mut near = 0usize;
-        for j in 0..self.len() {
-            if j == i {
+        for i in 0..n {
+            let (cx, cy) = (self.x[i], self.y[i]);
+            if !self.alive[i]
+                || (cx >= reach && cy >= reach && ARENA - cx >= reach && ARENA - cy >= reach)
+            {
                 continue;
             }
-            let (dx, dy) = (self.x[j] - cx, self.y[j] - cy);
-            let d2 = dx * dx + dy * dy;
-            if d2 >= far * far {
-                continue;
+            let (c, s) = (self.cos[i], self.sin[i]);
+            let mut wall = [0.0; SECTORS];
+            if cx < reach {
+                wall_sectors(cx, cy, c, s, (0.0, 0.0), (0.0, 1.0), &mut wall);
             }
-            let gap = d2.sqrt() - 2.0 * RADIUS;
+            if ARENA - cx < reach {
+                wall_sectors(cx, cy, c, s, (ARENA, 0.0), (0.0, 1.0), &mut wall);
+            }
+            if cy < reach {
+                wall_sectors(cx, cy, c, s, (0.0, 0.0), (1.0, 0.0), &mut wall);
+            }
+            if ARENA - cy < reach {
+                wall_sectors(cx, cy, c, s, (0.0, ARENA), (1.0, 0.0), &mut wall);
+            }
+            for (k, &v) in wall.iter().enumerate() {
+                inp[k * st + i] = v;
+            }
+        }
+        let far2 = (2.0 * RADIUS + ROBOT_RANGE) * (2.0 * RADIUS + ROBOT_RANGE);
+        let rest = 2 * SECTORS * st;
+        // Aggregation counts each robot's neighbours in its `near` slot (exact in f64).
+        let count_near = self.task == Task::Aggregation;
+        // Robot i sees robot j at direction (dx, dy) in its frame; j sees i at (−dx, −dy).
+        let see = |inp: &mut [f64], i: usize, dx: f64, dy: f64, pr: f64, pw: f64| {
+            let (c, s) = (self.cos[i], self.sin[i]);
             let k = sector(dx * c + dy * s, dy * c - dx * s);
-            robot[k] = robot[k].max(proximity(gap, ROBOT_RANGE));
-            near += 1;
-            if gap < WALL_RANGE {
-                wall[k] = wall[k].max(proximity(gap, WALL_RANGE));
+            let r = &mut inp[(SECTORS + k) * st + i];
+            *r = r.max(pr);
+            let w = &mut inp[k * st + i];
+            *w = w.max(pw);
+        };
+        for i in 0..n {
+            let (cx, cy) = (self.x[i], self.y[i]);
+            for j in i + 1..n {
+                let (dx, dy) = (self.x[j] - cx, self.y[j] - cy);
+                let d2 = dx * dx + dy * dy;
+                if d2 >= far2 {
+                    continue;
+                }
+                let gap = d2.sqrt() - 2.0 * RADIUS;
+                // proximity(gap, WALL_RANGE) is 0 beyond the wall range, so the max is a
+                // no-op there: no branch needed.
+                let (pr, pw) = (proximity(gap, ROBOT_RANGE), proximity(gap, WALL_RANGE));
+                if self.alive[i] {
+                    see(inp, i, dx, dy, pr, pw);
+                }
+                if self.alive[j] {
+                    see(inp, j, -dx, -dy, pr, pw);
+                }
+                if count_near {
+                    inp[rest + i] += 1.0;
+                    inp[rest + j] += 1.0;
+                }
             }
         }
         match self.task {
-            Task::Aggregation => rest[0] = near as f64 / (self.len() - 1).max(1) as f64,
-            Task::ResourceSharing => {
-                let (dx, dy) = (STATION.0 - cx, STATION.1 - cy);
-                let d = (dx * dx + dy * dy).sqrt();
-                if d < STATION_RANGE {
-                    let k = sector(dx * c + dy * s, dy * c - dx * s);
-                    rest[k] = proximity(d, STATION_RANGE);
+            Task::Aggregation => {
+                let denom = (n - 1).max(1) as f64;
+                for (v, &alive) in inp[rest..rest + n].iter_mut().zip(&self.alive) {
+                    *v = if alive { *v / denom } else { 0.0 };
                 }
-                rest[SECTORS] = if d < STATION_RADIUS { 1.0 } else { 0.0 };
-                rest[SECTORS + 1] = self.energy[i] / ENERGY_MAX;
+            }
+            Task::ResourceSharing => {
+                for i in 0..n {
+                    if !self.alive[i] {
+                        continue;
+                    }
+                    let (c, s) = (self.cos[i], self.sin[i]);
+                    let (dx, dy) = (STATION.0 - self.x[i], STATION.1 - self.y[i]);
+                    let d = (dx * dx + dy * dy).sqrt();
+                    if d < STATION_RANGE {
+                        let k = sector(dx * c + dy * s, dy * c - dx * s);
+                        inp[rest + k * st + i] = proximity(d, STATION_RANGE);
+                    }
+                    inp[rest + SECTORS * st + i] = if d < STATION_RADIUS { 1.0 } else { 0.0 };
+                    inp[rest + (SECTORS + 1) * st + i] = self.energy[i] / ENERGY_MAX;
+                }
             }
         }
     }
@@ -405,19 +505,15 @@ impl World {
         out: &mut TraceBatch,
     ) {
         let n = self.len();
-        let ni = self.task.n_inputs();
         let mut inputs = std::mem::take(&mut self.inputs);
-        for i in 0..n {
-            let inp = &mut inputs[i * ni..(i + 1) * ni];
-            self.sense(i, inp);
-            self.outputs[i] = if self.alive[i] {
-                let mut o = [0.0; N_OUTPUTS];
-                ctrl.act(i, inp, &mut o);
-                o
-            } else {
-                [0.5, 0.5, 1.0]
-            };
+        self.sense_all(&mut inputs);
+        ctrl.act_all(&self.alive, &inputs, self.stride, &mut self.outputs);
+        for (o, &alive) in self.outputs.iter_mut().zip(&self.alive) {
+            if !alive {
+                *o = [0.5, 0.5, 1.0];
+            }
         }
+        debug_assert_eq!(self.outputs.len(), n);
         self.record(&inputs, step, ids, out);
         self.inputs = inputs;
         self.advance();
@@ -427,7 +523,7 @@ impl World {
     /// robots, so each column's buffer is touched once per step).
     fn record(&self, inputs: &[f64], step: u32, ids: (u32, u32), out: &mut TraceBatch) {
         let n = self.len();
-        let ni = self.task.n_inputs();
+        let st = self.stride;
         out.individual.extend(std::iter::repeat_n(ids.0, n));
         out.sim.extend(std::iter::repeat_n(ids.1, n));
         out.step.extend(std::iter::repeat_n(step, n));
@@ -440,7 +536,7 @@ impl World {
         }
         out.alive.extend_from_slice(&self.alive);
         for (c, col) in out.sensors.iter_mut().enumerate() {
-            col.extend((0..n).map(|i| inputs[i * ni + c] as f32));
+            col.extend(inputs[c * st..c * st + n].iter().map(|&v| v as f32));
         }
         for (c, col) in out.effectors.iter_mut().enumerate() {
             col.extend(self.outputs.iter().map(|o| o[c] as f32));

@@ -182,8 +182,9 @@ pub fn check_output_path(out: &std::path::Path) -> Result<PathBuf, SimulateError
     if let Some(p) = parent
         && !p.is_dir()
     {
+        let what = if p.exists() { "is not a directory" } else { "does not exist" };
         return Err(SimulateError::Param(format!(
-            "--out {}: directory {} does not exist",
+            "--out {}: {} {what}",
             out.display(),
             p.display()
         )));

@@ -36,7 +36,7 @@ pub enum TraceError {
         source: std::io::Error,
     },
     /// The Parquet or Arrow layer refused the file.
-    #[error("{path}: not a readable Parquet trace: {message}")]
+    #[error("{path}: Parquet: {message}")]
     Parquet {
         /// File at fault.
         path: PathBuf,

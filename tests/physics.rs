@@ -99,6 +99,40 @@ fn full_speed(_: usize, _: &[f64]) -> [f64; 3] {
 // Kinematics and collisions (section 2).
 
 #[test]
+fn initial_conditions_are_in_range_and_separated() {
+    for task in Task::ALL {
+        let (mut sx, mut sy, mut sh, mut n) = (0.0, 0.0, 0.0, 0.0);
+        for seed in 0..2000u64 {
+            let p = initial_poses(task, seed);
+            assert_eq!(p.len(), task.robots());
+            assert_eq!(p, initial_poses(task, seed), "deterministic");
+            for (i, a) in p.iter().enumerate() {
+                assert!(
+                    (0.1..2.9).contains(&a.x) && (0.1..2.9).contains(&a.y),
+                    "{a:?}"
+                );
+                assert!((0.0..TAU).contains(&a.heading), "{a:?}");
+                for b in &p[i + 1..] {
+                    let d = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
+                    assert!(d >= 0.13, "{task} seed {seed}: centres {d} apart");
+                }
+                sx += a.x;
+                sy += a.y;
+                sh += a.heading;
+                n += 1.0;
+            }
+        }
+        // Uniform draws: the means sit near the middle of their ranges (fixed seeds, so
+        // this is deterministic; the bounds are many standard errors wide).
+        assert!(
+            (sx / n - 1.5).abs() < 0.05 && (sy / n - 1.5).abs() < 0.05,
+            "{task}"
+        );
+        assert!((sh / n - PI).abs() < 0.1, "{task}");
+    }
+}
+
+#[test]
 fn straight_driving_at_full_speed_covers_1_2_m_in_10_s() {
     for (task, start, heading) in [
         (Task::Aggregation, (0.5, 1.5), 0.0),
@@ -612,10 +646,10 @@ fn a_stopped_robot_loses_5_units_per_second() {
         }
         // Row t holds the energy before step t's drain: 1000 − 0.5·t; s_energy = energy/1000.
         let s_energy = b.value_column(Task::ResourceSharing, "s_energy").unwrap();
-        for r in 0..b.len() {
-            let want = 1000.0 - 0.5 * b.step[r] as f64;
-            assert_eq!(b.energy[r] as f64, want);
-            assert_close(s_energy[r] as f64, want / 1000.0, 1e-6, "s_energy");
+        for ((&t, &e), &s) in b.step.iter().zip(&b.energy).zip(s_energy) {
+            let want = 1000.0 - 0.5 * t as f64;
+            assert_eq!(e as f64, want);
+            assert_close(s as f64, want / 1000.0, 1e-6, "s_energy");
         }
     }
 }
@@ -838,8 +872,8 @@ fn robots_that_never_move_die_at_200_s_and_score_0_04002() {
         let mut b = TraceBatch::with_capacity(task, 0);
         let w = sim::simulate(task, &mut still, &poses, 2500, (0, 0), &mut b);
         assert!(w.alive.iter().all(|a| !a));
-        for i in 0..3 {
-            assert_eq!((w.x[i], w.y[i]), (poses[i].x, poses[i].y));
+        for (i, p) in poses.iter().enumerate() {
+            assert_eq!((w.x[i], w.y[i]), (p.x, p.y));
         }
         for r in 0..b.len() {
             let t = b.step[r];

@@ -22,16 +22,28 @@ fn schema_file() -> Value {
     serde_json::from_str(&text).expect("schemas/trace.json is JSON")
 }
 
-/// A fresh, empty directory under the system temp dir, unique to this test.
-fn temp_dir(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!(
-        "swarmtrace-schema-{tag}-{}-{:?}",
-        std::process::id(),
-        std::thread::current().id()
-    ));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh, empty directory under the system temp dir, unique to this test, removed on
+/// drop (also when the test fails).
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(tag: &str) -> TempDir {
+        let dir =
+            std::env::temp_dir().join(format!("swarmtrace-schema-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+
+    fn join(&self, name: impl AsRef<Path>) -> PathBuf {
+        self.0.join(name)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 /// Checks an Arrow schema against the column list of `schemas/trace.json` for `task`:
@@ -160,7 +172,7 @@ fn simulate_batches(task: Task, sims: u32, steps: u32) -> Vec<TraceBatch> {
 
 #[test]
 fn trace_round_trips_through_parquet() {
-    let dir = temp_dir("roundtrip");
+    let dir = TempDir::new("roundtrip");
     for task in Task::ALL {
         let batches = simulate_batches(task, 3, 40);
         let rows = 40 * task.robots();
@@ -174,7 +186,7 @@ fn trace_round_trips_through_parquet() {
         let meta = serde_json::json!({"task": task.name(), "note": "round trip"});
         let mut w = TraceWriter::create(&path, task, &meta).unwrap();
         for b in &batches {
-            w.write(b).unwrap();
+            w.write(b.clone()).unwrap();
         }
         assert_eq!(w.rows(), (3 * rows) as u64);
         let size = w.finish().unwrap();
@@ -210,12 +222,11 @@ fn trace_round_trips_through_parquet() {
             }
         }
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn simulate_run_writes_the_simulations_and_their_provenance() {
-    let dir = temp_dir("provenance");
+    let dir = TempDir::new("provenance");
     for task in Task::ALL {
         let genome = Genome::random(task, 11);
         let cfg = SimulateConfig {
@@ -285,8 +296,9 @@ fn simulate_run_writes_the_simulations_and_their_provenance() {
             .key_value_metadata()
             .unwrap();
         let fit = kv.iter().find(|k| k.key == FITNESS_KEY).unwrap();
-        // Parsed with Rust's correctly rounding float parser: serde_json without its
-        // `float_roundtrip` feature may be one ulp off on shortest-representation floats.
+        // Parsed with Rust's correctly rounding float parser, so that the check does not
+        // depend on serde_json's float features (without `float_roundtrip` it may be one
+        // ulp off on shortest-representation floats).
         let text = fit.value.as_deref().unwrap().trim();
         let fit: Vec<f64> = text
             .strip_prefix('[')
@@ -297,5 +309,4 @@ fn simulate_run_writes_the_simulations_and_their_provenance() {
             .collect();
         assert_eq!(fit, report.fitness, "{task}: {FITNESS_KEY}");
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -1,0 +1,252 @@
+//! `swarmtrace bench-characterise`: throughput of the characterisation and distance stages.
+//!
+//! Figures: robot-steps per second of each measure on in-memory batches (the evolution
+//! loop's path) and through the `characterise` command from a Parquet trace (decoding,
+//! hashing the file and writing the output included), on one thread and on all; the
+//! decoding alone as the ceiling; and the time of a 200 × 700 distance matrix of each kind.
+//! The conditions are printed alongside.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Result;
+
+use crate::characterise::command::{CharacteriseConfig, run as characterise_run};
+use crate::characterise::io::{ProjectedTrace, measure_columns};
+use crate::characterise::{
+    AverageStateParams, Canonical, Measure, StateCountParams, StateCounts, sim_partials,
+};
+use crate::distance::{DistanceKind, state_count_matrix, vector_matrix};
+use crate::genome::Genome;
+use crate::network::Network;
+use crate::rng::{Purpose, stream};
+use crate::sim::simulate_network;
+use crate::simulate::condition_seed;
+use crate::task::Task;
+use crate::trace::{TraceBatch, TraceWriter, created_by};
+
+/// Arguments of `swarmtrace bench-characterise`.
+#[derive(Debug, clap::Args)]
+pub struct BenchCharacteriseArgs {
+    /// Individuals in the benchmark trace.
+    #[arg(long, default_value_t = 4)]
+    pub individuals: u32,
+    /// Simulations per individual.
+    #[arg(long, default_value_t = 5)]
+    pub sims: u32,
+    /// Steps per simulation.
+    #[arg(long, default_value_t = crate::sim::DEFAULT_STEPS)]
+    pub steps: u32,
+    /// Repetitions of each timing (the best is reported).
+    #[arg(long, default_value_t = 3)]
+    pub reps: u32,
+    /// Only this task (default: both).
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Matrix rows (population).
+    #[arg(long, default_value_t = 200)]
+    pub population: u32,
+    /// Extra matrix columns (archive).
+    #[arg(long, default_value_t = 500)]
+    pub archive: u32,
+    /// States per synthetic state-count map (at T = 0.01 a map holds at most 99).
+    #[arg(long, default_value_t = 99)]
+    pub map_states: u32,
+}
+
+/// Best wall time of `reps` runs of `f`, seconds.
+fn best(reps: u32, mut f: impl FnMut()) -> f64 {
+    (0..reps.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn rate_line(label: &str, robot_steps: u64, s: f64) {
+    println!(
+        "{label:<62} {:>8.2} M robot-steps/s  ({:.1} ms)",
+        robot_steps as f64 / s / 1e6,
+        s * 1e3
+    );
+}
+
+/// Simulates the benchmark population in memory, one batch per simulation.
+fn simulate_batches(task: Task, a: &BenchCharacteriseArgs) -> Vec<TraceBatch> {
+    use rayon::prelude::*;
+    let jobs: Vec<(u32, u32)> = (0..a.individuals)
+        .flat_map(|i| (0..a.sims).map(move |k| (i, k)))
+        .collect();
+    jobs.par_iter()
+        .map(|&(i, k)| {
+            let net = Network::new(&Genome::random(task, 100 + i as u64));
+            let mut b = TraceBatch::with_capacity(task, a.steps as usize * task.robots());
+            simulate_network(task, &net, condition_seed(7, k), a.steps, (i, k), &mut b);
+            b
+        })
+        .collect()
+}
+
+fn write_trace(path: &Path, task: Task, a: &BenchCharacteriseArgs, batches: &[TraceBatch]) -> Result<u64> {
+    let meta = serde_json::json!({
+        "task": task.name(),
+        "software": created_by(),
+        "steps": a.steps,
+        "sims": a.sims,
+        "robots": task.robots(),
+        "bench": "bench-characterise",
+    });
+    let mut w = TraceWriter::create(path, task, &meta)?;
+    for b in batches {
+        w.write(b.clone())?;
+    }
+    Ok(w.finish()?)
+}
+
+/// Runs the benchmark and prints its figures.
+pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
+    let tasks: Vec<Task> = match &a.task {
+        Some(t) => vec![crate::cli::parse_task(t)?],
+        None => Task::ALL.to_vec(),
+    };
+    let threads = rayon::current_num_threads();
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    println!(
+        "swarmtrace bench-characterise: {} individuals x {} sims x {} steps per task; best of {} \
+         runs; rayon threads available: {threads}; {}",
+        a.individuals,
+        a.sims,
+        a.steps,
+        a.reps,
+        created_by()
+    );
+    let dir = std::env::temp_dir().join(format!("swarmtrace-bench-char-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let measures = [
+        Measure::StateCount(StateCountParams::default()),
+        Measure::AverageState(AverageStateParams { windows: 10 }),
+        Measure::AverageState(AverageStateParams { windows: 50 }),
+        Measure::Domain,
+    ];
+    let label = |m: &Measure| match m {
+        Measure::StateCount(p) => format!("state-count K={} T={}", p.k, p.filter),
+        Measure::AverageState(p) => format!("average-state W={}", p.windows),
+        Measure::Domain => "domain".to_string(),
+    };
+    for &task in &tasks {
+        let batches = simulate_batches(task, &a);
+        let rs: u64 = batches.iter().map(|b| b.len() as u64).sum();
+        let trace = dir.join(format!("{task}.parquet"));
+        let bytes = write_trace(&trace, task, &a, &batches)?;
+        let canon = Canonical::for_task(task);
+        println!(
+            "\n{task}: {} robots, {rs} robot-steps, canonical vector of {} from {} columns; \
+             trace {bytes} bytes, {} row groups",
+            task.robots(),
+            canon.len(),
+            canon.columns().len(),
+            batches.len()
+        );
+        for m in &measures {
+            let s = one.install(|| {
+                best(a.reps, || {
+                    for b in &batches {
+                        std::hint::black_box(sim_partials(b, &canon, m).expect("valid batch"));
+                    }
+                })
+            });
+            rate_line(&format!("{}: in memory, 1 thread", label(m)), rs, s);
+        }
+        for m in &measures[..2] {
+            let cols = measure_columns(task, m);
+            let pt = ProjectedTrace::open(&trace, task, &cols)?;
+            let s = one.install(|| {
+                best(a.reps, || {
+                    let mut b = TraceBatch::default();
+                    for g in 0..pt.num_row_groups() {
+                        pt.read_row_group(g, &mut b).expect("readable trace");
+                        std::hint::black_box(&b);
+                    }
+                })
+            });
+            rate_line(
+                &format!("{}: decoding the {} columns only, 1 thread", label(m), cols.len()),
+                rs,
+                s,
+            );
+        }
+        for m in &measures {
+            let cfg = CharacteriseConfig {
+                traces: trace.clone(),
+                measure: *m,
+                out: dir.join("chars.parquet"),
+            };
+            let s1 = one.install(|| best(a.reps, || drop(characterise_run(&cfg).expect("runs"))));
+            rate_line(&format!("{}: from Parquet (command), 1 thread", label(m)), rs, s1);
+            let sn = best(a.reps, || drop(characterise_run(&cfg).expect("runs")));
+            rate_line(
+                &format!("{}: from Parquet (command), {threads} threads", label(m)),
+                rs,
+                sn,
+            );
+        }
+        bench_matrices(&a, task, threads, &one);
+    }
+    std::fs::remove_dir_all(&dir)?;
+    Ok(())
+}
+
+fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &rayon::ThreadPool) {
+    let (p, arch) = (a.population as usize, a.archive as usize);
+    let mut r = stream(1, Purpose::Reproduction, &[u64::MAX - 1]);
+    // State maps: `map_states` states drawn from a pool of 4 · map_states, so that pairs
+    // share about a quarter of their states; counts uniform.
+    let pool = 4 * a.map_states as u64;
+    let maps: Vec<StateCounts> = (0..p + arch)
+        .map(|_| {
+            let mut m = std::collections::BTreeMap::new();
+            while m.len() < a.map_states as usize {
+                m.insert(r.below(pool) as u32 * 2_654_435_761u32, r.uniform(0.01, 50.0));
+            }
+            StateCounts {
+                states: m.into_iter().collect(),
+            }
+        })
+        .collect();
+    let vectors = |len: usize, r: &mut crate::rng::Stream| -> Vec<Vec<f64>> {
+        (0..p + arch)
+            .map(|_| (0..len).map(|_| r.unit()).collect())
+            .collect()
+    };
+    let as50 = vectors(Canonical::for_task(task).len() * 50, &mut r);
+    let dd = vectors(crate::characterise::domain_names(task).len(), &mut r);
+    println!(
+        "{task}: distance matrices {p} x {} (population x (population + archive))",
+        p + arch
+    );
+    let report = |name: String, f: &(dyn Fn() + Sync)| {
+        let s1 = one.install(|| best(a.reps, f));
+        let sn = best(a.reps, f);
+        println!(
+            "{name:<62} {:>8.2} ms on 1 thread, {:>7.2} ms on {threads}",
+            s1 * 1e3,
+            sn * 1e3
+        );
+    };
+    report(
+        format!("bray-curtis, maps of {} states", a.map_states),
+        &|| drop(std::hint::black_box(state_count_matrix(&maps[..p], &maps[p..]))),
+    );
+    report(format!("manhattan, average-state W=50 ({} values)", as50[0].len()), &|| {
+        drop(std::hint::black_box(
+            vector_matrix(DistanceKind::Manhattan, &as50[..p], &as50[p..]).expect("lengths"),
+        ))
+    });
+    report(format!("euclidean, domain ({} values)", dd[0].len()), &|| {
+        drop(std::hint::black_box(
+            vector_matrix(DistanceKind::Euclidean, &dd[..p], &dd[p..]).expect("lengths"),
+        ))
+    });
+}

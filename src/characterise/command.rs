@@ -1,0 +1,300 @@
+//! The `characterise` command: one characterisation per individual of a recorded trace,
+//! streamed row group by row group.
+//!
+//! Row groups (one simulation each, as `simulate` writes them) are decoded and
+//! characterised in windows of as many row groups as rayon has threads; the per-simulation
+//! partials are then merged in file order, one individual at a time. Memory is bounded by
+//! one window of row groups plus one individual's partials, and the output does not
+//! depend on the thread count.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use rayon::prelude::*;
+
+use super::io::{
+    CharMeta, CharWriter, CharacteriseError, ProjectedTrace, SourceInfo, check_output_path,
+    file_blake3, measure_columns,
+};
+use super::{
+    AverageStateParams, Canonical, FilterStage, Measure, SimPartial, StateCountParams,
+    merge_partials, sim_partials,
+};
+use crate::trace::{META_KEY as TRACE_META_KEY, TraceBatch, TraceReader, created_by};
+
+/// Arguments of `swarmtrace characterise`.
+#[derive(Debug, clap::Args)]
+pub struct CharacteriseArgs {
+    /// The trace (Parquet, as written by `simulate`).
+    #[arg(long)]
+    pub traces: PathBuf,
+    /// The measure: state-count, average-state or domain.
+    #[arg(long)]
+    pub measure: String,
+    /// State count: discretisation levels K, 2..=255 [default: 3].
+    #[arg(long)]
+    pub k: Option<u32>,
+    /// State count: filter threshold T in [0, 1) [default: 0.01].
+    #[arg(long)]
+    pub filter: Option<f64>,
+    /// State count: where the filter applies, merged or per-sim [default: merged].
+    #[arg(long)]
+    pub filter_stage: Option<String>,
+    /// Average state: number of time windows W, dividing the steps [default: 10].
+    #[arg(long)]
+    pub windows: Option<u32>,
+    /// Output Parquet file.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// A validated `characterise` command.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CharacteriseConfig {
+    /// The trace to read.
+    pub traces: PathBuf,
+    /// The measure and its parameters (validated).
+    pub measure: Measure,
+    /// The output file.
+    pub out: PathBuf,
+}
+
+impl CharacteriseArgs {
+    /// Turns the flags into a validated configuration; flags of another measure are
+    /// refused rather than ignored.
+    pub fn config(&self) -> Result<CharacteriseConfig, CharacteriseError> {
+        let misuse = |flag: &'static str, measure: &'static str| {
+            Err(CharacteriseError::Param(super::ParamError::NotApplicable {
+                name: flag,
+                measure,
+            }))
+        };
+        let measure = match self.measure.as_str() {
+            "state-count" => {
+                if self.windows.is_some() {
+                    return misuse("--windows", "average-state");
+                }
+                let d = StateCountParams::default();
+                let filter_stage = match self.filter_stage.as_deref() {
+                    None | Some("merged") => FilterStage::Merged,
+                    Some("per-sim") => FilterStage::PerSim,
+                    Some(_) => {
+                        return Err(CharacteriseError::Param(super::ParamError::Range {
+                            name: "filter-stage",
+                            value: self.filter_stage.clone().unwrap_or_default(),
+                            expected: "merged or per-sim",
+                        }));
+                    }
+                };
+                Measure::StateCount(StateCountParams {
+                    k: self.k.unwrap_or(d.k),
+                    filter: self.filter.unwrap_or(d.filter),
+                    filter_stage,
+                })
+            }
+            "average-state" | "domain" => {
+                for (flag, given) in [
+                    ("--k", self.k.is_some()),
+                    ("--filter", self.filter.is_some()),
+                    ("--filter-stage", self.filter_stage.is_some()),
+                ] {
+                    if given {
+                        return misuse(flag, "state-count");
+                    }
+                }
+                if self.measure == "domain" {
+                    if self.windows.is_some() {
+                        return misuse("--windows", "average-state");
+                    }
+                    Measure::Domain
+                } else {
+                    Measure::AverageState(AverageStateParams {
+                        windows: self.windows.unwrap_or(AverageStateParams::default().windows),
+                    })
+                }
+            }
+            other => {
+                return Err(CharacteriseError::Param(super::ParamError::Range {
+                    name: "measure",
+                    value: other.to_string(),
+                    expected: "state-count, average-state or domain",
+                }));
+            }
+        };
+        measure.validate()?;
+        check_output_path(&self.out)?;
+        Ok(CharacteriseConfig {
+            traces: self.traces.clone(),
+            measure,
+            out: self.out.clone(),
+        })
+    }
+}
+
+/// What a `characterise` run produced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CharacteriseReport {
+    /// Individuals characterised.
+    pub individuals: usize,
+    /// Simulations read.
+    pub sims: usize,
+    /// Trace rows (robot-steps) read.
+    pub trace_rows: u64,
+    /// Rows written.
+    pub rows: u64,
+    /// Bytes of the written file.
+    pub bytes: u64,
+}
+
+/// The trace's metadata without the bulky genomes, for provenance.
+fn trace_summary(meta: &serde_json::Value) -> serde_json::Value {
+    let mut m = meta.clone();
+    if let Some(o) = m.as_object_mut() {
+        o.remove("genomes");
+    }
+    m
+}
+
+/// Runs a validated `characterise` command. The output appears only when complete.
+pub fn run(cfg: &CharacteriseConfig) -> Result<CharacteriseReport, CharacteriseError> {
+    cfg.measure.validate()?;
+    let path = &cfg.traces;
+    let reader = TraceReader::open(path)?;
+    let task = reader.task();
+    let canon = Canonical::new(task, reader.ranges()).map_err(|e| CharacteriseError::Schema {
+        path: path.clone(),
+        what: e.to_string(),
+    })?;
+    if let Measure::AverageState(p) = cfg.measure {
+        if let Some(steps) = reader.metadata().get("steps").and_then(|s| s.as_u64()) {
+            if steps % p.windows as u64 != 0 {
+                return Err(CharacteriseError::Windows {
+                    path: path.clone(),
+                    key: TRACE_META_KEY,
+                    steps,
+                    windows: p.windows,
+                });
+            }
+        }
+    }
+    let blake3 = file_blake3(path)?;
+    let columns = measure_columns(task, &cfg.measure);
+    let trace = ProjectedTrace::open(path, task, &columns)?;
+    let groups = trace.num_row_groups();
+    if groups == 0 {
+        return Err(CharacteriseError::Schema {
+            path: path.clone(),
+            what: "the trace has no rows".into(),
+        });
+    }
+    let length = cfg.measure.vector_len(task);
+    let mut writer = CharWriter::create(&cfg.out, &cfg.measure, length)?;
+    let window = rayon::current_num_threads().max(1);
+    let mut current: Vec<SimPartial> = Vec::new();
+    let mut last: Option<(u32, u32)> = None;
+    let mut sims = 0usize;
+    let mut trace_rows = 0u64;
+    for first in (0..groups).step_by(window) {
+        let results: Vec<Result<Vec<SimPartial>, CharacteriseError>> = (first
+            ..(first + window).min(groups))
+            .into_par_iter()
+            .map(|g| {
+                let mut batch = TraceBatch::default();
+                trace.read_row_group(g, &mut batch)?;
+                sim_partials(&batch, &canon, &cfg.measure).map_err(|source| {
+                    CharacteriseError::Rows {
+                        path: path.clone(),
+                        row_group: g,
+                        source,
+                    }
+                })
+            })
+            .collect();
+        for (g, r) in (first..).zip(results) {
+            for p in r? {
+                let key = (p.individual(), p.sim());
+                if let Some(l) = last {
+                    if key <= l {
+                        return Err(CharacteriseError::Schema {
+                            path: path.clone(),
+                            what: format!(
+                                "row group {g}: simulation (individual {}, sim {}) follows \
+                                 (individual {}, sim {}); rows must be ordered by individual \
+                                 then sim, each simulation within one row group",
+                                key.0, key.1, l.0, l.1
+                            ),
+                        });
+                    }
+                    if key.0 != l.0 {
+                        let c = merge_partials(&current, task, &cfg.measure);
+                        writer.push(l.0, &c)?;
+                        current.clear();
+                    }
+                }
+                last = Some(key);
+                sims += 1;
+                current.push(p);
+            }
+            trace_rows += trace.row_group_rows(g);
+        }
+    }
+    if let Some(l) = last {
+        let c = merge_partials(&current, task, &cfg.measure);
+        writer.push(l.0, &c)?;
+    }
+    let individuals = writer.individuals().len();
+    let meta = CharMeta {
+        measure: cfg.measure,
+        distance: cfg.measure.distance(),
+        task,
+        elements: cfg
+            .measure
+            .element_names(task)
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        length,
+        individuals: Vec::new(),
+        software: created_by(),
+        source: SourceInfo {
+            file: file_name(path),
+            blake3,
+            metadata: trace_summary(reader.metadata()),
+        },
+    };
+    let (rows, bytes) = writer.finish(meta)?;
+    Ok(CharacteriseReport {
+        individuals,
+        sims,
+        trace_rows,
+        rows,
+        bytes,
+    })
+}
+
+/// The file name of a path, without directories.
+pub fn file_name(path: &Path) -> String {
+    path.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// `swarmtrace characterise`: validate, run, print a summary.
+pub fn cli(a: CharacteriseArgs) -> Result<()> {
+    let cfg = a.config()?;
+    let t = std::time::Instant::now();
+    let r = run(&cfg)?;
+    let s = t.elapsed().as_secs_f64();
+    eprintln!(
+        "characterised {} individuals ({} simulations, {} robot-steps) by {} in {s:.3} s; \
+         wrote {} ({} rows, {} bytes)",
+        r.individuals,
+        r.sims,
+        r.trace_rows,
+        cfg.measure.name(),
+        cfg.out.display(),
+        r.rows,
+        r.bytes
+    );
+    Ok(())
+}

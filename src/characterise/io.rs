@@ -1,0 +1,802 @@
+//! Files of the characterisation stage: reading only the columns a measure needs from a
+//! trace, and writing and reading characterisation files.
+//!
+//! A characterisation file is Parquet with one of two schemas (described in
+//! `schemas/characterisation-state-count.json` and `schemas/characterisation-vector.json`):
+//! state counts as long rows (`individual`, `state`, `count`) sorted by individual then
+//! state; vectors as (`individual`, `values`). The file metadata key [`META_KEY`] holds a
+//! [`CharMeta`] (measure, parameters, distance, element names, the individuals in file
+//! order — an individual whose state map was filtered empty has no rows but is listed —
+//! and the source trace's file name, blake3 hash and metadata summary).
+
+use std::fs::File;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::builder::{Float64Builder, ListBuilder};
+use arrow_array::{
+    Array, ArrayRef, BooleanArray, Float32Array, Float64Array, ListArray, RecordBatch,
+    UInt32Array,
+};
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use parquet::arrow::ArrowWriter;
+use parquet::arrow::ProjectionMask;
+use parquet::arrow::arrow_reader::{
+    ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder,
+};
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::metadata::KeyValue;
+use parquet::file::properties::WriterProperties;
+use serde::{Deserialize, Serialize};
+
+use super::{Characterisation, Measure, StateCounts};
+use crate::distance::DistanceKind;
+use crate::task::{EFFECTOR_NAMES, Task};
+use crate::trace::{AtomicFile, ID_COLUMNS, TraceBatch, TraceError, created_by};
+
+/// File metadata key of a characterisation file.
+pub const META_KEY: &str = "swarmtrace.characterisation";
+
+/// Errors of the characterisation stage; each names the file and, where it applies, the
+/// row group, column or metadata field at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum CharacteriseError {
+    /// The trace could not be opened or is not a swarmtrace trace.
+    #[error(transparent)]
+    Trace(#[from] TraceError),
+    /// A file could not be read, created or renamed into place.
+    #[error("{path}: {source}")]
+    Io {
+        /// File at fault.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// The Parquet layer refused the file.
+    #[error("{path}: not a readable Parquet file: {message}")]
+    Parquet {
+        /// File at fault.
+        path: PathBuf,
+        /// What the Parquet layer said.
+        message: String,
+    },
+    /// The file is readable but not of the expected shape.
+    #[error("{path}: {what}")]
+    Schema {
+        /// File at fault.
+        path: PathBuf,
+        /// What is wrong, naming the column, field or key.
+        what: String,
+    },
+    /// A row group's rows do not have the shape a characterisation needs.
+    #[error("{path}: row group {row_group}: {source}")]
+    Rows {
+        /// File at fault.
+        path: PathBuf,
+        /// Row group at fault.
+        row_group: usize,
+        /// What is wrong.
+        source: super::InputError,
+    },
+    /// A parameter is out of range.
+    #[error("{0}")]
+    Param(#[from] super::ParamError),
+    /// The windows do not divide the trace's steps.
+    #[error(
+        "{path}: file metadata `{key}` field `steps` = {steps} is not divisible by \
+         --windows {windows}"
+    )]
+    Windows {
+        /// The trace.
+        path: PathBuf,
+        /// The metadata key.
+        key: &'static str,
+        /// Steps per simulation.
+        steps: u64,
+        /// Windows requested.
+        windows: u32,
+    },
+    /// An output path is unusable.
+    #[error("--out {path}: {what}")]
+    Output {
+        /// The path given.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+pub(crate) fn parquet_err(path: &Path, e: impl std::fmt::Display) -> CharacteriseError {
+    CharacteriseError::Parquet {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> CharacteriseError + '_ {
+    move |source| CharacteriseError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Refuses a directory or a path whose parent directory does not exist.
+pub fn check_output_path(out: &Path) -> Result<(), CharacteriseError> {
+    let err = |what: String| CharacteriseError::Output {
+        path: out.to_path_buf(),
+        what,
+    };
+    if out.is_dir() {
+        return Err(err("is a directory, expected a .parquet file path".into()));
+    }
+    if let Some(p) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        if !p.is_dir() {
+            return Err(err(format!("directory {} does not exist", p.display())));
+        }
+    }
+    Ok(())
+}
+
+/// blake3 hash (hex) of a file's bytes.
+pub fn file_blake3(path: &Path) -> Result<String, CharacteriseError> {
+    let mut f = File::open(path).map_err(io_err(path))?;
+    let mut h = blake3::Hasher::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = f.read(&mut buf).map_err(io_err(path))?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(h.finalize().to_hex().to_string())
+}
+
+/// The trace columns a measure reads.
+pub fn measure_columns(task: Task, measure: &Measure) -> Vec<&'static str> {
+    let mut cols: Vec<&'static str> = ID_COLUMNS.to_vec();
+    match measure {
+        Measure::StateCount(_) | Measure::AverageState(_) => {
+            if matches!(measure, Measure::StateCount(_)) {
+                cols.push("alive");
+            }
+            cols.extend(task.sensor_names());
+            cols.extend(EFFECTOR_NAMES);
+        }
+        Measure::Domain => {
+            cols.extend(["x", "y"]);
+            if task.has_energy() {
+                cols.extend(["alive", "energy"]);
+                cols.extend(EFFECTOR_NAMES);
+            }
+        }
+    }
+    cols
+}
+
+/// A trace opened for reading selected columns, row group by row group, from any thread.
+///
+/// The footer is parsed once; each [`ProjectedTrace::read_row_group`] opens its own file
+/// handle (a shared handle's offset would race between threads).
+pub struct ProjectedTrace {
+    path: PathBuf,
+    task: Task,
+    meta: ArrowReaderMetadata,
+    mask: ProjectionMask,
+    columns: Vec<&'static str>,
+}
+
+impl ProjectedTrace {
+    /// Opens `path` (already validated by [`crate::trace::TraceReader::open`]) to read
+    /// `columns` of a trace of `task`.
+    pub fn open(path: &Path, task: Task, columns: &[&'static str]) -> Result<Self, CharacteriseError> {
+        let file = File::open(path).map_err(io_err(path))?;
+        let meta = ArrowReaderMetadata::load(&file, ArrowReaderOptions::new())
+            .map_err(|e| parquet_err(path, e))?;
+        let mask = ProjectionMask::columns(meta.parquet_schema(), columns.iter().copied());
+        Ok(ProjectedTrace {
+            path: path.to_path_buf(),
+            task,
+            meta,
+            mask,
+            columns: columns.to_vec(),
+        })
+    }
+
+    /// Number of row groups.
+    pub fn num_row_groups(&self) -> usize {
+        self.meta.metadata().num_row_groups()
+    }
+
+    /// Rows of row group `index` (from the footer).
+    pub fn row_group_rows(&self, index: usize) -> u64 {
+        self.meta.metadata().row_group(index).num_rows() as u64
+    }
+
+    /// Reads row group `index` into `out` (cleared first; columns not projected stay
+    /// empty). Float columns must be finite and no column may hold nulls.
+    pub fn read_row_group(&self, index: usize, out: &mut TraceBatch) -> Result<(), CharacteriseError> {
+        let path = &self.path;
+        let file = File::open(path).map_err(io_err(path))?;
+        let reader = ParquetRecordBatchReaderBuilder::new_with_metadata(file, self.meta.clone())
+            .with_projection(self.mask.clone())
+            .with_row_groups(vec![index])
+            .with_batch_size(1 << 20)
+            .build()
+            .map_err(|e| parquet_err(path, e))?;
+        out.clear();
+        if out.sensors.len() != self.task.n_inputs() {
+            *out = TraceBatch::with_capacity(self.task, 0);
+        }
+        let rows_err = |what: String| CharacteriseError::Schema {
+            path: path.clone(),
+            what: format!("row group {index}: {what}"),
+        };
+        for rb in reader {
+            let rb = rb.map_err(|e| CharacteriseError::Parquet {
+                path: path.clone(),
+                message: format!("row group {index}: {e}"),
+            })?;
+            for &name in &self.columns {
+                append_column(out, self.task, &rb, name).map_err(rows_err)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+fn append_column(out: &mut TraceBatch, task: Task, rb: &RecordBatch, name: &str) -> Result<(), String> {
+    let a = rb
+        .column_by_name(name)
+        .ok_or_else(|| format!("missing column `{name}`"))?;
+    if a.null_count() > 0 {
+        return Err(format!("column `{name}` holds nulls"));
+    }
+    let wrong = || format!("column `{name}` has type {}", a.data_type());
+    let u32s = |dst: &mut Vec<u32>| -> Result<(), String> {
+        let a = a.as_any().downcast_ref::<UInt32Array>().ok_or_else(wrong)?;
+        dst.extend_from_slice(a.values());
+        Ok(())
+    };
+    let f32s = |dst: &mut Vec<f32>| -> Result<(), String> {
+        let a = a.as_any().downcast_ref::<Float32Array>().ok_or_else(wrong)?;
+        let v = a.values();
+        if !v.iter().fold(true, |ok, x| ok & x.is_finite()) {
+            let (row, x) = v
+                .iter()
+                .enumerate()
+                .find(|(_, x)| !x.is_finite())
+                .expect("a non-finite value");
+            return Err(format!("column `{name}` row {row} holds {x}, expected a finite value"));
+        }
+        dst.extend_from_slice(v);
+        Ok(())
+    };
+    match name {
+        "individual" => u32s(&mut out.individual),
+        "sim" => u32s(&mut out.sim),
+        "step" => u32s(&mut out.step),
+        "robot" => u32s(&mut out.robot),
+        "x" => f32s(&mut out.x),
+        "y" => f32s(&mut out.y),
+        "heading" => f32s(&mut out.heading),
+        "energy" => f32s(&mut out.energy),
+        "alive" => {
+            let a = a.as_any().downcast_ref::<BooleanArray>().ok_or_else(wrong)?;
+            out.alive.extend(a.values().iter());
+            Ok(())
+        }
+        _ => {
+            if let Some(i) = task.sensor_names().iter().position(|&n| n == name) {
+                f32s(&mut out.sensors[i])
+            } else if let Some(i) = EFFECTOR_NAMES.iter().position(|&n| n == name) {
+                f32s(&mut out.effectors[i])
+            } else {
+                Err(format!("unexpected column `{name}`"))
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Characterisation files
+
+/// The Arrow schema of a state-count characterisation file.
+pub fn state_count_schema() -> Schema {
+    Schema::new(vec![
+        Field::new("individual", DataType::UInt32, false),
+        Field::new("state", DataType::UInt32, false),
+        Field::new("count", DataType::Float64, false),
+    ])
+}
+
+/// The item field of the `values` list column.
+pub fn values_item_field() -> Field {
+    Field::new("item", DataType::Float64, false)
+}
+
+/// The Arrow schema of a vector characterisation file (average state, domain).
+pub fn vector_schema() -> Schema {
+    Schema::new(vec![
+        Field::new("individual", DataType::UInt32, false),
+        Field::new(
+            "values",
+            DataType::List(Arc::new(values_item_field())),
+            false,
+        ),
+    ])
+}
+
+/// Where a characterisation came from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SourceInfo {
+    /// File name (without directories, so the metadata does not depend on where it ran).
+    pub file: String,
+    /// blake3 hash of the file's bytes, hex.
+    pub blake3: String,
+    /// The source's own metadata (for a trace: its provenance without the genomes).
+    pub metadata: serde_json::Value,
+}
+
+/// The file metadata of a characterisation file (JSON under [`META_KEY`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CharMeta {
+    /// The measure and its parameters (`"measure"` and `"params"` keys).
+    #[serde(flatten)]
+    pub measure: Measure,
+    /// The distance to use between these characterisations.
+    pub distance: DistanceKind,
+    /// The task of the source trace.
+    pub task: Task,
+    /// Element names (of one window for the average state; of the canonical vector that
+    /// is hashed for the state count).
+    pub elements: Vec<String>,
+    /// Length of every vector (`null` for state counts).
+    pub length: Option<usize>,
+    /// Every individual characterised, in file order.
+    pub individuals: Vec<u32>,
+    /// Software that wrote the file.
+    pub software: String,
+    /// The source trace.
+    pub source: SourceInfo,
+}
+
+/// Writer properties of the stage's outputs: ZSTD, pinned `created_by`, the metadata.
+pub fn output_properties(kv: Vec<KeyValue>) -> WriterProperties {
+    WriterProperties::builder()
+        .set_created_by(created_by())
+        .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).expect("level 3")))
+        .set_key_value_metadata(Some(kv))
+        .build()
+}
+
+/// Rows buffered before a record batch is written (fixed, so files do not depend on
+/// anything but their content).
+const WRITE_ROWS: usize = 1 << 16;
+
+/// Streams characterisations, one individual at a time, into a Parquet file that appears
+/// (atomically) on [`CharWriter::finish`].
+pub struct CharWriter {
+    path: PathBuf,
+    file: AtomicFile,
+    writer: Option<ArrowWriter<File>>,
+    schema: SchemaRef,
+    vectors: bool,
+    length: Option<usize>,
+    ind: Vec<u32>,
+    state: Vec<u32>,
+    count: Vec<f64>,
+    values: ListBuilder<Float64Builder>,
+    buffered: usize,
+    individuals: Vec<u32>,
+    rows: u64,
+}
+
+impl CharWriter {
+    /// Opens `path` for characterisations of `measure` (vectors of length `length`).
+    pub fn create(path: &Path, measure: &Measure, length: Option<usize>) -> Result<Self, CharacteriseError> {
+        let (file, handle) = AtomicFile::create(path)?;
+        let vectors = !matches!(measure, Measure::StateCount(_));
+        let schema = Arc::new(if vectors {
+            vector_schema()
+        } else {
+            state_count_schema()
+        });
+        let writer = ArrowWriter::try_new(handle, schema.clone(), Some(output_properties(vec![])))
+            .map_err(|e| parquet_err(path, e))?;
+        Ok(CharWriter {
+            path: path.to_path_buf(),
+            file,
+            writer: Some(writer),
+            schema,
+            vectors,
+            length,
+            ind: Vec::new(),
+            state: Vec::new(),
+            count: Vec::new(),
+            values: ListBuilder::new(Float64Builder::new()).with_field(Arc::new(values_item_field())),
+            buffered: 0,
+            individuals: Vec::new(),
+            rows: 0,
+        })
+    }
+
+    /// Appends the characterisation of `individual` (individuals in increasing order).
+    pub fn push(&mut self, individual: u32, c: &Characterisation) -> Result<(), CharacteriseError> {
+        self.individuals.push(individual);
+        match c {
+            Characterisation::StateCounts(s) => {
+                assert!(!self.vectors, "state counts written to a vector file");
+                for &(h, n) in &s.states {
+                    self.ind.push(individual);
+                    self.state.push(h);
+                    self.count.push(n);
+                }
+                self.buffered += s.states.len();
+            }
+            Characterisation::Vector(v) => {
+                assert!(self.vectors, "a vector written to a state-count file");
+                debug_assert_eq!(Some(v.len()), self.length);
+                self.ind.push(individual);
+                self.values.values().append_slice(v);
+                self.values.append(true);
+                self.buffered += 1;
+            }
+        }
+        if self.buffered >= WRITE_ROWS {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<(), CharacteriseError> {
+        if self.ind.is_empty() {
+            return Ok(());
+        }
+        let ind: ArrayRef = Arc::new(UInt32Array::from(std::mem::take(&mut self.ind)));
+        let cols: Vec<ArrayRef> = if self.vectors {
+            vec![ind, Arc::new(self.values.finish())]
+        } else {
+            vec![
+                ind,
+                Arc::new(UInt32Array::from(std::mem::take(&mut self.state))),
+                Arc::new(Float64Array::from(std::mem::take(&mut self.count))),
+            ]
+        };
+        let rb = RecordBatch::try_new(self.schema.clone(), cols).map_err(|e| parquet_err(&self.path, e))?;
+        self.rows += rb.num_rows() as u64;
+        self.writer
+            .as_mut()
+            .expect("writer open")
+            .write(&rb)
+            .map_err(|e| parquet_err(&self.path, e))?;
+        self.buffered = 0;
+        Ok(())
+    }
+
+    /// Individuals written so far.
+    pub fn individuals(&self) -> &[u32] {
+        &self.individuals
+    }
+
+    /// Finishes the file with `meta` (its `individuals` replaced by those written) and
+    /// renames it into place; returns (rows, bytes).
+    pub fn finish(mut self, mut meta: CharMeta) -> Result<(u64, u64), CharacteriseError> {
+        self.flush()?;
+        meta.individuals = std::mem::take(&mut self.individuals);
+        let mut writer = self.writer.take().expect("writer open");
+        writer.append_key_value_metadata(KeyValue::new(
+            META_KEY.to_string(),
+            serde_json::to_string(&meta).expect("metadata serialises"),
+        ));
+        let path = self.path.clone();
+        let handle = writer.into_inner().map_err(|e| parquet_err(&path, e))?;
+        handle.sync_all().map_err(io_err(&path))?;
+        let bytes = handle.metadata().map_err(io_err(&path))?.len();
+        drop(handle);
+        let rows = self.rows;
+        self.file.commit()?;
+        Ok((rows, bytes))
+    }
+}
+
+/// The characterisations of a file, in file order.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Characterisations {
+    /// State-count maps.
+    StateCounts(Vec<StateCounts>),
+    /// Vectors, all of one length.
+    Vectors(Vec<Vec<f64>>),
+}
+
+impl Characterisations {
+    /// Number of characterisations.
+    pub fn len(&self) -> usize {
+        match self {
+            Characterisations::StateCounts(v) => v.len(),
+            Characterisations::Vectors(v) => v.len(),
+        }
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// A characterisation file read into memory.
+#[derive(Clone, Debug)]
+pub struct CharFile {
+    /// The path read.
+    pub path: PathBuf,
+    /// Its metadata.
+    pub meta: CharMeta,
+    /// The characterisations, one per entry of `meta.individuals`.
+    pub chars: Characterisations,
+    /// blake3 hash of the file.
+    pub blake3: String,
+}
+
+/// Reads and validates a characterisation file: schema, metadata, row order (by
+/// individual, then strictly increasing state), finite positive counts, vector lengths.
+pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError> {
+    let schema_err = |what: String| CharacteriseError::Schema {
+        path: path.to_path_buf(),
+        what,
+    };
+    let file = File::open(path).map_err(io_err(path))?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| parquet_err(path, e))?;
+    let raw = builder
+        .metadata()
+        .file_metadata()
+        .key_value_metadata()
+        .and_then(|kv| kv.iter().find(|k| k.key == META_KEY))
+        .and_then(|k| k.value.clone())
+        .ok_or_else(|| {
+            schema_err(format!(
+                "missing file metadata key `{META_KEY}` (not a characterisation file)"
+            ))
+        })?;
+    let meta: CharMeta = serde_json::from_str(&raw)
+        .map_err(|e| schema_err(format!("file metadata `{META_KEY}`: {e}")))?;
+    meta.measure
+        .validate()
+        .map_err(|e| schema_err(format!("file metadata `{META_KEY}` field `params`: {e}")))?;
+    if meta.distance != meta.measure.distance() {
+        return Err(schema_err(format!(
+            "file metadata `{META_KEY}` field `distance` is {}, but measure {} uses {}",
+            meta.distance.name(),
+            meta.measure.name(),
+            meta.measure.distance().name()
+        )));
+    }
+    let vectors = !matches!(meta.measure, Measure::StateCount(_));
+    let expected = if vectors {
+        vector_schema()
+    } else {
+        state_count_schema()
+    };
+    let found = builder.schema().clone();
+    for f in expected.fields() {
+        let g = found.field_with_name(f.name()).map_err(|_| {
+            schema_err(format!(
+                "missing column `{}` of a {} characterisation",
+                f.name(),
+                meta.measure.name()
+            ))
+        })?;
+        if g.data_type() != f.data_type() {
+            return Err(schema_err(format!(
+                "column `{}` has type {}, expected {}",
+                f.name(),
+                g.data_type(),
+                f.data_type()
+            )));
+        }
+    }
+    if let Some(w) = meta.individuals.windows(2).find(|w| w[0] >= w[1]) {
+        return Err(schema_err(format!(
+            "file metadata `{META_KEY}` field `individuals` is not strictly increasing ({} then {})",
+            w[0], w[1]
+        )));
+    }
+    let length = if vectors {
+        let want = meta.measure.vector_len(meta.task);
+        if meta.length != want {
+            return Err(schema_err(format!(
+                "file metadata `{META_KEY}` field `length` is {:?}, expected {:?} for {} on {}",
+                meta.length,
+                want,
+                meta.measure.name(),
+                meta.task
+            )));
+        }
+        want
+    } else {
+        None
+    };
+    let reader = builder
+        .with_projection(ProjectionMask::all())
+        .build()
+        .map_err(|e| parquet_err(path, e))?;
+    let index: std::collections::BTreeMap<u32, usize> =
+        meta.individuals.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+    let n = meta.individuals.len();
+    let mut maps: Vec<StateCounts> = vec![StateCounts::default(); if vectors { 0 } else { n }];
+    let mut vecs: Vec<Option<Vec<f64>>> = vec![None; if vectors { n } else { 0 }];
+    let mut last: Option<(u32, u32)> = None;
+    let mut row = 0u64;
+    for rb in reader {
+        let rb = rb.map_err(|e| parquet_err(path, e))?;
+        let col = |name: &str| rb.column_by_name(name).expect("schema checked");
+        for name in expected.fields().iter().map(|f| f.name()) {
+            if col(name).null_count() > 0 {
+                return Err(schema_err(format!("column `{name}` holds nulls")));
+            }
+        }
+        let ind = col("individual").as_any().downcast_ref::<UInt32Array>().expect("u32");
+        let slot = |row: u64, id: u32| -> Result<usize, CharacteriseError> {
+            index.get(&id).copied().ok_or_else(|| {
+                schema_err(format!(
+                    "row {row}: column `individual` = {id} is not in file metadata `{META_KEY}` field `individuals`"
+                ))
+            })
+        };
+        if vectors {
+            let list = col("values").as_any().downcast_ref::<ListArray>().expect("list");
+            let values = list.values().as_any().downcast_ref::<Float64Array>().ok_or_else(|| {
+                schema_err("column `values` items are not float64".into())
+            })?;
+            if values.null_count() > 0 {
+                return Err(schema_err("column `values` holds null items".into()));
+            }
+            let offsets = list.value_offsets();
+            for i in 0..rb.num_rows() {
+                let id = ind.value(i);
+                let k = slot(row, id)?;
+                if vecs[k].is_some() {
+                    return Err(schema_err(format!(
+                        "row {row}: individual {id} appears twice in column `individual`"
+                    )));
+                }
+                let v = &values.values()[offsets[i] as usize..offsets[i + 1] as usize];
+                if Some(v.len()) != length {
+                    return Err(schema_err(format!(
+                        "row {row}: column `values` has {} values, expected {}",
+                        v.len(),
+                        length.unwrap_or(0)
+                    )));
+                }
+                if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+                    return Err(schema_err(format!("row {row}: column `values` holds {x}")));
+                }
+                vecs[k] = Some(v.to_vec());
+                row += 1;
+            }
+        } else {
+            let state = col("state").as_any().downcast_ref::<UInt32Array>().expect("u32");
+            let count = col("count").as_any().downcast_ref::<Float64Array>().expect("f64");
+            for i in 0..rb.num_rows() {
+                let (id, h, c) = (ind.value(i), state.value(i), count.value(i));
+                if last.is_some_and(|l| (id, h) <= l) {
+                    return Err(schema_err(format!(
+                        "row {row}: (individual {id}, state {h}) after {:?}; rows must be sorted by individual then state, each state once",
+                        last.expect("some")
+                    )));
+                }
+                if !(c.is_finite() && c > 0.0) {
+                    return Err(schema_err(format!(
+                        "row {row}: column `count` = {c}, expected a positive finite count"
+                    )));
+                }
+                let k = slot(row, id)?;
+                maps[k].states.push((h, c));
+                last = Some((id, h));
+                row += 1;
+            }
+        }
+    }
+    let chars = if vectors {
+        let mut out = Vec::with_capacity(n);
+        for (k, v) in vecs.into_iter().enumerate() {
+            out.push(v.ok_or_else(|| {
+                schema_err(format!(
+                    "individual {} of file metadata `{META_KEY}` field `individuals` has no row",
+                    meta.individuals[k]
+                ))
+            })?);
+        }
+        Characterisations::Vectors(out)
+    } else {
+        Characterisations::StateCounts(maps)
+    };
+    let blake3 = file_blake3(path)?;
+    Ok(CharFile {
+        path: path.to_path_buf(),
+        meta,
+        chars,
+        blake3,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::characterise::{AverageStateParams, FilterStage, StateCountParams};
+
+    fn meta(measure: Measure) -> CharMeta {
+        CharMeta {
+            distance: measure.distance(),
+            length: measure.vector_len(Task::Aggregation),
+            measure,
+            task: Task::Aggregation,
+            elements: vec!["a".into()],
+            individuals: vec![],
+            software: created_by(),
+            source: SourceInfo {
+                file: "t.parquet".into(),
+                blake3: "00".into(),
+                metadata: serde_json::json!({"task": "aggregation"}),
+            },
+        }
+    }
+
+    #[test]
+    fn metadata_round_trips_with_flattened_measure() {
+        let m = meta(Measure::StateCount(StateCountParams {
+            k: 2,
+            filter: 0.5,
+            filter_stage: FilterStage::PerSim,
+        }));
+        let j = serde_json::to_value(&m).unwrap();
+        assert_eq!(j["measure"], "state-count");
+        assert_eq!(j["params"]["filter-stage"], "per-sim");
+        assert_eq!(j["distance"], "bray-curtis");
+        let back: CharMeta = serde_json::from_value(j).unwrap();
+        assert_eq!(back, m);
+        let d = meta(Measure::Domain);
+        let back: CharMeta = serde_json::from_str(&serde_json::to_string(&d).unwrap()).unwrap();
+        assert_eq!(back, d);
+    }
+
+    #[test]
+    fn files_round_trip() {
+        let dir = std::env::temp_dir().join(format!("swarmtrace-charfile-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("sc.parquet");
+        let m = Measure::StateCount(StateCountParams::default());
+        let mut w = CharWriter::create(&p, &m, None).unwrap();
+        let a = StateCounts {
+            states: vec![(1, 0.5), (7, 2.0)],
+        };
+        w.push(3, &Characterisation::StateCounts(a.clone())).unwrap();
+        w.push(4, &Characterisation::StateCounts(StateCounts::default())).unwrap();
+        w.push(9, &Characterisation::StateCounts(a.clone())).unwrap();
+        let (rows, _) = w.finish(meta(m)).unwrap();
+        assert_eq!(rows, 4);
+        let f = read_characterisations(&p).unwrap();
+        assert_eq!(f.meta.individuals, vec![3, 4, 9]);
+        assert_eq!(
+            f.chars,
+            Characterisations::StateCounts(vec![a.clone(), StateCounts::default(), a])
+        );
+
+        let p = dir.join("as.parquet");
+        let m = Measure::AverageState(AverageStateParams { windows: 1 });
+        let mut w = CharWriter::create(&p, &m, Some(12)).unwrap();
+        let v: Vec<f64> = (0..12).map(|i| i as f64 / 12.0).collect();
+        w.push(0, &Characterisation::Vector(v.clone())).unwrap();
+        w.push(1, &Characterisation::Vector(v.clone())).unwrap();
+        w.finish(meta(m)).unwrap();
+        let f = read_characterisations(&p).unwrap();
+        assert_eq!(f.chars, Characterisations::Vectors(vec![v.clone(), v]));
+        let arrow = ParquetRecordBatchReaderBuilder::try_new(File::open(&p).unwrap()).unwrap();
+        assert_eq!(
+            arrow.schema().fields(),
+            vector_schema().fields(),
+            "the written schema is the declared one"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

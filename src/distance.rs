@@ -1,0 +1,389 @@
+//! The distance stage (DESIGN sections 6–7): distances between characterisations and the
+//! population × (population ∪ archive) matrix.
+//!
+//! - [`bray_curtis`] between sparse state-count maps (sorted by state): the summed
+//!   absolute differences over the union of states divided by the summed counts of both
+//!   maps; 0 for two empty maps, 1 for maps that share no state;
+//! - [`manhattan`] between average-state vectors;
+//! - [`euclidean`] between domain vectors.
+//!
+//! [`matrix`] computes every cell independently (in parallel with rayon), so the matrix
+//! does not depend on the thread count.
+
+pub mod command;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::characterise::StateCounts;
+
+/// A distance between characterisations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DistanceKind {
+    /// Bray-Curtis dissimilarity of state-count maps.
+    BrayCurtis,
+    /// Manhattan (L1) distance of vectors.
+    Manhattan,
+    /// Euclidean (L2) distance of vectors.
+    Euclidean,
+}
+
+impl DistanceKind {
+    /// The name used in file metadata.
+    pub fn name(self) -> &'static str {
+        match self {
+            DistanceKind::BrayCurtis => "bray-curtis",
+            DistanceKind::Manhattan => "manhattan",
+            DistanceKind::Euclidean => "euclidean",
+        }
+    }
+}
+
+/// Errors of the pure distance functions.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ShapeError {
+    /// Two vectors of different lengths.
+    #[error("vector {index} of the {side} has length {len}, expected {expected}")]
+    Length {
+        /// `rows` or `against`.
+        side: &'static str,
+        /// Index of the vector in its list.
+        index: usize,
+        /// Its length.
+        len: usize,
+        /// The length of the first row vector.
+        expected: usize,
+    },
+}
+
+/// Bray-Curtis dissimilarity of two state-count maps, each sorted by state with every
+/// state once and positive counts:
+/// Σ_{s ∈ a ∪ b} |a[s] − b[s]| / (Σ a + Σ b), 0 when both are empty.
+///
+/// Computed as (Σa + Σb − 2·Σ_{s ∈ a ∩ b} min(a[s], b[s])) / (Σa + Σb) (the same
+/// quantity, since |x − y| = x + y − 2·min(x, y)), every sum taken in state order. This
+/// is exactly symmetric, exactly 0 for equal maps, exactly 1 for disjoint ones, never
+/// below 0 (the rounded sums are monotone in their terms) and bit-identical to the cells
+/// of [`state_count_matrix`], which needs only the shared states.
+pub fn bray_curtis(a: &[(u32, f64)], b: &[(u32, f64)]) -> f64 {
+    let den = map_total(a) + map_total(b);
+    if den == 0.0 {
+        return 0.0;
+    }
+    let (mut i, mut j) = (0, 0);
+    let mut common = 0.0f64;
+    while i < a.len() && j < b.len() {
+        let (ka, va) = a[i];
+        let (kb, vb) = b[j];
+        if ka == kb {
+            common += va.min(vb);
+        }
+        i += (ka <= kb) as usize;
+        j += (kb <= ka) as usize;
+    }
+    bray_curtis_from(den, common)
+}
+
+/// Σ of a map's counts, in state order.
+fn map_total(a: &[(u32, f64)]) -> f64 {
+    a.iter().fold(0.0, |s, &(_, v)| s + v)
+}
+
+#[inline(always)]
+fn bray_curtis_from(den: f64, common: f64) -> f64 {
+    if den == 0.0 {
+        0.0
+    } else {
+        ((den - 2.0 * common) / den).max(0.0)
+    }
+}
+
+/// Σ |a_i − b_i|, added in a fixed order of eight interleaved partial sums.
+///
+/// # Panics
+/// If the lengths differ.
+pub fn manhattan(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len(), "manhattan: vectors of different lengths");
+    reduce8(a, b, |x, y| (x - y).abs())
+}
+
+/// √Σ (a_i − b_i)², added in a fixed order of eight interleaved partial sums.
+///
+/// # Panics
+/// If the lengths differ.
+pub fn euclidean(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len(), "euclidean: vectors of different lengths");
+    reduce8(a, b, |x, y| (x - y) * (x - y)).sqrt()
+}
+
+#[inline(always)]
+fn reduce8(a: &[f64], b: &[f64], f: impl Fn(f64, f64) -> f64) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let ca = a.chunks_exact(8);
+    let cb = b.chunks_exact(8);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += f(x[k], y[k]);
+        }
+    }
+    for (k, (&x, &y)) in ra.iter().zip(rb).enumerate() {
+        acc[k] += f(x, y);
+    }
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+}
+
+/// The distance matrix between `rows` and `rows ∪ against` (rows first, then against),
+/// row-major: cell (i, j) is `d(rows[i], cols[j])`, `rows.len() · (rows.len() +
+/// against.len())` cells. Rows are computed in parallel, each cell on its own.
+pub fn matrix<T: Sync>(rows: &[T], against: &[T], d: impl Fn(&T, &T) -> f64 + Sync) -> Vec<f64> {
+    let cols: Vec<&T> = rows.iter().chain(against).collect();
+    let m = cols.len();
+    let mut out = vec![0.0; rows.len() * m];
+    if m == 0 {
+        return out;
+    }
+    out.par_chunks_mut(m)
+        .zip(rows.par_iter())
+        .for_each(|(line, r)| {
+            for (cell, c) in line.iter_mut().zip(&cols) {
+                *cell = d(r, c);
+            }
+        });
+    out
+}
+
+/// The Bray-Curtis matrix of state-count maps (see [`matrix`]), cell for cell equal to
+/// [`bray_curtis`].
+///
+/// Through an inverted index: for each state, the columns holding it with their counts.
+/// Row i walks its own states and adds min(a[s], b[s]) to the accumulator of every column
+/// that shares s, in state order, so each cell costs only its shared states.
+pub fn state_count_matrix(rows: &[StateCounts], against: &[StateCounts]) -> Vec<f64> {
+    let cols: Vec<&StateCounts> = rows.iter().chain(against).collect();
+    let m = cols.len();
+    let mut out = vec![0.0; rows.len() * m];
+    if m == 0 {
+        return out;
+    }
+    let totals: Vec<f64> = cols.iter().map(|c| map_total(&c.states)).collect();
+    let mut entries: Vec<(u32, u32, f64)> = cols
+        .iter()
+        .enumerate()
+        .flat_map(|(j, c)| c.states.iter().map(move |&(s, v)| (s, j as u32, v)))
+        .collect();
+    entries.sort_unstable_by_key(|&(s, j, _)| (s, j));
+    let mut keys: Vec<u32> = Vec::new();
+    let mut starts: Vec<usize> = Vec::new();
+    for (k, &(s, _, _)) in entries.iter().enumerate() {
+        if keys.last() != Some(&s) {
+            keys.push(s);
+            starts.push(k);
+        }
+    }
+    starts.push(entries.len());
+    let postings: Vec<(u32, f64)> = entries.iter().map(|&(_, j, v)| (j, v)).collect();
+    out.par_chunks_mut(m)
+        .enumerate()
+        .for_each_init(
+            || vec![0.0f64; m],
+            |acc, (i, line)| {
+                acc.fill(0.0);
+                let mut k = 0;
+                for &(s, a) in &rows[i].states {
+                    k += keys[k..].partition_point(|&x| x < s);
+                    for &(j, b) in &postings[starts[k]..starts[k + 1]] {
+                        acc[j as usize] += a.min(b);
+                    }
+                }
+                for ((cell, &c), &t) in line.iter_mut().zip(acc.iter()).zip(&totals) {
+                    *cell = bray_curtis_from(totals[i] + t, c);
+                }
+            },
+        );
+    out
+}
+
+/// The Manhattan or Euclidean matrix of vectors (see [`matrix`]); every vector must have
+/// the length of the first row.
+///
+/// # Panics
+/// If `kind` is [`DistanceKind::BrayCurtis`], which applies to maps only.
+pub fn vector_matrix(
+    kind: DistanceKind,
+    rows: &[Vec<f64>],
+    against: &[Vec<f64>],
+) -> Result<Vec<f64>, ShapeError> {
+    let expected = rows.first().or(against.first()).map_or(0, Vec::len);
+    for (side, list) in [("rows", rows), ("against", against)] {
+        if let Some((index, v)) = list.iter().enumerate().find(|(_, v)| v.len() != expected) {
+            return Err(ShapeError::Length {
+                side,
+                index,
+                len: v.len(),
+                expected,
+            });
+        }
+    }
+    assert!(kind != DistanceKind::BrayCurtis, "Bray-Curtis applies to state-count maps");
+    let cols: Vec<&Vec<f64>> = rows.iter().chain(against).collect();
+    let m = cols.len();
+    let mut out = vec![0.0; rows.len() * m];
+    if m == 0 {
+        return Ok(out);
+    }
+    out.par_chunks_mut(m)
+        .zip(rows.par_iter())
+        .for_each(|(line, r)| vector_row(kind, r, &cols, line));
+    Ok(out)
+}
+
+#[inline(always)]
+fn vector_row_generic(kind: DistanceKind, r: &[f64], cols: &[&Vec<f64>], line: &mut [f64]) {
+    match kind {
+        DistanceKind::Manhattan => {
+            for (cell, c) in line.iter_mut().zip(cols) {
+                *cell = reduce8(r, c, |x, y| (x - y).abs());
+            }
+        }
+        _ => {
+            for (cell, c) in line.iter_mut().zip(cols) {
+                *cell = reduce8(r, c, |x, y| (x - y) * (x - y)).sqrt();
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn vector_row_avx2(kind: DistanceKind, r: &[f64], cols: &[&Vec<f64>], line: &mut [f64]) {
+    vector_row_generic(kind, r, cols, line)
+}
+
+/// One matrix row of vector distances, with AVX2 code where the CPU has it (the same
+/// operations in the same order, so the same results as [`manhattan`] and [`euclidean`]).
+fn vector_row(kind: DistanceKind, r: &[f64], cols: &[&Vec<f64>], line: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { vector_row_avx2(kind, r, cols, line) };
+    }
+    vector_row_generic(kind, r, cols, line)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{Purpose, stream};
+
+    fn random_map(seed: u64, states: u64, len: usize) -> Vec<(u32, f64)> {
+        let mut r = stream(seed, Purpose::Reproduction, &[91]);
+        let mut m = std::collections::BTreeMap::new();
+        while m.len() < len {
+            m.insert(r.below(states) as u32, r.uniform(0.01, 3.0));
+        }
+        m.into_iter().collect()
+    }
+
+    /// The paper's formula, written out over the intersection and both differences.
+    fn bray_curtis_reference(a: &[(u32, f64)], b: &[(u32, f64)]) -> f64 {
+        let ma: std::collections::BTreeMap<u32, f64> = a.iter().copied().collect();
+        let mb: std::collections::BTreeMap<u32, f64> = b.iter().copied().collect();
+        let mut num = 0.0;
+        for (k, v) in &ma {
+            num += match mb.get(k) {
+                Some(w) => (v - w).abs(),
+                None => *v,
+            };
+        }
+        for (k, w) in &mb {
+            if !ma.contains_key(k) {
+                num += w;
+            }
+        }
+        let den: f64 = ma.values().sum::<f64>() + mb.values().sum::<f64>();
+        if den == 0.0 { 0.0 } else { num / den }
+    }
+
+    #[test]
+    fn bray_curtis_properties() {
+        assert_eq!(bray_curtis(&[], &[]), 0.0);
+        let a = random_map(1, 200, 60);
+        let b = random_map(2, 200, 45);
+        assert_eq!(bray_curtis(&a, &a), 0.0, "equal maps");
+        assert_eq!(bray_curtis(&a, &[]), 1.0);
+        assert_eq!(bray_curtis(&[], &b), 1.0);
+        let disjoint: Vec<(u32, f64)> = a.iter().map(|&(k, v)| (k + 1000, v * 0.5)).collect();
+        assert_eq!(bray_curtis(&a, &disjoint), 1.0, "disjoint maps");
+        let d = bray_curtis(&a, &b);
+        assert!(d > 0.0 && d < 1.0);
+        assert_eq!(d, bray_curtis(&b, &a), "symmetric");
+        assert!((d - bray_curtis_reference(&a, &b)).abs() < 1e-14);
+        for c in [2.0, 0.125, 3.7, 1e-6] {
+            let sa: Vec<(u32, f64)> = a.iter().map(|&(k, v)| (k, v * c)).collect();
+            let sb: Vec<(u32, f64)> = b.iter().map(|&(k, v)| (k, v * c)).collect();
+            let ds = bray_curtis(&sa, &sb);
+            if c == 2.0 || c == 0.125 {
+                assert_eq!(ds, d, "scaling by a power of two is exact");
+            } else {
+                assert!((ds - d).abs() < 1e-14, "scaled by {c}: {ds} vs {d}");
+            }
+        }
+        // A worked example: {1: 1, 2: 3} vs {2: 1, 5: 2}: (1 + 2 + 2) / (4 + 3).
+        assert_eq!(bray_curtis(&[(1, 1.0), (2, 3.0)], &[(2, 1.0), (5, 2.0)]), 5.0 / 7.0);
+    }
+
+    #[test]
+    fn vector_distances() {
+        let a = [0.0, 1.0, 0.5, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+        let b = [1.0, 1.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        assert_eq!(manhattan(&a, &b), 2.75);
+        assert_eq!(euclidean(&a, &b), (1.0f64 + 0.25 + 0.0625 + 1.0).sqrt());
+        assert_eq!(manhattan(&a, &a), 0.0);
+        assert_eq!(euclidean(&[], &[]), 0.0);
+    }
+
+    #[test]
+    fn matrix_is_rows_by_rows_then_against_and_thread_independent() {
+        let maps: Vec<StateCounts> = (0..7)
+            .map(|s| StateCounts {
+                states: random_map(s, 50, 10 + s as usize),
+            })
+            .collect();
+        let (rows, against) = maps.split_at(3);
+        let m = state_count_matrix(rows, against);
+        assert_eq!(m.len(), 3 * 7);
+        for i in 0..3 {
+            for j in 0..7 {
+                assert_eq!(m[i * 7 + j], bray_curtis(&maps[i].states, &maps[j].states));
+            }
+            assert_eq!(m[i * 7 + i], 0.0);
+        }
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let four = rayon::ThreadPoolBuilder::new().num_threads(4).build().unwrap();
+        let vs: Vec<Vec<f64>> = (0..20)
+            .map(|s| {
+                let mut r = stream(s, Purpose::Reproduction, &[92]);
+                (0..37).map(|_| r.unit()).collect()
+            })
+            .collect();
+        for kind in [DistanceKind::Manhattan, DistanceKind::Euclidean] {
+            let a = one.install(|| vector_matrix(kind, &vs[..5], &vs[5..]).unwrap());
+            let b = four.install(|| vector_matrix(kind, &vs[..5], &vs[5..]).unwrap());
+            assert_eq!(a, b);
+        }
+        let a = one.install(|| state_count_matrix(rows, against));
+        assert_eq!(a, m);
+        let bad = vec![vec![0.0; 3], vec![0.0; 4]];
+        assert_eq!(
+            vector_matrix(DistanceKind::Manhattan, &bad[..1], &bad[1..]),
+            Err(ShapeError::Length {
+                side: "against",
+                index: 0,
+                len: 4,
+                expected: 3
+            })
+        );
+    }
+}

@@ -1,0 +1,297 @@
+//! The `distances` command: the matrix between the individuals of a characterisation file
+//! and those of the same file followed by a second one (e.g. an archive), as long rows
+//! (`row`, `col`, `distance`) in row-major order; schema in `schemas/distances.json`.
+//!
+//! `row` indexes the first file's individuals in file order; `col` indexes the first
+//! file's individuals and then the second file's. The individual ids of both axes are in
+//! the file metadata ([`DistMeta`]). The distance comes from the characterisations'
+//! metadata; two files of different measures, parameters or tasks are refused.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::Result;
+use arrow_array::{ArrayRef, Float64Array, RecordBatch, UInt32Array};
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use parquet::arrow::ArrowWriter;
+use parquet::file::metadata::KeyValue;
+use serde::{Deserialize, Serialize};
+
+use super::{DistanceKind, ShapeError, state_count_matrix, vector_matrix};
+use crate::characterise::command::file_name;
+use crate::characterise::io::{
+    CharFile, CharacteriseError, Characterisations, SourceInfo, check_output_path,
+    output_properties, read_characterisations,
+};
+use crate::characterise::{Measure, io::CharMeta};
+use crate::task::Task;
+use crate::trace::{AtomicFile, TraceError, created_by};
+
+/// File metadata key of a distances file.
+pub const META_KEY: &str = "swarmtrace.distances";
+
+/// Errors of the distance stage; each names the files and the field at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum DistanceError {
+    /// A characterisation file could not be read.
+    #[error(transparent)]
+    Chars(#[from] CharacteriseError),
+    /// The two files cannot be compared.
+    #[error("{chars} and --against {against}: file metadata field `{field}` differs ({a} vs {b})")]
+    Mismatch {
+        /// The first file.
+        chars: PathBuf,
+        /// The second file.
+        against: PathBuf,
+        /// The metadata field that differs.
+        field: &'static str,
+        /// Its value in the first file.
+        a: String,
+        /// Its value in the second file.
+        b: String,
+    },
+    /// Vectors of different lengths.
+    #[error("{chars}: {source}")]
+    Shape {
+        /// The files involved.
+        chars: String,
+        /// What is wrong.
+        source: ShapeError,
+    },
+    /// The output could not be written.
+    #[error("{path}: {message}")]
+    Write {
+        /// The output file.
+        path: PathBuf,
+        /// What failed.
+        message: String,
+    },
+    /// Creating or renaming the output failed.
+    #[error(transparent)]
+    Output(#[from] TraceError),
+}
+
+/// Arguments of `swarmtrace distances`.
+#[derive(Debug, clap::Args)]
+pub struct DistancesArgs {
+    /// Characterisation file (the matrix rows, and the first columns).
+    #[arg(long)]
+    pub chars: PathBuf,
+    /// A second characterisation file of the same measure (further columns, e.g. an
+    /// archive).
+    #[arg(long)]
+    pub against: Option<PathBuf>,
+    /// Output Parquet file.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// The file metadata of a distances file (JSON under [`META_KEY`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DistMeta {
+    /// The distance.
+    pub distance: DistanceKind,
+    /// The measure and parameters of the characterisations.
+    #[serde(flatten)]
+    pub measure: Measure,
+    /// The task.
+    pub task: Task,
+    /// Number of matrix rows (individuals of `chars`).
+    pub rows: u32,
+    /// Number of matrix columns (individuals of `chars`, then of `against`).
+    pub cols: u32,
+    /// Individual id of each row.
+    pub row_individuals: Vec<u32>,
+    /// Individual id of each column.
+    pub col_individuals: Vec<u32>,
+    /// The first characterisation file.
+    pub chars: SourceInfo,
+    /// The second one, if given.
+    pub against: Option<SourceInfo>,
+    /// Software that wrote the file.
+    pub software: String,
+}
+
+/// The Arrow schema of a distances file.
+pub fn distances_schema() -> Schema {
+    Schema::new(vec![
+        Field::new("row", DataType::UInt32, false),
+        Field::new("col", DataType::UInt32, false),
+        Field::new("distance", DataType::Float64, false),
+    ])
+}
+
+/// File name, blake3 hash and metadata (without the trace summary and individuals) of a
+/// characterisation file.
+fn source(f: &CharFile) -> SourceInfo {
+    let mut m = serde_json::to_value(&f.meta).expect("metadata serialises");
+    if let Some(o) = m.as_object_mut() {
+        o.remove("source");
+        o.remove("individuals");
+    }
+    SourceInfo {
+        file: file_name(&f.path),
+        blake3: f.blake3.clone(),
+        metadata: m,
+    }
+}
+
+fn check_same(a: &CharFile, b: &CharFile) -> Result<(), DistanceError> {
+    let mismatch = |field, x: String, y: String| DistanceError::Mismatch {
+        chars: a.path.clone(),
+        against: b.path.clone(),
+        field,
+        a: x,
+        b: y,
+    };
+    let (ma, mb): (&CharMeta, &CharMeta) = (&a.meta, &b.meta);
+    if ma.measure.name() != mb.measure.name() {
+        return Err(mismatch(
+            "measure",
+            ma.measure.name().into(),
+            mb.measure.name().into(),
+        ));
+    }
+    if ma.measure != mb.measure {
+        return Err(mismatch(
+            "params",
+            ma.measure.params_json().to_string(),
+            mb.measure.params_json().to_string(),
+        ));
+    }
+    if ma.task != mb.task {
+        return Err(mismatch("task", ma.task.to_string(), mb.task.to_string()));
+    }
+    Ok(())
+}
+
+/// The matrix of a file against itself and an optional second file, row-major.
+pub fn compute(chars: &CharFile, against: Option<&CharFile>) -> Result<Vec<f64>, DistanceError> {
+    if let Some(b) = against {
+        check_same(chars, b)?;
+    }
+    let names = match against {
+        Some(b) => format!("{} and {}", chars.path.display(), b.path.display()),
+        None => chars.path.display().to_string(),
+    };
+    match (&chars.chars, against.map(|b| &b.chars)) {
+        (Characterisations::StateCounts(a), None) => Ok(state_count_matrix(a, &[])),
+        (Characterisations::StateCounts(a), Some(Characterisations::StateCounts(b))) => {
+            Ok(state_count_matrix(a, b))
+        }
+        (Characterisations::Vectors(a), None) => {
+            vector_matrix(chars.meta.distance, a, &[]).map_err(|source| DistanceError::Shape {
+                chars: names,
+                source,
+            })
+        }
+        (Characterisations::Vectors(a), Some(Characterisations::Vectors(b))) => {
+            vector_matrix(chars.meta.distance, a, b).map_err(|source| DistanceError::Shape {
+                chars: names,
+                source,
+            })
+        }
+        _ => unreachable!("the measures were checked equal"),
+    }
+}
+
+/// What a `distances` run produced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DistancesReport {
+    /// Matrix rows.
+    pub rows: usize,
+    /// Matrix columns.
+    pub cols: usize,
+    /// The distance used.
+    pub distance: DistanceKind,
+    /// Bytes written.
+    pub bytes: u64,
+}
+
+/// Reads the files, computes the matrix and writes it to `out` (atomically).
+pub fn run(chars: &Path, against: Option<&Path>, out: &Path) -> Result<DistancesReport, DistanceError> {
+    check_output_path(out)?;
+    let a = read_characterisations(chars)?;
+    let b = against.map(read_characterisations).transpose()?;
+    let d = compute(&a, b.as_ref())?;
+    let rows = a.chars.len();
+    let cols = rows + b.as_ref().map_or(0, |b| b.chars.len());
+    let mut col_individuals = a.meta.individuals.clone();
+    if let Some(b) = &b {
+        col_individuals.extend(&b.meta.individuals);
+    }
+    let meta = DistMeta {
+        distance: a.meta.distance,
+        measure: a.meta.measure,
+        task: a.meta.task,
+        rows: rows as u32,
+        cols: cols as u32,
+        row_individuals: a.meta.individuals.clone(),
+        col_individuals,
+        chars: source(&a),
+        against: b.as_ref().map(source),
+        software: created_by(),
+    };
+    let bytes = write(out, &d, rows, cols, &meta)?;
+    Ok(DistancesReport {
+        rows,
+        cols,
+        distance: a.meta.distance,
+        bytes,
+    })
+}
+
+/// Cells per record batch written (fixed, so the file depends only on its content).
+const WRITE_ROWS: usize = 1 << 16;
+
+fn write(out: &Path, d: &[f64], rows: usize, cols: usize, meta: &DistMeta) -> Result<u64, DistanceError> {
+    let werr = |e: &dyn std::fmt::Display| DistanceError::Write {
+        path: out.to_path_buf(),
+        message: e.to_string(),
+    };
+    let (file, handle) = AtomicFile::create(out)?;
+    let schema: SchemaRef = Arc::new(distances_schema());
+    let kv = vec![KeyValue::new(
+        META_KEY.to_string(),
+        serde_json::to_string(meta).expect("metadata serialises"),
+    )];
+    let mut w = ArrowWriter::try_new(handle, schema.clone(), Some(output_properties(kv)))
+        .map_err(|e| werr(&e))?;
+    let total = rows * cols;
+    let mut start = 0;
+    while start < total {
+        let end = (start + WRITE_ROWS).min(total);
+        let r: Vec<u32> = (start..end).map(|i| (i / cols) as u32).collect();
+        let c: Vec<u32> = (start..end).map(|i| (i % cols) as u32).collect();
+        let cols_: Vec<ArrayRef> = vec![
+            Arc::new(UInt32Array::from(r)),
+            Arc::new(UInt32Array::from(c)),
+            Arc::new(Float64Array::from(d[start..end].to_vec())),
+        ];
+        let rb = RecordBatch::try_new(schema.clone(), cols_).map_err(|e| werr(&e))?;
+        w.write(&rb).map_err(|e| werr(&e))?;
+        start = end;
+    }
+    let handle = w.into_inner().map_err(|e| werr(&e))?;
+    handle.sync_all().map_err(|e| werr(&e))?;
+    let bytes = handle.metadata().map_err(|e| werr(&e))?.len();
+    drop(handle);
+    file.commit()?;
+    Ok(bytes)
+}
+
+/// `swarmtrace distances`: run and print a summary.
+pub fn cli(a: DistancesArgs) -> Result<()> {
+    let t = std::time::Instant::now();
+    let r = run(&a.chars, a.against.as_deref(), &a.out)?;
+    eprintln!(
+        "{} distances: {} × {} matrix in {:.3} s; wrote {} ({} bytes)",
+        r.distance.name(),
+        r.rows,
+        r.cols,
+        t.elapsed().as_secs_f64(),
+        a.out.display(),
+        r.bytes
+    );
+    Ok(())
+}

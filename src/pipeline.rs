@@ -1,0 +1,554 @@
+//! Pipeline files: the TOML description of an experiment (tasks, treatments, NEAT, novelty
+//! and evaluation parameters, generations, seed, traces to keep), validated once when read.
+//!
+//! ```toml
+//! name = "demo"
+//! seed = 2013
+//! runs = 2
+//! traces = "none"            # none | all | every:N (post-evaluation traces always kept)
+//!
+//! [tasks.aggregation]
+//! generations = 150
+//!
+//! [evaluation]
+//! sims = 10                  # simulations per individual
+//! steps = 2500               # control steps per simulation
+//! post_sims = 50             # post-evaluation simulations of each generation's best
+//!
+//! [neat]                     # NEAT parameters (neat::NeatParams), DESIGN defaults
+//! population = 200
+//!
+//! [novelty]                  # novelty parameters (novelty::NoveltyParams)
+//! k = 15
+//!
+//! [treatments.SC]
+//! measure = "state-count"    # state-count | average-state | domain | fitness
+//! k = 3
+//! filter = 0.01
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use indexmap::IndexMap;
+use serde::{Deserialize, Serialize};
+
+use crate::characterise::{AverageStateParams, FilterStage, Measure, StateCountParams};
+use crate::neat::NeatParams;
+use crate::novelty::NoveltyParams;
+use crate::task::Task;
+
+/// Errors reading a pipeline file; each names the file and the key (and, for syntax
+/// errors, the line and column).
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The file could not be read.
+    #[error("pipeline file {path}: {source}")]
+    Io {
+        /// File at fault.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// TOML syntax, an unknown key, a duplicate key or a wrong type.
+    #[error("pipeline file {path}: {message}")]
+    Parse {
+        /// File at fault.
+        path: PathBuf,
+        /// The parser's message (with line and column).
+        message: String,
+    },
+    /// A value out of range.
+    #[error("pipeline file {path}: key `{key}`: {what}")]
+    Invalid {
+        /// File at fault.
+        path: PathBuf,
+        /// Dotted key at fault.
+        key: String,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+/// Which traces of the evaluated population a run keeps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum KeepTraces {
+    /// None (post-evaluation traces of champions are always kept).
+    None,
+    /// Every generation's.
+    All,
+    /// Those of generations divisible by N.
+    Every(u32),
+}
+
+impl KeepTraces {
+    /// Whether generation `g`'s traces are kept.
+    pub fn keeps(self, g: u32) -> bool {
+        match self {
+            KeepTraces::None => false,
+            KeepTraces::All => true,
+            KeepTraces::Every(n) => g.is_multiple_of(n),
+        }
+    }
+}
+
+impl TryFrom<String> for KeepTraces {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        match s.as_str() {
+            "none" => Ok(KeepTraces::None),
+            "all" => Ok(KeepTraces::All),
+            _ => s
+                .strip_prefix("every:")
+                .and_then(|n| n.parse::<u32>().ok())
+                .filter(|&n| n > 0)
+                .map(KeepTraces::Every)
+                .ok_or_else(|| format!("traces = `{s}`: expected none, all or every:N with N ≥ 1")),
+        }
+    }
+}
+
+impl From<KeepTraces> for String {
+    fn from(k: KeepTraces) -> String {
+        match k {
+            KeepTraces::None => "none".into(),
+            KeepTraces::All => "all".into(),
+            KeepTraces::Every(n) => format!("every:{n}"),
+        }
+    }
+}
+
+/// Per-task settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    /// Generations per run, ≥ 1.
+    pub generations: u32,
+}
+
+/// Evaluation protocol (DESIGN section 9).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationParams {
+    /// Simulations per individual, on conditions shared by the generation. Default 10.
+    pub sims: u32,
+    /// Control steps per simulation (0.1 s each). Default 2500.
+    pub steps: u32,
+    /// Post-evaluation simulations of each generation's best, on fixed conditions.
+    /// Default 50.
+    pub post_sims: u32,
+}
+
+impl Default for EvaluationParams {
+    fn default() -> Self {
+        EvaluationParams {
+            sims: 10,
+            steps: crate::sim::DEFAULT_STEPS,
+            post_sims: 50,
+        }
+    }
+}
+
+/// One treatment as written in the file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TreatmentSpec {
+    /// `state-count`, `average-state`, `domain` or `fitness` (fitness-only).
+    pub measure: String,
+    /// State count: discretisation levels K (default 3).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k: Option<u32>,
+    /// State count: filter threshold T (default 0.01).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filter: Option<f64>,
+    /// State count: `merged` (default) or `per-sim`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filter_stage: Option<FilterStage>,
+    /// Average state: windows W (default 10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub windows: Option<u32>,
+}
+
+/// A pipeline file as written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PipelineFile {
+    /// Experiment name.
+    pub name: String,
+    /// Experiment seed: every random stream derives from it.
+    pub seed: u64,
+    /// Independent runs per treatment, ≥ 1.
+    pub runs: u32,
+    /// Traces to keep.
+    #[serde(default = "keep_none")]
+    pub traces: KeepTraces,
+    /// Tasks, by name.
+    pub tasks: IndexMap<String, TaskSpec>,
+    /// Evaluation protocol.
+    #[serde(default)]
+    pub evaluation: EvaluationParams,
+    /// NEAT parameters.
+    #[serde(default)]
+    pub neat: NeatParams,
+    /// Novelty parameters.
+    #[serde(default)]
+    pub novelty: NoveltyParams,
+    /// Treatments, by name, in file order.
+    pub treatments: IndexMap<String, TreatmentSpec>,
+}
+
+fn keep_none() -> KeepTraces {
+    KeepTraces::None
+}
+
+/// A treatment, resolved.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Treatment {
+    /// Its name.
+    pub name: String,
+    /// Its measure, or `None` for fitness-only.
+    pub measure: Option<Measure>,
+}
+
+/// A validated pipeline.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pipeline {
+    /// Experiment name.
+    pub name: String,
+    /// Experiment seed.
+    pub seed: u64,
+    /// Runs per treatment.
+    pub runs: u32,
+    /// Traces to keep.
+    pub traces: KeepTraces,
+    /// Tasks and their generation counts, in file order.
+    pub tasks: Vec<(Task, u32)>,
+    /// Evaluation protocol.
+    pub evaluation: EvaluationParams,
+    /// NEAT parameters.
+    pub neat: NeatParams,
+    /// Novelty parameters.
+    pub novelty: NoveltyParams,
+    /// Treatments in file order.
+    pub treatments: Vec<Treatment>,
+}
+
+/// Everything that determines one run (task × treatment × run index); its hash
+/// identifies the run directory's owner.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    /// Experiment name.
+    pub experiment: String,
+    /// Hash of the whole validated pipeline.
+    pub pipeline_hash: String,
+    /// Task.
+    pub task: Task,
+    /// Generations.
+    pub generations: u32,
+    /// Treatment.
+    pub treatment: Treatment,
+    /// Run index.
+    pub run: u32,
+    /// Experiment seed.
+    pub seed: u64,
+    /// Traces kept.
+    pub traces: KeepTraces,
+    /// Evaluation protocol.
+    pub evaluation: EvaluationParams,
+    /// NEAT parameters.
+    pub neat: NeatParams,
+    /// Novelty parameters.
+    pub novelty: NoveltyParams,
+    /// Software version.
+    pub software: String,
+}
+
+impl RunSpec {
+    /// blake3 of the canonical JSON of the spec.
+    pub fn hash(&self) -> String {
+        blake3::hash(serde_json::to_string(self).expect("spec serialises").as_bytes())
+            .to_hex()
+            .to_string()
+    }
+}
+
+impl Pipeline {
+    /// Reads and validates a pipeline file.
+    pub fn read(path: &Path) -> Result<Pipeline, PipelineError> {
+        let text = std::fs::read_to_string(path).map_err(|source| PipelineError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Pipeline::parse(&text, path)
+    }
+
+    /// Parses and validates pipeline text; `path` names it in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Pipeline, PipelineError> {
+        let file: PipelineFile = toml::from_str(text).map_err(|e| PipelineError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        file.validate(path)
+    }
+
+    /// blake3 of the canonical JSON of the validated pipeline.
+    pub fn hash(&self) -> String {
+        blake3::hash(serde_json::to_string(self).expect("pipeline serialises").as_bytes())
+            .to_hex()
+            .to_string()
+    }
+
+    /// The treatment called `name`.
+    pub fn treatment(&self, name: &str) -> Option<&Treatment> {
+        self.treatments.iter().find(|t| t.name == name)
+    }
+
+    /// The spec of one run.
+    pub fn run_spec(&self, task: Task, treatment: &str, run: u32) -> Result<RunSpec, String> {
+        let generations = self
+            .tasks
+            .iter()
+            .find(|(t, _)| *t == task)
+            .map(|(_, g)| *g)
+            .ok_or_else(|| format!("task {task} is not in pipeline `{}`", self.name))?;
+        let treatment = self.treatment(treatment).cloned().ok_or_else(|| {
+            let names: Vec<&str> = self.treatments.iter().map(|t| t.name.as_str()).collect();
+            format!(
+                "unknown treatment `{treatment}`: pipeline `{}` has {}",
+                self.name,
+                names.join(", ")
+            )
+        })?;
+        if run >= self.runs {
+            return Err(format!(
+                "run {run} is out of range: pipeline `{}` has runs 0..{}",
+                self.name, self.runs
+            ));
+        }
+        Ok(RunSpec {
+            experiment: self.name.clone(),
+            pipeline_hash: self.hash(),
+            task,
+            generations,
+            treatment,
+            run,
+            seed: self.seed,
+            traces: self.traces,
+            evaluation: self.evaluation,
+            neat: self.neat,
+            novelty: self.novelty,
+            software: crate::trace::created_by(),
+        })
+    }
+}
+
+impl PipelineFile {
+    fn validate(self, path: &Path) -> Result<Pipeline, PipelineError> {
+        let bad = |key: &str, what: String| PipelineError::Invalid {
+            path: path.to_path_buf(),
+            key: key.to_string(),
+            what,
+        };
+        if self.name.is_empty() || self.name.contains(['/', '\\']) {
+            return Err(bad("name", "must be a non-empty name without slashes".into()));
+        }
+        if self.runs == 0 {
+            return Err(bad("runs", "must be at least 1".into()));
+        }
+        let mut tasks = Vec::new();
+        for (name, spec) in &self.tasks {
+            let task = Task::from_name(name).ok_or_else(|| {
+                bad(
+                    &format!("tasks.{name}"),
+                    "unknown task: expected aggregation or resource-sharing".into(),
+                )
+            })?;
+            if spec.generations == 0 {
+                return Err(bad(&format!("tasks.{name}.generations"), "must be at least 1".into()));
+            }
+            tasks.push((task, spec.generations));
+        }
+        if tasks.is_empty() {
+            return Err(bad("tasks", "at least one task is needed".into()));
+        }
+        let ev = self.evaluation;
+        for (key, v) in [
+            ("evaluation.sims", ev.sims),
+            ("evaluation.steps", ev.steps),
+            ("evaluation.post_sims", ev.post_sims),
+        ] {
+            if v == 0 {
+                return Err(bad(key, "must be at least 1".into()));
+            }
+        }
+        self.neat
+            .validate()
+            .map_err(|e| bad("neat", e.to_string()))?;
+        if self.neat.population < 2 {
+            return Err(bad(
+                "neat.population",
+                format!("{} is under 2", self.neat.population),
+            ));
+        }
+        self.novelty
+            .validate()
+            .map_err(|e| bad("novelty", e.to_string()))?;
+        let mut treatments = Vec::new();
+        for (name, t) in &self.treatments {
+            let key = |k: &str| format!("treatments.{name}.{k}");
+            if name.is_empty() || name.contains(['/', '\\', ',', '=']) {
+                return Err(bad(
+                    &format!("treatments.{name}"),
+                    "treatment names must be non-empty, without / \\ , =".into(),
+                ));
+            }
+            let unused = |fields: &[(&str, bool)], measure: &str| -> Result<(), PipelineError> {
+                for (f, given) in fields {
+                    if *given {
+                        return Err(bad(&key(f), format!("does not apply to measure `{measure}`")));
+                    }
+                }
+                Ok(())
+            };
+            let measure = match t.measure.as_str() {
+                "state-count" => {
+                    unused(&[("windows", t.windows.is_some())], "state-count")?;
+                    let d = StateCountParams::default();
+                    Some(Measure::StateCount(StateCountParams {
+                        k: t.k.unwrap_or(d.k),
+                        filter: t.filter.unwrap_or(d.filter),
+                        filter_stage: t.filter_stage.unwrap_or(d.filter_stage),
+                    }))
+                }
+                "average-state" => {
+                    unused(
+                        &[
+                            ("k", t.k.is_some()),
+                            ("filter", t.filter.is_some()),
+                            ("filter_stage", t.filter_stage.is_some()),
+                        ],
+                        "average-state",
+                    )?;
+                    let w = t.windows.unwrap_or(AverageStateParams::default().windows);
+                    if w == 0 || !ev.steps.is_multiple_of(w) {
+                        return Err(bad(
+                            &key("windows"),
+                            format!("W = {w} must be ≥ 1 and divide evaluation.steps = {}", ev.steps),
+                        ));
+                    }
+                    Some(Measure::AverageState(AverageStateParams { windows: w }))
+                }
+                m @ ("domain" | "fitness") => {
+                    unused(
+                        &[
+                            ("k", t.k.is_some()),
+                            ("filter", t.filter.is_some()),
+                            ("filter_stage", t.filter_stage.is_some()),
+                            ("windows", t.windows.is_some()),
+                        ],
+                        m,
+                    )?;
+                    (m == "domain").then_some(Measure::Domain)
+                }
+                other => {
+                    return Err(bad(
+                        &key("measure"),
+                        format!("`{other}`: expected state-count, average-state, domain or fitness"),
+                    ));
+                }
+            };
+            if let Some(m) = &measure {
+                m.validate().map_err(|e| bad(&format!("treatments.{name}"), e.to_string()))?;
+            }
+            treatments.push(Treatment {
+                name: name.clone(),
+                measure,
+            });
+        }
+        if treatments.is_empty() {
+            return Err(bad("treatments", "at least one treatment is needed".into()));
+        }
+        Ok(Pipeline {
+            name: self.name,
+            seed: self.seed,
+            runs: self.runs,
+            traces: self.traces,
+            tasks,
+            evaluation: ev,
+            neat: self.neat,
+            novelty: self.novelty,
+            treatments,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+name = "t"
+seed = 1
+runs = 2
+traces = "every:5"
+[tasks.aggregation]
+generations = 3
+[evaluation]
+sims = 2
+steps = 100
+[neat]
+population = 10
+[treatments.SC]
+measure = "state-count"
+k = 2
+[treatments.AS-10]
+measure = "average-state"
+windows = 10
+[treatments.Fit]
+measure = "fitness"
+"#;
+
+    fn parse(text: &str) -> Result<Pipeline, PipelineError> {
+        Pipeline::parse(text, Path::new("p.toml"))
+    }
+
+    #[test]
+    fn a_good_file_resolves() {
+        let p = parse(GOOD).unwrap();
+        assert_eq!(p.tasks, vec![(Task::Aggregation, 3)]);
+        assert_eq!(p.traces, KeepTraces::Every(5));
+        let names: Vec<&str> = p.treatments.iter().map(|t| t.name.as_str()).collect();
+        assert_eq!(names, ["SC", "AS-10", "Fit"]);
+        assert!(p.treatments[2].measure.is_none());
+        assert_eq!(p.evaluation.post_sims, 50);
+        assert_eq!(p.neat.population, 10);
+        assert_eq!(p.hash(), parse(GOOD).unwrap().hash());
+        let spec = p.run_spec(Task::Aggregation, "SC", 1).unwrap();
+        assert_ne!(spec.hash(), p.run_spec(Task::Aggregation, "SC", 0).unwrap().hash());
+        assert!(p.run_spec(Task::Aggregation, "XX", 0).unwrap_err().contains("unknown treatment"));
+        assert!(p.run_spec(Task::Aggregation, "SC", 2).unwrap_err().contains("out of range"));
+        assert!(p.run_spec(Task::ResourceSharing, "SC", 0).is_err());
+    }
+
+    #[test]
+    fn bad_files_name_the_key() {
+        let cases = [
+            (GOOD.replace("runs = 2", "runs = 2\nbogus = 1"), "bogus"),
+            (GOOD.replace("windows = 10", "windows = 7"), "treatments.AS-10.windows"),
+            (GOOD.replace("k = 2", "k = 1"), "treatments.SC"),
+            (GOOD.replace("population = 10", "population = 1"), "neat.population"),
+            (GOOD.replace("[evaluation]", "[novelty]\nrho = 1.5\n[evaluation]"), "rho"),
+            (GOOD.replace("[novelty]", "") + "[novelty]\nk = 0\n", "k"),
+            (GOOD.replace("[treatments.Fit]", "[treatments.SC]"), "duplicate"),
+            (GOOD.replace("\"every:5\"", "\"sometimes\""), "traces"),
+            (GOOD.replace("measure = \"fitness\"", "measure = \"fitness\"\nk = 3"), "Fit.k"),
+            (GOOD.replace("steps = 100", "steps = 0"), "evaluation.steps"),
+            (GOOD.replace("[tasks.aggregation]", "[tasks.foraging]"), "tasks.foraging"),
+            ("name = \"t\"\nseed = [".to_string(), "line"),
+        ];
+        for (text, needle) in cases {
+            let e = parse(&text).unwrap_err().to_string();
+            assert!(e.contains("p.toml") && e.contains(needle), "{needle}: {e}");
+        }
+    }
+}
