@@ -35,6 +35,9 @@ pub struct BenchArgs {
     /// Skip the Parquet-writing figures.
     #[arg(long)]
     pub no_parquet: bool,
+    /// Runs per figure; the fastest is reported.
+    #[arg(long, default_value_t = 3)]
+    pub repeat: u32,
     /// Also compare trace encodings (dictionary, byte-stream-split, ZSTD levels).
     #[arg(long)]
     pub encodings: bool,
@@ -231,13 +234,18 @@ pub fn process_cpu_seconds() -> f64 {
     ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
-/// Runs `f`, prints robot-steps per second of wall time and of process CPU time (the
-/// CPU figure is the per-core rate, robust to other load on a shared machine), and
-/// returns the wall rate.
-fn measure(label: &str, robot_steps: u64, f: impl FnOnce()) -> f64 {
-    let (t, c) = (Instant::now(), process_cpu_seconds());
-    f();
-    let (s, cpu) = (t.elapsed().as_secs_f64(), process_cpu_seconds() - c);
+/// Runs `f` `repeat` times, prints robot-steps per second of the shortest wall time and
+/// of the least process CPU time (the CPU figure is the per-core rate; the best of
+/// several runs is robust to other load on a shared machine), and returns the wall rate.
+fn measure(label: &str, robot_steps: u64, repeat: u32, mut f: impl FnMut()) -> f64 {
+    let mut best = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..repeat.max(1) {
+        let (t, c) = (Instant::now(), process_cpu_seconds());
+        f();
+        let (s, cpu) = (t.elapsed().as_secs_f64(), process_cpu_seconds() - c);
+        best = (best.0.min(s), best.1.min(cpu));
+    }
+    let (s, cpu) = best;
     let rate = robot_steps as f64 / s;
     println!(
         "{label:<46} {:>7.3} M robot-steps/s wall ({s:.3} s), {:>7.3} M per CPU-second",
@@ -255,8 +263,8 @@ pub fn run(a: BenchArgs) -> Result<()> {
     };
     let threads = rayon::current_num_threads();
     println!(
-        "swarmtrace bench: {} sims x {} steps per figure; rayon threads available: {threads}",
-        a.sims, a.steps
+        "swarmtrace bench: {} sims x {} steps per figure, best of {}; rayon threads available: {threads}",
+        a.sims, a.steps, a.repeat
     );
     for task in tasks {
         let initial = Genome::random(task, 1);
@@ -279,10 +287,10 @@ pub fn run(a: BenchArgs) -> Result<()> {
                 simulate_network(task, &net, condition_seed(9, k), a.steps, (0, k), &mut b);
                 std::hint::black_box(task.fitness(&b));
             };
-            let r1 = measure(&format!("{name}: in memory, 1 thread"), rs, || {
+            let r1 = measure(&format!("{name}: in memory, 1 thread"), rs, a.repeat, || {
                 (0..a.sims).for_each(one)
             });
-            let rn = measure(&format!("{name}: in memory, {threads} threads"), rs, || {
+            let rn = measure(&format!("{name}: in memory, {threads} threads"), rs, a.repeat, || {
                 (0..a.sims).into_par_iter().for_each(one)
             });
             println!(
@@ -309,7 +317,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         };
         let mut bytes = 0;
         let pool1 = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
-        measure("initial: written to Parquet, 1 thread", rs, || {
+        measure("initial: written to Parquet, 1 thread", rs, a.repeat, || {
             bytes = pool1
                 .install(|| crate::simulate::run(&cfg, &out))
                 .map(|r| r.bytes)
@@ -318,6 +326,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         measure(
             &format!("initial: written to Parquet, {threads} threads"),
             rs,
+            a.repeat,
             || {
                 bytes = crate::simulate::run(&cfg, &out)
                     .map(|r| r.bytes)

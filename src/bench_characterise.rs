@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 
-use crate::characterise::command::{CharacteriseConfig, run as characterise_run};
+use crate::characterise::command::{CharacteriseConfig, TraceInput, run as characterise_run};
 use crate::characterise::io::{ProjectedTrace, measure_columns};
 use crate::characterise::{
     AverageStateParams, Canonical, Measure, StateCountParams, StateCounts, sim_partials,
@@ -29,10 +29,10 @@ use crate::trace::{TraceBatch, TraceWriter, created_by};
 #[derive(Debug, clap::Args)]
 pub struct BenchCharacteriseArgs {
     /// Individuals in the benchmark trace.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 10)]
     pub individuals: u32,
     /// Simulations per individual.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 10)]
     pub sims: u32,
     /// Steps per simulation.
     #[arg(long, default_value_t = crate::sim::DEFAULT_STEPS)]
@@ -178,18 +178,32 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
             );
         }
         for m in &measures {
+            let t = Instant::now();
+            let input = TraceInput::open(&trace, m)?;
+            let open_s = t.elapsed().as_secs_f64();
+            let stream = || {
+                input
+                    .for_each(m, |_, c| {
+                        std::hint::black_box(c);
+                        Ok(())
+                    })
+                    .expect("readable trace")
+            };
+            let s1 = one.install(|| best(a.reps, || drop(stream())));
+            rate_line(&format!("{}: from Parquet, 1 thread", label(m)), rs, s1);
+            let sn = best(a.reps, || drop(stream()));
+            rate_line(&format!("{}: from Parquet, {threads} threads", label(m)), rs, sn);
             let cfg = CharacteriseConfig {
                 traces: trace.clone(),
                 measure: *m,
                 out: dir.join("chars.parquet"),
             };
-            let s1 = one.install(|| best(a.reps, || drop(characterise_run(&cfg).expect("runs"))));
-            rate_line(&format!("{}: from Parquet (command), 1 thread", label(m)), rs, s1);
-            let sn = best(a.reps, || drop(characterise_run(&cfg).expect("runs")));
-            rate_line(
-                &format!("{}: from Parquet (command), {threads} threads", label(m)),
-                rs,
-                sn,
+            let sc = one.install(|| best(a.reps, || drop(characterise_run(&cfg).expect("runs"))));
+            println!(
+                "{:<62} {:>8.1} ms (open, validate and hash the trace {:.1} ms)",
+                format!("{}: whole command, 1 thread", label(m)),
+                sc * 1e3,
+                open_s * 1e3
             );
         }
         bench_matrices(&a, task, threads, &one);
@@ -236,8 +250,24 @@ fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
         );
     };
     report(
-        format!("bray-curtis, maps of {} states", a.map_states),
+        format!("bray-curtis, maps of {} states (pool of {pool})", a.map_states),
         &|| drop(std::hint::black_box(state_count_matrix(&maps[..p], &maps[p..]))),
+    );
+    // Worst case: every map holds the same states.
+    let same: Vec<StateCounts> = maps
+        .iter()
+        .map(|m| StateCounts {
+            states: m
+                .states
+                .iter()
+                .zip(&maps[0].states)
+                .map(|(&(_, v), &(s, _))| (s, v))
+                .collect(),
+        })
+        .collect();
+    report(
+        format!("bray-curtis, maps of {} states, all shared", a.map_states),
+        &|| drop(std::hint::black_box(state_count_matrix(&same[..p], &same[p..]))),
     );
     report(format!("manhattan, average-state W=50 ({} values)", as50[0].len()), &|| {
         drop(std::hint::black_box(

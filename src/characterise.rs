@@ -1698,6 +1698,76 @@ mod tests {
     }
 
     #[test]
+    fn threshold_levels_equal_the_definition() {
+        let mut rng = crate::rng::stream(4, crate::rng::Purpose::Reproduction, &[79]);
+        let ranges = [(0.0, 1.0), (-1.0, 3.0), (0.5, 1.0), (0.0, 1000.0), (0.1, 0.3)];
+        for (lo, hi) in ranges {
+            let s = Source {
+                column: Column::Sensor(0),
+                lo,
+                span: hi - lo,
+            };
+            for km1 in 1..=MAX_THRESHOLDS as u32 {
+                let t = thresholds(s, km1);
+                let check = |v: f32| {
+                    let want = level_of(v, s, km1 as f64);
+                    let got = t[..km1 as usize].iter().filter(|&&tj| v >= tj).count() as u32;
+                    assert_eq!(got, want, "v {v} range [{lo}, {hi}] K {}", km1 + 1);
+                };
+                for &tj in &t[..km1 as usize] {
+                    check(tj);
+                    check(f32::from_bits(tj.to_bits() - 1));
+                    check(f32::from_bits(tj.to_bits() + 1));
+                }
+                for _ in 0..20_000 {
+                    check(rng.uniform(lo - 0.5 * (hi - lo), hi + 0.5 * (hi - lo)) as f32);
+                }
+                for v in [0.0, -0.0, 1.0, 0.5, 0.25, 0.75, -1.0, 2.0, f32::MAX, -f32::MAX] {
+                    check(v);
+                }
+            }
+        }
+        // Every f32 in [0, 1] at K = 3 on a [0, 1] field: 0.25 and 0.75 are the levels' edges.
+        let s = Source {
+            column: Column::Sensor(0),
+            lo: 0.0,
+            span: 1.0,
+        };
+        let t = thresholds(s, 2);
+        assert_eq!(&t[..2], &[0.25, 0.75]);
+    }
+
+    #[test]
+    fn threshold_and_direct_kernels_agree_on_a_simulation() {
+        for task in Task::ALL {
+            let g = crate::genome::Genome::random(task, 12);
+            let net = crate::network::Network::new(&g);
+            let mut b = TraceBatch::with_capacity(task, 0);
+            for k in 0..2 {
+                crate::sim::simulate_network(task, &net, 50 + k as u64, 300, (0, k), &mut b);
+            }
+            let mut ranges = BTreeMap::new();
+            for n in task.sensor_names().iter().chain(&EFFECTOR_NAMES) {
+                ranges.insert(n.to_string(), (0.0, 1.0));
+            }
+            let unit = Canonical::new(task, &ranges).unwrap();
+            // Odd ranges, one sector of a triple different from its neighbours.
+            ranges.insert("s_wall_1".into(), (-0.5, 1.5));
+            ranges.insert("e_left".into(), (0.2, 0.9));
+            let odd = Canonical::new(task, &ranges).unwrap();
+            for c in [&unit, &odd] {
+                for k in [2, 3, 4, 9, 10, 200, 255] {
+                    assert_eq!(
+                        sim_state_counts(&b, c, k).unwrap(),
+                        sim_state_counts_direct(&b, c, k).unwrap(),
+                        "{task} K {k}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
     fn params_validate() {
         let ok = StateCountParams::default();
         assert!(ok.validate().is_ok());

@@ -24,8 +24,14 @@ pub struct Args {
 pub enum Command {
     /// Simulate one genome on a task and write the trace to Parquet.
     Simulate(SimulateArgs),
+    /// Run every (task, treatment, run) of a pipeline into an experiment directory.
+    Run(crate::experiment::RunArgs),
+    /// Re-hash every artefact of an experiment (and optionally replay simulations).
+    Verify(crate::experiment::VerifyArgs),
     /// Evolve one run of one treatment of a pipeline (NEAT with novelty search).
     Evolve(crate::evolve::command::EvolveArgs),
+    /// Time one paper-scale evolution generation by stage.
+    BenchEvolve(crate::evolve::bench::BenchEvolveArgs),
     /// Measure simulator and trace-writer throughput (prints figures and conditions).
     Bench(crate::bench::BenchArgs),
     /// Characterise every individual of a trace: state-count, average-state or domain.
@@ -110,6 +116,9 @@ pub fn run(args: Args) -> Result<()> {
     match args.command {
         Command::Simulate(a) => simulate_cmd(a),
         Command::Evolve(a) => crate::evolve::command::cli(a),
+        Command::Run(a) => crate::experiment::run_cli(a),
+        Command::Verify(a) => crate::experiment::verify_cli(a),
+        Command::BenchEvolve(a) => crate::evolve::bench::run(a),
         Command::Bench(a) => crate::bench::run(a),
         Command::Characterise(a) => crate::characterise::command::cli(a),
         Command::Distances(a) => crate::distance::command::cli(a),

@@ -8,6 +8,7 @@
 //! any moment resumes from `state.json`; everything is derived from seeded streams, so
 //! the resumed run's files are byte-identical to an uninterrupted run's.
 
+pub mod bench;
 pub mod command;
 
 use std::fs::File;

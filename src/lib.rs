@@ -14,6 +14,7 @@ pub mod characterise;
 pub mod cli;
 pub mod distance;
 pub mod evolve;
+pub mod experiment;
 pub mod fmath;
 pub mod genome;
 pub mod neat;

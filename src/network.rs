@@ -66,11 +66,15 @@ pub struct NetBatch {
     lanes: usize,
     cur: Vec<f64>,
     prev: Vec<f64>,
+    /// The network's link sources, premultiplied by `lanes` (offsets of their rows).
+    in_off: Vec<u32>,
+    ff_off: Vec<u32>,
+    rec_off: Vec<u32>,
 }
 
 /// Number of lanes [`Network::step_batch`] evaluates for `robots` robots: `robots`
-/// rounded up to a multiple of 4 (the padding lanes compute on zero inputs). An input
-/// buffer for [`Network::step_batch`] needs a row stride of at least this.
+/// rounded up to a multiple of 4 (the padding lanes compute on zero inputs); the row
+/// stride of its input buffer.
 pub fn lanes(robots: usize) -> usize {
     robots.max(1).next_multiple_of(4)
 }
@@ -196,10 +200,18 @@ impl Network {
     /// Fresh (all-zero) activation states for `robots` robots evaluated together.
     pub fn batch(&self, robots: usize) -> NetBatch {
         let lanes = lanes(robots);
+        let off = |src: &[u32]| -> Vec<u32> {
+            src.iter()
+                .map(|&s| u32::try_from(s as usize * lanes).expect("state fits u32 offsets"))
+                .collect()
+        };
         NetBatch {
             lanes,
             cur: vec![0.0; self.n_rows * lanes],
             prev: vec![0.0; self.n_rows * lanes],
+            in_off: off(&self.in_src),
+            ff_off: off(&self.ff_src),
+            rec_off: off(&self.rec_src),
         }
     }
 
@@ -210,71 +222,102 @@ impl Network {
         if self.has_recurrent() {
             std::mem::swap(&mut s.cur, &mut s.prev);
         }
-        self.eval::<1>(inputs, 1, &mut s.cur, &s.prev, 1, 0);
+        let offsets = (&self.in_src[..], &self.ff_src[..], &self.rec_src[..]);
+        // SAFETY: with a stride of 1 the offsets are the sources themselves: input
+        // indices < n_inputs = inputs.len(), rows < n_rows = cur.len() = prev.len()
+        // (asserted above; the swap keeps both lengths).
+        unsafe { self.eval::<1>(offsets, inputs, &mut s.cur, &s.prev, 1, 0) };
         outputs.copy_from_slice(&s.cur[..self.n_outputs]);
     }
 
     /// One update of every lane of `s`: lane `r` reads input `k` at
-    /// `inputs[k·stride + r]` (`stride` ≥ [`NetBatch::lanes`]). Each lane computes
-    /// exactly what [`Network::step`] computes for the same inputs; read the outputs with
-    /// [`NetBatch::output`].
-    pub fn step_batch(&self, s: &mut NetBatch, inputs: &[f64], stride: usize) {
+    /// `inputs[k·lanes + r]`, where `inputs` holds `n_inputs · lanes` values
+    /// ([`NetBatch::lanes`]). Each lane computes exactly what [`Network::step`] computes
+    /// for the same inputs; read the outputs with [`NetBatch::output`].
+    pub fn step_batch(&self, s: &mut NetBatch, inputs: &[f64]) {
         let lanes = s.lanes;
-        assert!(stride >= lanes, "input stride below the lane count");
-        assert!(
-            inputs.len() >= self.n_inputs.saturating_sub(1) * stride + lanes,
-            "network input buffer too short"
-        );
+        assert_eq!(inputs.len(), self.n_inputs * lanes, "network input buffer");
         assert_eq!(s.cur.len(), self.n_rows * lanes, "state of another network");
+        assert_eq!(s.prev.len(), s.cur.len(), "state of another network");
+        assert_eq!(s.in_off.len(), self.in_src.len(), "state of another network");
+        assert_eq!(s.ff_off.len(), self.ff_src.len(), "state of another network");
+        assert_eq!(s.rec_off.len(), self.rec_src.len(), "state of another network");
         if self.has_recurrent() {
             std::mem::swap(&mut s.cur, &mut s.prev);
         }
-        if lanes % 8 == 0 {
-            for o in (0..lanes).step_by(8) {
-                self.eval::<8>(inputs, stride, &mut s.cur, &s.prev, lanes, o);
-            }
-        } else {
-            for o in (0..lanes).step_by(4) {
-                self.eval::<4>(inputs, stride, &mut s.cur, &s.prev, lanes, o);
+        let offsets = (&s.in_off[..], &s.ff_off[..], &s.rec_off[..]);
+        // SAFETY: the offsets are sources times `lanes` (built by `Network::batch` for
+        // this network, whose link lists have the asserted lengths): input offsets are at
+        // most (n_inputs − 1)·lanes and row offsets at most (n_rows − 1)·lanes, so with
+        // o + W ≤ lanes every access is inside `inputs`, `cur` and `prev` (lengths
+        // asserted above). `lanes` is a multiple of 4, and of 8 on the 8-wide path.
+        unsafe {
+            if lanes % 8 == 0 {
+                for o in (0..lanes).step_by(8) {
+                    self.eval::<8>(offsets, inputs, &mut s.cur, &s.prev, lanes, o);
+                }
+            } else {
+                for o in (0..lanes).step_by(4) {
+                    self.eval::<4>(offsets, inputs, &mut s.cur, &s.prev, lanes, o);
+                }
             }
         }
     }
 
     /// Evaluates every node for lanes `o..o + W`: input `k` of lane `o + j` is
-    /// `inputs[k·in_stride + o + j]`, row `r` of lane `o + j` is `cur[r·stride + o + j]`.
+    /// `inputs[in_off + o + j]` and row `r` of lane `o + j` is `cur[row_off + o + j]`,
+    /// with the offsets of `off` (inputs, feed-forward rows, recurrent rows) in the order
+    /// of this network's link lists, and each node's own row at `row·stride`.
+    ///
+    /// # Safety
+    /// `off` must have the lengths of the network's link lists, and every offset plus
+    /// `o + W` must be within the buffer it indexes (`inputs`, `cur`, `prev`), as must
+    /// `row·stride + o + W` for every node row within `cur`.
     #[inline(always)]
-    fn eval<const W: usize>(
+    unsafe fn eval<const W: usize>(
         &self,
+        off: (&[u32], &[u32], &[u32]),
         inputs: &[f64],
-        in_stride: usize,
         cur: &mut [f64],
         prev: &[f64],
         stride: usize,
         o: usize,
     ) {
-        let lanes = |buf: &[f64], at: usize| -> [f64; W] {
-            *buf[at..at + W].as_array::<W>().expect("W lanes")
-        };
+        debug_assert!(off.0.iter().all(|&a| a as usize + o + W <= inputs.len()));
+        debug_assert!(off.1.iter().all(|&a| a as usize + o + W <= cur.len()));
+        debug_assert!(off.2.iter().all(|&a| a as usize + o + W <= prev.len()));
+        /// acc[j] += w·buf[at + j] for j < W.
+        ///
+        /// # Safety
+        /// `at + W ≤ buf.len()`.
+        #[inline(always)]
+        unsafe fn mac<const W: usize>(acc: &mut [f64; W], w: f64, buf: *const f64, at: usize) {
+            for (j, a) in acc.iter_mut().enumerate() {
+                // SAFETY: at + j < at + W ≤ buf.len() (contract).
+                *a += w * unsafe { *buf.add(at + j) };
+            }
+        }
+        let (in_off, ff_off, rec_off) = off;
+        let (pin, pprev) = (inputs.as_ptr(), prev.as_ptr());
         let (mut i0, mut f0, mut r0) = (0usize, 0usize, 0usize);
         for n in &self.order {
             let (i1, f1, r1) = (n.in_end as usize, n.ff_end as usize, n.rec_end as usize);
             let mut acc = [n.bias; W];
-            for (&s, &w) in self.in_src[i0..i1].iter().zip(&self.in_w[i0..i1]) {
-                let x = lanes(inputs, s as usize * in_stride + o);
-                for j in 0..W {
-                    acc[j] += w * x[j];
+            // SAFETY (all three loops): the ranges are within the link lists (the ends
+            // are their prefix lengths, non-decreasing), and the offsets are in bounds
+            // (contract).
+            unsafe {
+                for k in i0..i1 {
+                    let (a, w) = (*in_off.get_unchecked(k), *self.in_w.get_unchecked(k));
+                    mac(&mut acc, w, pin, a as usize + o);
                 }
-            }
-            for (&s, &w) in self.ff_src[f0..f1].iter().zip(&self.ff_w[f0..f1]) {
-                let x = lanes(cur, s as usize * stride + o);
-                for j in 0..W {
-                    acc[j] += w * x[j];
+                for k in f0..f1 {
+                    let (a, w) = (*ff_off.get_unchecked(k), *self.ff_w.get_unchecked(k));
+                    mac(&mut acc, w, cur.as_ptr(), a as usize + o);
                 }
-            }
-            for (&s, &w) in self.rec_src[r0..r1].iter().zip(&self.rec_w[r0..r1]) {
-                let x = lanes(prev, s as usize * stride + o);
-                for j in 0..W {
-                    acc[j] += w * x[j];
+                for k in r0..r1 {
+                    let (a, w) = (*rec_off.get_unchecked(k), *self.rec_w.get_unchecked(k));
+                    mac(&mut acc, w, pprev, a as usize + o);
                 }
             }
             let at = n.row as usize * stride + o;

@@ -25,6 +25,8 @@ pub enum Purpose {
     Archive = 5,
     /// Fixed post-evaluation conditions.
     PostEvaluation = 6,
+    /// Sampling of (individual, simulation) pairs by `verify --replay`.
+    Replay = 7,
 }
 
 /// A random stream derived from a seed, a purpose and a list of indices.

@@ -197,7 +197,8 @@ impl Controller for NetController<'_> {
         stride: usize,
         outputs: &mut [[f64; N_OUTPUTS]],
     ) {
-        self.net.step_batch(&mut self.batch, inputs, stride);
+        assert_eq!(stride, self.batch.lanes(), "input stride of the world");
+        self.net.step_batch(&mut self.batch, inputs);
         let (l, r, h) = (self.batch.output(0), self.batch.output(1), self.batch.output(2));
         for (i, o) in outputs.iter_mut().enumerate() {
             if alive[i] {

@@ -1,0 +1,125 @@
+//! `swarmtrace bench-evolve`: one paper-scale generation, timed by stage.
+
+use std::time::Instant;
+
+use anyhow::Result;
+
+use super::{Member, RunState, StageTimes};
+use crate::characterise::{Measure, StateCountParams};
+use crate::neat::{GenomeId, Individual, NeatParams, NeatState};
+use crate::novelty::{Archive, NoveltyParams};
+use crate::pipeline::{EvaluationParams, KeepTraces, RunSpec, Treatment};
+use crate::task::Task;
+
+/// Arguments of `swarmtrace bench-evolve`.
+#[derive(Debug, clap::Args)]
+pub struct BenchEvolveArgs {
+    /// Population size.
+    #[arg(long, default_value_t = 200)]
+    pub population: u32,
+    /// Simulations per individual.
+    #[arg(long, default_value_t = 10)]
+    pub sims: u32,
+    /// Steps per simulation.
+    #[arg(long, default_value_t = crate::sim::DEFAULT_STEPS)]
+    pub steps: u32,
+}
+
+fn spec(a: &BenchEvolveArgs) -> RunSpec {
+    RunSpec {
+        experiment: "bench".into(),
+        pipeline_hash: String::new(),
+        task: Task::Aggregation,
+        generations: 1,
+        treatment: Treatment {
+            name: "SC".into(),
+            measure: Some(Measure::StateCount(StateCountParams::default())),
+        },
+        run: 0,
+        seed: 1,
+        traces: KeepTraces::None,
+        evaluation: EvaluationParams {
+            sims: a.sims,
+            steps: a.steps,
+            post_sims: 50,
+        },
+        neat: NeatParams {
+            population: a.population,
+            ..NeatParams::default()
+        },
+        novelty: NoveltyParams::default(),
+        software: crate::trace::created_by(),
+    }
+}
+
+fn report(label: &str, t: &StageTimes, wall: f64, robot_steps: u64) {
+    let evaluate = t.evaluate_wall.as_secs_f64();
+    let threads = (t.simulate + t.characterise).as_secs_f64().max(1e-9);
+    // Split the parallel evaluation's wall time by the threads' time shares.
+    let sim_wall = evaluate * t.simulate.as_secs_f64() / threads;
+    let char_wall = evaluate * t.characterise.as_secs_f64() / threads;
+    let rest = (char_wall + t.distances.as_secs_f64() + t.reproduce.as_secs_f64()) / wall;
+    println!("{label}");
+    println!(
+        "  generation wall {wall:.2} s for {:.1} M robot-steps ({:.2} M robot-steps/s)",
+        robot_steps as f64 / 1e6,
+        robot_steps as f64 / wall / 1e6
+    );
+    println!("  simulate     {sim_wall:>7.3} s (share of the evaluation's wall time; thread time {:.2} s)", t.simulate.as_secs_f64());
+    println!("  characterise {char_wall:>7.3} s (share; thread time {:.2} s)", t.characterise.as_secs_f64());
+    println!("  distances    {:>7.3} s", t.distances.as_secs_f64());
+    println!("  reproduce    {:>7.3} s (novelty, score, archive, NEAT)", t.reproduce.as_secs_f64());
+    println!("  post-evaluate{:>7.3} s (50 simulations of the best, traces written)", t.post_evaluate.as_secs_f64());
+    println!("  write        {:>7.3} s (artefacts, hashes)", t.write.as_secs_f64());
+    println!("  characterise + distances + reproduce = {:.1}% of the generation", rest * 100.0);
+}
+
+/// Runs the benchmark.
+pub fn run(a: BenchEvolveArgs) -> Result<()> {
+    let spec = spec(&a);
+    println!(
+        "bench-evolve: one aggregation generation, {} individuals x {} sims x {} steps x 7 robots, state count (K 3, T 0.01), traces not kept; rayon threads {}",
+        a.population,
+        a.sims,
+        a.steps,
+        rayon::current_num_threads()
+    );
+    let robot_steps = a.population as u64 * a.sims as u64 * a.steps as u64 * 7;
+    let initial = crate::neat::initial_population(Task::Aggregation, &spec.neat, 1, 0);
+    let grown: Vec<Individual> = (0..a.population)
+        .map(|i| Individual {
+            id: GenomeId(i),
+            genome: crate::bench::grown_genome(Task::Aggregation, i as u64 + 1, 10, 2),
+        })
+        .collect();
+    for (label, pop) in [("initial population", initial), ("grown genomes (10 hidden nodes)", grown)] {
+        let dir = std::env::temp_dir().join(format!("swarmtrace-bench-evolve-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir)?;
+        let mut state = RunState {
+            spec_hash: spec.hash(),
+            next_generation: 0,
+            neat: NeatState::new(&pop, &spec.neat),
+            population: pop
+                .into_iter()
+                .map(|i| Member {
+                    id: i.id,
+                    genome: i.genome,
+                    origin: None,
+                    parent: None,
+                    mate: None,
+                })
+                .collect(),
+            archive: Archive::new(),
+            manifest: Vec::new(),
+        };
+        let t = Instant::now();
+        let s = super::generation(&spec, &dir, &mut state)?;
+        report(label, &s.times, t.elapsed().as_secs_f64(), robot_steps);
+        std::fs::remove_dir_all(&dir)?;
+    }
+    if let Some(kb) = crate::cli::peak_rss_kb() {
+        println!("peak RSS {:.1} MB", kb as f64 / 1024.0);
+    }
+    Ok(())
+}

@@ -1,0 +1,577 @@
+//! Experiments: every (task, treatment, run) of a pipeline, run into one output directory,
+//! resumable and cached, with an experiment-wide manifest and its verification.
+//!
+//! Layout of an experiment directory:
+//!
+//! ```text
+//! DIR/experiment.json            pipeline (resolved), its hash, software version
+//! DIR/pipeline.toml              the pipeline file as given
+//! DIR/<task>/<treatment>/run-<i>/ one run directory (see crate::evolve)
+//! DIR/manifest.json              every artefact: path, kind, stage, blake3, bytes, run, generation
+//! DIR/stage-log.jsonl            what each `run` did (ran, resumed or skipped), not hashed
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+use crate::evolve::{self, ManifestEntry};
+use crate::pipeline::{Pipeline, RunSpec};
+use crate::task::Task;
+use crate::trace::created_by;
+
+/// One run of an experiment.
+#[derive(Clone, Debug)]
+pub struct RunRef {
+    /// Its spec.
+    pub spec: RunSpec,
+    /// Its directory, relative to the experiment directory.
+    pub rel: String,
+}
+
+/// Every run of `p`, in pipeline order (task, treatment, run).
+pub fn runs(p: &Pipeline) -> Vec<RunRef> {
+    let mut out = Vec::new();
+    for (task, _) in &p.tasks {
+        for t in &p.treatments {
+            for r in 0..p.runs {
+                let spec = p.run_spec(*task, &t.name, r).expect("runs of the pipeline exist");
+                out.push(RunRef {
+                    rel: format!("{}/{}/run-{r}", task.name(), t.name),
+                    spec,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// A `--only` filter: `treatment=NAME[,run=I][,task=T]`.
+#[derive(Clone, Debug, Default)]
+pub struct Only {
+    treatment: Option<String>,
+    run: Option<u32>,
+    task: Option<Task>,
+}
+
+impl Only {
+    /// Parses the filter.
+    pub fn parse(s: &str) -> Result<Only> {
+        let mut o = Only::default();
+        for part in s.split(',') {
+            let (k, v) = part
+                .split_once('=')
+                .with_context(|| format!("--only `{s}`: expected treatment=NAME[,run=I][,task=T]"))?;
+            match k {
+                "treatment" => o.treatment = Some(v.to_string()),
+                "run" => o.run = Some(v.parse().with_context(|| format!("--only: run `{v}` is not a number"))?),
+                "task" => o.task = Some(crate::cli::parse_task(v)?),
+                _ => bail!("--only `{s}`: unknown key `{k}` (expected treatment, run, task)"),
+            }
+        }
+        Ok(o)
+    }
+
+    fn matches(&self, r: &RunRef) -> bool {
+        self.treatment.as_ref().is_none_or(|t| *t == r.spec.treatment.name)
+            && self.run.is_none_or(|i| i == r.spec.run)
+            && self.task.is_none_or(|t| t == r.spec.task)
+    }
+
+    fn check(&self, p: &Pipeline) -> Result<()> {
+        if let Some(t) = &self.treatment
+            && p.treatment(t).is_none()
+        {
+            bail!("--only: pipeline `{}` has no treatment `{t}`", p.name);
+        }
+        if let Some(r) = self.run
+            && r >= p.runs
+        {
+            bail!("--only: run {r} is out of range 0..{}", p.runs);
+        }
+        Ok(())
+    }
+}
+
+/// What `run` did for one run.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StageLogEntry {
+    /// The run directory, relative.
+    pub run: String,
+    /// `skipped` (current), `ran` (from scratch) or `resumed`.
+    pub action: String,
+    /// Generations computed by this invocation.
+    pub generations: u32,
+}
+
+fn experiment_json(p: &Pipeline) -> serde_json::Value {
+    json!({
+        "experiment": p.name,
+        "pipeline_hash": p.hash(),
+        "software": created_by(),
+        "pipeline": p,
+    })
+}
+
+/// Checks (or creates) the experiment directory for `p`: a directory holding another
+/// pipeline's runs is refused, nothing in it touched.
+pub fn open_experiment(p: &Pipeline, source: &Path, dir: &Path) -> Result<()> {
+    let ej = dir.join("experiment.json");
+    if ej.exists() {
+        let found: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(&ej).with_context(|| format!("{}", ej.display()))?,
+        )
+        .with_context(|| format!("{}: not valid JSON", ej.display()))?;
+        if found["pipeline_hash"].as_str() != Some(p.hash().as_str()) {
+            bail!(
+                "{}: holds the runs of another pipeline (experiment `{}`, pipeline hash {}); refusing to write into it. Use another --out.",
+                dir.display(),
+                found["experiment"].as_str().unwrap_or("?"),
+                found["pipeline_hash"].as_str().unwrap_or("?")
+            );
+        }
+    } else {
+        if dir.exists() && std::fs::read_dir(dir)?.next().is_some() {
+            bail!(
+                "{}: exists and is not an experiment directory (no experiment.json); refusing to write into it",
+                dir.display()
+            );
+        }
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        write_atomic(&ej, &(serde_json::to_string_pretty(&experiment_json(p))? + "\n"))?;
+        let text = std::fs::read(source).with_context(|| format!("{}", source.display()))?;
+        write_atomic_bytes(&dir.join("pipeline.toml"), &text)?;
+    }
+    Ok(())
+}
+
+/// Writes `text` to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
+    write_atomic_bytes(path, text.as_bytes())
+}
+
+fn write_atomic_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::io::Write;
+    let (f, mut h) = crate::trace::AtomicFile::create(path)?;
+    h.write_all(bytes)?;
+    h.sync_all()?;
+    drop(h);
+    f.commit()?;
+    Ok(())
+}
+
+/// Runs every selected (task, treatment, run) not yet complete, resuming partial ones,
+/// then writes the experiment manifest. Returns what was done per run.
+pub fn run_experiment(
+    p: &Pipeline,
+    source: &Path,
+    dir: &Path,
+    only: &Only,
+    progress: bool,
+) -> Result<Vec<StageLogEntry>> {
+    only.check(p)?;
+    open_experiment(p, source, dir)?;
+    let mut log = Vec::new();
+    for r in runs(p).into_iter().filter(|r| only.matches(r)) {
+        let rd = dir.join(&r.rel);
+        let status = run_status(&r.spec, &rd)?;
+        let action = match status {
+            RunStatus::Complete => {
+                log.push(StageLogEntry {
+                    run: r.rel.clone(),
+                    action: "skipped".into(),
+                    generations: 0,
+                });
+                continue;
+            }
+            RunStatus::Partial => "resumed",
+            RunStatus::Absent => "ran",
+        };
+        let summaries = if progress {
+            let mut pr = evolve::command::ConsoleProgress::new(&r.spec, 0);
+            evolve::run(&r.spec, &rd, status == RunStatus::Partial, &mut pr)
+        } else {
+            evolve::run(&r.spec, &rd, status == RunStatus::Partial, &mut evolve::Quiet)
+        }
+        .with_context(|| format!("run {}", r.rel))?;
+        log.push(StageLogEntry {
+            run: r.rel.clone(),
+            action: action.into(),
+            generations: summaries.len() as u32,
+        });
+    }
+    append_log(dir, &log)?;
+    write_manifest(p, dir)?;
+    Ok(log)
+}
+
+fn append_log(dir: &Path, entries: &[StageLogEntry]) -> Result<()> {
+    use std::io::Write;
+    let path = dir.join("stage-log.jsonl");
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(&path)?;
+    for e in entries {
+        writeln!(f, "{}", serde_json::to_string(e)?)?;
+    }
+    Ok(())
+}
+
+/// The state of one run directory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunStatus {
+    /// No run there yet.
+    Absent,
+    /// Started, not finished.
+    Partial,
+    /// Every generation complete, for this spec.
+    Complete,
+}
+
+/// Reads a run directory's status (refusing one of another spec).
+pub fn run_status(spec: &RunSpec, rd: &Path) -> Result<RunStatus> {
+    let rj = rd.join("run.json");
+    if !rj.exists() {
+        return Ok(RunStatus::Absent);
+    }
+    let found: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&rj)?)
+        .with_context(|| format!("{}: not valid JSON", rj.display()))?;
+    if found["spec_hash"].as_str() != Some(spec.hash().as_str()) {
+        bail!("{}: holds a run of another pipeline or parameters", rd.display());
+    }
+    let m = rd.join("manifest.json");
+    if m.exists() {
+        let mj: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&m)?)?;
+        if mj["generations_complete"].as_u64() == Some(spec.generations as u64) {
+            return Ok(RunStatus::Complete);
+        }
+    }
+    Ok(RunStatus::Partial)
+}
+
+/// The stage that produces an artefact kind.
+pub fn stage_of(kind: &str) -> &'static str {
+    match kind {
+        "traces" | "post-evaluation-traces" => "simulate",
+        "characterisations" => "characterise",
+        "distances" => "distances",
+        "post-evaluation" => "post-evaluate",
+        _ => "evolve",
+    }
+}
+
+/// One artefact of the experiment manifest.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExperimentArtefact {
+    /// Path relative to the experiment directory.
+    pub path: String,
+    /// Kind.
+    pub kind: String,
+    /// Producing stage.
+    pub stage: String,
+    /// blake3 hex.
+    pub blake3: String,
+    /// Size in bytes.
+    pub bytes: u64,
+    /// Run directory it belongs to (key of `runs`), if any.
+    pub run: Option<String>,
+    /// Generation, if any.
+    pub generation: Option<u32>,
+}
+
+/// Writes `DIR/manifest.json` from the run manifests: every artefact with its producing
+/// stage, and per run its parameters, seeds and software version.
+pub fn write_manifest(p: &Pipeline, dir: &Path) -> Result<()> {
+    let mut artefacts = Vec::new();
+    let mut run_table = serde_json::Map::new();
+    for name in ["experiment.json", "pipeline.toml"] {
+        let path = dir.join(name);
+        let bytes = std::fs::read(&path)?;
+        artefacts.push(ExperimentArtefact {
+            path: name.into(),
+            kind: name.trim_end_matches(".json").trim_end_matches(".toml").into(),
+            stage: "pipeline".into(),
+            blake3: blake3::hash(&bytes).to_hex().to_string(),
+            bytes: bytes.len() as u64,
+            run: None,
+            generation: None,
+        });
+    }
+    for r in runs(p) {
+        let m = dir.join(&r.rel).join("manifest.json");
+        let complete = if m.exists() {
+            let mj: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&m)?)?;
+            let entries: Vec<ManifestEntry> = serde_json::from_value(mj["artefacts"].clone())?;
+            for e in entries {
+                artefacts.push(ExperimentArtefact {
+                    path: format!("{}/{}", r.rel, e.path),
+                    stage: stage_of(&e.kind).into(),
+                    kind: e.kind,
+                    blake3: e.blake3,
+                    bytes: e.bytes,
+                    run: Some(r.rel.clone()),
+                    generation: e.generation,
+                });
+            }
+            mj["generations_complete"].as_u64().unwrap_or(0)
+        } else {
+            0
+        };
+        run_table.insert(
+            r.rel.clone(),
+            json!({
+                "task": r.spec.task.name(),
+                "treatment": r.spec.treatment,
+                "run": r.spec.run,
+                "seed": r.spec.seed,
+                "generations": r.spec.generations,
+                "generations_complete": complete,
+                "evaluation": r.spec.evaluation,
+                "neat": r.spec.neat,
+                "novelty": r.spec.novelty,
+                "traces": r.spec.traces,
+                "software": r.spec.software,
+                "spec_hash": r.spec.hash(),
+            }),
+        );
+    }
+    artefacts.sort_by(|a, b| a.path.cmp(&b.path));
+    let manifest = json!({
+        "experiment": p.name,
+        "pipeline_hash": p.hash(),
+        "software": created_by(),
+        "runs": run_table,
+        "artefacts": artefacts,
+    });
+    write_atomic(&dir.join("manifest.json"), &(serde_json::to_string_pretty(&manifest)? + "\n"))
+}
+
+/// A problem found by [`verify`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mismatch {
+    /// Artefact path, relative.
+    pub path: String,
+    /// What is wrong.
+    pub what: String,
+}
+
+/// Re-hashes every artefact of the experiment manifest (and the run manifests against
+/// it); returns the mismatches.
+pub fn verify(dir: &Path) -> Result<(usize, Vec<Mismatch>)> {
+    let mpath = dir.join("manifest.json");
+    let text = std::fs::read_to_string(&mpath)
+        .with_context(|| format!("{}: no experiment manifest", mpath.display()))?;
+    let m: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", mpath.display()))?;
+    let arts: Vec<ExperimentArtefact> = serde_json::from_value(m["artefacts"].clone())
+        .with_context(|| format!("{}: malformed artefact list", mpath.display()))?;
+    let mut bad = Vec::new();
+    for a in &arts {
+        let path = dir.join(&a.path);
+        match std::fs::read(&path) {
+            Err(e) => bad.push(Mismatch {
+                path: a.path.clone(),
+                what: format!("cannot be read: {e}"),
+            }),
+            Ok(bytes) => {
+                let h = blake3::hash(&bytes).to_hex().to_string();
+                if h != a.blake3 || bytes.len() as u64 != a.bytes {
+                    bad.push(Mismatch {
+                        path: a.path.clone(),
+                        what: format!(
+                            "blake3 {h} ({} bytes), manifest says {} ({} bytes)",
+                            bytes.len(),
+                            a.blake3,
+                            a.bytes
+                        ),
+                    });
+                }
+            }
+        }
+    }
+    Ok((arts.len(), bad))
+}
+
+/// Default experiment directory of a pipeline: `out/<name>`.
+pub fn default_out(p: &Pipeline) -> PathBuf {
+    PathBuf::from("out").join(&p.name)
+}
+
+/// The genome `id` of a generation directory: from `genomes.parquet`, or `champion.json`.
+fn genome_of(gen_dir: &Path, id: u32) -> Result<crate::genome::Genome> {
+    use arrow_array::{Array, StringArray, UInt32Array};
+    let path = gen_dir.join("genomes.parquet");
+    let f = std::fs::File::open(&path).with_context(|| format!("{}", path.display()))?;
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f)
+        .with_context(|| format!("{}: not Parquet", path.display()))?
+        .build()?;
+    for rb in reader {
+        let rb = rb?;
+        let ids = rb
+            .column_by_name("genome_id")
+            .and_then(|c| c.as_any().downcast_ref::<UInt32Array>().cloned())
+            .with_context(|| format!("{}: no genome_id column", path.display()))?;
+        let gs = rb
+            .column_by_name("genome")
+            .and_then(|c| c.as_any().downcast_ref::<StringArray>().cloned())
+            .with_context(|| format!("{}: no genome column", path.display()))?;
+        for i in 0..ids.len() {
+            if ids.value(i) == id {
+                return Ok(crate::genome::Genome::from_json(gs.value(i), &path.display().to_string())?);
+            }
+        }
+    }
+    bail!("{}: no genome {id}", path.display())
+}
+
+/// One replayed (individual, simulation) pair.
+#[derive(Clone, Debug)]
+pub struct Replay {
+    /// Trace file, relative.
+    pub path: String,
+    /// Row group (simulation) replayed.
+    pub row_group: usize,
+    /// Genome id.
+    pub individual: u32,
+    /// Simulation index.
+    pub sim: u32,
+    /// `None` when rows and fitness match bit for bit; else what differs.
+    pub problem: Option<String>,
+}
+
+/// Re-simulates `n` (individual, simulation) pairs sampled from the experiment's traces
+/// (population and post-evaluation traces) from the stored genomes and condition seeds,
+/// and compares rows and fitness bit for bit.
+pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
+    use crate::rng::{Purpose, stream};
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json"))?)?;
+    let arts: Vec<ExperimentArtefact> = serde_json::from_value(m["artefacts"].clone())?;
+    let traces: Vec<&ExperimentArtefact> = arts.iter().filter(|a| a.stage == "simulate").collect();
+    if traces.is_empty() {
+        bail!("{}: the manifest lists no traces to replay", dir.display());
+    }
+    let seed = u64::from_str_radix(&m["pipeline_hash"].as_str().unwrap_or("0")[..16.min(m["pipeline_hash"].as_str().unwrap_or("0").len())], 16).unwrap_or(0);
+    let mut rng = stream(seed, Purpose::Replay, &[]);
+    let mut out = Vec::new();
+    for _ in 0..n {
+        let a = traces[rng.below(traces.len() as u64) as usize];
+        let path = dir.join(&a.path);
+        let reader = crate::trace::TraceReader::open(&path)?;
+        let rg = rng.below(reader.num_row_groups().max(1) as u64) as usize;
+        let md = reader.metadata().clone();
+        let task = reader.task();
+        let sims = md["sims"].as_u64().context("trace metadata has no sims")? as usize;
+        let steps = md["steps"].as_u64().context("trace metadata has no steps")? as u32;
+        let (i, k) = (rg / sims, rg % sims);
+        let ind = md["individuals"][i].as_u64().context("trace metadata has no individuals")? as u32;
+        let cond = md["condition_seeds"][k].as_u64().context("trace metadata has no condition seeds")?;
+        let gen_dir = path.parent().expect("trace in a generation directory");
+        let genome = genome_of(gen_dir, ind)?;
+        let recorded = reader.read_row_group(rg)?;
+        let mut fresh = crate::trace::TraceBatch::with_capacity(task, 0);
+        crate::sim::simulate_network(
+            task,
+            &crate::network::Network::new(&genome),
+            cond,
+            steps,
+            (ind, k as u32),
+            &mut fresh,
+        );
+        let stored_fitness: Option<Vec<f64>> = parquet_fitness(&path)?;
+        let f = task.fitness(&fresh);
+        let problem = if fresh != recorded {
+            Some("re-simulated rows differ from the recorded rows".to_string())
+        } else if stored_fitness.as_ref().and_then(|v| v.get(rg)).map(|x| x.to_bits()) != Some(f.to_bits()) {
+            Some(format!("fitness {f} differs from the recorded {:?}", stored_fitness.and_then(|v| v.get(rg).copied())))
+        } else {
+            None
+        };
+        out.push(Replay {
+            path: a.path.clone(),
+            row_group: rg,
+            individual: ind,
+            sim: k as u32,
+            problem,
+        });
+    }
+    Ok(out)
+}
+
+fn parquet_fitness(path: &Path) -> Result<Option<Vec<f64>>> {
+    let f = std::fs::File::open(path)?;
+    let r = parquet::file::reader::SerializedFileReader::new(f)?;
+    use parquet::file::reader::FileReader;
+    let kv = r.metadata().file_metadata().key_value_metadata();
+    Ok(kv
+        .and_then(|kv| kv.iter().find(|k| k.key == crate::simulate::FITNESS_KEY).and_then(|k| k.value.clone()))
+        .and_then(|v| serde_json::from_str(&v).ok()))
+}
+
+/// Arguments of `swarmtrace run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// The pipeline file.
+    pub pipeline: PathBuf,
+    /// Experiment directory (default: out/<pipeline name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Only these runs: treatment=NAME[,run=I][,task=T].
+    #[arg(long)]
+    pub only: Option<String>,
+}
+
+/// Arguments of `swarmtrace verify`.
+#[derive(Debug, clap::Args)]
+pub struct VerifyArgs {
+    /// Experiment directory.
+    pub dir: PathBuf,
+    /// Also re-simulate this many sampled (individual, simulation) pairs.
+    #[arg(long)]
+    pub replay: Option<usize>,
+}
+
+/// `swarmtrace run`.
+pub fn run_cli(a: RunArgs) -> Result<()> {
+    let p = Pipeline::read(&a.pipeline)?;
+    let only = match &a.only {
+        Some(s) => Only::parse(s)?,
+        None => Only::default(),
+    };
+    let dir = a.out.clone().unwrap_or_else(|| default_out(&p));
+    let log = run_experiment(&p, &a.pipeline, &dir, &only, true)?;
+    let ran = log.iter().filter(|e| e.action != "skipped").count();
+    eprintln!(
+        "{}: {} run(s) computed, {} already current; manifest {}",
+        dir.display(),
+        ran,
+        log.len() - ran,
+        dir.join("manifest.json").display()
+    );
+    Ok(())
+}
+
+/// `swarmtrace verify`.
+pub fn verify_cli(a: VerifyArgs) -> Result<()> {
+    let (n, bad) = verify(&a.dir)?;
+    for b in &bad {
+        eprintln!("MISMATCH {}: {}", b.path, b.what);
+    }
+    let mut failed = !bad.is_empty();
+    println!("{}: {n} artefacts checked, {} mismatch(es)", a.dir.display(), bad.len());
+    if let Some(k) = a.replay {
+        let reps = replay(&a.dir, k)?;
+        for r in &reps {
+            match &r.problem {
+                None => println!("replay {} row group {} (individual {}, sim {}): identical", r.path, r.row_group, r.individual, r.sim),
+                Some(p) => {
+                    failed = true;
+                    eprintln!("REPLAY MISMATCH {} row group {} (individual {}, sim {}): {p}", r.path, r.row_group, r.individual, r.sim);
+                }
+            }
+        }
+    }
+    if failed {
+        bail!("verification failed");
+    }
+    Ok(())
+}
