@@ -282,16 +282,24 @@ pub fn run(a: BenchArgs) -> Result<()> {
                 continue;
             }
             let net = Network::new(g);
-            let one = |k: u32| {
-                let mut b = TraceBatch::with_capacity(task, a.steps as usize * task.robots());
-                simulate_network(task, &net, condition_seed(9, k), a.steps, (0, k), &mut b);
-                std::hint::black_box(task.fitness(&b));
+            // Each worker records its simulations into one reused batch (cleared, so its
+            // buffers are not freed and faulted in again for every simulation).
+            let fresh = || TraceBatch::with_capacity(task, a.steps as usize * task.robots());
+            let one = |b: &mut TraceBatch, k: u32| {
+                b.clear();
+                simulate_network(task, &net, condition_seed(9, k), a.steps, (0, k), b);
+                std::hint::black_box(task.fitness(b));
             };
             let r1 = measure(&format!("{name}: in memory, 1 thread"), rs, a.repeat, || {
-                (0..a.sims).for_each(one)
+                let mut b = fresh();
+                (0..a.sims).for_each(|k| one(&mut b, k))
             });
             let rn = measure(&format!("{name}: in memory, {threads} threads"), rs, a.repeat, || {
-                (0..a.sims).into_par_iter().for_each(one)
+                let per_worker = a.sims.div_ceil(threads as u32).max(1) as usize;
+                (0..a.sims)
+                    .into_par_iter()
+                    .with_min_len(per_worker)
+                    .for_each_init(fresh, one)
             });
             println!(
                 "{name}: parallel speed-up {:.2}x on {threads} threads",

@@ -176,6 +176,7 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
                 rs,
                 s,
             );
+
         }
         for m in &measures {
             let t = Instant::now();
@@ -189,9 +190,13 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
                     })
                     .expect("readable trace")
             };
-            let s1 = one.install(|| best(a.reps, || drop(stream())));
+            let s1 = one.install(|| best(a.reps, || {
+                stream();
+            }));
             rate_line(&format!("{}: from Parquet, 1 thread", label(m)), rs, s1);
-            let sn = best(a.reps, || drop(stream()));
+            let sn = best(a.reps, || {
+                stream();
+            });
             rate_line(&format!("{}: from Parquet, {threads} threads", label(m)), rs, sn);
             let cfg = CharacteriseConfig {
                 traces: trace.clone(),

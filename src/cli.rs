@@ -26,6 +26,8 @@ pub enum Command {
     Simulate(SimulateArgs),
     /// Run every (task, treatment, run) of a pipeline into an experiment directory.
     Run(crate::experiment::RunArgs),
+    /// Recompute characterisations and distances over a run's kept traces (no simulation).
+    Recharacterise(crate::recharacterise::RecharacteriseArgs),
     /// Re-hash every artefact of an experiment (and optionally replay simulations).
     Verify(crate::experiment::VerifyArgs),
     /// Evolve one run of one treatment of a pipeline (NEAT with novelty search).
@@ -117,6 +119,7 @@ pub fn run(args: Args) -> Result<()> {
         Command::Simulate(a) => simulate_cmd(a),
         Command::Evolve(a) => crate::evolve::command::cli(a),
         Command::Run(a) => crate::experiment::run_cli(a),
+        Command::Recharacterise(a) => crate::recharacterise::cli(a),
         Command::Verify(a) => crate::experiment::verify_cli(a),
         Command::BenchEvolve(a) => crate::evolve::bench::run(a),
         Command::Bench(a) => crate::bench::run(a),

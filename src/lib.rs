@@ -21,6 +21,7 @@ pub mod neat;
 pub mod network;
 pub mod novelty;
 pub mod pipeline;
+pub mod recharacterise;
 pub mod rng;
 pub mod sim;
 pub mod simulate;

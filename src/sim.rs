@@ -525,22 +525,22 @@ impl World {
     fn record(&self, inputs: &[f64], step: u32, ids: (u32, u32), out: &mut TraceBatch) {
         let n = self.len();
         let st = self.stride;
-        out.individual.extend(std::iter::repeat_n(ids.0, n));
-        out.sim.extend(std::iter::repeat_n(ids.1, n));
-        out.step.extend(std::iter::repeat_n(step, n));
-        out.robot.extend(0..n as u32);
-        out.x.extend(self.x.iter().map(|&v| v as f32));
-        out.y.extend(self.y.iter().map(|&v| v as f32));
-        out.heading.extend(self.heading.iter().map(|&v| v as f32));
+        append(&mut out.individual, n, |_| ids.0);
+        append(&mut out.sim, n, |_| ids.1);
+        append(&mut out.step, n, |_| step);
+        append(&mut out.robot, n, |i| i as u32);
+        append(&mut out.x, n, |i| self.x[i] as f32);
+        append(&mut out.y, n, |i| self.y[i] as f32);
+        append(&mut out.heading, n, |i| self.heading[i] as f32);
         if self.task.has_energy() {
-            out.energy.extend(self.energy.iter().map(|&v| v as f32));
+            append(&mut out.energy, n, |i| self.energy[i] as f32);
         }
-        out.alive.extend_from_slice(&self.alive);
-        for (c, col) in out.sensors.iter_mut().enumerate() {
-            col.extend(inputs[c * st..c * st + n].iter().map(|&v| v as f32));
+        append(&mut out.alive, n, |i| self.alive[i]);
+        for (col, row) in out.sensors.iter_mut().zip(inputs.chunks_exact(st)) {
+            append_lanes(col, n, row);
         }
         for (c, col) in out.effectors.iter_mut().enumerate() {
-            col.extend(self.outputs.iter().map(|o| o[c] as f32));
+            append(col, n, |i| self.outputs[i][c] as f32);
         }
     }
 
@@ -633,6 +633,40 @@ impl World {
         }
         self.charger = best.map(|(_, i)| i);
     }
+}
+
+/// Appends `f(0), …, f(n − 1)` to `col` (one capacity check, then plain stores).
+#[inline(always)]
+fn append<T>(col: &mut Vec<T>, n: usize, f: impl Fn(usize) -> T) {
+    col.reserve(n);
+    let spare = &mut col.spare_capacity_mut()[..n];
+    for (i, v) in spare.iter_mut().enumerate() {
+        v.write(f(i));
+    }
+    // SAFETY: the n values past the old length were just initialised.
+    unsafe { col.set_len(col.len() + n) };
+}
+
+/// Appends the first `n` values of `row` (a whole number of 4-lane chunks, `n` ≤ its
+/// length) to `col` as f32. Whole chunks are converted into the spare capacity, so up to
+/// three values past the new end are written there too (and stay uninitialised as far as
+/// the vector is concerned).
+#[inline(always)]
+fn append_lanes(col: &mut Vec<f32>, n: usize, row: &[f64]) {
+    assert!(n <= row.len() && row.len().is_multiple_of(4));
+    let padded = n.next_multiple_of(4);
+    col.reserve(padded);
+    let spare = &mut col.spare_capacity_mut()[..padded];
+    let (dst, _) = spare.as_chunks_mut::<4>();
+    let (src, _) = row.as_chunks::<4>();
+    for (d, s) in dst.iter_mut().zip(src) {
+        for j in 0..4 {
+            d[j].write(s[j] as f32);
+        }
+    }
+    // SAFETY: the first n ≤ padded spare values were just initialised (padded ≤
+    // row.len(), so every chunk up to `padded` had a source chunk).
+    unsafe { col.set_len(col.len() + n) };
 }
 
 /// Runs one simulation of `steps` steps from `poses`, appending its rows to `out`.

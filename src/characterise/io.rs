@@ -215,87 +215,125 @@ impl ProjectedTrace {
     }
 
     /// Reads row group `index` into `out` (cleared first; columns not projected stay
-    /// empty). Float columns must be finite and no column may hold nulls.
+    /// empty), with parquet's column readers decoding straight into the batch's vectors
+    /// (no Arrow arrays, no second copy). Float columns must be finite and no column may
+    /// hold nulls.
     pub fn read_row_group(&self, index: usize, out: &mut TraceBatch) -> Result<(), CharacteriseError> {
+        use parquet::column::reader::{ColumnReader, get_typed_column_reader};
+        use parquet::data_type::{BoolType, FloatType, Int32Type};
+        use parquet::file::metadata::page_index::RowGroupPageIndex;
+        use parquet::file::properties::ReaderProperties;
+        use parquet::file::reader::RowGroupReader;
+        use parquet::file::serialized_reader::SerializedRowGroupReader;
+
         let path = &self.path;
-        let file = File::open(path).map_err(io_err(path))?;
-        let reader = ParquetRecordBatchReaderBuilder::new_with_metadata(file, self.meta.clone())
-            .with_projection(self.mask.clone())
-            .with_row_groups(vec![index])
-            .with_batch_size(1 << 20)
-            .build()
-            .map_err(|e| parquet_err(path, e))?;
-        out.clear();
-        if out.sensors.len() != self.task.n_inputs() {
-            *out = TraceBatch::with_capacity(self.task, 0);
-        }
-        let rows_err = |what: String| CharacteriseError::Schema {
+        let perr = |e: parquet::errors::ParquetError| CharacteriseError::Parquet {
+            path: path.clone(),
+            message: format!("row group {index}: {e}"),
+        };
+        let serr = |what: String| CharacteriseError::Schema {
             path: path.clone(),
             what: format!("row group {index}: {what}"),
         };
-        for rb in reader {
-            let rb = rb.map_err(|e| CharacteriseError::Parquet {
-                path: path.clone(),
-                message: format!("row group {index}: {e}"),
-            })?;
-            for &name in &self.columns {
-                append_column(out, self.task, &rb, name).map_err(rows_err)?;
+        let file = Arc::new(File::open(path).map_err(io_err(path))?);
+        let meta = self.meta.metadata();
+        let rg = meta.row_group(index);
+        let rows = usize::try_from(rg.num_rows()).map_err(|_| serr("negative row count".into()))?;
+        let reader = SerializedRowGroupReader::new(
+            file,
+            rg,
+            RowGroupPageIndex::new(index, None),
+            Arc::new(ReaderProperties::builder().build()),
+        )
+        .map_err(perr)?;
+        out.clear();
+        if out.sensors.len() != self.task.n_inputs() {
+            *out = TraceBatch::with_capacity(self.task, rows);
+        }
+        let schema = meta.file_metadata().schema_descr();
+        let mut ints: Vec<i32> = Vec::new();
+        let mut defs: Vec<i16> = Vec::new();
+        for &name in &self.columns {
+            let leaf = (0..schema.num_columns())
+                .find(|&i| schema.column(i).path().string() == name)
+                .ok_or_else(|| serr(format!("missing column `{name}`")))?;
+            let max_def = schema.column(leaf).max_def_level();
+            let column = reader.get_column_reader(leaf).map_err(perr)?;
+            // Reads all rows of a column into `dst`, refusing nulls.
+            macro_rules! read_all {
+                ($ty:ty, $col:expr, $dst:expr) => {{
+                    let mut r = get_typed_column_reader::<$ty>($col);
+                    let mut records = 0;
+                    while records < rows {
+                        defs.clear();
+                        let d = if max_def > 0 { Some(&mut defs) } else { None };
+                        let (rec, vals, _) = r.read_records(rows - records, d, None, $dst).map_err(perr)?;
+                        if rec == 0 {
+                            return Err(serr(format!("column `{name}` ends after {records} of {rows} rows")));
+                        }
+                        if vals != rec {
+                            return Err(serr(format!("column `{name}` holds nulls")));
+                        }
+                        records += rec;
+                    }
+                }};
+            }
+            let wrong = || serr(format!("column `{name}` has an unexpected physical type"));
+            match name {
+                "individual" | "sim" | "step" | "robot" => {
+                    let ColumnReader::Int32ColumnReader(_) = column else {
+                        return Err(wrong());
+                    };
+                    ints.clear();
+                    read_all!(Int32Type, column, &mut ints);
+                    let dst = match name {
+                        "individual" => &mut out.individual,
+                        "sim" => &mut out.sim,
+                        "step" => &mut out.step,
+                        _ => &mut out.robot,
+                    };
+                    dst.extend(ints.iter().map(|&v| v as u32));
+                }
+                "alive" => {
+                    let ColumnReader::BoolColumnReader(_) = column else {
+                        return Err(wrong());
+                    };
+                    read_all!(BoolType, column, &mut out.alive);
+                }
+                _ => {
+                    let ColumnReader::FloatColumnReader(_) = column else {
+                        return Err(wrong());
+                    };
+                    let dst: &mut Vec<f32> = match name {
+                        "x" => &mut out.x,
+                        "y" => &mut out.y,
+                        "heading" => &mut out.heading,
+                        "energy" => &mut out.energy,
+                        _ => {
+                            if let Some(i) = self.task.sensor_names().iter().position(|&n| n == name) {
+                                &mut out.sensors[i]
+                            } else if let Some(i) = EFFECTOR_NAMES.iter().position(|&n| n == name) {
+                                &mut out.effectors[i]
+                            } else {
+                                return Err(serr(format!("unexpected column `{name}`")));
+                            }
+                        }
+                    };
+                    read_all!(FloatType, column, dst);
+                    if !dst.iter().fold(true, |ok, x| ok & x.is_finite()) {
+                        let (row, x) = dst
+                            .iter()
+                            .enumerate()
+                            .find(|(_, x)| !x.is_finite())
+                            .expect("a non-finite value");
+                        return Err(serr(format!(
+                            "column `{name}` row {row} holds {x}, expected a finite value"
+                        )));
+                    }
+                }
             }
         }
         Ok(())
-    }
-}
-
-fn append_column(out: &mut TraceBatch, task: Task, rb: &RecordBatch, name: &str) -> Result<(), String> {
-    let a = rb
-        .column_by_name(name)
-        .ok_or_else(|| format!("missing column `{name}`"))?;
-    if a.null_count() > 0 {
-        return Err(format!("column `{name}` holds nulls"));
-    }
-    let wrong = || format!("column `{name}` has type {}", a.data_type());
-    let u32s = |dst: &mut Vec<u32>| -> Result<(), String> {
-        let a = a.as_any().downcast_ref::<UInt32Array>().ok_or_else(wrong)?;
-        dst.extend_from_slice(a.values());
-        Ok(())
-    };
-    let f32s = |dst: &mut Vec<f32>| -> Result<(), String> {
-        let a = a.as_any().downcast_ref::<Float32Array>().ok_or_else(wrong)?;
-        let v = a.values();
-        if !v.iter().fold(true, |ok, x| ok & x.is_finite()) {
-            let (row, x) = v
-                .iter()
-                .enumerate()
-                .find(|(_, x)| !x.is_finite())
-                .expect("a non-finite value");
-            return Err(format!("column `{name}` row {row} holds {x}, expected a finite value"));
-        }
-        dst.extend_from_slice(v);
-        Ok(())
-    };
-    match name {
-        "individual" => u32s(&mut out.individual),
-        "sim" => u32s(&mut out.sim),
-        "step" => u32s(&mut out.step),
-        "robot" => u32s(&mut out.robot),
-        "x" => f32s(&mut out.x),
-        "y" => f32s(&mut out.y),
-        "heading" => f32s(&mut out.heading),
-        "energy" => f32s(&mut out.energy),
-        "alive" => {
-            let a = a.as_any().downcast_ref::<BooleanArray>().ok_or_else(wrong)?;
-            out.alive.extend(a.values().iter());
-            Ok(())
-        }
-        _ => {
-            if let Some(i) = task.sensor_names().iter().position(|&n| n == name) {
-                f32s(&mut out.sensors[i])
-            } else if let Some(i) = EFFECTOR_NAMES.iter().position(|&n| n == name) {
-                f32s(&mut out.effectors[i])
-            } else {
-                Err(format!("unexpected column `{name}`"))
-            }
-        }
     }
 }
 

@@ -1,0 +1,182 @@
+//! `swarmtrace recharacterise`: recompute characterisations and distances over a run's
+//! kept traces with new parameters, never re-simulating. Each output is keyed by the
+//! blake3 of (its input's hash, the measure and parameters, the software version) in
+//! `OUT/cache.json`; a rerun skips every output whose key and bytes are current, and
+//! `OUT/stage-log.jsonl` records what each invocation ran or skipped.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+
+use crate::characterise::command::{CharacteriseArgs, CharacteriseConfig};
+use crate::trace::created_by;
+
+/// Arguments of `swarmtrace recharacterise`.
+#[derive(Debug, clap::Args)]
+pub struct RecharacteriseArgs {
+    /// A run directory (as written by `evolve` or `run`) with kept traces.
+    pub run_dir: PathBuf,
+    /// The measure: state-count, average-state or domain.
+    #[arg(long)]
+    pub measure: String,
+    /// State count: discretisation levels K, 2..=255 [default: 3].
+    #[arg(long)]
+    pub k: Option<u32>,
+    /// State count: filter threshold T in [0, 1) [default: 0.01].
+    #[arg(long)]
+    pub filter: Option<f64>,
+    /// State count: where the filter applies, merged or per-sim [default: merged].
+    #[arg(long)]
+    pub filter_stage: Option<String>,
+    /// Average state: number of time windows W, dividing the steps [default: 10].
+    #[arg(long)]
+    pub windows: Option<u32>,
+    /// Output directory (one gen-NNNN/ per generation with kept traces).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// One line of the stage log.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StageRecord {
+    /// `characterise` or `distances`.
+    pub stage: String,
+    /// The output, relative to the output directory.
+    pub output: String,
+    /// `ran` or `skipped`.
+    pub action: String,
+    /// The cache key.
+    pub key: String,
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct Cache {
+    /// Output path → (key, blake3 of the output).
+    outputs: BTreeMap<String, (String, String)>,
+}
+
+fn hash_bytes(path: &Path) -> Result<String> {
+    Ok(blake3::hash(&std::fs::read(path).with_context(|| format!("{}", path.display()))?)
+        .to_hex()
+        .to_string())
+}
+
+/// Runs the recomputation; returns the stage records of this invocation.
+pub fn recharacterise(run_dir: &Path, cfg_measure: &crate::characterise::Measure, out: &Path) -> Result<Vec<StageRecord>> {
+    if !run_dir.join("run.json").exists() {
+        bail!("{}: not a run directory (no run.json)", run_dir.display());
+    }
+    let mut gens: Vec<PathBuf> = std::fs::read_dir(run_dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("gen-") && !n.ends_with(".partial"))
+                && p.join("traces.parquet").exists()
+        })
+        .collect();
+    gens.sort();
+    if gens.is_empty() {
+        bail!(
+            "{}: no generation kept its traces (pipeline `traces` = none?); nothing to recharacterise",
+            run_dir.display()
+        );
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let cache_path = out.join("cache.json");
+    let mut cache: Cache = match std::fs::read_to_string(&cache_path) {
+        Ok(t) => serde_json::from_str(&t).with_context(|| format!("{}: unreadable cache", cache_path.display()))?,
+        Err(_) => Cache::default(),
+    };
+    let params = serde_json::json!({"measure": cfg_measure.name(), "params": cfg_measure.params_json()}).to_string();
+    let mut records = Vec::new();
+    for g in gens {
+        let name = g.file_name().expect("dir name").to_string_lossy().into_owned();
+        let od = out.join(&name);
+        std::fs::create_dir_all(&od)?;
+        let trace = g.join("traces.parquet");
+        let chars_rel = format!("{name}/characterisations.parquet");
+        let dist_rel = format!("{name}/distances.parquet");
+        let key = |input_hash: &str, stage: &str| {
+            blake3::hash(format!("{stage}\n{input_hash}\n{params}\n{}", created_by()).as_bytes())
+                .to_hex()
+                .to_string()
+        };
+        let current = |cache: &Cache, rel: &str, k: &str| -> bool {
+            cache.outputs.get(rel).is_some_and(|(ck, h)| {
+                ck == k && hash_bytes(&out.join(rel)).is_ok_and(|now| &now == h)
+            })
+        };
+        let ck = key(&hash_bytes(&trace)?, "characterise");
+        let action = if current(&cache, &chars_rel, &ck) {
+            "skipped"
+        } else {
+            crate::characterise::command::run(&CharacteriseConfig {
+                traces: trace.clone(),
+                measure: *cfg_measure,
+                out: out.join(&chars_rel),
+            })?;
+            cache.outputs.insert(chars_rel.clone(), (ck.clone(), hash_bytes(&out.join(&chars_rel))?));
+            "ran"
+        };
+        records.push(StageRecord {
+            stage: "characterise".into(),
+            output: chars_rel.clone(),
+            action: action.into(),
+            key: ck,
+        });
+        let dk = key(&hash_bytes(&out.join(&chars_rel))?, "distances");
+        let action = if current(&cache, &dist_rel, &dk) {
+            "skipped"
+        } else {
+            crate::distance::command::run(&out.join(&chars_rel), None, &out.join(&dist_rel))?;
+            cache.outputs.insert(dist_rel.clone(), (dk.clone(), hash_bytes(&out.join(&dist_rel))?));
+            "ran"
+        };
+        records.push(StageRecord {
+            stage: "distances".into(),
+            output: dist_rel,
+            action: action.into(),
+            key: dk,
+        });
+    }
+    crate::experiment::write_atomic(&cache_path, &(serde_json::to_string_pretty(&cache)? + "\n"))?;
+    {
+        use std::io::Write;
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(out.join("stage-log.jsonl"))?;
+        for r in &records {
+            writeln!(f, "{}", serde_json::to_string(r)?)?;
+        }
+    }
+    Ok(records)
+}
+
+/// `swarmtrace recharacterise`.
+pub fn cli(a: RecharacteriseArgs) -> Result<()> {
+    let cfg = CharacteriseArgs {
+        traces: a.run_dir.join("unused"),
+        measure: a.measure.clone(),
+        k: a.k,
+        filter: a.filter,
+        filter_stage: a.filter_stage.clone(),
+        windows: a.windows,
+        out: std::env::temp_dir().join("swarmtrace-recharacterise.parquet"),
+    }
+    .config()?;
+    let recs = recharacterise(&a.run_dir, &cfg.measure, &a.out)?;
+    for r in &recs {
+        println!("{:<12} {:<8} {}", r.stage, r.action, r.output);
+    }
+    let ran = recs.iter().filter(|r| r.action == "ran").count();
+    eprintln!(
+        "{}: {ran} output(s) computed, {} current; no simulation run",
+        a.out.display(),
+        recs.len() - ran
+    );
+    Ok(())
+}
