@@ -34,7 +34,8 @@ pub struct RunRef {
 /// Every run of `p`, in pipeline order (task, treatment, run).
 pub fn runs(p: &Pipeline) -> Vec<RunRef> {
     let mut out = Vec::new();
-    for (task, _) in &p.tasks {
+    for plan in &p.tasks {
+        let task = &plan.task;
         for t in &p.treatments {
             for r in 0..p.runs {
                 let spec = p.run_spec(*task, &t.name, r).expect("runs of the pipeline exist");

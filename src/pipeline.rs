@@ -124,6 +124,20 @@ impl From<KeepTraces> for String {
 pub struct TaskSpec {
     /// Generations per run, ≥ 1.
     pub generations: u32,
+    /// Control steps per simulation for this task (overrides `evaluation.steps`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steps: Option<u32>,
+}
+
+/// A task of the pipeline, resolved.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TaskPlan {
+    /// The task.
+    pub task: Task,
+    /// Generations per run.
+    pub generations: u32,
+    /// Control steps per simulation.
+    pub steps: u32,
 }
 
 /// Evaluation protocol (DESIGN section 9).
@@ -221,8 +235,8 @@ pub struct Pipeline {
     pub runs: u32,
     /// Traces to keep.
     pub traces: KeepTraces,
-    /// Tasks and their generation counts, in file order.
-    pub tasks: Vec<(Task, u32)>,
+    /// Tasks with their generations and steps, in file order.
+    pub tasks: Vec<TaskPlan>,
     /// Evaluation protocol.
     pub evaluation: EvaluationParams,
     /// NEAT parameters.
@@ -305,11 +319,10 @@ impl Pipeline {
 
     /// The spec of one run.
     pub fn run_spec(&self, task: Task, treatment: &str, run: u32) -> Result<RunSpec, String> {
-        let generations = self
+        let plan = *self
             .tasks
             .iter()
-            .find(|(t, _)| *t == task)
-            .map(|(_, g)| *g)
+            .find(|t| t.task == task)
             .ok_or_else(|| format!("task {task} is not in pipeline `{}`", self.name))?;
         let treatment = self.treatment(treatment).cloned().ok_or_else(|| {
             let names: Vec<&str> = self.treatments.iter().map(|t| t.name.as_str()).collect();
@@ -329,12 +342,15 @@ impl Pipeline {
             experiment: self.name.clone(),
             pipeline_hash: self.hash(),
             task,
-            generations,
+            generations: plan.generations,
             treatment,
             run,
             seed: self.seed,
             traces: self.traces,
-            evaluation: self.evaluation,
+            evaluation: EvaluationParams {
+                steps: plan.steps,
+                ..self.evaluation
+            },
             neat: self.neat,
             novelty: self.novelty,
             software: crate::trace::created_by(),
@@ -366,7 +382,14 @@ impl PipelineFile {
             if spec.generations == 0 {
                 return Err(bad(&format!("tasks.{name}.generations"), "must be at least 1".into()));
             }
-            tasks.push((task, spec.generations));
+            if spec.steps == Some(0) {
+                return Err(bad(&format!("tasks.{name}.steps"), "must be at least 1".into()));
+            }
+            tasks.push(TaskPlan {
+                task,
+                generations: spec.generations,
+                steps: spec.steps.unwrap_or(self.evaluation.steps),
+            });
         }
         if tasks.is_empty() {
             return Err(bad("tasks", "at least one task is needed".into()));
@@ -430,10 +453,13 @@ impl PipelineFile {
                         "average-state",
                     )?;
                     let w = t.windows.unwrap_or(AverageStateParams::default().windows);
-                    if w == 0 || !ev.steps.is_multiple_of(w) {
+                    if let Some(plan) = tasks.iter().find(|p| w == 0 || !p.steps.is_multiple_of(w)) {
                         return Err(bad(
                             &key("windows"),
-                            format!("W = {w} must be ≥ 1 and divide evaluation.steps = {}", ev.steps),
+                            format!(
+                                "W = {w} must be ≥ 1 and divide the steps of task {} ({})",
+                                plan.task, plan.steps
+                            ),
                         ));
                     }
                     Some(Measure::AverageState(AverageStateParams { windows: w }))
@@ -515,7 +541,14 @@ measure = "fitness"
     #[test]
     fn a_good_file_resolves() {
         let p = parse(GOOD).unwrap();
-        assert_eq!(p.tasks, vec![(Task::Aggregation, 3)]);
+        assert_eq!(
+            p.tasks,
+            vec![TaskPlan {
+                task: Task::Aggregation,
+                generations: 3,
+                steps: 100
+            }]
+        );
         assert_eq!(p.traces, KeepTraces::Every(5));
         let names: Vec<&str> = p.treatments.iter().map(|t| t.name.as_str()).collect();
         assert_eq!(names, ["SC", "AS-10", "Fit"]);

@@ -107,11 +107,11 @@ impl Drop for ConsoleProgress {
 pub fn resolve(pipeline: &Pipeline, task: Option<&str>, treatment: &str, run: u32) -> Result<RunSpec> {
     let task = match task {
         Some(t) => crate::cli::parse_task(t)?,
-        None if pipeline.tasks.len() == 1 => pipeline.tasks[0].0,
+        None if pipeline.tasks.len() == 1 => pipeline.tasks[0].task,
         None => anyhow::bail!(
             "pipeline `{}` has several tasks ({}): pass --task",
             pipeline.name,
-            pipeline.tasks.iter().map(|t| t.0.name()).collect::<Vec<_>>().join(", ")
+            pipeline.tasks.iter().map(|t| t.task.name()).collect::<Vec<_>>().join(", ")
         ),
     };
     pipeline
