@@ -86,8 +86,40 @@ fn encoding_variants(task: Task) -> Vec<(&'static str, WriterProperties)> {
             .build(),
         ),
         (
-            "floats PLAIN, no dictionary, stats on ids only, zstd 1 (chosen)",
+            "floats PLAIN, no dictionary, stats on ids only, ids dictionary, zstd 1",
+            chosen_with(task, |mut b| {
+                for id in crate::trace::ID_COLUMNS {
+                    b = b
+                        .set_column_dictionary_enabled(ColumnPath::from(id), true)
+                        .set_column_encoding(ColumnPath::from(id), Encoding::PLAIN);
+                }
+                b
+            }),
+        ),
+        (
+            "as above, ids DELTA_BINARY_PACKED, no dictionary (chosen)",
             crate::trace::writer_properties(task, Vec::new()),
+        ),
+        (
+            "as chosen, zstd 3",
+            chosen_with(task, |b| b.set_compression(zstd(3))),
+        ),
+        (
+            "as chosen, floats BYTE_STREAM_SPLIT",
+            chosen_with(task, |mut b| {
+                for c in &floats {
+                    b = b.set_column_encoding(c.clone(), Encoding::BYTE_STREAM_SPLIT);
+                }
+                b
+            }),
+        ),
+        (
+            "as chosen, data pages of 4096 rows",
+            chosen_with(task, |b| b.set_data_page_row_count_limit(4096)),
+        ),
+        (
+            "as chosen, uncompressed",
+            chosen_with(task, |b| b.set_compression(Compression::UNCOMPRESSED)),
         ),
         (
             "floats BYTE_STREAM_SPLIT, zstd 1",
@@ -130,9 +162,19 @@ fn encoding_variants(task: Task) -> Vec<(&'static str, WriterProperties)> {
     ]
 }
 
-/// Encodes the same simulated batches with each variant on one thread; prints rows/s
-/// of encoding alone and bytes per row.
-fn encodings(task: Task, sims: u32, steps: u32, dir: &std::path::Path) -> Result<()> {
+/// The chosen trace properties with one change.
+fn chosen_with(
+    task: Task,
+    change: impl FnOnce(
+        parquet::file::properties::WriterPropertiesBuilder,
+    ) -> parquet::file::properties::WriterPropertiesBuilder,
+) -> WriterProperties {
+    change(crate::trace::writer_properties(task, Vec::new()).into_builder()).build()
+}
+
+/// Encodes the same simulated batches with each variant on one thread (best of
+/// `repeat`); prints rows/s of encoding alone and bytes per row.
+fn encodings(task: Task, sims: u32, steps: u32, repeat: u32, dir: &std::path::Path) -> Result<()> {
     let net = Network::new(&Genome::random(task, 1));
     let batches: Vec<TraceBatch> = (0..sims)
         .into_par_iter()
@@ -144,7 +186,9 @@ fn encodings(task: Task, sims: u32, steps: u32, dir: &std::path::Path) -> Result
         .collect();
     let rows: usize = batches.iter().map(TraceBatch::len).sum();
     let pool1 = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
-    println!("\n{task}: encodings, {rows} rows, 1 thread (encoding and writing only)");
+    println!(
+        "\n{task}: encodings, {rows} rows, 1 thread, best of {repeat} (encoding and writing only)"
+    );
     println!(
         "  {:<64} {:>7.3} M rows/s",
         "(copying the batches, subtracted from nothing)",
@@ -158,21 +202,25 @@ fn encodings(task: Task, sims: u32, steps: u32, dir: &std::path::Path) -> Result
     );
     for (name, props) in encoding_variants(task) {
         let path = dir.join("enc.parquet");
-        let copies = batches.clone();
-        let (t, c) = (Instant::now(), process_cpu_seconds());
-        let bytes = pool1.install(|| -> Result<u64> {
-            let mut w = TraceWriter::create_with(
-                &path,
-                task,
-                &serde_json::json!({"task": task.name()}),
-                props,
-            )?;
-            for b in copies {
-                w.write(b)?;
-            }
-            Ok(w.finish()?)
-        })?;
-        let (secs, cpu) = (t.elapsed().as_secs_f64(), process_cpu_seconds() - c);
+        let (mut secs, mut cpu, mut bytes) = (f64::INFINITY, f64::INFINITY, 0);
+        for _ in 0..repeat.max(1) {
+            let copies = batches.clone();
+            let (t, c) = (Instant::now(), process_cpu_seconds());
+            bytes = pool1.install(|| -> Result<u64> {
+                let mut w = TraceWriter::create_with(
+                    &path,
+                    task,
+                    &serde_json::json!({"task": task.name()}),
+                    props.clone(),
+                )?;
+                for b in copies {
+                    w.write(b)?;
+                }
+                Ok(w.finish()?)
+            })?;
+            secs = secs.min(t.elapsed().as_secs_f64());
+            cpu = cpu.min(process_cpu_seconds() - c);
+        }
         println!(
             "  {name:<64} {:>6.2} M rows/s wall {:>6.2} M per CPU-s {:>6.2} bytes/row",
             rows as f64 / secs / 1e6,
@@ -290,17 +338,27 @@ pub fn run(a: BenchArgs) -> Result<()> {
                 simulate_network(task, &net, condition_seed(9, k), a.steps, (0, k), b);
                 std::hint::black_box(task.fitness(b));
             };
-            let r1 = measure(&format!("{name}: in memory, 1 thread"), rs, a.repeat, || {
-                let mut b = fresh();
-                (0..a.sims).for_each(|k| one(&mut b, k))
-            });
-            let rn = measure(&format!("{name}: in memory, {threads} threads"), rs, a.repeat, || {
-                let per_worker = a.sims.div_ceil(threads as u32).max(1) as usize;
-                (0..a.sims)
-                    .into_par_iter()
-                    .with_min_len(per_worker)
-                    .for_each_init(fresh, one)
-            });
+            let r1 = measure(
+                &format!("{name}: in memory, 1 thread"),
+                rs,
+                a.repeat,
+                || {
+                    let mut b = fresh();
+                    (0..a.sims).for_each(|k| one(&mut b, k))
+                },
+            );
+            let rn = measure(
+                &format!("{name}: in memory, {threads} threads"),
+                rs,
+                a.repeat,
+                || {
+                    let per_worker = a.sims.div_ceil(threads as u32).max(1) as usize;
+                    (0..a.sims)
+                        .into_par_iter()
+                        .with_min_len(per_worker)
+                        .for_each_init(fresh, one)
+                },
+            );
             println!(
                 "{name}: parallel speed-up {:.2}x on {threads} threads",
                 rn / r1
@@ -312,7 +370,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         let dir = std::env::temp_dir().join(format!("swarmtrace-bench-{}", std::process::id()));
         std::fs::create_dir_all(&dir)?;
         if a.encodings {
-            encodings(task, a.sims, a.steps, &dir)?;
+            encodings(task, a.sims, a.steps, a.repeat, &dir)?;
         }
         let out = dir.join("bench.parquet");
         let cfg = SimulateConfig {
@@ -325,12 +383,17 @@ pub fn run(a: BenchArgs) -> Result<()> {
         };
         let mut bytes = 0;
         let pool1 = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
-        measure("initial: written to Parquet, 1 thread", rs, a.repeat, || {
-            bytes = pool1
-                .install(|| crate::simulate::run(&cfg, &out))
-                .map(|r| r.bytes)
-                .unwrap_or(0)
-        });
+        measure(
+            "initial: written to Parquet, 1 thread",
+            rs,
+            a.repeat,
+            || {
+                bytes = pool1
+                    .install(|| crate::simulate::run(&cfg, &out))
+                    .map(|r| r.bytes)
+                    .unwrap_or(0)
+            },
+        );
         measure(
             &format!("initial: written to Parquet, {threads} threads"),
             rs,

@@ -54,22 +54,46 @@ pub struct BenchCharacteriseArgs {
     pub map_states: u32,
 }
 
-/// Best wall time of `reps` runs of `f`, seconds.
-fn best(reps: u32, mut f: impl FnMut()) -> f64 {
-    (0..reps.max(1))
-        .map(|_| {
-            let t = Instant::now();
-            f();
-            t.elapsed().as_secs_f64()
-        })
-        .fold(f64::INFINITY, f64::min)
+/// CPU time of the whole process (all threads, user + system), seconds.
+fn process_cpu() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid clock id and a pointer to a live timespec.
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
-fn rate_line(label: &str, robot_steps: u64, s: f64) {
+/// Wall and CPU time of one measurement, seconds (each the best of the repetitions).
+#[derive(Clone, Copy, Debug)]
+struct Timing {
+    wall: f64,
+    cpu: f64,
+}
+
+/// Best wall and best CPU time of `reps` runs of `f`. CPU time is what a busy machine
+/// does not inflate (other processes' time is not counted).
+fn best(reps: u32, mut f: impl FnMut()) -> Timing {
+    let mut t = Timing {
+        wall: f64::INFINITY,
+        cpu: f64::INFINITY,
+    };
+    for _ in 0..reps.max(1) {
+        let (w, c) = (Instant::now(), process_cpu());
+        f();
+        t.cpu = t.cpu.min(process_cpu() - c);
+        t.wall = t.wall.min(w.elapsed().as_secs_f64());
+    }
+    t
+}
+
+fn rate_line(label: &str, robot_steps: u64, t: Timing) {
     println!(
-        "{label:<62} {:>8.2} M robot-steps/s  ({:.1} ms)",
-        robot_steps as f64 / s / 1e6,
-        s * 1e3
+        "{label:<58} {:>7.2} M robot-steps/s per CPU-second  (wall {:.1} ms: {:.2} M/s)",
+        robot_steps as f64 / t.cpu / 1e6,
+        t.wall * 1e3,
+        robot_steps as f64 / t.wall / 1e6
     );
 }
 
@@ -89,7 +113,12 @@ fn simulate_batches(task: Task, a: &BenchCharacteriseArgs) -> Vec<TraceBatch> {
         .collect()
 }
 
-fn write_trace(path: &Path, task: Task, a: &BenchCharacteriseArgs, batches: &[TraceBatch]) -> Result<u64> {
+fn write_trace(
+    path: &Path,
+    task: Task,
+    a: &BenchCharacteriseArgs,
+    batches: &[TraceBatch],
+) -> Result<u64> {
     let meta = serde_json::json!({
         "task": task.name(),
         "software": created_by(),
@@ -172,11 +201,14 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
                 })
             });
             rate_line(
-                &format!("{}: decoding the {} columns only, 1 thread", label(m), cols.len()),
+                &format!(
+                    "{}: decoding the {} columns only, 1 thread",
+                    label(m),
+                    cols.len()
+                ),
                 rs,
                 s,
             );
-
         }
         for m in &measures {
             let t = Instant::now();
@@ -190,24 +222,35 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
                     })
                     .expect("readable trace")
             };
-            let s1 = one.install(|| best(a.reps, || {
-                stream();
-            }));
+            let s1 = one.install(|| {
+                best(a.reps, || {
+                    stream();
+                })
+            });
             rate_line(&format!("{}: from Parquet, 1 thread", label(m)), rs, s1);
             let sn = best(a.reps, || {
                 stream();
             });
-            rate_line(&format!("{}: from Parquet, {threads} threads", label(m)), rs, sn);
+            rate_line(
+                &format!("{}: from Parquet, {threads} threads", label(m)),
+                rs,
+                sn,
+            );
             let cfg = CharacteriseConfig {
                 traces: trace.clone(),
                 measure: *m,
                 out: dir.join("chars.parquet"),
             };
-            let sc = one.install(|| best(a.reps, || drop(characterise_run(&cfg).expect("runs"))));
+            let sc = one.install(|| {
+                best(a.reps, || {
+                    characterise_run(&cfg).expect("runs");
+                })
+            });
             println!(
-                "{:<62} {:>8.1} ms (open, validate and hash the trace {:.1} ms)",
+                "{:<58} {:>7.1} ms CPU, {:.1} ms wall (open, validate and hash the trace {:.1} ms)",
                 format!("{}: whole command, 1 thread", label(m)),
-                sc * 1e3,
+                sc.cpu * 1e3,
+                sc.wall * 1e3,
                 open_s * 1e3
             );
         }
@@ -227,7 +270,10 @@ fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
         .map(|_| {
             let mut m = std::collections::BTreeMap::new();
             while m.len() < a.map_states as usize {
-                m.insert(r.below(pool) as u32 * 2_654_435_761u32, r.uniform(0.01, 50.0));
+                m.insert(
+                    r.below(pool) as u32 * 2_654_435_761u32,
+                    r.uniform(0.01, 50.0),
+                );
             }
             StateCounts {
                 states: m.into_iter().collect(),
@@ -249,14 +295,23 @@ fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
         let s1 = one.install(|| best(a.reps, f));
         let sn = best(a.reps, f);
         println!(
-            "{name:<62} {:>8.2} ms on 1 thread, {:>7.2} ms on {threads}",
-            s1 * 1e3,
-            sn * 1e3
+            "{name:<58} {:>7.2} ms on 1 thread (CPU {:.2} ms), {:>6.2} ms wall on {threads}",
+            s1.wall * 1e3,
+            s1.cpu * 1e3,
+            sn.wall * 1e3
         );
     };
     report(
-        format!("bray-curtis, maps of {} states (pool of {pool})", a.map_states),
-        &|| drop(std::hint::black_box(state_count_matrix(&maps[..p], &maps[p..]))),
+        format!(
+            "bray-curtis, maps of {} states (pool of {pool})",
+            a.map_states
+        ),
+        &|| {
+            drop(std::hint::black_box(state_count_matrix(
+                &maps[..p],
+                &maps[p..],
+            )))
+        },
     );
     // Worst case: every map holds the same states.
     let same: Vec<StateCounts> = maps
@@ -272,16 +327,27 @@ fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
         .collect();
     report(
         format!("bray-curtis, maps of {} states, all shared", a.map_states),
-        &|| drop(std::hint::black_box(state_count_matrix(&same[..p], &same[p..]))),
+        &|| {
+            drop(std::hint::black_box(state_count_matrix(
+                &same[..p],
+                &same[p..],
+            )))
+        },
     );
-    report(format!("manhattan, average-state W=50 ({} values)", as50[0].len()), &|| {
-        drop(std::hint::black_box(
-            vector_matrix(DistanceKind::Manhattan, &as50[..p], &as50[p..]).expect("lengths"),
-        ))
-    });
-    report(format!("euclidean, domain ({} values)", dd[0].len()), &|| {
-        drop(std::hint::black_box(
-            vector_matrix(DistanceKind::Euclidean, &dd[..p], &dd[p..]).expect("lengths"),
-        ))
-    });
+    report(
+        format!("manhattan, average-state W=50 ({} values)", as50[0].len()),
+        &|| {
+            drop(std::hint::black_box(
+                vector_matrix(DistanceKind::Manhattan, &as50[..p], &as50[p..]).expect("lengths"),
+            ))
+        },
+    );
+    report(
+        format!("euclidean, domain ({} values)", dd[0].len()),
+        &|| {
+            drop(std::hint::black_box(
+                vector_matrix(DistanceKind::Euclidean, &dd[..p], &dd[p..]).expect("lengths"),
+            ))
+        },
+    );
 }

@@ -32,6 +32,7 @@
 
 pub mod command;
 pub mod io;
+pub mod pages;
 
 use std::collections::BTreeMap;
 
@@ -727,16 +728,16 @@ pub fn sim_spans(rows: &TraceBatch, robots: usize) -> Result<Vec<SimSpan>, Input
     let mut i = 0;
     while i < n {
         let (a, s) = (ind[i], sim[i]);
-        if let Some(p) = spans.last().map(|p: &SimSpan| (p.individual, p.sim)) {
-            if (a, s) <= p {
-                return Err(InputError::SimOrder {
-                    row: i,
-                    individual: a,
-                    sim: s,
-                    prev_individual: p.0,
-                    prev_sim: p.1,
-                });
-            }
+        if let Some(p) = spans.last().map(|p: &SimSpan| (p.individual, p.sim))
+            && (a, s) <= p
+        {
+            return Err(InputError::SimOrder {
+                row: i,
+                individual: a,
+                sim: s,
+                prev_individual: p.0,
+                prev_sim: p.1,
+            });
         }
         let start = i;
         let mut end = i;
@@ -1145,7 +1146,12 @@ pub fn sim_state_counts(
     Ok(count_spans(rows, canon, &spans, &hasher))
 }
 
-fn count_spans(rows: &TraceBatch, canon: &Canonical, spans: &[SimSpan], hasher: &Hasher) -> Vec<SimStateCount> {
+fn count_spans(
+    rows: &TraceBatch,
+    canon: &Canonical,
+    spans: &[SimSpan],
+    hasher: &Hasher,
+) -> Vec<SimStateCount> {
     let dead = dead_state(canon.len());
     let robots = canon.task.robots();
     let mut table = CountTable::new();
@@ -1186,7 +1192,12 @@ pub fn sim_state_counts_direct(
     canon.check_columns(rows)?;
     check_len("alive", rows.alive.len(), rows.len())?;
     let km1 = (k.clamp(2, 255) - 1) as f64;
-    Ok(count_spans(rows, canon, &spans, &Hasher::Direct(canon, km1)))
+    Ok(count_spans(
+        rows,
+        canon,
+        &spans,
+        &Hasher::Direct(canon, km1),
+    ))
 }
 
 /// Merges one individual's simulations (DESIGN section 6): counts are summed and divided
@@ -1325,13 +1336,16 @@ fn window_sum(rows: &TraceBatch, e: &Element, a: usize, b: usize) -> f64 {
             let c0 = &col(rows, s0.column)[a..b];
             let c1 = &col(rows, s1.column)[a..b];
             let c2 = &col(rows, s2.column)[a..b];
-            let shared = (s1.lo, s1.span) == (s0.lo, s0.span) && (s2.lo, s2.span) == (s0.lo, s0.span);
+            let shared =
+                (s1.lo, s1.span) == (s0.lo, s0.span) && (s2.lo, s2.span) == (s0.lo, s0.span);
             if shared && s0.is_unit() {
                 sum8(len, |r| unit(c0[r].max(c1[r]).max(c2[r])))
             } else if shared {
                 sum8(len, |r| norm(c0[r].max(c1[r]).max(c2[r]), s0))
             } else {
-                sum8(len, |r| norm(c0[r], s0).max(norm(c1[r], s1)).max(norm(c2[r], s2)))
+                sum8(len, |r| {
+                    norm(c0[r], s0).max(norm(c1[r], s1)).max(norm(c2[r], s2))
+                })
             }
         }
     }
@@ -1339,7 +1353,13 @@ fn window_sum(rows: &TraceBatch, e: &Element, a: usize, b: usize) -> f64 {
 
 /// The window means of one simulation, window-major, into `values` (n · W).
 #[inline(always)]
-fn average_span_generic(rows: &TraceBatch, canon: &Canonical, start: usize, per: usize, values: &mut [f64]) {
+fn average_span_generic(
+    rows: &TraceBatch,
+    canon: &Canonical,
+    start: usize,
+    per: usize,
+    values: &mut [f64],
+) {
     let n = canon.len();
     for (i, e) in canon.elements.iter().enumerate() {
         for (win, chunk) in values.chunks_exact_mut(n).enumerate() {
@@ -1351,12 +1371,24 @@ fn average_span_generic(rows: &TraceBatch, canon: &Canonical, start: usize, per:
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn average_span_avx2(rows: &TraceBatch, canon: &Canonical, start: usize, per: usize, values: &mut [f64]) {
+fn average_span_avx2(
+    rows: &TraceBatch,
+    canon: &Canonical,
+    start: usize,
+    per: usize,
+    values: &mut [f64],
+) {
     average_span_generic(rows, canon, start, per, values)
 }
 
 /// [`average_span_generic`] with AVX2 code where the CPU has it (same results).
-fn average_span(rows: &TraceBatch, canon: &Canonical, start: usize, per: usize, values: &mut [f64]) {
+fn average_span(
+    rows: &TraceBatch,
+    canon: &Canonical,
+    start: usize,
+    per: usize,
+    values: &mut [f64],
+) {
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2 (checked just above).
@@ -1432,8 +1464,8 @@ pub fn average_state(
 pub const DOMAIN_SAMPLES: u32 = 10;
 
 const AGGREGATION_DOMAIN: [&str; 20] = [
-    "cm_0", "cm_1", "cm_2", "cm_3", "cm_4", "cm_5", "cm_6", "cm_7", "cm_8", "cm_9", "cl_0",
-    "cl_1", "cl_2", "cl_3", "cl_4", "cl_5", "cl_6", "cl_7", "cl_8", "cl_9",
+    "cm_0", "cm_1", "cm_2", "cm_3", "cm_4", "cm_5", "cm_6", "cm_7", "cm_8", "cm_9", "cl_0", "cl_1",
+    "cl_2", "cl_3", "cl_4", "cl_5", "cl_6", "cl_7", "cl_8", "cl_9",
 ];
 
 const RESOURCE_SHARING_DOMAIN: [&str; 4] = ["alive", "energy", "movement", "station_distance"];
@@ -1680,7 +1712,17 @@ mod tests {
 
     #[test]
     fn level_rounds_half_away_from_zero() {
-        for x in [0.0, 0.25, 0.5, 0.49999999999999994, 1.5, 2.5, 1.0, 253.5, 254.0] {
+        for x in [
+            0.0,
+            0.25,
+            0.5,
+            0.49999999999999994,
+            1.5,
+            2.5,
+            1.0,
+            253.5,
+            254.0,
+        ] {
             assert_eq!(level(x), x.round() as u32, "{x}");
         }
         let mut rng = crate::rng::stream(3, crate::rng::Purpose::Reproduction, &[77]);
@@ -1700,7 +1742,13 @@ mod tests {
     #[test]
     fn threshold_levels_equal_the_definition() {
         let mut rng = crate::rng::stream(4, crate::rng::Purpose::Reproduction, &[79]);
-        let ranges = [(0.0, 1.0), (-1.0, 3.0), (0.5, 1.0), (0.0, 1000.0), (0.1, 0.3)];
+        let ranges = [
+            (0.0, 1.0),
+            (-1.0, 3.0),
+            (0.5, 1.0),
+            (0.0, 1000.0),
+            (0.1, 0.3),
+        ];
         for (lo, hi) in ranges {
             let s = Source {
                 column: Column::Sensor(0),
@@ -1722,7 +1770,18 @@ mod tests {
                 for _ in 0..20_000 {
                     check(rng.uniform(lo - 0.5 * (hi - lo), hi + 0.5 * (hi - lo)) as f32);
                 }
-                for v in [0.0, -0.0, 1.0, 0.5, 0.25, 0.75, -1.0, 2.0, f32::MAX, -f32::MAX] {
+                for v in [
+                    0.0,
+                    -0.0,
+                    1.0,
+                    0.5,
+                    0.25,
+                    0.75,
+                    -1.0,
+                    2.0,
+                    f32::MAX,
+                    -f32::MAX,
+                ] {
                     check(v);
                 }
             }
@@ -1779,7 +1838,15 @@ mod tests {
             let e = StateCountParams { filter: t, ..ok }.validate().unwrap_err();
             assert!(e.to_string().contains("filter"), "{e}");
         }
-        assert!(StateCountParams { k: 255, filter: 0.0, ..ok }.validate().is_ok());
+        assert!(
+            StateCountParams {
+                k: 255,
+                filter: 0.0,
+                ..ok
+            }
+            .validate()
+            .is_ok()
+        );
         assert!(AverageStateParams { windows: 0 }.validate().is_err());
         let m = Measure::StateCount(ok);
         let j = serde_json::to_string(&m).unwrap();
@@ -1862,7 +1929,10 @@ mod tests {
         );
         assert_eq!(c.names().len(), 12);
         assert_eq!(c.columns().len(), 20);
-        assert_eq!(Canonical::for_task(Task::ResourceSharing).columns().len(), 29);
+        assert_eq!(
+            Canonical::for_task(Task::ResourceSharing).columns().len(),
+            29
+        );
     }
 
     #[test]
@@ -1956,7 +2026,10 @@ mod tests {
             filter_stage: FilterStage::PerSim,
             ..p
         };
-        assert_eq!(state_count(&b, &c, &ps).unwrap().states, vec![(zero, 51.0 / 14.0)]);
+        assert_eq!(
+            state_count(&b, &c, &ps).unwrap().states,
+            vec![(zero, 51.0 / 14.0)]
+        );
         // Merged T = 0.07: threshold 3.92 keeps `near` (4 in total).
         let m = state_count(&b, &c, &StateCountParams { filter: 0.07, ..p }).unwrap();
         assert_eq!(m.states.len(), 2);
@@ -2004,7 +2077,14 @@ mod tests {
         let mut want = vec![(dead, 3), (zero, 5), (halted, 1)];
         want.sort();
         assert_eq!(sims[0].counts, want);
-        let m = merge_state_counts(&sims, 3, &StateCountParams { filter: 0.0, ..Default::default() });
+        let m = merge_state_counts(
+            &sims,
+            3,
+            &StateCountParams {
+                filter: 0.0,
+                ..Default::default()
+            },
+        );
         assert!(m.states.contains(&(dead, 1.0)));
     }
 
@@ -2045,7 +2125,17 @@ mod tests {
         let one = average_state(&b, &c, &AverageStateParams { windows: 1 }).unwrap();
         assert!((one[8] - 0.25).abs() < 1e-15);
         let e = average_state(&b, &c, &AverageStateParams { windows: 3 }).unwrap_err();
-        assert!(matches!(e, InputError::Windows { steps: 4, windows: 3, .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                InputError::Windows {
+                    steps: 4,
+                    windows: 3,
+                    ..
+                }
+            ),
+            "{e}"
+        );
     }
 
     #[test]
@@ -2097,7 +2187,10 @@ mod tests {
             assert_eq!(v[10 + k], 2.0 / 7.0);
         }
         let short = blank(task, 0, 1, 9);
-        assert!(matches!(domain(&short, task), Err(InputError::TooShort { .. })));
+        assert!(matches!(
+            domain(&short, task),
+            Err(InputError::TooShort { .. })
+        ));
     }
 
     #[test]
@@ -2152,7 +2245,10 @@ mod tests {
         );
         let mut b = blank(task, 0, 1, 2);
         b.robot.swap(1, 2);
-        assert!(matches!(state_count(&b, &c, &p), Err(InputError::Order { row: 1, .. })));
+        assert!(matches!(
+            state_count(&b, &c, &p),
+            Err(InputError::Order { row: 1, .. })
+        ));
         let mut b = blank(task, 0, 1, 2);
         truncate(&mut b, 10);
         assert!(matches!(
@@ -2173,7 +2269,10 @@ mod tests {
         let mut b = blank(task, 0, 2, 2);
         b.sim[14..].iter_mut().for_each(|i| *i = 0);
         b.sim[..14].iter_mut().for_each(|i| *i = 1);
-        assert!(matches!(state_count(&b, &c, &p), Err(InputError::SimOrder { .. })));
+        assert!(matches!(
+            state_count(&b, &c, &p),
+            Err(InputError::SimOrder { .. })
+        ));
         let rs = blank(Task::ResourceSharing, 0, 1, 2);
         assert!(state_count(&rs, &c, &p).is_err());
     }

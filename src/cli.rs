@@ -30,6 +30,12 @@ pub enum Command {
     Recharacterise(crate::recharacterise::RecharacteriseArgs),
     /// Re-hash every artefact of an experiment (and optionally replay simulations).
     Verify(crate::experiment::VerifyArgs),
+    /// Write (and with --submit, submit) a Slurm job array running a pipeline on a cluster.
+    Slurm(crate::slurm::SlurmArgs),
+    /// Write an experiment's report: index.html (figures, tests, tables) and CSV files.
+    Report(crate::report::ReportArgs),
+    /// Genome tools: `genome export FILE --format json|dot`.
+    Genome(crate::report::genome_export::GenomeArgs),
     /// Evolve one run of one treatment of a pipeline (NEAT with novelty search).
     Evolve(crate::evolve::command::EvolveArgs),
     /// Time one paper-scale evolution generation by stage.
@@ -42,6 +48,13 @@ pub enum Command {
     Distances(crate::distance::command::DistancesArgs),
     /// Measure characterisation and distance throughput (prints figures and conditions).
     BenchCharacterise(crate::bench_characterise::BenchCharacteriseArgs),
+    /// Check a trace file or every trace of a run directory: schema, ranges, ids, physics,
+    /// energy, fitness, and (--replay) re-simulation bit for bit.
+    Audit(crate::audit::AuditArgs),
+    /// Measure audit throughput (robot-steps per second on one core, reading included).
+    BenchAudit(crate::audit::BenchAuditArgs),
+    /// Export one simulation of a trace as MCAP for Foxglove (3D scene and plots).
+    ExportMcap(crate::mcap_export::ExportMcapArgs),
 }
 
 /// Arguments of `swarmtrace simulate`.
@@ -121,11 +134,17 @@ pub fn run(args: Args) -> Result<()> {
         Command::Run(a) => crate::experiment::run_cli(a),
         Command::Recharacterise(a) => crate::recharacterise::cli(a),
         Command::Verify(a) => crate::experiment::verify_cli(a),
+        Command::Slurm(a) => crate::slurm::cli(a),
+        Command::Report(a) => crate::report::cli(a),
+        Command::Genome(a) => crate::report::genome_export::cli(a),
         Command::BenchEvolve(a) => crate::evolve::bench::run(a),
         Command::Bench(a) => crate::bench::run(a),
         Command::Characterise(a) => crate::characterise::command::cli(a),
         Command::Distances(a) => crate::distance::command::cli(a),
         Command::BenchCharacterise(a) => crate::bench_characterise::run(a),
+        Command::Audit(a) => crate::audit::cli(a),
+        Command::BenchAudit(a) => crate::audit::bench_cli(a),
+        Command::ExportMcap(a) => crate::mcap_export::cli(a),
     }
 }
 

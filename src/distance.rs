@@ -184,24 +184,22 @@ pub fn state_count_matrix(rows: &[StateCounts], against: &[StateCounts]) -> Vec<
     }
     starts.push(entries.len());
     let postings: Vec<(u32, f64)> = entries.iter().map(|&(_, j, v)| (j, v)).collect();
-    out.par_chunks_mut(m)
-        .enumerate()
-        .for_each_init(
-            || vec![0.0f64; m],
-            |acc, (i, line)| {
-                acc.fill(0.0);
-                let mut k = 0;
-                for &(s, a) in &rows[i].states {
-                    k += keys[k..].partition_point(|&x| x < s);
-                    for &(j, b) in &postings[starts[k]..starts[k + 1]] {
-                        acc[j as usize] += a.min(b);
-                    }
+    out.par_chunks_mut(m).enumerate().for_each_init(
+        || vec![0.0f64; m],
+        |acc, (i, line)| {
+            acc.fill(0.0);
+            let mut k = 0;
+            for &(s, a) in &rows[i].states {
+                k += keys[k..].partition_point(|&x| x < s);
+                for &(j, b) in &postings[starts[k]..starts[k + 1]] {
+                    acc[j as usize] += a.min(b);
                 }
-                for ((cell, &c), &t) in line.iter_mut().zip(acc.iter()).zip(&totals) {
-                    *cell = bray_curtis_from(totals[i] + t, c);
-                }
-            },
-        );
+            }
+            for ((cell, &c), &t) in line.iter_mut().zip(acc.iter()).zip(&totals) {
+                *cell = bray_curtis_from(totals[i] + t, c);
+            }
+        },
+    );
     out
 }
 
@@ -226,7 +224,10 @@ pub fn vector_matrix(
             });
         }
     }
-    assert!(kind != DistanceKind::BrayCurtis, "Bray-Curtis applies to state-count maps");
+    assert!(
+        kind != DistanceKind::BrayCurtis,
+        "Bray-Curtis applies to state-count maps"
+    );
     let cols: Vec<&Vec<f64>> = rows.iter().chain(against).collect();
     let m = cols.len();
     let mut out = vec![0.0; rows.len() * m];
@@ -331,7 +332,10 @@ mod tests {
             }
         }
         // A worked example: {1: 1, 2: 3} vs {2: 1, 5: 2}: (1 + 2 + 2) / (4 + 3).
-        assert_eq!(bray_curtis(&[(1, 1.0), (2, 3.0)], &[(2, 1.0), (5, 2.0)]), 5.0 / 7.0);
+        assert_eq!(
+            bray_curtis(&[(1, 1.0), (2, 3.0)], &[(2, 1.0), (5, 2.0)]),
+            5.0 / 7.0
+        );
     }
 
     #[test]
@@ -360,8 +364,14 @@ mod tests {
             }
             assert_eq!(m[i * 7 + i], 0.0);
         }
-        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-        let four = rayon::ThreadPoolBuilder::new().num_threads(4).build().unwrap();
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let four = rayon::ThreadPoolBuilder::new()
+            .num_threads(4)
+            .build()
+            .unwrap();
         let vs: Vec<Vec<f64>> = (0..20)
             .map(|s| {
                 let mut r = stream(s, Purpose::Reproduction, &[92]);
@@ -375,7 +385,7 @@ mod tests {
         }
         let a = one.install(|| state_count_matrix(rows, against));
         assert_eq!(a, m);
-        let bad = vec![vec![0.0; 3], vec![0.0; 4]];
+        let bad = [vec![0.0; 3], vec![0.0; 4]];
         assert_eq!(
             vector_matrix(DistanceKind::Manhattan, &bad[..1], &bad[1..]),
             Err(ShapeError::Length {

@@ -504,7 +504,14 @@ fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunState, Evolve
             return Err(bad("already holds this run; pass --resume to continue it".into()));
         }
     } else {
-        if resume && dir.exists() && std::fs::read_dir(dir).map_err(io_err(dir))?.next().is_some() {
+        // Our own lock and the temporary files of a run killed before its run.json was
+        // written do not make the directory someone else's.
+        let leftover = |name: &str| name == ".lock" || (name.starts_with('.') && name.ends_with(".partial"));
+        if resume
+            && std::fs::read_dir(dir)
+                .map_err(io_err(dir))?
+                .any(|e| e.map_or(true, |e| !leftover(&e.file_name().to_string_lossy())))
+        {
             return Err(bad("is not a run directory (no run.json); nothing to resume".into()));
         }
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;

@@ -118,34 +118,53 @@ fn experiment_json(p: &Pipeline) -> serde_json::Value {
 
 /// Checks (or creates) the experiment directory for `p`: a directory holding another
 /// pipeline's runs is refused, nothing in it touched.
+///
+/// Safe when several processes open the same directory at once (the tasks of a Slurm job
+/// array): `experiment.json` is created first and never replaced (a hard link of a
+/// complete temporary file, so exactly one creator wins and the others check its hash), a
+/// directory holding only another creator's temporary files counts as empty, and
+/// `pipeline.toml` is created when missing.
 pub fn open_experiment(p: &Pipeline, source: &Path, dir: &Path) -> Result<()> {
     let ej = dir.join("experiment.json");
-    if ej.exists() {
-        let found: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(&ej).with_context(|| format!("{}", ej.display()))?,
-        )
-        .with_context(|| format!("{}: not valid JSON", ej.display()))?;
-        if found["pipeline_hash"].as_str() != Some(p.hash().as_str()) {
-            bail!(
-                "{}: holds the runs of another pipeline (experiment `{}`, pipeline hash {}); refusing to write into it. Use another --out.",
-                dir.display(),
-                found["experiment"].as_str().unwrap_or("?"),
-                found["pipeline_hash"].as_str().unwrap_or("?")
-            );
-        }
-    } else {
-        if dir.exists() && std::fs::read_dir(dir)?.next().is_some() {
+    if !ej.exists() {
+        // Another creator's experiment.json may appear while the directory is listed.
+        let foreign = |e: std::io::Result<std::fs::DirEntry>| match e {
+            Ok(e) => !is_creators_temp(&e.file_name().to_string_lossy()),
+            Err(_) => true,
+        };
+        if dir.exists() && std::fs::read_dir(dir)?.any(foreign) && !ej.exists() {
             bail!(
                 "{}: exists and is not an experiment directory (no experiment.json); refusing to write into it",
                 dir.display()
             );
         }
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        write_atomic(&ej, &(serde_json::to_string_pretty(&experiment_json(p))? + "\n"))?;
+        create_new_atomic(&ej, (serde_json::to_string_pretty(&experiment_json(p))? + "\n").as_bytes())?;
+    }
+    let found: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&ej).with_context(|| format!("{}", ej.display()))?,
+    )
+    .with_context(|| format!("{}: not valid JSON", ej.display()))?;
+    if found["pipeline_hash"].as_str() != Some(p.hash().as_str()) {
+        bail!(
+            "{}: holds the runs of another pipeline (experiment `{}`, pipeline hash {}); refusing to write into it. Use another --out.",
+            dir.display(),
+            found["experiment"].as_str().unwrap_or("?"),
+            found["pipeline_hash"].as_str().unwrap_or("?")
+        );
+    }
+    let pt = dir.join("pipeline.toml");
+    if !pt.exists() {
         let text = std::fs::read(source).with_context(|| format!("{}", source.display()))?;
-        write_atomic_bytes(&dir.join("pipeline.toml"), &text)?;
+        create_new_atomic(&pt, &text)?;
     }
     Ok(())
+}
+
+/// Whether a directory entry is a temporary file of a concurrent [`open_experiment`]
+/// creating `experiment.json` or `pipeline.toml`.
+fn is_creators_temp(name: &str) -> bool {
+    name.starts_with(".experiment.json.") || name.starts_with(".pipeline.toml.")
 }
 
 /// Writes `text` to `path` through a temporary file and a rename.
@@ -153,14 +172,42 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
     write_atomic_bytes(path, text.as_bytes())
 }
 
-fn write_atomic_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
+/// A complete temporary file next to `path`, named uniquely per process and call, so that
+/// concurrent writers of one path never share a temporary file.
+fn write_temp(path: &Path, bytes: &[u8]) -> Result<PathBuf> {
     use std::io::Write;
-    let (f, mut h) = crate::trace::AtomicFile::create(path)?;
-    h.write_all(bytes)?;
-    h.sync_all()?;
-    drop(h);
-    f.commit()?;
-    Ok(())
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.{}-{}.partial", std::process::id(), NEXT.fetch_add(1, Ordering::Relaxed)));
+    let mut h = std::fs::File::create(&tmp).with_context(|| format!("{}", tmp.display()))?;
+    let written = h.write_all(bytes).and_then(|()| h.sync_all());
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e).with_context(|| format!("{}", tmp.display()));
+    }
+    Ok(tmp)
+}
+
+fn write_atomic_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = write_temp(path, bytes)?;
+    std::fs::rename(&tmp, path)
+        .inspect_err(|_| {
+            let _ = std::fs::remove_file(&tmp);
+        })
+        .with_context(|| format!("{}", path.display()))
+}
+
+/// Creates `path` with `bytes` unless it exists (then leaves it alone): complete or absent
+/// for every reader, and exactly one of several concurrent creators writes it.
+fn create_new_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = write_temp(path, bytes)?;
+    let linked = std::fs::hard_link(&tmp, path);
+    let _ = std::fs::remove_file(&tmp);
+    match linked {
+        Err(e) if e.kind() != std::io::ErrorKind::AlreadyExists => Err(e).with_context(|| format!("{}", path.display())),
+        _ => Ok(()),
+    }
 }
 
 /// Runs every selected (task, treatment, run) not yet complete, resuming partial ones,
@@ -212,9 +259,12 @@ fn append_log(dir: &Path, entries: &[StageLogEntry]) -> Result<()> {
     use std::io::Write;
     let path = dir.join("stage-log.jsonl");
     let mut f = std::fs::OpenOptions::new().create(true).append(true).open(&path)?;
+    // One write per invocation, so that lines of concurrent `run`s do not interleave.
+    let mut text = String::new();
     for e in entries {
-        writeln!(f, "{}", serde_json::to_string(e)?)?;
+        text += &(serde_json::to_string(e)? + "\n");
     }
+    f.write_all(text.as_bytes())?;
     Ok(())
 }
 

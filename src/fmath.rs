@@ -45,11 +45,7 @@ pub fn exp(x: f64) -> f64 {
     for &c in &C[1..] {
         p = p * r + c;
     }
-    let scale = t
-        .to_bits()
-        .wrapping_sub(MAGIC.to_bits())
-        .wrapping_add(1023)
-        << 52;
+    let scale = t.to_bits().wrapping_sub(MAGIC.to_bits()).wrapping_add(1023) << 52;
     p * f64::from_bits(scale)
 }
 
@@ -117,6 +113,21 @@ mod tests {
         assert!(worst < 1e-15, "worst relative error {worst}");
         assert_eq!(exp(0.0), 1.0);
         assert!(exp(-1e9) > 0.0 && exp(1e9).is_finite());
+    }
+
+    /// The exponent-bit construction of 2^k gives the bits of the float-to-int one.
+    #[test]
+    fn exp_scale_is_the_converted_power_of_two() {
+        for i in -70_000..=70_000 {
+            let x = i as f64 * 0.01 + 0.003;
+            let xc = x.clamp(-700.0, 700.0);
+            let k = round_even(xc * std::f64::consts::LOG2_E);
+            let r = (xc - k * f64::from_bits(0x3FE6_2E42_FEE0_0000))
+                - k * f64::from_bits(0x3DEA_39EF_3579_3C76);
+            let scaled = exp(x) / f64::from_bits(((k as i64 + 1023) as u64) << 52);
+            // exp(x) = p(r)·2^k exactly, so dividing by 2^k is exact and p(r) ≈ e^r.
+            assert!((scaled - r.exp()).abs() < 1e-15 * r.exp(), "x = {x}");
+        }
     }
 
     #[test]

@@ -8,6 +8,7 @@
 //! random streams ([`rng`]).
 #![warn(missing_docs)]
 
+pub mod audit;
 pub mod bench;
 pub mod bench_characterise;
 pub mod characterise;
@@ -17,13 +18,16 @@ pub mod evolve;
 pub mod experiment;
 pub mod fmath;
 pub mod genome;
+pub mod mcap_export;
 pub mod neat;
 pub mod network;
 pub mod novelty;
 pub mod pipeline;
 pub mod recharacterise;
+pub mod report;
 pub mod rng;
 pub mod sim;
 pub mod simulate;
+pub mod slurm;
 pub mod task;
 pub mod trace;

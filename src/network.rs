@@ -239,9 +239,21 @@ impl Network {
         assert_eq!(inputs.len(), self.n_inputs * lanes, "network input buffer");
         assert_eq!(s.cur.len(), self.n_rows * lanes, "state of another network");
         assert_eq!(s.prev.len(), s.cur.len(), "state of another network");
-        assert_eq!(s.in_off.len(), self.in_src.len(), "state of another network");
-        assert_eq!(s.ff_off.len(), self.ff_src.len(), "state of another network");
-        assert_eq!(s.rec_off.len(), self.rec_src.len(), "state of another network");
+        assert_eq!(
+            s.in_off.len(),
+            self.in_src.len(),
+            "state of another network"
+        );
+        assert_eq!(
+            s.ff_off.len(),
+            self.ff_src.len(),
+            "state of another network"
+        );
+        assert_eq!(
+            s.rec_off.len(),
+            self.rec_src.len(),
+            "state of another network"
+        );
         if self.has_recurrent() {
             std::mem::swap(&mut s.cur, &mut s.prev);
         }
@@ -252,7 +264,7 @@ impl Network {
         // o + W ≤ lanes every access is inside `inputs`, `cur` and `prev` (lengths
         // asserted above). `lanes` is a multiple of 4, and of 8 on the 8-wide path.
         unsafe {
-            if lanes % 8 == 0 {
+            if lanes.is_multiple_of(8) {
                 for o in (0..lanes).step_by(8) {
                     self.eval::<8>(offsets, inputs, &mut s.cur, &s.prev, lanes, o);
                 }

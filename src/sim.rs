@@ -199,7 +199,11 @@ impl Controller for NetController<'_> {
     ) {
         assert_eq!(stride, self.batch.lanes(), "input stride of the world");
         self.net.step_batch(&mut self.batch, inputs);
-        let (l, r, h) = (self.batch.output(0), self.batch.output(1), self.batch.output(2));
+        let (l, r, h) = (
+            self.batch.output(0),
+            self.batch.output(1),
+            self.batch.output(2),
+        );
         for (i, o) in outputs.iter_mut().enumerate() {
             if alive[i] {
                 *o = [l[i], r[i], h[i]];
@@ -529,13 +533,13 @@ impl World {
         append(&mut out.sim, n, |_| ids.1);
         append(&mut out.step, n, |_| step);
         append(&mut out.robot, n, |i| i as u32);
-        append(&mut out.x, n, |i| self.x[i] as f32);
-        append(&mut out.y, n, |i| self.y[i] as f32);
-        append(&mut out.heading, n, |i| self.heading[i] as f32);
+        append_f32(&mut out.x, &self.x);
+        append_f32(&mut out.y, &self.y);
+        append_f32(&mut out.heading, &self.heading);
         if self.task.has_energy() {
-            append(&mut out.energy, n, |i| self.energy[i] as f32);
+            append_f32(&mut out.energy, &self.energy);
         }
-        append(&mut out.alive, n, |i| self.alive[i]);
+        out.alive.extend_from_slice(&self.alive[..n]);
         for (col, row) in out.sensors.iter_mut().zip(inputs.chunks_exact(st)) {
             append_lanes(col, n, row);
         }
@@ -645,6 +649,18 @@ fn append<T>(col: &mut Vec<T>, n: usize, f: impl Fn(usize) -> T) {
     }
     // SAFETY: the n values past the old length were just initialised.
     unsafe { col.set_len(col.len() + n) };
+}
+
+/// Appends `src` to `col` as f32.
+#[inline(always)]
+fn append_f32(col: &mut Vec<f32>, src: &[f64]) {
+    col.reserve(src.len());
+    let spare = &mut col.spare_capacity_mut()[..src.len()];
+    for (d, &v) in spare.iter_mut().zip(src) {
+        d.write(v as f32);
+    }
+    // SAFETY: the src.len() values past the old length were just initialised.
+    unsafe { col.set_len(col.len() + src.len()) };
 }
 
 /// Appends the first `n` values of `row` (a whole number of 4-lane chunks, `n` ≤ its

@@ -182,7 +182,11 @@ pub fn check_output_path(out: &std::path::Path) -> Result<PathBuf, SimulateError
     if let Some(p) = parent
         && !p.is_dir()
     {
-        let what = if p.exists() { "is not a directory" } else { "does not exist" };
+        let what = if p.exists() {
+            "is not a directory"
+        } else {
+            "does not exist"
+        };
         return Err(SimulateError::Param(format!(
             "--out {}: {} {what}",
             out.display(),

@@ -214,9 +214,10 @@ pub fn schema(task: Task) -> Schema {
     Schema::new(fields)
 }
 
-/// Writer properties for traces: ZSTD level 1, pinned `created_by`, float columns PLAIN
-/// without dictionary and without statistics, id columns with chunk statistics (so
-/// readers can prune row groups by individual and sim). `docs/trace-encoding.md` has the
+/// Writer properties for traces: ZSTD level 1, pinned `created_by`, float and boolean
+/// columns PLAIN without dictionary and without statistics, id columns
+/// DELTA_BINARY_PACKED without dictionary and with chunk statistics (so readers can
+/// prune row groups by individual and sim). `docs/trace-encoding.md` has the
 /// measurements behind the choice (`swarmtrace bench --encodings`).
 pub fn writer_properties(task: Task, kv: Vec<KeyValue>) -> WriterProperties {
     let mut b = WriterProperties::builder()
@@ -233,6 +234,11 @@ pub fn writer_properties(task: Task, kv: Vec<KeyValue>) -> WriterProperties {
                 .set_column_dictionary_enabled(path.clone(), false)
                 .set_column_encoding(path.clone(), Encoding::PLAIN)
                 .set_column_statistics_enabled(path, EnabledStatistics::None);
+        } else {
+            let path = ColumnPath::from(f.name().as_str());
+            b = b
+                .set_column_dictionary_enabled(path.clone(), false)
+                .set_column_encoding(path, Encoding::DELTA_BINARY_PACKED);
         }
     }
     b.build()

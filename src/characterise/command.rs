@@ -7,6 +7,7 @@
 //! one window of row groups plus one individual's partials, and the output does not
 //! depend on the thread count.
 
+use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
@@ -32,10 +33,10 @@ pub struct CharacteriseArgs {
     #[arg(long)]
     pub measure: String,
     /// State count: discretisation levels K, 2..=255 [default: 3].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub k: Option<u32>,
     /// State count: filter threshold T in [0, 1) [default: 0.01].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub filter: Option<f64>,
     /// State count: where the filter applies, merged or per-sim [default: merged].
     #[arg(long)]
@@ -109,7 +110,9 @@ impl CharacteriseArgs {
                     Measure::Domain
                 } else {
                     Measure::AverageState(AverageStateParams {
-                        windows: self.windows.unwrap_or(AverageStateParams::default().windows),
+                        windows: self
+                            .windows
+                            .unwrap_or(AverageStateParams::default().windows),
                     })
                 }
             }
@@ -186,23 +189,28 @@ impl TraceInput {
     /// Opens and validates `path` for `measure`.
     pub fn open(path: &Path, measure: &Measure) -> Result<Self, CharacteriseError> {
         measure.validate()?;
+        // An unreadable path is reported here, once, before the trace reader opens it.
+        File::open(path).map_err(|error| CharacteriseError::Io {
+            path: path.to_path_buf(),
+            error,
+        })?;
         let reader = TraceReader::open(path)?;
         let task = reader.task();
-        let canon = Canonical::new(task, reader.ranges()).map_err(|e| CharacteriseError::Schema {
-            path: path.to_path_buf(),
-            what: e.to_string(),
-        })?;
-        if let Measure::AverageState(p) = measure {
-            if let Some(steps) = reader.metadata().get("steps").and_then(|s| s.as_u64()) {
-                if steps % p.windows as u64 != 0 {
-                    return Err(CharacteriseError::Windows {
-                        path: path.to_path_buf(),
-                        key: TRACE_META_KEY,
-                        steps,
-                        windows: p.windows,
-                    });
-                }
-            }
+        let canon =
+            Canonical::new(task, reader.ranges()).map_err(|e| CharacteriseError::Schema {
+                path: path.to_path_buf(),
+                what: e.to_string(),
+            })?;
+        if let Measure::AverageState(p) = measure
+            && let Some(steps) = reader.metadata().get("steps").and_then(|s| s.as_u64())
+            && steps % p.windows as u64 != 0
+        {
+            return Err(CharacteriseError::Windows {
+                path: path.to_path_buf(),
+                key: TRACE_META_KEY,
+                steps,
+                windows: p.windows,
+            });
         }
         let blake3 = file_blake3(path)?;
         let trace = ProjectedTrace::open(path, task, &measure_columns(task, measure))?;
@@ -246,11 +254,11 @@ impl TraceInput {
                 .map(|(k, batch)| {
                     let g = first + k;
                     trace.read_row_group(g, batch)?;
-                    sim_partials(batch, &self.canon, measure).map_err(|source| {
+                    sim_partials(batch, &self.canon, measure).map_err(|error| {
                         CharacteriseError::Rows {
                             path: path.clone(),
                             row_group: g,
-                            source,
+                            error,
                         }
                     })
                 })

@@ -10,15 +10,12 @@
 //! and the source trace's file name, blake3 hash and metadata summary).
 
 use std::fs::File;
-use std::io::Read;
+use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use arrow_array::builder::{Float64Builder, ListBuilder};
-use arrow_array::{
-    Array, ArrayRef, BooleanArray, Float32Array, Float64Array, ListArray, RecordBatch,
-    UInt32Array,
-};
+use arrow_array::{Array, ArrayRef, Float64Array, ListArray, RecordBatch, UInt32Array};
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::ProjectionMask;
@@ -46,12 +43,12 @@ pub enum CharacteriseError {
     #[error(transparent)]
     Trace(#[from] TraceError),
     /// A file could not be read, created or renamed into place.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// File at fault.
         path: PathBuf,
-        /// Underlying error.
-        source: std::io::Error,
+        /// Underlying error (shown in the message, not chained).
+        error: std::io::Error,
     },
     /// The Parquet layer refused the file.
     #[error("{path}: not a readable Parquet file: {message}")]
@@ -70,17 +67,17 @@ pub enum CharacteriseError {
         what: String,
     },
     /// A row group's rows do not have the shape a characterisation needs.
-    #[error("{path}: row group {row_group}: {source}")]
+    #[error("{path}: row group {row_group}: {error}")]
     Rows {
         /// File at fault.
         path: PathBuf,
         /// Row group at fault.
         row_group: usize,
         /// What is wrong.
-        source: super::InputError,
+        error: super::InputError,
     },
     /// A parameter is out of range.
-    #[error("{0}")]
+    #[error(transparent)]
     Param(#[from] super::ParamError),
     /// The windows do not divide the trace's steps.
     #[error(
@@ -115,9 +112,9 @@ pub(crate) fn parquet_err(path: &Path, e: impl std::fmt::Display) -> Characteris
 }
 
 pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> CharacteriseError + '_ {
-    move |source| CharacteriseError::Io {
+    move |error| CharacteriseError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     }
 }
 
@@ -130,10 +127,10 @@ pub fn check_output_path(out: &Path) -> Result<(), CharacteriseError> {
     if out.is_dir() {
         return Err(err("is a directory, expected a .parquet file path".into()));
     }
-    if let Some(p) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        if !p.is_dir() {
-            return Err(err(format!("directory {} does not exist", p.display())));
-        }
+    if let Some(p) = out.parent().filter(|p| !p.as_os_str().is_empty())
+        && !p.is_dir()
+    {
+        return Err(err(format!("directory {} does not exist", p.display())));
     }
     Ok(())
 }
@@ -183,24 +180,37 @@ pub struct ProjectedTrace {
     path: PathBuf,
     task: Task,
     meta: ArrowReaderMetadata,
-    mask: ProjectionMask,
-    columns: Vec<&'static str>,
+    /// The columns read, with their leaf index in the Parquet schema.
+    columns: Vec<(&'static str, usize)>,
 }
 
 impl ProjectedTrace {
     /// Opens `path` (already validated by [`crate::trace::TraceReader::open`]) to read
     /// `columns` of a trace of `task`.
-    pub fn open(path: &Path, task: Task, columns: &[&'static str]) -> Result<Self, CharacteriseError> {
+    pub fn open(
+        path: &Path,
+        task: Task,
+        columns: &[&'static str],
+    ) -> Result<Self, CharacteriseError> {
         let file = File::open(path).map_err(io_err(path))?;
         let meta = ArrowReaderMetadata::load(&file, ArrowReaderOptions::new())
             .map_err(|e| parquet_err(path, e))?;
-        let mask = ProjectionMask::columns(meta.parquet_schema(), columns.iter().copied());
+        let schema = meta.parquet_schema();
+        let mut leaves = Vec::with_capacity(columns.len());
+        for &name in columns {
+            let leaf = (0..schema.num_columns())
+                .find(|&i| schema.column(i).path().string() == name)
+                .ok_or_else(|| CharacteriseError::Schema {
+                    path: path.to_path_buf(),
+                    what: format!("missing column `{name}`"),
+                })?;
+            leaves.push((name, leaf));
+        }
         Ok(ProjectedTrace {
             path: path.to_path_buf(),
             task,
             meta,
-            mask,
-            columns: columns.to_vec(),
+            columns: leaves,
         })
     }
 
@@ -218,7 +228,11 @@ impl ProjectedTrace {
     /// empty), with parquet's column readers decoding straight into the batch's vectors
     /// (no Arrow arrays, no second copy). Float columns must be finite and no column may
     /// hold nulls.
-    pub fn read_row_group(&self, index: usize, out: &mut TraceBatch) -> Result<(), CharacteriseError> {
+    pub fn read_row_group(
+        &self,
+        index: usize,
+        out: &mut TraceBatch,
+    ) -> Result<(), CharacteriseError> {
         use parquet::column::reader::{ColumnReader, get_typed_column_reader};
         use parquet::data_type::{BoolType, FloatType, Int32Type};
         use parquet::file::metadata::page_index::RowGroupPageIndex;
@@ -239,8 +253,10 @@ impl ProjectedTrace {
         let meta = self.meta.metadata();
         let rg = meta.row_group(index);
         let rows = usize::try_from(rg.num_rows()).map_err(|_| serr("negative row count".into()))?;
+        // Columns are read one after the other, so the parquet reader (for codecs other
+        // than ZSTD) and the direct chunk reads below never interleave on the handle.
         let reader = SerializedRowGroupReader::new(
-            file,
+            file.clone(),
             rg,
             RowGroupPageIndex::new(index, None),
             Arc::new(ReaderProperties::builder().build()),
@@ -253,12 +269,42 @@ impl ProjectedTrace {
         let schema = meta.file_metadata().schema_descr();
         let mut ints: Vec<i32> = Vec::new();
         let mut defs: Vec<i16> = Vec::new();
-        for &name in &self.columns {
-            let leaf = (0..schema.num_columns())
-                .find(|&i| schema.column(i).path().string() == name)
-                .ok_or_else(|| serr(format!("missing column `{name}`")))?;
+        for &(name, leaf) in &self.columns {
             let max_def = schema.column(leaf).max_def_level();
-            let column = reader.get_column_reader(leaf).map_err(perr)?;
+            // A constant id column (min = max in its chunk statistics, no nulls, as traces
+            // record `individual` and `sim`) is filled, not decoded.
+            if matches!(name, "individual" | "sim")
+                && schema.column(leaf).physical_type() == parquet::basic::Type::INT32
+                && let Some(v) = constant_i32(rg.column(leaf).statistics())
+            {
+                let dst = if name == "individual" {
+                    &mut out.individual
+                } else {
+                    &mut out.sim
+                };
+                dst.resize(rows, v as u32);
+                continue;
+            }
+            let chunk = rg.column(leaf);
+            let column = if matches!(chunk.compression(), parquet::basic::Compression::ZSTD(_)) {
+                let (start, len) = chunk.byte_range();
+                let mut data =
+                    vec![0u8; usize::try_from(len).map_err(|_| serr("chunk size".into()))?];
+                let mut f: &File = file.as_ref();
+                f.seek(SeekFrom::Start(start)).map_err(io_err(path))?;
+                f.read_exact(&mut data).map_err(|e| {
+                    serr(format!(
+                        "column `{name}`: cannot read its {len} bytes at {start}: {e}"
+                    ))
+                })?;
+                parquet::column::reader::get_column_reader(
+                    schema.column(leaf),
+                    // Values of these columns take at most 4 bytes, levels 4 more.
+                    Box::new(super::pages::ZstdPages::new(data, 8 * rows + (64 << 10))),
+                )
+            } else {
+                reader.get_column_reader(leaf).map_err(perr)?
+            };
             // Reads all rows of a column into `dst`, refusing nulls.
             macro_rules! read_all {
                 ($ty:ty, $col:expr, $dst:expr) => {{
@@ -267,9 +313,13 @@ impl ProjectedTrace {
                     while records < rows {
                         defs.clear();
                         let d = if max_def > 0 { Some(&mut defs) } else { None };
-                        let (rec, vals, _) = r.read_records(rows - records, d, None, $dst).map_err(perr)?;
+                        let (rec, vals, _) = r
+                            .read_records(rows - records, d, None, $dst)
+                            .map_err(perr)?;
                         if rec == 0 {
-                            return Err(serr(format!("column `{name}` ends after {records} of {rows} rows")));
+                            return Err(serr(format!(
+                                "column `{name}` ends after {records} of {rows} rows"
+                            )));
                         }
                         if vals != rec {
                             return Err(serr(format!("column `{name}` holds nulls")));
@@ -310,7 +360,9 @@ impl ProjectedTrace {
                         "heading" => &mut out.heading,
                         "energy" => &mut out.energy,
                         _ => {
-                            if let Some(i) = self.task.sensor_names().iter().position(|&n| n == name) {
+                            if let Some(i) =
+                                self.task.sensor_names().iter().position(|&n| n == name)
+                            {
                                 &mut out.sensors[i]
                             } else if let Some(i) = EFFECTOR_NAMES.iter().position(|&n| n == name) {
                                 &mut out.effectors[i]
@@ -334,6 +386,20 @@ impl ProjectedTrace {
             }
         }
         Ok(())
+    }
+}
+
+/// The value of an INT32 column chunk whose statistics say every row holds it.
+fn constant_i32(stats: Option<&parquet::file::statistics::Statistics>) -> Option<i32> {
+    match stats? {
+        parquet::file::statistics::Statistics::Int32(s)
+            if s.null_count_opt() == Some(0)
+                && s.min_opt().is_some()
+                && s.min_opt() == s.max_opt() =>
+        {
+            s.min_opt().copied()
+        }
+        _ => None,
     }
 }
 
@@ -433,7 +499,11 @@ pub struct CharWriter {
 
 impl CharWriter {
     /// Opens `path` for characterisations of `measure` (vectors of length `length`).
-    pub fn create(path: &Path, measure: &Measure, length: Option<usize>) -> Result<Self, CharacteriseError> {
+    pub fn create(
+        path: &Path,
+        measure: &Measure,
+        length: Option<usize>,
+    ) -> Result<Self, CharacteriseError> {
         let (file, handle) = AtomicFile::create(path)?;
         let vectors = !matches!(measure, Measure::StateCount(_));
         let schema = Arc::new(if vectors {
@@ -453,7 +523,8 @@ impl CharWriter {
             ind: Vec::new(),
             state: Vec::new(),
             count: Vec::new(),
-            values: ListBuilder::new(Float64Builder::new()).with_field(Arc::new(values_item_field())),
+            values: ListBuilder::new(Float64Builder::new())
+                .with_field(Arc::new(values_item_field())),
             buffered: 0,
             individuals: Vec::new(),
             rows: 0,
@@ -502,7 +573,8 @@ impl CharWriter {
                 Arc::new(Float64Array::from(std::mem::take(&mut self.count))),
             ]
         };
-        let rb = RecordBatch::try_new(self.schema.clone(), cols).map_err(|e| parquet_err(&self.path, e))?;
+        let rb = RecordBatch::try_new(self.schema.clone(), cols)
+            .map_err(|e| parquet_err(&self.path, e))?;
         self.rows += rb.num_rows() as u64;
         self.writer
             .as_mut()
@@ -584,7 +656,8 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
         what,
     };
     let file = File::open(path).map_err(io_err(path))?;
-    let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| parquet_err(path, e))?;
+    let builder =
+        ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| parquet_err(path, e))?;
     let raw = builder
         .metadata()
         .file_metadata()
@@ -658,8 +731,12 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
         .with_projection(ProjectionMask::all())
         .build()
         .map_err(|e| parquet_err(path, e))?;
-    let index: std::collections::BTreeMap<u32, usize> =
-        meta.individuals.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+    let index: std::collections::BTreeMap<u32, usize> = meta
+        .individuals
+        .iter()
+        .enumerate()
+        .map(|(i, &id)| (id, i))
+        .collect();
     let n = meta.individuals.len();
     let mut maps: Vec<StateCounts> = vec![StateCounts::default(); if vectors { 0 } else { n }];
     let mut vecs: Vec<Option<Vec<f64>>> = vec![None; if vectors { n } else { 0 }];
@@ -673,7 +750,10 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
                 return Err(schema_err(format!("column `{name}` holds nulls")));
             }
         }
-        let ind = col("individual").as_any().downcast_ref::<UInt32Array>().expect("u32");
+        let ind = col("individual")
+            .as_any()
+            .downcast_ref::<UInt32Array>()
+            .expect("u32");
         let slot = |row: u64, id: u32| -> Result<usize, CharacteriseError> {
             index.get(&id).copied().ok_or_else(|| {
                 schema_err(format!(
@@ -682,10 +762,15 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
             })
         };
         if vectors {
-            let list = col("values").as_any().downcast_ref::<ListArray>().expect("list");
-            let values = list.values().as_any().downcast_ref::<Float64Array>().ok_or_else(|| {
-                schema_err("column `values` items are not float64".into())
-            })?;
+            let list = col("values")
+                .as_any()
+                .downcast_ref::<ListArray>()
+                .expect("list");
+            let values = list
+                .values()
+                .as_any()
+                .downcast_ref::<Float64Array>()
+                .ok_or_else(|| schema_err("column `values` items are not float64".into()))?;
             if values.null_count() > 0 {
                 return Err(schema_err("column `values` holds null items".into()));
             }
@@ -713,8 +798,14 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
                 row += 1;
             }
         } else {
-            let state = col("state").as_any().downcast_ref::<UInt32Array>().expect("u32");
-            let count = col("count").as_any().downcast_ref::<Float64Array>().expect("f64");
+            let state = col("state")
+                .as_any()
+                .downcast_ref::<UInt32Array>()
+                .expect("u32");
+            let count = col("count")
+                .as_any()
+                .downcast_ref::<Float64Array>()
+                .expect("f64");
             for i in 0..rb.num_rows() {
                 let (id, h, c) = (ind.value(i), state.value(i), count.value(i));
                 if last.is_some_and(|l| (id, h) <= l) {
@@ -780,6 +871,103 @@ mod tests {
         }
     }
 
+    /// Writes `batches` as a trace with writer properties `props` (plus the trace key).
+    fn write_with(
+        path: &Path,
+        task: Task,
+        batches: &[TraceBatch],
+        props: parquet::file::properties::WriterPropertiesBuilder,
+    ) {
+        let schema = Arc::new(crate::trace::schema(task));
+        let meta = serde_json::json!({"task": task.name(), "steps": 50});
+        let props = props
+            .set_key_value_metadata(Some(vec![KeyValue::new(
+                crate::trace::META_KEY.to_string(),
+                meta.to_string(),
+            )]))
+            .build();
+        let mut w =
+            ArrowWriter::try_new(File::create(path).unwrap(), schema.clone(), Some(props)).unwrap();
+        for b in batches {
+            w.write(&b.to_record_batch(&schema)).unwrap();
+            w.flush().unwrap();
+        }
+        w.close().unwrap();
+    }
+
+    #[test]
+    fn projected_reading_equals_the_trace_reader_for_any_layout() {
+        use parquet::file::properties::{WriterProperties, WriterVersion};
+        let dir = std::env::temp_dir().join(format!("swarmtrace-pages-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for task in Task::ALL {
+            let net = crate::network::Network::new(&crate::genome::Genome::random(task, 103));
+            let batches: Vec<TraceBatch> = (0..3)
+                .map(|k| {
+                    let mut b = TraceBatch::with_capacity(task, 0);
+                    crate::sim::simulate_network(
+                        task,
+                        &net,
+                        9 + k as u64,
+                        50,
+                        (k / 2, k % 2),
+                        &mut b,
+                    );
+                    b
+                })
+                .collect();
+            let zstd = || Compression::ZSTD(ZstdLevel::try_new(1).unwrap());
+            let layouts = [
+                (
+                    "trace writer",
+                    crate::trace::writer_properties(task, vec![]).into_builder(),
+                ),
+                (
+                    "zstd v1 pages",
+                    WriterProperties::builder().set_compression(zstd()),
+                ),
+                (
+                    "zstd v2 small dictionary pages",
+                    WriterProperties::builder()
+                        .set_compression(zstd())
+                        .set_writer_version(WriterVersion::PARQUET_2_0)
+                        .set_dictionary_enabled(true)
+                        .set_data_page_size_limit(64)
+                        .set_write_batch_size(16),
+                ),
+                (
+                    "uncompressed",
+                    WriterProperties::builder().set_compression(Compression::UNCOMPRESSED),
+                ),
+            ];
+            let mut all: Vec<&'static str> = ID_COLUMNS.to_vec();
+            all.extend(["x", "y", "heading", "alive"]);
+            if task.has_energy() {
+                all.push("energy");
+            }
+            all.extend(task.sensor_names());
+            all.extend(EFFECTOR_NAMES);
+            for (name, props) in layouts {
+                let p = dir.join(format!("{task}-{}.parquet", name.replace(' ', "-")));
+                write_with(&p, task, &batches, props);
+                let tr = crate::trace::TraceReader::open(&p).unwrap();
+                let pt = ProjectedTrace::open(&p, task, &all).unwrap();
+                assert_eq!(pt.num_row_groups(), 3, "{name}");
+                let mut b = TraceBatch::default();
+                for (g, want) in batches.iter().enumerate() {
+                    pt.read_row_group(g, &mut b).unwrap();
+                    assert_eq!(
+                        b,
+                        tr.read_row_group(g).unwrap(),
+                        "{task} {name} row group {g}"
+                    );
+                    assert_eq!(&b, want, "{task} {name} row group {g}");
+                }
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn metadata_round_trips_with_flattened_measure() {
         let m = meta(Measure::StateCount(StateCountParams {
@@ -808,9 +996,12 @@ mod tests {
         let a = StateCounts {
             states: vec![(1, 0.5), (7, 2.0)],
         };
-        w.push(3, &Characterisation::StateCounts(a.clone())).unwrap();
-        w.push(4, &Characterisation::StateCounts(StateCounts::default())).unwrap();
-        w.push(9, &Characterisation::StateCounts(a.clone())).unwrap();
+        w.push(3, &Characterisation::StateCounts(a.clone()))
+            .unwrap();
+        w.push(4, &Characterisation::StateCounts(StateCounts::default()))
+            .unwrap();
+        w.push(9, &Characterisation::StateCounts(a.clone()))
+            .unwrap();
         let (rows, _) = w.finish(meta(m)).unwrap();
         assert_eq!(rows, 4);
         let f = read_characterisations(&p).unwrap();

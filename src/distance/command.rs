@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use super::{DistanceKind, ShapeError, state_count_matrix, vector_matrix};
 use crate::characterise::command::file_name;
 use crate::characterise::io::{
-    CharFile, CharacteriseError, Characterisations, SourceInfo, check_output_path,
+    CharFile, Characterisations, CharacteriseError, SourceInfo, check_output_path,
     output_properties, read_characterisations,
 };
 use crate::characterise::{Measure, io::CharMeta};
@@ -51,12 +51,12 @@ pub enum DistanceError {
         b: String,
     },
     /// Vectors of different lengths.
-    #[error("{chars}: {source}")]
+    #[error("{chars}: {error}")]
     Shape {
         /// The files involved.
         chars: String,
         /// What is wrong.
-        source: ShapeError,
+        error: ShapeError,
     },
     /// The output could not be written.
     #[error("{path}: {message}")]
@@ -179,16 +179,15 @@ pub fn compute(chars: &CharFile, against: Option<&CharFile>) -> Result<Vec<f64>,
         (Characterisations::StateCounts(a), Some(Characterisations::StateCounts(b))) => {
             Ok(state_count_matrix(a, b))
         }
-        (Characterisations::Vectors(a), None) => {
-            vector_matrix(chars.meta.distance, a, &[]).map_err(|source| DistanceError::Shape {
+        (Characterisations::Vectors(a), None) => vector_matrix(chars.meta.distance, a, &[])
+            .map_err(|error| DistanceError::Shape {
                 chars: names,
-                source,
-            })
-        }
+                error,
+            }),
         (Characterisations::Vectors(a), Some(Characterisations::Vectors(b))) => {
-            vector_matrix(chars.meta.distance, a, b).map_err(|source| DistanceError::Shape {
+            vector_matrix(chars.meta.distance, a, b).map_err(|error| DistanceError::Shape {
                 chars: names,
-                source,
+                error,
             })
         }
         _ => unreachable!("the measures were checked equal"),
@@ -209,7 +208,11 @@ pub struct DistancesReport {
 }
 
 /// Reads the files, computes the matrix and writes it to `out` (atomically).
-pub fn run(chars: &Path, against: Option<&Path>, out: &Path) -> Result<DistancesReport, DistanceError> {
+pub fn run(
+    chars: &Path,
+    against: Option<&Path>,
+    out: &Path,
+) -> Result<DistancesReport, DistanceError> {
     check_output_path(out)?;
     let a = read_characterisations(chars)?;
     let b = against.map(read_characterisations).transpose()?;
@@ -244,7 +247,13 @@ pub fn run(chars: &Path, against: Option<&Path>, out: &Path) -> Result<Distances
 /// Cells per record batch written (fixed, so the file depends only on its content).
 const WRITE_ROWS: usize = 1 << 16;
 
-fn write(out: &Path, d: &[f64], rows: usize, cols: usize, meta: &DistMeta) -> Result<u64, DistanceError> {
+fn write(
+    out: &Path,
+    d: &[f64],
+    rows: usize,
+    cols: usize,
+    meta: &DistMeta,
+) -> Result<u64, DistanceError> {
     let werr = |e: &dyn std::fmt::Display| DistanceError::Write {
         path: out.to_path_buf(),
         message: e.to_string(),

@@ -1,0 +1,1674 @@
+//! The `audit` command: checks that a recorded trace is what the simulator would have
+//! written (issue 7).
+//!
+//! On a trace file, or on every trace file under a directory (`traces.parquet`,
+//! `post-evaluation-traces.parquet`, or any `.parquet` file given directly), it checks:
+//! the schema and the field metadata; every value finite and within its range (`min`/`max`
+//! field metadata for sensors and effectors, the arena for positions); every (individual,
+//! sim, step, robot) present once and in order, one simulation per row group; robots never
+//! overlapping nor leaving the arena; dead rows as the model writes them; for resource
+//! sharing, energy changing step to step as the model says (drain from the recorded
+//! effectors, charge for at most one eligible robot, death at zero); the provenance
+//! (condition seeds from the seed, genome hashes against the stored genomes); the recorded
+//! fitness (`swarmtrace.fitness`) bit-equal to the fitness recomputed from the rows; and,
+//! with `--replay`, the rows re-simulated from the stored genome and condition seed equal
+//! bit for bit.
+//!
+//! The checks are single passes over the column slices of each row group, so that
+//! auditing runs at several million robot-steps per second on one core, reading included
+//! (`swarmtrace bench-audit`).
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use arrow_array::{Array, BooleanArray, Float32Array, RecordBatch, StringArray, UInt32Array};
+use parquet::arrow::arrow_reader::{
+    ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder,
+};
+use serde::Serialize;
+
+use crate::genome::Genome;
+use crate::network::Network;
+use crate::sim::{
+    ARENA, CHARGE_RATE, DRAIN_MOVE, DRAIN_REST, DT, ENERGY_MAX, MAX_SPEED, RADIUS, STATION,
+    STATION_RADIUS,
+};
+use crate::simulate::FITNESS_KEY;
+use crate::task::{EFFECTOR_NAMES, Task};
+use crate::trace::{META_KEY, TraceBatch, TraceReader, schema};
+
+/// Tolerance on positions and distances for f32 storage, m.
+pub const POSITION_TOLERANCE: f64 = 1e-4;
+/// Tolerance on energy changes for f32 storage, energy units.
+pub const ENERGY_TOLERANCE: f64 = 1e-3;
+
+/// One problem found, located as precisely as it can be.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Finding {
+    /// The file at fault.
+    pub file: String,
+    /// Row group (simulation) of the trace, when the problem is in one.
+    pub row_group: Option<usize>,
+    /// Row within the row group (or within `file` when there is no row group).
+    pub row: Option<usize>,
+    /// Row within the whole trace file.
+    pub file_row: Option<u64>,
+    /// Column at fault.
+    pub column: Option<String>,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl std::fmt::Display for Finding {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut parts = Vec::new();
+        if let Some(g) = self.row_group {
+            parts.push(format!("row group {g}"));
+        }
+        if let Some(r) = self.row {
+            parts.push(match self.file_row {
+                Some(fr) => format!("row {r} (file row {fr})"),
+                None => format!("row {r}"),
+            });
+        }
+        if let Some(c) = &self.column {
+            parts.push(format!("column `{c}`"));
+        }
+        write!(f, "{}: ", self.file)?;
+        if !parts.is_empty() {
+            write!(f, "{}: ", parts.join(", "))?;
+        }
+        f.write_str(&self.message)
+    }
+}
+
+/// What was audited in one trace file.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct FileReport {
+    /// The trace file.
+    pub file: String,
+    /// Its task, when the file could be opened as a trace.
+    pub task: Option<String>,
+    /// Row groups (simulations) checked.
+    pub row_groups: usize,
+    /// Rows (robot-steps) checked.
+    pub robot_steps: u64,
+    /// Row groups re-simulated (`--replay`).
+    pub replayed: usize,
+    /// Problems found (at most the cap of [`AuditOptions::max_findings`]).
+    pub findings: Vec<Finding>,
+    /// Problems found beyond the cap (not listed).
+    pub more_findings: usize,
+}
+
+impl FileReport {
+    /// Whether the file passed every check.
+    pub fn ok(&self) -> bool {
+        self.findings.is_empty() && self.more_findings == 0
+    }
+}
+
+/// The whole audit.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct AuditReport {
+    /// One report per trace file, in path order.
+    pub files: Vec<FileReport>,
+    /// Rows checked in all files.
+    pub robot_steps: u64,
+    /// Wall time, s.
+    pub seconds: f64,
+    /// Whether every file passed.
+    pub ok: bool,
+}
+
+/// Options of an audit.
+#[derive(Clone, Copy, Debug)]
+pub struct AuditOptions {
+    /// Re-simulate every row group and compare bit for bit.
+    pub replay: bool,
+    /// Findings listed per file; more are counted only.
+    pub max_findings: usize,
+}
+
+impl Default for AuditOptions {
+    fn default() -> Self {
+        AuditOptions {
+            replay: false,
+            max_findings: 20,
+        }
+    }
+}
+
+/// Collector of findings for one file, with the cap.
+struct Sink<'a> {
+    report: &'a mut FileReport,
+    cap: usize,
+}
+
+impl Sink<'_> {
+    fn push(&mut self, f: Finding) {
+        if self.report.findings.len() < self.cap {
+            self.report.findings.push(f);
+        } else {
+            self.report.more_findings += 1;
+        }
+    }
+
+    fn full(&self) -> bool {
+        self.report.findings.len() >= self.cap
+    }
+}
+
+/// The trace files to audit under `path`: the file itself, or every
+/// `traces.parquet` / `post-evaluation-traces.parquet` below a directory, sorted.
+pub fn trace_files(path: &Path) -> Result<Vec<PathBuf>> {
+    if path.is_file() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    if !path.is_dir() {
+        bail!("{}: no such file or directory", path.display());
+    }
+    let mut out = Vec::new();
+    let mut stack = vec![path.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).with_context(|| format!("{}", dir.display()))? {
+            let p = e.with_context(|| format!("{}", dir.display()))?.path();
+            let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
+            if p.is_dir() {
+                if !name.as_deref().is_some_and(|n| n.ends_with(".partial")) {
+                    stack.push(p);
+                }
+            } else if matches!(
+                name.as_deref(),
+                Some("traces.parquet" | "post-evaluation-traces.parquet")
+            ) {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    if out.is_empty() {
+        bail!(
+            "{}: holds no trace files (traces.parquet, post-evaluation-traces.parquet)",
+            path.display()
+        );
+    }
+    Ok(out)
+}
+
+/// Keeps freed memory in the process (glibc): reading a row group allocates and frees
+/// the same buffers again and again, and returning them to the kernel each time costs
+/// more in page faults than the checks themselves. Process-wide; called by the `audit`
+/// and `bench-audit` commands.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator tuning parameters.
+    unsafe {
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 512 << 20);
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 256 << 20);
+    }
+}
+
+/// Audits every trace file under `path` (see [`trace_files`]).
+pub fn audit_path(path: &Path, opts: &AuditOptions) -> Result<AuditReport> {
+    let t0 = Instant::now();
+    let files = trace_files(path)?;
+    let mut report = AuditReport::default();
+    for f in files {
+        let r = audit_file(&f, opts);
+        report.robot_steps += r.robot_steps;
+        report.files.push(r);
+    }
+    report.seconds = t0.elapsed().as_secs_f64();
+    report.ok = report.files.iter().all(FileReport::ok);
+    Ok(report)
+}
+
+/// Where the genomes of a trace come from.
+enum Genomes {
+    /// Per individual index: the genome (or why it is unavailable).
+    Known(Vec<Option<Genome>>),
+}
+
+/// Audits one trace file. Never fails: every problem, I/O included, is a finding.
+pub fn audit_file(path: &Path, opts: &AuditOptions) -> FileReport {
+    let mut report = FileReport {
+        file: path.display().to_string(),
+        ..FileReport::default()
+    };
+    let mut sink = Sink {
+        report: &mut report,
+        cap: opts.max_findings.max(1),
+    };
+    let file_name = path.display().to_string();
+    let whole = |message: String| Finding {
+        file: file_name.clone(),
+        row_group: None,
+        row: None,
+        file_row: None,
+        column: None,
+        message,
+    };
+    let reader = match TraceReader::open(path) {
+        Ok(r) => r,
+        Err(e) => {
+            let message = e.to_string();
+            let message = message
+                .strip_prefix(&format!("{file_name}: "))
+                .unwrap_or(&message)
+                .to_string();
+            sink.push(whole(message));
+            return report;
+        }
+    };
+    let task = reader.task();
+    sink.report.task = Some(task.name().to_string());
+    let file = match File::open(path) {
+        Ok(f) => f,
+        Err(e) => {
+            sink.push(whole(e.to_string()));
+            return report;
+        }
+    };
+    let meta = match ArrowReaderMetadata::load(&file, ArrowReaderOptions::new()) {
+        Ok(m) => m,
+        Err(e) => {
+            sink.push(whole(format!("Parquet: {e}")));
+            return report;
+        }
+    };
+    if !check_schema(&meta, task, &file_name, &mut sink) {
+        return report;
+    }
+    let Some(plan) = check_metadata(&reader, &meta, path, &mut sink) else {
+        return report;
+    };
+    let genomes = if plan.genomes_needed(opts, path) {
+        Some(load_genomes(&reader, &plan, path, &mut sink))
+    } else {
+        None
+    };
+    let ranges: Vec<(f32, f32)> = value_names(task)
+        .map(|n| {
+            let (lo, hi) = reader.ranges()[n];
+            (lo as f32, hi as f32)
+        })
+        .collect();
+    let mut file_row = 0u64;
+    let mut scratch = TraceBatch::with_capacity(task, 0);
+    for rg in 0..meta.metadata().num_row_groups() {
+        let rows = meta.metadata().row_group(rg).num_rows() as usize;
+        let batch = match read_row_group(&file, &meta, rg, rows) {
+            Ok(b) => b,
+            Err(e) => {
+                sink.push(Finding {
+                    row_group: Some(rg),
+                    ..whole(format!("cannot be read: {e}"))
+                });
+                file_row += rows as u64;
+                continue;
+            }
+        };
+        let cols = Cols::new(&batch, task);
+        let ctx = RgCtx {
+            file: &file_name,
+            rg,
+            first_row: file_row,
+        };
+        let structured = check_ids(&cols, &plan, &ctx, &mut sink);
+        check_values(&cols, &ranges, &ctx, &mut sink);
+        if structured {
+            check_physics(&cols, task, &ctx, &mut sink);
+            if let Some(recorded) = plan.fitness.get(rg) {
+                scratch.clear();
+                scratch.step.extend_from_slice(cols.step);
+                scratch.x.extend_from_slice(cols.x);
+                scratch.y.extend_from_slice(cols.y);
+                scratch.alive.extend_from_slice(&cols.alive);
+                if let Some(e) = cols.energy {
+                    scratch.energy.extend_from_slice(e);
+                }
+                let f = task.fitness(&scratch);
+                if f.to_bits() != recorded.to_bits() {
+                    sink.push(Finding {
+                        file: file_name.clone(),
+                        row_group: Some(rg),
+                        row: None,
+                        file_row: None,
+                        column: Some(FITNESS_KEY.to_string()),
+                        message: format!(
+                            "recorded fitness {recorded:?} differs from the fitness {f:?} recomputed from the rows"
+                        ),
+                    });
+                }
+            }
+            if opts.replay
+                && let Some(Genomes::Known(gs)) = &genomes
+            {
+                let i = rg / plan.sims;
+                match gs.get(i).and_then(Option::as_ref) {
+                    Some(g) => {
+                        replay_row_group(&cols, task, g, &plan, rg, &ctx, &mut sink);
+                        sink.report.replayed += 1;
+                    }
+                    None => sink.push(Finding {
+                        row_group: Some(rg),
+                        ..whole(format!(
+                            "cannot replay: no stored genome for individual {}",
+                            plan.individuals.get(i).copied().unwrap_or(0)
+                        ))
+                    }),
+                }
+            }
+        }
+        file_row += rows as u64;
+        sink.report.row_groups += 1;
+        sink.report.robot_steps += rows as u64;
+    }
+    report
+}
+
+/// Names of the sensor and effector columns, in schema order.
+fn value_names(task: Task) -> impl Iterator<Item = &'static str> {
+    task.sensor_names().iter().copied().chain(EFFECTOR_NAMES)
+}
+
+/// Checks the file's Arrow schema against the trace schema of its task, field by field
+/// (names, order, types, nullability, `role`/`min`/`max` metadata).
+fn check_schema(meta: &ArrowReaderMetadata, task: Task, file: &str, sink: &mut Sink) -> bool {
+    let found = meta.schema();
+    let expected = schema(task);
+    let mut ok = true;
+    let mut bad = |column: &str, message: String| {
+        ok = false;
+        sink.push(Finding {
+            file: file.to_string(),
+            row_group: None,
+            row: None,
+            file_row: None,
+            column: Some(column.to_string()),
+            message,
+        });
+    };
+    if found.fields().len() != expected.fields().len() {
+        let extra: Vec<&str> = found
+            .fields()
+            .iter()
+            .map(|f| f.name().as_str())
+            .filter(|n| expected.field_with_name(n).is_err())
+            .collect();
+        bad(
+            extra.first().copied().unwrap_or("?"),
+            format!(
+                "the file has {} columns, the {} trace schema {} (unexpected: {extra:?})",
+                found.fields().len(),
+                task.name(),
+                expected.fields().len()
+            ),
+        );
+        return false;
+    }
+    for (g, f) in found.fields().iter().zip(expected.fields()) {
+        if g.name() != f.name() {
+            bad(
+                g.name(),
+                format!("column `{}` where the schema has `{}`", g.name(), f.name()),
+            );
+            continue;
+        }
+        if g.data_type() != f.data_type() || g.is_nullable() != f.is_nullable() {
+            bad(
+                g.name(),
+                format!(
+                    "type {} (nullable {}), expected {} (nullable {})",
+                    g.data_type(),
+                    g.is_nullable(),
+                    f.data_type(),
+                    f.is_nullable()
+                ),
+            );
+        }
+        for key in ["role", "min", "max"] {
+            let (want, got) = (f.metadata().get(key), g.metadata().get(key));
+            let same = match (want, got) {
+                (Some(a), Some(b)) if key == "role" => a == b,
+                (Some(a), Some(b)) => a.parse::<f64>().ok() == b.parse::<f64>().ok(),
+                (None, None) => true,
+                _ => false,
+            };
+            if !same {
+                bad(
+                    g.name(),
+                    format!("field metadata `{key}` is {got:?}, the schema says {want:?}"),
+                );
+            }
+        }
+    }
+    ok
+}
+
+/// What the file metadata says the row groups must hold.
+struct Plan {
+    sims: usize,
+    steps: usize,
+    robots: usize,
+    individuals: Vec<u32>,
+    condition_seeds: Vec<u64>,
+    genome_hashes: Vec<String>,
+    fitness: Vec<f64>,
+    /// `simulate` traces carry their genomes in the file metadata.
+    inline_genomes: bool,
+}
+
+impl Plan {
+    fn genomes_needed(&self, opts: &AuditOptions, path: &Path) -> bool {
+        // The genome hashes are always checked where the genomes are at hand.
+        opts.replay
+            || self.inline_genomes
+            || path
+                .parent()
+                .is_some_and(|d| d.join("genomes.parquet").exists())
+    }
+}
+
+fn check_metadata(
+    reader: &TraceReader,
+    meta: &ArrowReaderMetadata,
+    path: &Path,
+    sink: &mut Sink,
+) -> Option<Plan> {
+    let md = reader.metadata();
+    let task = reader.task();
+    let file = path.display().to_string();
+    let mut ok = true;
+    let mut bad = |key: &str, message: String| {
+        ok = false;
+        sink.push(Finding {
+            file: file.clone(),
+            row_group: None,
+            row: None,
+            file_row: None,
+            column: Some(format!("{META_KEY}.{key}")),
+            message,
+        });
+    };
+    let uint = |key: &str| md.get(key).and_then(serde_json::Value::as_u64);
+    let sims = uint("sims").unwrap_or(0) as usize;
+    let steps = uint("steps").unwrap_or(0) as usize;
+    let robots = uint("robots").unwrap_or(0) as usize;
+    if sims == 0 {
+        bad("sims", "missing or zero".into());
+    }
+    if steps == 0 {
+        bad("steps", "missing or zero".into());
+    }
+    if robots != task.robots() {
+        bad(
+            "robots",
+            format!("{robots}, the {} task has {}", task.name(), task.robots()),
+        );
+    }
+    let individuals: Vec<u32> = match md.get("individuals") {
+        None => vec![0],
+        Some(v) => match serde_json::from_value(v.clone()) {
+            Ok(v) => v,
+            Err(e) => {
+                bad("individuals", format!("not a list of ids: {e}"));
+                Vec::new()
+            }
+        },
+    };
+    let condition_seeds: Vec<u64> = serde_json::from_value(md["condition_seeds"].clone())
+        .unwrap_or_else(|e| {
+            bad("condition_seeds", format!("missing or malformed: {e}"));
+            Vec::new()
+        });
+    if condition_seeds.len() != sims {
+        bad(
+            "condition_seeds",
+            format!("{} seeds for {sims} simulations", condition_seeds.len()),
+        );
+    }
+    // The condition seeds follow from the seed.
+    if let Some(seed) = uint("seed") {
+        let what = md["what"].as_str();
+        for (k, &s) in condition_seeds.iter().enumerate() {
+            let expected = match what {
+                None => Some(crate::simulate::condition_seed(seed, k as u32)),
+                Some("population") => match (uint("run"), uint("generation")) {
+                    (Some(r), Some(g)) => Some(crate::evolve::generation_condition(
+                        seed, task, r as u32, g as u32, k as u32,
+                    )),
+                    _ => None,
+                },
+                Some("post-evaluation") => {
+                    Some(crate::evolve::post_condition(seed, task, k as u32))
+                }
+                Some(_) => None,
+            };
+            if let Some(e) = expected
+                && e != s
+            {
+                bad(
+                    "condition_seeds",
+                    format!("seed {k} is {s}, the seed {seed} gives {e}"),
+                );
+                break;
+            }
+        }
+    }
+    let genome_hashes: Vec<String> = serde_json::from_value(md["genome_hashes"].clone())
+        .unwrap_or_else(|e| {
+            bad("genome_hashes", format!("missing or malformed: {e}"));
+            Vec::new()
+        });
+    if genome_hashes.len() != individuals.len() {
+        bad(
+            "genome_hashes",
+            format!(
+                "{} hashes for {} individuals",
+                genome_hashes.len(),
+                individuals.len()
+            ),
+        );
+    }
+    let n_rg = meta.metadata().num_row_groups();
+    if n_rg != individuals.len() * sims {
+        bad(
+            "sims",
+            format!(
+                "the file has {n_rg} row groups, {} individuals × {sims} simulations expected",
+                individuals.len()
+            ),
+        );
+    }
+    let kv = meta.metadata().file_metadata().key_value_metadata();
+    let fitness: Vec<f64> = match kv
+        .and_then(|kv| kv.iter().find(|k| k.key == FITNESS_KEY))
+        .and_then(|k| k.value.as_deref())
+    {
+        None => {
+            ok = false;
+            sink.push(Finding {
+                file: file.clone(),
+                row_group: None,
+                row: None,
+                file_row: None,
+                column: Some(FITNESS_KEY.into()),
+                message: "missing file metadata entry".into(),
+            });
+            Vec::new()
+        }
+        Some(text) => match serde_json::from_str::<Vec<f64>>(text) {
+            Ok(v) if v.len() == n_rg => v,
+            Ok(v) => {
+                ok = false;
+                sink.push(Finding {
+                    file: file.clone(),
+                    row_group: None,
+                    row: None,
+                    file_row: None,
+                    column: Some(FITNESS_KEY.into()),
+                    message: format!("{} values for {n_rg} row groups", v.len()),
+                });
+                Vec::new()
+            }
+            Err(e) => {
+                ok = false;
+                sink.push(Finding {
+                    file: file.clone(),
+                    row_group: None,
+                    row: None,
+                    file_row: None,
+                    column: Some(FITNESS_KEY.into()),
+                    message: format!("not a list of numbers: {e}"),
+                });
+                Vec::new()
+            }
+        },
+    };
+    let plan = Plan {
+        sims,
+        steps,
+        robots: task.robots(),
+        individuals,
+        condition_seeds,
+        genome_hashes,
+        fitness,
+        inline_genomes: md.get("genomes").is_some(),
+    };
+    // Structural problems leave nothing to check rows against.
+    (ok || (sims > 0 && steps > 0 && robots == task.robots())).then_some(plan)
+}
+
+/// The genomes of the trace's individuals, checked against the recorded genome hashes:
+/// from the file metadata (`simulate` traces) or from `genomes.parquet` and
+/// `champion.json` of the generation directory (run traces).
+fn load_genomes(reader: &TraceReader, plan: &Plan, path: &Path, sink: &mut Sink) -> Genomes {
+    let file = path.display().to_string();
+    let n = plan.individuals.len();
+    let mut out: Vec<Option<Genome>> = vec![None; n];
+    let hash_finding = |file: String, row: Option<usize>, column: &str, message: String| Finding {
+        file,
+        row_group: None,
+        row,
+        file_row: None,
+        column: Some(column.to_string()),
+        message,
+    };
+    if plan.inline_genomes {
+        let list = reader.metadata()["genomes"].as_array().cloned();
+        let list = list.unwrap_or_default();
+        for (i, slot) in out.iter_mut().enumerate() {
+            let column = format!("{META_KEY}.genomes[{i}]");
+            match list.get(i).map(|v| serde_json::from_value::<Genome>(v.clone())) {
+                Some(Ok(g)) => {
+                    let h = g.hash();
+                    match plan.genome_hashes.get(i) {
+                        Some(want) if *want == h => *slot = Some(g),
+                        want => sink.push(hash_finding(
+                            file.clone(),
+                            None,
+                            &column,
+                            format!(
+                                "genome hashes to {h}, the trace's genome_hashes[{i}] is {want:?}"
+                            ),
+                        )),
+                    }
+                }
+                Some(Err(e)) => sink.push(hash_finding(
+                    file.clone(),
+                    None,
+                    &column,
+                    format!("not a genome: {e}"),
+                )),
+                None => sink.push(hash_finding(
+                    file.clone(),
+                    None,
+                    &column,
+                    "missing".into(),
+                )),
+            }
+        }
+        return Genomes::Known(out);
+    }
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let gp = dir.join("genomes.parquet");
+    let gfile = gp.display().to_string();
+    let table = match read_genomes(&gp) {
+        Ok(t) => t,
+        Err(e) => {
+            sink.push(hash_finding(
+                gfile,
+                None,
+                "genome",
+                format!("the genomes of the trace cannot be read: {e:#}"),
+            ));
+            return Genomes::Known(out);
+        }
+    };
+    for (i, id) in plan.individuals.iter().enumerate() {
+        let Some((row, text)) = table.get(id) else {
+            sink.push(hash_finding(
+                gfile.clone(),
+                None,
+                "genome_id",
+                format!("no genome {id} (individual {i} of the trace)"),
+            ));
+            continue;
+        };
+        match Genome::from_json(text, &gfile) {
+            Ok(g) => {
+                let h = g.hash();
+                match plan.genome_hashes.get(i) {
+                    Some(want) if *want == h => out[i] = Some(g),
+                    want => sink.push(hash_finding(
+                        gfile.clone(),
+                        Some(*row),
+                        "genome",
+                        format!(
+                            "genome {id} hashes to {h}, the trace {} records {want:?} (genome_hashes[{i}])",
+                            path.display()
+                        ),
+                    )),
+                }
+            }
+            Err(e) => sink.push(hash_finding(
+                gfile.clone(),
+                Some(*row),
+                "genome",
+                format!("genome {id} is not a genome: {e}"),
+            )),
+        }
+    }
+    // The post-evaluated champion is also stored as champion.json.
+    let is_post = reader.metadata()["what"].as_str() == Some("post-evaluation");
+    let champion = dir.join("champion.json");
+    if is_post && champion.exists() {
+        match Genome::read(&champion) {
+            Ok(g) => {
+                if plan.genome_hashes.first() != Some(&g.hash()) {
+                    sink.push(hash_finding(
+                        champion.display().to_string(),
+                        None,
+                        "genome",
+                        format!(
+                            "champion hashes to {}, the post-evaluation trace records {:?}",
+                            g.hash(),
+                            plan.genome_hashes.first()
+                        ),
+                    ));
+                }
+            }
+            Err(e) => sink.push(hash_finding(
+                champion.display().to_string(),
+                None,
+                "genome",
+                e.to_string(),
+            )),
+        }
+    }
+    Genomes::Known(out)
+}
+
+/// The per-row-group fitness recorded in a trace's `swarmtrace.fitness` file metadata.
+pub fn recorded_fitness(path: &Path) -> Result<Vec<f64>> {
+    let f = File::open(path).with_context(|| format!("{}", path.display()))?;
+    let meta = ArrowReaderMetadata::load(&f, ArrowReaderOptions::new())?;
+    let kv = meta.metadata().file_metadata().key_value_metadata();
+    let text = kv
+        .and_then(|kv| kv.iter().find(|k| k.key == FITNESS_KEY))
+        .and_then(|k| k.value.as_deref())
+        .with_context(|| format!("{}: no `{FITNESS_KEY}` file metadata", path.display()))?;
+    Ok(serde_json::from_str(text)?)
+}
+
+/// `genome_id → (row, genome JSON)` of a `genomes.parquet` file.
+fn read_genomes(path: &Path) -> Result<HashMap<u32, (usize, String)>> {
+    let f = File::open(path).with_context(|| format!("{}", path.display()))?;
+    let reader = ParquetRecordBatchReaderBuilder::try_new(f)?.build()?;
+    let mut out = HashMap::new();
+    let mut row = 0;
+    for rb in reader {
+        let rb = rb?;
+        let ids = rb
+            .column_by_name("genome_id")
+            .and_then(|c| c.as_any().downcast_ref::<UInt32Array>())
+            .context("no genome_id column")?;
+        let gs = rb
+            .column_by_name("genome")
+            .and_then(|c| c.as_any().downcast_ref::<StringArray>())
+            .context("no genome column")?;
+        for i in 0..rb.num_rows() {
+            out.insert(ids.value(i), (row, gs.value(i).to_string()));
+            row += 1;
+        }
+    }
+    Ok(out)
+}
+
+/// Reads one row group as one record batch.
+fn read_row_group(
+    file: &File,
+    meta: &ArrowReaderMetadata,
+    rg: usize,
+    rows: usize,
+) -> Result<RecordBatch> {
+    let reader =
+        ParquetRecordBatchReaderBuilder::new_with_metadata(file.try_clone()?, meta.clone())
+            .with_row_groups(vec![rg])
+            .with_batch_size(rows.max(1))
+            .build()?;
+    let mut batches: Vec<RecordBatch> = reader.collect::<Result<_, _>>()?;
+    match batches.len() {
+        0 => Ok(RecordBatch::new_empty(meta.schema().clone())),
+        1 => Ok(batches.pop().expect("one batch")),
+        n => bail!("read as {n} batches, expected one"),
+    }
+}
+
+/// The columns of one row group, as slices (schema already checked).
+struct Cols<'a> {
+    individual: &'a [u32],
+    sim: &'a [u32],
+    step: &'a [u32],
+    robot: &'a [u32],
+    x: &'a [f32],
+    y: &'a [f32],
+    heading: &'a [f32],
+    energy: Option<&'a [f32]>,
+    alive: Vec<bool>,
+    /// Sensors then effectors, in schema order.
+    values: Vec<(&'static str, &'a [f32])>,
+    /// Index in `values` of the first effector.
+    first_effector: usize,
+}
+
+impl<'a> Cols<'a> {
+    fn new(rb: &'a RecordBatch, task: Task) -> Cols<'a> {
+        let u = |i: usize| -> &'a [u32] {
+            let a = rb.column(i).as_any().downcast_ref::<UInt32Array>();
+            a.expect("schema checked").values()
+        };
+        let f = |i: usize| -> &'a [f32] {
+            let a = rb.column(i).as_any().downcast_ref::<Float32Array>();
+            a.expect("schema checked").values()
+        };
+        let e = task.has_energy() as usize;
+        let alive = rb.column(7 + e).as_any().downcast_ref::<BooleanArray>();
+        let alive = alive.expect("schema checked").values().iter().collect();
+        let values: Vec<(&'static str, &'a [f32])> = value_names(task)
+            .enumerate()
+            .map(|(k, n)| (n, f(8 + e + k)))
+            .collect();
+        Cols {
+            individual: u(0),
+            sim: u(1),
+            step: u(2),
+            robot: u(3),
+            x: f(4),
+            y: f(5),
+            heading: f(6),
+            energy: task.has_energy().then(|| f(7)),
+            alive,
+            first_effector: values.len() - EFFECTOR_NAMES.len(),
+            values,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.step.len()
+    }
+
+    fn value(&self, name: &str) -> &'a [f32] {
+        self.values
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| *v)
+            .expect("column of the task")
+    }
+}
+
+/// Location of a row group for findings.
+struct RgCtx<'a> {
+    file: &'a str,
+    rg: usize,
+    first_row: u64,
+}
+
+impl RgCtx<'_> {
+    fn at(&self, row: Option<usize>, column: &str, message: String) -> Finding {
+        Finding {
+            file: self.file.to_string(),
+            row_group: Some(self.rg),
+            row,
+            file_row: row.map(|r| self.first_row + r as u64),
+            column: Some(column.to_string()),
+            message,
+        }
+    }
+}
+
+/// Ids: one simulation per row group, in (individual, sim) order of the metadata, rows
+/// in (step, robot) order, every pair once. Returns whether the row group has the shape
+/// the physical checks need.
+fn check_ids(c: &Cols, plan: &Plan, ctx: &RgCtx, sink: &mut Sink) -> bool {
+    let n = plan.robots;
+    let rg = ctx.rg;
+    let (i, k) = (rg / plan.sims.max(1), rg % plan.sims.max(1));
+    let mut ok = true;
+    if let Some(&want) = plan.individuals.get(i) {
+        if let Some(r) = c.individual.iter().position(|&v| v != want) {
+            ok = false;
+            sink.push(ctx.at(
+                Some(r),
+                "individual",
+                format!(
+                    "{}, expected {want} (row group {rg} is simulation {k} of individual {want} in the metadata's order)",
+                    c.individual[r]
+                ),
+            ));
+        }
+    }
+    if let Some(r) = c.sim.iter().position(|&v| v != k as u32) {
+        ok = false;
+        sink.push(ctx.at(
+            Some(r),
+            "sim",
+            format!(
+                "{}, expected {k} (row group {rg} is simulation {k} of its individual)",
+                c.sim[r]
+            ),
+        ));
+    }
+    // Step and robot of row j are j / n and j % n.
+    let mut bad_step = None;
+    let mut bad_robot = None;
+    for (t, (steps, robots)) in c.step.chunks(n).zip(c.robot.chunks(n)).enumerate() {
+        if bad_step.is_none()
+            && let Some(j) = steps.iter().position(|&s| s != t as u32)
+        {
+            bad_step = Some(t * n + j);
+        }
+        if bad_robot.is_none()
+            && let Some(j) = robots.iter().enumerate().position(|(r, &v)| v != r as u32)
+        {
+            bad_robot = Some(t * n + j);
+        }
+        if bad_step.is_some() && bad_robot.is_some() {
+            break;
+        }
+    }
+    if let Some(r) = bad_step {
+        ok = false;
+        sink.push(ctx.at(
+            Some(r),
+            "step",
+            format!(
+                "{}, expected {} (rows in step order, {n} robots per step; a row missing, repeated or out of order)",
+                c.step[r],
+                r / n
+            ),
+        ));
+    }
+    if let Some(r) = bad_robot {
+        ok = false;
+        sink.push(ctx.at(
+            Some(r),
+            "robot",
+            format!(
+                "{}, expected {} (robots 0..{n} once per step; a row missing, repeated or out of order)",
+                c.robot[r],
+                r % n
+            ),
+        ));
+    }
+    let want_rows = plan.steps * n;
+    if c.len() != want_rows {
+        ok = false;
+        let r = c.len().min(want_rows);
+        sink.push(ctx.at(
+            Some(r),
+            "step",
+            format!(
+                "the row group has {} rows, {} steps × {n} robots = {want_rows} expected",
+                c.len(),
+                plan.steps
+            ),
+        ));
+    }
+    ok
+}
+
+/// Every f32 column finite and within its range: one branch-free pass per column, and a
+/// second pass only to locate a failure.
+fn check_values(c: &Cols, ranges: &[(f32, f32)], ctx: &RgCtx, sink: &mut Sink) {
+    let lo_pos = (RADIUS - POSITION_TOLERANCE) as f32;
+    let hi_pos = (ARENA - RADIUS + POSITION_TOLERANCE) as f32;
+    let mut cols: Vec<(&str, &[f32], f32, f32)> = vec![
+        ("x", c.x, lo_pos, hi_pos),
+        ("y", c.y, lo_pos, hi_pos),
+        ("heading", c.heading, 0.0, std::f64::consts::TAU as f32),
+    ];
+    if let Some(e) = c.energy {
+        cols.push(("energy", e, 0.0, ENERGY_MAX as f32));
+    }
+    for ((name, v), &(lo, hi)) in c.values.iter().zip(ranges) {
+        cols.push((name, v, lo, hi));
+    }
+    for (name, v, lo, hi) in cols {
+        if in_range(v, lo, hi) {
+            continue;
+        }
+        let r = v
+            .iter()
+            .position(|&x| !(x >= lo && x <= hi))
+            .expect("a value out of range");
+        let bad = v.iter().filter(|&&x| !(x >= lo && x <= hi)).count();
+        let what = if v[r].is_nan() {
+            "is NaN".to_string()
+        } else if v[r].is_infinite() {
+            format!("is {}", v[r])
+        } else {
+            format!("{} is outside [{lo}, {hi}]", v[r])
+        };
+        let what = if name == "x" || name == "y" {
+            format!("{what}: the robot leaves the arena")
+        } else {
+            what
+        };
+        sink.push(ctx.at(
+            Some(r),
+            name,
+            format!("{what} ({bad} such row(s) in the row group)"),
+        ));
+    }
+}
+
+/// Whether every value is in [lo, hi] (NaN is not): a branch-free fold the compiler
+/// vectorises.
+#[inline]
+fn in_range(v: &[f32], lo: f32, hi: f32) -> bool {
+    let (chunks, rest) = v.as_chunks::<16>();
+    let mut ok = true;
+    for ch in chunks {
+        let mut m = true;
+        for &x in ch {
+            m &= (x >= lo) & (x <= hi);
+        }
+        ok &= m;
+    }
+    for &x in rest {
+        ok &= (x >= lo) & (x <= hi);
+    }
+    ok
+}
+
+/// Robots never overlap; dead rows hold the dead values and the dead stay dead; for
+/// resource sharing, the energy model step to step.
+fn check_physics(c: &Cols, task: Task, ctx: &RgCtx, sink: &mut Sink) {
+    let n = task.robots();
+    let steps = c.len() / n;
+    let min_d = 2.0 * RADIUS - POSITION_TOLERANCE;
+    let min2 = min_d * min_d;
+    // Overlaps.
+    'overlap: for t in 0..steps {
+        let b = t * n;
+        for i in 0..n {
+            let (xi, yi) = (c.x[b + i] as f64, c.y[b + i] as f64);
+            for j in i + 1..n {
+                let (dx, dy) = (c.x[b + j] as f64 - xi, c.y[b + j] as f64 - yi);
+                let d2 = dx * dx + dy * dy;
+                if d2 < min2 {
+                    sink.push(ctx.at(
+                        Some(b + j),
+                        "x",
+                        format!(
+                            "robots {i} and {j} overlap at step {t}: centres {:.6} m apart, at least {min_d} expected",
+                            d2.sqrt()
+                        ),
+                    ));
+                    if sink.full() {
+                        break 'overlap;
+                    }
+                }
+            }
+        }
+    }
+    check_kinematics(c, n, ctx, sink);
+    // Dead rows and the dead staying dead.
+    if c.alive.iter().all(|&a| a) {
+        if task.has_energy() {
+            check_energy(c, ctx, sink);
+        }
+        return;
+    }
+    if !task.has_energy() {
+        let r = c.alive.iter().position(|&a| !a).expect("a dead row");
+        sink.push(ctx.at(
+            Some(r),
+            "alive",
+            "false in an aggregation trace (robots never die there)".into(),
+        ));
+        return;
+    }
+    for (r, _) in c.alive.iter().enumerate().filter(|(_, a)| !**a) {
+        let mut wrong: Option<(&str, f32, f32)> = None;
+        for (k, (name, v)) in c.values.iter().enumerate() {
+            let want = match k.checked_sub(c.first_effector) {
+                None => 0.0,
+                Some(0) | Some(1) => 0.5,
+                Some(_) => 1.0,
+            };
+            if v[r] != want {
+                wrong = Some((name, v[r], want));
+                break;
+            }
+        }
+        if let Some(e) = c.energy
+            && wrong.is_none()
+            && e[r] != 0.0
+        {
+            wrong = Some(("energy", e[r], 0.0));
+        }
+        if let Some((name, got, want)) = wrong {
+            sink.push(ctx.at(
+                Some(r),
+                name,
+                format!("{got} in the row of a dead robot, which holds {want}"),
+            ));
+            if sink.full() {
+                return;
+            }
+        }
+        if r + n < c.len() && c.alive[r + n] {
+            sink.push(ctx.at(
+                Some(r + n),
+                "alive",
+                format!("robot {} comes back to life", r % n),
+            ));
+        }
+    }
+    check_energy(c, ctx, sink);
+}
+
+/// Motion from step t to t + 1 as the model says: the heading turns by
+/// (vr − vl)/0.053·dt, then the robot translates by v·(cos θ, sin θ)·dt at the new heading
+/// θ, or stays where it is (a blocked translation is cancelled); speeds from the
+/// recorded effectors (zero when halted); dead robots do not move.
+fn check_kinematics(c: &Cols, n: usize, ctx: &RgCtx, sink: &mut Sink) {
+    use crate::sim::WHEEL_SEPARATION;
+    use std::f64::consts::TAU;
+    const HEADING_TOL: f64 = 1e-4;
+    const MOVE_TOL: f64 = 1e-5;
+    let (left, right, halt) = (c.value("e_left"), c.value("e_right"), c.value("e_halt"));
+    let steps = c.len() / n;
+    for r in 0..steps.saturating_sub(1) * n {
+        let s = r + n;
+        let (x0, y0, h0) = (c.x[r], c.y[r], c.heading[r]);
+        let (x1, y1, h1) = (c.x[s], c.y[s], c.heading[s]);
+        let still = x0 == x1 && y0 == y1;
+        if !c.alive[r] {
+            if !still || h0 != h1 {
+                sink.push(ctx.at(
+                    Some(s),
+                    if still { "heading" } else { "x" },
+                    format!("dead robot {} moves", r % n),
+                ));
+                if sink.full() {
+                    return;
+                }
+            }
+            continue;
+        }
+        let halted_cases: &[bool] = if halt[r] == 0.5 {
+            &[false, true]
+        } else if halt[r] > 0.5 {
+            &[true]
+        } else {
+            &[false]
+        };
+        let mut ok = false;
+        let mut turn_ok = false;
+        for &halted in halted_cases {
+            let (vl, vr) = if halted {
+                (0.0, 0.0)
+            } else {
+                (
+                    (2.0 * left[r] as f64 - 1.0) * MAX_SPEED,
+                    (2.0 * right[r] as f64 - 1.0) * MAX_SPEED,
+                )
+            };
+            let want_h = h0 as f64 + (vr - vl) / WHEEL_SEPARATION * DT;
+            let dh = (h1 as f64 - want_h).rem_euclid(TAU);
+            if dh.min(TAU - dh) > HEADING_TOL {
+                continue;
+            }
+            turn_ok = true;
+            let v = 0.5 * (vl + vr);
+            if still {
+                ok = true;
+                break;
+            }
+            let (sn, cs) = (h1 as f64).sin_cos();
+            let (ex, ey) = (x0 as f64 + v * cs * DT, y0 as f64 + v * sn * DT);
+            if (x1 as f64 - ex).abs() <= MOVE_TOL && (y1 as f64 - ey).abs() <= MOVE_TOL {
+                ok = true;
+                break;
+            }
+        }
+        if !ok {
+            let (column, what) = if turn_ok {
+                (
+                    if still { "y" } else { "x" },
+                    format!(
+                        "robot {} moves from ({x0}, {y0}) at step {} to ({x1}, {y1}), neither the translation of its recorded effectors nor a cancelled one",
+                        r % n,
+                        r / n
+                    ),
+                )
+            } else {
+                (
+                    "heading",
+                    format!(
+                        "robot {} turns from {h0} at step {} to {h1}, not as its recorded effectors say",
+                        r % n,
+                        r / n
+                    ),
+                )
+            };
+            sink.push(ctx.at(Some(s), column, what));
+            if sink.full() {
+                return;
+            }
+        }
+    }
+}
+
+/// Resource sharing: energy from step t to t + 1 is the drain of the recorded effectors
+/// (zero speed when halted), plus the charge for at most one robot on the station and
+/// halted (whenever one is), capped at the maximum; a robot dies when it reaches zero.
+/// Also the `s_energy` and `s_on_station` sensors against the energy and position.
+fn check_energy(c: &Cols, ctx: &RgCtx, sink: &mut Sink) {
+    let n = Task::ResourceSharing.robots();
+    if c.len() < n {
+        return;
+    }
+    let energy = c.energy.expect("resource sharing");
+    let (left, right, halt) = (c.value("e_left"), c.value("e_right"), c.value("e_halt"));
+    let on_station = c.value("s_on_station");
+    let s_energy = c.value("s_energy");
+    let steps = c.len() / n;
+    for i in 0..n {
+        if energy[i] != ENERGY_MAX as f32 || !c.alive[i] {
+            sink.push(ctx.at(
+                Some(i),
+                "energy",
+                format!(
+                    "robot {i} starts with energy {} (alive {}), the model starts at {ENERGY_MAX}, alive",
+                    energy[i], c.alive[i]
+                ),
+            ));
+        }
+    }
+    let r2 = STATION_RADIUS * STATION_RADIUS;
+    let tol2 = 2.0 * STATION_RADIUS * POSITION_TOLERANCE;
+    for t in 0..steps {
+        let b = t * n;
+        let mut charged: Option<usize> = None;
+        let mut eligible: Option<usize> = None;
+        let mut ambiguous = false;
+        for i in 0..n {
+            let r = b + i;
+            if !c.alive[r] {
+                continue;
+            }
+            // Sensors of the energy and the station.
+            let want_s = (energy[r] as f64 / ENERGY_MAX) as f32;
+            if (s_energy[r] - want_s).abs() > 1e-6 {
+                sink.push(ctx.at(
+                    Some(r),
+                    "s_energy",
+                    format!(
+                        "{} while the energy is {} (energy / {ENERGY_MAX} expected)",
+                        s_energy[r], energy[r]
+                    ),
+                ));
+            }
+            let (dx, dy) = (c.x[r] as f64 - STATION.0, c.y[r] as f64 - STATION.1);
+            let d2 = dx * dx + dy * dy;
+            let on = on_station[r] == 1.0;
+            if (on && d2 > r2 + tol2) || (!on && d2 < r2 - tol2) || (on_station[r] != 0.0 && !on)
+            {
+                sink.push(ctx.at(
+                    Some(r),
+                    "s_on_station",
+                    format!(
+                        "{} while the robot centre is {:.6} m from the station (on it below {STATION_RADIUS})",
+                        on_station[r],
+                        d2.sqrt()
+                    ),
+                ));
+            }
+            let halted = halt[r] > 0.5;
+            if on && (halted || halt[r] == 0.5) {
+                eligible = Some(i);
+            }
+            if t + 1 == steps {
+                continue;
+            }
+            // Drain from the applied wheel speeds (zero when halted).
+            let drain_of = |halted: bool| {
+                let (vl, vr) = if halted {
+                    (0.0, 0.0)
+                } else {
+                    (
+                        (2.0 * left[r] as f64 - 1.0) * MAX_SPEED,
+                        (2.0 * right[r] as f64 - 1.0) * MAX_SPEED,
+                    )
+                };
+                (DRAIN_REST + DRAIN_MOVE * (vl.abs() + vr.abs()) / (2.0 * MAX_SPEED)) * DT
+            };
+            let e = energy[r] as f64;
+            let next = energy[r + n] as f64;
+            let next_alive = c.alive[r + n];
+            let halt_cases: &[bool] = if halt[r] == 0.5 {
+                &[false, true]
+            } else {
+                std::slice::from_ref(&halted)
+            };
+            let mut plain = false;
+            let mut charge = false;
+            for &h in halt_cases {
+                let base = e - drain_of(h);
+                let matches = |v: f64| {
+                    let v = v.min(ENERGY_MAX);
+                    if v <= ENERGY_TOLERANCE {
+                        // Death at zero (or within the tolerance of it).
+                        (!next_alive && next == 0.0) || (next_alive && (next - v).abs() <= ENERGY_TOLERANCE)
+                    } else {
+                        next_alive && (next - v).abs() <= ENERGY_TOLERANCE
+                    }
+                };
+                plain |= matches(base);
+                charge |= h && on && matches(base + CHARGE_RATE * DT);
+            }
+            if charge && plain {
+                ambiguous = true;
+            } else if charge {
+                if let Some(other) = charged {
+                    sink.push(ctx.at(
+                        Some(r),
+                        "energy",
+                        format!(
+                            "robots {other} and {i} both charge at step {t} (one robot at a time)"
+                        ),
+                    ));
+                }
+                charged = Some(i);
+            } else if !plain {
+                let base = (e - drain_of(halted)).min(ENERGY_MAX);
+                sink.push(ctx.at(
+                    Some(r + n),
+                    "energy",
+                    format!(
+                        "robot {i} goes from {e} at step {t} to {next} (alive {next_alive}) at step {}; the model gives {base:.4}{} from the recorded effectors",
+                        t + 1,
+                        if on && halted {
+                            format!(", or {:.4} charging", (base + CHARGE_RATE * DT).min(ENERGY_MAX))
+                        } else {
+                            String::new()
+                        }
+                    ),
+                ));
+                if sink.full() {
+                    return;
+                }
+            }
+        }
+        if t + 1 < steps
+            && charged.is_none()
+            && !ambiguous
+            && let Some(i) = eligible
+            && halt[b + i] > 0.5
+        {
+            sink.push(ctx.at(
+                Some(b + n + i),
+                "energy",
+                format!(
+                    "no robot charges at step {t} while robot {i} is on the station and halted"
+                ),
+            ));
+            if sink.full() {
+                return;
+            }
+        }
+    }
+}
+
+/// Re-simulates the row group from the genome and its condition seed and compares
+/// every column bit for bit, naming the first differing row of each column.
+fn replay_row_group(
+    c: &Cols,
+    task: Task,
+    genome: &Genome,
+    plan: &Plan,
+    rg: usize,
+    ctx: &RgCtx,
+    sink: &mut Sink,
+) {
+    let (i, k) = (rg / plan.sims, rg % plan.sims);
+    let ind = plan.individuals[i];
+    let Some(&seed) = plan.condition_seeds.get(k) else {
+        return;
+    };
+    let mut fresh = TraceBatch::with_capacity(task, plan.steps * plan.robots);
+    crate::sim::simulate_network(
+        task,
+        &Network::new(genome),
+        seed,
+        plan.steps as u32,
+        (ind, k as u32),
+        &mut fresh,
+    );
+    let report = |name: &str, r: usize, got: String, want: String, sink: &mut Sink| {
+        sink.push(ctx.at(
+            Some(r),
+            name,
+            format!(
+                "recorded {got}, re-simulated {want} (individual {ind}, sim {k}, condition seed {seed})"
+            ),
+        ));
+    };
+    let u32s: [(&str, &[u32], &[u32]); 4] = [
+        ("individual", c.individual, &fresh.individual),
+        ("sim", c.sim, &fresh.sim),
+        ("step", c.step, &fresh.step),
+        ("robot", c.robot, &fresh.robot),
+    ];
+    for (name, a, b) in u32s {
+        if let Some(r) = first_diff(a, b, |x, y| x == y) {
+            report(name, r, fmt_opt(a.get(r)), fmt_opt(b.get(r)), sink);
+        }
+    }
+    let mut f32s: Vec<(&str, &[f32], &[f32])> = vec![
+        ("x", c.x, &fresh.x),
+        ("y", c.y, &fresh.y),
+        ("heading", c.heading, &fresh.heading),
+    ];
+    if let Some(e) = c.energy {
+        f32s.push(("energy", e, &fresh.energy));
+    }
+    for (k, (name, v)) in c.values.iter().enumerate() {
+        let src: &[f32] = if k < c.first_effector {
+            &fresh.sensors[k]
+        } else {
+            &fresh.effectors[k - c.first_effector]
+        };
+        f32s.push((name, v, src));
+    }
+    for (name, a, b) in f32s {
+        if let Some(r) = first_diff(a, b, |x, y| x.to_bits() == y.to_bits()) {
+            report(name, r, fmt_opt(a.get(r)), fmt_opt(b.get(r)), sink);
+        }
+    }
+    if let Some(r) = first_diff(&c.alive, &fresh.alive, |x, y| x == y) {
+        report(
+            "alive",
+            r,
+            fmt_opt(c.alive.get(r)),
+            fmt_opt(fresh.alive.get(r)),
+            sink,
+        );
+    }
+}
+
+fn fmt_opt<T: std::fmt::Debug>(v: Option<&T>) -> String {
+    match v {
+        Some(v) => format!("{v:?}"),
+        None => "no row".into(),
+    }
+}
+
+/// First index where the slices differ (or where one ends).
+fn first_diff<T: Copy>(a: &[T], b: &[T], eq: impl Fn(T, T) -> bool) -> Option<usize> {
+    a.iter()
+        .zip(b)
+        .position(|(&x, &y)| !eq(x, y))
+        .or_else(|| (a.len() != b.len()).then(|| a.len().min(b.len())))
+}
+
+/// Arguments of `swarmtrace audit`.
+#[derive(Debug, clap::Args)]
+pub struct AuditArgs {
+    /// A trace file, or a run or experiment directory (every trace file below it).
+    pub path: PathBuf,
+    /// Also re-simulate every row group from the stored genome and seed (bit for bit).
+    #[arg(long)]
+    pub replay: bool,
+    /// Print a machine-readable report (JSON) on standard output.
+    #[arg(long)]
+    pub json: bool,
+    /// Findings listed per file (more are counted).
+    #[arg(long, default_value_t = 20)]
+    pub max_findings: usize,
+}
+
+/// `swarmtrace audit`.
+pub fn cli(a: AuditArgs) -> Result<()> {
+    keep_freed_memory();
+    let opts = AuditOptions {
+        replay: a.replay,
+        max_findings: a.max_findings,
+    };
+    let report = audit_path(&a.path, &opts)?;
+    let problems: usize = report
+        .files
+        .iter()
+        .map(|f| f.findings.len() + f.more_findings)
+        .sum();
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        for f in &report.files {
+            let replay = if opts.replay {
+                format!(", {} replayed", f.replayed)
+            } else {
+                String::new()
+            };
+            let status = if f.ok() { "ok  " } else { "FAIL" };
+            println!(
+                "{status} {} ({} row groups, {} robot-steps{replay})",
+                f.file, f.row_groups, f.robot_steps
+            );
+        }
+        println!(
+            "audited {} file(s), {} robot-steps in {:.3} s ({:.2} M robot-steps/s): {problems} problem(s)",
+            report.files.len(),
+            report.robot_steps,
+            report.seconds,
+            report.robot_steps as f64 / report.seconds.max(1e-9) / 1e6
+        );
+    }
+    for f in &report.files {
+        for x in &f.findings {
+            eprintln!("AUDIT FAILURE {x}");
+        }
+        if f.more_findings > 0 {
+            eprintln!(
+                "AUDIT FAILURE {}: {} more problem(s) not listed",
+                f.file, f.more_findings
+            );
+        }
+    }
+    if !report.ok {
+        bail!("audit failed: {problems} problem(s)");
+    }
+    Ok(())
+}
+
+/// Arguments of `swarmtrace bench-audit`.
+#[derive(Debug, clap::Args)]
+pub struct BenchAuditArgs {
+    /// Simulations per task in the benchmark trace.
+    #[arg(long, default_value_t = 40)]
+    pub sims: u32,
+    /// Steps per simulation.
+    #[arg(long, default_value_t = crate::sim::DEFAULT_STEPS)]
+    pub steps: u32,
+    /// Timed repetitions (the best is reported).
+    #[arg(long, default_value_t = 5)]
+    pub repeat: u32,
+    /// Directory for the benchmark traces (default: a temporary directory).
+    #[arg(long)]
+    pub dir: Option<PathBuf>,
+}
+
+/// CPU time of the calling thread, s.
+fn thread_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec it is given.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// `swarmtrace bench-audit`: writes one trace per task with `simulate` (random genome),
+/// then times `audit` (without replay) on it, printing robot-steps per second with the
+/// conditions.
+pub fn bench_cli(a: BenchAuditArgs) -> Result<()> {
+    keep_freed_memory();
+    let dir = a.dir.clone().unwrap_or_else(|| {
+        std::env::temp_dir().join(format!("swarmtrace-bench-audit-{}", std::process::id()))
+    });
+    std::fs::create_dir_all(&dir)?;
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let load = load.split_whitespace().next().unwrap_or("?").to_string();
+    println!(
+        "bench-audit: {cpu}, {} cores, load average {load}; audit is single-threaded (one core); {} sims × {} steps per task; best of {}",
+        std::thread::available_parallelism().map_or(0, |n| n.get()),
+        a.sims,
+        a.steps,
+        a.repeat
+    );
+    for task in Task::ALL {
+        let path = dir.join(format!("{}.parquet", task.name()));
+        let cfg = crate::simulate::SimulateConfig {
+            task,
+            genome: Genome::random(task, 1),
+            genome_spec: "random:1".into(),
+            sims: a.sims,
+            seed: 7,
+            steps: a.steps,
+        };
+        let sim = crate::simulate::run(&cfg, &path)?;
+        let opts = AuditOptions::default();
+        let mut best = f64::INFINITY;
+        let mut best_cpu = f64::INFINITY;
+        let mut steps = 0;
+        for _ in 0..a.repeat.max(1) {
+            let (t0, c0) = (Instant::now(), thread_cpu_seconds());
+            let r = audit_file(&path, &opts);
+            let s = t0.elapsed().as_secs_f64();
+            best_cpu = best_cpu.min(thread_cpu_seconds() - c0);
+            if !r.ok() {
+                bail!("the benchmark trace fails its audit: {}", r.findings[0]);
+            }
+            steps = r.robot_steps;
+            best = best.min(s);
+        }
+        println!(
+            "{:<17} {} robot-steps ({} rows × {} columns, {:.1} MB zstd): wall {:.3} s = {:.2} M robot-steps/s; CPU {:.3} s = {:.2} M robot-steps/s",
+            task.name(),
+            steps,
+            sim.rows,
+            schema(task).fields().len(),
+            sim.bytes as f64 / 1e6,
+            best,
+            steps as f64 / best / 1e6,
+            best_cpu,
+            steps as f64 / best_cpu / 1e6
+        );
+        if a.dir.is_none() {
+            let _ = std::fs::remove_file(&path);
+        }
+    }
+    if a.dir.is_none() {
+        let _ = std::fs::remove_dir(&dir);
+    }
+    Ok(())
+}

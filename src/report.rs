@@ -1,0 +1,168 @@
+//! The report stage: statistics, figures and a self-contained HTML page of an experiment
+//! (issue 6; DESIGN section 9).
+//!
+//! [`write_report`] reads every run of an experiment directory ([`load`]), computes the
+//! numbers ([`analysis`], with [`stats`]), and writes `index.html` (inline CSS and SVG
+//! from [`svg`], no scripts, no external resources, no timestamps: the same experiment
+//! gives a byte-identical report) and one CSV per table of numbers ([`csv`]). A partial
+//! experiment is reported for what it holds, and the page names the incomplete runs.
+//!
+//! [`genome_export`] writes a genome as JSON or as a Graphviz graph of its network.
+
+pub mod analysis;
+pub mod csv;
+pub mod genome_export;
+pub mod html;
+pub mod load;
+pub mod stats;
+pub mod svg;
+
+use std::path::{Path, PathBuf};
+
+/// Errors of the report stage; each names the directory or file at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// The directory is not an experiment directory.
+    #[error("{dir}: {what}")]
+    NotAnExperiment {
+        /// The directory given.
+        dir: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+    /// The experiment has no run with a complete generation.
+    #[error(
+        "{dir}: no runs to report: none of the {expected} runs of pipeline `{pipeline}` has a complete generation (looked for e.g. {example}); run `swarmtrace run` on the pipeline first"
+    )]
+    NoRuns {
+        /// The experiment directory.
+        dir: PathBuf,
+        /// The pipeline name.
+        pipeline: String,
+        /// Runs the pipeline has.
+        expected: usize,
+        /// One path that was looked for, relative to the directory.
+        example: String,
+    },
+    /// Runs of another pipeline are mixed into the directory.
+    #[error(
+        "{dir}: holds runs of another pipeline: the experiment is pipeline `{pipeline}` (hash {hash}), but {}; a report compares the runs of one pipeline: move them out or report them separately",
+        runs.join("; ")
+    )]
+    OtherPipeline {
+        /// The experiment directory.
+        dir: PathBuf,
+        /// The experiment's pipeline name.
+        pipeline: String,
+        /// Its hash (first 12 hex digits).
+        hash: String,
+        /// The foreign runs, one sentence each.
+        runs: Vec<String>,
+    },
+    /// A file is unreadable or malformed.
+    #[error("{path}: {what}")]
+    Read {
+        /// File at fault.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+    /// A file operation failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// Path at fault.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+}
+
+/// What [`write_report`] wrote.
+#[derive(Clone, Debug)]
+pub struct ReportSummary {
+    /// The page.
+    pub index: PathBuf,
+    /// The CSV files, in page order.
+    pub csv: Vec<PathBuf>,
+    /// Runs of the pipeline.
+    pub runs: usize,
+    /// The incomplete runs: directory (relative) and what is missing.
+    pub incomplete: Vec<(String, String)>,
+}
+
+/// The default report directory of an experiment: `DIR/report`.
+pub fn default_out(dir: &Path) -> PathBuf {
+    dir.join("report")
+}
+
+fn write_file(path: &Path, text: &str) -> Result<(), ReportError> {
+    let io = |source| ReportError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let tmp = path.with_extension(format!(
+        "{}.partial",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+    ));
+    std::fs::write(&tmp, text).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// Reads the experiment in `dir` and writes its report into `out` (created if needed):
+/// `index.html` and the CSV files of [`csv::CSV_NAMES`].
+pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError> {
+    let data = load::load(dir)?;
+    let a = analysis::analyse(&data);
+    let csvs = csv::csv_files(&data, &a);
+    let page = html::page(&data, &a, &csvs, &crate::trace::created_by());
+    std::fs::create_dir_all(out).map_err(|source| ReportError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let mut written = Vec::new();
+    for f in &csvs {
+        let path = out.join(f.name);
+        write_file(&path, &f.text)?;
+        written.push(path);
+    }
+    let index = out.join("index.html");
+    write_file(&index, &page)?;
+    Ok(ReportSummary {
+        index,
+        csv: written,
+        runs: data.runs.len(),
+        incomplete: data
+            .runs
+            .iter()
+            .filter(|r| !r.complete())
+            .map(|r| (r.rel.clone(), r.missing.join("; ")))
+            .collect(),
+    })
+}
+
+/// Arguments of `swarmtrace report`.
+#[derive(Debug, clap::Args)]
+pub struct ReportArgs {
+    /// Experiment directory (made by `swarmtrace run`).
+    pub dir: PathBuf,
+    /// Report directory (default: DIR/report).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// `swarmtrace report`.
+pub fn cli(a: ReportArgs) -> anyhow::Result<()> {
+    let out = a.out.clone().unwrap_or_else(|| default_out(&a.dir));
+    let s = write_report(&a.dir, &out)?;
+    for (run, what) in &s.incomplete {
+        eprintln!("incomplete run {run}: {what}");
+    }
+    println!(
+        "wrote {} and {} CSV files ({} runs, {} incomplete)",
+        s.index.display(),
+        s.csv.len(),
+        s.runs,
+        s.incomplete.len()
+    );
+    Ok(())
+}

@@ -1,0 +1,313 @@
+//! From runs to the report's numbers: per task the sampled generations, each run's best
+//! post-evaluated fitness found up to every generation, its summaries per treatment, the
+//! pairwise Mann-Whitney U tests, and the state-count means (pure functions over
+//! [`ExperimentData`]).
+//!
+//! Generations are numbered from 1 here: "generation g" is the g-th generation evaluated,
+//! directory `gen-(g−1)`, and "the best up to generation g" is the highest post-evaluated
+//! fitness (harmonic mean) among the champions of generations 1..=g.
+
+use super::load::{ExperimentData, RunData};
+use super::stats::{MannWhitney, Summary, mann_whitney_u, summarise};
+use crate::characterise::Measure;
+use crate::task::Task;
+
+/// The paper's sampled generations of a task (DESIGN section 9) and the generation count
+/// they were chosen for.
+pub fn paper_samples(task: Task) -> &'static [u32] {
+    match task {
+        Task::Aggregation => &[20, 75, 150],
+        Task::ResourceSharing => &[50, 125, 250],
+    }
+}
+
+/// The generations at which a task's boxplots and tests are drawn: the paper's when the
+/// pipeline has at least as many generations (the last generation added when it has
+/// more); otherwise early, middle and last: `max(1, round(G/5))`, `ceil(G/2)`, `G`,
+/// without repeats.
+pub fn sample_generations(task: Task, generations: u32) -> Vec<u32> {
+    let paper = paper_samples(task);
+    let mut out: Vec<u32> = if generations >= *paper.last().expect("samples") {
+        let mut v = paper.to_vec();
+        v.push(generations);
+        v
+    } else {
+        let g = generations.max(1);
+        vec![((g as f64 / 5.0).round() as u32).max(1), g.div_ceil(2), g]
+    };
+    out.dedup();
+    out
+}
+
+/// `best[g − 1]` = the highest of `values[..g]` (a running maximum).
+pub fn best_so_far(values: &[f64]) -> Vec<f64> {
+    let mut best = f64::NEG_INFINITY;
+    values
+        .iter()
+        .map(|&v| {
+            best = best.max(v);
+            best
+        })
+        .collect()
+}
+
+/// One run's running best.
+#[derive(Clone, Debug)]
+pub struct RunSeries {
+    /// Run index.
+    pub run: u32,
+    /// `best[g − 1]`: best post-evaluated fitness up to generation g, for the
+    /// generations the run has.
+    pub best: Vec<f64>,
+}
+
+/// One treatment's values at one sampled generation.
+#[derive(Clone, Debug)]
+pub struct SampleValues {
+    /// The sampled generation (1-based).
+    pub generation: u32,
+    /// (run, best up to the generation) of every run that reached it.
+    pub values: Vec<(u32, f64)>,
+    /// Their summary (`None` when no run reached it).
+    pub summary: Option<Summary>,
+}
+
+/// Mean over runs of the per-run state-count statistics of one generation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StateCountMean {
+    /// Runs averaged.
+    pub runs: usize,
+    /// Mean number of states an individual visits.
+    pub states: f64,
+    /// Mean number it shares with the rest of the population.
+    pub shared_population: f64,
+    /// Mean number it shares with the archive.
+    pub shared_archive: f64,
+}
+
+/// One treatment of one task.
+#[derive(Clone, Debug)]
+pub struct TreatmentAnalysis {
+    /// Name.
+    pub name: String,
+    /// Measure (`None`: fitness-only).
+    pub measure: Option<Measure>,
+    /// Runs of the pipeline for this treatment.
+    pub runs_expected: usize,
+    /// Every run with at least one generation, by run index.
+    pub runs: Vec<RunSeries>,
+    /// `curve[g − 1]`: summary over runs of the best up to generation g.
+    pub curve: Vec<Option<Summary>>,
+    /// Values at each sampled generation, in the order of [`TaskAnalysis::samples`].
+    pub samples: Vec<SampleValues>,
+    /// `state_counts[g − 1]` for state-count treatments; empty otherwise.
+    pub state_counts: Vec<Option<StateCountMean>>,
+}
+
+/// One Mann-Whitney U test between two treatments at a sampled generation.
+#[derive(Clone, Debug)]
+pub struct PairTest {
+    /// The sampled generation.
+    pub generation: u32,
+    /// Index of the first treatment in [`TaskAnalysis::treatments`].
+    pub a: usize,
+    /// Index of the second (after `a` in pipeline order).
+    pub b: usize,
+    /// Sample sizes.
+    pub n: (usize, usize),
+    /// The test (`None` when either treatment has no run at this generation).
+    pub result: Option<MannWhitney>,
+}
+
+/// Significance level of the tests.
+pub const ALPHA: f64 = 0.05;
+
+impl PairTest {
+    /// Whether p < [`ALPHA`].
+    pub fn significant(&self) -> bool {
+        self.result.is_some_and(|r| r.p < ALPHA)
+    }
+}
+
+/// One task of the experiment.
+#[derive(Clone, Debug)]
+pub struct TaskAnalysis {
+    /// The task.
+    pub task: Task,
+    /// Generations the pipeline asks for.
+    pub generations: u32,
+    /// Sampled generations.
+    pub samples: Vec<u32>,
+    /// Treatments in pipeline order.
+    pub treatments: Vec<TreatmentAnalysis>,
+    /// Tests per sampled generation, then pair (a < b in pipeline order).
+    pub tests: Vec<PairTest>,
+}
+
+/// The numbers of the whole report.
+#[derive(Clone, Debug)]
+pub struct Analysis {
+    /// Tasks in pipeline order.
+    pub tasks: Vec<TaskAnalysis>,
+}
+
+fn treatment(
+    runs: &[&RunData],
+    name: &str,
+    measure: Option<Measure>,
+    expected: usize,
+    generations: u32,
+    samples: &[u32],
+) -> TreatmentAnalysis {
+    let series: Vec<RunSeries> = runs
+        .iter()
+        .filter(|r| !r.post.is_empty())
+        .map(|r| RunSeries {
+            run: r.run,
+            best: best_so_far(&r.post.iter().map(|p| p.harmonic_mean).collect::<Vec<_>>()),
+        })
+        .collect();
+    let at = |g: u32| -> Vec<(u32, f64)> {
+        series
+            .iter()
+            .filter_map(|s| s.best.get(g as usize - 1).map(|&b| (s.run, b)))
+            .collect()
+    };
+    let curve = (1..=generations)
+        .map(|g| summarise(&at(g).iter().map(|&(_, v)| v).collect::<Vec<_>>()))
+        .collect();
+    let samples = samples
+        .iter()
+        .map(|&g| {
+            let values = at(g);
+            SampleValues {
+                generation: g,
+                summary: summarise(&values.iter().map(|&(_, v)| v).collect::<Vec<_>>()),
+                values,
+            }
+        })
+        .collect();
+    let state_counts = if matches!(measure, Some(Measure::StateCount(_))) {
+        (0..generations as usize)
+            .map(|i| {
+                let rows: Vec<_> = runs.iter().filter_map(|r| r.state_counts.get(i)).collect();
+                (!rows.is_empty()).then(|| {
+                    let n = rows.len() as f64;
+                    StateCountMean {
+                        runs: rows.len(),
+                        states: rows.iter().map(|r| r.states).sum::<f64>() / n,
+                        shared_population: rows.iter().map(|r| r.shared_population).sum::<f64>()
+                            / n,
+                        shared_archive: rows.iter().map(|r| r.shared_archive).sum::<f64>() / n,
+                    }
+                })
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    TreatmentAnalysis {
+        name: name.to_string(),
+        measure,
+        runs_expected: expected,
+        runs: series,
+        curve,
+        samples,
+        state_counts,
+    }
+}
+
+/// Computes every number of the report.
+pub fn analyse(e: &ExperimentData) -> Analysis {
+    let p = &e.pipeline;
+    let tasks = p
+        .tasks
+        .iter()
+        .map(|plan| {
+            let (task, generations) = (plan.task, plan.generations);
+            let samples = sample_generations(task, generations);
+            let treatments: Vec<TreatmentAnalysis> = p
+                .treatments
+                .iter()
+                .map(|t| {
+                    let runs: Vec<&RunData> = e
+                        .runs
+                        .iter()
+                        .filter(|r| r.task == task && r.treatment == t.name)
+                        .collect();
+                    treatment(
+                        &runs,
+                        &t.name,
+                        t.measure,
+                        p.runs as usize,
+                        generations,
+                        &samples,
+                    )
+                })
+                .collect();
+            let mut tests = Vec::new();
+            for (k, &g) in samples.iter().enumerate() {
+                for a in 0..treatments.len() {
+                    for b in a + 1..treatments.len() {
+                        let va: Vec<f64> = treatments[a].samples[k]
+                            .values
+                            .iter()
+                            .map(|&(_, v)| v)
+                            .collect();
+                        let vb: Vec<f64> = treatments[b].samples[k]
+                            .values
+                            .iter()
+                            .map(|&(_, v)| v)
+                            .collect();
+                        tests.push(PairTest {
+                            generation: g,
+                            a,
+                            b,
+                            n: (va.len(), vb.len()),
+                            result: mann_whitney_u(&va, &vb),
+                        });
+                    }
+                }
+            }
+            TaskAnalysis {
+                task,
+                generations,
+                samples,
+                treatments,
+                tests,
+            }
+        })
+        .collect();
+    Analysis { tasks }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_follow_the_paper_or_early_middle_last() {
+        assert_eq!(sample_generations(Task::Aggregation, 150), [20, 75, 150]);
+        assert_eq!(
+            sample_generations(Task::ResourceSharing, 250),
+            [50, 125, 250]
+        );
+        assert_eq!(
+            sample_generations(Task::Aggregation, 200),
+            [20, 75, 150, 200]
+        );
+        assert_eq!(
+            sample_generations(Task::ResourceSharing, 150),
+            [30, 75, 150]
+        );
+        assert_eq!(sample_generations(Task::Aggregation, 3), [1, 2, 3]);
+        assert_eq!(sample_generations(Task::Aggregation, 1), [1]);
+        assert_eq!(sample_generations(Task::Aggregation, 2), [1, 2]);
+    }
+
+    #[test]
+    fn best_so_far_is_a_running_maximum() {
+        assert_eq!(best_so_far(&[0.1, 0.3, 0.2, 0.5]), [0.1, 0.3, 0.3, 0.5]);
+        assert!(best_so_far(&[]).is_empty());
+    }
+}

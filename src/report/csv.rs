@@ -1,0 +1,334 @@
+//! The report's CSV files: every number the page plots or tabulates, long format, one
+//! header row, RFC 4180 quoting, floats in Rust's shortest round-trip form.
+
+use super::analysis::Analysis;
+use super::load::ExperimentData;
+use crate::evolve::generation_dir;
+
+/// A CSV file of the report: name and content.
+#[derive(Clone, Debug)]
+pub struct CsvFile {
+    /// File name inside the report directory.
+    pub name: &'static str,
+    /// What it holds (shown on the page).
+    pub description: &'static str,
+    /// Its text.
+    pub text: String,
+}
+
+/// One CSV field, quoted when needed.
+fn field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+struct Table {
+    text: String,
+}
+
+impl Table {
+    fn new(header: &[&str]) -> Table {
+        let mut t = Table {
+            text: String::new(),
+        };
+        t.row(header.iter().map(|s| s.to_string()).collect());
+        t
+    }
+
+    fn row(&mut self, fields: Vec<String>) {
+        let line: Vec<String> = fields.iter().map(|f| field(f)).collect();
+        self.text.push_str(&line.join(","));
+        self.text.push('\n');
+    }
+}
+
+fn num(v: f64) -> String {
+    format!("{v}")
+}
+
+fn opt<T: ToString>(v: Option<T>) -> String {
+    v.map(|x| x.to_string()).unwrap_or_default()
+}
+
+/// Names of the CSV files, in the order [`csv_files`] returns them.
+pub const CSV_NAMES: [&str; 8] = [
+    "runs.csv",
+    "fitness-by-generation.csv",
+    "fitness-curves.csv",
+    "fitness-boxplots.csv",
+    "fitness-samples.csv",
+    "mann-whitney.csv",
+    "state-counts.csv",
+    "state-counts-runs.csv",
+];
+
+/// Every CSV file of the report.
+pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
+    let mut runs = Table::new(&[
+        "task",
+        "treatment",
+        "run",
+        "directory",
+        "seed",
+        "generations_expected",
+        "generations_read",
+        "status",
+        "missing",
+    ]);
+    let mut by_gen = Table::new(&[
+        "task",
+        "treatment",
+        "run",
+        "generation",
+        "directory",
+        "genome_id",
+        "post_harmonic_mean",
+        "post_arithmetic_mean",
+        "best_so_far",
+    ]);
+    let mut sc_runs = Table::new(&[
+        "task",
+        "treatment",
+        "run",
+        "generation",
+        "individuals",
+        "archive_size",
+        "mean_states",
+        "mean_shared_population",
+        "mean_shared_archive",
+    ]);
+    for r in &e.runs {
+        runs.row(vec![
+            r.task.name().into(),
+            r.treatment.clone(),
+            r.run.to_string(),
+            r.rel.clone(),
+            opt(r.seed),
+            r.expected.to_string(),
+            r.post.len().to_string(),
+            r.status().into(),
+            r.missing.join("; "),
+        ]);
+        let mut best = f64::NEG_INFINITY;
+        for (i, p) in r.post.iter().enumerate() {
+            best = best.max(p.harmonic_mean);
+            by_gen.row(vec![
+                r.task.name().into(),
+                r.treatment.clone(),
+                r.run.to_string(),
+                (i + 1).to_string(),
+                generation_dir(i as u32),
+                p.genome_id.to_string(),
+                num(p.harmonic_mean),
+                num(p.arithmetic_mean),
+                num(best),
+            ]);
+        }
+        for (i, s) in r.state_counts.iter().enumerate() {
+            sc_runs.row(vec![
+                r.task.name().into(),
+                r.treatment.clone(),
+                r.run.to_string(),
+                (i + 1).to_string(),
+                s.individuals.to_string(),
+                s.archive.to_string(),
+                num(s.states),
+                num(s.shared_population),
+                num(s.shared_archive),
+            ]);
+        }
+    }
+    let mut curves = Table::new(&[
+        "task",
+        "treatment",
+        "generation",
+        "runs",
+        "median",
+        "q1",
+        "q3",
+        "min",
+        "max",
+    ]);
+    let mut boxes = Table::new(&[
+        "task",
+        "generation",
+        "treatment",
+        "runs",
+        "min",
+        "whisker_low",
+        "q1",
+        "median",
+        "q3",
+        "whisker_high",
+        "max",
+        "mean",
+    ]);
+    let mut samples = Table::new(&["task", "generation", "treatment", "run", "best_so_far"]);
+    let mut tests = Table::new(&[
+        "task",
+        "generation",
+        "treatment_a",
+        "treatment_b",
+        "n_a",
+        "n_b",
+        "u_a",
+        "z",
+        "p_value",
+        "significant",
+    ]);
+    let mut sc = Table::new(&[
+        "task",
+        "treatment",
+        "generation",
+        "runs",
+        "mean_states",
+        "mean_shared_population",
+        "mean_shared_archive",
+    ]);
+    for t in &a.tasks {
+        let task = t.task.name().to_string();
+        for tr in &t.treatments {
+            for (i, s) in tr.curve.iter().enumerate() {
+                if let Some(s) = s {
+                    curves.row(vec![
+                        task.clone(),
+                        tr.name.clone(),
+                        (i + 1).to_string(),
+                        s.n.to_string(),
+                        num(s.median),
+                        num(s.q1),
+                        num(s.q3),
+                        num(s.min),
+                        num(s.max),
+                    ]);
+                }
+            }
+            for (i, s) in tr.state_counts.iter().enumerate() {
+                if let Some(s) = s {
+                    sc.row(vec![
+                        task.clone(),
+                        tr.name.clone(),
+                        (i + 1).to_string(),
+                        s.runs.to_string(),
+                        num(s.states),
+                        num(s.shared_population),
+                        num(s.shared_archive),
+                    ]);
+                }
+            }
+        }
+        for (k, &g) in t.samples.iter().enumerate() {
+            for tr in &t.treatments {
+                let sv = &tr.samples[k];
+                match &sv.summary {
+                    Some(s) => boxes.row(vec![
+                        task.clone(),
+                        g.to_string(),
+                        tr.name.clone(),
+                        s.n.to_string(),
+                        num(s.min),
+                        num(s.whisker_low),
+                        num(s.q1),
+                        num(s.median),
+                        num(s.q3),
+                        num(s.whisker_high),
+                        num(s.max),
+                        num(s.mean),
+                    ]),
+                    None => {
+                        let mut row =
+                            vec![task.clone(), g.to_string(), tr.name.clone(), "0".into()];
+                        row.resize(12, String::new());
+                        boxes.row(row);
+                    }
+                }
+                for &(run, v) in &sv.values {
+                    samples.row(vec![
+                        task.clone(),
+                        g.to_string(),
+                        tr.name.clone(),
+                        run.to_string(),
+                        num(v),
+                    ]);
+                }
+            }
+        }
+        for p in &t.tests {
+            let r = p.result;
+            tests.row(vec![
+                task.clone(),
+                p.generation.to_string(),
+                t.treatments[p.a].name.clone(),
+                t.treatments[p.b].name.clone(),
+                p.n.0.to_string(),
+                p.n.1.to_string(),
+                opt(r.map(|r| num(r.u))),
+                opt(r.map(|r| num(r.z))),
+                opt(r.map(|r| num(r.p))),
+                if r.is_some() {
+                    p.significant().to_string()
+                } else {
+                    String::new()
+                },
+            ]);
+        }
+    }
+    let files = [
+        (
+            runs,
+            "every run of the pipeline: generations read, status, what is missing",
+        ),
+        (
+            by_gen,
+            "per run and generation: the post-evaluated champion and the best so far",
+        ),
+        (
+            curves,
+            "per treatment and generation: median and quartiles over runs of the best so far (the curves)",
+        ),
+        (
+            boxes,
+            "per sampled generation and treatment: the boxplot summary (and the summary table)",
+        ),
+        (
+            samples,
+            "per sampled generation, treatment and run: the best so far (the boxplots' points)",
+        ),
+        (
+            tests,
+            "Mann-Whitney U tests between every pair of treatments at each sampled generation",
+        ),
+        (
+            sc,
+            "state-count treatments, per generation: means over runs (the state-count figure)",
+        ),
+        (
+            sc_runs,
+            "state-count treatments, per run and generation: means over individuals",
+        ),
+    ];
+    files
+        .into_iter()
+        .zip(CSV_NAMES)
+        .map(|((t, description), name)| CsvFile {
+            name,
+            description,
+            text: t.text,
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fields_are_quoted_when_needed() {
+        assert_eq!(field("AS-10"), "AS-10");
+        assert_eq!(field("a,b"), "\"a,b\"");
+        assert_eq!(field("say \"hi\""), "\"say \"\"hi\"\"\"");
+    }
+}

@@ -1,0 +1,562 @@
+//! Hand-written SVG figures for the report: boxplot panels and line charts with bands.
+//!
+//! Plain string building, deterministic: coordinates are rounded to 0.1 px and printed
+//! by Rust's shortest round-trip float formatting; no fonts beyond the generic
+//! `sans-serif`; the SVG is meant to be inlined in HTML (no XML declaration, no
+//! namespace needed there).
+
+use std::fmt::Write;
+
+use super::stats::Summary;
+
+/// A colour-blind-safe palette (Okabe & Ito), cycled by treatment index.
+const PALETTE: [&str; 8] = [
+    "#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#999933",
+];
+
+/// Colour of the `i`-th treatment.
+pub fn colour(i: usize) -> &'static str {
+    PALETTE[i % PALETTE.len()]
+}
+
+/// Escapes text for HTML and SVG content and attribute values.
+pub fn esc(s: &str) -> String {
+    let mut o = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => o.push_str("&amp;"),
+            '<' => o.push_str("&lt;"),
+            '>' => o.push_str("&gt;"),
+            '"' => o.push_str("&quot;"),
+            '\'' => o.push_str("&#39;"),
+            _ => o.push(c),
+        }
+    }
+    o
+}
+
+/// A coordinate, rounded to 0.1 px.
+fn c(x: f64) -> String {
+    let r = (x * 10.0).round() / 10.0;
+    if r == 0.0 { "0".into() } else { format!("{r}") }
+}
+
+/// An axis: its range and tick values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Axis {
+    /// Lower end.
+    pub lo: f64,
+    /// Upper end.
+    pub hi: f64,
+    /// Tick values, ascending, from `lo` to `hi`.
+    pub ticks: Vec<f64>,
+    /// Decimals to print tick labels with.
+    pub decimals: usize,
+}
+
+impl Axis {
+    /// Maps `v` to the pixel range `[r0, r1]`.
+    pub fn map(&self, v: f64, r0: f64, r1: f64) -> f64 {
+        r0 + (v - self.lo) / (self.hi - self.lo) * (r1 - r0)
+    }
+
+    /// A tick label.
+    pub fn label(&self, v: f64) -> String {
+        let s = format!("{v:.*}", self.decimals);
+        if s.starts_with('-') && s[1..].chars().all(|ch| ch == '0' || ch == '.') {
+            s[1..].to_string()
+        } else {
+            s
+        }
+    }
+}
+
+/// An axis covering `[lo, hi]` with about `target` ticks at 1, 2 or 5 times a power of
+/// ten (whole numbers when `integer`).
+pub fn nice_axis(lo: f64, hi: f64, target: usize, integer: bool) -> Axis {
+    let (mut lo, mut hi) = if lo.is_finite() && hi.is_finite() && lo <= hi {
+        (lo, hi)
+    } else {
+        (0.0, 1.0)
+    };
+    if hi - lo < 1e-12 {
+        let pad = if integer {
+            1.0
+        } else {
+            (lo.abs() * 0.1).max(0.01)
+        };
+        lo -= pad;
+        hi += pad;
+    }
+    let raw = (hi - lo) / target.max(1) as f64;
+    let mag = 10f64.powf(raw.log10().floor());
+    let f = raw / mag;
+    let mut step = mag
+        * if f <= 1.0 {
+            1.0
+        } else if f <= 2.0 {
+            2.0
+        } else if f <= 5.0 {
+            5.0
+        } else {
+            10.0
+        };
+    if integer {
+        step = step.round().max(1.0);
+    }
+    let k0 = (lo / step + 1e-9).floor() as i64;
+    let k1 = (hi / step - 1e-9).ceil() as i64;
+    let ticks: Vec<f64> = (k0..=k1).map(|k| k as f64 * step).collect();
+    let decimals = if step >= 1.0 {
+        0
+    } else {
+        (-step.log10() - 1e-9).ceil() as usize
+    };
+    Axis {
+        lo: k0 as f64 * step,
+        hi: k1 as f64 * step,
+        ticks,
+        decimals,
+    }
+}
+
+/// One box of a boxplot panel.
+#[derive(Clone, Debug)]
+pub struct BoxItem {
+    /// Category label (the treatment).
+    pub name: String,
+    /// Fill and stroke colour.
+    pub colour: &'static str,
+    /// The summary (`None`: no data; drawn as "no runs").
+    pub summary: Option<Summary>,
+    /// The sample size expected; a box with fewer values is labelled `n=…`.
+    pub expected: usize,
+}
+
+/// One panel of boxes sharing the figure's y axis.
+#[derive(Clone, Debug)]
+pub struct BoxPanel {
+    /// Panel title (e.g. "generation 20").
+    pub title: String,
+    /// Boxes, left to right.
+    pub boxes: Vec<BoxItem>,
+}
+
+/// Panels of boxplots side by side with one y axis: Tukey boxes (quartiles, median,
+/// whiskers to the last value within 1.5 IQR, outliers as circles).
+pub fn boxplots(aria: &str, y_label: &str, panels: &[BoxPanel]) -> String {
+    let n_box = panels
+        .iter()
+        .map(|p| p.boxes.len())
+        .max()
+        .unwrap_or(1)
+        .max(1);
+    let slot = 46.0;
+    let panel_w = (slot * n_box as f64 + 20.0).max(170.0);
+    let (left, right, top, gap, plot_h) = (66.0, 14.0, 30.0, 22.0, 260.0);
+    let longest = panels
+        .iter()
+        .flat_map(|p| &p.boxes)
+        .map(|b| b.name.chars().count())
+        .max()
+        .unwrap_or(1);
+    let rotate = longest as f64 * 6.6 > slot - 4.0;
+    let bottom = if rotate {
+        14.0 + longest as f64 * 5.2
+    } else {
+        30.0
+    };
+    let width = left
+        + panels.len() as f64 * panel_w
+        + (panels.len().saturating_sub(1)) as f64 * gap
+        + right;
+    let height = top + plot_h + bottom + 8.0;
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for s in panels
+        .iter()
+        .flat_map(|p| &p.boxes)
+        .filter_map(|b| b.summary.as_ref())
+    {
+        lo = lo.min(s.min);
+        hi = hi.max(s.max);
+    }
+    let y = nice_axis(lo, hi, 5, false);
+    let (y0, y1) = (top + plot_h, top);
+    let mut o = String::new();
+    svg_open(&mut o, width, height, aria);
+    let _ = writeln!(
+        o,
+        r#"<text x="14" y="{}" transform="rotate(-90 14 {})" text-anchor="middle" class="axis-label">{}</text>"#,
+        c(top + plot_h / 2.0),
+        c(top + plot_h / 2.0),
+        esc(y_label)
+    );
+    for (pi, p) in panels.iter().enumerate() {
+        let x0 = left + pi as f64 * (panel_w + gap);
+        let _ = writeln!(
+            o,
+            r##"<rect x="{}" y="{}" width="{}" height="{}" fill="#fbfbfb" stroke="#bbb"/>"##,
+            c(x0),
+            c(top),
+            c(panel_w),
+            c(plot_h)
+        );
+        let _ = writeln!(
+            o,
+            r#"<text x="{}" y="{}" text-anchor="middle" class="panel-title">{}</text>"#,
+            c(x0 + panel_w / 2.0),
+            c(top - 9.0),
+            esc(&p.title)
+        );
+        for &t in &y.ticks {
+            let ty = y.map(t, y0, y1);
+            let _ = writeln!(
+                o,
+                r##"<line x1="{}" x2="{}" y1="{}" y2="{}" stroke="#e3e3e3"/>"##,
+                c(x0),
+                c(x0 + panel_w),
+                c(ty),
+                c(ty)
+            );
+            if pi == 0 {
+                let _ = writeln!(
+                    o,
+                    r#"<text x="{}" y="{}" text-anchor="end" class="tick">{}</text>"#,
+                    c(x0 - 6.0),
+                    c(ty + 4.0),
+                    y.label(t)
+                );
+            }
+        }
+        let inner = (panel_w - 20.0) / p.boxes.len().max(1) as f64;
+        for (bi, b) in p.boxes.iter().enumerate() {
+            let cx = x0 + 10.0 + inner * (bi as f64 + 0.5);
+            let bw = (inner * 0.6).min(30.0);
+            if rotate {
+                let ly = top + plot_h + 12.0;
+                let _ = writeln!(
+                    o,
+                    r#"<text x="{}" y="{}" transform="rotate(-40 {} {})" text-anchor="end" class="tick">{}</text>"#,
+                    c(cx + 3.0),
+                    c(ly),
+                    c(cx + 3.0),
+                    c(ly),
+                    esc(&b.name)
+                );
+            } else {
+                let _ = writeln!(
+                    o,
+                    r#"<text x="{}" y="{}" text-anchor="middle" class="tick">{}</text>"#,
+                    c(cx),
+                    c(top + plot_h + 16.0),
+                    esc(&b.name)
+                );
+            }
+            let Some(s) = &b.summary else {
+                let _ = writeln!(
+                    o,
+                    r#"<text x="{}" y="{}" text-anchor="middle" class="note">no runs</text>"#,
+                    c(cx),
+                    c(top + plot_h / 2.0)
+                );
+                continue;
+            };
+            let m = |v: f64| y.map(v, y0, y1);
+            let _ = writeln!(
+                o,
+                r##"<g stroke="{col}"><title>{name}: n={n}, median {med}, quartiles {q1} to {q3}, range {min} to {max}</title><line x1="{cx}" x2="{cx}" y1="{wl}" y2="{q1y}"/><line x1="{cx}" x2="{cx}" y1="{q3y}" y2="{wh}"/><line x1="{l4}" x2="{r4}" y1="{wl}" y2="{wl}"/><line x1="{l4}" x2="{r4}" y1="{wh}" y2="{wh}"/><rect x="{bx}" y="{q3y}" width="{bw}" height="{bh}" fill="{col}" fill-opacity="0.3"/><line x1="{bx}" x2="{br}" y1="{my}" y2="{my}" stroke="#222" stroke-width="2"/></g>"##,
+                col = b.colour,
+                name = esc(&b.name),
+                n = s.n,
+                med = fmt_num(s.median),
+                q1 = fmt_num(s.q1),
+                q3 = fmt_num(s.q3),
+                min = fmt_num(s.min),
+                max = fmt_num(s.max),
+                cx = c(cx),
+                wl = c(m(s.whisker_low)),
+                wh = c(m(s.whisker_high)),
+                q1y = c(m(s.q1)),
+                q3y = c(m(s.q3)),
+                l4 = c(cx - bw / 4.0),
+                r4 = c(cx + bw / 4.0),
+                bx = c(cx - bw / 2.0),
+                br = c(cx + bw / 2.0),
+                bw = c(bw),
+                bh = c((m(s.q1) - m(s.q3)).max(0.0)),
+                my = c(m(s.median)),
+            );
+            for &v in &s.outliers {
+                let _ = writeln!(
+                    o,
+                    r#"<circle cx="{}" cy="{}" r="2.5" fill="none" stroke="{}"/>"#,
+                    c(cx),
+                    c(m(v)),
+                    b.colour
+                );
+            }
+            if s.n < b.expected {
+                let _ = writeln!(
+                    o,
+                    r#"<text x="{}" y="{}" text-anchor="middle" class="note">n={}</text>"#,
+                    c(cx),
+                    c((m(s.whisker_high) - 5.0).max(top + 10.0)),
+                    s.n
+                );
+            }
+        }
+    }
+    o.push_str("</svg>\n");
+    o
+}
+
+/// One line of a line chart, with an optional band.
+#[derive(Clone, Debug)]
+pub struct Series {
+    /// Legend label.
+    pub name: String,
+    /// Stroke colour.
+    pub colour: &'static str,
+    /// `stroke-dasharray`, if dashed.
+    pub dash: Option<&'static str>,
+    /// (x, y) points, ascending in x.
+    pub points: Vec<(f64, f64)>,
+    /// (x, low, high) of a band drawn under the line (may be empty).
+    pub band: Vec<(f64, f64, f64)>,
+}
+
+/// A line chart.
+#[derive(Clone, Debug)]
+pub struct LineChart {
+    /// Accessible description.
+    pub aria: String,
+    /// x axis label.
+    pub x_label: String,
+    /// y axis label.
+    pub y_label: String,
+    /// The lines.
+    pub series: Vec<Series>,
+    /// Vertical reference lines: x and label.
+    pub vlines: Vec<(f64, String)>,
+    /// x range (whole numbers on the axis).
+    pub x_range: (f64, f64),
+    /// Whether the y axis starts at 0.
+    pub y_from_zero: bool,
+}
+
+/// Draws a line chart: bands, lines, markers (when there are few points), a legend at the
+/// right.
+pub fn line_chart(ch: &LineChart) -> String {
+    let (left, right, top, bottom, plot_w, plot_h) = (66.0, 190.0, 16.0, 46.0, 560.0, 280.0);
+    let width = left + plot_w + right;
+    let height = top + plot_h + bottom;
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for s in &ch.series {
+        for &(_, v) in &s.points {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        for &(_, a, b) in &s.band {
+            lo = lo.min(a);
+            hi = hi.max(b);
+        }
+    }
+    if ch.y_from_zero {
+        lo = 0.0;
+        hi = hi.max(0.0);
+    }
+    let y = nice_axis(lo, hi, 5, false);
+    let (xa, xb) = ch.x_range;
+    let mut x = nice_axis(xa, xb, 8, true);
+    if xb > xa {
+        // Keep the data range; ticks inside it.
+        x.ticks.retain(|&t| t >= xa && t <= xb);
+        x.lo = xa;
+        x.hi = xb;
+    }
+    let (x0, x1, y0, y1) = (left, left + plot_w, top + plot_h, top);
+    let mx = |v: f64| x.map(v, x0, x1);
+    let my = |v: f64| y.map(v, y0, y1);
+    let mut o = String::new();
+    svg_open(&mut o, width, height, &ch.aria);
+    let _ = writeln!(
+        o,
+        r##"<rect x="{}" y="{}" width="{}" height="{}" fill="#fbfbfb" stroke="#bbb"/>"##,
+        c(x0),
+        c(y1),
+        c(plot_w),
+        c(plot_h)
+    );
+    for &t in &y.ticks {
+        let ty = my(t);
+        let _ = writeln!(
+            o,
+            r##"<line x1="{}" x2="{}" y1="{}" y2="{}" stroke="#e3e3e3"/><text x="{}" y="{}" text-anchor="end" class="tick">{}</text>"##,
+            c(x0),
+            c(x1),
+            c(ty),
+            c(ty),
+            c(x0 - 6.0),
+            c(ty + 4.0),
+            y.label(t)
+        );
+    }
+    for &t in &x.ticks {
+        let tx = mx(t);
+        let _ = writeln!(
+            o,
+            r##"<line x1="{}" x2="{}" y1="{}" y2="{}" stroke="#888"/><text x="{}" y="{}" text-anchor="middle" class="tick">{}</text>"##,
+            c(tx),
+            c(tx),
+            c(y0),
+            c(y0 + 4.0),
+            c(tx),
+            c(y0 + 17.0),
+            x.label(t)
+        );
+    }
+    for (vx, label) in &ch.vlines {
+        let tx = mx(*vx);
+        let _ = writeln!(
+            o,
+            r##"<line x1="{}" x2="{}" y1="{}" y2="{}" stroke="#999" stroke-dasharray="3 3"/><text x="{}" y="{}" text-anchor="start" class="note">{}</text>"##,
+            c(tx),
+            c(tx),
+            c(y0),
+            c(y1),
+            c(tx + 3.0),
+            c(y1 + 11.0),
+            esc(label)
+        );
+    }
+    let _ = writeln!(
+        o,
+        r#"<text x="{}" y="{}" text-anchor="middle" class="axis-label">{}</text><text x="14" y="{}" transform="rotate(-90 14 {})" text-anchor="middle" class="axis-label">{}</text>"#,
+        c(x0 + plot_w / 2.0),
+        c(y0 + 36.0),
+        esc(&ch.x_label),
+        c(top + plot_h / 2.0),
+        c(top + plot_h / 2.0),
+        esc(&ch.y_label)
+    );
+    for s in &ch.series {
+        if s.band.len() >= 2 {
+            let mut pts: Vec<String> = s
+                .band
+                .iter()
+                .map(|&(bx, a, _)| format!("{},{}", c(mx(bx)), c(my(a))))
+                .collect();
+            pts.extend(
+                s.band
+                    .iter()
+                    .rev()
+                    .map(|&(bx, _, b)| format!("{},{}", c(mx(bx)), c(my(b)))),
+            );
+            let _ = writeln!(
+                o,
+                r#"<polygon points="{}" fill="{}" fill-opacity="0.16" stroke="none"/>"#,
+                pts.join(" "),
+                s.colour
+            );
+        }
+    }
+    for s in &ch.series {
+        let dash = s
+            .dash
+            .map(|d| format!(r#" stroke-dasharray="{d}""#))
+            .unwrap_or_default();
+        let pts: Vec<String> = s
+            .points
+            .iter()
+            .map(|&(px, py)| format!("{},{}", c(mx(px)), c(my(py))))
+            .collect();
+        let _ = writeln!(
+            o,
+            r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="2"{dash}><title>{}</title></polyline>"#,
+            pts.join(" "),
+            s.colour,
+            esc(&s.name)
+        );
+        if s.points.len() <= 25 {
+            for &(px, py) in &s.points {
+                let _ = writeln!(
+                    o,
+                    r#"<circle cx="{}" cy="{}" r="2.6" fill="{}"/>"#,
+                    c(mx(px)),
+                    c(my(py)),
+                    s.colour
+                );
+            }
+        }
+    }
+    for (i, s) in ch.series.iter().enumerate() {
+        let ly = top + 12.0 + i as f64 * 19.0;
+        let lx = x1 + 14.0;
+        let dash = s
+            .dash
+            .map(|d| format!(r#" stroke-dasharray="{d}""#))
+            .unwrap_or_default();
+        let _ = writeln!(
+            o,
+            r#"<line x1="{}" x2="{}" y1="{}" y2="{}" stroke="{}" stroke-width="2.5"{dash}/><text x="{}" y="{}" class="legend">{}</text>"#,
+            c(lx),
+            c(lx + 26.0),
+            c(ly),
+            c(ly),
+            s.colour,
+            c(lx + 32.0),
+            c(ly + 4.0),
+            esc(&s.name)
+        );
+    }
+    o.push_str("</svg>\n");
+    o
+}
+
+fn svg_open(o: &mut String, width: f64, height: f64, aria: &str) {
+    let _ = writeln!(
+        o,
+        r#"<svg viewBox="0 0 {w} {h}" width="{w}" height="{h}" role="img" aria-label="{}" font-family="sans-serif" font-size="12">"#,
+        esc(aria),
+        w = c(width),
+        h = c(height)
+    );
+}
+
+/// A number for tables and tooltips: 4 significant decimals, scientific below 1e-4.
+pub fn fmt_num(v: f64) -> String {
+    if v.is_nan() {
+        "–".into()
+    } else if v != 0.0 && v.abs() < 1e-4 {
+        format!("{v:.2e}")
+    } else {
+        format!("{v:.4}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nice_axes_cover_the_data_with_round_ticks() {
+        let a = nice_axis(0.013, 0.87, 5, false);
+        assert_eq!((a.lo, a.hi, a.decimals), (0.0, 1.0, 1));
+        assert_eq!(a.ticks.len(), 6);
+        let a = nice_axis(0.04, 0.04, 5, false);
+        assert!(a.lo < 0.04 && a.hi > 0.04);
+        let a = nice_axis(1.0, 3.0, 8, true);
+        assert_eq!(a.ticks, [1.0, 2.0, 3.0]);
+        assert_eq!(a.label(2.0), "2");
+        let a = nice_axis(1.0, 250.0, 8, true);
+        assert_eq!(a.ticks.first(), Some(&0.0));
+        assert_eq!(a.ticks.last(), Some(&250.0));
+        let a = nice_axis(f64::INFINITY, f64::NEG_INFINITY, 5, false);
+        assert_eq!((a.lo, a.hi), (0.0, 1.0));
+    }
+
+    #[test]
+    fn text_is_escaped() {
+        assert_eq!(esc(r#"a<b & "c"'"#), "a&lt;b &amp; &quot;c&quot;&#39;");
+    }
+}

@@ -1,0 +1,317 @@
+//! Running an experiment on a Slurm cluster: `swarmtrace slurm` writes (and with
+//! `--submit`, submits) a job array with one task per (task, treatment, run) of a pipeline,
+//! each a `swarmtrace run PIPELINE --out DIR --only …` into the shared experiment
+//! directory, and a dependent (`afterok`) job that runs `swarmtrace run` over the whole
+//! pipeline again (every run is current, so it only rewrites the experiment manifest, the
+//! authoritative one) and writes the report.
+//!
+//! ```text
+//! DIR/slurm/array.sbatch     the job array; index K runs entry K of its RUNS table
+//! DIR/slurm/report.sbatch    the dependent job
+//! DIR/slurm/logs/%A_%a.out   one log per array task (%A job id, %a index)
+//! DIR/slurm/logs/report_%j.out
+//! ```
+//!
+//! The experiment directory is opened (created, with `experiment.json` and
+//! `pipeline.toml`) before anything is submitted, so the array tasks only ever find an
+//! experiment directory of their pipeline. A failed task is resubmitted alone with
+//! `sbatch --array=K DIR/slurm/array.sbatch`; it resumes where it stopped.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, Result, bail};
+
+use crate::experiment::{default_out, open_experiment, runs};
+use crate::pipeline::Pipeline;
+use crate::trace::created_by;
+
+/// Arguments of `swarmtrace slurm`.
+#[derive(Debug, clap::Args)]
+pub struct SlurmArgs {
+    /// The pipeline file.
+    pub pipeline: PathBuf,
+    /// Experiment directory, on storage every node sees (default: out/<pipeline name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Slurm partition (default: the cluster's default partition).
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// Time limit of each job, e.g. HH:MM:SS or D-HH:MM:SS (default: the partition's).
+    #[arg(long)]
+    pub time: Option<String>,
+    /// CPUs per array task (and the rayon threads of each run).
+    #[arg(long, default_value_t = 1)]
+    pub cpus: u32,
+    /// Submit the array and the dependent report job with sbatch, and print their job ids.
+    #[arg(long)]
+    pub submit: bool,
+}
+
+/// Resource requests of the generated jobs.
+#[derive(Clone, Debug, Default)]
+pub struct SlurmOptions {
+    /// Partition, if any.
+    pub partition: Option<String>,
+    /// Time limit, if any.
+    pub time: Option<String>,
+    /// CPUs per task (≥ 1).
+    pub cpus: u32,
+}
+
+impl SlurmOptions {
+    fn check(&self) -> Result<()> {
+        if self.cpus == 0 {
+            bail!("--cpus must be at least 1");
+        }
+        if let Some(p) = &self.partition
+            && (p.is_empty()
+                || !p
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "_-.,".contains(c)))
+        {
+            bail!("--partition `{p}`: expected a Slurm partition name (letters, digits, _ - . ,)");
+        }
+        if let Some(t) = &self.time
+            && (t.is_empty()
+                || !t.chars().next().is_some_and(|c| c.is_ascii_digit())
+                || !t
+                    .chars()
+                    .all(|c| c.is_ascii_digit() || c == ':' || c == '-'))
+        {
+            bail!("--time `{t}`: expected a Slurm time limit such as HH:MM:SS or D-HH:MM:SS");
+        }
+        Ok(())
+    }
+
+    fn directives(&self) -> String {
+        let mut s = format!(
+            "#SBATCH --ntasks=1\n#SBATCH --cpus-per-task={}\n",
+            self.cpus
+        );
+        if let Some(p) = &self.partition {
+            s += &format!("#SBATCH --partition={p}\n");
+        }
+        if let Some(t) = &self.time {
+            s += &format!("#SBATCH --time={t}\n");
+        }
+        s
+    }
+}
+
+/// What [`write_scripts`] wrote.
+#[derive(Clone, Debug)]
+pub struct Scripts {
+    /// `DIR/slurm/array.sbatch`.
+    pub array: PathBuf,
+    /// `DIR/slurm/report.sbatch`.
+    pub report: PathBuf,
+    /// The `--only` filter of each array index, in index order.
+    pub tasks: Vec<String>,
+}
+
+/// Quotes `s` for a POSIX shell (single quotes).
+fn sh_quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+/// `path` made absolute (and free of `.`/`..` and symlinks), as text for a script.
+fn absolute(path: &Path, what: &str) -> Result<String> {
+    let abs = std::fs::canonicalize(path)
+        .with_context(|| format!("{what} {}: cannot be resolved", path.display()))?;
+    let s = abs
+        .to_str()
+        .with_context(|| format!("{what} {}: not valid UTF-8", abs.display()))?
+        .to_string();
+    if s.chars()
+        .any(|c| c.is_whitespace() || c.is_control() || c == '%')
+    {
+        bail!(
+            "{what} {s}: contains whitespace or `%`, which Slurm's #SBATCH lines cannot hold; use another path"
+        );
+    }
+    Ok(s)
+}
+
+/// Opens (creates) the experiment directory `dir` of `p`, then writes
+/// `dir/slurm/array.sbatch` and `dir/slurm/report.sbatch` running `binary`.
+pub fn write_scripts(
+    p: &Pipeline,
+    pipeline_file: &Path,
+    dir: &Path,
+    binary: &Path,
+    opts: &SlurmOptions,
+) -> Result<Scripts> {
+    opts.check()?;
+    let all = runs(p);
+    if all.is_empty() {
+        bail!("pipeline `{}` has no runs", p.name);
+    }
+    let pipeline_abs = absolute(pipeline_file, "pipeline file")?;
+    let bin = absolute(binary, "swarmtrace binary")?;
+    // Before anything else is written into it: the array tasks then find an experiment
+    // directory of this pipeline (a directory of another pipeline is refused here).
+    open_experiment(p, Path::new(&pipeline_abs), dir)?;
+    let dir_abs = absolute(dir, "experiment directory")?;
+    let sdir = Path::new(&dir_abs).join("slurm");
+    std::fs::create_dir_all(sdir.join("logs"))
+        .with_context(|| format!("creating {}", sdir.join("logs").display()))?;
+    let tasks: Vec<String> = all
+        .iter()
+        .map(|r| {
+            format!(
+                "task={},treatment={},run={}",
+                r.spec.task.name(),
+                r.spec.treatment.name,
+                r.spec.run
+            )
+        })
+        .collect();
+    let (bin_q, pipe_q, dir_q) = (sh_quote(&bin), sh_quote(&pipeline_abs), sh_quote(&dir_abs));
+    let header = format!(
+        "# Generated by `swarmtrace slurm` ({}) for experiment `{}` (pipeline hash {}).\n\
+         # Paths are absolute: DIR must be on storage that every node sees.\n",
+        created_by(),
+        p.name,
+        p.hash()
+    );
+    let array_path = sdir.join("array.sbatch");
+    let report_path = sdir.join("report.sbatch");
+    let mut table = String::new();
+    for (k, t) in tasks.iter().enumerate() {
+        table += &format!("  {}  # {k}\n", sh_quote(t));
+    }
+    let array = format!(
+        "#!/bin/bash\n\
+         {header}\
+         # One array task per (task, treatment, run): index K runs `swarmtrace run --only RUNS[K]`.\n\
+         # Resubmit failed tasks alone (they resume): sbatch --array=K[,L...] {array_q}\n\
+         # then the report job again: sbatch {report_q}\n\
+         #SBATCH --job-name=swarmtrace-{name}\n\
+         #SBATCH --array=0-{last}\n\
+         {directives}\
+         #SBATCH --chdir={dir_abs}\n\
+         #SBATCH --output={dir_abs}/slurm/logs/%A_%a.out\n\
+         set -euo pipefail\n\
+         RUNS=(\n{table})\n\
+         K=\"${{SLURM_ARRAY_TASK_ID:-}}\"\n\
+         if ! [[ \"$K\" =~ ^[0-9]+$ ]] || [ \"$K\" -ge \"${{#RUNS[@]}}\" ]; then\n\
+         \x20 echo \"array.sbatch: SLURM_ARRAY_TASK_ID '$K' is not an index 0..{last}\" >&2\n\
+         \x20 exit 2\n\
+         fi\n\
+         export RAYON_NUM_THREADS={cpus}\n\
+         echo \"swarmtrace array task $K on $(hostname): ${{RUNS[$K]}}\"\n\
+         exec {bin_q} run {pipe_q} --out {dir_q} --only \"${{RUNS[$K]}}\"\n",
+        array_q = sh_quote(&array_path.to_string_lossy()),
+        report_q = sh_quote(&report_path.to_string_lossy()),
+        name = p.name,
+        last = tasks.len() - 1,
+        directives = opts.directives(),
+        cpus = opts.cpus,
+    );
+    let report = format!(
+        "#!/bin/bash\n\
+         {header}\
+         # Runs after every array task succeeded (sbatch --dependency=afterok:ARRAY_JOB_ID).\n\
+         # Every run is current, so `run` skips them all and rewrites DIR/manifest.json: this\n\
+         # job's manifest is the authoritative one. Then the report, if this binary has it.\n\
+         #SBATCH --job-name=swarmtrace-{name}-report\n\
+         {directives}\
+         #SBATCH --chdir={dir_abs}\n\
+         #SBATCH --output={dir_abs}/slurm/logs/report_%j.out\n\
+         set -euo pipefail\n\
+         export RAYON_NUM_THREADS={cpus}\n\
+         {bin_q} run {pipe_q} --out {dir_q}\n\
+         help=\"$({bin_q} --help)\"\n\
+         if grep -qE '^ +report( |$)' <<<\"$help\"; then\n\
+         \x20 {bin_q} report {dir_q}\n\
+         fi\n",
+        name = p.name,
+        directives = opts.directives(),
+        cpus = opts.cpus,
+    );
+    write_script(&array_path, &array)?;
+    write_script(&report_path, &report)?;
+    Ok(Scripts {
+        array: array_path,
+        report: report_path,
+        tasks,
+    })
+}
+
+fn write_script(path: &Path, text: &str) -> Result<()> {
+    crate::experiment::write_atomic(path, text)?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o755))
+            .with_context(|| format!("{}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Runs `sbatch --parsable ARGS…` and returns the job id it prints.
+fn sbatch(args: &[&str]) -> Result<String> {
+    let out = Command::new("sbatch")
+        .arg("--parsable")
+        .args(args)
+        .output()
+        .context("running sbatch (is Slurm installed and on PATH?)")?;
+    if !out.status.success() {
+        bail!(
+            "sbatch {} failed ({}): {}",
+            args.join(" "),
+            out.status,
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    // `--parsable` prints `JOBID` or `JOBID;CLUSTER`.
+    let text = String::from_utf8_lossy(&out.stdout);
+    let id = text.trim().split(';').next().unwrap_or("").to_string();
+    if id.is_empty() || !id.chars().all(|c| c.is_ascii_digit()) {
+        bail!(
+            "sbatch {}: unexpected output `{}`",
+            args.join(" "),
+            text.trim()
+        );
+    }
+    Ok(id)
+}
+
+/// `swarmtrace slurm`.
+pub fn cli(a: SlurmArgs) -> Result<()> {
+    let p = Pipeline::read(&a.pipeline)?;
+    let dir = a.out.clone().unwrap_or_else(|| default_out(&p));
+    let opts = SlurmOptions {
+        partition: a.partition.clone(),
+        time: a.time.clone(),
+        cpus: a.cpus,
+    };
+    let binary = std::env::current_exe().context("locating the swarmtrace binary")?;
+    let s = write_scripts(&p, &a.pipeline, &dir, &binary, &opts)?;
+    let (array, report) = (s.array.to_string_lossy(), s.report.to_string_lossy());
+    eprintln!(
+        "wrote {array} ({} array tasks, one per (task, treatment, run); the RUNS table in it maps index to run) and {report}",
+        s.tasks.len()
+    );
+    if !a.submit {
+        eprintln!(
+            "submit: JOB=$(sbatch --parsable {array}) && sbatch --dependency=afterok:$JOB {report}"
+        );
+    } else {
+        let job = sbatch(&[&array])?;
+        let dep = format!("--dependency=afterok:{job}");
+        let rjob = sbatch(&[&dep, &report])?;
+        println!("array job {job}");
+        println!("report job {rjob}");
+        eprintln!(
+            "submitted array job {job} ({} tasks) and report job {rjob} (afterok:{job}); logs in {}",
+            s.tasks.len(),
+            s.array.with_file_name("logs").display()
+        );
+    }
+    eprintln!(
+        "failed tasks K,L,... resume when resubmitted alone: JOB=$(sbatch --parsable --array=K,L {array}) && sbatch --dependency=afterok:$JOB {report}"
+    );
+    Ok(())
+}
