@@ -664,7 +664,10 @@ fn load_genomes(reader: &TraceReader, plan: &Plan, path: &Path, sink: &mut Sink)
         let list = list.unwrap_or_default();
         for (i, slot) in out.iter_mut().enumerate() {
             let column = format!("{META_KEY}.genomes[{i}]");
-            match list.get(i).map(|v| serde_json::from_value::<Genome>(v.clone())) {
+            match list
+                .get(i)
+                .map(|v| serde_json::from_value::<Genome>(v.clone()))
+            {
                 Some(Ok(g)) => {
                     let h = g.hash();
                     match plan.genome_hashes.get(i) {
@@ -685,12 +688,7 @@ fn load_genomes(reader: &TraceReader, plan: &Plan, path: &Path, sink: &mut Sink)
                     &column,
                     format!("not a genome: {e}"),
                 )),
-                None => sink.push(hash_finding(
-                    file.clone(),
-                    None,
-                    &column,
-                    "missing".into(),
-                )),
+                None => sink.push(hash_finding(file.clone(), None, &column, "missing".into())),
             }
         }
         return Genomes::Known(out);
@@ -920,18 +918,18 @@ fn check_ids(c: &Cols, plan: &Plan, ctx: &RgCtx, sink: &mut Sink) -> bool {
     let rg = ctx.rg;
     let (i, k) = (rg / plan.sims.max(1), rg % plan.sims.max(1));
     let mut ok = true;
-    if let Some(&want) = plan.individuals.get(i) {
-        if let Some(r) = c.individual.iter().position(|&v| v != want) {
-            ok = false;
-            sink.push(ctx.at(
-                Some(r),
-                "individual",
-                format!(
-                    "{}, expected {want} (row group {rg} is simulation {k} of individual {want} in the metadata's order)",
-                    c.individual[r]
-                ),
-            ));
-        }
+    if let Some(&want) = plan.individuals.get(i)
+        && let Some(r) = c.individual.iter().position(|&v| v != want)
+    {
+        ok = false;
+        sink.push(ctx.at(
+            Some(r),
+            "individual",
+            format!(
+                "{}, expected {want} (row group {rg} is simulation {k} of individual {want} in the metadata's order)",
+                c.individual[r]
+            ),
+        ));
     }
     if let Some(r) = c.sim.iter().position(|&v| v != k as u32) {
         ok = false;
@@ -1262,14 +1260,14 @@ fn check_energy(c: &Cols, ctx: &RgCtx, sink: &mut Sink) {
     let on_station = c.value("s_on_station");
     let s_energy = c.value("s_energy");
     let steps = c.len() / n;
-    for i in 0..n {
-        if energy[i] != ENERGY_MAX as f32 || !c.alive[i] {
+    for (i, (&e0, &a0)) in energy[..n].iter().zip(&c.alive[..n]).enumerate() {
+        if e0 != ENERGY_MAX as f32 || !a0 {
             sink.push(ctx.at(
                 Some(i),
                 "energy",
                 format!(
                     "robot {i} starts with energy {} (alive {}), the model starts at {ENERGY_MAX}, alive",
-                    energy[i], c.alive[i]
+                    e0, a0
                 ),
             ));
         }
@@ -1301,8 +1299,13 @@ fn check_energy(c: &Cols, ctx: &RgCtx, sink: &mut Sink) {
             let (dx, dy) = (c.x[r] as f64 - STATION.0, c.y[r] as f64 - STATION.1);
             let d2 = dx * dx + dy * dy;
             let on = on_station[r] == 1.0;
-            if (on && d2 > r2 + tol2) || (!on && d2 < r2 - tol2) || (on_station[r] != 0.0 && !on)
-            {
+            // 1 on the station, 0 off it (either within the f32 tolerance of its edge).
+            let wrong = if on {
+                d2 > r2 + tol2
+            } else {
+                on_station[r] != 0.0 || d2 < r2 - tol2
+            };
+            if wrong {
                 sink.push(ctx.at(
                     Some(r),
                     "s_on_station",
@@ -1348,7 +1351,8 @@ fn check_energy(c: &Cols, ctx: &RgCtx, sink: &mut Sink) {
                     let v = v.min(ENERGY_MAX);
                     if v <= ENERGY_TOLERANCE {
                         // Death at zero (or within the tolerance of it).
-                        (!next_alive && next == 0.0) || (next_alive && (next - v).abs() <= ENERGY_TOLERANCE)
+                        (!next_alive && next == 0.0)
+                            || (next_alive && (next - v).abs() <= ENERGY_TOLERANCE)
                     } else {
                         next_alive && (next - v).abs() <= ENERGY_TOLERANCE
                     }

@@ -27,10 +27,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+use crate::characterise::io::{CharMeta, CharWriter, SourceInfo};
 use crate::characterise::{
     Canonical, Characterisation, Measure, SimPartial, StateCounts, merge_partials, sim_partials,
 };
-use crate::characterise::io::{CharMeta, CharWriter, SourceInfo};
 use crate::distance::{self, DistanceKind};
 use crate::genome::Genome;
 use crate::neat::{self, GenomeId, Individual, NeatState, Origin, SpeciesId};
@@ -99,7 +99,9 @@ impl From<&Characterisation> for StoredChar {
 impl StoredChar {
     fn to_char(&self) -> Characterisation {
         match self {
-            StoredChar::States(s) => Characterisation::StateCounts(StateCounts { states: s.clone() }),
+            StoredChar::States(s) => {
+                Characterisation::StateCounts(StateCounts { states: s.clone() })
+            }
             StoredChar::Vector(v) => Characterisation::Vector(v.clone()),
         }
     }
@@ -194,7 +196,12 @@ pub struct GenerationSummary {
 /// The condition seed of simulation `k` of generation `g` of run `run` (shared by every
 /// treatment: a paired design).
 pub fn generation_condition(seed: u64, task: Task, run: u32, g: u32, k: u32) -> u64 {
-    stream(seed, Purpose::Conditions, &[task as u64, run as u64, g as u64, k as u64]).next_u64()
+    stream(
+        seed,
+        Purpose::Conditions,
+        &[task as u64, run as u64, g as u64, k as u64],
+    )
+    .next_u64()
 }
 
 /// The condition seed of post-evaluation simulation `k` (the same for every generation,
@@ -231,7 +238,11 @@ fn evaluate(
     let nets: Vec<Network> = genomes.iter().map(|(_, g)| Network::new(g)).collect();
     let sims = conditions.len();
     let keep = traces.is_some();
-    let chunk = if keep { TRACE_CHUNK } else { genomes.len().max(1) };
+    let chunk = if keep {
+        TRACE_CHUNK
+    } else {
+        genomes.len().max(1)
+    };
     let mut out = Evaluation {
         fitness_sims: Vec::with_capacity(genomes.len()),
         chars: Vec::with_capacity(genomes.len()),
@@ -240,7 +251,13 @@ fn evaluate(
     };
     for start in (0..genomes.len()).step_by(chunk) {
         let end = (start + chunk).min(genomes.len());
-        type Unit = (f64, Option<SimPartial>, Option<TraceBatch>, Duration, Duration);
+        type Unit = (
+            f64,
+            Option<SimPartial>,
+            Option<TraceBatch>,
+            Duration,
+            Duration,
+        );
         let units: Vec<Result<Unit, EvolveError>> = (start * sims..end * sims)
             .into_par_iter()
             .map(|u| {
@@ -277,7 +294,8 @@ fn evaluate(
             }
         }
         for i in 0..end - start {
-            out.fitness_sims.push(fitness[i * sims..(i + 1) * sims].to_vec());
+            out.fitness_sims
+                .push(fitness[i * sims..(i + 1) * sims].to_vec());
             out.chars.push(match measure {
                 Some(m) => {
                     let ps: Vec<SimPartial> = partials[i * sims..(i + 1) * sims]
@@ -294,7 +312,11 @@ fn evaluate(
 }
 
 /// The distance matrix of `pop` against `pop ∪ archive`, by the measure's distance.
-pub fn distance_matrix(kind: DistanceKind, pop: &[Characterisation], archive: &[Characterisation]) -> Vec<f64> {
+pub fn distance_matrix(
+    kind: DistanceKind,
+    pop: &[Characterisation],
+    archive: &[Characterisation],
+) -> Vec<f64> {
     match kind {
         DistanceKind::BrayCurtis => {
             let maps = |cs: &[Characterisation]| -> Vec<StateCounts> {
@@ -316,7 +338,8 @@ pub fn distance_matrix(kind: DistanceKind, pop: &[Characterisation], archive: &[
                     })
                     .collect()
             };
-            distance::vector_matrix(kind, &vecs(pop), &vecs(archive)).expect("vectors of one measure have one length")
+            distance::vector_matrix(kind, &vecs(pop), &vecs(archive))
+                .expect("vectors of one measure have one length")
         }
     }
 }
@@ -325,16 +348,27 @@ pub fn distance_matrix(kind: DistanceKind, pop: &[Characterisation], archive: &[
 fn props(kv: Vec<KeyValue>) -> WriterProperties {
     WriterProperties::builder()
         .set_created_by(created_by())
-        .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).expect("zstd level")))
+        .set_compression(Compression::ZSTD(
+            ZstdLevel::try_new(3).expect("zstd level"),
+        ))
         .set_key_value_metadata(Some(kv))
         .build()
 }
 
 /// Writes one record batch as a Parquet file (atomically), with `metadata` under
 /// `swarmtrace.<kind>`.
-fn write_table(path: &Path, kind: &str, schema: SchemaRef, cols: Vec<ArrayRef>, metadata: serde_json::Value) -> Result<(), EvolveError> {
+fn write_table(
+    path: &Path,
+    kind: &str,
+    schema: SchemaRef,
+    cols: Vec<ArrayRef>,
+    metadata: serde_json::Value,
+) -> Result<(), EvolveError> {
     let (file, handle) = AtomicFile::create(path).map_err(stage)?;
-    let kv = vec![KeyValue::new(format!("swarmtrace.{kind}"), metadata.to_string())];
+    let kv = vec![KeyValue::new(
+        format!("swarmtrace.{kind}"),
+        metadata.to_string(),
+    )];
     let rb = RecordBatch::try_new(schema.clone(), cols).map_err(stage)?;
     let mut w = ArrowWriter::try_new(handle, schema, Some(props(kv))).map_err(stage)?;
     w.write(&rb).map_err(stage)?;
@@ -345,8 +379,11 @@ fn write_table(path: &Path, kind: &str, schema: SchemaRef, cols: Vec<ArrayRef>, 
 }
 
 fn list_f64(values: &[Vec<f64>]) -> ArrayRef {
-    let mut b = ListBuilder::new(Float64Builder::new())
-        .with_field(Arc::new(Field::new("item", DataType::Float64, false)));
+    let mut b = ListBuilder::new(Float64Builder::new()).with_field(Arc::new(Field::new(
+        "item",
+        DataType::Float64,
+        false,
+    )));
     for v in values {
         b.values().append_slice(v);
         b.append(true);
@@ -449,7 +486,10 @@ impl Progress for Quiet {
 
 fn hash_file(path: &Path) -> Result<(String, u64), EvolveError> {
     let bytes = std::fs::read(path).map_err(io_err(path))?;
-    Ok((blake3::hash(&bytes).to_hex().to_string(), bytes.len() as u64))
+    Ok((
+        blake3::hash(&bytes).to_hex().to_string(),
+        bytes.len() as u64,
+    ))
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> Result<(), EvolveError> {
@@ -501,18 +541,23 @@ fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunState, Evolve
             )));
         }
         if !resume {
-            return Err(bad("already holds this run; pass --resume to continue it".into()));
+            return Err(bad(
+                "already holds this run; pass --resume to continue it".into()
+            ));
         }
     } else {
         // Our own lock and the temporary files of a run killed before its run.json was
         // written do not make the directory someone else's.
-        let leftover = |name: &str| name == ".lock" || (name.starts_with('.') && name.ends_with(".partial"));
+        let leftover =
+            |name: &str| name == ".lock" || (name.starts_with('.') && name.ends_with(".partial"));
         if resume
             && std::fs::read_dir(dir)
                 .map_err(io_err(dir))?
                 .any(|e| e.map_or(true, |e| !leftover(&e.file_name().to_string_lossy())))
         {
-            return Err(bad("is not a run directory (no run.json); nothing to resume".into()));
+            return Err(bad(
+                "is not a run directory (no run.json); nothing to resume".into(),
+            ));
         }
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         write_json(&run_json, &json!({ "spec_hash": spec_hash, "spec": spec }))?;
@@ -560,7 +605,9 @@ fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunState, Evolve
         let stale = match name.strip_prefix("gen-") {
             Some(rest) => {
                 rest.ends_with(".partial")
-                    || rest.parse::<u32>().is_ok_and(|g| g >= state.next_generation)
+                    || rest
+                        .parse::<u32>()
+                        .is_ok_and(|g| g >= state.next_generation)
             }
             None => name.ends_with(".partial"),
         };
@@ -577,7 +624,12 @@ fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunState, Evolve
 }
 
 /// Runs (or resumes) one run into `dir`. Returns the summaries of the generations run.
-pub fn run(spec: &RunSpec, dir: &Path, resume: bool, progress: &mut dyn Progress) -> Result<Vec<GenerationSummary>, EvolveError> {
+pub fn run(
+    spec: &RunSpec,
+    dir: &Path,
+    resume: bool,
+    progress: &mut dyn Progress,
+) -> Result<Vec<GenerationSummary>, EvolveError> {
     if dir.exists() && !dir.is_dir() {
         return Err(EvolveError::RunDir {
             path: dir.to_path_buf(),
@@ -599,7 +651,11 @@ pub fn run(spec: &RunSpec, dir: &Path, resume: bool, progress: &mut dyn Progress
 
 /// Evaluates, records and reproduces one generation; on return its directory is in place
 /// and `state` (also saved) holds the next generation.
-fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<GenerationSummary, EvolveError> {
+fn generation(
+    spec: &RunSpec,
+    dir: &Path,
+    state: &mut RunState,
+) -> Result<GenerationSummary, EvolveError> {
     let g = state.next_generation;
     let task = spec.task;
     let ev = spec.evaluation;
@@ -636,18 +692,33 @@ fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<Genera
     let conditions: Vec<u64> = (0..ev.sims)
         .map(|k| generation_condition(spec.seed, task, spec.run, g, k))
         .collect();
-    let genomes: Vec<(GenomeId, &Genome)> = state.population.iter().map(|m| (m.id, &m.genome)).collect();
+    let genomes: Vec<(GenomeId, &Genome)> =
+        state.population.iter().map(|m| (m.id, &m.genome)).collect();
     let mut trace_writer = if spec.traces.keeps(g) {
         Some(
-            TraceWriter::create(&tmp.join("traces.parquet"), task, &trace_meta("population", &conditions, &genomes))
-                .map_err(stage)?,
+            TraceWriter::create(
+                &tmp.join("traces.parquet"),
+                task,
+                &trace_meta("population", &conditions, &genomes),
+            )
+            .map_err(stage)?,
         )
     } else {
         None
     };
-    let eval = evaluate(task, &genomes, &conditions, ev.steps, measure, trace_writer.as_mut())?;
+    let eval = evaluate(
+        task,
+        &genomes,
+        &conditions,
+        ev.steps,
+        measure,
+        trace_writer.as_mut(),
+    )?;
     if let Some(mut w) = trace_writer {
-        w.append_metadata(crate::simulate::FITNESS_KEY, serde_json::to_string(&eval.fitness_sims.concat()).expect("floats"));
+        w.append_metadata(
+            crate::simulate::FITNESS_KEY,
+            serde_json::to_string(&eval.fitness_sims.concat()).expect("floats"),
+        );
         w.finish().map_err(stage)?;
     }
     times.simulate = eval.simulate;
@@ -659,7 +730,11 @@ fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<Genera
     // Distances and novelty.
     let t = Instant::now();
     let chars: Vec<Characterisation> = eval.chars.iter().flatten().cloned().collect();
-    let archive_chars: Vec<Characterisation> = state.archive.characterisations().map(StoredChar::to_char).collect();
+    let archive_chars: Vec<Characterisation> = state
+        .archive
+        .characterisations()
+        .map(StoredChar::to_char)
+        .collect();
     let (matrix, novelty) = match measure {
         Some(m) => {
             let d = distance_matrix(m.distance(), &chars, &archive_chars);
@@ -681,7 +756,11 @@ fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<Genera
     if measure.is_some() {
         let ids: Vec<GenomeId> = genomes.iter().map(|(id, _)| *id).collect();
         let stored: Vec<StoredChar> = chars.iter().map(StoredChar::from).collect();
-        let mut rng = stream(spec.seed, Purpose::Archive, &[task as u64, spec.run as u64, g as u64]);
+        let mut rng = stream(
+            spec.seed,
+            Purpose::Archive,
+            &[task as u64, spec.run as u64, g as u64],
+        );
         state
             .archive
             .update(&ids, &stored, g, &spec.novelty, &mut rng)
@@ -695,15 +774,22 @@ fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<Genera
             genome: m.genome.clone(),
         })
         .collect();
-    let mut rng = stream(spec.seed, Purpose::Reproduction, &[task as u64, spec.run as u64, g as u64]);
+    let mut rng = stream(
+        spec.seed,
+        Purpose::Reproduction,
+        &[task as u64, spec.run as u64, g as u64],
+    );
     let mut neat_state = state.neat.clone();
-    let repro = neat::reproduce(&individuals, &score, &mut neat_state, &spec.neat, &mut rng).map_err(stage)?;
+    let repro = neat::reproduce(&individuals, &score, &mut neat_state, &spec.neat, &mut rng)
+        .map_err(stage)?;
     times.reproduce = t.elapsed();
 
     // Post-evaluation of the best (highest fitness, first on ties).
     let t = Instant::now();
     let best = (0..n).fold(0, |b, i| if fitness[i] > fitness[b] { i } else { b });
-    let post_conditions: Vec<u64> = (0..ev.post_sims).map(|k| post_condition(spec.seed, task, k)).collect();
+    let post_conditions: Vec<u64> = (0..ev.post_sims)
+        .map(|k| post_condition(spec.seed, task, k))
+        .collect();
     let champion = [(genomes[best].0, genomes[best].1)];
     let mut post_writer = TraceWriter::create(
         &tmp.join("post-evaluation-traces.parquet"),
@@ -711,8 +797,18 @@ fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<Genera
         &trace_meta("post-evaluation", &post_conditions, &champion),
     )
     .map_err(stage)?;
-    let post = evaluate(task, &champion, &post_conditions, ev.steps, None, Some(&mut post_writer))?;
-    post_writer.append_metadata(crate::simulate::FITNESS_KEY, serde_json::to_string(&post.fitness_sims[0]).expect("floats"));
+    let post = evaluate(
+        task,
+        &champion,
+        &post_conditions,
+        ev.steps,
+        None,
+        Some(&mut post_writer),
+    )?;
+    post_writer.append_metadata(
+        crate::simulate::FITNESS_KEY,
+        serde_json::to_string(&post.fitness_sims[0]).expect("floats"),
+    );
     post_writer.finish().map_err(stage)?;
     let post_f = &post.fitness_sims[0];
     let post_h = harmonic_mean(post_f);
@@ -741,13 +837,31 @@ fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<Genera
                     .map(|m| m.origin.map(|o| format!("{o:?}").to_lowercase()))
                     .collect::<Vec<_>>(),
             )),
-            Arc::new(UInt32Array::from(members.iter().map(|m| m.parent.map(|p| p.0)).collect::<Vec<_>>())),
-            Arc::new(UInt32Array::from(members.iter().map(|m| m.mate.map(|p| p.0)).collect::<Vec<_>>())),
-            Arc::new(UInt32Array::from(repro.species.iter().map(|s: &SpeciesId| s.0).collect::<Vec<_>>())),
+            Arc::new(UInt32Array::from(
+                members
+                    .iter()
+                    .map(|m| m.parent.map(|p| p.0))
+                    .collect::<Vec<_>>(),
+            )),
+            Arc::new(UInt32Array::from(
+                members
+                    .iter()
+                    .map(|m| m.mate.map(|p| p.0))
+                    .collect::<Vec<_>>(),
+            )),
+            Arc::new(UInt32Array::from(
+                repro
+                    .species
+                    .iter()
+                    .map(|s: &SpeciesId| s.0)
+                    .collect::<Vec<_>>(),
+            )),
             list_f64(&eval.fitness_sims),
             Arc::new(Float64Array::from(fitness.clone())),
             Arc::new(Float64Array::from(
-                (0..n).map(|i| novelty.as_ref().map(|v| v[i])).collect::<Vec<_>>(),
+                (0..n)
+                    .map(|i| novelty.as_ref().map(|v| v[i]))
+                    .collect::<Vec<_>>(),
             )),
             Arc::new(Float64Array::from(score.clone())),
         ],
@@ -759,7 +873,9 @@ fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<Genera
         Arc::new(genomes_schema()),
         vec![
             Arc::new(ids()),
-            Arc::new(StringArray::from(genomes.iter().map(|(_, g)| g.to_json()).collect::<Vec<_>>())),
+            Arc::new(StringArray::from(
+                genomes.iter().map(|(_, g)| g.to_json()).collect::<Vec<_>>(),
+            )),
         ],
         gen_meta.clone(),
     )?;
@@ -767,7 +883,8 @@ fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<Genera
         use std::io::Write;
         let p = tmp.join("champion.json");
         let mut f = File::create(&p).map_err(io_err(&p))?;
-        f.write_all(genomes[best].1.to_json().as_bytes()).map_err(io_err(&p))?;
+        f.write_all(genomes[best].1.to_json().as_bytes())
+            .map_err(io_err(&p))?;
         f.write_all(b"\n").map_err(io_err(&p))?;
     }
     write_table(
@@ -784,7 +901,12 @@ fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<Genera
         json!({"generation": g, "condition_seeds": post_conditions, "software": created_by()}),
     )?;
     if let (Some(m), Some(d)) = (measure, &matrix) {
-        let mut w = CharWriter::create(&tmp.join("characterisations.parquet"), m, m.vector_len(task)).map_err(stage)?;
+        let mut w = CharWriter::create(
+            &tmp.join("characterisations.parquet"),
+            m,
+            m.vector_len(task),
+        )
+        .map_err(stage)?;
         for ((id, _), c) in genomes.iter().zip(&chars) {
             w.push(id.0, c).map_err(stage)?;
         }
@@ -792,7 +914,11 @@ fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<Genera
             measure: *m,
             distance: m.distance(),
             task,
-            elements: m.element_names(task).iter().map(|s| s.to_string()).collect(),
+            elements: m
+                .element_names(task)
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
             length: m.vector_len(task),
             individuals: Vec::new(),
             software: created_by(),
@@ -804,14 +930,22 @@ fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<Genera
         })
         .map_err(stage)?;
         let cols = n + archive_before.len();
-        let col_ids: Vec<u32> = genomes.iter().map(|(id, _)| id.0).chain(archive_before.iter().map(|id| id.0)).collect();
+        let col_ids: Vec<u32> = genomes
+            .iter()
+            .map(|(id, _)| id.0)
+            .chain(archive_before.iter().map(|id| id.0))
+            .collect();
         write_table(
             &tmp.join("distances.parquet"),
             "distances",
             Arc::new(crate::distance::command::distances_schema()),
             vec![
-                Arc::new(UInt32Array::from((0..n * cols).map(|c| (c / cols) as u32).collect::<Vec<_>>())),
-                Arc::new(UInt32Array::from((0..n * cols).map(|c| (c % cols) as u32).collect::<Vec<_>>())),
+                Arc::new(UInt32Array::from(
+                    (0..n * cols).map(|c| (c / cols) as u32).collect::<Vec<_>>(),
+                )),
+                Arc::new(UInt32Array::from(
+                    (0..n * cols).map(|c| (c % cols) as u32).collect::<Vec<_>>(),
+                )),
                 Arc::new(Float64Array::from(d.clone())),
             ],
             json!({
@@ -827,8 +961,12 @@ fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<Genera
             Arc::new(archive_schema()),
             vec![
                 Arc::new(UInt32Array::from((0..am.len() as u32).collect::<Vec<_>>())),
-                Arc::new(UInt32Array::from(am.iter().map(|m| m.id.0).collect::<Vec<_>>())),
-                Arc::new(UInt32Array::from(am.iter().map(|m| m.generation).collect::<Vec<_>>())),
+                Arc::new(UInt32Array::from(
+                    am.iter().map(|m| m.id.0).collect::<Vec<_>>(),
+                )),
+                Arc::new(UInt32Array::from(
+                    am.iter().map(|m| m.generation).collect::<Vec<_>>(),
+                )),
             ],
             json!({"generation": g, "after_update": true, "software": created_by()}),
         )?;
@@ -841,11 +979,18 @@ fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Result<Genera
         .map_err(io_err(&tmp))?;
     files.sort();
     for f in files {
-        let file_name = f.file_name().expect("file name").to_string_lossy().into_owned();
+        let file_name = f
+            .file_name()
+            .expect("file name")
+            .to_string_lossy()
+            .into_owned();
         let (h, bytes) = hash_file(&f)?;
         state.manifest.push(ManifestEntry {
             path: format!("{name}/{file_name}"),
-            kind: file_name.trim_end_matches(".parquet").trim_end_matches(".json").to_string(),
+            kind: file_name
+                .trim_end_matches(".parquet")
+                .trim_end_matches(".json")
+                .to_string(),
             blake3: h,
             bytes,
             generation: Some(g),

@@ -38,7 +38,9 @@ pub fn runs(p: &Pipeline) -> Vec<RunRef> {
         let task = &plan.task;
         for t in &p.treatments {
             for r in 0..p.runs {
-                let spec = p.run_spec(*task, &t.name, r).expect("runs of the pipeline exist");
+                let spec = p
+                    .run_spec(*task, &t.name, r)
+                    .expect("runs of the pipeline exist");
                 out.push(RunRef {
                     rel: format!("{}/{}/run-{r}", task.name(), t.name),
                     spec,
@@ -62,12 +64,17 @@ impl Only {
     pub fn parse(s: &str) -> Result<Only> {
         let mut o = Only::default();
         for part in s.split(',') {
-            let (k, v) = part
-                .split_once('=')
-                .with_context(|| format!("--only `{s}`: expected treatment=NAME[,run=I][,task=T]"))?;
+            let (k, v) = part.split_once('=').with_context(|| {
+                format!("--only `{s}`: expected treatment=NAME[,run=I][,task=T]")
+            })?;
             match k {
                 "treatment" => o.treatment = Some(v.to_string()),
-                "run" => o.run = Some(v.parse().with_context(|| format!("--only: run `{v}` is not a number"))?),
+                "run" => {
+                    o.run = Some(
+                        v.parse()
+                            .with_context(|| format!("--only: run `{v}` is not a number"))?,
+                    )
+                }
                 "task" => o.task = Some(crate::cli::parse_task(v)?),
                 _ => bail!("--only `{s}`: unknown key `{k}` (expected treatment, run, task)"),
             }
@@ -76,7 +83,9 @@ impl Only {
     }
 
     fn matches(&self, r: &RunRef) -> bool {
-        self.treatment.as_ref().is_none_or(|t| *t == r.spec.treatment.name)
+        self.treatment
+            .as_ref()
+            .is_none_or(|t| *t == r.spec.treatment.name)
             && self.run.is_none_or(|i| i == r.spec.run)
             && self.task.is_none_or(|t| t == r.spec.task)
     }
@@ -139,7 +148,10 @@ pub fn open_experiment(p: &Pipeline, source: &Path, dir: &Path) -> Result<()> {
             );
         }
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        create_new_atomic(&ej, (serde_json::to_string_pretty(&experiment_json(p))? + "\n").as_bytes())?;
+        create_new_atomic(
+            &ej,
+            (serde_json::to_string_pretty(&experiment_json(p))? + "\n").as_bytes(),
+        )?;
     }
     let found: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(&ej).with_context(|| format!("{}", ej.display()))?,
@@ -178,8 +190,15 @@ fn write_temp(path: &Path, bytes: &[u8]) -> Result<PathBuf> {
     use std::io::Write;
     use std::sync::atomic::{AtomicU64, Ordering};
     static NEXT: AtomicU64 = AtomicU64::new(0);
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.{}-{}.partial", std::process::id(), NEXT.fetch_add(1, Ordering::Relaxed)));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(
+        ".{name}.{}-{}.partial",
+        std::process::id(),
+        NEXT.fetch_add(1, Ordering::Relaxed)
+    ));
     let mut h = std::fs::File::create(&tmp).with_context(|| format!("{}", tmp.display()))?;
     let written = h.write_all(bytes).and_then(|()| h.sync_all());
     if let Err(e) = written {
@@ -205,7 +224,9 @@ fn create_new_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let linked = std::fs::hard_link(&tmp, path);
     let _ = std::fs::remove_file(&tmp);
     match linked {
-        Err(e) if e.kind() != std::io::ErrorKind::AlreadyExists => Err(e).with_context(|| format!("{}", path.display())),
+        Err(e) if e.kind() != std::io::ErrorKind::AlreadyExists => {
+            Err(e).with_context(|| format!("{}", path.display()))
+        }
         _ => Ok(()),
     }
 }
@@ -241,7 +262,12 @@ pub fn run_experiment(
             let mut pr = evolve::command::ConsoleProgress::new(&r.spec, 0);
             evolve::run(&r.spec, &rd, status == RunStatus::Partial, &mut pr)
         } else {
-            evolve::run(&r.spec, &rd, status == RunStatus::Partial, &mut evolve::Quiet)
+            evolve::run(
+                &r.spec,
+                &rd,
+                status == RunStatus::Partial,
+                &mut evolve::Quiet,
+            )
         }
         .with_context(|| format!("run {}", r.rel))?;
         log.push(StageLogEntry {
@@ -258,7 +284,10 @@ pub fn run_experiment(
 fn append_log(dir: &Path, entries: &[StageLogEntry]) -> Result<()> {
     use std::io::Write;
     let path = dir.join("stage-log.jsonl");
-    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(&path)?;
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)?;
     // One write per invocation, so that lines of concurrent `run`s do not interleave.
     let mut text = String::new();
     for e in entries {
@@ -288,7 +317,10 @@ pub fn run_status(spec: &RunSpec, rd: &Path) -> Result<RunStatus> {
     let found: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&rj)?)
         .with_context(|| format!("{}: not valid JSON", rj.display()))?;
     if found["spec_hash"].as_str() != Some(spec.hash().as_str()) {
-        bail!("{}: holds a run of another pipeline or parameters", rd.display());
+        bail!(
+            "{}: holds a run of another pipeline or parameters",
+            rd.display()
+        );
     }
     let m = rd.join("manifest.json");
     if m.exists() {
@@ -340,7 +372,10 @@ pub fn write_manifest(p: &Pipeline, dir: &Path) -> Result<()> {
         let bytes = std::fs::read(&path)?;
         artefacts.push(ExperimentArtefact {
             path: name.into(),
-            kind: name.trim_end_matches(".json").trim_end_matches(".toml").into(),
+            kind: name
+                .trim_end_matches(".json")
+                .trim_end_matches(".toml")
+                .into(),
             stage: "pipeline".into(),
             blake3: blake3::hash(&bytes).to_hex().to_string(),
             bytes: bytes.len() as u64,
@@ -394,7 +429,10 @@ pub fn write_manifest(p: &Pipeline, dir: &Path) -> Result<()> {
         "runs": run_table,
         "artefacts": artefacts,
     });
-    write_atomic(&dir.join("manifest.json"), &(serde_json::to_string_pretty(&manifest)? + "\n"))
+    write_atomic(
+        &dir.join("manifest.json"),
+        &(serde_json::to_string_pretty(&manifest)? + "\n"),
+    )
 }
 
 /// A problem found by [`verify`].
@@ -412,8 +450,8 @@ pub fn verify(dir: &Path) -> Result<(usize, Vec<Mismatch>)> {
     let mpath = dir.join("manifest.json");
     let text = std::fs::read_to_string(&mpath)
         .with_context(|| format!("{}: no experiment manifest", mpath.display()))?;
-    let m: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", mpath.display()))?;
+    let m: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not valid JSON", mpath.display()))?;
     let arts: Vec<ExperimentArtefact> = serde_json::from_value(m["artefacts"].clone())
         .with_context(|| format!("{}: malformed artefact list", mpath.display()))?;
     let mut bad = Vec::new();
@@ -468,7 +506,10 @@ fn genome_of(gen_dir: &Path, id: u32) -> Result<crate::genome::Genome> {
             .with_context(|| format!("{}: no genome column", path.display()))?;
         for i in 0..ids.len() {
             if ids.value(i) == id {
-                return Ok(crate::genome::Genome::from_json(gs.value(i), &path.display().to_string())?);
+                return Ok(crate::genome::Genome::from_json(
+                    gs.value(i),
+                    &path.display().to_string(),
+                )?);
             }
         }
     }
@@ -495,13 +536,19 @@ pub struct Replay {
 /// and compares rows and fitness bit for bit.
 pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
     use crate::rng::{Purpose, stream};
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json"))?)?;
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json"))?)?;
     let arts: Vec<ExperimentArtefact> = serde_json::from_value(m["artefacts"].clone())?;
     let traces: Vec<&ExperimentArtefact> = arts.iter().filter(|a| a.stage == "simulate").collect();
     if traces.is_empty() {
         bail!("{}: the manifest lists no traces to replay", dir.display());
     }
-    let seed = u64::from_str_radix(&m["pipeline_hash"].as_str().unwrap_or("0")[..16.min(m["pipeline_hash"].as_str().unwrap_or("0").len())], 16).unwrap_or(0);
+    let seed = u64::from_str_radix(
+        &m["pipeline_hash"].as_str().unwrap_or("0")
+            [..16.min(m["pipeline_hash"].as_str().unwrap_or("0").len())],
+        16,
+    )
+    .unwrap_or(0);
     let mut rng = stream(seed, Purpose::Replay, &[]);
     let mut out = Vec::new();
     for _ in 0..n {
@@ -512,10 +559,16 @@ pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
         let md = reader.metadata().clone();
         let task = reader.task();
         let sims = md["sims"].as_u64().context("trace metadata has no sims")? as usize;
-        let steps = md["steps"].as_u64().context("trace metadata has no steps")? as u32;
+        let steps = md["steps"]
+            .as_u64()
+            .context("trace metadata has no steps")? as u32;
         let (i, k) = (rg / sims, rg % sims);
-        let ind = md["individuals"][i].as_u64().context("trace metadata has no individuals")? as u32;
-        let cond = md["condition_seeds"][k].as_u64().context("trace metadata has no condition seeds")?;
+        let ind = md["individuals"][i]
+            .as_u64()
+            .context("trace metadata has no individuals")? as u32;
+        let cond = md["condition_seeds"][k]
+            .as_u64()
+            .context("trace metadata has no condition seeds")?;
         let gen_dir = path.parent().expect("trace in a generation directory");
         let genome = genome_of(gen_dir, ind)?;
         let recorded = reader.read_row_group(rg)?;
@@ -532,8 +585,16 @@ pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
         let f = task.fitness(&fresh);
         let problem = if fresh != recorded {
             Some("re-simulated rows differ from the recorded rows".to_string())
-        } else if stored_fitness.as_ref().and_then(|v| v.get(rg)).map(|x| x.to_bits()) != Some(f.to_bits()) {
-            Some(format!("fitness {f} differs from the recorded {:?}", stored_fitness.and_then(|v| v.get(rg).copied())))
+        } else if stored_fitness
+            .as_ref()
+            .and_then(|v| v.get(rg))
+            .map(|x| x.to_bits())
+            != Some(f.to_bits())
+        {
+            Some(format!(
+                "fitness {f} differs from the recorded {:?}",
+                stored_fitness.and_then(|v| v.get(rg).copied())
+            ))
         } else {
             None
         };
@@ -554,7 +615,11 @@ fn parquet_fitness(path: &Path) -> Result<Option<Vec<f64>>> {
     use parquet::file::reader::FileReader;
     let kv = r.metadata().file_metadata().key_value_metadata();
     Ok(kv
-        .and_then(|kv| kv.iter().find(|k| k.key == crate::simulate::FITNESS_KEY).and_then(|k| k.value.clone()))
+        .and_then(|kv| {
+            kv.iter()
+                .find(|k| k.key == crate::simulate::FITNESS_KEY)
+                .and_then(|k| k.value.clone())
+        })
         .and_then(|v| serde_json::from_str(&v).ok()))
 }
 
@@ -608,15 +673,25 @@ pub fn verify_cli(a: VerifyArgs) -> Result<()> {
         eprintln!("MISMATCH {}: {}", b.path, b.what);
     }
     let mut failed = !bad.is_empty();
-    println!("{}: {n} artefacts checked, {} mismatch(es)", a.dir.display(), bad.len());
+    println!(
+        "{}: {n} artefacts checked, {} mismatch(es)",
+        a.dir.display(),
+        bad.len()
+    );
     if let Some(k) = a.replay {
         let reps = replay(&a.dir, k)?;
         for r in &reps {
             match &r.problem {
-                None => println!("replay {} row group {} (individual {}, sim {}): identical", r.path, r.row_group, r.individual, r.sim),
+                None => println!(
+                    "replay {} row group {} (individual {}, sim {}): identical",
+                    r.path, r.row_group, r.individual, r.sim
+                ),
                 Some(p) => {
                     failed = true;
-                    eprintln!("REPLAY MISMATCH {} row group {} (individual {}, sim {}): {p}", r.path, r.row_group, r.individual, r.sim);
+                    eprintln!(
+                        "REPLAY MISMATCH {} row group {} (individual {}, sim {}): {p}",
+                        r.path, r.row_group, r.individual, r.sim
+                    );
                 }
             }
         }

@@ -77,7 +77,9 @@ pub fn export(cfg: &ExportConfig) -> Result<ExportReport> {
     let reader = TraceReader::open(&cfg.trace)?;
     let task = reader.task();
     let md = reader.metadata().clone();
-    let sims = md["sims"].as_u64().context("trace metadata has no `sims`")? as usize;
+    let sims = md["sims"]
+        .as_u64()
+        .context("trace metadata has no `sims`")? as usize;
     let individuals: Vec<u32> = match md.get("individuals") {
         Some(v) => serde_json::from_value(v.clone()).context("trace metadata `individuals`")?,
         None => vec![0],
@@ -205,7 +207,12 @@ pub fn write_mcap(
             data,
         )
     };
-    put(&mut w, arena_ch, 0, arena_scene(task).to_string().as_bytes())?;
+    put(
+        &mut w,
+        arena_ch,
+        0,
+        arena_scene(task).to_string().as_bytes(),
+    )?;
     let steps = rows.len() / n;
     let mut text = String::new();
     for t in 0..steps {
@@ -421,7 +428,10 @@ pub struct ExportMcapArgs {
 pub fn cli(a: ExportMcapArgs) -> Result<()> {
     let out: &Path = &a.out;
     if out.is_dir() {
-        bail!("--out {}: is a directory, expected a .mcap file path", out.display());
+        bail!(
+            "--out {}: is a directory, expected a .mcap file path",
+            out.display()
+        );
     }
     let r = export(&ExportConfig {
         trace: a.trace.clone(),

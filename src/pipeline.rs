@@ -280,9 +280,13 @@ pub struct RunSpec {
 impl RunSpec {
     /// blake3 of the canonical JSON of the spec.
     pub fn hash(&self) -> String {
-        blake3::hash(serde_json::to_string(self).expect("spec serialises").as_bytes())
-            .to_hex()
-            .to_string()
+        blake3::hash(
+            serde_json::to_string(self)
+                .expect("spec serialises")
+                .as_bytes(),
+        )
+        .to_hex()
+        .to_string()
     }
 }
 
@@ -307,9 +311,13 @@ impl Pipeline {
 
     /// blake3 of the canonical JSON of the validated pipeline.
     pub fn hash(&self) -> String {
-        blake3::hash(serde_json::to_string(self).expect("pipeline serialises").as_bytes())
-            .to_hex()
-            .to_string()
+        blake3::hash(
+            serde_json::to_string(self)
+                .expect("pipeline serialises")
+                .as_bytes(),
+        )
+        .to_hex()
+        .to_string()
     }
 
     /// The treatment called `name`.
@@ -366,7 +374,10 @@ impl PipelineFile {
             what,
         };
         if self.name.is_empty() || self.name.contains(['/', '\\']) {
-            return Err(bad("name", "must be a non-empty name without slashes".into()));
+            return Err(bad(
+                "name",
+                "must be a non-empty name without slashes".into(),
+            ));
         }
         if self.runs == 0 {
             return Err(bad("runs", "must be at least 1".into()));
@@ -380,10 +391,16 @@ impl PipelineFile {
                 )
             })?;
             if spec.generations == 0 {
-                return Err(bad(&format!("tasks.{name}.generations"), "must be at least 1".into()));
+                return Err(bad(
+                    &format!("tasks.{name}.generations"),
+                    "must be at least 1".into(),
+                ));
             }
             if spec.steps == Some(0) {
-                return Err(bad(&format!("tasks.{name}.steps"), "must be at least 1".into()));
+                return Err(bad(
+                    &format!("tasks.{name}.steps"),
+                    "must be at least 1".into(),
+                ));
             }
             tasks.push(TaskPlan {
                 task,
@@ -428,7 +445,10 @@ impl PipelineFile {
             let unused = |fields: &[(&str, bool)], measure: &str| -> Result<(), PipelineError> {
                 for (f, given) in fields {
                     if *given {
-                        return Err(bad(&key(f), format!("does not apply to measure `{measure}`")));
+                        return Err(bad(
+                            &key(f),
+                            format!("does not apply to measure `{measure}`"),
+                        ));
                     }
                 }
                 Ok(())
@@ -453,7 +473,8 @@ impl PipelineFile {
                         "average-state",
                     )?;
                     let w = t.windows.unwrap_or(AverageStateParams::default().windows);
-                    if let Some(plan) = tasks.iter().find(|p| w == 0 || !p.steps.is_multiple_of(w)) {
+                    if let Some(plan) = tasks.iter().find(|p| w == 0 || !p.steps.is_multiple_of(w))
+                    {
                         return Err(bad(
                             &key("windows"),
                             format!(
@@ -479,12 +500,15 @@ impl PipelineFile {
                 other => {
                     return Err(bad(
                         &key("measure"),
-                        format!("`{other}`: expected state-count, average-state, domain or fitness"),
+                        format!(
+                            "`{other}`: expected state-count, average-state, domain or fitness"
+                        ),
                     ));
                 }
             };
             if let Some(m) = &measure {
-                m.validate().map_err(|e| bad(&format!("treatments.{name}"), e.to_string()))?;
+                m.validate()
+                    .map_err(|e| bad(&format!("treatments.{name}"), e.to_string()))?;
             }
             treatments.push(Treatment {
                 name: name.clone(),
@@ -557,9 +581,20 @@ measure = "fitness"
         assert_eq!(p.neat.population, 10);
         assert_eq!(p.hash(), parse(GOOD).unwrap().hash());
         let spec = p.run_spec(Task::Aggregation, "SC", 1).unwrap();
-        assert_ne!(spec.hash(), p.run_spec(Task::Aggregation, "SC", 0).unwrap().hash());
-        assert!(p.run_spec(Task::Aggregation, "XX", 0).unwrap_err().contains("unknown treatment"));
-        assert!(p.run_spec(Task::Aggregation, "SC", 2).unwrap_err().contains("out of range"));
+        assert_ne!(
+            spec.hash(),
+            p.run_spec(Task::Aggregation, "SC", 0).unwrap().hash()
+        );
+        assert!(
+            p.run_spec(Task::Aggregation, "XX", 0)
+                .unwrap_err()
+                .contains("unknown treatment")
+        );
+        assert!(
+            p.run_spec(Task::Aggregation, "SC", 2)
+                .unwrap_err()
+                .contains("out of range")
+        );
         assert!(p.run_spec(Task::ResourceSharing, "SC", 0).is_err());
     }
 
@@ -567,16 +602,34 @@ measure = "fitness"
     fn bad_files_name_the_key() {
         let cases = [
             (GOOD.replace("runs = 2", "runs = 2\nbogus = 1"), "bogus"),
-            (GOOD.replace("windows = 10", "windows = 7"), "treatments.AS-10.windows"),
+            (
+                GOOD.replace("windows = 10", "windows = 7"),
+                "treatments.AS-10.windows",
+            ),
             (GOOD.replace("k = 2", "k = 1"), "treatments.SC"),
-            (GOOD.replace("population = 10", "population = 1"), "neat.population"),
-            (GOOD.replace("[evaluation]", "[novelty]\nrho = 1.5\n[evaluation]"), "rho"),
+            (
+                GOOD.replace("population = 10", "population = 1"),
+                "neat.population",
+            ),
+            (
+                GOOD.replace("[evaluation]", "[novelty]\nrho = 1.5\n[evaluation]"),
+                "rho",
+            ),
             (GOOD.replace("[novelty]", "") + "[novelty]\nk = 0\n", "k"),
-            (GOOD.replace("[treatments.Fit]", "[treatments.SC]"), "duplicate"),
+            (
+                GOOD.replace("[treatments.Fit]", "[treatments.SC]"),
+                "duplicate",
+            ),
             (GOOD.replace("\"every:5\"", "\"sometimes\""), "traces"),
-            (GOOD.replace("measure = \"fitness\"", "measure = \"fitness\"\nk = 3"), "Fit.k"),
+            (
+                GOOD.replace("measure = \"fitness\"", "measure = \"fitness\"\nk = 3"),
+                "Fit.k",
+            ),
             (GOOD.replace("steps = 100", "steps = 0"), "evaluation.steps"),
-            (GOOD.replace("[tasks.aggregation]", "[tasks.foraging]"), "tasks.foraging"),
+            (
+                GOOD.replace("[tasks.aggregation]", "[tasks.foraging]"),
+                "tasks.foraging",
+            ),
             ("name = \"t\"\nseed = [".to_string(), "line"),
         ];
         for (text, needle) in cases {

@@ -58,13 +58,19 @@ struct Cache {
 }
 
 fn hash_bytes(path: &Path) -> Result<String> {
-    Ok(blake3::hash(&std::fs::read(path).with_context(|| format!("{}", path.display()))?)
-        .to_hex()
-        .to_string())
+    Ok(
+        blake3::hash(&std::fs::read(path).with_context(|| format!("{}", path.display()))?)
+            .to_hex()
+            .to_string(),
+    )
 }
 
 /// Runs the recomputation; returns the stage records of this invocation.
-pub fn recharacterise(run_dir: &Path, cfg_measure: &crate::characterise::Measure, out: &Path) -> Result<Vec<StageRecord>> {
+pub fn recharacterise(
+    run_dir: &Path,
+    cfg_measure: &crate::characterise::Measure,
+    out: &Path,
+) -> Result<Vec<StageRecord>> {
     if !run_dir.join("run.json").exists() {
         bail!("{}: not a run directory (no run.json)", run_dir.display());
     }
@@ -87,13 +93,20 @@ pub fn recharacterise(run_dir: &Path, cfg_measure: &crate::characterise::Measure
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let cache_path = out.join("cache.json");
     let mut cache: Cache = match std::fs::read_to_string(&cache_path) {
-        Ok(t) => serde_json::from_str(&t).with_context(|| format!("{}: unreadable cache", cache_path.display()))?,
+        Ok(t) => serde_json::from_str(&t)
+            .with_context(|| format!("{}: unreadable cache", cache_path.display()))?,
         Err(_) => Cache::default(),
     };
-    let params = serde_json::json!({"measure": cfg_measure.name(), "params": cfg_measure.params_json()}).to_string();
+    let params =
+        serde_json::json!({"measure": cfg_measure.name(), "params": cfg_measure.params_json()})
+            .to_string();
     let mut records = Vec::new();
     for g in gens {
-        let name = g.file_name().expect("dir name").to_string_lossy().into_owned();
+        let name = g
+            .file_name()
+            .expect("dir name")
+            .to_string_lossy()
+            .into_owned();
         let od = out.join(&name);
         std::fs::create_dir_all(&od)?;
         let trace = g.join("traces.parquet");
@@ -118,7 +131,10 @@ pub fn recharacterise(run_dir: &Path, cfg_measure: &crate::characterise::Measure
                 measure: *cfg_measure,
                 out: out.join(&chars_rel),
             })?;
-            cache.outputs.insert(chars_rel.clone(), (ck.clone(), hash_bytes(&out.join(&chars_rel))?));
+            cache.outputs.insert(
+                chars_rel.clone(),
+                (ck.clone(), hash_bytes(&out.join(&chars_rel))?),
+            );
             "ran"
         };
         records.push(StageRecord {
@@ -132,7 +148,10 @@ pub fn recharacterise(run_dir: &Path, cfg_measure: &crate::characterise::Measure
             "skipped"
         } else {
             crate::distance::command::run(&out.join(&chars_rel), None, &out.join(&dist_rel))?;
-            cache.outputs.insert(dist_rel.clone(), (dk.clone(), hash_bytes(&out.join(&dist_rel))?));
+            cache.outputs.insert(
+                dist_rel.clone(),
+                (dk.clone(), hash_bytes(&out.join(&dist_rel))?),
+            );
             "ran"
         };
         records.push(StageRecord {

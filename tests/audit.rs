@@ -5,8 +5,8 @@
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use arrow_array::{Array, ArrayRef, Float32Array, RecordBatch, StringArray, UInt32Array};
 use parquet::arrow::ArrowWriter;
@@ -124,17 +124,10 @@ fn read_groups(path: &Path) -> (Vec<RecordBatch>, Vec<KeyValue>) {
 
 /// Rewrites a trace, one row group per batch, with the same schema and metadata.
 fn write_groups(path: &Path, task: Task, groups: &[RecordBatch], kv: Vec<KeyValue>) {
-    let kv: Vec<KeyValue> = kv
-        .into_iter()
-        .filter(|k| k.key != "ARROW:schema")
-        .collect();
+    let kv: Vec<KeyValue> = kv.into_iter().filter(|k| k.key != "ARROW:schema").collect();
     let props = writer_properties(task, kv);
-    let mut w = ArrowWriter::try_new(
-        File::create(path).unwrap(),
-        groups[0].schema(),
-        Some(props),
-    )
-    .unwrap();
+    let mut w =
+        ArrowWriter::try_new(File::create(path).unwrap(), groups[0].schema(), Some(props)).unwrap();
     for g in groups {
         w.write(g).unwrap();
         w.flush().unwrap();
@@ -145,7 +138,11 @@ fn write_groups(path: &Path, task: Task, groups: &[RecordBatch], kv: Vec<KeyValu
 /// Replaces column `name` of `rb` by `f(old)`.
 fn with_f32(rb: &RecordBatch, name: &str, f: impl Fn(&mut Vec<f32>)) -> RecordBatch {
     let i = rb.schema().index_of(name).unwrap();
-    let a = rb.column(i).as_any().downcast_ref::<Float32Array>().unwrap();
+    let a = rb
+        .column(i)
+        .as_any()
+        .downcast_ref::<Float32Array>()
+        .unwrap();
     let mut v = a.values().to_vec();
     f(&mut v);
     let mut cols: Vec<ArrayRef> = rb.columns().to_vec();
@@ -163,7 +160,11 @@ fn untouched_traces_and_runs_pass_with_replay() {
     simulate("resource-sharing", "random:4", "2", "2500", &rs);
     for p in [&agg, &rs] {
         let o = run_ok(&["audit", p.to_str().unwrap(), "--replay"]);
-        assert!(text(&o.stdout).contains("0 problem(s)"), "{}", text(&o.stdout));
+        assert!(
+            text(&o.stdout).contains("0 problem(s)"),
+            "{}",
+            text(&o.stdout)
+        );
         let o = run_ok(&["audit", p.to_str().unwrap(), "--json"]);
         let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(j["ok"], true);
@@ -207,8 +208,14 @@ fn a_changed_value_is_found() {
     write_groups(&t, Task::Aggregation, &g, kv.clone());
     let err = audit_fails(&[t.to_str().unwrap()]);
     assert!(err.contains("row group 2, row 7 (file row"), "{err}");
-    assert!(err.contains("column `s_wall_3`: 1.5 is outside [0, 1]"), "{err}");
-    assert!(err.contains("row group 0, row 9 (file row 9), column `e_left`: is NaN"), "{err}");
+    assert!(
+        err.contains("column `s_wall_3`: 1.5 is outside [0, 1]"),
+        "{err}"
+    );
+    assert!(
+        err.contains("row group 0, row 9 (file row 9), column `e_left`: is NaN"),
+        "{err}"
+    );
     // A sensor value within range: only re-simulation can tell.
     let mut g = groups.clone();
     g[1] = with_f32(&groups[1], "s_robot_2", |v| v[33] = 0.25);
@@ -216,7 +223,10 @@ fn a_changed_value_is_found() {
     write_groups(&t, Task::Aggregation, &g, kv.clone());
     let err = audit_fails(&[t.to_str().unwrap(), "--replay"]);
     assert!(err.contains("row group 1, row 33"), "{err}");
-    assert!(err.contains("column `s_robot_2`: recorded 0.25, re-simulated"), "{err}");
+    assert!(
+        err.contains("column `s_robot_2`: recorded 0.25, re-simulated"),
+        "{err}"
+    );
     // The last positions: the recorded fitness no longer matches.
     let mut g = groups.clone();
     g[0] = with_f32(&groups[0], "y", |v| {
@@ -255,10 +265,7 @@ fn a_dropped_row_is_found() {
     simulate("aggregation", "random:3", "3", "100", &src);
     let (groups, kv) = read_groups(&src);
     // Row group 1 without its row 100: written as two batches into one row group.
-    let kv: Vec<KeyValue> = kv
-        .into_iter()
-        .filter(|k| k.key != "ARROW:schema")
-        .collect();
+    let kv: Vec<KeyValue> = kv.into_iter().filter(|k| k.key != "ARROW:schema").collect();
     let t = d.path("t.parquet");
     let props = writer_properties(Task::Aggregation, kv);
     let mut w =
@@ -274,8 +281,14 @@ fn a_dropped_row_is_found() {
     }
     w.close().unwrap();
     let err = audit_fails(&[t.to_str().unwrap()]);
-    assert!(err.contains("row group 1, row 100 (file row 800), column `robot`"), "{err}");
-    assert!(err.contains("699 rows, 100 steps × 7 robots = 700 expected"), "{err}");
+    assert!(
+        err.contains("row group 1, row 100 (file row 800), column `robot`"),
+        "{err}"
+    );
+    assert!(
+        err.contains("699 rows, 100 steps × 7 robots = 700 expected"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -288,8 +301,14 @@ fn a_shuffled_row_group_order_is_found() {
     let t = d.path("t.parquet");
     write_groups(&t, Task::Aggregation, &groups, kv);
     let err = audit_fails(&[t.to_str().unwrap()]);
-    assert!(err.contains("row group 0, row 0 (file row 0), column `sim`: 2, expected 0"), "{err}");
-    assert!(err.contains("row group 2, row 0 (file row 1400), column `sim`: 0, expected 2"), "{err}");
+    assert!(
+        err.contains("row group 0, row 0 (file row 0), column `sim`: 2, expected 0"),
+        "{err}"
+    );
+    assert!(
+        err.contains("row group 2, row 0 (file row 1400), column `sim`: 0, expected 2"),
+        "{err}"
+    );
 }
 
 /// Rewrites the `genomes.parquet` of a generation with one weight of genome `id` changed.
@@ -312,14 +331,12 @@ fn tamper_genomes(path: &Path, id: u32) {
         .collect();
     let cols: Vec<ArrayRef> = vec![rb.column(0).clone(), Arc::new(StringArray::from(texts))];
     let out = RecordBatch::try_new(rb.schema(), cols).unwrap();
-    let kv: Vec<KeyValue> = kv
-        .into_iter()
-        .filter(|k| k.key != "ARROW:schema")
-        .collect();
+    let kv: Vec<KeyValue> = kv.into_iter().filter(|k| k.key != "ARROW:schema").collect();
     let props = WriterProperties::builder()
         .set_key_value_metadata(Some(kv))
         .build();
-    let mut w = ArrowWriter::try_new(File::create(path).unwrap(), rb.schema(), Some(props)).unwrap();
+    let mut w =
+        ArrowWriter::try_new(File::create(path).unwrap(), rb.schema(), Some(props)).unwrap();
     w.write(&out).unwrap();
     w.close().unwrap();
 }
@@ -355,7 +372,10 @@ fn a_changed_genome_is_found() {
     let t = d.path("hash.parquet");
     write_groups(&t, Task::Aggregation, &groups, change(false));
     let err = audit_fails(&[t.to_str().unwrap()]);
-    assert!(err.contains("column `swarmtrace.trace.genomes[0]`: genome hashes to"), "{err}");
+    assert!(
+        err.contains("column `swarmtrace.trace.genomes[0]`: genome hashes to"),
+        "{err}"
+    );
     // Genome and hash changed together: the re-simulated rows differ.
     let t = d.path("rehash.parquet");
     write_groups(&t, Task::Aggregation, &groups, change(true));
@@ -382,6 +402,12 @@ fn a_changed_genome_is_found() {
     };
     tamper_genomes(&gen_dir.join("genomes.parquet"), ids[1]);
     let err = audit_fails(&[trace.to_str().unwrap()]);
-    assert!(err.contains("genomes.parquet: row 1, column `genome`"), "{err}");
-    assert!(err.contains(&format!("genome {} hashes to", ids[1])), "{err}");
+    assert!(
+        err.contains("genomes.parquet: row 1, column `genome`"),
+        "{err}"
+    );
+    assert!(
+        err.contains(&format!("genome {} hashes to", ids[1])),
+        "{err}"
+    );
 }

@@ -97,24 +97,32 @@ fn write_trace(path: &Path, task: Task, steps: u32, sims: u32, batches: &[TraceB
     w.close().unwrap();
 }
 
+/// The Python interpreter with pyarrow: `SWARMTRACE_PYTHON` when set (as `.ci/run` sets
+/// it), else the crate's `.venv`. Fails the test, never skips it, when neither works.
 fn python() -> PathBuf {
-    let candidates = [
-        std::env::var_os("SWARMTRACE_PYTHON").map(PathBuf::from),
-        Some(Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python")),
-    ];
-    for c in candidates.into_iter().flatten() {
-        let ok = Command::new(&c)
+    let works = |p: &Path| {
+        Command::new(p)
             .args(["-c", "import pyarrow"])
             .output()
-            .is_ok_and(|o| o.status.success());
-        if ok {
-            return c;
-        }
+            .is_ok_and(|o| o.status.success())
+    };
+    if let Some(p) = std::env::var_os("SWARMTRACE_PYTHON").map(PathBuf::from) {
+        assert!(
+            works(&p),
+            "SWARMTRACE_PYTHON={} cannot import pyarrow; run `bash .ci/run` (it creates .venv \
+             from .ci/requirements.txt)",
+            p.display()
+        );
+        return p;
     }
-    panic!(
-        "no Python with pyarrow: set SWARMTRACE_PYTHON or run `bash .ci/run` (it creates \
-         .venv from .ci/requirements.txt)"
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    assert!(
+        works(&venv),
+        "no Python with pyarrow: SWARMTRACE_PYTHON is unset and {} cannot import pyarrow; run \
+         `bash .ci/run` (it creates .venv from .ci/requirements.txt)",
+        venv.display()
     );
+    venv
 }
 
 struct Traces {

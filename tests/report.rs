@@ -14,7 +14,8 @@ const BIN: &str = env!("CARGO_BIN_EXE_swarmtrace");
 struct Tmp(PathBuf);
 impl Tmp {
     fn new(name: &str) -> Tmp {
-        let p = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("report-{name}-{}", std::process::id()));
+        let p = Path::new(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("report-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&p);
         std::fs::create_dir_all(&p).unwrap();
         Tmp(p)
@@ -51,10 +52,16 @@ fn failed(o: &Output) -> String {
 fn smoke_experiment() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("report-smoke-{}", std::process::id()));
+        let d = Path::new(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("report-smoke-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         let pipeline = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/smoke.toml");
-        ok(&swarmtrace(&["run", pipeline.to_str().unwrap(), "--out", d.to_str().unwrap()]));
+        ok(&swarmtrace(&[
+            "run",
+            pipeline.to_str().unwrap(),
+            "--out",
+            d.to_str().unwrap(),
+        ]));
         let _ = std::fs::remove_dir_all(d.join("report"));
         d
     })
@@ -85,7 +92,10 @@ fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
         .unwrap()
         .map(|e| {
             let p = e.unwrap().path();
-            (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap())
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
         })
         .collect()
 }
@@ -94,9 +104,20 @@ fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
 fn csv(path: &Path) -> Vec<BTreeMap<String, String>> {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
-    let header: Vec<String> = lines.next().unwrap().split(',').map(str::to_string).collect();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_string)
+        .collect();
     lines
-        .map(|l| header.iter().cloned().zip(l.split(',').map(str::to_string)).collect())
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(str::to_string))
+                .collect()
+        })
         .collect()
 }
 
@@ -108,7 +129,10 @@ fn the_smoke_report_has_every_figure_table_and_csv() {
     let t = Tmp::new("full");
     let exp = smoke_copy(&t, "exp");
     let out = ok(&swarmtrace(&["report", exp.to_str().unwrap()]));
-    assert!(out.contains("index.html") && out.contains("0 incomplete"), "{out}");
+    assert!(
+        out.contains("index.html") && out.contains("0 incomplete"),
+        "{out}"
+    );
     let rep = exp.join("report");
     let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
     for task in TASKS {
@@ -118,12 +142,31 @@ fn the_smoke_report_has_every_figure_table_and_csv() {
             format!("id=\"fig-{task}-curves\""),
             format!("id=\"summary-{task}\""),
             format!("id=\"mwu-{task}\""),
-            format!("id=\"fig-{task}-0-sc-state-counts\""),
         ] {
             assert!(html.contains(&id), "missing {id}");
         }
+        // The state-count figure of SC (the id carries the treatment's index).
+        let sc_fig = format!("id=\"fig-{task}-");
+        assert_eq!(
+            html.match_indices(&sc_fig)
+                .filter(|(i, _)| html[*i..]
+                    .split('"')
+                    .nth(1)
+                    .unwrap()
+                    .ends_with("-sc-state-counts"))
+                .count(),
+            1,
+            "{task}: one state-count figure"
+        );
     }
-    for id in ["id=\"state-counts\"", "id=\"runs\"", "id=\"methods\"", "id=\"provenance\"", "id=\"data\"", "id=\"status\""] {
+    for id in [
+        "id=\"state-counts\"",
+        "id=\"runs\"",
+        "id=\"methods\"",
+        "id=\"provenance\"",
+        "id=\"data\"",
+        "id=\"status\"",
+    ] {
         assert!(html.contains(id), "missing {id}");
     }
     // Two tasks × (boxplots, curves, state counts of SC).
@@ -135,15 +178,34 @@ fn the_smoke_report_has_every_figure_table_and_csv() {
     assert_eq!(html.matches(">generation 3</text>").count(), 2);
     // Provenance: pipeline, hash, seed, software, manifest hash.
     let ej: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(exp.join("experiment.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(exp.join("experiment.json")).unwrap())
+            .unwrap();
     assert!(html.contains(ej["pipeline_hash"].as_str().unwrap()));
     assert!(html.contains(&format!("swarmtrace {}", env!("CARGO_PKG_VERSION"))));
     assert!(html.contains("<dt>experiment seed</dt><dd>7</dd>"));
-    let manifest = blake3::hash(&std::fs::read(exp.join("manifest.json")).unwrap()).to_hex().to_string();
-    assert!(html.contains(&manifest), "manifest hash {manifest} not on the page");
-    assert!(html.contains("linear interpolation"), "the quartile method is stated");
+    let manifest = blake3::hash(&std::fs::read(exp.join("manifest.json")).unwrap())
+        .to_hex()
+        .to_string();
+    assert!(
+        html.contains(&manifest),
+        "manifest hash {manifest} not on the page"
+    );
+    assert!(
+        html.contains("linear interpolation"),
+        "the quartile method is stated"
+    );
     // Self-contained: no scripts, no external resources of any kind.
-    for bad in ["<script", "http:", "https:", "url(", "@import", "<link", "<img", "<iframe", "@font-face"] {
+    for bad in [
+        "<script",
+        "http:",
+        "https:",
+        "url(",
+        "@import",
+        "<link",
+        "<img",
+        "<iframe",
+        "@font-face",
+    ] {
         assert!(!html.contains(bad), "the page contains {bad}");
     }
 
@@ -157,7 +219,10 @@ fn the_smoke_report_has_every_figure_table_and_csv() {
     assert_eq!(by_gen.len(), 2 * 6 * 2 * 3);
     let runs = csv(&rep.join("runs.csv"));
     assert_eq!(runs.len(), 24);
-    assert!(runs.iter().all(|r| r["status"] == "complete" && r["seed"] == "7"));
+    assert!(
+        runs.iter()
+            .all(|r| r["status"] == "complete" && r["seed"] == "7")
+    );
     let boxes = csv(&rep.join("fitness-boxplots.csv"));
     assert_eq!(boxes.len(), 2 * 3 * 6);
     assert!(boxes.iter().all(|r| r["runs"] == "2"));
@@ -167,10 +232,16 @@ fn the_smoke_report_has_every_figure_table_and_csv() {
     assert_eq!(tests.len(), 2 * 3 * 15);
     let sc = csv(&rep.join("state-counts.csv"));
     assert_eq!(sc.len(), 2 * 3);
-    assert!(sc.iter().all(|r| r["treatment"] == "SC" && r["runs"] == "2"));
+    assert!(
+        sc.iter()
+            .all(|r| r["treatment"] == "SC" && r["runs"] == "2")
+    );
     for r in &sc {
-        let (s, p, a): (f64, f64, f64) =
-            (r["mean_states"].parse().unwrap(), r["mean_shared_population"].parse().unwrap(), r["mean_shared_archive"].parse().unwrap());
+        let (s, p, a): (f64, f64, f64) = (
+            r["mean_states"].parse().unwrap(),
+            r["mean_shared_population"].parse().unwrap(),
+            r["mean_shared_archive"].parse().unwrap(),
+        );
         assert!(s > 0.0 && p <= s && a <= s, "{r:?}");
         if r["generation"] == "1" {
             assert_eq!(a, 0.0, "the archive is empty at the start of generation 1");
@@ -184,8 +255,12 @@ fn the_smoke_report_has_every_figure_table_and_csv() {
     for r in &by_gen {
         let run: Vec<f64> = by_gen
             .iter()
-            .filter(|q| q["task"] == r["task"] && q["treatment"] == r["treatment"] && q["run"] == r["run"])
-            .filter(|q| q["generation"].parse::<u32>().unwrap() <= r["generation"].parse::<u32>().unwrap())
+            .filter(|q| {
+                q["task"] == r["task"] && q["treatment"] == r["treatment"] && q["run"] == r["run"]
+            })
+            .filter(|q| {
+                q["generation"].parse::<u32>().unwrap() <= r["generation"].parse::<u32>().unwrap()
+            })
             .map(|q| q["post_harmonic_mean"].parse().unwrap())
             .collect();
         let best = run.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -213,7 +288,10 @@ fn the_smoke_report_has_every_figure_table_and_csv() {
     }
     for task in TASKS {
         for tr in TREATMENTS {
-            assert!(html.contains(&format!("{tr}</td>")) || html.contains(&format!("{tr} vs")), "{task} {tr}");
+            assert!(
+                html.contains(&format!("{tr}</td>")) || html.contains(&format!("{tr} vs")),
+                "{task} {tr}"
+            );
         }
     }
 }
@@ -224,7 +302,12 @@ fn the_report_is_deterministic_and_independent_of_where_the_experiment_lies() {
     let a = smoke_copy(&t, "a");
     let b = smoke_copy(&t, "b");
     ok(&swarmtrace(&["report", a.to_str().unwrap()]));
-    ok(&swarmtrace(&["report", a.to_str().unwrap(), "--out", t.0.join("again").to_str().unwrap()]));
+    ok(&swarmtrace(&[
+        "report",
+        a.to_str().unwrap(),
+        "--out",
+        t.0.join("again").to_str().unwrap(),
+    ]));
     ok(&swarmtrace(&["report", b.to_str().unwrap()]));
     let first = files(&a.join("report"));
     assert_eq!(first.len(), 9);
@@ -242,7 +325,10 @@ fn bad_directories_get_a_clear_message() {
     let empty = t.0.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
     let e = failed(&swarmtrace(&["report", empty.to_str().unwrap()]));
-    assert!(e.contains("no experiment.json") && e.contains("swarmtrace run"), "{e}");
+    assert!(
+        e.contains("no experiment.json") && e.contains("swarmtrace run"),
+        "{e}"
+    );
 
     // An experiment directory with no run in it.
     let bare = t.0.join("bare");
@@ -251,12 +337,22 @@ fn bad_directories_get_a_clear_message() {
         std::fs::copy(smoke_experiment().join(f), bare.join(f)).unwrap();
     }
     let e = failed(&swarmtrace(&["report", bare.to_str().unwrap()]));
-    assert!(e.contains("no runs to report") && e.contains("24 runs") && e.contains("gen-0000/post-evaluation.parquet"), "{e}");
+    assert!(
+        e.contains("no runs to report")
+            && e.contains("24 runs")
+            && e.contains("gen-0000/post-evaluation.parquet"),
+        "{e}"
+    );
     assert!(!bare.join("report").exists(), "nothing written on failure");
 
     // A run directory given instead of the experiment.
     let run = smoke_experiment().join("aggregation/SC/run-0");
-    let e = failed(&swarmtrace(&["report", run.to_str().unwrap(), "--out", t.0.join("r").to_str().unwrap()]));
+    let e = failed(&swarmtrace(&[
+        "report",
+        run.to_str().unwrap(),
+        "--out",
+        t.0.join("r").to_str().unwrap(),
+    ]));
     assert!(e.contains("is a run directory"), "{e}");
 }
 
@@ -265,14 +361,17 @@ fn runs_of_another_pipeline_are_refused_by_name() {
     let t = Tmp::new("other");
     let exp = smoke_copy(&t, "exp");
     let rj = exp.join("resource-sharing/DD/run-1/run.json");
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&rj).unwrap()).unwrap();
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&rj).unwrap()).unwrap();
     v["spec"]["pipeline_hash"] = "0123456789abcdef0123".into();
     v["spec"]["experiment"] = "elsewhere".into();
     std::fs::write(&rj, serde_json::to_string(&v).unwrap()).unwrap();
     let e = failed(&swarmtrace(&["report", exp.to_str().unwrap()]));
     assert!(
         e.contains("another pipeline")
-            && e.contains("resource-sharing/DD/run-1 is a run of pipeline `elsewhere` (hash 0123456789ab)")
+            && e.contains(
+                "resource-sharing/DD/run-1 is a run of pipeline `elsewhere` (hash 0123456789ab)"
+            )
             && e.contains("`smoke`"),
         "{e}"
     );
@@ -291,7 +390,8 @@ fn a_partial_experiment_is_reported_for_what_it_holds() {
     // A run that never started.
     std::fs::remove_dir_all(exp.join("resource-sharing/Fit/run-0")).unwrap();
     // A state-count run missing one characterisation file.
-    std::fs::remove_file(exp.join("resource-sharing/SC/run-0/gen-0002/characterisations.parquet")).unwrap();
+    std::fs::remove_file(exp.join("resource-sharing/SC/run-0/gen-0002/characterisations.parquet"))
+        .unwrap();
     let o = swarmtrace(&["report", exp.to_str().unwrap()]);
     let out = ok(&o);
     let err = String::from_utf8_lossy(&o.stderr);
@@ -299,20 +399,32 @@ fn a_partial_experiment_is_reported_for_what_it_holds() {
     assert!(err.contains("incomplete run aggregation/SC/run-1"), "{err}");
     let rep = exp.join("report");
     let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
-    assert!(html.contains("Incomplete experiment: 4 of 24 runs are incomplete"), "status banner");
+    assert!(
+        html.contains("Incomplete experiment: 4 of 24 runs are incomplete"),
+        "status banner"
+    );
     assert!(html.contains("<code>aggregation/SC/run-1</code> (1 of 3 generations read): gen-0001 missing while 1 later generation(s) are present"));
     assert!(html.contains("<code>resource-sharing/AS-10/run-0</code> (1 of 3 generations read): gen-0001 to gen-0002 missing"));
-    assert!(html.contains("<code>resource-sharing/Fit/run-0</code> (0 of 3 generations read): no run directory"));
+    assert!(html.contains(
+        "<code>resource-sharing/Fit/run-0</code> (0 of 3 generations read): no run directory"
+    ));
     assert!(html.contains("resource-sharing/SC/run-0</code> (3 of 3 generations read): gen-0002/characterisations.parquet"));
     let runs = csv(&rep.join("runs.csv"));
-    let status: BTreeMap<String, String> = runs.iter().map(|r| (r["directory"].clone(), r["status"].clone())).collect();
+    let status: BTreeMap<String, String> = runs
+        .iter()
+        .map(|r| (r["directory"].clone(), r["status"].clone()))
+        .collect();
     assert_eq!(status["aggregation/SC/run-1"], "partial");
     assert_eq!(status["resource-sharing/Fit/run-0"], "absent");
     assert_eq!(status["aggregation/SC/run-0"], "complete");
     // The boxes at generations 2 and 3 hold the runs that reached them.
     let boxes = csv(&rep.join("fitness-boxplots.csv"));
     let n = |task: &str, g: &str, tr: &str| -> String {
-        boxes.iter().find(|b| b["task"] == task && b["generation"] == g && b["treatment"] == tr).unwrap()["runs"].clone()
+        boxes
+            .iter()
+            .find(|b| b["task"] == task && b["generation"] == g && b["treatment"] == tr)
+            .unwrap()["runs"]
+            .clone()
     };
     assert_eq!(n("aggregation", "1", "SC"), "2");
     assert_eq!(n("aggregation", "3", "SC"), "1");
@@ -321,12 +433,36 @@ fn a_partial_experiment_is_reported_for_what_it_holds() {
     let tests = csv(&rep.join("mann-whitney.csv"));
     let t_sc = tests
         .iter()
-        .find(|r| r["task"] == "aggregation" && r["generation"] == "3" && r["treatment_a"] == "SC" && r["treatment_b"] == "AS-1")
+        .find(|r| {
+            r["task"] == "aggregation"
+                && r["generation"] == "3"
+                && (r["treatment_a"] == "SC" || r["treatment_b"] == "SC")
+                && (r["treatment_a"] == "AS-1" || r["treatment_b"] == "AS-1")
+        })
         .unwrap();
-    assert_eq!((t_sc["n_a"].as_str(), t_sc["n_b"].as_str()), ("1", "2"));
+    let n_sc = if t_sc["treatment_a"] == "SC" {
+        &t_sc["n_a"]
+    } else {
+        &t_sc["n_b"]
+    };
+    let n_as = if t_sc["treatment_a"] == "SC" {
+        &t_sc["n_b"]
+    } else {
+        &t_sc["n_a"]
+    };
+    assert_eq!((n_sc.as_str(), n_as.as_str()), ("1", "2"));
     let sc = csv(&rep.join("state-counts-runs.csv"));
-    assert_eq!(sc.iter().filter(|r| r["task"] == "resource-sharing").count(), 2 + 3, "run 0 stops before generation 3");
-    assert!(html.contains(">n=1</text>"), "short boxes are labelled with their n");
+    assert_eq!(
+        sc.iter()
+            .filter(|r| r["task"] == "resource-sharing")
+            .count(),
+        2 + 3,
+        "run 0 stops before generation 3"
+    );
+    assert!(
+        html.contains(">n=1</text>"),
+        "short boxes are labelled with their n"
+    );
 }
 
 #[test]
@@ -334,34 +470,88 @@ fn genome_export_writes_json_and_dot() {
     let t = Tmp::new("genome");
     let exp = smoke_experiment();
     let champion = exp.join("aggregation/SC/run-0/gen-0002/champion.json");
-    let dot = ok(&swarmtrace(&["genome", "export", champion.to_str().unwrap(), "--format", "dot"]));
-    assert!(dot.starts_with("digraph genome {") && dot.trim_end().ends_with('}'), "{dot}");
-    for s in ["subgraph cluster_inputs", "subgraph cluster_outputs", "label=\"s_near\"", "e_halt", "rankdir=LR"] {
+    let dot = ok(&swarmtrace(&[
+        "genome",
+        "export",
+        champion.to_str().unwrap(),
+        "--format",
+        "dot",
+    ]));
+    assert!(
+        dot.starts_with("digraph genome {") && dot.trim_end().ends_with('}'),
+        "{dot}"
+    );
+    for s in [
+        "subgraph cluster_inputs",
+        "subgraph cluster_outputs",
+        "label=\"s_near\"",
+        "e_halt",
+        "rankdir=LR",
+    ] {
         assert!(dot.contains(s), "missing {s}");
     }
     let out = t.0.join("g.json");
-    ok(&swarmtrace(&["genome", "export", champion.to_str().unwrap(), "--format", "json", "--out", out.to_str().unwrap()]));
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    let file: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&champion).unwrap()).unwrap();
+    ok(&swarmtrace(&[
+        "genome",
+        "export",
+        champion.to_str().unwrap(),
+        "--format",
+        "json",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&champion).unwrap()).unwrap();
     assert_eq!(v["genome"], file, "the export holds the genome as it is");
     assert_eq!(v["task"], "aggregation");
-    assert_eq!(v["network"]["links"].as_array().unwrap().len(), file["links"].as_array().unwrap().len());
+    assert_eq!(
+        v["network"]["links"].as_array().unwrap().len(),
+        file["links"].as_array().unwrap().len()
+    );
 
     // The same genome from genomes.parquet by id (the champion's id from the report CSV).
     let r = Tmp::new("genome-report");
-    ok(&swarmtrace(&["report", exp.to_str().unwrap(), "--out", r.0.to_str().unwrap()]));
+    ok(&swarmtrace(&[
+        "report",
+        exp.to_str().unwrap(),
+        "--out",
+        r.0.to_str().unwrap(),
+    ]));
     let id = csv(&r.0.join("fitness-by-generation.csv"))
         .into_iter()
-        .find(|q| q["task"] == "aggregation" && q["treatment"] == "SC" && q["run"] == "0" && q["generation"] == "3")
+        .find(|q| {
+            q["task"] == "aggregation"
+                && q["treatment"] == "SC"
+                && q["run"] == "0"
+                && q["generation"] == "3"
+        })
         .unwrap()["genome_id"]
         .clone();
     let parquet = exp.join("aggregation/SC/run-0/gen-0002/genomes.parquet");
-    let j = ok(&swarmtrace(&["genome", "export", parquet.to_str().unwrap(), "--id", &id]));
+    let j = ok(&swarmtrace(&[
+        "genome",
+        "export",
+        parquet.to_str().unwrap(),
+        "--id",
+        &id,
+    ]));
     let w: serde_json::Value = serde_json::from_str(&j).unwrap();
     assert_eq!(w["genome"], file);
 
-    let e = failed(&swarmtrace(&["genome", "export", parquet.to_str().unwrap()]));
+    let e = failed(&swarmtrace(&[
+        "genome",
+        "export",
+        parquet.to_str().unwrap(),
+    ]));
     assert!(e.contains("--id"), "{e}");
-    let e = failed(&swarmtrace(&["genome", "export", parquet.to_str().unwrap(), "--id", "999999"]));
+    let e = failed(&swarmtrace(&[
+        "genome",
+        "export",
+        parquet.to_str().unwrap(),
+        "--id",
+        "999999",
+    ]));
     assert!(e.contains("no genome with id 999999"), "{e}");
 }

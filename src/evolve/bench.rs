@@ -65,13 +65,31 @@ fn report(label: &str, t: &StageTimes, wall: f64, robot_steps: u64) {
         robot_steps as f64 / 1e6,
         robot_steps as f64 / wall / 1e6
     );
-    println!("  simulate     {sim_wall:>7.3} s (share of the evaluation's wall time; thread time {:.2} s)", t.simulate.as_secs_f64());
-    println!("  characterise {char_wall:>7.3} s (share; thread time {:.2} s)", t.characterise.as_secs_f64());
+    println!(
+        "  simulate     {sim_wall:>7.3} s (share of the evaluation's wall time; thread time {:.2} s)",
+        t.simulate.as_secs_f64()
+    );
+    println!(
+        "  characterise {char_wall:>7.3} s (share; thread time {:.2} s)",
+        t.characterise.as_secs_f64()
+    );
     println!("  distances    {:>7.3} s", t.distances.as_secs_f64());
-    println!("  reproduce    {:>7.3} s (novelty, score, archive, NEAT)", t.reproduce.as_secs_f64());
-    println!("  post-evaluate{:>7.3} s (50 simulations of the best, traces written)", t.post_evaluate.as_secs_f64());
-    println!("  write        {:>7.3} s (artefacts, hashes)", t.write.as_secs_f64());
-    println!("  characterise + distances + reproduce = {:.1}% of the generation", rest * 100.0);
+    println!(
+        "  reproduce    {:>7.3} s (novelty, score, archive, NEAT)",
+        t.reproduce.as_secs_f64()
+    );
+    println!(
+        "  post-evaluate{:>7.3} s (50 simulations of the best, traces written)",
+        t.post_evaluate.as_secs_f64()
+    );
+    println!(
+        "  write        {:>7.3} s (artefacts, hashes)",
+        t.write.as_secs_f64()
+    );
+    println!(
+        "  characterise + distances + reproduce = {:.1}% of the generation",
+        rest * 100.0
+    );
 }
 
 /// Runs the benchmark.
@@ -92,8 +110,12 @@ pub fn run(a: BenchEvolveArgs) -> Result<()> {
             genome: crate::bench::grown_genome(Task::Aggregation, i as u64 + 1, 10, 2),
         })
         .collect();
-    for (label, pop) in [("initial population", initial), ("grown genomes (10 hidden nodes)", grown)] {
-        let dir = std::env::temp_dir().join(format!("swarmtrace-bench-evolve-{}", std::process::id()));
+    for (label, pop) in [
+        ("initial population", initial),
+        ("grown genomes (10 hidden nodes)", grown),
+    ] {
+        let dir =
+            std::env::temp_dir().join(format!("swarmtrace-bench-evolve-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir)?;
         let mut state = RunState {

@@ -53,7 +53,10 @@ impl ConsoleProgress {
                 .expect("template")
                 .progress_chars("=> "),
             );
-            b.set_prefix(format!("{} {} run {}", spec.task, spec.treatment.name, spec.run));
+            b.set_prefix(format!(
+                "{} {} run {}",
+                spec.task, spec.treatment.name, spec.run
+            ));
             b.set_position(done as u64);
             b
         });
@@ -104,14 +107,24 @@ impl Drop for ConsoleProgress {
 }
 
 /// The run spec named by `--pipeline`, `--task`, `--treatment`, `--run`.
-pub fn resolve(pipeline: &Pipeline, task: Option<&str>, treatment: &str, run: u32) -> Result<RunSpec> {
+pub fn resolve(
+    pipeline: &Pipeline,
+    task: Option<&str>,
+    treatment: &str,
+    run: u32,
+) -> Result<RunSpec> {
     let task = match task {
         Some(t) => crate::cli::parse_task(t)?,
         None if pipeline.tasks.len() == 1 => pipeline.tasks[0].task,
         None => anyhow::bail!(
             "pipeline `{}` has several tasks ({}): pass --task",
             pipeline.name,
-            pipeline.tasks.iter().map(|t| t.task.name()).collect::<Vec<_>>().join(", ")
+            pipeline
+                .tasks
+                .iter()
+                .map(|t| t.task.name())
+                .collect::<Vec<_>>()
+                .join(", ")
         ),
     };
     pipeline
@@ -131,7 +144,14 @@ pub fn cli(a: EvolveArgs) -> Result<()> {
         "{}: {} generation(s) run, {} of {} complete",
         a.out.display(),
         summaries.len(),
-        summaries.last().map_or(0, |s| s.generation + 1).max(if summaries.is_empty() { spec.generations } else { 0 }),
+        summaries
+            .last()
+            .map_or(0, |s| s.generation + 1)
+            .max(if summaries.is_empty() {
+                spec.generations
+            } else {
+                0
+            }),
         spec.generations
     );
     Ok(())

@@ -362,7 +362,7 @@ mod tests {
     }
 
     /// Aggregation genome plus hidden nodes 20 and 21: 0→20→17, 20→21→20 (closes a
-    /// cycle), 21→21 (self), 17→20 (closes 20→17), disabled 1→18.
+    /// cycle), 21→21 (self), 17→20 (closes 20→17), disabled 3→21.
     fn genome() -> Genome {
         let mut g = Genome::random(Task::Aggregation, 1);
         g.nodes.push(NodeGene {
@@ -382,7 +382,7 @@ mod tests {
             link(103, 21, 20, true),
             link(104, 21, 21, true),
             link(105, 17, 20, true),
-            link(106, 1, 18, false),
+            link(106, 3, 21, false),
         ];
         g.links.extend(extra);
         g.validate(Task::Aggregation, "test").unwrap();
@@ -434,11 +434,11 @@ mod tests {
                 .unwrap()
                 .contains("color=\"#0072B2\"")
         );
-        assert!(!d.contains("n1 -> n18"));
+        assert!(!d.contains("n3 -> n21"));
         let d = to_dot(&g, Task::Aggregation, true);
         assert!(
             d.lines()
-                .find(|l| l.contains("n1 -> n18"))
+                .find(|l| l.contains("n3 -> n21"))
                 .unwrap()
                 .contains("style=dotted")
         );

@@ -25,6 +25,7 @@ figure { margin: 16px 0; overflow-x: auto; }
 figure svg { max-width: 100%; height: auto; display: block; }
 figcaption { font-size: 0.92em; color: #444; margin-top: 6px; max-width: 900px; }
 table { border-collapse: collapse; margin: 12px 0; font-size: 0.9em; }
+caption { caption-side: top; text-align: left; padding-bottom: 4px; max-width: 900px; }
 th, td { border: 1px solid #d0d0d0; padding: 3px 8px; text-align: right; vertical-align: top; }
 th { background: #f2f2f2; }
 td.name, th.name { text-align: left; }
@@ -121,7 +122,7 @@ fn boxplot_figure(t: &TaskAnalysis) -> String {
         .collect();
     let id = t.task.name();
     format!(
-        "<figure id=\"fig-{id}-boxplots\" class=\"boxplots\">\n{}<figcaption>Best post-evaluated fitness found up to each sampled generation, one value per run, per treatment ({}). Boxes: quartiles and median; whiskers: the furthest values within 1.5 IQR of the box; circles: values beyond. Data: <a href=\"fitness-boxplots.csv\">fitness-boxplots.csv</a>, <a href=\"fitness-samples.csv\">fitness-samples.csv</a>.</figcaption>\n</figure>\n",
+        "<figure id=\"fig-{id}-boxplots\" class=\"boxplots\">\n{}<figcaption>Best post-evaluated fitness found up to each sampled generation, one value per run, per treatment; {}. Boxes: quartiles and median; whiskers: the furthest values within 1.5 IQR of the box; circles: values beyond. Data: <a href=\"fitness-boxplots.csv\">fitness-boxplots.csv</a>, <a href=\"fitness-samples.csv\">fitness-samples.csv</a>.</figcaption>\n</figure>\n",
         svg::boxplots(
             &format!(
                 "{}: boxplots of the best post-evaluated fitness per treatment at generations {:?}",
@@ -560,7 +561,7 @@ pub fn page(e: &ExperimentData, a: &Analysis, csvs: &[CsvFile], software: &str) 
 const METHODS: &str = "<section id=\"methods\">
 <h2>Methods</h2>
 <ul>
-<li><strong>Generations</strong> are numbered from 1: generation <i>g</i> is the <i>g</i>-th generation evaluated (directory <code>gen-</code><i>g</i>−1).</li>
+<li><strong>Generations</strong> are numbered from 1: generation <i>g</i> is the <i>g</i>-th generation evaluated, directory <code>gen-NNNN</code> with NNNN = <i>g</i> − 1.</li>
 <li><strong>Fitness</strong> is the post-evaluated fitness of each generation's highest-fitness individual: the harmonic mean of its fitness on the fixed post-evaluation conditions (each floored at 1e−4). The <strong>best up to generation <i>g</i></strong> is a run's highest such value among generations 1 to <i>g</i>; a run that has not reached <i>g</i> is left out at <i>g</i>.</li>
 <li><strong>Sampled generations</strong>: the paper's 20, 75, 150 (aggregation) and 50, 125, 250 (resource sharing) when the pipeline has that many generations (and the last, when it has more); otherwise early, middle and last: max(1, round(<i>G</i>/5)), ceil(<i>G</i>/2) and <i>G</i>.</li>
 <li><strong>Quartiles and medians</strong> by linear interpolation between order statistics (position (<i>n</i>−1)·<i>p</i>; Hyndman and Fan type 7, numpy's default). Boxplot whiskers reach the furthest values within 1.5 IQR of the quartiles (Tukey).</li>

@@ -120,6 +120,23 @@ pub fn nice_axis(lo: f64, hi: f64, target: usize, integer: bool) -> Axis {
     }
 }
 
+/// The y axis of data in `[lo, hi]`: padded by 4% of the range on each side (so that
+/// nothing is drawn on the frame), from 0 when `from_zero`.
+fn value_axis(lo: f64, hi: f64, from_zero: bool) -> Axis {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return nice_axis(0.0, 1.0, 5, false);
+    }
+    let pad = (hi - lo) * 0.04;
+    let lo = if from_zero { lo.min(0.0) } else { lo - pad };
+    nice_axis(lo, hi + pad, 5, false)
+}
+
+/// Left margin that fits the axis's tick labels and the rotated axis title.
+fn label_margin(y: &Axis) -> f64 {
+    let longest = y.ticks.iter().map(|&t| y.label(t).len()).max().unwrap_or(1);
+    (32.0 + 6.6 * longest as f64).max(56.0)
+}
+
 /// One box of a boxplot panel.
 #[derive(Clone, Debug)]
 pub struct BoxItem {
@@ -153,7 +170,18 @@ pub fn boxplots(aria: &str, y_label: &str, panels: &[BoxPanel]) -> String {
         .max(1);
     let slot = 46.0;
     let panel_w = (slot * n_box as f64 + 20.0).max(170.0);
-    let (left, right, top, gap, plot_h) = (66.0, 14.0, 30.0, 22.0, 260.0);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for s in panels
+        .iter()
+        .flat_map(|p| &p.boxes)
+        .filter_map(|b| b.summary.as_ref())
+    {
+        lo = lo.min(s.min);
+        hi = hi.max(s.max);
+    }
+    let y = value_axis(lo, hi, false);
+    let (right, top, gap, plot_h) = (14.0, 30.0, 22.0, 260.0);
+    let left = label_margin(&y);
     let longest = panels
         .iter()
         .flat_map(|p| &p.boxes)
@@ -171,16 +199,6 @@ pub fn boxplots(aria: &str, y_label: &str, panels: &[BoxPanel]) -> String {
         + (panels.len().saturating_sub(1)) as f64 * gap
         + right;
     let height = top + plot_h + bottom + 8.0;
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for s in panels
-        .iter()
-        .flat_map(|p| &p.boxes)
-        .filter_map(|b| b.summary.as_ref())
-    {
-        lo = lo.min(s.min);
-        hi = hi.max(s.max);
-    }
-    let y = nice_axis(lo, hi, 5, false);
     let (y0, y1) = (top + plot_h, top);
     let mut o = String::new();
     svg_open(&mut o, width, height, aria);
@@ -347,9 +365,6 @@ pub struct LineChart {
 /// Draws a line chart: bands, lines, markers (when there are few points), a legend at the
 /// right.
 pub fn line_chart(ch: &LineChart) -> String {
-    let (left, right, top, bottom, plot_w, plot_h) = (66.0, 190.0, 16.0, 46.0, 560.0, 280.0);
-    let width = left + plot_w + right;
-    let height = top + plot_h + bottom;
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for s in &ch.series {
         for &(_, v) in &s.points {
@@ -361,11 +376,11 @@ pub fn line_chart(ch: &LineChart) -> String {
             hi = hi.max(b);
         }
     }
-    if ch.y_from_zero {
-        lo = 0.0;
-        hi = hi.max(0.0);
-    }
-    let y = nice_axis(lo, hi, 5, false);
+    let y = value_axis(lo, hi, ch.y_from_zero);
+    let (right, top, bottom, plot_w, plot_h) = (190.0, 16.0, 46.0, 560.0, 280.0);
+    let left = label_margin(&y);
+    let width = left + plot_w + right;
+    let height = top + plot_h + bottom;
     let (xa, xb) = ch.x_range;
     let mut x = nice_axis(xa, xb, 8, true);
     if xb > xa {
