@@ -663,6 +663,11 @@ pub fn run_cli(a: RunArgs) -> Result<()> {
         log.len() - ran,
         dir.join("manifest.json").display()
     );
+    let report = crate::report::write_report(&dir, &crate::report::default_out(&dir))?;
+    for (run, what) in &report.incomplete {
+        eprintln!("incomplete run {run}: {what}");
+    }
+    eprintln!("report: {}", report.index.display());
     Ok(())
 }
 

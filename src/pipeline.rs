@@ -421,15 +421,15 @@ impl PipelineFile {
                 return Err(bad(key, "must be at least 1".into()));
             }
         }
-        self.neat
-            .validate()
-            .map_err(|e| bad("neat", e.to_string()))?;
         if self.neat.population < 2 {
             return Err(bad(
                 "neat.population",
                 format!("{} is under 2", self.neat.population),
             ));
         }
+        self.neat
+            .validate()
+            .map_err(|e| bad("neat", e.to_string()))?;
         self.novelty
             .validate()
             .map_err(|e| bad("novelty", e.to_string()))?;

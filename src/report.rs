@@ -100,9 +100,12 @@ fn write_file(path: &Path, text: &str) -> Result<(), ReportError> {
         path: path.to_path_buf(),
         source,
     };
+    // A name unique to this process: concurrent `run --only` tasks (a Slurm array) may
+    // write the same report at once; each renames its own complete file into place.
     let tmp = path.with_extension(format!(
-        "{}.partial",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+        "{}.{}.partial",
+        path.extension().and_then(|e| e.to_str()).unwrap_or(""),
+        std::process::id()
     ));
     std::fs::write(&tmp, text).map_err(io)?;
     std::fs::rename(&tmp, path).map_err(io)

@@ -52,8 +52,17 @@ fn failed(o: &Output) -> String {
 fn smoke_experiment() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let d = Path::new(env!("CARGO_TARGET_TMPDIR"))
-            .join(format!("report-smoke-{}", std::process::id()));
+        let tmp = Path::new(env!("CARGO_TARGET_TMPDIR"));
+        // Statics are not dropped: remove the copies of earlier test processes instead.
+        for e in std::fs::read_dir(tmp).into_iter().flatten().flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if let Some(pid) = name.strip_prefix("report-smoke-")
+                && !Path::new("/proc").join(pid).exists()
+            {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+        let d = tmp.join(format!("report-smoke-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         let pipeline = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/smoke.toml");
         ok(&swarmtrace(&[

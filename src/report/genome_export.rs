@@ -139,7 +139,8 @@ fn dot_str(s: &str) -> String {
 /// and outputs each on one rank), feed-forward links solid, recurrent links dashed and
 /// without rank constraint, disabled links omitted (or dotted grey with
 /// `show_disabled`). Colour gives the weight's sign (blue positive, vermilion negative),
-/// pen width its magnitude.
+/// pen width its magnitude; graphs of at most [`MAX_LABELLED_LINKS`] links also print
+/// the weight on each link.
 pub fn to_dot(g: &Genome, task: Task, show_disabled: bool) -> String {
     let classes = classify_links(g);
     let mut o = String::new();
@@ -203,6 +204,13 @@ pub fn to_dot(g: &Genome, task: Task, show_disabled: bool) -> String {
         }
         o.push_str("  }\n");
     }
+    // Weights are written on the links of small graphs; beyond, only colour and width
+    // (and the tooltip) show them.
+    let drawn = classes
+        .iter()
+        .filter(|&&c| c != LinkClass::Disabled || show_disabled)
+        .count();
+    let labelled = drawn <= MAX_LABELLED_LINKS;
     for (l, c) in g.links.iter().zip(&classes) {
         let colour = if l.weight < 0.0 { "#D55E00" } else { "#0072B2" };
         let width = 0.5 + 2.5 * l.weight.abs().min(3.0) / 3.0;
@@ -219,15 +227,23 @@ pub fn to_dot(g: &Genome, task: Task, show_disabled: bool) -> String {
         } else {
             format!(", color=\"{colour}\"")
         };
+        let label = if labelled {
+            format!("label=\"{:.3}\", ", l.weight)
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             o,
-            "  n{} -> n{} [label=\"{:.3}\", penwidth={:.2}{colour}{style}, tooltip=\"innovation {}\"];",
-            l.source, l.target, l.weight, width, l.innovation
+            "  n{} -> n{} [{label}penwidth={:.2}{colour}{style}, tooltip=\"innovation {}, weight {}\"];",
+            l.source, l.target, width, l.innovation, l.weight
         );
     }
     o.push_str("}\n");
     o
 }
+
+/// Graphs with more links than this are drawn without weight labels.
+pub const MAX_LABELLED_LINKS: usize = 40;
 
 /// Output format of `genome export`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]

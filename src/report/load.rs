@@ -334,10 +334,12 @@ fn load_run(dir: &Path, r: &RunRef) -> RunData {
         if !present.contains(&g) {
             let later: Vec<u32> = present.range(g + 1..g_max).copied().collect();
             data.missing.push(if later.is_empty() {
-                format!(
-                    "{name} to {} missing: {g} of {g_max} generations present",
-                    generation_dir(g_max - 1)
-                )
+                let range = if g + 1 == g_max {
+                    name.clone()
+                } else {
+                    format!("{name} to {}", generation_dir(g_max - 1))
+                };
+                format!("{range} missing: {g} of {g_max} generations present")
             } else {
                 format!(
                     "{name} missing while {} later generation(s) are present ({} …): the \

@@ -88,19 +88,19 @@ pub fn nice_axis(lo: f64, hi: f64, target: usize, integer: bool) -> Axis {
         lo -= pad;
         hi += pad;
     }
-    let raw = (hi - lo) / target.max(1) as f64;
-    let mag = 10f64.powf(raw.log10().floor());
-    let f = raw / mag;
-    let mut step = mag
-        * if f <= 1.0 {
-            1.0
-        } else if f <= 2.0 {
-            2.0
-        } else if f <= 5.0 {
-            5.0
-        } else {
-            10.0
-        };
+    // The smallest step of 1, 2 or 5 times a power of ten giving at most target + 1
+    // intervals.
+    let span = hi - lo;
+    let mag = 10f64.powf((span / target.max(1) as f64).log10().floor() - 1.0);
+    let mut step = mag;
+    'find: for m in [1.0, 10.0, 100.0, 1000.0] {
+        for f in [1.0, 2.0, 5.0] {
+            step = mag * m * f;
+            if span / step <= target as f64 + 1.0 {
+                break 'find;
+            }
+        }
+    }
     if integer {
         step = step.round().max(1.0);
     }
@@ -127,7 +127,12 @@ fn value_axis(lo: f64, hi: f64, from_zero: bool) -> Axis {
         return nice_axis(0.0, 1.0, 5, false);
     }
     let pad = (hi - lo) * 0.04;
-    let lo = if from_zero { lo.min(0.0) } else { lo - pad };
+    // Padding does not take non-negative data (fitness, counts) below zero.
+    let lo = if from_zero || (lo >= 0.0 && lo - pad < 0.0) {
+        lo.min(0.0)
+    } else {
+        lo - pad
+    };
     nice_axis(lo, hi + pad, 5, false)
 }
 
@@ -432,14 +437,20 @@ pub fn line_chart(ch: &LineChart) -> String {
     }
     for (vx, label) in &ch.vlines {
         let tx = mx(*vx);
+        // Labels near the right edge go left of their line.
+        let (anchor, lx) = if tx > x1 - 30.0 {
+            ("end", tx - 3.0)
+        } else {
+            ("start", tx + 3.0)
+        };
         let _ = writeln!(
             o,
-            r##"<line x1="{}" x2="{}" y1="{}" y2="{}" stroke="#999" stroke-dasharray="3 3"/><text x="{}" y="{}" text-anchor="start" class="note">{}</text>"##,
+            r##"<line x1="{}" x2="{}" y1="{}" y2="{}" stroke="#999" stroke-dasharray="3 3"/><text x="{}" y="{}" text-anchor="{anchor}" class="note">{}</text>"##,
             c(tx),
             c(tx),
             c(y0),
             c(y1),
-            c(tx + 3.0),
+            c(lx),
             c(y1 + 11.0),
             esc(label)
         );
