@@ -461,6 +461,8 @@ struct Plan {
     fitness: Vec<f64>,
     /// `simulate` traces carry their genomes in the file metadata.
     inline_genomes: bool,
+    /// The simulation setting recorded in the metadata.
+    setting: crate::setting::Setting,
 }
 
 impl Plan {
@@ -560,6 +562,10 @@ fn check_metadata(
             }
         }
     }
+    let setting = crate::setting::Setting::from_metadata(md).unwrap_or_else(|e| {
+        bad("params", e);
+        crate::setting::Setting::default()
+    });
     let genome_hashes: Vec<String> = serde_json::from_value(md["genome_hashes"].clone())
         .unwrap_or_else(|e| {
             bad("genome_hashes", format!("missing or malformed: {e}"));
@@ -631,6 +637,7 @@ fn check_metadata(
         },
     };
     let plan = Plan {
+        setting,
         sims,
         steps,
         robots: task.robots(),
@@ -1432,6 +1439,7 @@ fn replay_row_group(
     let mut fresh = TraceBatch::with_capacity(task, plan.steps * plan.robots);
     crate::sim::simulate_network(
         task,
+        &plan.setting,
         &Network::new(genome),
         seed,
         plan.steps as u32,
@@ -1638,6 +1646,7 @@ pub fn bench_cli(a: BenchAuditArgs) -> Result<()> {
             sims: a.sims,
             seed: 7,
             steps: a.steps,
+            setting: crate::setting::Setting::default(),
         };
         let sim = crate::simulate::run(&cfg, &path)?;
         let opts = AuditOptions::default();

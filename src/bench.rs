@@ -180,7 +180,15 @@ fn encodings(task: Task, sims: u32, steps: u32, repeat: u32, dir: &std::path::Pa
         .into_par_iter()
         .map(|k| {
             let mut b = TraceBatch::with_capacity(task, steps as usize * task.robots());
-            simulate_network(task, &net, condition_seed(9, k), steps, (0, k), &mut b);
+            simulate_network(
+                task,
+                &crate::setting::Setting::default(),
+                &net,
+                condition_seed(9, k),
+                steps,
+                (0, k),
+                &mut b,
+            );
             b
         })
         .collect();
@@ -335,7 +343,15 @@ pub fn run(a: BenchArgs) -> Result<()> {
             let fresh = || TraceBatch::with_capacity(task, a.steps as usize * task.robots());
             let one = |b: &mut TraceBatch, k: u32| {
                 b.clear();
-                simulate_network(task, &net, condition_seed(9, k), a.steps, (0, k), b);
+                simulate_network(
+                    task,
+                    &crate::setting::Setting::default(),
+                    &net,
+                    condition_seed(9, k),
+                    a.steps,
+                    (0, k),
+                    b,
+                );
                 std::hint::black_box(task.fitness(b));
             };
             let r1 = measure(
@@ -380,6 +396,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
             sims: a.sims,
             seed: 9,
             steps: a.steps,
+            setting: crate::setting::Setting::default(),
         };
         let mut bytes = 0;
         let pool1 = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;

@@ -107,7 +107,15 @@ fn simulate_batches(task: Task, a: &BenchCharacteriseArgs) -> Vec<TraceBatch> {
         .map(|&(i, k)| {
             let net = Network::new(&Genome::random(task, 100 + i as u64));
             let mut b = TraceBatch::with_capacity(task, a.steps as usize * task.robots());
-            simulate_network(task, &net, condition_seed(7, k), a.steps, (i, k), &mut b);
+            simulate_network(
+                task,
+                &crate::setting::Setting::default(),
+                &net,
+                condition_seed(7, k),
+                a.steps,
+                (i, k),
+                &mut b,
+            );
             b
         })
         .collect()

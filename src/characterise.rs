@@ -1803,7 +1803,15 @@ mod tests {
             let net = crate::network::Network::new(&g);
             let mut b = TraceBatch::with_capacity(task, 0);
             for k in 0..2 {
-                crate::sim::simulate_network(task, &net, 50 + k as u64, 300, (0, k), &mut b);
+                crate::sim::simulate_network(
+                    task,
+                    &crate::setting::Setting::default(),
+                    &net,
+                    50 + k as u64,
+                    300,
+                    (0, k),
+                    &mut b,
+                );
             }
             let mut ranges = BTreeMap::new();
             for n in task.sensor_names().iter().chain(&EFFECTOR_NAMES) {
@@ -2314,7 +2322,15 @@ mod tests {
         let net = crate::network::Network::new(&g);
         let mut b = TraceBatch::with_capacity(task, 0);
         for k in 0..2 {
-            crate::sim::simulate_network(task, &net, 40 + k as u64, 120, (0, k), &mut b);
+            crate::sim::simulate_network(
+                task,
+                &crate::setting::Setting::default(),
+                &net,
+                40 + k as u64,
+                120,
+                (0, k),
+                &mut b,
+            );
         }
         let c = Canonical::for_task(task);
         for k in [2, 3, 5] {

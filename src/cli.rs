@@ -78,6 +78,10 @@ pub struct SimulateArgs {
     /// Control steps per simulation (0.1 s each).
     #[arg(long, default_value_t = crate::sim::DEFAULT_STEPS)]
     pub steps: u32,
+    /// Simulate in the setting of this pipeline file (its `[sensors]`, `[network]`,
+    /// `[station]` and `[placement]` tables); default: swarmtrace's original setting.
+    #[arg(long, value_name = "PIPELINE.toml")]
+    pub setting: Option<PathBuf>,
 }
 
 /// Parses a task name, with an error listing the known ones.
@@ -97,6 +101,10 @@ fn simulate_cmd(a: SimulateArgs) -> Result<()> {
         sims: a.sims,
         seed: a.seed,
         steps: a.steps,
+        setting: match &a.setting {
+            Some(p) => crate::pipeline::Pipeline::read(p)?.setting,
+            None => crate::setting::Setting::default(),
+        },
     };
     cfg.validate()?;
     let out = simulate::check_output_path(&a.out)?;

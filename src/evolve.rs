@@ -228,6 +228,7 @@ const TRACE_CHUNK: usize = 4;
 /// given (one row group per simulation, in order).
 fn evaluate(
     task: Task,
+    setting: &crate::setting::Setting,
     genomes: &[(GenomeId, &Genome)],
     conditions: &[u64],
     steps: u32,
@@ -265,7 +266,7 @@ fn evaluate(
                 let t0 = Instant::now();
                 let mut b = TraceBatch::with_capacity(task, steps as usize * task.robots());
                 let ids = (genomes[i].0.0, k as u32);
-                simulate_network(task, &nets[i], conditions[k], steps, ids, &mut b);
+                simulate_network(task, setting, &nets[i], conditions[k], steps, ids, &mut b);
                 let f = task.fitness(&b);
                 let t1 = Instant::now();
                 let partial = match measure {
@@ -683,7 +684,7 @@ fn generation(
             "condition_seeds": conditions,
             "individuals": genomes.iter().map(|(id, _)| id.0).collect::<Vec<_>>(),
             "genome_hashes": genomes.iter().map(|(_, g)| g.hash()).collect::<Vec<_>>(),
-            "params": serde_json::to_value(WorldParams::default()).expect("params serialise"),
+            "params": serde_json::to_value(WorldParams::with_setting(&spec.setting)).expect("params serialise"),
         })
     };
 
@@ -708,6 +709,7 @@ fn generation(
     };
     let eval = evaluate(
         task,
+        &spec.setting,
         &genomes,
         &conditions,
         ev.steps,
@@ -799,6 +801,7 @@ fn generation(
     .map_err(stage)?;
     let post = evaluate(
         task,
+        &spec.setting,
         &champion,
         &post_conditions,
         ev.steps,

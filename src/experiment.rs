@@ -573,8 +573,11 @@ pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
         let genome = genome_of(gen_dir, ind)?;
         let recorded = reader.read_row_group(rg)?;
         let mut fresh = crate::trace::TraceBatch::with_capacity(task, 0);
+        let setting = crate::setting::Setting::from_metadata(&md)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         crate::sim::simulate_network(
             task,
+            &setting,
             &crate::network::Network::new(&genome),
             cond,
             steps,

@@ -207,6 +207,18 @@ pub struct PipelineFile {
     /// Novelty parameters.
     #[serde(default)]
     pub novelty: NoveltyParams,
+    /// `[sensors]`: the sensor model (crate::setting).
+    #[serde(default)]
+    pub sensors: crate::setting::SensorSetting,
+    /// `[network]`: the network input encoding.
+    #[serde(default)]
+    pub network: crate::setting::NetworkSetting,
+    /// `[station]`: the charging rule (resource sharing).
+    #[serde(default)]
+    pub station: crate::setting::StationSetting,
+    /// `[placement]`: initial positions.
+    #[serde(default)]
+    pub placement: crate::setting::PlacementSetting,
     /// Treatments, by name, in file order.
     pub treatments: IndexMap<String, TreatmentSpec>,
 }
@@ -243,6 +255,10 @@ pub struct Pipeline {
     pub neat: NeatParams,
     /// Novelty parameters.
     pub novelty: NoveltyParams,
+    /// The simulation setting (omitted from the serialised form when default, so that
+    /// pipelines written before it existed keep their hash).
+    #[serde(default, skip_serializing_if = "crate::setting::is_default")]
+    pub setting: crate::setting::Setting,
     /// Treatments in file order.
     pub treatments: Vec<Treatment>,
 }
@@ -273,6 +289,9 @@ pub struct RunSpec {
     pub neat: NeatParams,
     /// Novelty parameters.
     pub novelty: NoveltyParams,
+    /// The simulation setting (omitted when default).
+    #[serde(default, skip_serializing_if = "crate::setting::is_default")]
+    pub setting: crate::setting::Setting,
     /// Software version.
     pub software: String,
 }
@@ -361,6 +380,7 @@ impl Pipeline {
             },
             neat: self.neat,
             novelty: self.novelty,
+            setting: self.setting,
             software: crate::trace::created_by(),
         })
     }
@@ -518,6 +538,13 @@ impl PipelineFile {
         if treatments.is_empty() {
             return Err(bad("treatments", "at least one treatment is needed".into()));
         }
+        let setting = crate::setting::Setting {
+            sensors: self.sensors,
+            network: self.network,
+            station: self.station,
+            placement: self.placement,
+        };
+        setting.validate().map_err(|e| bad(&e.key, e.what))?;
         Ok(Pipeline {
             name: self.name,
             seed: self.seed,
@@ -527,6 +554,7 @@ impl PipelineFile {
             evaluation: ev,
             neat: self.neat,
             novelty: self.novelty,
+            setting,
             treatments,
         })
     }

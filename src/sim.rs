@@ -9,7 +9,11 @@
 use serde::Serialize;
 
 use crate::network::{NetBatch, NetState, Network};
+use crate::rays::{Belt, belt_sectors, first_in_disc, first_in_walls};
 use crate::rng::{Purpose, stream};
+use crate::setting::{
+    ChargeRule, InputEncoding, NearSensor, ObstacleTargets, SensorModel, Setting,
+};
 use crate::task::{N_OUTPUTS, SECTORS, Task};
 use crate::trace::TraceBatch;
 
@@ -77,6 +81,19 @@ pub struct WorldParams {
     pub drain_move_per_s: f64,
     /// [`CHARGE_RATE`]
     pub charge_per_s: f64,
+    /// The simulation setting (omitted when it is the default).
+    #[serde(skip_serializing_if = "crate::setting::is_default")]
+    pub setting: Setting,
+}
+
+impl WorldParams {
+    /// The world's constants with `setting`.
+    pub fn with_setting(setting: &Setting) -> WorldParams {
+        WorldParams {
+            setting: *setting,
+            ..WorldParams::default()
+        }
+    }
 }
 
 impl Default for WorldParams {
@@ -95,6 +112,7 @@ impl Default for WorldParams {
             drain_rest_per_s: DRAIN_REST,
             drain_move_per_s: DRAIN_MOVE,
             charge_per_s: CHARGE_RATE,
+            setting: Setting::default(),
         }
     }
 }
@@ -114,14 +132,28 @@ pub struct Pose {
 /// [0.1, 2.9]² (x then y per attempt), rejected while closer than 0.13 m to an earlier
 /// robot; then the heading uniform in [0, 2π).
 pub fn initial_poses(task: Task, condition_seed: u64) -> Vec<Pose> {
+    initial_poses_with(
+        task,
+        condition_seed,
+        &crate::setting::PlacementSetting::default(),
+    )
+}
+
+/// [`initial_poses`] with the placement margin and separation of `placement`.
+pub fn initial_poses_with(
+    task: Task,
+    condition_seed: u64,
+    placement: &crate::setting::PlacementSetting,
+) -> Vec<Pose> {
+    let (margin, sep) = (placement.margin, placement.separation);
     let mut rng = stream(condition_seed, Purpose::InitialConditions, &[]);
     let mut poses: Vec<Pose> = Vec::with_capacity(task.robots());
     while poses.len() < task.robots() {
-        let x = rng.uniform(START_MARGIN, ARENA - START_MARGIN);
-        let y = rng.uniform(START_MARGIN, ARENA - START_MARGIN);
+        let x = rng.uniform(margin, ARENA - margin);
+        let y = rng.uniform(margin, ARENA - margin);
         let clear = poses
             .iter()
-            .all(|p| (p.x - x).powi(2) + (p.y - y).powi(2) >= START_SEPARATION * START_SEPARATION);
+            .all(|p| (p.x - x).powi(2) + (p.y - y).powi(2) >= sep * sep);
         if clear {
             let heading = rng.uniform(0.0, std::f64::consts::TAU);
             poses.push(Pose { x, y, heading });
@@ -238,7 +270,20 @@ pub struct World {
     pub energy: Vec<f64>,
     /// The robot holding the charging station, if any.
     pub charger: Option<usize>,
-    /// Scratch: sensor values of every robot, sensor `k` of robot `i` at `k·stride + i`.
+    /// Steps the charger has held the station (authors rule).
+    held: u32,
+    /// Whether the charger receives energy this step.
+    charging_now: bool,
+    /// The simulation setting (sensor model, input encoding, charging rule).
+    setting: Setting,
+    /// Ray belts of the `rays` sensor model (obstacle, robot, station).
+    belts: Option<Box<[Belt; 3]>>,
+    /// Per-input affine map (a, b) of the network input encoding: a·v + b.
+    encoding: Vec<(f64, f64)>,
+    /// Scratch: encoded network inputs (authors encoding only).
+    net_inputs: Vec<f64>,
+    /// Scratch: sensor values of every robot, sensor `k` of robot `i` at `k·stride + i`;
+    /// between sensor refreshes, the last reading.
     inputs: Vec<f64>,
     /// Row stride of `inputs` ([`crate::network::lanes`] of the robot count).
     stride: usize,
@@ -337,9 +382,23 @@ fn wall_sectors(cx: f64, cy: f64, c: f64, s: f64, a: (f64, f64), u: (f64, f64), 
 }
 
 impl World {
-    /// A world with robots at the given poses, full energy, all alive.
+    /// A world with robots at the given poses, full energy, all alive, in the default
+    /// setting.
     pub fn new(task: Task, poses: &[Pose]) -> World {
+        World::with_setting(task, poses, &Setting::default())
+    }
+
+    /// A world with robots at the given poses, full energy, all alive, in `setting`.
+    pub fn with_setting(task: Task, poses: &[Pose], setting: &Setting) -> World {
         let n = poses.len();
+        let belts = (setting.sensors.model == SensorModel::Rays).then(|| {
+            Box::new([
+                Belt::new(8, RADIUS, WALL_RANGE),
+                Belt::new(16, RADIUS, ROBOT_RANGE),
+                Belt::new(24, RAY_STATION_START, STATION_RANGE),
+            ])
+        });
+        let encoding = input_encoding(task, setting.network.inputs);
         let heading: Vec<f64> = poses
             .iter()
             .map(|p| p.heading.rem_euclid(std::f64::consts::TAU))
@@ -360,6 +419,16 @@ impl World {
             alive: vec![true; n],
             energy: vec![ENERGY_MAX; n],
             charger: None,
+            held: 0,
+            charging_now: false,
+            setting: *setting,
+            belts,
+            net_inputs: if setting.network.inputs == InputEncoding::Proximity {
+                Vec::new()
+            } else {
+                vec![0.0; crate::network::lanes(n) * task.n_inputs()]
+            },
+            encoding,
             inputs: vec![0.0; crate::network::lanes(n) * task.n_inputs()],
             stride: crate::network::lanes(n),
             outputs: vec![[0.0; N_OUTPUTS]; n],
@@ -389,9 +458,18 @@ impl World {
     /// `inp[k·stride + i]`. Each pair of robots is visited once; the values are exactly
     /// those of a robot-by-robot computation (negating a difference is exact).
     fn sense_all(&self, inp: &mut [f64]) {
+        inp.fill(0.0);
+        match self.belts.as_deref() {
+            None => self.sense_exact(inp),
+            Some(belts) => self.sense_rays(belts, inp),
+        }
+        self.sense_singles(inp);
+    }
+
+    /// The wall and robot arrays (and aggregation's neighbour counts) of the exact model.
+    fn sense_exact(&self, inp: &mut [f64]) {
         let n = self.len();
         let st = self.stride;
-        inp.fill(0.0);
         let reach = RADIUS + WALL_RANGE;
         for i in 0..n {
             let (cx, cy) = (self.x[i], self.y[i]);
@@ -422,14 +500,18 @@ impl World {
         let rest = 2 * SECTORS * st;
         // Aggregation counts each robot's neighbours in its `near` slot (exact in f64).
         let count_near = self.task == Task::Aggregation;
+        let robots_are_obstacles =
+            self.setting.sensors.obstacles == ObstacleTargets::WallsAndRobots;
         // Robot i sees robot j at direction (dx, dy) in its frame; j sees i at (−dx, −dy).
         let see = |inp: &mut [f64], i: usize, dx: f64, dy: f64, pr: f64, pw: f64| {
             let (c, s) = (self.cos[i], self.sin[i]);
             let k = sector(dx * c + dy * s, dy * c - dx * s);
             let r = &mut inp[(SECTORS + k) * st + i];
             *r = r.max(pr);
-            let w = &mut inp[k * st + i];
-            *w = w.max(pw);
+            if robots_are_obstacles {
+                let w = &mut inp[k * st + i];
+                *w = w.max(pw);
+            }
         };
         for i in 0..n {
             let (cx, cy) = (self.x[i], self.y[i]);
@@ -455,14 +537,121 @@ impl World {
                 }
             }
         }
+    }
+
+    /// The wall and robot arrays (and aggregation's neighbour counts) of the ray model.
+    fn sense_rays(&self, belts: &[Belt; 3], inp: &mut [f64]) {
+        let n = self.len();
+        let st = self.stride;
+        let [obstacle, robot, _] = belts;
+        let robots_are_obstacles =
+            self.setting.sensors.obstacles == ObstacleTargets::WallsAndRobots;
+        // A ray from the body surface reaches range − 1 cm; a disc is hit within that
+        // plus its radius of the ray's start.
+        let wall_reach = RADIUS + WALL_RANGE;
+        let robot_reach = 2.0 * RADIUS + ROBOT_RANGE;
+        let mut near: Vec<(f64, f64)> = Vec::with_capacity(n);
+        for i in 0..n {
+            if !self.alive[i] {
+                continue;
+            }
+            let c = (self.x[i], self.y[i]);
+            let h = (self.cos[i], self.sin[i]);
+            near.clear();
+            for j in 0..n {
+                if j != i {
+                    let (dx, dy) = (self.x[j] - c.0, self.y[j] - c.1);
+                    if dx * dx + dy * dy < robot_reach * robot_reach {
+                        near.push((self.x[j], self.y[j]));
+                    }
+                }
+            }
+            let by_wall = c.0 < wall_reach
+                || c.1 < wall_reach
+                || ARENA - c.0 < wall_reach
+                || ARENA - c.1 < wall_reach;
+            let mut wall = [0.0; SECTORS];
+            // Obstacle rays reach 0.09 m beyond the surface: a disc is hit only within
+            // 2·RADIUS + WALL_RANGE centre to centre.
+            let obstacle_reach2 = (2.0 * RADIUS + WALL_RANGE).powi(2);
+            let close: Vec<(f64, f64)> = if robots_are_obstacles {
+                near.iter()
+                    .copied()
+                    .filter(|&(x, y)| (x - c.0).powi(2) + (y - c.1).powi(2) < obstacle_reach2)
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            if by_wall || !close.is_empty() {
+                let m = obstacle.samples;
+                belt_sectors(obstacle, c, h, &mut wall, |s, u| {
+                    let mut k = if by_wall {
+                        first_in_walls(s, u, ARENA, m)
+                    } else {
+                        None
+                    };
+                    for &o in &close {
+                        let hit = first_in_disc(s, u, o, RADIUS, k.map_or(m, |k| k));
+                        k = hit.or(k);
+                    }
+                    k
+                });
+            }
+            let mut rob = [0.0; SECTORS];
+            if !near.is_empty() {
+                let m = robot.samples;
+                belt_sectors(robot, c, h, &mut rob, |s, u| {
+                    let mut k = None;
+                    for &o in &near {
+                        let hit = first_in_disc(s, u, o, RADIUS, k.map_or(m, |k| k));
+                        k = hit.or(k);
+                    }
+                    k
+                });
+            }
+            for sec in 0..SECTORS {
+                inp[sec * st + i] = wall[sec];
+                inp[(SECTORS + sec) * st + i] = rob[sec];
+            }
+        }
+        if self.task == Task::Aggregation {
+            let rest = 2 * SECTORS * st;
+            let far2 = (2.0 * RADIUS + ROBOT_RANGE) * (2.0 * RADIUS + ROBOT_RANGE);
+            for i in 0..n {
+                for j in i + 1..n {
+                    let (dx, dy) = (self.x[j] - self.x[i], self.y[j] - self.y[i]);
+                    if dx * dx + dy * dy < far2 {
+                        inp[rest + i] += 1.0;
+                        inp[rest + j] += 1.0;
+                    }
+                }
+            }
+        }
+    }
+
+    /// `near` (from the neighbour counts), or the station array, `on_station` and
+    /// `energy`.
+    fn sense_singles(&self, inp: &mut [f64]) {
+        let n = self.len();
+        let st = self.stride;
+        let rest = 2 * SECTORS * st;
         match self.task {
             Task::Aggregation => {
                 let denom = (n - 1).max(1) as f64;
+                let all_or_none = self.setting.sensors.near == NearSensor::AllOrNone;
                 for (v, &alive) in inp[rest..rest + n].iter_mut().zip(&self.alive) {
-                    *v = if alive { *v / denom } else { 0.0 };
+                    *v = if !alive {
+                        0.0
+                    } else if all_or_none {
+                        if *v >= denom { 1.0 } else { 0.0 }
+                    } else {
+                        *v / denom
+                    };
                 }
             }
             Task::ResourceSharing => {
+                let authors = self.setting.station.rule == ChargeRule::Authors;
+                let cd = self.setting.station.charge_distance;
                 for i in 0..n {
                     if !self.alive[i] {
                         continue;
@@ -470,11 +659,36 @@ impl World {
                     let (c, s) = (self.cos[i], self.sin[i]);
                     let (dx, dy) = (STATION.0 - self.x[i], STATION.1 - self.y[i]);
                     let d = (dx * dx + dy * dy).sqrt();
-                    if d < STATION_RANGE {
-                        let k = sector(dx * c + dy * s, dy * c - dx * s);
-                        inp[rest + k * st + i] = proximity(d, STATION_RANGE);
+                    match self.belts.as_deref() {
+                        None => {
+                            if d < STATION_RANGE {
+                                let k = sector(dx * c + dy * s, dy * c - dx * s);
+                                inp[rest + k * st + i] = proximity(d, STATION_RANGE);
+                            }
+                        }
+                        Some([_, _, belt]) => {
+                            if d < RAY_STATION_START + STATION_RANGE + RAY_STATION_RADIUS {
+                                let mut arr = [0.0; SECTORS];
+                                let m = belt.samples;
+                                belt_sectors(
+                                    belt,
+                                    (self.x[i], self.y[i]),
+                                    (c, s),
+                                    &mut arr,
+                                    |p, u| first_in_disc(p, u, STATION, RAY_STATION_RADIUS, m),
+                                );
+                                for (sec, v) in arr.into_iter().enumerate() {
+                                    inp[rest + sec * st + i] = v;
+                                }
+                            }
+                        }
                     }
-                    inp[rest + SECTORS * st + i] = if d < STATION_RADIUS { 1.0 } else { 0.0 };
+                    let on = if authors {
+                        self.charger == Some(i)
+                    } else {
+                        d < cd
+                    };
+                    inp[rest + SECTORS * st + i] = if on { 1.0 } else { 0.0 };
                     inp[rest + (SECTORS + 1) * st + i] = self.energy[i] / ENERGY_MAX;
                 }
             }
@@ -484,7 +698,8 @@ impl World {
     /// Whether robot `i`'s centre is on the charging station.
     pub fn on_station(&self, i: usize) -> bool {
         let (dx, dy) = (STATION.0 - self.x[i], STATION.1 - self.y[i]);
-        dx * dx + dy * dy < STATION_RADIUS * STATION_RADIUS
+        let cd = self.setting.station.charge_distance;
+        dx * dx + dy * dy < cd * cd
     }
 
     /// Whether a disc at (x, y) would overlap a wall or any robot other than `i`.
@@ -511,8 +726,25 @@ impl World {
     ) {
         let n = self.len();
         let mut inputs = std::mem::take(&mut self.inputs);
-        self.sense_all(&mut inputs);
-        ctrl.act_all(&self.alive, &inputs, self.stride, &mut self.outputs);
+        if step.is_multiple_of(self.setting.sensor_period()) {
+            self.sense_all(&mut inputs);
+        }
+        if self.net_inputs.is_empty() {
+            ctrl.act_all(&self.alive, &inputs, self.stride, &mut self.outputs);
+        } else {
+            let mut enc = std::mem::take(&mut self.net_inputs);
+            for ((e, v), &(a, b)) in enc
+                .chunks_exact_mut(self.stride)
+                .zip(inputs.chunks_exact(self.stride))
+                .zip(&self.encoding)
+            {
+                for (e, &v) in e.iter_mut().zip(v) {
+                    *e = a * v + b;
+                }
+            }
+            ctrl.act_all(&self.alive, &enc, self.stride, &mut self.outputs);
+            self.net_inputs = enc;
+        }
         for (o, &alive) in self.outputs.iter_mut().zip(&self.alive) {
             if !alive {
                 *o = [0.5, 0.5, 1.0];
@@ -600,7 +832,7 @@ impl World {
                 let drain =
                     (DRAIN_REST + DRAIN_MOVE * (vl.abs() + vr.abs()) / (2.0 * MAX_SPEED)) * DT;
                 let mut e = self.energy[i] - drain;
-                if self.charger == Some(i) {
+                if self.charger == Some(i) && self.charging_now {
                     e += CHARGE_RATE * DT;
                 }
                 e = e.min(ENERGY_MAX);
@@ -609,6 +841,11 @@ impl World {
                     self.alive[i] = false;
                     if self.charger == Some(i) {
                         self.charger = None;
+                    }
+                    // A dead robot's rows hold sensors 0, also between sensor refreshes.
+                    let st = self.stride;
+                    for row in self.inputs.chunks_exact_mut(st) {
+                        row[i] = 0.0;
                     }
                 }
                 self.energy[i] = e;
@@ -619,6 +856,11 @@ impl World {
     /// The one-robot charging rule: the charger keeps the station while it stays on it and
     /// halted; otherwise the closest halted robot on the station (lowest index on ties).
     fn update_charger(&mut self) {
+        if self.setting.station.rule == ChargeRule::Authors {
+            self.update_charger_authors();
+            return;
+        }
+        self.charging_now = true;
         let eligible = |w: &World, i: usize| w.alive[i] && w.outputs[i][2] > 0.5 && w.on_station(i);
         if let Some(c) = self.charger
             && eligible(self, c)
@@ -637,6 +879,70 @@ impl World {
         }
         self.charger = best.map(|(_, i)| i);
     }
+
+    /// The authors' rule (`StaticPointOfCharge2`): the charger keeps the station while it
+    /// is halted; a free station goes to the alive robot closest to it within the charge
+    /// distance (lowest index on ties), halted or not; energy flows once the charger has
+    /// held it for more than `delay` steps.
+    fn update_charger_authors(&mut self) {
+        if let Some(c) = self.charger
+            && !(self.alive[c] && self.outputs[c][2] > 0.5)
+        {
+            self.charger = None;
+            self.held = 0;
+        }
+        if self.charger.is_none() {
+            let cd2 = self.setting.station.charge_distance.powi(2);
+            let mut best: Option<(f64, usize)> = None;
+            for i in 0..self.len() {
+                if !self.alive[i] {
+                    continue;
+                }
+                let d2 = (STATION.0 - self.x[i]).powi(2) + (STATION.1 - self.y[i]).powi(2);
+                if d2 <= cd2 && best.is_none_or(|(b, _)| d2 < b) {
+                    best = Some((d2, i));
+                }
+            }
+            self.charger = best.map(|(_, i)| i);
+            self.held = 0;
+        }
+        self.charging_now = false;
+        if self.charger.is_some() {
+            if self.held > self.setting.station.delay {
+                self.charging_now = true;
+            } else {
+                self.held += 1;
+            }
+        }
+    }
+}
+
+/// Start of the station rays from the robot centre, m (`setChargingStationSensor`:
+/// a belt of radius 0.01).
+pub const RAY_STATION_START: f64 = 0.01;
+/// Radius of the station as the rays see it, m (Simbad's default agent bounding sphere).
+pub const RAY_STATION_RADIUS: f64 = 0.04;
+
+/// The affine map (a, b) per network input of an encoding: input = a·value + b.
+fn input_encoding(task: Task, enc: InputEncoding) -> Vec<(f64, f64)> {
+    task.sensor_names()
+        .iter()
+        .map(|name| match enc {
+            InputEncoding::Proximity => (1.0, 0.0),
+            InputEncoding::Authors => {
+                if name.starts_with("s_wall_")
+                    || name.starts_with("s_robot_")
+                    || name.starts_with("s_station_")
+                {
+                    // Distance k/range normalised to [−1, 1]: 2·(1 − proximity) − 1.
+                    (-2.0, 1.0)
+                } else {
+                    // near, on_station (the charging flag), energy: [0, 1] → [−1, 1].
+                    (2.0, -1.0)
+                }
+            }
+        })
+        .collect()
 }
 
 /// Appends `f(0), …, f(n − 1)` to `col` (one capacity check, then plain stores).
@@ -688,29 +994,32 @@ fn append_lanes(col: &mut Vec<f32>, n: usize, row: &[f64]) {
 /// Runs one simulation of `steps` steps from `poses`, appending its rows to `out`.
 pub fn simulate<C: Controller>(
     task: Task,
+    setting: &Setting,
     ctrl: &mut C,
     poses: &[Pose],
     steps: u32,
     ids: (u32, u32),
     out: &mut TraceBatch,
 ) -> World {
-    let mut world = World::new(task, poses);
+    let mut world = World::with_setting(task, poses, setting);
     for t in 0..steps {
         world.step(ctrl, t, ids, out);
     }
     world
 }
 
-/// Runs a network in one simulation: each robot gets its own (reset) network state.
+/// Runs a network in one simulation of `setting`: each robot gets its own (reset) network
+/// state.
 pub fn simulate_network(
     task: Task,
+    setting: &Setting,
     net: &Network,
     condition_seed: u64,
     steps: u32,
     ids: (u32, u32),
     out: &mut TraceBatch,
 ) {
-    let poses = initial_poses(task, condition_seed);
+    let poses = initial_poses_with(task, condition_seed, &setting.placement);
     let mut ctrl = NetController::new(net, task.robots());
-    simulate(task, &mut ctrl, &poses, steps, ids, out);
+    simulate(task, setting, &mut ctrl, &poses, steps, ids, out);
 }

@@ -45,6 +45,8 @@ pub struct SimulateConfig {
     pub seed: u64,
     /// Control steps per simulation, ≥ 1.
     pub steps: u32,
+    /// The simulation setting.
+    pub setting: crate::setting::Setting,
 }
 
 /// What a simulate run produced.
@@ -97,7 +99,7 @@ impl SimulateConfig {
             "genome_spec": self.genome_spec,
             "genome_hashes": [self.genome.hash()],
             "genomes": [serde_json::to_value(&self.genome).expect("genome serialises")],
-            "params": serde_json::to_value(WorldParams::default()).expect("params serialise"),
+            "params": serde_json::to_value(WorldParams::with_setting(&self.setting)).expect("params serialise"),
         })
     }
 
@@ -106,6 +108,7 @@ impl SimulateConfig {
         let mut b = TraceBatch::with_capacity(self.task, rows);
         simulate_network(
             self.task,
+            &self.setting,
             net,
             condition_seed(self.seed, k),
             self.steps,

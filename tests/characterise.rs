@@ -74,7 +74,15 @@ fn simulate_population(
         let net = Network::new(&Genome::random(task, genome_seed + i as u64));
         for k in 0..sims {
             let mut b = TraceBatch::with_capacity(task, steps as usize * task.robots());
-            simulate_network(task, &net, condition_seed(5, k), steps, (i, k), &mut b);
+            simulate_network(
+                task,
+                &swarmtrace::setting::Setting::default(),
+                &net,
+                condition_seed(5, k),
+                steps,
+                (i, k),
+                &mut b,
+            );
             out.push(b);
         }
     }

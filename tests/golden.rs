@@ -17,10 +17,8 @@ const BIN: &str = env!("CARGO_BIN_EXE_swarmtrace");
 struct Tmp(PathBuf);
 impl Tmp {
     fn new(name: &str) -> Tmp {
-        let p = std::env::temp_dir().join(format!(
-            "swarmtrace-golden-{name}-{}",
-            std::process::id()
-        ));
+        let p =
+            std::env::temp_dir().join(format!("swarmtrace-golden-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&p);
         std::fs::create_dir_all(&p).unwrap();
         Tmp(p)
@@ -60,7 +58,9 @@ fn digests(dir: &Path) -> BTreeMap<String, String> {
             } else {
                 let rel = p.strip_prefix(base).unwrap().to_string_lossy().into_owned();
                 if !rel.ends_with(".lock") && !rel.ends_with("stage-log.jsonl") {
-                    let h = blake3::hash(&std::fs::read(&p).unwrap()).to_hex().to_string();
+                    let h = blake3::hash(&std::fs::read(&p).unwrap())
+                        .to_hex()
+                        .to_string();
                     out.insert(rel, h);
                 }
             }

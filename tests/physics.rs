@@ -870,7 +870,15 @@ fn robots_that_never_move_die_at_200_s_and_score_0_04002() {
         // Wheels at zero speed but not halted, so that no robot charges wherever it starts.
         let poses = initial_poses(task, 77 + seed);
         let mut b = TraceBatch::with_capacity(task, 0);
-        let w = sim::simulate(task, &mut still, &poses, 2500, (0, 0), &mut b);
+        let w = sim::simulate(
+            task,
+            &swarmtrace::setting::Setting::default(),
+            &mut still,
+            &poses,
+            2500,
+            (0, 0),
+            &mut b,
+        );
         assert!(w.alive.iter().all(|a| !a));
         for (i, p) in poses.iter().enumerate() {
             assert_eq!((w.x[i], w.y[i]), (p.x, p.y));

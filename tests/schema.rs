@@ -164,7 +164,15 @@ fn simulate_batches(task: Task, sims: u32, steps: u32) -> Vec<TraceBatch> {
     (0..sims)
         .map(|k| {
             let mut b = TraceBatch::with_capacity(task, steps as usize * task.robots());
-            simulate_network(task, &net, 1000 + k as u64, steps, (3, k), &mut b);
+            simulate_network(
+                task,
+                &swarmtrace::setting::Setting::default(),
+                &net,
+                1000 + k as u64,
+                steps,
+                (3, k),
+                &mut b,
+            );
             b
         })
         .collect()
@@ -236,6 +244,7 @@ fn simulate_run_writes_the_simulations_and_their_provenance() {
             sims: 10,
             seed: 42,
             steps: 30,
+            setting: swarmtrace::setting::Setting::default(),
         };
         let path = dir.join(format!("{task}.parquet"));
         let report = simulate::run(&cfg, &path).unwrap();
@@ -247,7 +256,15 @@ fn simulate_run_writes_the_simulations_and_their_provenance() {
         let net = Network::new(&genome);
         for k in 0..10u32 {
             let mut b = TraceBatch::with_capacity(task, 0);
-            simulate_network(task, &net, condition_seed(42, k), 30, (0, k), &mut b);
+            simulate_network(
+                task,
+                &swarmtrace::setting::Setting::default(),
+                &net,
+                condition_seed(42, k),
+                30,
+                (0, k),
+                &mut b,
+            );
             let got = r.read_row_group(k as usize).unwrap();
             assert_eq!(got, b, "{task}: simulation {k}");
             assert_eq!(task.fitness(&got), report.fitness[k as usize]);

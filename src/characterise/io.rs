@@ -907,6 +907,7 @@ mod tests {
                     let mut b = TraceBatch::with_capacity(task, 0);
                     crate::sim::simulate_network(
                         task,
+                        &crate::setting::Setting::default(),
                         &net,
                         9 + k as u64,
                         50,

@@ -48,6 +48,7 @@ fn spec(a: &BenchEvolveArgs) -> RunSpec {
             ..NeatParams::default()
         },
         novelty: NoveltyParams::default(),
+        setting: crate::setting::Setting::default(),
         software: crate::trace::created_by(),
     }
 }

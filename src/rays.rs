@@ -1,0 +1,263 @@
+//! The authors' ray-belt sensors (Simbad's `IRBeltSensorBounds`), computed analytically.
+//!
+//! A belt of `n` rays leaves the robot at angles r·2π/n from its heading (counter-clockwise
+//! here), each starting `start` m from the centre. Their code marches each ray in 1 cm
+//! steps (sample points at k·1 cm, k = 0 … N−1, N = range / 1 cm) and reads the distance
+//! k·1 cm of the first sample inside a target (a wall's half-plane or a robot's or the
+//! station's disc); a sector reads the nearest hit of the rays whose angle lies in it, its
+//! bounds included (so with 16 rays the rays on a sector boundary serve both sectors).
+//!
+//! Here the first sample inside a convex target is found without marching: the ray is
+//! inside the target for t in [t_in, t_out], so the first sample is k = ⌈t_in / 1 cm⌉ if
+//! k·1 cm ≤ t_out and k < N. This gives the marching readings exactly, up to the rounding
+//! of a sample that lies on a target's boundary (within 1 cm in the worst case); a thin
+//! chord of a disc that falls between two samples is missed, as by marching.
+//!
+//! The proximity recorded in the trace is 1 − k·1 cm / range (1 touching, 0 when no ray
+//! hits), so the authors' network input 2·k·1 cm / range − 1 is 1 − 2·proximity.
+
+use crate::task::SECTORS;
+
+/// Sampling step along a ray, m (Simbad's `distanceSteps`, 0.01f).
+pub const STEP: f64 = 0.01;
+
+/// A belt of rays: their directions relative to the heading and the sectors each serves.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Belt {
+    /// (cos, sin) of each ray's angle from the heading.
+    pub dirs: Vec<(f64, f64)>,
+    /// For each ray, the sectors (one or two) whose bounds hold its angle: a bit mask.
+    pub sectors: Vec<u8>,
+    /// Distance of each ray's start from the robot centre, m.
+    pub start: f64,
+    /// Range, m: samples at k·STEP for k < `samples`.
+    pub range: f64,
+    /// Number of samples per ray, ⌊range / STEP + ½⌋ (Simbad: `i < maxRange / distanceSteps`
+    /// in float, which is the rounded ratio for the ranges used).
+    pub samples: u32,
+}
+
+impl Belt {
+    /// A belt of `n` rays starting `start` m from the centre, sampled out to `range` m.
+    pub fn new(n: usize, start: f64, range: f64) -> Belt {
+        assert!(n > 0 && range > 0.0);
+        let mut dirs = Vec::with_capacity(n);
+        let mut sectors = Vec::with_capacity(n);
+        for r in 0..n {
+            let a = r as f64 * std::f64::consts::TAU / n as f64;
+            let (s, c) = crate::fmath::sin_cos(a);
+            dirs.push((c, s));
+            // Ray r is at 360·r/n degrees; sector k spans [45k − 22.5, 45k + 22.5] (mod
+            // 360), both bounds included. In units of 1/(2n) degree: ray 720·r, bound
+            // n·(90k ± 45): exact integer comparisons.
+            let ray = 720 * r as i64;
+            let full = 720 * n as i64;
+            let mut mask = 0u8;
+            for k in 0..SECTORS as i64 {
+                let lo = n as i64 * (90 * k - 45);
+                let hi = n as i64 * (90 * k + 45);
+                let inside = |x: i64| x >= lo && x <= hi;
+                if inside(ray) || inside(ray - full) || inside(ray + full) {
+                    mask |= 1 << k;
+                }
+            }
+            sectors.push(mask);
+        }
+        Belt {
+            dirs,
+            sectors,
+            start,
+            range,
+            samples: (range / STEP + 0.5).floor() as u32,
+        }
+    }
+
+    /// The proximity 1 − k·STEP / range of a first hit at sample k.
+    pub fn proximity(&self, k: u32) -> f64 {
+        1.0 - k as f64 * STEP / self.range
+    }
+}
+
+/// First sample index k at which a ray from `s` (unit direction `u`) is inside the disc of
+/// centre `c` and radius `r`, if any below `samples`.
+#[inline]
+pub fn first_in_disc(
+    s: (f64, f64),
+    u: (f64, f64),
+    c: (f64, f64),
+    r: f64,
+    samples: u32,
+) -> Option<u32> {
+    let (ox, oy) = (s.0 - c.0, s.1 - c.1);
+    let b = ox * u.0 + oy * u.1;
+    let cc = ox * ox + oy * oy - r * r;
+    let disc = b * b - cc;
+    if disc < 0.0 {
+        return None;
+    }
+    let root = disc.sqrt();
+    let (t_in, t_out) = (-b - root, -b + root);
+    if t_out < 0.0 {
+        return None;
+    }
+    first_sample(t_in, t_out, samples)
+}
+
+/// First sample index k with k·STEP in [t_in, t_out], k < `samples`.
+#[inline]
+fn first_sample(t_in: f64, t_out: f64, samples: u32) -> Option<u32> {
+    let k = if t_in <= 0.0 {
+        0.0
+    } else {
+        // A sample exactly on the entry point counts (Java3D's intersect is inclusive);
+        // the small slack absorbs the rounding of t_in for such a sample.
+        (t_in / STEP - 1e-9).ceil()
+    };
+    if k >= samples as f64 || k * STEP > t_out + 1e-12 {
+        return None;
+    }
+    Some(k as u32)
+}
+
+/// First sample index k at which a ray from `s` (unit direction `u`) is outside the open
+/// square (0, side)², i.e. in or beyond a wall, if any below `samples`.
+#[inline]
+pub fn first_in_walls(s: (f64, f64), u: (f64, f64), side: f64, samples: u32) -> Option<u32> {
+    // The ray is inside the square for t < t_exit; the first sample at or beyond it hits.
+    let exit = |p: f64, d: f64| -> f64 {
+        if d > 0.0 {
+            (side - p) / d
+        } else if d < 0.0 {
+            p / -d
+        } else {
+            f64::INFINITY
+        }
+    };
+    let t = exit(s.0, u.0).min(exit(s.1, u.1));
+    first_sample(t, f64::INFINITY, samples)
+}
+
+/// The sector proximities of one belt for a robot at `c` with heading (cos, sin) `h`:
+/// each sector the nearest hit over its rays, `hit(start, dir)` giving a ray's first
+/// sample index. Sectors with no hit keep their value in `out`; others take the maximum.
+#[inline]
+pub fn belt_sectors(
+    belt: &Belt,
+    c: (f64, f64),
+    h: (f64, f64),
+    out: &mut [f64; SECTORS],
+    mut hit: impl FnMut((f64, f64), (f64, f64)) -> Option<u32>,
+) {
+    for (r, &(dc, ds)) in belt.dirs.iter().enumerate() {
+        let u = (h.0 * dc - h.1 * ds, h.1 * dc + h.0 * ds);
+        let s = (c.0 + belt.start * u.0, c.1 + belt.start * u.1);
+        if let Some(k) = hit(s, u) {
+            let p = belt.proximity(k);
+            let mut mask = belt.sectors[r];
+            while mask != 0 {
+                let sec = mask.trailing_zeros() as usize;
+                out[sec] = out[sec].max(p);
+                mask &= mask - 1;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The marching of `IRBeltSensorBounds.update`, for comparison.
+    fn march(
+        s: (f64, f64),
+        u: (f64, f64),
+        samples: u32,
+        inside: impl Fn(f64, f64) -> bool,
+    ) -> Option<u32> {
+        (0..samples).find(|&k| {
+            let t = k as f64 * STEP;
+            inside(s.0 + t * u.0, s.1 + t * u.1)
+        })
+    }
+
+    #[test]
+    fn ray_sectors_follow_the_inclusive_bounds() {
+        let b8 = Belt::new(8, 0.04, 0.1);
+        assert_eq!(b8.sectors, (0..8).map(|k| 1u8 << k).collect::<Vec<_>>());
+        assert_eq!(b8.samples, 10);
+        // 16 rays: even rays at sector centres, odd rays on boundaries serve two sectors.
+        let b16 = Belt::new(16, 0.04, 0.25);
+        assert_eq!(b16.sectors[0], 1);
+        assert_eq!(b16.sectors[1], 0b11);
+        assert_eq!(b16.sectors[15], 0b1000_0001);
+        assert_eq!(b16.samples, 25);
+        // 24 rays: three per sector, none shared.
+        let b24 = Belt::new(24, 0.01, 1.0);
+        assert_eq!(b24.sectors[23], 1);
+        assert_eq!(b24.sectors[1], 1);
+        assert_eq!(b24.sectors[2], 2);
+        assert_eq!(b24.samples, 100);
+        for k in 0..8 {
+            assert_eq!(
+                b24.sectors.iter().filter(|&&m| m & (1 << k) != 0).count(),
+                3
+            );
+        }
+    }
+
+    #[test]
+    fn a_wall_reading_by_hand() {
+        // Robot at x = 0.09 facing the wall x = 0 (heading π): the front ray starts at
+        // x = 0.05, samples at 0.05 − k·0.01: the first with x ≤ 0 is k = 5, proximity
+        // 1 − 0.05/0.1 = 0.5. A ray 45° off reaches the wall after 0.09·√2 − 0.04 =
+        // 0.0873 m: k = 9, proximity 0.1. (From x = 0.1 it would need 0.1014 m: no hit.)
+        let b = Belt::new(8, 0.04, 0.1);
+        let mut out = [0.0; SECTORS];
+        belt_sectors(&b, (0.09, 1.5), (-1.0, 0.0), &mut out, |s, u| {
+            first_in_walls(s, u, 3.0, b.samples)
+        });
+        assert!((out[0] - 0.5).abs() < 1e-12, "{out:?}");
+        assert!((out[1] - 0.1).abs() < 1e-12, "{out:?}");
+        assert!((out[7] - 0.1).abs() < 1e-12, "{out:?}");
+        assert_eq!(out[2], 0.0);
+    }
+
+    #[test]
+    fn a_disc_reading_by_hand() {
+        // A robot 0.2 m ahead (centres): the ray from the body surface (0.04) meets the
+        // other disc (radius 0.04) at t = 0.12: k = 12, proximity 1 − 0.12/0.25 = 0.52.
+        let b = Belt::new(16, 0.04, 0.25);
+        let mut out = [0.0; SECTORS];
+        belt_sectors(&b, (1.0, 1.0), (1.0, 0.0), &mut out, |s, u| {
+            first_in_disc(s, u, (1.2, 1.0), 0.04, b.samples)
+        });
+        assert!((out[0] - 0.52).abs() < 1e-12, "{out:?}");
+        // The 22.5° rays pass 0.2·sin 22.5° = 0.0765 from its centre: miss.
+        assert_eq!(out[1], 0.0);
+        assert_eq!(out[7], 0.0);
+    }
+
+    #[test]
+    fn analytic_hits_equal_marching() {
+        let mut rng = crate::rng::stream(3, crate::rng::Purpose::InitialConditions, &[99]);
+        let mut checked = 0;
+        for _ in 0..20_000 {
+            let s = (rng.uniform(0.01, 2.99), rng.uniform(0.01, 2.99));
+            let a = rng.uniform(0.0, std::f64::consts::TAU);
+            let u = (a.cos(), a.sin());
+            let c = (s.0 + rng.uniform(-0.6, 0.6), s.1 + rng.uniform(-0.6, 0.6));
+            let r = 0.04;
+            let want = march(s, u, 100, |x, y| {
+                (x - c.0).powi(2) + (y - c.1).powi(2) <= r * r
+            });
+            let got = first_in_disc(s, u, c, r, 100);
+            assert_eq!(got, want, "disc s={s:?} u={u:?} c={c:?}");
+            let want = march(s, u, 10, |x, y| {
+                x <= 0.0 || y <= 0.0 || x >= 3.0 || y >= 3.0
+            });
+            assert_eq!(first_in_walls(s, u, 3.0, 10), want, "walls s={s:?} u={u:?}");
+            checked += 1;
+        }
+        assert_eq!(checked, 20_000);
+    }
+}
