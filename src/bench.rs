@@ -255,6 +255,7 @@ pub fn grown_genome(task: Task, seed: u64, hidden: u32, fan_in: u32) -> Genome {
             id,
             kind: NodeKind::Hidden,
             bias: rng.uniform(-1.0, 1.0),
+            activation: None,
         });
         for k in 0..fan_in {
             let src = (h * 7 + k * 3) % n_in;

@@ -64,6 +64,32 @@ pub enum NodeKind {
     Output,
 }
 
+/// The activation function of a hidden or output node other than the default
+/// `1/(1+e^(−4.9x))` (the `neat4j` flavour, see `docs/neat4j.md`).
+///
+/// JSON: `{"sigmoid": f}` or `"tanh"`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    /// NEAT4J's sigmoid with its own activation factor `f`: `1/(1+e^(f·x))` (so
+    /// `f = −4.9` is the default sigmoid; a positive `f` gives a decreasing function).
+    Sigmoid(f64),
+    /// The hyperbolic tangent (NEAT4J's hidden nodes): −1 below x = −20, 1 above 20,
+    /// else `(1−e^(−2x))/(1+e^(−2x))`.
+    Tanh,
+}
+
+/// What [`Genome::initial_neat4j`] asks its draw for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InitialDraw {
+    /// A link weight.
+    Weight,
+    /// An output node's bias.
+    Bias,
+    /// An output node's activation factor.
+    Factor,
+}
+
 /// One node gene.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -74,6 +100,10 @@ pub struct NodeGene {
     pub kind: NodeKind,
     /// Bias added before the activation (ignored for inputs).
     pub bias: f64,
+    /// The node's own activation function; absent (the default, and not written in the
+    /// JSON) means `1/(1+e^(−4.9x))`. Ignored for inputs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub activation: Option<Activation>,
 }
 
 /// One link gene.
@@ -149,6 +179,7 @@ impl Genome {
                 id,
                 kind: NodeKind::Input,
                 bias: 0.0,
+                activation: None,
             })
             .collect();
         for o in 0..N_OUTPUTS as u32 {
@@ -156,6 +187,7 @@ impl Genome {
                 id: n_in + o,
                 kind: NodeKind::Output,
                 bias: draw(),
+                activation: None,
             });
         }
         Genome {
@@ -163,6 +195,29 @@ impl Genome {
             nodes,
             links,
         }
+    }
+
+    /// A NEAT4J initial genome (`NEATPopulation.individualFromTemplate`): every input
+    /// linked to every output with a weight `draw(Weight)` (links in innovation order),
+    /// then per output node (by id) a bias `draw(Bias)` and a sigmoid activation factor
+    /// `draw(Factor)`. NEAT4J draws weights and factors in U[−1, 1) and *subtracts* a
+    /// bias in U[0, 1); here biases are added, so `draw(Bias)` should be the negated draw.
+    pub fn initial_neat4j(task: Task, draw: &mut dyn FnMut(InitialDraw) -> f64) -> Genome {
+        let n_links = task.n_inputs() * N_OUTPUTS;
+        let mut drawn = 0;
+        let mut g = Genome::initial(task, &mut || {
+            drawn += 1;
+            if drawn <= n_links {
+                draw(InitialDraw::Weight)
+            } else {
+                0.0
+            }
+        });
+        for n in g.nodes.iter_mut().filter(|n| n.kind == NodeKind::Output) {
+            n.bias = draw(InitialDraw::Bias);
+            n.activation = Some(Activation::Sigmoid(draw(InitialDraw::Factor)));
+        }
+        g
     }
 
     /// Parses genome JSON; `source_name` names the origin in errors.
@@ -240,6 +295,14 @@ impl Genome {
             }
             if !n.bias.is_finite() {
                 return Err(bad(format!("node {} has a non-finite bias", n.id)));
+            }
+            if let Some(Activation::Sigmoid(f)) = n.activation
+                && !f.is_finite()
+            {
+                return Err(bad(format!(
+                    "node {} has a non-finite activation factor",
+                    n.id
+                )));
             }
             let expected = if (n.id as usize) < n_in {
                 NodeKind::Input

@@ -17,9 +17,11 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use serde::{Deserialize, Serialize};
 
-use crate::genome::{Genome, LinkGene, NodeGene, NodeKind};
+use crate::genome::{Genome, InitialDraw, LinkGene, NodeGene, NodeKind};
 use crate::rng::{Purpose, Stream, stream};
 use crate::task::Task;
+
+pub mod neat4j;
 
 /// The id of one genome (individual) of a run, unique over the whole run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
@@ -143,7 +145,115 @@ pub struct NeatParams {
     pub elite_min_size: u32,
     /// A species whose best score has not improved for this many generations gets no
     /// offspring, unless it holds the population's best; at least 1. Default 15.
+    /// (Flavour `neat4j`: NEAT4J's `SPECIE.FITNESS.MAX`, see [`reproduce`].)
     pub stagnation: u32,
+    /// Which NEAT: `"stanley"` (the default, DESIGN section 8) or `"neat4j"` (the
+    /// authors' NEAT4J code, `docs/neat4j.md`). Not written when `stanley`.
+    #[serde(skip_serializing_if = "Flavour::is_stanley")]
+    pub flavour: Flavour,
+    /// The `[neat.neat4j]` table: parameters only the `neat4j` flavour uses. Not written
+    /// when all are at their defaults.
+    #[serde(skip_serializing_if = "Neat4jParams::is_default")]
+    pub neat4j: Neat4jParams,
+}
+
+/// The NEAT variant of a run (`flavour` in `[neat]`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Flavour {
+    /// NEAT as in DESIGN section 8 and Stanley & Miikkulainen (2002).
+    #[default]
+    Stanley,
+    /// NEAT as in the authors' NEAT4J code (see `docs/neat4j.md`).
+    Neat4j,
+}
+
+impl Flavour {
+    /// Whether this is the default flavour (used to leave it out of the serialised form).
+    pub fn is_stanley(&self) -> bool {
+        *self == Flavour::Stanley
+    }
+}
+
+/// Parameters of the `neat4j` flavour (`[neat.neat4j]`). Defaults are NEAT4J's
+/// `baseNEATConfig.ga` values as used by the paper.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Neat4jParams {
+    /// Compatibility threshold of the first generation (`COMPATABILITY.THRESHOLD`).
+    /// Default 0.5; finite, ≥ 0.
+    pub initial_threshold: f64,
+    /// Individuals drawn (with replacement) per tournament; the fittest is a parent
+    /// (`TournamentSelector`). Default 2; at least 1.
+    pub tournament_size: u32,
+    /// A species older than this many generations of breeding (`SPECIE.AGE.THRESHOLD`)
+    /// has its scores multiplied by `age_penalty`. Default 80.
+    pub age_threshold: u32,
+    /// Score multiplier of old species (`SPECIE.OLD.PENALTY`). Default 0.7; finite, ≥ 0.
+    pub age_penalty: f64,
+    /// A species younger than this many generations of breeding
+    /// (`SPECIE.YOUTH.THRESHOLD`) has its scores multiplied by `youth_boost`. Default 10.
+    pub youth_threshold: u32,
+    /// Score multiplier of young species (`SPECIE.YOUTH.BOOST`). Default 1.2; finite, ≥ 0.
+    pub youth_boost: f64,
+    /// Per-output-node probability of perturbing its activation factor (NEAT4J uses
+    /// `PROBABILITY.MUTATION`, the weight rate: the paper's 0.1). Default 0.1.
+    pub factor_mutation_rate: f64,
+    /// A factor perturbation adds a value uniform in [−`factor_perturbation`,
+    /// `factor_perturbation`) (NEAT4J: `MAX.PERTURB`). Default 0.5; finite, ≥ 0.
+    pub factor_perturbation: f64,
+    /// Initial output biases are −U[0, `initial_bias`) (NEAT4J subtracts a bias drawn in
+    /// U[0, 1)). Default 1.0; finite, ≥ 0.
+    pub initial_bias: f64,
+    /// Initial output activation factors are uniform in [−`initial_factor`,
+    /// `initial_factor`). Default 1.0; finite, ≥ 0.
+    pub initial_factor: f64,
+    /// A new hidden node's bias is uniform in [−`hidden_bias`, `hidden_bias`).
+    /// Default 1.0; finite, ≥ 0.
+    pub hidden_bias: f64,
+    /// Attempts of an add-link mutation to draw an absent (source, target) pair
+    /// (`MAX_LINK_ATTEMPTS`). Default 5; at least 1.
+    pub link_attempts: u32,
+}
+
+impl Default for Neat4jParams {
+    fn default() -> Self {
+        Neat4jParams {
+            initial_threshold: 0.5,
+            tournament_size: 2,
+            age_threshold: 80,
+            age_penalty: 0.7,
+            youth_threshold: 10,
+            youth_boost: 1.2,
+            factor_mutation_rate: 0.1,
+            factor_perturbation: 0.5,
+            initial_bias: 1.0,
+            initial_factor: 1.0,
+            hidden_bias: 1.0,
+            link_attempts: 5,
+        }
+    }
+}
+
+impl Neat4jParams {
+    /// Whether every parameter is at its default (used to leave the table out of the
+    /// serialised form).
+    pub fn is_default(&self) -> bool {
+        *self == Neat4jParams::default()
+    }
+
+    /// The score multiplier of a species that has bred `age` times: `age_penalty` when
+    /// `age > age_threshold`, else `youth_boost` when `age < youth_threshold`, else 1
+    /// (`NEATSpecie.adjustFitness`).
+    pub fn age_factor(&self, age: u32) -> f64 {
+        if age > self.age_threshold {
+            self.age_penalty
+        } else if age < self.youth_threshold {
+            self.youth_boost
+        } else {
+            1.0
+        }
+    }
 }
 
 impl Default for NeatParams {
@@ -171,6 +281,8 @@ impl Default for NeatParams {
             survival_fraction: 0.2,
             elite_min_size: 5,
             stagnation: 15,
+            flavour: Flavour::Stanley,
+            neat4j: Neat4jParams::default(),
         }
     }
 }
@@ -231,6 +343,76 @@ impl NeatParams {
         if self.stagnation < 1 {
             return err("stagnation", "0 is under 1".into());
         }
+        match self.flavour {
+            Flavour::Stanley => {
+                if !self.neat4j.is_default() {
+                    return err(
+                        "neat4j",
+                        "is set but only used with flavour = \"neat4j\"".into(),
+                    );
+                }
+            }
+            Flavour::Neat4j => self.validate_neat4j()?,
+        }
+        Ok(())
+    }
+
+    fn validate_neat4j(&self) -> Result<(), NeatError> {
+        let err = |key, what: String| Err(NeatError::Param { key, what });
+        let d = NeatParams::default();
+        for (key, unused) in [
+            (
+                "interspecies_rate",
+                self.interspecies_rate != d.interspecies_rate,
+            ),
+            (
+                "disabled_inheritance",
+                self.disabled_inheritance != d.disabled_inheritance,
+            ),
+            ("elite_min_size", self.elite_min_size != d.elite_min_size),
+            ("threshold_floor", self.threshold_floor != d.threshold_floor),
+            (
+                "initial_threshold",
+                self.initial_threshold != d.initial_threshold,
+            ),
+        ] {
+            if unused {
+                return err(
+                    key,
+                    "is not used by flavour \"neat4j\" (see docs/neat4j.md; the initial \
+                     threshold is neat4j.initial_threshold)"
+                        .into(),
+                );
+            }
+        }
+        let q = &self.neat4j;
+        if !(0.0..=1.0).contains(&q.factor_mutation_rate) {
+            return err(
+                "neat4j.factor_mutation_rate",
+                format!("{} is not a probability in [0, 1]", q.factor_mutation_rate),
+            );
+        }
+        for (key, v) in [
+            ("neat4j.initial_threshold", q.initial_threshold),
+            ("neat4j.age_penalty", q.age_penalty),
+            ("neat4j.youth_boost", q.youth_boost),
+            ("neat4j.factor_perturbation", q.factor_perturbation),
+            ("neat4j.initial_bias", q.initial_bias),
+            ("neat4j.initial_factor", q.initial_factor),
+            ("neat4j.hidden_bias", q.hidden_bias),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return err(key, format!("{v} is not a finite value ≥ 0"));
+            }
+        }
+        for (key, v) in [
+            ("neat4j.tournament_size", q.tournament_size),
+            ("neat4j.link_attempts", q.link_attempts),
+        ] {
+            if v < 1 {
+                return err(key, "0 is under 1".into());
+            }
+        }
         Ok(())
     }
 }
@@ -290,14 +472,27 @@ impl Child {
 /// 0.., genome `i` drawn from `stream(seed, Genome, [run, i])` (weights then biases, each
 /// uniform in ±`initial_weight`). It does not depend on the treatment, so run `run` of
 /// every treatment starts from the same population (DESIGN section 10).
+///
+/// Flavour `neat4j`: [`Genome::initial_neat4j`] from the same stream, weights uniform in
+/// ±`initial_weight`, output biases −U[0, `neat4j.initial_bias`), output activation
+/// factors uniform in ±`neat4j.initial_factor`.
 pub fn initial_population(task: Task, params: &NeatParams, seed: u64, run: u64) -> Vec<Individual> {
     let w = params.initial_weight;
+    let (b, f) = (params.neat4j.initial_bias, params.neat4j.initial_factor);
     (0..params.population)
         .map(|i| {
             let mut rng = stream(seed, Purpose::Genome, &[run, i as u64]);
+            let genome = match params.flavour {
+                Flavour::Stanley => Genome::initial(task, &mut || rng.uniform(-w, w)),
+                Flavour::Neat4j => Genome::initial_neat4j(task, &mut |d| match d {
+                    InitialDraw::Weight => rng.uniform(-w, w),
+                    InitialDraw::Bias => -rng.uniform(0.0, b),
+                    InitialDraw::Factor => rng.uniform(-f, f),
+                }),
+            };
             Individual {
                 id: GenomeId(i),
-                genome: Genome::initial(task, &mut || rng.uniform(-w, w)),
+                genome,
             }
         })
         .collect()
@@ -472,6 +667,9 @@ pub struct Species {
     pub best_score: f64,
     /// Last generation in which `best_score` rose.
     pub last_improved: u32,
+    /// What the `neat4j` flavour keeps of a species (absent, and not written, otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub neat4j: Option<neat4j::SpeciesState>,
 }
 
 /// The NEAT state of a run between generations; serialise it to resume a run.
@@ -484,6 +682,10 @@ pub struct NeatState {
     next_species: u32,
     species: Vec<Species>,
     innovations: InnovationTracker,
+    /// Flavour `neat4j`: the best score ever and the species it was in (absent, and not
+    /// written, otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    champion: Option<neat4j::Champion>,
 }
 
 impl NeatState {
@@ -491,11 +693,15 @@ impl NeatState {
     pub fn new(initial: &[Individual], params: &NeatParams) -> NeatState {
         NeatState {
             generation: 0,
-            threshold: params.initial_threshold,
+            threshold: match params.flavour {
+                Flavour::Stanley => params.initial_threshold,
+                Flavour::Neat4j => params.neat4j.initial_threshold,
+            },
             next_genome: initial.iter().map(|i| i.id.0 + 1).max().unwrap_or(0),
             next_species: 0,
             species: Vec::new(),
             innovations: InnovationTracker::from_genomes(initial.iter().map(|i| &i.genome)),
+            champion: None,
         }
     }
 
@@ -753,6 +959,7 @@ pub fn add_node(g: &mut Genome, tracker: &mut InnovationTracker, rng: &mut Strea
         id: split.node,
         kind: NodeKind::Hidden,
         bias: 0.0,
+        activation: None,
     });
     g.links.push(LinkGene {
         innovation: split.in_link,
@@ -848,6 +1055,7 @@ fn speciate(pop: &[Individual], state: &mut NeatState, params: &NeatParams) -> V
                     created: state.generation,
                     best_score: f64::NEG_INFINITY,
                     last_improved: state.generation,
+                    neat4j: None,
                 });
                 reps.push(ind.genome.clone());
                 reps.len() - 1
@@ -912,6 +1120,9 @@ pub fn reproduce(
             id: pop[index].id,
             score: scores[index],
         });
+    }
+    if params.flavour == Flavour::Neat4j {
+        return Ok(neat4j::reproduce(pop, scores, state, params, rng));
     }
     let generation = state.generation;
     state.innovations.begin_generation(generation);
@@ -1072,7 +1283,12 @@ mod tests {
     use crate::genome::FORMAT;
 
     fn node(id: u32, kind: NodeKind, bias: f64) -> NodeGene {
-        NodeGene { id, kind, bias }
+        NodeGene {
+            id,
+            kind,
+            bias,
+            activation: None,
+        }
     }
 
     fn link(innovation: u32, source: u32, target: u32, weight: f64, enabled: bool) -> LinkGene {

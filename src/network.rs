@@ -1,6 +1,8 @@
 //! The neural network expressed by a genome (DESIGN section 8).
 //!
-//! Inputs are linear; hidden and output nodes compute `1/(1+e^(−4.9·(bias + Σ w·a)))`.
+//! Inputs are linear; hidden and output nodes compute `1/(1+e^(−4.9·(bias + Σ w·a)))`,
+//! unless their gene names another [`Activation`] (the `neat4j` flavour): NEAT4J's
+//! sigmoid `1/(1+e^(f·x))` with the node's own factor `f`, or [`tanh`].
 //! One update per control step, in a fixed node order. A link *closes a cycle* when, taking
 //! the enabled links in innovation order, it would close a directed cycle among the
 //! links accepted before it (self links always do); such recurrent links read their
@@ -10,7 +12,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::genome::{Genome, NodeKind};
+use crate::genome::{Activation, Genome, NodeKind};
 
 /// Steepness of the sigmoid.
 pub const SIGMOID_SLOPE: f64 = 4.9;
@@ -46,6 +48,11 @@ struct NodeEval {
     /// Row of the node in the activation state (dense index − number of inputs).
     row: u32,
     bias: f64,
+    /// The sigmoid's factor `f` of `1/(1+e^(f·x))`: −[`SIGMOID_SLOPE`] for the default
+    /// activation (the same arithmetic as [`sigmoid`]), the gene's factor otherwise.
+    factor: f64,
+    /// The node computes [`tanh`] instead of the sigmoid.
+    tanh: bool,
     in_end: u32,
     ff_end: u32,
     rec_end: u32,
@@ -99,11 +106,17 @@ impl Network {
         // Dense indices: inputs and outputs keep their ids, hidden nodes follow by id.
         let mut dense_id: BTreeMap<u32, u32> = BTreeMap::new();
         let mut bias = Vec::new();
+        let mut act = Vec::new();
         let mut nodes: Vec<_> = g.nodes.iter().collect();
         nodes.sort_by_key(|n| (n.kind == NodeKind::Hidden, n.id));
         for n in nodes {
             dense_id.insert(n.id, dense_id.len() as u32);
             bias.push(n.bias);
+            act.push(match n.activation {
+                None => (-SIGMOID_SLOPE, false),
+                Some(Activation::Sigmoid(f)) => (f, false),
+                Some(Activation::Tanh) => (0.0, true),
+            });
         }
         let n_nodes = dense_id.len();
         let mut links: Vec<_> = g.links.iter().filter(|l| l.enabled).collect();
@@ -171,6 +184,8 @@ impl Network {
             net.order.push(NodeEval {
                 row: i - ni,
                 bias: bias[i as usize],
+                factor: act[i as usize].0,
+                tanh: act[i as usize].1,
                 in_end: net.in_src.len() as u32,
                 ff_end: net.ff_src.len() as u32,
                 rec_end: net.rec_src.len() as u32,
@@ -334,8 +349,16 @@ impl Network {
             }
             let at = n.row as usize * stride + o;
             let out = cur[at..at + W].as_mut_array::<W>().expect("W lanes");
-            for j in 0..W {
-                out[j] = sigmoid(acc[j]);
+            if n.tanh {
+                for j in 0..W {
+                    out[j] = tanh(acc[j]);
+                }
+            } else {
+                let f = n.factor;
+                for j in 0..W {
+                    // With f = −SIGMOID_SLOPE this is `sigmoid` bit for bit.
+                    out[j] = 1.0 / (1.0 + crate::fmath::exp(f * acc[j]));
+                }
             }
             (i0, f0, r0) = (i1, f1, r1);
         }
@@ -346,6 +369,27 @@ impl Network {
 #[inline]
 pub fn sigmoid(x: f64) -> f64 {
     1.0 / (1.0 + crate::fmath::exp(-SIGMOID_SLOPE * x))
+}
+
+/// NEAT4J's sigmoid with activation factor `f`, `1/(1+e^(f·x))`, with
+/// [`crate::fmath::exp`] (`sigmoid_factor(−4.9, x)` equals [`sigmoid`]`(x)` bit for bit).
+#[inline]
+pub fn sigmoid_factor(f: f64, x: f64) -> f64 {
+    1.0 / (1.0 + crate::fmath::exp(f * x))
+}
+
+/// NEAT4J's hyperbolic tangent (`TanhFunction`): −1 below −20, 1 above 20, else
+/// `(1−e^(−2x))/(1+e^(−2x))` with [`crate::fmath::exp`], so it does not depend on libm.
+#[inline]
+pub fn tanh(x: f64) -> f64 {
+    if x < -20.0 {
+        -1.0
+    } else if x > 20.0 {
+        1.0
+    } else {
+        let e = crate::fmath::exp(-2.0 * x);
+        (1.0 - e) / (1.0 + e)
+    }
 }
 
 /// Whether `to` is reachable from `from` along `succ`.
@@ -370,7 +414,12 @@ mod tests {
     use crate::genome::{FORMAT, LinkGene, NodeGene};
 
     fn node(id: u32, kind: NodeKind, bias: f64) -> NodeGene {
-        NodeGene { id, kind, bias }
+        NodeGene {
+            id,
+            kind,
+            bias,
+            activation: None,
+        }
     }
     fn link(innovation: u32, source: u32, target: u32, weight: f64) -> LinkGene {
         LinkGene {
@@ -419,6 +468,75 @@ mod tests {
         let mut out = [0.0];
         net.step(&mut s, &[1.0], &mut out);
         assert!((out[0] - 1.0 / (1.0 + (-4.9 * (0.1 + 1.5 * h0)).exp())).abs() < 1e-15);
+    }
+
+    /// One input (0) → output (1) with factor f, weight 1 and bias 0: the output is
+    /// 1/(1+e^(f·x)), values by hand.
+    #[test]
+    fn node_with_an_activation_factor() {
+        let mut g = Genome {
+            format: FORMAT.into(),
+            nodes: vec![
+                node(0, NodeKind::Input, 0.0),
+                node(1, NodeKind::Output, 0.0),
+            ],
+            links: vec![link(0, 0, 1, 1.0)],
+        };
+        // f = 0.5: x = 0 → 1/2; x = 2 → 1/(1+e) = 0.2689414213699951; x = −2 → 1/(1+e^−1)
+        // = 0.7310585786300049. f = −1, x = 1 → 0.7310585786300049.
+        for (f, x, want) in [
+            (0.5, 0.0, 0.5),
+            (0.5, 2.0, 0.268_941_421_369_995_1),
+            (0.5, -2.0, 0.731_058_578_630_004_9),
+            (-1.0, 1.0, 0.731_058_578_630_004_9),
+        ] {
+            g.nodes[1].activation = Some(Activation::Sigmoid(f));
+            let net = Network::new(&g);
+            let mut out = [0.0];
+            net.step(&mut net.state(), &[x], &mut out);
+            assert!((out[0] - want).abs() < 1e-15, "f {f} x {x}: {}", out[0]);
+            assert_eq!(out[0], sigmoid_factor(f, x));
+        }
+        // The default sigmoid is the factor −4.9, bit for bit.
+        for x in [-3.0, -0.7, 0.0, 0.2, 1.9] {
+            assert_eq!(sigmoid_factor(-SIGMOID_SLOPE, x), sigmoid(x));
+        }
+    }
+
+    /// Input → tanh hidden (bias 0.1) → output with factor −1: values by hand.
+    #[test]
+    fn tanh_hidden_node() {
+        assert_eq!(tanh(0.0), 0.0);
+        assert_eq!((tanh(25.0), tanh(-25.0)), (1.0, -1.0));
+        // tanh(0.5) = 0.46211715726000974, tanh(−1) = −0.7615941559557649.
+        assert!((tanh(0.5) - 0.462_117_157_260_009_74).abs() < 1e-15);
+        assert!((tanh(-1.0) + 0.761_594_155_955_764_9).abs() < 1e-15);
+        let mut h = node(2, NodeKind::Hidden, 0.1);
+        h.activation = Some(Activation::Tanh);
+        let mut o = node(1, NodeKind::Output, 0.0);
+        o.activation = Some(Activation::Sigmoid(-1.0));
+        let g = Genome {
+            format: FORMAT.into(),
+            nodes: vec![node(0, NodeKind::Input, 0.0), o, h],
+            links: vec![link(0, 0, 2, 1.0), link(1, 2, 1, 2.0)],
+        };
+        let net = Network::new(&g);
+        let mut out = [0.0];
+        // x = 0.4: hidden tanh(0.5) = 0.46211715726000974; output 1/(1+e^(−0.9242343145200195))
+        // = 0.7159040902975481.
+        net.step(&mut net.state(), &[0.4], &mut out);
+        assert!(
+            (out[0] - 0.715_904_090_297_548_1).abs() < 1e-14,
+            "{}",
+            out[0]
+        );
+        // The batch path computes the same.
+        let mut b = net.batch(3);
+        let l = b.lanes();
+        let mut inputs = vec![0.0; l];
+        inputs[..3].fill(0.4);
+        net.step_batch(&mut b, &inputs);
+        assert_eq!(&b.output(0)[..3], &[out[0]; 3]);
     }
 
     #[test]

@@ -385,11 +385,13 @@ mod tests {
             id: 20,
             kind: NodeKind::Hidden,
             bias: 0.1,
+            activation: None,
         });
         g.nodes.push(NodeGene {
             id: 21,
             kind: NodeKind::Hidden,
             bias: -0.2,
+            activation: None,
         });
         let extra = [
             link(100, 0, 20, true),
