@@ -370,6 +370,86 @@ mod tests {
         assert_eq!(back, g);
     }
 
+    /// Genomes without activation genes serialise exactly as before the field existed.
+    #[test]
+    fn default_genome_json_is_unchanged() {
+        let g = Genome::random(Task::Aggregation, 3);
+        let json = g.to_json();
+        assert!(!json.contains("activation"), "{json}");
+        assert!(
+            json.contains(r#"{"id":17,"kind":"output","bias":"#),
+            "{json}"
+        );
+        let node = NodeGene {
+            id: 4,
+            kind: NodeKind::Hidden,
+            bias: 0.25,
+            activation: None,
+        };
+        assert_eq!(
+            serde_json::to_string(&node).unwrap(),
+            r#"{"id":4,"kind":"hidden","bias":0.25}"#
+        );
+    }
+
+    #[test]
+    fn neat4j_genome_round_trips() {
+        let mut k = 0.0;
+        let mut g = Genome::initial_neat4j(Task::Aggregation, &mut |d| {
+            k += 1.0;
+            match d {
+                InitialDraw::Weight => 0.5,
+                InitialDraw::Bias => -0.25,
+                InitialDraw::Factor => k / 100.0,
+            }
+        });
+        assert!(g.links.iter().all(|l| l.weight == 0.5));
+        let outs: Vec<&NodeGene> = g
+            .nodes
+            .iter()
+            .filter(|n| n.kind == NodeKind::Output)
+            .collect();
+        // Draw order: 51 weights, then bias and factor per output.
+        assert_eq!(outs[0].activation, Some(Activation::Sigmoid(0.53)));
+        assert_eq!(outs[2].activation, Some(Activation::Sigmoid(0.57)));
+        assert!(outs.iter().all(|n| n.bias == -0.25));
+        assert!(
+            g.nodes
+                .iter()
+                .filter(|n| n.kind == NodeKind::Input)
+                .all(|n| n.activation.is_none() && n.bias == 0.0)
+        );
+        g.nodes.push(NodeGene {
+            id: 20,
+            kind: NodeKind::Hidden,
+            bias: 0.1,
+            activation: Some(Activation::Tanh),
+        });
+        g.validate(Task::Aggregation, "t").unwrap();
+        let json = g.to_json();
+        assert!(
+            json.contains(
+                r#"{"id":17,"kind":"output","bias":-0.25,"activation":{"sigmoid":0.53}}"#
+            ),
+            "{json}"
+        );
+        assert!(
+            json.contains(r#"{"id":20,"kind":"hidden","bias":0.1,"activation":"tanh"}"#),
+            "{json}"
+        );
+        let back = Genome::from_json(&json, "t").unwrap();
+        assert_eq!(back, g);
+        assert_eq!(back.hash(), g.hash());
+        let mut bad = g.clone();
+        bad.nodes[17].activation = Some(Activation::Sigmoid(f64::INFINITY));
+        assert!(
+            bad.validate(Task::Aggregation, "t")
+                .unwrap_err()
+                .to_string()
+                .contains("activation factor")
+        );
+    }
+
     #[test]
     fn genome_for_the_other_task_is_refused() {
         let g = Genome::random(Task::ResourceSharing, 1);

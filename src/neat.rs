@@ -1432,6 +1432,130 @@ mod tests {
         }
     }
 
+    /// The default parameters serialise exactly as before `flavour` existed (the string
+    /// main's code gave; run specs are hashed from it).
+    #[test]
+    fn default_params_serialise_unchanged() {
+        const MAIN: &str = r#"{"population":200,"initial_weight":1.0,"crossover_rate":0.25,"interspecies_rate":0.001,"disabled_inheritance":0.75,"weight_mutation_rate":0.1,"weight_perturbation":0.5,"bias_mutation_rate":0.3,"bias_perturbation":0.1,"add_link_rate":0.05,"new_link_weight":1.0,"add_node_rate":0.03,"excess_coefficient":1.0,"disjoint_coefficient":1.0,"weight_coefficient":0.4,"initial_threshold":0.3,"threshold_step":0.1,"threshold_floor":0.1,"target_species":10,"survival_fraction":0.2,"elite_min_size":5,"stagnation":15}"#;
+        assert_eq!(serde_json::to_string(&NeatParams::default()).unwrap(), MAIN);
+        let back: NeatParams = serde_json::from_str(MAIN).unwrap();
+        assert_eq!(back, NeatParams::default());
+        // The neat4j flavour writes its key (so its runs hash differently), and its
+        // table only when changed.
+        let p = NeatParams {
+            flavour: Flavour::Neat4j,
+            ..Default::default()
+        };
+        let j = serde_json::to_string(&p).unwrap();
+        assert!(j.ends_with(r#""stagnation":15,"flavour":"neat4j"}"#), "{j}");
+        let q = NeatParams {
+            neat4j: Neat4jParams {
+                tournament_size: 3,
+                ..Default::default()
+            },
+            ..p
+        };
+        let j = serde_json::to_string(&q).unwrap();
+        assert!(
+            j.contains(r#""neat4j":{"initial_threshold":0.5,"tournament_size":3,"#),
+            "{j}"
+        );
+        assert_eq!(serde_json::from_str::<NeatParams>(&j).unwrap(), q);
+    }
+
+    #[test]
+    fn neat4j_params_parse_from_toml_and_name_bad_keys() {
+        let p: NeatParams = toml::from_str(
+            "flavour = \"neat4j\"\npopulation = 50\n[neat4j]\ntournament_size = 4\nage_penalty = 0.5\n",
+        )
+        .unwrap();
+        assert_eq!(p.flavour, Flavour::Neat4j);
+        assert_eq!((p.neat4j.tournament_size, p.neat4j.age_penalty), (4, 0.5));
+        assert_eq!(p.neat4j.youth_boost, 1.2);
+        p.validate().unwrap();
+        let d = Neat4jParams::default();
+        assert_eq!(
+            (d.initial_threshold, d.age_threshold, d.age_penalty),
+            (0.5, 80, 0.7)
+        );
+        assert_eq!((d.youth_threshold, d.youth_boost), (10, 1.2));
+        let e = toml::from_str::<NeatParams>("flavour = \"neet\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("neet"), "{e}");
+        let e = toml::from_str::<NeatParams>("[neat4j]\ntournament = 2\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("tournament"), "{e}");
+        let n4 = |neat4j: Neat4jParams| NeatParams {
+            flavour: Flavour::Neat4j,
+            neat4j,
+            ..Default::default()
+        };
+        let cases: [(NeatParams, &str); 7] = [
+            (
+                n4(Neat4jParams {
+                    tournament_size: 0,
+                    ..d
+                }),
+                "neat4j.tournament_size",
+            ),
+            (
+                n4(Neat4jParams {
+                    age_penalty: -0.7,
+                    ..d
+                }),
+                "neat4j.age_penalty",
+            ),
+            (
+                n4(Neat4jParams {
+                    factor_mutation_rate: 2.0,
+                    ..d
+                }),
+                "neat4j.factor_mutation_rate",
+            ),
+            (
+                n4(Neat4jParams {
+                    initial_threshold: f64::NAN,
+                    ..d
+                }),
+                "neat4j.initial_threshold",
+            ),
+            (
+                n4(Neat4jParams {
+                    link_attempts: 0,
+                    ..d
+                }),
+                "neat4j.link_attempts",
+            ),
+            (
+                NeatParams {
+                    interspecies_rate: 0.2,
+                    ..n4(d)
+                },
+                "interspecies_rate",
+            ),
+            (
+                NeatParams {
+                    neat4j: Neat4jParams {
+                        youth_boost: 2.0,
+                        ..d
+                    },
+                    ..Default::default()
+                },
+                "neat4j",
+            ),
+        ];
+        for (p, key) in cases {
+            let e = p.validate().unwrap_err();
+            assert!(
+                matches!(e, NeatError::Param { key: k, .. } if k == key),
+                "{key}: {e}"
+            );
+            assert!(e.to_string().contains(&format!("`{key}`")), "{e}");
+        }
+    }
+
     #[test]
     fn same_mutation_in_one_generation_gets_the_same_number() {
         let g = minimal();

@@ -572,3 +572,290 @@ pub(super) fn reproduce(
         children,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::genome::FORMAT;
+    use crate::neat::{GenomeId, Neat4jParams, initial_population};
+    use crate::rng::{Purpose, stream};
+    use crate::task::Task;
+
+    fn params() -> NeatParams {
+        NeatParams {
+            flavour: Flavour::Neat4j,
+            ..NeatParams::default()
+        }
+    }
+
+    fn node(id: u32, kind: NodeKind, bias: f64) -> NodeGene {
+        NodeGene {
+            id,
+            kind,
+            bias,
+            activation: None,
+        }
+    }
+
+    fn link(innovation: u32, source: u32, target: u32, weight: f64) -> LinkGene {
+        LinkGene {
+            innovation,
+            source,
+            target,
+            weight,
+            enabled: true,
+        }
+    }
+
+    fn genome(nodes: Vec<NodeGene>, links: Vec<LinkGene>) -> Genome {
+        Genome {
+            format: FORMAT.into(),
+            nodes,
+            links,
+        }
+    }
+
+    /// Input 0, output 1, link 0→1.
+    fn small(w: f64) -> Genome {
+        genome(
+            vec![
+                node(0, NodeKind::Input, 0.0),
+                node(1, NodeKind::Output, 0.0),
+            ],
+            vec![link(0, 0, 1, w)],
+        )
+    }
+
+    /// `small` with two hidden nodes 2 and 3 and four more links.
+    fn big(w: f64) -> Genome {
+        let mut g = small(w);
+        g.nodes.push(node(2, NodeKind::Hidden, 0.0));
+        g.nodes.push(node(3, NodeKind::Hidden, 0.0));
+        g.links.extend([
+            link(1, 0, 2, w),
+            link(2, 2, 1, w),
+            link(3, 0, 3, w),
+            link(4, 3, 1, w),
+        ]);
+        g
+    }
+
+    #[test]
+    fn tournament_picks_the_fitter_draw() {
+        let scores = [0.1, 0.9, 0.5, 0.3];
+        let pool = [0, 1, 2, 3];
+        // Size 1: the draw itself.
+        let mut r = stream(1, Purpose::Reproduction, &[]);
+        let mut check = r.clone();
+        let first = pool[check.below(4) as usize];
+        assert_eq!(tournament(&pool, &scores, 1, &mut r), first);
+        // Size 2: replay the two draws and take the better (the first on ties).
+        for seed in 0..20 {
+            let mut r = stream(seed, Purpose::Reproduction, &[]);
+            let mut check = r.clone();
+            let (a, b) = (check.below(4) as usize, check.below(4) as usize);
+            let want = if scores[b] > scores[a] { b } else { a };
+            assert_eq!(tournament(&pool, &scores, 2, &mut r), want, "seed {seed}");
+            assert_eq!(r.next_u64(), check.next_u64(), "two draws used");
+        }
+        // A fixed population: a big tournament finds the best; ties keep the first draw.
+        let mut r = stream(2, Purpose::Reproduction, &[]);
+        assert_eq!(tournament(&pool, &scores, 64, &mut r), 1);
+        let tied = [0.5, 0.5];
+        let mut r = stream(3, Purpose::Reproduction, &[]);
+        let mut check = r.clone();
+        let first = check.below(2) as usize;
+        assert_eq!(tournament(&[0, 1], &tied, 5, &mut r), first);
+    }
+
+    #[test]
+    fn age_penalty_and_youth_boost() {
+        let q = Neat4jParams::default();
+        for (age, f) in [
+            (0, 1.2),
+            (9, 1.2),
+            (10, 1.0),
+            (80, 1.0),
+            (81, 0.7),
+            (500, 0.7),
+        ] {
+            assert_eq!(q.age_factor(age), f, "age {age}");
+        }
+        // Equal raw means; a young species (×1.2) against a middle-aged one: 22 children
+        // split ⌊1.2/2.2·22⌋ = 12 and the rest, 10.
+        assert_eq!(offspring_counts(&[1.2 * 0.5, 0.5], 22), vec![12, 10]);
+        assert_eq!(offspring_counts(&[0.0, 0.0, 0.0], 7), vec![0, 0, 7]);
+        assert_eq!(offspring_counts(&[1.0, 1.0, 1.0], 10), vec![3, 3, 4]);
+    }
+
+    /// Two species (small and big genomes); ages set by hand; the species' adjusted
+    /// means decide the offspring.
+    #[test]
+    fn species_scores_are_adjusted_by_age() {
+        let p = NeatParams {
+            population: 22,
+            ..params()
+        };
+        let pop: Vec<Individual> = (0..22)
+            .map(|i| Individual {
+                id: GenomeId(i),
+                genome: if i < 11 { small(0.5) } else { big(0.5) },
+            })
+            .collect();
+        // δ(small, big) = 6/9 = 0.667 ≥ 0.5: two species.
+        assert!((compatibility(&small(0.5), &big(0.5), &p) - 6.0 / 9.0).abs() < 1e-15);
+        let scores = vec![1.0; 22];
+        let mut state = NeatState::new(&pop, &p);
+        assert_eq!(state.threshold(), 0.5);
+        let mut r = stream(1, Purpose::Reproduction, &[]);
+        let rep = super::super::reproduce(&pop, &scores, &mut state, &p, &mut r).unwrap();
+        assert_eq!(rep.summary.len(), 2);
+        assert_eq!(
+            (rep.summary[0].offspring, rep.summary[1].offspring),
+            (11, 11)
+        );
+        // Make species 0 middle-aged (×1) and species 1 young (×1.2); the same
+        // population again.
+        state.species[0].neat4j.as_mut().unwrap().age = 40;
+        state.species[1].neat4j.as_mut().unwrap().age = 3;
+        let rep = super::super::reproduce(&pop, &scores, &mut state, &p, &mut r).unwrap();
+        // ⌊1/2.2·22⌋ = 10, the rest 12.
+        assert_eq!(
+            (rep.summary[0].offspring, rep.summary[1].offspring),
+            (10, 12)
+        );
+        // Old (×0.7) against young (×1.2): ⌊0.7/1.9·22⌋ = 8.
+        state.species[0].neat4j.as_mut().unwrap().age = 81;
+        let rep = super::super::reproduce(&pop, &scores, &mut state, &p, &mut r).unwrap();
+        assert_eq!(
+            (rep.summary[0].offspring, rep.summary[1].offspring),
+            (8, 14)
+        );
+        // Every species' best member is copied first.
+        assert_eq!(rep.children[0].origin, Origin::Champion);
+        assert_eq!(rep.children[8].origin, Origin::Champion);
+    }
+
+    #[test]
+    fn initial_genomes_have_neat4j_ranges() {
+        let p = params();
+        let pop = initial_population(Task::Aggregation, &p, 7, 0);
+        assert_eq!(pop.len(), 200);
+        for ind in &pop {
+            let g = &ind.genome;
+            g.validate(Task::Aggregation, "t").unwrap();
+            assert_eq!(g.links.len(), 17 * 3);
+            assert!(g.links.iter().all(|l| (-1.0..1.0).contains(&l.weight)));
+            for n in &g.nodes {
+                match n.kind {
+                    NodeKind::Output => {
+                        assert!(n.bias <= 0.0 && n.bias > -1.0, "bias {}", n.bias);
+                        let Some(Activation::Sigmoid(f)) = n.activation else {
+                            panic!("output without a factor")
+                        };
+                        assert!((-1.0..1.0).contains(&f), "factor {f}");
+                    }
+                    _ => assert!(n.activation.is_none() && n.bias == 0.0),
+                }
+            }
+        }
+        // Drawn from the seeded streams: reproducible, and different per run.
+        assert_eq!(pop, initial_population(Task::Aggregation, &p, 7, 0));
+        assert_ne!(pop, initial_population(Task::Aggregation, &p, 7, 1));
+        // The stanley flavour's population is unchanged by the new code.
+        let s = initial_population(Task::Aggregation, &NeatParams::default(), 7, 0);
+        assert!(s[0].genome.nodes.iter().all(|n| n.activation.is_none()));
+    }
+
+    #[test]
+    fn compatibility_counts_nodes_and_links() {
+        let p = params();
+        // Same structure, weights 0.5 and 0.1: 3 genes, no mismatch, W̄ = 0.4/3.
+        let d = compatibility(&small(0.5), &small(0.1), &p);
+        assert!((d - 0.4 * 0.4 / 3.0).abs() < 1e-15, "{d}");
+        assert_eq!(compatibility(&big(0.3), &big(0.3), &p), 0.0);
+    }
+
+    #[test]
+    fn add_node_replaces_the_link_with_a_tanh_node() {
+        let p = params();
+        let mut g = small(0.8);
+        let mut t = InnovationTracker::from_genomes([&g]);
+        t.begin_generation(1);
+        let mut r = stream(4, Purpose::Reproduction, &[]);
+        assert!(add_node(&mut g, &mut t, &p, &mut r));
+        assert_eq!(g.links.len(), 2, "the split link is gone");
+        assert!(g.links.iter().all(|l| l.innovation != 0));
+        let h = g.nodes.iter().find(|n| n.kind == NodeKind::Hidden).unwrap();
+        assert_eq!(h.activation, Some(Activation::Tanh));
+        assert!((-1.0..1.0).contains(&h.bias));
+        let w: Vec<f64> = g.links.iter().map(|l| l.weight).collect();
+        assert_eq!(w, vec![1.0, 0.8]);
+    }
+
+    #[test]
+    fn crossover_takes_the_fitter_structure() {
+        let (a, b) = (big(0.2), small(0.9));
+        let mut r = stream(5, Purpose::Reproduction, &[]);
+        let c = crossover(&a, &b, &mut r);
+        assert_eq!(c.links.len(), 5);
+        assert!([0.2, 0.9].contains(&c.links[0].weight));
+        assert!(c.links[1..].iter().all(|l| l.weight == 0.2));
+        // On equal scores the smaller genome is the fitter.
+        assert!(!first_is_fitter(&a, 1.0, &b, 1.0));
+        assert!(first_is_fitter(&a, 2.0, &b, 1.0));
+    }
+
+    fn synthetic_score(g: &Genome) -> f64 {
+        let w: f64 = g.links.iter().filter(|l| l.enabled).map(|l| l.weight).sum();
+        let hidden = g
+            .nodes
+            .iter()
+            .filter(|n| n.kind == NodeKind::Hidden)
+            .count();
+        1.0 / (1.0 + (w - 3.0).powi(2)) + 0.05 * hidden.min(5) as f64
+    }
+
+    fn evolve(p: &NeatParams, seed: u64, generations: u32) -> (NeatState, Vec<Individual>) {
+        let mut pop = initial_population(Task::Aggregation, p, seed, 0);
+        let mut state = NeatState::new(&pop, p);
+        for g in 0..generations {
+            let scores: Vec<f64> = pop.iter().map(|i| synthetic_score(&i.genome)).collect();
+            let mut r = stream(seed, Purpose::Reproduction, &[0, g as u64]);
+            let rep = super::super::reproduce(&pop, &scores, &mut state, p, &mut r).unwrap();
+            assert_eq!(rep.children.len(), p.population as usize);
+            assert_eq!(rep.species.len(), pop.len());
+            pop = rep.children.iter().map(Child::individual).collect();
+            for i in &pop {
+                i.genome.validate(Task::Aggregation, "child").unwrap();
+            }
+        }
+        (state, pop)
+    }
+
+    #[test]
+    fn short_neat4j_evolution_is_deterministic() {
+        let p = NeatParams {
+            population: 40,
+            add_link_rate: 0.3,
+            add_node_rate: 0.2,
+            ..params()
+        };
+        let (s1, p1) = evolve(&p, 9, 12);
+        let (s2, p2) = evolve(&p, 9, 12);
+        assert_eq!(p1, p2);
+        assert_eq!(s1, s2);
+        let (_, p3) = evolve(&p, 10, 12);
+        assert_ne!(p1, p3);
+        // Structure grew, with tanh hidden nodes.
+        assert!(p1.iter().any(|i| {
+            i.genome
+                .nodes
+                .iter()
+                .any(|n| n.activation == Some(Activation::Tanh))
+        }));
+        // The state round-trips through JSON (resume).
+        let j = serde_json::to_string(&s1).unwrap();
+        assert_eq!(serde_json::from_str::<NeatState>(&j).unwrap(), s1);
+    }
+}
