@@ -1098,6 +1098,9 @@ fn speciate(pop: &[Individual], state: &mut NeatState, params: &NeatParams) -> V
 /// Scores must be finite and ≥ 0, one per individual; `params` must have passed
 /// [`NeatParams::validate`]. The result has exactly `params.population` children with
 /// fresh ids. On an error nothing in `state` has changed.
+///
+/// With `params.flavour` [`Flavour::Neat4j`] the generation is bred by NEAT4J's rules
+/// instead ([`neat4j`]; `docs/neat4j.md`): the same inputs, outputs and guarantees.
 pub fn reproduce(
     pop: &[Individual],
     scores: &[f64],
