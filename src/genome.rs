@@ -8,6 +8,11 @@
 //!
 //! Input nodes carry the task's sensors in order (ids 0..n_in), output nodes `left`,
 //! `right`, `halt` (ids n_in..n_in+3); hidden nodes take any other id.
+//!
+//! A hidden or output node may carry `"activation": {"sigmoid": f}` or
+//! `"activation": "tanh"` ([`Activation`], the `neat4j` flavour); without it (every
+//! genome of the default flavour, whose JSON is unchanged) the node uses the default
+//! sigmoid.
 
 use std::collections::BTreeSet;
 use std::path::Path;
