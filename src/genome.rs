@@ -8,6 +8,11 @@
 //!
 //! Input nodes carry the task's sensors in order (ids 0..n_in), output nodes `left`,
 //! `right`, `halt` (ids n_in..n_in+3); hidden nodes take any other id.
+//!
+//! A hidden or output node may carry `"activation": {"sigmoid": f}` or
+//! `"activation": "tanh"` ([`Activation`], the `neat4j` flavour); without it (every
+//! genome of the default flavour, whose JSON is unchanged) the node uses the default
+//! sigmoid.
 
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -64,6 +69,32 @@ pub enum NodeKind {
     Output,
 }
 
+/// The activation function of a hidden or output node other than the default
+/// `1/(1+e^(−4.9x))` (the `neat4j` flavour, see `docs/neat4j.md`).
+///
+/// JSON: `{"sigmoid": f}` or `"tanh"`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    /// NEAT4J's sigmoid with its own activation factor `f`: `1/(1+e^(f·x))` (so
+    /// `f = −4.9` is the default sigmoid; a positive `f` gives a decreasing function).
+    Sigmoid(f64),
+    /// The hyperbolic tangent (NEAT4J's hidden nodes): −1 below x = −20, 1 above 20,
+    /// else `(1−e^(−2x))/(1+e^(−2x))`.
+    Tanh,
+}
+
+/// What [`Genome::initial_neat4j`] asks its draw for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InitialDraw {
+    /// A link weight.
+    Weight,
+    /// An output node's bias.
+    Bias,
+    /// An output node's activation factor.
+    Factor,
+}
+
 /// One node gene.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -74,6 +105,10 @@ pub struct NodeGene {
     pub kind: NodeKind,
     /// Bias added before the activation (ignored for inputs).
     pub bias: f64,
+    /// The node's own activation function; absent (the default, and not written in the
+    /// JSON) means `1/(1+e^(−4.9x))`. Ignored for inputs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub activation: Option<Activation>,
 }
 
 /// One link gene.
@@ -149,6 +184,7 @@ impl Genome {
                 id,
                 kind: NodeKind::Input,
                 bias: 0.0,
+                activation: None,
             })
             .collect();
         for o in 0..N_OUTPUTS as u32 {
@@ -156,6 +192,7 @@ impl Genome {
                 id: n_in + o,
                 kind: NodeKind::Output,
                 bias: draw(),
+                activation: None,
             });
         }
         Genome {
@@ -163,6 +200,29 @@ impl Genome {
             nodes,
             links,
         }
+    }
+
+    /// A NEAT4J initial genome (`NEATPopulation.individualFromTemplate`): every input
+    /// linked to every output with a weight `draw(Weight)` (links in innovation order),
+    /// then per output node (by id) a bias `draw(Bias)` and a sigmoid activation factor
+    /// `draw(Factor)`. NEAT4J draws weights and factors in U[−1, 1) and *subtracts* a
+    /// bias in U[0, 1); here biases are added, so `draw(Bias)` should be the negated draw.
+    pub fn initial_neat4j(task: Task, draw: &mut dyn FnMut(InitialDraw) -> f64) -> Genome {
+        let n_links = task.n_inputs() * N_OUTPUTS;
+        let mut drawn = 0;
+        let mut g = Genome::initial(task, &mut || {
+            drawn += 1;
+            if drawn <= n_links {
+                draw(InitialDraw::Weight)
+            } else {
+                0.0
+            }
+        });
+        for n in g.nodes.iter_mut().filter(|n| n.kind == NodeKind::Output) {
+            n.bias = draw(InitialDraw::Bias);
+            n.activation = Some(Activation::Sigmoid(draw(InitialDraw::Factor)));
+        }
+        g
     }
 
     /// Parses genome JSON; `source_name` names the origin in errors.
@@ -241,6 +301,14 @@ impl Genome {
             if !n.bias.is_finite() {
                 return Err(bad(format!("node {} has a non-finite bias", n.id)));
             }
+            if let Some(Activation::Sigmoid(f)) = n.activation
+                && !f.is_finite()
+            {
+                return Err(bad(format!(
+                    "node {} has a non-finite activation factor",
+                    n.id
+                )));
+            }
             let expected = if (n.id as usize) < n_in {
                 NodeKind::Input
             } else if (n.id as usize) < n_in + N_OUTPUTS {
@@ -305,6 +373,86 @@ mod tests {
         g.validate(Task::Aggregation, "t").unwrap();
         let back = Genome::from_json(&g.to_json(), "t").unwrap();
         assert_eq!(back, g);
+    }
+
+    /// Genomes without activation genes serialise exactly as before the field existed.
+    #[test]
+    fn default_genome_json_is_unchanged() {
+        let g = Genome::random(Task::Aggregation, 3);
+        let json = g.to_json();
+        assert!(!json.contains("activation"), "{json}");
+        assert!(
+            json.contains(r#"{"id":17,"kind":"output","bias":"#),
+            "{json}"
+        );
+        let node = NodeGene {
+            id: 4,
+            kind: NodeKind::Hidden,
+            bias: 0.25,
+            activation: None,
+        };
+        assert_eq!(
+            serde_json::to_string(&node).unwrap(),
+            r#"{"id":4,"kind":"hidden","bias":0.25}"#
+        );
+    }
+
+    #[test]
+    fn neat4j_genome_round_trips() {
+        let mut k = 0.0;
+        let mut g = Genome::initial_neat4j(Task::Aggregation, &mut |d| {
+            k += 1.0;
+            match d {
+                InitialDraw::Weight => 0.5,
+                InitialDraw::Bias => -0.25,
+                InitialDraw::Factor => k / 100.0,
+            }
+        });
+        assert!(g.links.iter().all(|l| l.weight == 0.5));
+        let outs: Vec<&NodeGene> = g
+            .nodes
+            .iter()
+            .filter(|n| n.kind == NodeKind::Output)
+            .collect();
+        // Draw order: 51 weights, then bias and factor per output.
+        assert_eq!(outs[0].activation, Some(Activation::Sigmoid(0.53)));
+        assert_eq!(outs[2].activation, Some(Activation::Sigmoid(0.57)));
+        assert!(outs.iter().all(|n| n.bias == -0.25));
+        assert!(
+            g.nodes
+                .iter()
+                .filter(|n| n.kind == NodeKind::Input)
+                .all(|n| n.activation.is_none() && n.bias == 0.0)
+        );
+        g.nodes.push(NodeGene {
+            id: 20,
+            kind: NodeKind::Hidden,
+            bias: 0.1,
+            activation: Some(Activation::Tanh),
+        });
+        g.validate(Task::Aggregation, "t").unwrap();
+        let json = g.to_json();
+        assert!(
+            json.contains(
+                r#"{"id":17,"kind":"output","bias":-0.25,"activation":{"sigmoid":0.53}}"#
+            ),
+            "{json}"
+        );
+        assert!(
+            json.contains(r#"{"id":20,"kind":"hidden","bias":0.1,"activation":"tanh"}"#),
+            "{json}"
+        );
+        let back = Genome::from_json(&json, "t").unwrap();
+        assert_eq!(back, g);
+        assert_eq!(back.hash(), g.hash());
+        let mut bad = g.clone();
+        bad.nodes[17].activation = Some(Activation::Sigmoid(f64::INFINITY));
+        assert!(
+            bad.validate(Task::Aggregation, "t")
+                .unwrap_err()
+                .to_string()
+                .contains("activation factor")
+        );
     }
 
     #[test]
