@@ -489,11 +489,41 @@ struct Source {
     span: f64,
 }
 
-/// One element of the canonical vector: one column, or the maximum of a sector triple.
+/// One element of the canonical vector: one column, the maximum of a sector triple, the
+/// effective stop, or an applied wheel speed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Element {
     One(Source),
     Max3([Source; 3]),
+    /// `halt` as the effective binary stop: 1 when the raw output is > 0.5, else 0 (the
+    /// authors' `isHardStopped() ? 1 : −1`, normalised).
+    Stop(Column),
+    /// A wheel as applied: the output, or its middle (speed 0) when halted, normalised with
+    /// the wheel's range (the authors read the kinematics' velocities). The column is
+    /// `halt`'s.
+    Wheel(Source, Column),
+}
+
+/// Raw `halt` outputs above this stop the robot (DESIGN section 3).
+const HALT_THRESHOLD: f32 = 0.5;
+
+/// The effector value of a halted robot's wheel: speed 0.
+const WHEEL_AT_REST: f32 = 0.5;
+
+/// The applied wheel output: `v`, or [`WHEEL_AT_REST`] when `halt` stops the robot.
+#[inline(always)]
+fn applied(v: f32, halt: f32) -> f32 {
+    if halt > HALT_THRESHOLD {
+        WHEEL_AT_REST
+    } else {
+        v
+    }
+}
+
+/// The effective stop, normalised: 1 halted, 0 moving.
+#[inline(always)]
+fn stop(halt: f32) -> f64 {
+    if halt > HALT_THRESHOLD { 1.0 } else { 0.0 }
 }
 
 /// The canonical state vector of a task with the value ranges of one trace: which columns
@@ -566,9 +596,20 @@ impl Canonical {
             Task::Aggregation => &["s_near", "e_left", "e_right", "e_halt"],
             Task::ResourceSharing => &["s_on_station", "s_energy", "e_left", "e_right", "e_halt"],
         };
+        let halt = Column::Effector(2);
         for &n in singles {
             names.push(n);
-            elements.push(Element::One(source(n)?));
+            elements.push(match n {
+                "e_halt" => {
+                    source(n)?; // its range must still be present and valid
+                    Element::Stop(halt)
+                }
+                "e_left" | "e_right" => {
+                    names.push("e_halt");
+                    Element::Wheel(source(n)?, halt)
+                }
+                _ => Element::One(source(n)?),
+            });
         }
         debug_assert_eq!(elements.len(), canonical_names(task).len());
         let mut columns: Vec<&'static str> = Vec::new();
@@ -636,6 +677,10 @@ impl Canonical {
                     .iter()
                     .map(|s| norm(col(rows, s.column)[row], *s))
                     .fold(f64::NEG_INFINITY, f64::max),
+                Element::Stop(h) => stop(col(rows, h)[row]),
+                Element::Wheel(s, h) => {
+                    norm(applied(col(rows, s.column)[row], col(rows, h)[row]), s)
+                }
             })
             .collect()
     }
@@ -969,6 +1014,10 @@ enum LevelElement {
     Max3Shared([Column; 3], [f32; MAX_THRESHOLDS]),
     /// A triple of different ranges: the maximum of the three levels.
     Max3([Column; 3], [[f32; MAX_THRESHOLDS]; 3]),
+    /// The effective stop: level K − 1 halted, 0 moving.
+    Stop(Column, u32),
+    /// An applied wheel speed (wheel column, halt column).
+    Wheel(Column, Column, [f32; MAX_THRESHOLDS]),
 }
 
 fn level_elements(canon: &Canonical, km1: u32) -> Vec<LevelElement> {
@@ -977,6 +1026,8 @@ fn level_elements(canon: &Canonical, km1: u32) -> Vec<LevelElement> {
         .iter()
         .map(|e| match *e {
             Element::One(s) => LevelElement::One(s.column, thresholds(s, km1)),
+            Element::Stop(h) => LevelElement::Stop(h, km1),
+            Element::Wheel(s, h) => LevelElement::Wheel(s.column, h, thresholds(s, km1)),
             Element::Max3(s) => {
                 let cols = s.map(|s| s.column);
                 if s.iter().all(|x| (x.lo, x.span) == (s[0].lo, s[0].span)) {
@@ -1037,6 +1088,19 @@ fn hash_chunk_levels<const L: usize>(
                     *hv = jenkins_mix(*hv, d);
                 }
             }
+            LevelElement::Stop(c, km1) => {
+                let c = &col(rows, *c)[start..start + len];
+                for (hv, &v) in h.iter_mut().zip(c) {
+                    *hv = jenkins_mix(*hv, (v > HALT_THRESHOLD) as u32 * km1);
+                }
+            }
+            LevelElement::Wheel(w, s, t) => {
+                let w = &col(rows, *w)[start..start + len];
+                let s = &col(rows, *s)[start..start + len];
+                for ((hv, &v), &halt) in h.iter_mut().zip(w).zip(s) {
+                    *hv = jenkins_mix(*hv, count_at_least::<L>(applied(v, halt), t));
+                }
+            }
         }
     }
     finish_chunk(rows, dead, start, h);
@@ -1078,6 +1142,19 @@ fn hash_chunk_direct(
                 for (((hv, &a), &b), &c) in h.iter_mut().zip(c0).zip(c1).zip(c2) {
                     let v = norm(a, s0).max(norm(b, s1)).max(norm(c, s2));
                     *hv = jenkins_mix(*hv, level(v * km1));
+                }
+            }
+            Element::Stop(c) => {
+                let c = &col(rows, c)[start..start + len];
+                for (hv, &v) in h.iter_mut().zip(c) {
+                    *hv = jenkins_mix(*hv, level(stop(v) * km1));
+                }
+            }
+            Element::Wheel(s, hc) => {
+                let w = &col(rows, s.column)[start..start + len];
+                let hc = &col(rows, hc)[start..start + len];
+                for ((hv, &v), &halt) in h.iter_mut().zip(w).zip(hc) {
+                    *hv = jenkins_mix(*hv, level(norm(applied(v, halt), s) * km1));
                 }
             }
         }
@@ -1331,6 +1408,15 @@ fn window_sum(rows: &TraceBatch, e: &Element, a: usize, b: usize) -> f64 {
             } else {
                 sum8(len, |r| norm(c[r], s))
             }
+        }
+        Element::Stop(c) => {
+            let c = &col(rows, c)[a..b];
+            sum8(len, |r| stop(c[r]))
+        }
+        Element::Wheel(s, h) => {
+            let c = &col(rows, s.column)[a..b];
+            let h = &col(rows, h)[a..b];
+            sum8(len, |r| norm(applied(c[r], h[r]), s))
         }
         Element::Max3([s0, s1, s2]) => {
             let c0 = &col(rows, s0.column)[a..b];
@@ -1930,11 +2016,15 @@ mod tests {
                 f(0.4),
                 f(0.4),
                 0.5,
-                f(0.1),
-                f(0.7),
+                0.5, // halted: the wheels as applied (speed 0), not the outputs 0.1, 0.7
+                0.5,
                 1.0
             ]
         );
+        // Moving (halt 0.5 is not > 0.5): the outputs, and the stop reads 0.
+        set(&mut b, task, 0, "e_halt", 0.5);
+        let v = c.vector(&b, 0);
+        assert_eq!(&v[9..], &[f(0.1), f(0.7), 0.0]);
         assert_eq!(c.names().len(), 12);
         assert_eq!(c.columns().len(), 20);
         assert_eq!(
@@ -1979,7 +2069,7 @@ mod tests {
         let task = Task::Aggregation;
         let c = Canonical::for_task(task);
         // 2 sims of 4 steps. Sim 0: all robots in the zero state except robot 3 at step 1,
-        // whose front wall reads 0.8 and whose halt is 0.75. Sim 1: robot 0 has near 0.25
+        // whose front wall reads 0.8 and whose halt is 0.75 (halted). Sim 1: robot 0 has near 0.25
         // (rounds to level 1 of K = 3: 0.25·2 = 0.5, half away from zero) at every step.
         let mut b = blank(task, 5, 2, 4);
         let r = 7 + 3; // sim 0, step 1, robot 3
@@ -1992,7 +2082,9 @@ mod tests {
         let mut odd = [0u8; 12];
         odd[0] = 2; // front wall: 0.8·2 = 1.6 → 2
         odd[1] = 2; // left wall holds sector 1 too
-        odd[11] = 2; // halt 0.75·2 = 1.5 → 2
+        odd[9] = 1; // halted (0.75 > 0.5): the wheels as applied, speed 0 = 0.5 → 1
+        odd[10] = 1;
+        odd[11] = 2; // the effective stop: 1 → 2
         let odd = jenkins_one_at_a_time(&odd);
         assert_eq!(odd, jenkins_one_at_a_time(&bytes_of(&c, &b, r, 3)));
         let mut near = [0u8; 12];
@@ -2042,11 +2134,14 @@ mod tests {
         let m = state_count(&b, &c, &StateCountParams { filter: 0.07, ..p }).unwrap();
         assert_eq!(m.states.len(), 2);
 
-        // K = 2: 0.25 rounds to 0 (0.25·1), 0.8 → 1, 0.75 → 1.
+        // K = 2: 0.25 rounds to 0 (0.25·1), 0.8 → 1, the stop → 1, the halted wheels at
+        // 0.5 → 1 (half away from zero).
         let m = state_count(&b, &c, &StateCountParams { k: 2, ..p }).unwrap();
         let mut odd2 = [0u8; 12];
         odd2[0] = 1;
         odd2[1] = 1;
+        odd2[9] = 1;
+        odd2[10] = 1;
         odd2[11] = 1;
         let mut want = vec![
             (jenkins_one_at_a_time(&[0; 12]), 55.0 / 14.0),

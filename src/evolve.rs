@@ -631,6 +631,19 @@ pub fn run(
     resume: bool,
     progress: &mut dyn Progress,
 ) -> Result<Vec<GenerationSummary>, EvolveError> {
+    run_until(spec, dir, resume, progress, None)
+}
+
+/// [`run`], stopping early after the first generation whose champion's post-evaluated
+/// harmonic mean reaches `stop_at_post` (when given). The generations run are exactly
+/// those of the full run, so a stopped run resumes to its full length.
+pub fn run_until(
+    spec: &RunSpec,
+    dir: &Path,
+    resume: bool,
+    progress: &mut dyn Progress,
+    stop_at_post: Option<f64>,
+) -> Result<Vec<GenerationSummary>, EvolveError> {
     if dir.exists() && !dir.is_dir() {
         return Err(EvolveError::RunDir {
             path: dir.to_path_buf(),
@@ -644,7 +657,11 @@ pub fn run(
     while state.next_generation < spec.generations {
         let s = generation(spec, dir, &mut state)?;
         progress.generation(spec, &s);
+        let stop = stop_at_post.is_some_and(|x| s.post_fitness >= x);
         summaries.push(s);
+        if stop {
+            break;
+        }
     }
     write_manifest(dir, &state)?;
     Ok(summaries)

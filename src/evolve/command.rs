@@ -30,6 +30,11 @@ pub struct EvolveArgs {
     /// Continue an interrupted run from its last complete generation.
     #[arg(long)]
     pub resume: bool,
+    /// Stop after the first generation whose champion's post-evaluated harmonic mean
+    /// reaches this value (for studies that only ask whether a run escapes a local
+    /// maximum); the run stays resumable to its full length.
+    #[arg(long, value_name = "FITNESS")]
+    pub stop_at_post: Option<f64>,
 }
 
 /// Progress on stderr: a bar on a terminal, one plain line per generation otherwise.
@@ -137,7 +142,7 @@ pub fn cli(a: EvolveArgs) -> Result<()> {
     let pipeline = Pipeline::read(&a.pipeline)?;
     let spec = resolve(&pipeline, a.task.as_deref(), &a.treatment, a.run)?;
     let mut progress = ConsoleProgress::new(&spec, 0);
-    let summaries = super::run(&spec, &a.out, a.resume, &mut progress)
+    let summaries = super::run_until(&spec, &a.out, a.resume, &mut progress, a.stop_at_post)
         .with_context(|| format!("evolve {} run {}", spec.treatment.name, spec.run))?;
     drop(progress);
     eprintln!(

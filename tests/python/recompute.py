@@ -88,7 +88,15 @@ class Trace:
         arrays = ["wall", "robot"] + (["station"] if self.task == "resource-sharing" else [])
         v = [max(norm(f"s_{a}_{s}") for s in t) for a in arrays for t in TRIPLES]
         singles = ["s_near"] if self.task == "aggregation" else ["s_on_station", "s_energy"]
-        v += [norm(n) for n in singles + ["e_left", "e_right", "e_halt"]]
+        v += [norm(n) for n in singles]
+        # The wheels as applied (speed 0, the middle of the range, when halted) and the
+        # effective binary stop, as the authors' code encodes them.
+        halted = c["e_halt"][i] > 0.5
+        for w in ["e_left", "e_right"]:
+            lo, hi = self.ranges[w]
+            x = 0.5 if halted else c[w][i]
+            v.append(min(max((x - lo) / (hi - lo), 0.0), 1.0))
+        v.append(1.0 if halted else 0.0)
         self._canon[i] = v
         return v
 

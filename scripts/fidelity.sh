@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# The fidelity study of docs/fidelity.md (issue 9): fitness-only runs of the pipelines in
+# pipelines/fidelity/, at low priority, into out/fidelity/NAME/run-I. Runs 0-2 of the
+# setting under study go to generation 50; the others stop once the champion's
+# post-evaluated fitness reaches 0.1 (all the study asks of them: did the run escape the
+# never-moving maximum by generation 50?). Done runs are skipped; a killed run resumes.
+#
+#   scripts/fidelity.sh [NAME...]        default: every pipeline, paper setting first
+#   scripts/fidelity.sh --report [NAME...]  the tables of docs/fidelity.md
+set -euo pipefail
+cd "$(dirname "$0")/.."
+B=target/release/swarmtrace
+PY=${SWARMTRACE_PYTHON:-.venv/bin/python}
+report=0
+if [ "${1:-}" = --report ]; then report=1; shift; fi
+names=("$@")
+if [ ${#names[@]} = 0 ]; then
+  names=(rs-paper rs-present rs-no-neat4j rs-no-encoding rs-no-5hz rs-no-rays
+         rs-no-station-rule rs-no-placement rs-walls-only rs-charge-0.04 rs-charge-0.06
+         rs-charge-0.15 rs-delay-5 rs-delay-20 rs-sensors-2hz rs-placement-wide)
+fi
+for name in "${names[@]}"; do
+  p=pipelines/fidelity/$name.toml
+  task=$(sed -n 's/^\[tasks\.\(.*\)\]/\1/p' "$p" | head -1)
+  if [ $report = 1 ]; then
+    dirs=()
+    for r in out/fidelity/$name/run-*; do [ -e "$r/done" ] && dirs+=("$r"); done
+    [ ${#dirs[@]} = 0 ] && continue
+    echo "## $name"
+    "$PY" scripts/fidelity.py curve "${dirs[@]}"
+    continue
+  fi
+  for run in 0 1 2 3 4 5 6 7 8 9; do
+    d=out/fidelity/$name/run-$run
+    [ -e "$d/done" ] && continue
+    stop=(--stop-at-post 0.1)
+    [ "$run" -lt 3 ] && stop=()
+    resume=()
+    [ -e "$d/run.json" ] && resume=(--resume)
+    mkdir -p "$(dirname "$d")"
+    nice -n 19 "$B" evolve --pipeline "$p" --task "$task" --treatment Fit --run "$run" \
+      --out "$d" "${stop[@]}" "${resume[@]}" 2> "$d.log"
+    touch "$d/done"
+    tail -1 "$d.log"
+  done
+done
