@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
-# The fidelity study of docs/fidelity.md (issue 9): fitness-only runs of the pipelines in
-# pipelines/fidelity/, at low priority, into out/fidelity/NAME/run-I. Runs 0-2 of the
-# setting under study go to generation 50; the others stop once the champion's
-# post-evaluated fitness reaches 0.1 (all the study asks of them: did the run escape the
-# never-moving maximum by generation 50?). Done runs are skipped; a killed run resumes.
+# The fidelity study of docs/fidelity.md (issue 9): the runs of the pipelines in
+# pipelines/fidelity/, at low priority, into out/fidelity/NAME/run-I (treatment Fit unless
+# the pipeline is named NAME+TREATMENT, e.g. rs-paper-novelty+DD). Runs 0-2 of the
+# reference pipelines (rs-paper, rs-present, ag-*) go to their last generation; the others
+# stop once the champion's post-evaluated fitness reaches 0.1 (all the study asks of them:
+# did the run escape the never-moving maximum by generation 50?). Done runs are skipped; a
+# killed run resumes.
 #
 #   scripts/fidelity.sh [NAME...]        default: every pipeline, paper setting first
 #   scripts/fidelity.sh --report [NAME...]  the tables of docs/fidelity.md
@@ -20,7 +22,9 @@ if [ ${#names[@]} = 0 ]; then
          rs-charge-0.15 rs-delay-5 rs-delay-20 rs-sensors-2hz rs-placement-wide)
 fi
 for name in "${names[@]}"; do
-  p=pipelines/fidelity/$name.toml
+  treatment=Fit
+  case $name in *+*) treatment=${name##*+} ;; esac
+  p=pipelines/fidelity/${name%%+*}.toml
   task=$(sed -n 's/^\[tasks\.\(.*\)\]/\1/p' "$p" | head -1)
   if [ $report = 1 ]; then
     dirs=()
@@ -34,11 +38,12 @@ for name in "${names[@]}"; do
     d=out/fidelity/$name/run-$run
     [ -e "$d/done" ] && continue
     stop=(--stop-at-post 0.1)
-    [ "$run" -lt 3 ] && stop=()
+    case $name in rs-paper|rs-present|ag-*|*+*) [ "$run" -lt 3 ] && stop=() ;; esac
+    case $name in ag-*|*+*) [ "$run" -ge 3 ] && continue ;; esac
     resume=()
     [ -e "$d/run.json" ] && resume=(--resume)
     mkdir -p "$(dirname "$d")"
-    nice -n 19 "$B" evolve --pipeline "$p" --task "$task" --treatment Fit --run "$run" \
+    nice -n 19 "$B" evolve --pipeline "$p" --task "$task" --treatment "$treatment" --run "$run" \
       --out "$d" "${stop[@]}" "${resume[@]}" 2> "$d.log"
     touch "$d/done"
     tail -1 "$d.log"

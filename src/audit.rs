@@ -34,7 +34,6 @@ use crate::genome::Genome;
 use crate::network::Network;
 use crate::sim::{
     ARENA, CHARGE_RATE, DRAIN_MOVE, DRAIN_REST, DT, ENERGY_MAX, MAX_SPEED, RADIUS, STATION,
-    STATION_RADIUS,
 };
 use crate::simulate::FITNESS_KEY;
 use crate::task::{EFFECTOR_NAMES, Task};
@@ -321,7 +320,7 @@ pub fn audit_file(path: &Path, opts: &AuditOptions) -> FileReport {
         let structured = check_ids(&cols, &plan, &ctx, &mut sink);
         check_values(&cols, &ranges, &ctx, &mut sink);
         if structured {
-            check_physics(&cols, task, &ctx, &mut sink);
+            check_physics(&cols, task, &plan.setting, &ctx, &mut sink);
             if let Some(recorded) = plan.fitness.get(rg) {
                 scratch.clear();
                 scratch.step.extend_from_slice(cols.step);
@@ -1074,7 +1073,13 @@ fn in_range(v: &[f32], lo: f32, hi: f32) -> bool {
 
 /// Robots never overlap; dead rows hold the dead values and the dead stay dead; for
 /// resource sharing, the energy model step to step.
-fn check_physics(c: &Cols, task: Task, ctx: &RgCtx, sink: &mut Sink) {
+fn check_physics(
+    c: &Cols,
+    task: Task,
+    setting: &crate::setting::Setting,
+    ctx: &RgCtx,
+    sink: &mut Sink,
+) {
     let n = task.robots();
     let steps = c.len() / n;
     let min_d = 2.0 * RADIUS - POSITION_TOLERANCE;
@@ -1107,7 +1112,7 @@ fn check_physics(c: &Cols, task: Task, ctx: &RgCtx, sink: &mut Sink) {
     // Dead rows and the dead staying dead.
     if c.alive.iter().all(|&a| a) {
         if task.has_energy() {
-            check_energy(c, ctx, sink);
+            check_energy(c, setting, ctx, sink);
         }
         return;
     }
@@ -1157,7 +1162,7 @@ fn check_physics(c: &Cols, task: Task, ctx: &RgCtx, sink: &mut Sink) {
             ));
         }
     }
-    check_energy(c, ctx, sink);
+    check_energy(c, setting, ctx, sink);
 }
 
 /// Motion from step t to t + 1 as the model says: the heading turns by
@@ -1256,8 +1261,14 @@ fn check_kinematics(c: &Cols, n: usize, ctx: &RgCtx, sink: &mut Sink) {
 /// Resource sharing: energy from step t to t + 1 is the drain of the recorded effectors
 /// (zero speed when halted), plus the charge for at most one robot on the station and
 /// halted (whenever one is), capped at the maximum; a robot dies when it reaches zero.
-/// Also the `s_energy` and `s_on_station` sensors against the energy and position.
-fn check_energy(c: &Cols, ctx: &RgCtx, sink: &mut Sink) {
+/// Also the `s_energy` and `s_on_station` sensors against the energy and position at the
+/// last sensor refresh (every step at 10 Hz). Under the authors' charging rule
+/// (`station.rule = "authors"`) `s_on_station` is the charging flag (0 or 1), a charge
+/// needs a halted robot within the charge distance, and the delay makes a missing charge
+/// legitimate.
+fn check_energy(c: &Cols, setting: &crate::setting::Setting, ctx: &RgCtx, sink: &mut Sink) {
+    let authors = setting.station.rule == crate::setting::ChargeRule::Authors;
+    let period = setting.sensor_period() as usize;
     let n = Task::ResourceSharing.robots();
     if c.len() < n {
         return;
@@ -1279,8 +1290,9 @@ fn check_energy(c: &Cols, ctx: &RgCtx, sink: &mut Sink) {
             ));
         }
     }
-    let r2 = STATION_RADIUS * STATION_RADIUS;
-    let tol2 = 2.0 * STATION_RADIUS * POSITION_TOLERANCE;
+    let cd = setting.station.charge_distance;
+    let r2 = cd * cd;
+    let tol2 = 2.0 * cd * POSITION_TOLERANCE;
     for t in 0..steps {
         let b = t * n;
         let mut charged: Option<usize> = None;
@@ -1291,23 +1303,30 @@ fn check_energy(c: &Cols, ctx: &RgCtx, sink: &mut Sink) {
             if !c.alive[r] {
                 continue;
             }
-            // Sensors of the energy and the station.
-            let want_s = (energy[r] as f64 / ENERGY_MAX) as f32;
+            // Sensors of the energy and the station, as of the last refresh.
+            let rr = (t - t % period) * n + i;
+            let want_s = (energy[rr] as f64 / ENERGY_MAX) as f32;
             if (s_energy[r] - want_s).abs() > 1e-6 {
                 sink.push(ctx.at(
                     Some(r),
                     "s_energy",
                     format!(
                         "{} while the energy is {} (energy / {ENERGY_MAX} expected)",
-                        s_energy[r], energy[r]
+                        s_energy[r], energy[rr]
                     ),
                 ));
             }
-            let (dx, dy) = (c.x[r] as f64 - STATION.0, c.y[r] as f64 - STATION.1);
-            let d2 = dx * dx + dy * dy;
-            let on = on_station[r] == 1.0;
-            // 1 on the station, 0 off it (either within the f32 tolerance of its edge).
-            let wrong = if on {
+            let dist2 = |row: usize| {
+                let (dx, dy) = (c.x[row] as f64 - STATION.0, c.y[row] as f64 - STATION.1);
+                dx * dx + dy * dy
+            };
+            let d2 = dist2(rr);
+            let flag = on_station[r] == 1.0;
+            // 1 on the station, 0 off it (either within the f32 tolerance of its edge); the
+            // authors' charging flag is 0 or 1.
+            let wrong = if authors {
+                !(flag || on_station[r] == 0.0)
+            } else if flag {
                 d2 > r2 + tol2
             } else {
                 on_station[r] != 0.0 || d2 < r2 - tol2
@@ -1317,12 +1336,20 @@ fn check_energy(c: &Cols, ctx: &RgCtx, sink: &mut Sink) {
                     Some(r),
                     "s_on_station",
                     format!(
-                        "{} while the robot centre is {:.6} m from the station (on it below {STATION_RADIUS})",
+                        "{} while the robot centre is {:.6} m from the station (on it below {cd})",
                         on_station[r],
                         d2.sqrt()
                     ),
                 ));
             }
+            // Whether the robot may charge at this step. The authors' rule gives the station
+            // to a moving robot too, which keeps it once halted: it may have moved one step
+            // (≤ MAX_SPEED·DT) since it took it within the charge distance.
+            let on = if authors {
+                dist2(r).sqrt() <= cd + MAX_SPEED * DT + POSITION_TOLERANCE
+            } else {
+                flag
+            };
             let halted = halt[r] > 0.5;
             if on && (halted || halt[r] == 0.5) {
                 eligible = Some(i);
@@ -1401,6 +1428,7 @@ fn check_energy(c: &Cols, ctx: &RgCtx, sink: &mut Sink) {
             }
         }
         if t + 1 < steps
+            && !authors
             && charged.is_none()
             && !ambiguous
             && let Some(i) = eligible

@@ -411,3 +411,59 @@ fn a_changed_genome_is_found() {
         "{err}"
     );
 }
+
+#[test]
+fn traces_of_the_paper_setting_pass_and_a_changed_held_reading_is_found() {
+    // The paper pipelines' setting (5 Hz sensors, the authors' charging rule): the held
+    // sensor readings and the charging flag are what the model says, with and without
+    // --replay, for the smoke-paper run (with its evolved genomes) and simulate traces.
+    let d = TempDir::new("paper");
+    let exp = d.path("smoke-paper");
+    run_ok(&[
+        "run",
+        "pipelines/smoke-paper.toml",
+        "--out",
+        exp.to_str().unwrap(),
+        "--only",
+        "treatment=Fit",
+    ]);
+    let o = run_ok(&["audit", exp.to_str().unwrap(), "--replay"]);
+    assert!(
+        text(&o.stdout).contains("0 problem(s)"),
+        "{}",
+        text(&o.stdout)
+    );
+    let rs = d.path("rs.parquet");
+    run_ok(&[
+        "simulate",
+        "--task",
+        "resource-sharing",
+        "--genome",
+        "random:4",
+        "--sims",
+        "2",
+        "--steps",
+        "2500",
+        "--seed",
+        "5",
+        "--setting",
+        "pipelines/paper/resource-sharing.toml",
+        "--out",
+        rs.to_str().unwrap(),
+    ]);
+    let o = run_ok(&["audit", rs.to_str().unwrap(), "--replay"]);
+    assert!(
+        text(&o.stdout).contains("0 problem(s)"),
+        "{}",
+        text(&o.stdout)
+    );
+    // Energy is held between refreshes: a held reading changed to the energy of its own
+    // step (row 3 + 1·3: robot 0 at step 1, which holds step 0's reading) is found.
+    let (groups, kv) = read_groups(&rs);
+    let mut g = groups.clone();
+    g[0] = with_f32(&groups[0], "s_energy", |v| v[3] = 0.9995);
+    let t = d.path("held.parquet");
+    write_groups(&t, Task::ResourceSharing, &g, kv);
+    let err = audit_fails(&[t.to_str().unwrap()]);
+    assert!(err.contains("s_energy"), "{err}");
+}

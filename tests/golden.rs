@@ -1,5 +1,6 @@
-//! Golden digests (`data/golden/`): every artefact of `pipelines/smoke.toml` and a small
-//! `simulate` trace of each task, hashed with blake3. A change of any byte fails this test.
+//! Golden digests (`data/golden/`): every artefact of `pipelines/smoke.toml` (swarmtrace's
+//! original setting) and `pipelines/smoke-paper.toml` (the paper pipelines' setting), and a
+//! small `simulate` trace of each task in each setting, hashed with blake3. A change of any byte fails this test.
 //!
 //! A change that alters results on purpose regenerates the digests in the same commit and
 //! says why in its message:
@@ -119,38 +120,48 @@ fn check(name: &str, got: &BTreeMap<String, String>) {
 
 #[test]
 fn smoke_pipeline_artefacts_match_the_golden_digests() {
-    let t = Tmp::new("smoke");
-    let out = t.0.join("smoke");
-    let pipeline = root().join("pipelines/smoke.toml");
-    run(&[
-        "run",
-        pipeline.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    check("smoke.b3", &digests(&out));
+    for name in ["smoke", "smoke-paper"] {
+        let t = Tmp::new(name);
+        let out = t.0.join(name);
+        let pipeline = root().join(format!("pipelines/{name}.toml"));
+        run(&[
+            "run",
+            pipeline.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        check(&format!("{name}.b3"), &digests(&out));
+    }
 }
 
 #[test]
 fn simulate_traces_match_the_golden_digests() {
     let t = Tmp::new("simulate");
     for task in ["aggregation", "resource-sharing"] {
-        let out = t.0.join(format!("{task}.parquet"));
-        run(&[
-            "simulate",
-            "--task",
-            task,
-            "--genome",
-            "random:1",
-            "--sims",
-            "2",
-            "--steps",
-            "300",
-            "--seed",
-            "5",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        // swarmtrace's original setting, and the paper pipeline's (the authors' code).
+        let paper = root().join(format!("pipelines/paper/{task}.toml"));
+        for (tag, setting) in [("", None), ("-paper", Some(paper.to_str().unwrap()))] {
+            let out = t.0.join(format!("{task}{tag}.parquet"));
+            let mut args = vec![
+                "simulate",
+                "--task",
+                task,
+                "--genome",
+                "random:1",
+                "--sims",
+                "2",
+                "--steps",
+                "300",
+                "--seed",
+                "5",
+                "--out",
+                out.to_str().unwrap(),
+            ];
+            if let Some(p) = setting {
+                args.extend(["--setting", p]);
+            }
+            run(&args);
+        }
     }
     check("simulate.b3", &digests(&t.0));
 }
