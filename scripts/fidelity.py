@@ -3,8 +3,15 @@
 
   fidelity.py gen0 RUN_DIR...      generation 0 of each run: the share of individuals scoring
                                    exactly the never-moving fitness, median, best, > 0.1, > 0.3
-  fitness.py curve RUN_DIR...      best fitness per generation of each run, and the number of
+  fidelity.py curve RUN_DIR...     best fitness per generation of each run, and the number of
                                    runs whose best post-evaluated fitness stays below 0.1
+  fidelity.py table NAME=DIR...    one row per study (DIR holds run-*/): runs, runs below 0.1
+                                   (best post-evaluated) at their last generation, the median
+                                   generation of escape (first post-evaluated >= 0.1), the
+                                   median gen-0 best, and the median best post-evaluated at
+                                   generations 10 and 20 of the full runs
+  fidelity.py agg NAME=DIR...      aggregation: gen-0 median and best, gen-0 count above 0.6,
+                                   best post-evaluated at generations 5, 10, 20
 """
 import glob
 import os
@@ -55,6 +62,75 @@ def curve(runs, every=5):
     print(f"runs whose best post-evaluated fitness stays below 0.1: {below} of {len(runs)}")
 
 
+def gens_of(r):
+    return sorted(glob.glob(os.path.join(r, "gen-[0-9]*[0-9]")))
+
+
+def median(v):
+    v = sorted(v)
+    n = len(v)
+    return (v[(n - 1) // 2] + v[n // 2]) / 2 if n else float("nan")
+
+
+def runs_of(d):
+    return sorted(r for r in glob.glob(os.path.join(d, "run-*")) if os.path.exists(os.path.join(r, "done")))
+
+
+def best_post_by(r, g):
+    """Best post-evaluated fitness up to generation g (None if the run is shorter)."""
+    gens = gens_of(r)
+    if len(gens) <= g:
+        return None
+    return max(post(x) for x in gens[: g + 1])
+
+
+def table(args):
+    print("| study | runs | below 0.1 | escape generation (median, range) | gen-0 best (median) | best post at 10 / 20 / 50 (median, full runs) |")
+    print("|---|---|---|---|---|---|")
+    for a in args:
+        name, d = a.split("=", 1)
+        runs = runs_of(d)
+        if not runs:
+            continue
+        below, esc, g0 = 0, [], []
+        marks = {10: [], 20: [], 49: []}
+        for r in runs:
+            gens = gens_of(r)
+            posts = [post(g) for g in gens]
+            g0.append(fitness(gens[0])[-1])
+            first = next((i for i, p in enumerate(posts) if p >= 0.1), None)
+            if first is None:
+                below += 1
+            else:
+                esc.append(first)
+            for m in marks:
+                if len(posts) > m:
+                    marks[m].append(max(posts[: m + 1]))
+        e = f"{median(esc):.0f} ({min(esc)}–{max(esc)})" if esc else "–"
+        mk = " / ".join(f"{median(v):.3f}" if v else "–" for v in marks.values())
+        print(f"| {name} | {len(runs)} | {below} | {e} | {median(g0):.3f} | {mk} |")
+
+
+def agg(args):
+    print("| study | runs | gen-0 median | gen-0 best (per run) | gen-0 above 0.6 | best post at 5 / 10 / 20 (per run) |")
+    print("|---|---|---|---|---|---|")
+    for a in args:
+        name, d = a.split("=", 1)
+        runs = runs_of(d)
+        if not runs:
+            continue
+        meds, bests, above, marks = [], [], [], []
+        for r in runs:
+            f = fitness(gens_of(r)[0])
+            meds.append(median(f))
+            bests.append(f[-1])
+            above.append(sum(v > 0.6 for v in f))
+            marks.append("/".join(
+                "–" if (b := best_post_by(r, g)) is None else f"{b:.2f}" for g in (5, 10, 19)))
+        print(f"| {name} | {len(runs)} | {median(meds):.3f} | {', '.join(f'{b:.2f}' for b in bests)} "
+              f"| {', '.join(map(str, above))} | {'; '.join(marks)} |")
+
+
 if __name__ == "__main__":
     cmd, runs = sys.argv[1], sys.argv[2:]
-    {"gen0": gen0, "curve": curve}[cmd](runs)
+    {"gen0": gen0, "curve": curve, "table": table, "agg": agg}[cmd](runs)

@@ -2,7 +2,8 @@
 # The fidelity study of docs/fidelity.md (issue 9): the runs of the pipelines in
 # pipelines/fidelity/, at low priority, into out/fidelity/NAME/run-I (treatment Fit unless
 # the pipeline is named NAME+TREATMENT, e.g. rs-paper-novelty+DD). Runs 0-2 of the
-# reference pipelines (rs-paper, rs-present, ag-*) go to their last generation; the others
+# reference pipelines (rs-paper, rs-present, ag-*, NAME+TREATMENT) go to their last
+# generation (3 runs; 2 for the aggregation ablations); the other
 # stop once the champion's post-evaluated fitness reaches 0.1 (all the study asks of them:
 # did the run escape the never-moving maximum by generation 50?). Done runs are skipped; a
 # killed run resumes.
@@ -39,7 +40,10 @@ for name in "${names[@]}"; do
     [ -e "$d/done" ] && continue
     stop=(--stop-at-post 0.1)
     case $name in rs-paper|rs-present|ag-*|*+*) [ "$run" -lt 3 ] && stop=() ;; esac
-    case $name in ag-*|*+*) [ "$run" -ge 3 ] && continue ;; esac
+    case $name in
+      ag-paper|ag-present|*+*) [ "$run" -ge 3 ] && continue ;;
+      ag-*) [ "$run" -ge 2 ] && continue ;;  # the aggregation ablations: 2 runs each
+    esac
     resume=()
     [ -e "$d/run.json" ] && resume=(--resume)
     mkdir -p "$(dirname "$d")"

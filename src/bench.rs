@@ -41,6 +41,94 @@ pub struct BenchArgs {
     /// Also compare trace encodings (dictionary, byte-stream-split, ZSTD levels).
     #[arg(long)]
     pub encodings: bool,
+    /// Simulate in the setting of this pipeline file (default: the original setting);
+    /// e.g. pipelines/paper/resource-sharing.toml for the paper's ray sensors.
+    #[arg(long, value_name = "PIPELINE.toml")]
+    pub setting: Option<std::path::PathBuf>,
+    /// Also time the ray belts alone: the analytic readings against 1 cm marching.
+    #[arg(long)]
+    pub rays: bool,
+}
+
+/// Times the ray belts of the `rays` sensor model on random placements: every robot belt
+/// (16 rays) against one robot disc and every station belt (24 rays) against the station,
+/// analytic against marching, one thread; checks both give the same readings.
+fn bench_rays(repeat: u32) {
+    use crate::rays::{Belt, belt_sectors, first_in_disc, march};
+    let mut rng = stream(5, Purpose::InitialConditions, &[7]);
+    let worlds: Vec<((f64, f64), (f64, f64), (f64, f64))> = (0..20_000)
+        .map(|_| {
+            let c = (rng.uniform(0.5, 2.5), rng.uniform(0.5, 2.5));
+            let a = rng.uniform(0.0, std::f64::consts::TAU);
+            let o = (c.0 + rng.uniform(-0.3, 0.3), c.1 + rng.uniform(-0.3, 0.3));
+            (c, (a.cos(), a.sin()), o)
+        })
+        .collect();
+    let robot = Belt::new(16, crate::sim::RADIUS, crate::sim::ROBOT_RANGE);
+    let station = Belt::new(24, crate::sim::RAY_STATION_START, crate::sim::STATION_RANGE);
+    let st = crate::sim::STATION;
+    let r = crate::sim::RAY_STATION_RADIUS;
+    let run = |analytic: bool| {
+        let mut sum = 0.0;
+        for &(c, h, o) in &worlds {
+            let mut a = [0.0; 8];
+            let mut b = [0.0; 8];
+            if analytic {
+                belt_sectors(&robot, c, h, &mut a, |s, u| {
+                    first_in_disc(s, u, o, crate::sim::RADIUS, robot.samples)
+                });
+                belt_sectors(&station, c, h, &mut b, |s, u| {
+                    first_in_disc(s, u, st, r, station.samples)
+                });
+            } else {
+                let rr = crate::sim::RADIUS * crate::sim::RADIUS;
+                belt_sectors(&robot, c, h, &mut a, |s, u| {
+                    march(s, u, robot.samples, |x, y| {
+                        (x - o.0).powi(2) + (y - o.1).powi(2) <= rr
+                    })
+                });
+                belt_sectors(&station, c, h, &mut b, |s, u| {
+                    march(s, u, station.samples, |x, y| {
+                        (x - st.0).powi(2) + (y - st.1).powi(2) <= r * r
+                    })
+                });
+            }
+            sum += a.iter().sum::<f64>() + b.iter().sum::<f64>();
+        }
+        sum
+    };
+    let time = |analytic: bool| {
+        let mut best = f64::INFINITY;
+        let mut sum = 0.0;
+        for _ in 0..repeat.max(1) {
+            let t = Instant::now();
+            sum = std::hint::black_box(run(analytic));
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        (best, sum)
+    };
+    let (ta, sa) = time(true);
+    let (tm, sm) = time(false);
+    let belts = 2.0 * worlds.len() as f64;
+    println!(
+        "
+ray belts ({} placements x (16-ray robot belt + 24-ray station belt), 1 thread, best of {repeat}):",
+        worlds.len()
+    );
+    println!("  analytic  {:>8.3} M belts/s", belts / ta / 1e6);
+    println!(
+        "  marching  {:>8.3} M belts/s (1 cm steps)",
+        belts / tm / 1e6
+    );
+    println!(
+        "  analytic / marching: {:.1}x; sum of readings {sa:.6} vs {sm:.6} ({})",
+        tm / ta,
+        if (sa - sm).abs() < 1e-9 {
+            "same"
+        } else {
+            "DIFFER"
+        }
+    );
 }
 
 /// The encoding variants compared by `bench --encodings`.
@@ -319,10 +407,23 @@ pub fn run(a: BenchArgs) -> Result<()> {
         None => Task::ALL.to_vec(),
     };
     let threads = rayon::current_num_threads();
+    let setting = match &a.setting {
+        Some(p) => crate::pipeline::Pipeline::read(p)?.setting,
+        None => crate::setting::Setting::default(),
+    };
     println!(
-        "swarmtrace bench: {} sims x {} steps per figure, best of {}; rayon threads available: {threads}",
-        a.sims, a.steps, a.repeat
+        "swarmtrace bench: {} sims x {} steps per figure, best of {}; rayon threads available: {threads}; setting {}",
+        a.sims,
+        a.steps,
+        a.repeat,
+        match &a.setting {
+            Some(p) => format!("of {} ({})", p.display(), serde_json::to_string(&setting)?),
+            None => "original (default)".into(),
+        }
     );
+    if a.rays {
+        bench_rays(a.repeat);
+    }
     for task in tasks {
         let initial = Genome::random(task, 1);
         let grown = grown_genome(task, 1, 10, 2);
@@ -346,7 +447,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
                 b.clear();
                 simulate_network(
                     task,
-                    &crate::setting::Setting::default(),
+                    &setting,
                     &net,
                     condition_seed(9, k),
                     a.steps,
@@ -397,7 +498,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
             sims: a.sims,
             seed: 9,
             steps: a.steps,
-            setting: crate::setting::Setting::default(),
+            setting,
         };
         let mut bytes = 0;
         let pool1 = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;

@@ -137,6 +137,20 @@ pub fn first_in_walls(s: (f64, f64), u: (f64, f64), side: f64, samples: u32) -> 
     first_sample(t, f64::INFINITY, samples)
 }
 
+/// The first sample inside a target by marching, as `IRBeltSensorBounds.update` does: the
+/// reference the analytic functions are tested and benchmarked against.
+pub fn march(
+    s: (f64, f64),
+    u: (f64, f64),
+    samples: u32,
+    inside: impl Fn(f64, f64) -> bool,
+) -> Option<u32> {
+    (0..samples).find(|&k| {
+        let t = k as f64 * STEP;
+        inside(s.0 + t * u.0, s.1 + t * u.1)
+    })
+}
+
 /// The sector proximities of one belt for a robot at `c` with heading (cos, sin) `h`:
 /// each sector the nearest hit over its rays, `hit(start, dir)` giving a ray's first
 /// sample index. Sectors with no hit keep their value in `out`; others take the maximum.
@@ -166,19 +180,6 @@ pub fn belt_sectors(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The marching of `IRBeltSensorBounds.update`, for comparison.
-    fn march(
-        s: (f64, f64),
-        u: (f64, f64),
-        samples: u32,
-        inside: impl Fn(f64, f64) -> bool,
-    ) -> Option<u32> {
-        (0..samples).find(|&k| {
-            let t = k as f64 * STEP;
-            inside(s.0 + t * u.0, s.1 + t * u.1)
-        })
-    }
 
     #[test]
     fn ray_sectors_follow_the_inclusive_bounds() {
