@@ -56,7 +56,9 @@ pub struct BenchArgs {
 fn bench_rays(repeat: u32) {
     use crate::rays::{Belt, belt_sectors, first_in_disc, march};
     let mut rng = stream(5, Purpose::InitialConditions, &[7]);
-    let worlds: Vec<((f64, f64), (f64, f64), (f64, f64))> = (0..20_000)
+    // (robot centre, heading (cos, sin), the other robot's centre)
+    type Placement = ((f64, f64), (f64, f64), (f64, f64));
+    let worlds: Vec<Placement> = (0..20_000)
         .map(|_| {
             let c = (rng.uniform(0.5, 2.5), rng.uniform(0.5, 2.5));
             let a = rng.uniform(0.0, std::f64::consts::TAU);
