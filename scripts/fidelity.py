@@ -85,19 +85,23 @@ def best_post_by(r, g):
 
 
 def table(args):
-    print("| study | runs | below 0.1 | escape generation (median, range) | gen-0 best (median) | best post at 10 / 20 / 50 (median, full runs) |")
-    print("|---|---|---|---|---|---|")
+    print("| study | runs | below 0.1 at the end | escape generation: post-evaluated ≥ 0.1 (median, range) | population best ≥ 0.1 (median, range) | gen-0 best (median) | best post-evaluated at 10 / 20 / 50 (median of the full runs) |")
+    print("|---|---|---|---|---|---|---|")
     for a in args:
         name, d = a.split("=", 1)
         runs = runs_of(d)
         if not runs:
             continue
-        below, esc, g0 = 0, [], []
+        below, esc, g0, pesc = 0, [], [], []
         marks = {10: [], 20: [], 49: []}
         for r in runs:
             gens = gens_of(r)
             posts = [post(g) for g in gens]
-            g0.append(fitness(gens[0])[-1])
+            bests = [fitness(g)[-1] for g in gens]
+            g0.append(bests[0])
+            pf = next((i for i, b in enumerate(bests) if b >= 0.1), None)
+            if pf is not None:
+                pesc.append(pf)
             first = next((i for i, p in enumerate(posts) if p >= 0.1), None)
             if first is None:
                 below += 1
@@ -107,8 +111,9 @@ def table(args):
                 if len(posts) > m:
                     marks[m].append(max(posts[: m + 1]))
         e = f"{median(esc):.0f} ({min(esc)}–{max(esc)})" if esc else "–"
+        pe = f"{median(pesc):.0f} ({min(pesc)}–{max(pesc)})" if pesc else "–"
         mk = " / ".join(f"{median(v):.3f}" if v else "–" for v in marks.values())
-        print(f"| {name} | {len(runs)} | {below} | {e} | {median(g0):.3f} | {mk} |")
+        print(f"| {name} | {len(runs)} | {below} | {e} | {pe} | {median(g0):.3f} | {mk} |")
 
 
 def agg(args):

@@ -81,7 +81,10 @@ def state_count_checks(m, con, meta):
     k1 = cmeta["params"]["k"] - 1
     triples = [(7, 0, 1), (1, 2, 3), (3, 4, 5), (5, 6, 7)]
     elems = [f"greatest({', '.join(f's_{a}_{s}' for s in t)})" for a in ("wall", "robot")
-             for t in triples] + ["s_near", "e_left", "e_right", "e_halt"]
+             for t in triples] + ["s_near"]
+    # The wheels as applied (0.5, speed 0, when halted) and the effective binary stop.
+    elems += [f"CASE WHEN e_halt > 0.5 THEN 0.5 ELSE {w} END" for w in ("e_left", "e_right")]
+    elems += ["CASE WHEN e_halt > 0.5 THEN 1.0 ELSE 0.0 END"]
     q = [f"(floor(least(greatest(({e})::DOUBLE, 0), 1) * {k1}) + CASE WHEN "
          f"least(greatest(({e})::DOUBLE, 0), 1) * {k1} - floor(least(greatest(({e})::DOUBLE, 0), 1)"
          f" * {k1}) >= 0.5 THEN 1 ELSE 0 END)::INTEGER" for e in elems]
