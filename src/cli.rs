@@ -34,6 +34,9 @@ pub enum Command {
     Slurm(crate::slurm::SlurmArgs),
     /// Write an experiment's report: index.html (figures, tests, tables) and CSV files.
     Report(crate::report::ReportArgs),
+    /// Summarise one run directory: one row per generation (fitness, post-evaluation,
+    /// novelty, archive, species, state counts) with its provenance, as Parquet.
+    Summarise(crate::summary::SummariseArgs),
     /// Genome tools: `genome export FILE --format json|dot`.
     Genome(crate::report::genome_export::GenomeArgs),
     /// Evolve one run of one treatment of a pipeline (NEAT with novelty search).
@@ -144,6 +147,7 @@ pub fn run(args: Args) -> Result<()> {
         Command::Verify(a) => crate::experiment::verify_cli(a),
         Command::Slurm(a) => crate::slurm::cli(a),
         Command::Report(a) => crate::report::cli(a),
+        Command::Summarise(a) => crate::summary::cli(a),
         Command::Genome(a) => crate::report::genome_export::cli(a),
         Command::BenchEvolve(a) => crate::evolve::bench::run(a),
         Command::Bench(a) => crate::bench::run(a),

@@ -346,7 +346,7 @@ pub fn distance_matrix(
 }
 
 /// Writer properties of run artefacts other than traces.
-fn props(kv: Vec<KeyValue>) -> WriterProperties {
+pub(crate) fn props(kv: Vec<KeyValue>) -> WriterProperties {
     WriterProperties::builder()
         .set_created_by(created_by())
         .set_compression(Compression::ZSTD(

@@ -31,5 +31,6 @@ pub mod setting;
 pub mod sim;
 pub mod simulate;
 pub mod slurm;
+pub mod summary;
 pub mod task;
 pub mod trace;

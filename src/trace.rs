@@ -275,6 +275,29 @@ impl AtomicFile {
         ))
     }
 
+    /// As [`AtomicFile::create`], with a temporary name unique to this process
+    /// (`.NAME.PID.partial`), so that two processes writing the same destination at once
+    /// never share a temporary file; the last rename wins.
+    pub fn create_unique(dest: &Path) -> Result<(Self, File), TraceError> {
+        let name = dest
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp = dest.with_file_name(format!(".{name}.{}.partial", std::process::id()));
+        let file = File::create(&tmp).map_err(|source| TraceError::Io {
+            path: dest.to_path_buf(),
+            source,
+        })?;
+        Ok((
+            AtomicFile {
+                tmp,
+                dest: dest.to_path_buf(),
+                committed: false,
+            },
+            file,
+        ))
+    }
+
     /// Renames the temporary file into place.
     pub fn commit(mut self) -> Result<(), TraceError> {
         std::fs::rename(&self.tmp, &self.dest).map_err(|source| TraceError::Io {

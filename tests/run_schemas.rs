@@ -28,4 +28,5 @@ fn run_artefact_schemas_match_the_code() {
     check("run-genomes.json", genomes_schema());
     check("run-archive.json", archive_schema());
     check("run-post-evaluation.json", post_schema());
+    check("run-summary.json", swarmtrace::summary::summary_schema());
 }

@@ -285,7 +285,7 @@ pub fn short(h: &str) -> &str {
 }
 
 /// The generation directories present in a run directory (`gen-NNNN`, complete ones).
-fn generations_present(rd: &Path) -> BTreeSet<u32> {
+pub(crate) fn generations_present(rd: &Path) -> BTreeSet<u32> {
     sorted_dirs(rd)
         .into_iter()
         .filter_map(|(name, _)| {
@@ -382,7 +382,7 @@ fn load_run(dir: &Path, r: &RunRef) -> RunData {
     data
 }
 
-fn read_batches(path: &Path) -> Result<Vec<RecordBatch>, String> {
+pub(crate) fn read_batches(path: &Path) -> Result<Vec<RecordBatch>, String> {
     let f = File::open(path).map_err(|e| {
         if e.kind() == std::io::ErrorKind::NotFound {
             "missing".to_string()
@@ -410,7 +410,7 @@ fn column<'a, T: 'static>(rb: &'a RecordBatch, name: &str, ty: &str) -> Result<&
         .ok_or_else(|| format!("column `{name}` is {}, expected {ty}", c.data_type()))
 }
 
-fn u32s(batches: &[RecordBatch], name: &str) -> Result<Vec<u32>, String> {
+pub(crate) fn u32s(batches: &[RecordBatch], name: &str) -> Result<Vec<u32>, String> {
     let mut out = Vec::new();
     for rb in batches {
         out.extend_from_slice(column::<UInt32Array>(rb, name, "uint32")?.values());
@@ -418,7 +418,7 @@ fn u32s(batches: &[RecordBatch], name: &str) -> Result<Vec<u32>, String> {
     Ok(out)
 }
 
-fn f64s(batches: &[RecordBatch], name: &str) -> Result<Vec<f64>, String> {
+pub(crate) fn f64s(batches: &[RecordBatch], name: &str) -> Result<Vec<f64>, String> {
     let mut out = Vec::new();
     for rb in batches {
         let v = column::<Float64Array>(rb, name, "float64")?.values();
@@ -430,7 +430,7 @@ fn f64s(batches: &[RecordBatch], name: &str) -> Result<Vec<f64>, String> {
     Ok(out)
 }
 
-fn read_post(path: &Path, g: u32) -> Result<PostRow, String> {
+pub(crate) fn read_post(path: &Path, g: u32) -> Result<PostRow, String> {
     let b = read_batches(path)?;
     let gens = u32s(&b, "generation")?;
     let ids = u32s(&b, "genome_id")?;
@@ -451,7 +451,7 @@ fn read_post(path: &Path, g: u32) -> Result<PostRow, String> {
 
 /// Reads one generation's state-count maps and archive; `archive` holds the states of the
 /// members of the archive at the start of generation `g` and is updated to its end.
-fn state_count_generation(
+pub(crate) fn state_count_generation(
     gd: &Path,
     g: u32,
     archive: &mut BTreeMap<u32, Vec<u32>>,

@@ -1,0 +1,510 @@
+//! Run summaries (`swarmtrace summarise RUN_DIR --out FILE.parquet`): one row per
+//! generation of one run, the numbers a replication keeps once the run directory itself is
+//! gone (schema: `schemas/run-summary.json`).
+//!
+//! Each row holds the population's best and mean fitness, the post-evaluated harmonic and
+//! arithmetic means of the generation's best, the population's novelty (min, mean, max;
+//! null for fitness-only), the archive size after the generation's update (null for
+//! fitness-only, which has no archive), the species count, and for state-count treatments
+//! the statistics of the paper's Figure 3 (null otherwise), read with the report's own
+//! readers ([`crate::report::load`]).
+//!
+//! The file metadata key [`META_KEY`] holds the run's provenance as JSON: task, treatment,
+//! run, experiment, the blake3 of the run's `manifest.json`, the pipeline hash of
+//! `run.json`, the software that wrote the summary and the one that ran the run, and the
+//! golden digest set ([`golden_digest_set`]) the software was built with.
+//!
+//! **The digest set is embedded at compile time** (`include_bytes!` of every
+//! `data/golden/*.b3`): a summary says which golden digests the *binary that computed it*
+//! was checked against, whatever the working tree holds when it runs, and the binary needs
+//! no repository beside it. Cargo rebuilds when a digest file changes; `tests/summary.rs`
+//! checks that [`GOLDEN_FILES`] names every `data/golden/*.b3` file, in name order.
+//!
+//! The same run directory gives the same bytes (pinned `created_by`, no timestamps). A run
+//! with a missing generation is refused ([`SummaryError::Incomplete`], naming the first
+//! missing one) unless `partial` is asked for, when generations up to the first missing one
+//! are summarised and the metadata says `"complete": false`.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch, UInt32Array};
+use arrow_schema::{DataType, Field, Schema};
+use parquet::arrow::ArrowWriter;
+use parquet::file::metadata::KeyValue;
+use serde_json::json;
+
+use crate::characterise::Measure;
+use crate::evolve::generation_dir;
+use crate::pipeline::RunSpec;
+use crate::report::load::{
+    generations_present, read_batches, read_post, state_count_generation, u32s,
+};
+use crate::trace::{AtomicFile, created_by};
+
+/// Key of the file metadata entry holding the summary's provenance (JSON).
+pub const META_KEY: &str = "swarmtrace.summary";
+
+/// Format tag of the metadata.
+pub const FORMAT: &str = "swarmtrace-run-summary/1";
+
+/// The golden digest files (`data/golden/*.b3`, name order), embedded at compile time.
+pub const GOLDEN_FILES: &[(&str, &[u8])] = &[
+    ("simulate.b3", include_bytes!("../data/golden/simulate.b3")),
+    (
+        "smoke-paper.b3",
+        include_bytes!("../data/golden/smoke-paper.b3"),
+    ),
+    ("smoke.b3", include_bytes!("../data/golden/smoke.b3")),
+];
+
+/// The golden digest set: blake3 of the concatenation of [`GOLDEN_FILES`] in name order,
+/// and each file's blake3 (hex).
+pub fn golden_digest_set() -> serde_json::Value {
+    let mut all = blake3::Hasher::new();
+    let mut files = serde_json::Map::new();
+    for (name, bytes) in GOLDEN_FILES {
+        all.update(bytes);
+        files.insert(
+            (*name).to_string(),
+            json!(blake3::hash(bytes).to_hex().to_string()),
+        );
+    }
+    json!({
+        "blake3": all.finalize().to_hex().to_string(),
+        "files": files,
+        "source": "data/golden/*.b3 embedded at compile time",
+    })
+}
+
+/// Errors of `summarise`.
+#[derive(Debug, thiserror::Error)]
+pub enum SummaryError {
+    /// The directory is not a run directory.
+    #[error("{dir}: not a run directory: {what}")]
+    NotARun {
+        /// The directory given.
+        dir: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+    /// The run is incomplete and `--partial` was not given.
+    #[error(
+        "{dir}: incomplete run: {missing} is missing ({present} of {expected} generations complete); pass --partial to summarise generations before it"
+    )]
+    Incomplete {
+        /// The run directory.
+        dir: PathBuf,
+        /// The first missing generation's directory name (`gen-NNNN`).
+        missing: String,
+        /// Complete generations before it.
+        present: u32,
+        /// Generations the run's spec asks for.
+        expected: u32,
+    },
+    /// A file is unreadable or malformed (the message names the column at fault).
+    #[error("{path}: {what}")]
+    Read {
+        /// File at fault.
+        path: PathBuf,
+        /// What is wrong (column and value where it applies).
+        what: String,
+    },
+    /// A file operation failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// Path at fault.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// Writing the summary failed.
+    #[error("{path}: cannot write the summary: {what}")]
+    Write {
+        /// The output file.
+        path: PathBuf,
+        /// What failed.
+        what: String,
+    },
+}
+
+/// One generation of a run summary (one row of the file).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SummaryRow {
+    /// Generation index.
+    pub generation: u32,
+    /// Highest fitness (harmonic mean over its simulations) in the population.
+    pub best_fitness: f64,
+    /// Mean fitness of the population.
+    pub mean_fitness: f64,
+    /// Genome id of the generation's best, the post-evaluated individual.
+    pub best_genome_id: u32,
+    /// Harmonic mean of its post-evaluation fitnesses.
+    pub post_harmonic_mean: f64,
+    /// Arithmetic mean of its post-evaluation fitnesses.
+    pub post_arithmetic_mean: f64,
+    /// Lowest novelty in the population (`None` for fitness-only).
+    pub novelty_min: Option<f64>,
+    /// Mean novelty of the population (`None` for fitness-only).
+    pub novelty_mean: Option<f64>,
+    /// Highest novelty in the population (`None` for fitness-only).
+    pub novelty_max: Option<f64>,
+    /// Archive size after the generation's update (`None` for fitness-only).
+    pub archive_size: Option<u32>,
+    /// Distinct species of the population.
+    pub species: u32,
+    /// Mean number of states per individual (state count only).
+    pub sc_states: Option<f64>,
+    /// Mean number of an individual's states another individual also visits (state count
+    /// only).
+    pub sc_shared_population: Option<f64>,
+    /// Mean number of an individual's states an archive member (the archive at the start
+    /// of the generation) visits (state count only).
+    pub sc_shared_archive: Option<f64>,
+}
+
+/// A run summary: its rows and its provenance.
+#[derive(Clone, Debug)]
+pub struct Summary {
+    /// One row per generation, from 0.
+    pub rows: Vec<SummaryRow>,
+    /// The metadata stored under [`META_KEY`].
+    pub metadata: serde_json::Value,
+}
+
+/// Schema of a run summary file (`schemas/run-summary.json`).
+pub fn summary_schema() -> Schema {
+    let f = |name: &str, ty: DataType, nullable: bool| Field::new(name, ty, nullable);
+    Schema::new(vec![
+        f("generation", DataType::UInt32, false),
+        f("best_fitness", DataType::Float64, false),
+        f("mean_fitness", DataType::Float64, false),
+        f("best_genome_id", DataType::UInt32, false),
+        f("post_harmonic_mean", DataType::Float64, false),
+        f("post_arithmetic_mean", DataType::Float64, false),
+        f("novelty_min", DataType::Float64, true),
+        f("novelty_mean", DataType::Float64, true),
+        f("novelty_max", DataType::Float64, true),
+        f("archive_size", DataType::UInt32, true),
+        f("species", DataType::UInt32, false),
+        f("sc_states", DataType::Float64, true),
+        f("sc_shared_population", DataType::Float64, true),
+        f("sc_shared_archive", DataType::Float64, true),
+    ])
+}
+
+fn read_err(path: PathBuf) -> impl Fn(String) -> SummaryError {
+    move |what| SummaryError::Read {
+        path: path.clone(),
+        what,
+    }
+}
+
+/// The population of one generation: fitness, novelty, species.
+struct PopStats {
+    genome_ids: Vec<u32>,
+    fitness: Vec<f64>,
+    novelty: Option<Vec<f64>>,
+    species: u32,
+}
+
+fn read_population(path: &Path, g: u32, novelty: bool) -> Result<PopStats, SummaryError> {
+    let err = read_err(path.to_path_buf());
+    let b = read_batches(path).map_err(&err)?;
+    let gens = u32s(&b, "generation").map_err(&err)?;
+    if let Some(x) = gens.iter().find(|&&x| x != g) {
+        return Err(err(format!("column `generation` holds {x}, expected {g}")));
+    }
+    let genome_ids = u32s(&b, "genome_id").map_err(&err)?;
+    let fitness = crate::report::load::f64s(&b, "fitness").map_err(&err)?;
+    if fitness.is_empty() {
+        return Err(err("no rows".into()));
+    }
+    let species: BTreeSet<u32> = u32s(&b, "species").map_err(&err)?.into_iter().collect();
+    let mut nov = Vec::with_capacity(fitness.len());
+    for rb in &b {
+        let c = rb
+            .column_by_name("novelty")
+            .ok_or_else(|| err("no column `novelty`".into()))?;
+        let a = c.as_any().downcast_ref::<Float64Array>().ok_or_else(|| {
+            err(format!(
+                "column `novelty` is {}, expected float64",
+                c.data_type()
+            ))
+        })?;
+        for i in 0..a.len() {
+            nov.push(a.is_valid(i).then(|| a.value(i)));
+        }
+    }
+    let novelty = if novelty {
+        let mut v = Vec::with_capacity(nov.len());
+        for (i, x) in nov.iter().enumerate() {
+            match x {
+                Some(x) if x.is_finite() => v.push(*x),
+                Some(x) => return Err(err(format!("column `novelty` holds {x} (row {i})"))),
+                None => {
+                    return Err(err(format!(
+                        "column `novelty` is null in row {i}, but the treatment has a measure"
+                    )));
+                }
+            }
+        }
+        Some(v)
+    } else {
+        if let Some(i) = nov.iter().position(Option::is_some) {
+            return Err(err(format!(
+                "column `novelty` is not null in row {i}, but the treatment is fitness-only"
+            )));
+        }
+        None
+    };
+    Ok(PopStats {
+        genome_ids,
+        fitness,
+        novelty,
+        species: species.len() as u32,
+    })
+}
+
+/// Summarises the run in `dir`. An incomplete run is refused unless `partial`.
+pub fn summarise(dir: &Path, partial: bool) -> Result<Summary, SummaryError> {
+    let not_run = |what: String| SummaryError::NotARun {
+        dir: dir.to_path_buf(),
+        what,
+    };
+    if !dir.is_dir() {
+        return Err(not_run(if dir.exists() {
+            "is not a directory".into()
+        } else {
+            "does not exist".into()
+        }));
+    }
+    let rj = dir.join("run.json");
+    if !rj.exists() {
+        return Err(not_run(if dir.join("experiment.json").exists() {
+            "it is an experiment directory (no run.json); a run directory is \
+             DIR/<task>/<treatment>/run-<i>"
+                .into()
+        } else {
+            "it has no run.json (run directories are made by `swarmtrace run` or \
+             `swarmtrace evolve`)"
+                .into()
+        }));
+    }
+    let text = std::fs::read_to_string(&rj).map_err(|source| SummaryError::Io {
+        path: rj.clone(),
+        source,
+    })?;
+    let rj_err = read_err(rj.clone());
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| rj_err(format!("not valid JSON: {e}")))?;
+    let spec: RunSpec = serde_json::from_value(v["spec"].clone())
+        .map_err(|e| rj_err(format!("field `spec` is not a run spec: {e}")))?;
+    let spec_hash = v["spec_hash"]
+        .as_str()
+        .ok_or_else(|| rj_err("has no `spec_hash`".into()))?
+        .to_string();
+
+    let present = generations_present(dir);
+    let count = (0..spec.generations)
+        .find(|g| !present.contains(g))
+        .unwrap_or(spec.generations);
+    let complete = count == spec.generations;
+    if !complete && !partial {
+        return Err(SummaryError::Incomplete {
+            dir: dir.to_path_buf(),
+            missing: generation_dir(count),
+            present: count,
+            expected: spec.generations,
+        });
+    }
+    if count == 0 {
+        return Err(not_run(format!(
+            "it has no complete generation ({} is missing), nothing to summarise",
+            generation_dir(0)
+        )));
+    }
+    let manifest = dir.join("manifest.json");
+    let manifest_bytes = std::fs::read(&manifest).map_err(|source| SummaryError::Io {
+        path: manifest.clone(),
+        source,
+    })?;
+
+    let measure = spec.treatment.measure;
+    let state_count = matches!(measure, Some(Measure::StateCount(_)));
+    let mut archive_states: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+    let mut rows = Vec::with_capacity(count as usize);
+    for g in 0..count {
+        let gd = dir.join(generation_dir(g));
+        let pp = gd.join("post-evaluation.parquet");
+        let post = read_post(&pp, g).map_err(read_err(pp.clone()))?;
+        let popp = gd.join("population.parquet");
+        let pop = read_population(&popp, g, measure.is_some())?;
+        let n = pop.fitness.len();
+        let best = (0..n).fold(0, |b, i| {
+            if pop.fitness[i] > pop.fitness[b] {
+                i
+            } else {
+                b
+            }
+        });
+        if pop.genome_ids[best] != post.genome_id {
+            return Err(read_err(pp)(format!(
+                "column `genome_id` is {}, but the population's best (population.parquet) is {}",
+                post.genome_id, pop.genome_ids[best]
+            )));
+        }
+        let archive_size = if measure.is_some() {
+            let ap = gd.join("archive.parquet");
+            let b = read_batches(&ap).map_err(read_err(ap.clone()))?;
+            Some(u32s(&b, "genome_id").map_err(read_err(ap))?.len() as u32)
+        } else {
+            None
+        };
+        let sc = if state_count {
+            Some(
+                state_count_generation(&gd, g, &mut archive_states)
+                    .map_err(|what| read_err(gd.clone())(what))?,
+            )
+        } else {
+            None
+        };
+        let nov = pop.novelty.as_ref();
+        rows.push(SummaryRow {
+            generation: g,
+            best_fitness: pop.fitness[best],
+            mean_fitness: pop.fitness.iter().sum::<f64>() / n as f64,
+            best_genome_id: post.genome_id,
+            post_harmonic_mean: post.harmonic_mean,
+            post_arithmetic_mean: post.arithmetic_mean,
+            novelty_min: nov.map(|v| v.iter().copied().fold(f64::INFINITY, f64::min)),
+            novelty_mean: nov.map(|v| v.iter().sum::<f64>() / v.len() as f64),
+            novelty_max: nov.map(|v| v.iter().copied().fold(f64::NEG_INFINITY, f64::max)),
+            archive_size,
+            species: pop.species,
+            sc_states: sc.map(|s| s.states),
+            sc_shared_population: sc.map(|s| s.shared_population),
+            sc_shared_archive: sc.map(|s| s.shared_archive),
+        });
+    }
+    let metadata = json!({
+        "format": FORMAT,
+        "task": spec.task.name(),
+        "treatment": spec.treatment.name,
+        "measure": measure.map(|m| m.name()),
+        "run": spec.run,
+        "experiment": spec.experiment,
+        "seed": spec.seed,
+        "generations": count,
+        "expected_generations": spec.generations,
+        "complete": complete,
+        "run_spec_hash": spec_hash,
+        "manifest_blake3": blake3::hash(&manifest_bytes).to_hex().to_string(),
+        "pipeline_hash": spec.pipeline_hash,
+        "run_software": spec.software,
+        "software": created_by(),
+        "golden": golden_digest_set(),
+    });
+    Ok(Summary { rows, metadata })
+}
+
+/// Writes `summary` to `out` atomically: a temporary file with a per-process unique name
+/// beside `out`, renamed into place (removed on failure). Creates `out`'s directory.
+pub fn write(summary: &Summary, out: &Path) -> Result<(), SummaryError> {
+    let werr = |what: String| SummaryError::Write {
+        path: out.to_path_buf(),
+        what,
+    };
+    if out.is_dir() {
+        return Err(werr("is a directory".into()));
+    }
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|source| SummaryError::Io {
+            path: parent.to_path_buf(),
+            source,
+        })?;
+    }
+    let r = &summary.rows;
+    let u32c = |f: fn(&SummaryRow) -> u32| -> ArrayRef {
+        Arc::new(UInt32Array::from(r.iter().map(f).collect::<Vec<_>>()))
+    };
+    let u32o = |f: fn(&SummaryRow) -> Option<u32>| -> ArrayRef {
+        Arc::new(UInt32Array::from(r.iter().map(f).collect::<Vec<_>>()))
+    };
+    let f64c = |f: fn(&SummaryRow) -> f64| -> ArrayRef {
+        Arc::new(Float64Array::from(r.iter().map(f).collect::<Vec<_>>()))
+    };
+    let f64o = |f: fn(&SummaryRow) -> Option<f64>| -> ArrayRef {
+        Arc::new(Float64Array::from(r.iter().map(f).collect::<Vec<_>>()))
+    };
+    let cols = vec![
+        u32c(|x| x.generation),
+        f64c(|x| x.best_fitness),
+        f64c(|x| x.mean_fitness),
+        u32c(|x| x.best_genome_id),
+        f64c(|x| x.post_harmonic_mean),
+        f64c(|x| x.post_arithmetic_mean),
+        f64o(|x| x.novelty_min),
+        f64o(|x| x.novelty_mean),
+        f64o(|x| x.novelty_max),
+        u32o(|x| x.archive_size),
+        u32c(|x| x.species),
+        f64o(|x| x.sc_states),
+        f64o(|x| x.sc_shared_population),
+        f64o(|x| x.sc_shared_archive),
+    ];
+    let schema = Arc::new(summary_schema());
+    let rb = RecordBatch::try_new(schema.clone(), cols).map_err(|e| werr(e.to_string()))?;
+    let (file, handle) = AtomicFile::create_unique(out).map_err(|e| werr(e.to_string()))?;
+    let kv = vec![KeyValue::new(
+        META_KEY.to_string(),
+        summary.metadata.to_string(),
+    )];
+    let mut w = ArrowWriter::try_new(handle, schema, Some(crate::evolve::props(kv)))
+        .map_err(|e| werr(e.to_string()))?;
+    w.write(&rb).map_err(|e| werr(e.to_string()))?;
+    let handle: File = w.into_inner().map_err(|e| werr(e.to_string()))?;
+    handle.sync_all().map_err(|source| SummaryError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    drop(handle);
+    file.commit().map_err(|e| werr(e.to_string()))
+}
+
+/// Arguments of `swarmtrace summarise`.
+#[derive(Debug, clap::Args)]
+pub struct SummariseArgs {
+    /// The run directory (`DIR/<task>/<treatment>/run-<i>` of `swarmtrace run`, or the
+    /// `--out` of `swarmtrace evolve`).
+    pub run_dir: PathBuf,
+    /// Output Parquet file (its directory is created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Summarise an incomplete run up to its first missing generation instead of refusing.
+    #[arg(long)]
+    pub partial: bool,
+}
+
+/// `swarmtrace summarise`.
+pub fn cli(a: SummariseArgs) -> anyhow::Result<()> {
+    let s = summarise(&a.run_dir, a.partial)?;
+    write(&s, &a.out)?;
+    eprintln!(
+        "{}: {} generation(s) of {} {}/{} run {}{}",
+        a.out.display(),
+        s.rows.len(),
+        s.metadata["experiment"].as_str().unwrap_or("?"),
+        s.metadata["task"].as_str().unwrap_or("?"),
+        s.metadata["treatment"].as_str().unwrap_or("?"),
+        s.metadata["run"],
+        if s.metadata["complete"] == true {
+            ""
+        } else {
+            " (partial)"
+        }
+    );
+    Ok(())
+}
