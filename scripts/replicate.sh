@@ -1,0 +1,160 @@
+#!/usr/bin/env bash
+# The replication of the paper's experiment (issue 10, docs/replication.md): every run of
+# pipelines/paper/resource-sharing.toml, then of pipelines/paper/aggregation.toml, in
+# run-index-major order (run 0 of every treatment of a task, then run 1, ...), at low
+# priority. A run whose summary data/replication/<task>/<treatment>/run-<i>.parquet exists
+# is skipped; any other runs with
+#   nice -n 19 target/release/swarmtrace run PIPELINE --out out/replication/<task> \
+#       --only task=<task>,treatment=<treatment>,run=<i>
+# (which resumes an interrupted run), then `swarmtrace summarise` writes its summary.
+# Before each run it prints how many runs have summaries and an estimate of the compute
+# left: per task, the mean wall time of the runs of that task this invocation completed,
+# or until one has, the default below.
+#
+#   scripts/replicate.sh             run what is missing (stop with Ctrl-C; rerun resumes)
+#   scripts/replicate.sh --dry-run   print the order (run or skip) and the estimate only
+#   scripts/replicate.sh --status    print the table of summaries per task and treatment
+#
+# Environment (for tests and other machines): SWARMTRACE_BIN (default
+# target/release/swarmtrace), REPLICATION_PIPELINES (space-separated pipeline files),
+# REPLICATION_DATA (default data/replication), REPLICATION_OUT (default out/replication).
+#
+# The pipelines are read with sed: `runs = N`, `[tasks.NAME]` and `[treatments.NAME]`
+# headers with bare (unquoted) names, as every pipeline of this repository writes them.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+B=${SWARMTRACE_BIN:-target/release/swarmtrace}
+read -r -a PIPELINES <<< "${REPLICATION_PIPELINES:-pipelines/paper/resource-sharing.toml pipelines/paper/aggregation.toml}"
+DATA=${REPLICATION_DATA:-data/replication}
+OUT=${REPLICATION_OUT:-out/replication}
+
+# Default wall time of one run (seconds, 2 cores, this machine, with other work running),
+# from the paper-scale fitness-only runs of the fidelity study (population 200, 10
+# simulations of 2500 steps, 50 post-evaluations): about 3 s per resource-sharing
+# generation and 5.5 s per aggregation generation, plus a margin for the novelty
+# treatments' characterisations and distances: 250 x 4 s and 150 x 6 s.
+declare -A DEFAULT_S=([resource-sharing]=1000 [aggregation]=900)
+FALLBACK_S=1000   # a task without a default
+
+mode=run
+case "${1:-}" in
+  "") ;;
+  --dry-run) mode=dry ;;
+  --status) mode=status ;;
+  -h|--help) sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+  *) echo "usage: $0 [--dry-run | --status]" >&2; exit 2 ;;
+esac
+
+# The plan: one line per run, "pipeline task treatment run", in replication order.
+plan=()
+for p in "${PIPELINES[@]}"; do
+  [ -f "$p" ] || { echo "error: $p: no such pipeline" >&2; exit 2; }
+  runs=$(sed -n 's/^runs *= *\([0-9][0-9]*\).*/\1/p' "$p" | head -1)
+  mapfile -t tasks < <(sed -n 's/^\[tasks\.\([A-Za-z0-9_-]*\)\].*/\1/p' "$p")
+  mapfile -t treatments < <(sed -n 's/^\[treatments\.\([A-Za-z0-9_-]*\)\].*/\1/p' "$p")
+  if [ -z "$runs" ] || [ ${#tasks[@]} = 0 ] || [ ${#treatments[@]} = 0 ]; then
+    echo "error: $p: cannot read runs, [tasks.*] and [treatments.*]" >&2; exit 2
+  fi
+  for task in "${tasks[@]}"; do
+    for ((r = 0; r < runs; r++)); do
+      for t in "${treatments[@]}"; do plan+=("$p $task $t $r"); done
+    done
+  done
+done
+
+summary() { echo "$DATA/$1/$2/run-$3.parquet"; }   # task treatment run
+
+if [ $mode = status ]; then
+  # Columns: the treatments in first-appearance order; rows: the tasks.
+  declare -A have want
+  cols=() rows=()
+  for line in "${plan[@]}"; do
+    read -r p task t r <<< "$line"
+    [[ " ${cols[*]} " == *" $t "* ]] || cols+=("$t")
+    [[ " ${rows[*]} " == *" $task "* ]] || rows+=("$task")
+    want[$task/$t]=$(( ${want[$task/$t]:-0} + 1 ))
+    if [ -f "$(summary "$task" "$t" "$r")" ]; then have[$task/$t]=$(( ${have[$task/$t]:-0} + 1 )); fi
+  done
+  printf '| task |'; printf ' %s |' "${cols[@]}"; printf ' total |\n'
+  printf '|---|'; printf -- '---|%.0s' "${cols[@]}"; printf -- '---|\n'
+  total_h=0 total_w=0
+  for task in "${rows[@]}"; do
+    th=0 tw=0
+    printf '| %s |' "$task"
+    for t in "${cols[@]}"; do
+      if [ -n "${want[$task/$t]:-}" ]; then
+        printf ' %s/%s |' "${have[$task/$t]:-0}" "${want[$task/$t]}"
+        th=$(( th + ${have[$task/$t]:-0} )); tw=$(( tw + ${want[$task/$t]} ))
+      else
+        printf ' – |'
+      fi
+    done
+    printf ' %s/%s |\n' "$th" "$tw"
+    total_h=$(( total_h + th )); total_w=$(( total_w + tw ))
+  done
+  echo
+  echo "$total_h of $total_w runs summarised in $DATA/"
+  exit 0
+fi
+
+if [ $mode = run ] && [ ! -x "$B" ]; then
+  echo "error: $B not found: run \`cargo build --release\` first" >&2; exit 2
+fi
+
+hms() { printf '%dh%02dm' $(( $1 / 3600 )) $(( $1 % 3600 / 60 )); }
+
+declare -A done_s done_n   # per task: wall seconds and count of runs completed here
+estimate() {               # seconds of compute for the missing runs from plan index $1 on
+  local s=0 i task t r
+  for ((i = $1; i < ${#plan[@]}; i++)); do
+    read -r _ task t r <<< "${plan[$i]}"
+    [ -f "$(summary "$task" "$t" "$r")" ] && continue
+    if [ -n "${done_n[$task]:-}" ]; then
+      s=$(( s + done_s[$task] / done_n[$task] ))
+    else
+      s=$(( s + ${DEFAULT_S[$task]:-$FALLBACK_S} ))
+    fi
+  done
+  echo $s
+}
+basis() {                  # how the estimate of task $1 is made
+  if [ -n "${done_n[$1]:-}" ]; then
+    echo "$1: mean of ${done_n[$1]} run(s) completed now, $(hms $(( done_s[$1] / done_n[$1] ))) each"
+  else
+    echo "$1: default $(hms "${DEFAULT_S[$1]:-$FALLBACK_S}") per run"
+  fi
+}
+existing() { local n=0 line p task t r
+  for line in "${plan[@]}"; do read -r p task t r <<< "$line"
+    [ -f "$(summary "$task" "$t" "$r")" ] && n=$(( n + 1 )); done; echo $n; }
+
+total=${#plan[@]}
+if [ $mode = dry ]; then
+  echo "$(existing) of $total runs summarised; estimated compute left $(hms "$(estimate 0)")" \
+       "($(for task in "${!DEFAULT_S[@]}"; do basis "$task"; done | sort | paste -sd';' | sed 's/;/; /g'))"
+  i=0
+  for line in "${plan[@]}"; do
+    read -r p task t r <<< "$line"
+    i=$(( i + 1 ))
+    if [ -f "$(summary "$task" "$t" "$r")" ]; then what=skip; else what=run; fi
+    printf '%4d  %-4s  %s  task=%s,treatment=%s,run=%s\n' "$i" "$what" "$p" "$task" "$t" "$r"
+  done
+  exit 0
+fi
+
+i=0
+for line in "${plan[@]}"; do
+  read -r p task t r <<< "$line"
+  s=$(summary "$task" "$t" "$r")
+  if [ -f "$s" ]; then i=$(( i + 1 )); continue; fi
+  echo "== $(existing) of $total runs summarised; estimated compute left $(hms "$(estimate $i)")" \
+       "($(basis "$task")); next: $task $t run $r"
+  start=$SECONDS
+  nice -n 19 "$B" run "$p" --out "$OUT/$task" --only "task=$task,treatment=$t,run=$r"
+  "$B" summarise "$OUT/$task/$task/$t/run-$r" --out "$s"
+  done_s[$task]=$(( ${done_s[$task]:-0} + SECONDS - start ))
+  done_n[$task]=$(( ${done_n[$task]:-0} + 1 ))
+  i=$(( i + 1 ))
+done
+echo "== all $total runs summarised in $DATA/ ($(existing) present)"
