@@ -117,23 +117,25 @@ def table(args):
 
 
 def agg(args):
-    print("| study | runs | gen-0 median | gen-0 best (per run) | gen-0 above 0.6 | best post at 5 / 10 / 20 (per run) |")
-    print("|---|---|---|---|---|---|")
+    print("| study | runs | gen-0 median | gen-0 best (per run) | gen-0 above 0.6 | first generation with best ≥ 0.66 (per run) | best post-evaluated at 5 / 10 / 20 (per run) |")
+    print("|---|---|---|---|---|---|---|")
     for a in args:
         name, d = a.split("=", 1)
         runs = runs_of(d)
         if not runs:
             continue
-        meds, bests, above, marks = [], [], [], []
+        meds, bests, above, marks, reach = [], [], [], [], []
         for r in runs:
             f = fitness(gens_of(r)[0])
             meds.append(median(f))
             bests.append(f[-1])
             above.append(sum(v > 0.6 for v in f))
+            b = [fitness(g)[-1] for g in gens_of(r)]
+            reach.append(next((str(i) for i, v in enumerate(b) if v >= 0.66), f">{len(b) - 1}"))
             marks.append("/".join(
                 "–" if (b := best_post_by(r, g)) is None else f"{b:.2f}" for g in (5, 10, 19)))
         print(f"| {name} | {len(runs)} | {median(meds):.3f} | {', '.join(f'{b:.2f}' for b in bests)} "
-              f"| {', '.join(map(str, above))} | {'; '.join(marks)} |")
+              f"| {', '.join(map(str, above))} | {', '.join(reach)} | {'; '.join(marks)} |")
 
 
 if __name__ == "__main__":

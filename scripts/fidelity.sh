@@ -20,7 +20,10 @@ names=("$@")
 if [ ${#names[@]} = 0 ]; then
   names=(rs-paper rs-present rs-no-neat4j rs-no-encoding rs-no-5hz rs-no-rays
          rs-no-station-rule rs-no-placement rs-walls-only rs-charge-0.04 rs-charge-0.06
-         rs-charge-0.15 rs-delay-5 rs-delay-20 rs-sensors-2hz rs-placement-wide)
+         rs-charge-0.15 rs-delay-5 rs-delay-20 rs-sensors-2hz rs-placement-wide
+         rs-paper-novelty+DD rs-paper-novelty+AS-50
+         ag-paper ag-present ag-authors-code ag-walls-only ag-near-all-or-none
+         ag-no-neat4j ag-no-encoding ag-no-5hz ag-no-rays ag-no-placement)
 fi
 for name in "${names[@]}"; do
   treatment=Fit
