@@ -165,3 +165,50 @@ fn simulate_traces_match_the_golden_digests() {
     }
     check("simulate.b3", &digests(&t.0));
 }
+
+/// Issue 10 item 1: a run recomputed with `swarmtrace run … --only` and summarised gives
+/// the committed summary bit for bit (`data/golden/summaries/`, regenerated with the
+/// digests; the summaries embed the digest set, so they change with it).
+#[test]
+fn recomputed_run_summaries_equal_the_committed_ones() {
+    let t = Tmp::new("summaries");
+    let exp = t.0.join("exp");
+    let pipeline = root().join("pipelines/smoke-paper.toml");
+    for (task, treatment) in [("resource-sharing", "SC"), ("aggregation", "Fit")] {
+        run(&[
+            "run",
+            pipeline.to_str().unwrap(),
+            "--out",
+            exp.to_str().unwrap(),
+            "--only",
+            &format!("task={task},treatment={treatment},run=0"),
+        ]);
+        let name = format!("{task}-{treatment}-run-0.parquet");
+        let file = t.0.join(&name);
+        let rd = exp.join(task).join(treatment).join("run-0");
+        run(&[
+            "summarise",
+            rd.to_str().unwrap(),
+            "--out",
+            file.to_str().unwrap(),
+        ]);
+        let got = std::fs::read(&file).unwrap();
+        let committed = root().join("data/golden/summaries").join(&name);
+        if std::env::var_os("SWARMTRACE_BLESS_GOLDEN").is_some() {
+            std::fs::create_dir_all(committed.parent().unwrap()).unwrap();
+            std::fs::write(&committed, &got).unwrap();
+            continue;
+        }
+        let want = std::fs::read(&committed).unwrap_or_else(|e| {
+            panic!(
+                "{}: {e}; regenerate with SWARMTRACE_BLESS_GOLDEN=1",
+                committed.display()
+            )
+        });
+        assert!(
+            got == want,
+            "the recomputed summary of {task} {treatment} run 0 differs from {}",
+            committed.display()
+        );
+    }
+}
