@@ -278,8 +278,9 @@ pub struct World {
     setting: Setting,
     /// Ray belts of the `rays` sensor model (obstacle, robot, station).
     belts: Option<Box<[Belt; 3]>>,
-    /// Per-input affine map (a, b) of the network input encoding: a·v + b.
-    encoding: Vec<(f64, f64)>,
+    /// The network input encoding a·v + b, per value of the input buffer (each input's
+    /// (a, b) repeated over its lanes, so that one flat loop applies it).
+    encoding: (Vec<f64>, Vec<f64>),
     /// Scratch: encoded network inputs (authors encoding only).
     net_inputs: Vec<f64>,
     /// Scratch: sensor values of every robot, sensor `k` of robot `i` at `k·stride + i`;
@@ -398,7 +399,13 @@ impl World {
                 Belt::new(24, RAY_STATION_START, STATION_RANGE),
             ])
         });
-        let encoding = input_encoding(task, setting.network.inputs);
+        let lanes = crate::network::lanes(n);
+        let (mut enc_a, mut enc_b) = (Vec::new(), Vec::new());
+        for (a, b) in input_encoding(task, setting.network.inputs) {
+            enc_a.extend(std::iter::repeat_n(a, lanes));
+            enc_b.extend(std::iter::repeat_n(b, lanes));
+        }
+        let encoding = (enc_a, enc_b);
         let heading: Vec<f64> = poses
             .iter()
             .map(|p| p.heading.rem_euclid(std::f64::consts::TAU))
@@ -733,14 +740,9 @@ impl World {
             ctrl.act_all(&self.alive, &inputs, self.stride, &mut self.outputs);
         } else {
             let mut enc = std::mem::take(&mut self.net_inputs);
-            for ((e, v), &(a, b)) in enc
-                .chunks_exact_mut(self.stride)
-                .zip(inputs.chunks_exact(self.stride))
-                .zip(&self.encoding)
-            {
-                for (e, &v) in e.iter_mut().zip(v) {
-                    *e = a * v + b;
-                }
+            let (a, b) = &self.encoding;
+            for (((e, &v), &a), &b) in enc.iter_mut().zip(&inputs).zip(a).zip(b) {
+                *e = a * v + b;
             }
             ctrl.act_all(&self.alive, &enc, self.stride, &mut self.outputs);
             self.net_inputs = enc;
