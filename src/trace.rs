@@ -256,34 +256,23 @@ pub struct AtomicFile {
 impl AtomicFile {
     /// Creates the temporary file for `dest`.
     pub fn create(dest: &Path) -> Result<(Self, File), TraceError> {
-        let name = dest
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let tmp = dest.with_file_name(format!(".{name}.partial"));
-        let file = File::create(&tmp).map_err(|source| TraceError::Io {
-            path: dest.to_path_buf(),
-            source,
-        })?;
-        Ok((
-            AtomicFile {
-                tmp,
-                dest: dest.to_path_buf(),
-                committed: false,
-            },
-            file,
-        ))
+        Self::create_with_suffix(dest, "partial")
     }
 
     /// As [`AtomicFile::create`], with a temporary name unique to this process
     /// (`.NAME.PID.partial`), so that two processes writing the same destination at once
     /// never share a temporary file; the last rename wins.
     pub fn create_unique(dest: &Path) -> Result<(Self, File), TraceError> {
+        Self::create_with_suffix(dest, &format!("{}.partial", std::process::id()))
+    }
+
+    /// The temporary file `.NAME.SUFFIX` beside `dest`.
+    fn create_with_suffix(dest: &Path, suffix: &str) -> Result<(Self, File), TraceError> {
         let name = dest
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let tmp = dest.with_file_name(format!(".{name}.{}.partial", std::process::id()));
+        let tmp = dest.with_file_name(format!(".{name}.{suffix}"));
         let file = File::create(&tmp).map_err(|source| TraceError::Io {
             path: dest.to_path_buf(),
             source,
