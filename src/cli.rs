@@ -32,7 +32,8 @@ pub enum Command {
     Verify(crate::experiment::VerifyArgs),
     /// Write (and with --submit, submit) a Slurm job array running a pipeline on a cluster.
     Slurm(crate::slurm::SlurmArgs),
-    /// Write an experiment's report: index.html (figures, tests, tables) and CSV files.
+    /// Write an experiment's report (index.html with figures, tests, tables; CSV files), or a
+    /// replication's from its run summaries (SVG, CSV, Markdown tables).
     Report(crate::report::ReportArgs),
     /// Summarise one run directory: one row per generation (fitness, post-evaluation,
     /// novelty, archive, species, state counts) with its provenance, as Parquet.

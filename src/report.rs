@@ -14,6 +14,7 @@ pub mod csv;
 pub mod genome_export;
 pub mod html;
 pub mod load;
+pub mod replication;
 pub mod stats;
 pub mod svg;
 
@@ -146,7 +147,8 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError
 /// Arguments of `swarmtrace report`.
 #[derive(Debug, clap::Args)]
 pub struct ReportArgs {
-    /// Experiment directory (made by `swarmtrace run`).
+    /// Experiment directory (made by `swarmtrace run`), or a replication directory of run
+    /// summaries (one holding `replication.toml`, such as `data/replication`).
     pub dir: PathBuf,
     /// Report directory (default: DIR/report).
     #[arg(long)]
@@ -155,6 +157,25 @@ pub struct ReportArgs {
 
 /// `swarmtrace report`.
 pub fn cli(a: ReportArgs) -> anyhow::Result<()> {
+    if replication::is_replication(&a.dir) {
+        let out = a.out.clone().unwrap_or_else(|| default_out(&a.dir));
+        let r = replication::write_replication_report(&a.dir, &out)?;
+        println!(
+            "wrote {} files into {} ({} of {} runs complete){}",
+            r.files.len(),
+            out.display(),
+            r.runs.0,
+            r.runs.1,
+            r.doc
+                .as_ref()
+                .map(|d| format!("; filled the tables of {}", d.display()))
+                .unwrap_or_default()
+        );
+        for c in &r.claims {
+            println!("({}) {}", c.id, c.verdict.words());
+        }
+        return Ok(());
+    }
     let out = a.out.clone().unwrap_or_else(|| default_out(&a.dir));
     let s = write_report(&a.dir, &out)?;
     for (run, what) in &s.incomplete {

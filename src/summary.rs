@@ -474,6 +474,162 @@ pub fn write(summary: &Summary, out: &Path) -> Result<(), SummaryError> {
     file.commit().map_err(|e| werr(e.to_string()))
 }
 
+/// Reads a run summary written by [`write`]: the schema must be [`summary_schema`]
+/// (names, types and nullability, in order), the metadata must hold [`META_KEY`] with
+/// `"format": FORMAT`, generations must run 0, 1, … without a gap, and every float must be
+/// finite. Errors name the file, and the column and row at fault.
+pub fn read(path: &Path) -> Result<Summary, SummaryError> {
+    let err = read_err(path.to_path_buf());
+    let f = File::open(path).map_err(|source| SummaryError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let builder = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f)
+        .map_err(|e| err(format!("not readable Parquet: {e}")))?;
+    let metadata = builder
+        .metadata()
+        .file_metadata()
+        .key_value_metadata()
+        .and_then(|kv| kv.iter().find(|k| k.key == META_KEY))
+        .and_then(|k| k.value.clone())
+        .ok_or_else(|| {
+            err(format!(
+                "no `{META_KEY}` metadata: not a run summary (made by `swarmtrace summarise`)"
+            ))
+        })?;
+    let metadata: serde_json::Value = serde_json::from_str(&metadata)
+        .map_err(|e| err(format!("metadata `{META_KEY}` is not valid JSON: {e}")))?;
+    if metadata["format"] != FORMAT {
+        return Err(err(format!(
+            "metadata `{META_KEY}`: format is {}, expected \"{FORMAT}\"",
+            metadata["format"]
+        )));
+    }
+    let want = summary_schema();
+    let have = builder.schema().clone();
+    for (i, w) in want.fields().iter().enumerate() {
+        match have.fields().get(i) {
+            Some(h)
+                if h.name() == w.name()
+                    && h.data_type() == w.data_type()
+                    && (w.is_nullable() || !h.is_nullable()) => {}
+            Some(h) => {
+                return Err(err(format!(
+                    "column {i} is `{}` ({}), expected `{}` ({}{})",
+                    h.name(),
+                    h.data_type(),
+                    w.name(),
+                    w.data_type(),
+                    if w.is_nullable() { "" } else { ", not null" }
+                )));
+            }
+            None => return Err(err(format!("no column `{}`", w.name()))),
+        }
+    }
+    if have.fields().len() != want.fields().len() {
+        return Err(err(format!(
+            "{} columns, expected {}",
+            have.fields().len(),
+            want.fields().len()
+        )));
+    }
+    let batches: Vec<RecordBatch> = builder
+        .build()
+        .and_then(|r| r.collect::<Result<Vec<_>, _>>().map_err(Into::into))
+        .map_err(|e| err(format!("not readable Parquet: {e}")))?;
+    let fcol = |name: &str| -> Result<Vec<Option<f64>>, SummaryError> {
+        let mut out = Vec::new();
+        for rb in &batches {
+            let a = rb
+                .column_by_name(name)
+                .and_then(|c| c.as_any().downcast_ref::<Float64Array>())
+                .ok_or_else(|| err(format!("no float64 column `{name}`")))?;
+            for i in 0..a.len() {
+                out.push(a.is_valid(i).then(|| a.value(i)));
+            }
+        }
+        if let Some((row, v)) = out
+            .iter()
+            .enumerate()
+            .find_map(|(r, v)| v.filter(|x| !x.is_finite()).map(|x| (r, x)))
+        {
+            return Err(err(format!("column `{name}` holds {v} (row {row})")));
+        }
+        Ok(out)
+    };
+    let ucol = |name: &str| -> Result<Vec<Option<u32>>, SummaryError> {
+        let mut out = Vec::new();
+        for rb in &batches {
+            let a = rb
+                .column_by_name(name)
+                .and_then(|c| c.as_any().downcast_ref::<UInt32Array>())
+                .ok_or_else(|| err(format!("no uint32 column `{name}`")))?;
+            for i in 0..a.len() {
+                out.push(a.is_valid(i).then(|| a.value(i)));
+            }
+        }
+        Ok(out)
+    };
+    let required = |name: &str, v: Vec<Option<f64>>| -> Result<Vec<f64>, SummaryError> {
+        v.iter()
+            .enumerate()
+            .map(|(r, x)| x.ok_or_else(|| err(format!("column `{name}` is null in row {r}"))))
+            .collect()
+    };
+    let required_u = |name: &str, v: Vec<Option<u32>>| -> Result<Vec<u32>, SummaryError> {
+        v.iter()
+            .enumerate()
+            .map(|(r, x)| x.ok_or_else(|| err(format!("column `{name}` is null in row {r}"))))
+            .collect()
+    };
+    let generation = required_u("generation", ucol("generation")?)?;
+    if let Some((r, g)) = generation
+        .iter()
+        .enumerate()
+        .find(|&(r, &g)| g as usize != r)
+    {
+        return Err(err(format!(
+            "column `generation` holds {g} in row {r}, expected {r} (generations from 0, in order)"
+        )));
+    }
+    let best_fitness = required("best_fitness", fcol("best_fitness")?)?;
+    let mean_fitness = required("mean_fitness", fcol("mean_fitness")?)?;
+    let best_genome_id = required_u("best_genome_id", ucol("best_genome_id")?)?;
+    let post_h = required("post_harmonic_mean", fcol("post_harmonic_mean")?)?;
+    let post_a = required("post_arithmetic_mean", fcol("post_arithmetic_mean")?)?;
+    let (nmin, nmean, nmax) = (
+        fcol("novelty_min")?,
+        fcol("novelty_mean")?,
+        fcol("novelty_max")?,
+    );
+    let archive = ucol("archive_size")?;
+    let species = required_u("species", ucol("species")?)?;
+    let (sc, scp, sca) = (
+        fcol("sc_states")?,
+        fcol("sc_shared_population")?,
+        fcol("sc_shared_archive")?,
+    );
+    let rows = (0..generation.len())
+        .map(|i| SummaryRow {
+            generation: generation[i],
+            best_fitness: best_fitness[i],
+            mean_fitness: mean_fitness[i],
+            best_genome_id: best_genome_id[i],
+            post_harmonic_mean: post_h[i],
+            post_arithmetic_mean: post_a[i],
+            novelty_min: nmin[i],
+            novelty_mean: nmean[i],
+            novelty_max: nmax[i],
+            archive_size: archive[i],
+            species: species[i],
+            sc_states: sc[i],
+            sc_shared_population: scp[i],
+            sc_shared_archive: sca[i],
+        })
+        .collect();
+    Ok(Summary { rows, metadata })
+}
+
 /// Arguments of `swarmtrace summarise`.
 #[derive(Debug, clap::Args)]
 pub struct SummariseArgs {

@@ -37,21 +37,16 @@ dt { font-weight: bold; }
 dd { margin: 0; overflow-wrap: anywhere; }
 pre { background: #f6f6f6; padding: 10px; overflow-x: auto; font-size: 0.85em; }
 .swatch { display: inline-block; width: 10px; height: 10px; margin-right: 4px; }
-svg .tick { font-size: 11px; fill: #333; }
-svg .note { font-size: 10px; fill: #666; }
-svg .panel-title { font-size: 12px; font-weight: bold; fill: #222; }
-svg .axis-label { font-size: 12px; fill: #222; }
-svg .legend { font-size: 12px; fill: #222; }
 ";
 
-fn task_title(t: Task) -> &'static str {
+pub(super) fn task_title(t: Task) -> &'static str {
     match t {
         Task::Aggregation => "Aggregation",
         Task::ResourceSharing => "Resource sharing",
     }
 }
 
-fn measure_desc(m: &Option<Measure>) -> String {
+pub(super) fn measure_desc(m: &Option<Measure>) -> String {
     match m {
         None => "fitness only".into(),
         Some(m) => {
@@ -69,7 +64,7 @@ fn measure_desc(m: &Option<Measure>) -> String {
     }
 }
 
-fn fmt_p(p: f64) -> String {
+pub(super) fn fmt_p(p: f64) -> String {
     if p < 1e-4 {
         format!("{p:.1e}")
     } else {
@@ -100,7 +95,8 @@ fn samples_sentence(t: &TaskAnalysis) -> String {
     }
 }
 
-fn boxplot_figure(t: &TaskAnalysis) -> String {
+/// The boxplots of a task's sampled generations (the paper's Figure 2), as an SVG element.
+pub(super) fn boxplot_svg(t: &TaskAnalysis) -> String {
     let panels: Vec<BoxPanel> = t
         .samples
         .iter()
@@ -120,23 +116,29 @@ fn boxplot_figure(t: &TaskAnalysis) -> String {
                 .collect(),
         })
         .collect();
+    svg::boxplots(
+        &format!(
+            "{}: boxplots of the best post-evaluated fitness per treatment at generations {:?}",
+            task_title(t.task),
+            t.samples
+        ),
+        "best post-evaluated fitness",
+        &panels,
+    )
+}
+
+fn boxplot_figure(t: &TaskAnalysis) -> String {
     let id = t.task.name();
     format!(
         "<figure id=\"fig-{id}-boxplots\" class=\"boxplots\">\n{}<figcaption>Best post-evaluated fitness found up to each sampled generation, one value per run, per treatment; {}. Boxes: quartiles and median; whiskers: the furthest values within 1.5 IQR of the box; circles: values beyond. Data: <a href=\"fitness-boxplots.csv\">fitness-boxplots.csv</a>, <a href=\"fitness-samples.csv\">fitness-samples.csv</a>.</figcaption>\n</figure>\n",
-        svg::boxplots(
-            &format!(
-                "{}: boxplots of the best post-evaluated fitness per treatment at generations {:?}",
-                task_title(t.task),
-                t.samples
-            ),
-            "best post-evaluated fitness",
-            &panels
-        ),
+        boxplot_svg(t),
         esc(&samples_sentence(t))
     )
 }
 
-fn curve_figure(t: &TaskAnalysis) -> String {
+/// The median and interquartile curves of a task's best post-evaluated fitness, as an SVG
+/// element.
+pub(super) fn curve_svg(t: &TaskAnalysis) -> String {
     let series: Vec<Series> = t
         .treatments
         .iter()
@@ -173,10 +175,14 @@ fn curve_figure(t: &TaskAnalysis) -> String {
         x_range: (1.0, t.generations.max(2) as f64),
         y_from_zero: false,
     };
+    svg::line_chart(&chart)
+}
+
+fn curve_figure(t: &TaskAnalysis) -> String {
     let id = t.task.name();
     format!(
         "<figure id=\"fig-{id}-curves\" class=\"curves\">\n{}<figcaption>Best post-evaluated fitness found up to each generation: median over runs (line) and interquartile range (band), per treatment. Dashed lines: the sampled generations. Data: <a href=\"fitness-curves.csv\">fitness-curves.csv</a>, per run: <a href=\"fitness-by-generation.csv\">fitness-by-generation.csv</a>.</figcaption>\n</figure>\n",
-        svg::line_chart(&chart)
+        curve_svg(t)
     )
 }
 
@@ -279,7 +285,9 @@ fn tests_table(t: &TaskAnalysis) -> String {
     o
 }
 
-fn state_count_block(t: &TaskAnalysis, i: usize, tr: &TreatmentAnalysis) -> String {
+/// The state-count curves of one state-count treatment (the paper's Figure 3), as an SVG
+/// element.
+pub(super) fn state_count_svg(t: &TaskAnalysis, tr: &TreatmentAnalysis) -> String {
     let pts = |f: &dyn Fn(&super::analysis::StateCountMean) -> f64| -> Vec<(f64, f64)> {
         tr.state_counts
             .iter()
@@ -323,12 +331,16 @@ fn state_count_block(t: &TaskAnalysis, i: usize, tr: &TreatmentAnalysis) -> Stri
         x_range: (1.0, t.generations.max(2) as f64),
         y_from_zero: true,
     };
+    svg::line_chart(&chart)
+}
+
+fn state_count_block(t: &TaskAnalysis, i: usize, tr: &TreatmentAnalysis) -> String {
     let id = format!("fig-{}-{}-state-counts", t.task.name(), slug(&tr.name, i));
     let mut o = format!(
         "<h3>{} — {}</h3>\n<figure id=\"{id}\" class=\"state-counts\">\n{}<figcaption>Treatment {} ({}): per generation, the mean number of states an individual visits (its characterisation after filtering), and the mean number of them that at least one other individual of the population, or at least one member of the novelty archive, also visits; means over individuals, then over runs. Data: <a href=\"state-counts.csv\">state-counts.csv</a>, per run: <a href=\"state-counts-runs.csv\">state-counts-runs.csv</a>.</figcaption>\n</figure>\n",
         task_title(t.task),
         esc(&tr.name),
-        svg::line_chart(&chart),
+        state_count_svg(t, tr),
         esc(&tr.name),
         esc(&measure_desc(&tr.measure))
     );
@@ -378,8 +390,9 @@ pub fn page(e: &ExperimentData, a: &Analysis, csvs: &[CsvFile], software: &str) 
     let mut o = String::new();
     let _ = write!(
         o,
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n<title>swarmtrace report: {}</title>\n<style>{CSS}</style>\n</head>\n<body>\n",
-        esc(&e.name)
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n<title>swarmtrace report: {}</title>\n<style>{CSS}{}</style>\n</head>\n<body>\n",
+        esc(&e.name),
+        svg::SVG_CSS
     );
     let _ = writeln!(
         o,

@@ -539,6 +539,29 @@ pub fn line_chart(ch: &LineChart) -> String {
     o
 }
 
+/// The style rules of the figures' text classes (`tick`, `note`, `panel-title`,
+/// `axis-label`, `legend`): part of the report page's style sheet, and embedded by
+/// [`standalone`] in SVG files.
+pub const SVG_CSS: &str = "svg .tick { font-size: 11px; fill: #333; }
+svg .note { font-size: 10px; fill: #666; }
+svg .panel-title { font-size: 12px; font-weight: bold; fill: #222; }
+svg .axis-label { font-size: 12px; fill: #222; }
+svg .legend { font-size: 12px; fill: #222; }
+";
+
+/// A figure of this module as a standalone SVG file: the XML namespace added to its `<svg>`
+/// element and [`SVG_CSS`] embedded, so that it renders alone (in a browser, or as an image
+/// of a Markdown page) as it does inside the report page.
+pub fn standalone(svg: &str) -> String {
+    let body = svg.strip_prefix("<svg ").unwrap_or(svg);
+    // The opening tag ends at the first `">`: attribute values escape `"`.
+    let (open, rest) = body
+        .split_once("\">")
+        .map(|(a, b)| (format!("{a}\""), b))
+        .unwrap_or((body.to_string(), ""));
+    format!("<svg xmlns=\"http://www.w3.org/2000/svg\" {open}>\n<style>\n{SVG_CSS}</style>{rest}")
+}
+
 fn svg_open(o: &mut String, width: f64, height: f64, aria: &str) {
     let _ = writeln!(
         o,

@@ -1,0 +1,210 @@
+//! Issue 12 items 3–5: `swarmtrace report data/replication --out docs/replication/` builds
+//! the figures and tables from the committed run summaries alone, and what is committed
+//! (`docs/replication/*` and the tables of `docs/replication.md`) is what it computes now.
+
+mod common;
+
+use common::{Tmp, copy_tree, exit2, files_in, ok, root, swarmtrace};
+
+/// The committed report is what `report` computes from the committed summaries: every file
+/// under `docs/replication/` byte for byte (and no other), and every table block of
+/// `docs/replication.md`.
+#[test]
+fn committed_report_and_tables_are_what_report_computes() {
+    let tmp = Tmp::new("replication-report");
+    let out = tmp.join("replication");
+    let doc = tmp.join("replication.md");
+    let committed_doc = root().join("docs/replication.md");
+    std::fs::copy(&committed_doc, &doc).unwrap();
+    let o = swarmtrace(
+        &["report", "data/replication", "--out", out.to_str().unwrap()],
+        "2",
+    );
+    ok(&o);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("filled the tables of"), "{stdout}");
+    let committed = root().join("docs/replication");
+    assert_eq!(
+        files_in(&out),
+        files_in(&committed),
+        "docs/replication/ holds other files than `report` writes: rerun \
+         `swarmtrace report data/replication --out docs/replication/`"
+    );
+    for f in files_in(&out) {
+        let (a, b) = (
+            std::fs::read(out.join(&f)).unwrap(),
+            std::fs::read(committed.join(&f)).unwrap(),
+        );
+        assert!(
+            a == b,
+            "docs/replication/{f} is not what `report` computes from data/replication now: \
+             rerun `swarmtrace report data/replication --out docs/replication/`"
+        );
+    }
+    let (a, b) = (
+        std::fs::read_to_string(&doc).unwrap(),
+        std::fs::read_to_string(&committed_doc).unwrap(),
+    );
+    assert!(
+        a == b,
+        "a table of docs/replication.md is not what `report` computes from data/replication now"
+    );
+    // The blocks the page promises are there and filled.
+    for block in [
+        "runs",
+        "claims",
+        "rules",
+        "medians-resource-sharing",
+        "tests-aggregation",
+    ] {
+        let open = format!("<!-- report:{block} -->\n|");
+        assert!(
+            a.contains(&open),
+            "docs/replication.md has no filled block `{block}`"
+        );
+    }
+    // Every summary is accounted for in summaries.csv, with its golden digest set.
+    let summaries = std::fs::read_to_string(out.join("summaries.csv")).unwrap();
+    let on_disk = files_in(&root().join("data/replication"))
+        .into_iter()
+        .filter(|f| f.ends_with(".parquet"))
+        .count();
+    assert_eq!(summaries.lines().count() - 1, on_disk, "{summaries}");
+}
+
+/// A replication directory of the committed resource-sharing summaries, indexing the paper
+/// pipeline `pipeline` (absolute path).
+fn replication(tmp: &Tmp, name: &str, pipeline: &std::path::Path) -> std::path::PathBuf {
+    let dir = tmp.join(name);
+    copy_tree(
+        &root().join("data/replication/resource-sharing"),
+        &dir.join("resource-sharing"),
+    );
+    std::fs::write(
+        dir.join("replication.toml"),
+        format!("pipelines = [{:?}]\n", pipeline.to_str().unwrap()),
+    )
+    .unwrap();
+    dir
+}
+
+fn report(dir: &std::path::Path, out: &std::path::Path) -> std::process::Output {
+    swarmtrace(
+        &[
+            "report",
+            dir.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "1",
+    )
+}
+
+#[test]
+fn bad_replications_are_refused_naming_the_file_and_stale_runs_left_out() {
+    let tmp = Tmp::new("replication-bad");
+    let paper = root().join("pipelines/paper/resource-sharing.toml");
+    let have = files_in(&root().join("data/replication/resource-sharing")).len();
+    assert!(
+        have >= 1,
+        "needs at least one committed resource-sharing summary"
+    );
+
+    // The committed summaries alone: every one is a complete run, none stale.
+    let good = replication(&tmp, "good", &paper);
+    let out = tmp.join("good-out");
+    let o = report(&good, &out);
+    ok(&o);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains(&format!("({have} of 60 runs complete)")),
+        "{stdout}"
+    );
+    let runs = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    assert_eq!(
+        runs.lines().filter(|l| l.contains(",complete,")).count(),
+        have
+    );
+    assert!(
+        !out.join("figure2-aggregation.svg").exists(),
+        "no aggregation here"
+    );
+    assert!(out.join("figure2-resource-sharing.svg").exists());
+
+    // A summary no run of the pipeline has.
+    let extra = replication(&tmp, "extra", &paper);
+    let first = files_in(&extra.join("resource-sharing"))[0].clone();
+    let (treatment, _) = first.split_once('/').unwrap();
+    std::fs::copy(
+        extra.join("resource-sharing").join(&first),
+        extra.join(format!("resource-sharing/{treatment}/run-99.parquet")),
+    )
+    .unwrap();
+    let e = exit2(&report(&extra, &tmp.join("extra-out")));
+    assert!(
+        e.contains(&format!("resource-sharing/{treatment}/run-99.parquet")),
+        "{e}"
+    );
+
+    // A summary under another run's name: its metadata contradict its path.
+    let moved = replication(&tmp, "moved", &paper);
+    let other = if treatment == "Fit" { "SC" } else { "Fit" };
+    let target = moved.join(format!("resource-sharing/{other}/run-0.parquet"));
+    std::fs::create_dir_all(target.parent().unwrap()).unwrap();
+    std::fs::copy(moved.join("resource-sharing").join(&first), &target).unwrap();
+    let e = exit2(&report(&moved, &tmp.join("moved-out")));
+    assert!(
+        e.contains(&format!("{other}/run-0.parquet")) && e.contains("`treatment`"),
+        "{e}"
+    );
+
+    // A truncated summary.
+    let cut = replication(&tmp, "cut", &paper);
+    let victim = cut.join("resource-sharing").join(&first);
+    let bytes = std::fs::read(&victim).unwrap();
+    std::fs::write(&victim, &bytes[..bytes.len() / 2]).unwrap();
+    let e = exit2(&report(&cut, &tmp.join("cut-out")));
+    assert!(e.contains(&first) && e.contains("Parquet"), "{e}");
+
+    // An unknown key in the index, and a pipeline that does not exist.
+    let idx = replication(&tmp, "idx", &paper);
+    std::fs::write(idx.join("replication.toml"), "pipelines = []\nruns = 3\n").unwrap();
+    let e = exit2(&report(&idx, &tmp.join("idx-out")));
+    assert!(e.contains("replication.toml") && e.contains("runs"), "{e}");
+    std::fs::write(
+        idx.join("replication.toml"),
+        "pipelines = [\"nope.toml\"]\n",
+    )
+    .unwrap();
+    let e = exit2(&report(&idx, &tmp.join("idx-out")));
+    assert!(e.contains("nope.toml"), "{e}");
+
+    // The pipeline changed after the runs: every summary is stale, listed, and left out.
+    let changed = tmp.join("changed.toml");
+    let text = std::fs::read_to_string(&paper).unwrap();
+    let text = text.replacen("seed = 2013", "seed = 2014", 1);
+    assert!(
+        text.contains("seed = 2014"),
+        "the paper pipeline's seed line moved"
+    );
+    std::fs::write(&changed, text).unwrap();
+    let stale = replication(&tmp, "stale", &changed);
+    let out = tmp.join("stale-out");
+    let o = report(&stale, &out);
+    ok(&o);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("(0 of 60 runs complete)"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let s = std::fs::read_to_string(out.join("summaries.csv")).unwrap();
+    assert_eq!(
+        s.lines()
+            .filter(|l| l.contains("stale: computed for"))
+            .count(),
+        have,
+        "{s}"
+    );
+    let t = std::fs::read_to_string(out.join("tables.md")).unwrap();
+    assert!(t.contains("Stale (left out, to recompute)"), "{t}");
+}
