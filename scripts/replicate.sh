@@ -17,7 +17,10 @@
 #
 # Environment (for tests and other machines): SWARMTRACE_BIN (default
 # target/release/swarmtrace), REPLICATION_PIPELINES (space-separated pipeline files),
-# REPLICATION_DATA (default data/replication), REPLICATION_OUT (default out/replication).
+# REPLICATION_DATA (default data/replication), REPLICATION_OUT (default out/replication),
+# REPLICATION_REPORT (default docs/replication; `none`: no report). After each summary the
+# script refreshes the report from the summaries (`swarmtrace report DATA --out REPORT`,
+# which also fills the tables of REPORT.md) when DATA holds replication.toml.
 #
 # The pipelines are read with sed: `runs = N`, `[tasks.NAME]` and `[treatments.NAME]`
 # headers with bare (unquoted) names, as every pipeline of this repository writes them.
@@ -28,6 +31,7 @@ B=${SWARMTRACE_BIN:-target/release/swarmtrace}
 read -r -a PIPELINES <<< "${REPLICATION_PIPELINES:-pipelines/paper/resource-sharing.toml pipelines/paper/aggregation.toml}"
 DATA=${REPLICATION_DATA:-data/replication}
 OUT=${REPLICATION_OUT:-out/replication}
+REPORT=${REPLICATION_REPORT:-docs/replication}
 
 # Default wall time of one run (seconds, 2 cores, this machine, with other work running),
 # from the paper-scale fitness-only runs of the fidelity study (population 200, 10
@@ -42,7 +46,7 @@ case "${1:-}" in
   "") ;;
   --dry-run) mode=dry ;;
   --status) mode=status ;;
-  -h|--help) sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+  -h|--help) sed -n '2,25p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
   *) echo "usage: $0 [--dry-run | --status]" >&2; exit 2 ;;
 esac
 
@@ -102,6 +106,14 @@ if [ $mode = run ] && [ ! -x "$B" ]; then
   echo "error: $B not found: run \`cargo build --release\` first" >&2; exit 2
 fi
 
+# After each summary: the figures and tables from the summaries (docs/replication.md),
+# when the data directory is a replication directory (it holds replication.toml).
+refresh_report() {
+  [ "$REPORT" = none ] || [ ! -f "$DATA/replication.toml" ] && return 0
+  "$B" report "$DATA" --out "$REPORT" > /dev/null \
+    || echo "warning: \`swarmtrace report $DATA --out $REPORT\` failed; the summaries are kept" >&2
+}
+
 hms() { printf '%dh%02dm' $(( $1 / 3600 )) $(( $1 % 3600 / 60 )); }
 
 declare -A done_s done_n   # per task: wall seconds and count of runs completed here
@@ -153,6 +165,7 @@ for line in "${plan[@]}"; do
   start=$SECONDS
   nice -n 19 "$B" run "$p" --out "$OUT/$task" --only "task=$task,treatment=$t,run=$r"
   "$B" summarise "$OUT/$task/$task/$t/run-$r" --out "$s"
+  refresh_report
   done_s[$task]=$(( ${done_s[$task]:-0} + SECONDS - start ))
   done_n[$task]=$(( ${done_n[$task]:-0} + 1 ))
   i=$(( i + 1 ))
