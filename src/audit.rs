@@ -30,13 +30,13 @@ use parquet::arrow::arrow_reader::{
 };
 use serde::Serialize;
 
-use crate::genome::Genome;
-use crate::network::Network;
-use crate::sim::{
+use crate::controller::genome::Genome;
+use crate::controller::network::Network;
+use crate::model::task::{EFFECTOR_NAMES, Task};
+use crate::model::world::{
     ARENA, CHARGE_RATE, DRAIN_MOVE, DRAIN_REST, DT, ENERGY_MAX, MAX_SPEED, RADIUS, STATION,
 };
-use crate::simulate::FITNESS_KEY;
-use crate::task::{EFFECTOR_NAMES, Task};
+use crate::sim::simulate::FITNESS_KEY;
 use crate::trace::{META_KEY, TraceBatch, TraceReader, schema};
 
 /// Tolerance on positions and distances for f32 storage, m.
@@ -330,7 +330,7 @@ pub fn audit_file(path: &Path, opts: &AuditOptions) -> FileReport {
                 if let Some(e) = cols.energy {
                     scratch.energy.extend_from_slice(e);
                 }
-                let f = task.fitness(&scratch);
+                let f = crate::sim::fitness::fitness(task, &scratch);
                 if f.to_bits() != recorded.to_bits() {
                     sink.push(Finding {
                         file: file_name.clone(),
@@ -461,7 +461,7 @@ struct Plan {
     /// `simulate` traces carry their genomes in the file metadata.
     inline_genomes: bool,
     /// The simulation setting recorded in the metadata.
-    setting: crate::setting::Setting,
+    setting: crate::model::setting::Setting,
 }
 
 impl Plan {
@@ -538,7 +538,7 @@ fn check_metadata(
         let what = md["what"].as_str();
         for (k, &s) in condition_seeds.iter().enumerate() {
             let expected = match what {
-                None => Some(crate::simulate::condition_seed(seed, k as u32)),
+                None => Some(crate::sim::simulate::condition_seed(seed, k as u32)),
                 Some("population") => match (uint("run"), uint("generation")) {
                     (Some(r), Some(g)) => Some(crate::evolve::generation_condition(
                         seed, task, r as u32, g as u32, k as u32,
@@ -561,9 +561,9 @@ fn check_metadata(
             }
         }
     }
-    let setting = crate::setting::Setting::from_metadata(md).unwrap_or_else(|e| {
+    let setting = crate::model::setting::Setting::from_metadata(md).unwrap_or_else(|e| {
         bad("params", e);
-        crate::setting::Setting::default()
+        crate::model::setting::Setting::default()
     });
     let genome_hashes: Vec<String> = serde_json::from_value(md["genome_hashes"].clone())
         .unwrap_or_else(|e| {
@@ -1076,7 +1076,7 @@ fn in_range(v: &[f32], lo: f32, hi: f32) -> bool {
 fn check_physics(
     c: &Cols,
     task: Task,
-    setting: &crate::setting::Setting,
+    setting: &crate::model::setting::Setting,
     ctx: &RgCtx,
     sink: &mut Sink,
 ) {
@@ -1170,7 +1170,7 @@ fn check_physics(
 /// θ, or stays where it is (a blocked translation is cancelled); speeds from the
 /// recorded effectors (zero when halted); dead robots do not move.
 fn check_kinematics(c: &Cols, n: usize, ctx: &RgCtx, sink: &mut Sink) {
-    use crate::sim::WHEEL_SEPARATION;
+    use crate::model::world::WHEEL_SEPARATION;
     use std::f64::consts::TAU;
     const HEADING_TOL: f64 = 1e-4;
     const MOVE_TOL: f64 = 1e-5;
@@ -1266,8 +1266,8 @@ fn check_kinematics(c: &Cols, n: usize, ctx: &RgCtx, sink: &mut Sink) {
 /// (`station.rule = "authors"`) `s_on_station` is the charging flag (0 or 1), a charge
 /// needs a halted robot within the charge distance, and the delay makes a missing charge
 /// legitimate.
-fn check_energy(c: &Cols, setting: &crate::setting::Setting, ctx: &RgCtx, sink: &mut Sink) {
-    let authors = setting.station.rule == crate::setting::ChargeRule::Authors;
+fn check_energy(c: &Cols, setting: &crate::model::setting::Setting, ctx: &RgCtx, sink: &mut Sink) {
+    let authors = setting.station.rule == crate::model::setting::ChargeRule::Authors;
     let period = setting.sensor_period() as usize;
     let n = Task::ResourceSharing.robots();
     if c.len() < n {
@@ -1617,7 +1617,7 @@ pub struct BenchAuditArgs {
     #[arg(long, default_value_t = 40)]
     pub sims: u32,
     /// Steps per simulation.
-    #[arg(long, default_value_t = crate::sim::DEFAULT_STEPS)]
+    #[arg(long, default_value_t = crate::model::world::DEFAULT_STEPS)]
     pub steps: u32,
     /// Timed repetitions (the best is reported).
     #[arg(long, default_value_t = 5)]
@@ -1667,16 +1667,16 @@ pub fn bench_cli(a: BenchAuditArgs) -> Result<()> {
     );
     for task in Task::ALL {
         let path = dir.join(format!("{}.parquet", task.name()));
-        let cfg = crate::simulate::SimulateConfig {
+        let cfg = crate::sim::simulate::SimulateConfig {
             task,
             genome: Genome::random(task, 1),
             genome_spec: "random:1".into(),
             sims: a.sims,
             seed: 7,
             steps: a.steps,
-            setting: crate::setting::Setting::default(),
+            setting: crate::model::setting::Setting::default(),
         };
-        let sim = crate::simulate::run(&cfg, &path)?;
+        let sim = crate::sim::simulate::run(&cfg, &path)?;
         let opts = AuditOptions::default();
         let mut best = f64::INFINITY;
         let mut best_cpu = f64::INFINITY;

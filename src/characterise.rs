@@ -30,7 +30,8 @@
 //! checked for being finite here (the simulator only writes finite values); the
 //! `characterise` command checks them when it reads a file.
 
-pub mod command;
+pub mod batch;
+
 pub mod io;
 pub mod pages;
 
@@ -38,8 +39,8 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::sim::{ARENA, ENERGY_MAX, MAX_SPEED, RADIUS, ROBOT_RANGE, STATION};
-use crate::task::{EFFECTOR_NAMES, Task, half_diagonal, mean_distance_to_centre};
+use crate::model::task::{EFFECTOR_NAMES, Task, half_diagonal, mean_distance_to_centre};
+use crate::model::world::{ARENA, ENERGY_MAX, MAX_SPEED, RADIUS, ROBOT_RANGE, STATION};
 use crate::trace::TraceBatch;
 
 /// Errors of the pure characterisation functions: the rows or ranges given do not have the
@@ -1885,13 +1886,13 @@ mod tests {
     #[test]
     fn threshold_and_direct_kernels_agree_on_a_simulation() {
         for task in Task::ALL {
-            let g = crate::genome::Genome::random(task, 12);
-            let net = crate::network::Network::new(&g);
+            let g = crate::controller::genome::Genome::random(task, 12);
+            let net = crate::controller::network::Network::new(&g);
             let mut b = TraceBatch::with_capacity(task, 0);
             for k in 0..2 {
                 crate::sim::simulate_network(
                     task,
-                    &crate::setting::Setting::default(),
+                    &crate::model::setting::Setting::default(),
                     &net,
                     50 + k as u64,
                     300,
@@ -2413,13 +2414,13 @@ mod tests {
     #[test]
     fn in_memory_simulation_matches_row_by_row_definition() {
         let task = Task::ResourceSharing;
-        let g = crate::genome::Genome::random(task, 11);
-        let net = crate::network::Network::new(&g);
+        let g = crate::controller::genome::Genome::random(task, 11);
+        let net = crate::controller::network::Network::new(&g);
         let mut b = TraceBatch::with_capacity(task, 0);
         for k in 0..2 {
             crate::sim::simulate_network(
                 task,
-                &crate::setting::Setting::default(),
+                &crate::model::setting::Setting::default(),
                 &net,
                 40 + k as u64,
                 120,

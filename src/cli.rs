@@ -1,14 +1,16 @@
 //! The command line: plain `Args` structs of what the user typed (clap), each turned into
 //! a validated stage configuration before any work starts.
 
+pub mod evolve;
+
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
-use crate::genome::Genome;
-use crate::simulate::{self, SimulateConfig};
-use crate::task::Task;
+use crate::controller::genome::Genome;
+use crate::model::task::Task;
+use crate::sim::simulate::{self, SimulateConfig};
 
 /// swarmtrace: evolutionary swarm robotics over recorded sensor-effector traces.
 #[derive(Debug, Parser)]
@@ -27,38 +29,38 @@ pub enum Command {
     /// Run every (task, treatment, run) of a pipeline into an experiment directory.
     Run(crate::experiment::RunArgs),
     /// Recompute characterisations and distances over a run's kept traces (no simulation).
-    Recharacterise(crate::recharacterise::RecharacteriseArgs),
+    Recharacterise(crate::experiment::recharacterise::RecharacteriseArgs),
     /// Re-hash every artefact of an experiment (and optionally replay simulations).
     Verify(crate::experiment::VerifyArgs),
     /// Write (and with --submit, submit) a Slurm job array running a pipeline on a cluster.
-    Slurm(crate::slurm::SlurmArgs),
+    Slurm(crate::experiment::slurm::SlurmArgs),
     /// Write an experiment's report (index.html with figures, tests, tables; CSV files), or a
     /// replication's from its run summaries (SVG, CSV, Markdown tables).
     Report(crate::report::ReportArgs),
     /// Summarise one run directory: one row per generation (fitness, post-evaluation,
     /// novelty, archive, species, state counts) with its provenance, as Parquet.
-    Summarise(crate::summary::SummariseArgs),
+    Summarise(crate::report::summary::SummariseArgs),
     /// Genome tools: `genome export FILE --format json|dot`.
-    Genome(crate::report::genome_export::GenomeArgs),
+    Genome(crate::export::genome::GenomeArgs),
     /// Evolve one run of one treatment of a pipeline (NEAT with novelty search).
-    Evolve(crate::evolve::command::EvolveArgs),
+    Evolve(crate::cli::evolve::EvolveArgs),
     /// Time one paper-scale evolution generation by stage.
-    BenchEvolve(crate::evolve::bench::BenchEvolveArgs),
+    BenchEvolve(crate::bench::evolve::BenchEvolveArgs),
     /// Measure simulator and trace-writer throughput (prints figures and conditions).
-    Bench(crate::bench::BenchArgs),
+    Bench(crate::bench::sim::BenchArgs),
     /// Characterise every individual of a trace: state-count, average-state or domain.
-    Characterise(crate::characterise::command::CharacteriseArgs),
+    Characterise(crate::characterise::batch::CharacteriseArgs),
     /// Distance matrix between characterisations (and a second file, e.g. an archive).
-    Distances(crate::distance::command::DistancesArgs),
+    Distances(crate::distance::batch::DistancesArgs),
     /// Measure characterisation and distance throughput (prints figures and conditions).
-    BenchCharacterise(crate::bench_characterise::BenchCharacteriseArgs),
+    BenchCharacterise(crate::bench::characterise::BenchCharacteriseArgs),
     /// Check a trace file or every trace of a run directory: schema, ranges, ids, physics,
     /// energy, fitness, and (--replay) re-simulation bit for bit.
     Audit(crate::audit::AuditArgs),
     /// Measure audit throughput (robot-steps per second on one core, reading included).
     BenchAudit(crate::audit::BenchAuditArgs),
     /// Export one simulation of a trace as MCAP for Foxglove (3D scene and plots).
-    ExportMcap(crate::mcap_export::ExportMcapArgs),
+    ExportMcap(crate::export::mcap::ExportMcapArgs),
 }
 
 /// Arguments of `swarmtrace simulate`.
@@ -80,7 +82,7 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Control steps per simulation (0.1 s each).
-    #[arg(long, default_value_t = crate::sim::DEFAULT_STEPS)]
+    #[arg(long, default_value_t = crate::model::world::DEFAULT_STEPS)]
     pub steps: u32,
     /// Simulate in the setting of this pipeline file (its `[sensors]`, `[network]`,
     /// `[station]` and `[placement]` tables); default: swarmtrace's original setting.
@@ -106,8 +108,8 @@ fn simulate_cmd(a: SimulateArgs) -> Result<()> {
         seed: a.seed,
         steps: a.steps,
         setting: match &a.setting {
-            Some(p) => crate::pipeline::Pipeline::read(p)?.setting,
-            None => crate::setting::Setting::default(),
+            Some(p) => crate::experiment::pipeline::Pipeline::read(p)?.setting,
+            None => crate::model::setting::Setting::default(),
         },
     };
     cfg.validate()?;
@@ -142,22 +144,22 @@ pub fn peak_rss_kb() -> Option<u64> {
 pub fn run(args: Args) -> Result<()> {
     match args.command {
         Command::Simulate(a) => simulate_cmd(a),
-        Command::Evolve(a) => crate::evolve::command::cli(a),
+        Command::Evolve(a) => crate::cli::evolve::cli(a),
         Command::Run(a) => crate::experiment::run_cli(a),
-        Command::Recharacterise(a) => crate::recharacterise::cli(a),
+        Command::Recharacterise(a) => crate::experiment::recharacterise::cli(a),
         Command::Verify(a) => crate::experiment::verify_cli(a),
-        Command::Slurm(a) => crate::slurm::cli(a),
+        Command::Slurm(a) => crate::experiment::slurm::cli(a),
         Command::Report(a) => crate::report::cli(a),
-        Command::Summarise(a) => crate::summary::cli(a),
-        Command::Genome(a) => crate::report::genome_export::cli(a),
-        Command::BenchEvolve(a) => crate::evolve::bench::run(a),
-        Command::Bench(a) => crate::bench::run(a),
-        Command::Characterise(a) => crate::characterise::command::cli(a),
-        Command::Distances(a) => crate::distance::command::cli(a),
-        Command::BenchCharacterise(a) => crate::bench_characterise::run(a),
+        Command::Summarise(a) => crate::report::summary::cli(a),
+        Command::Genome(a) => crate::export::genome::cli(a),
+        Command::BenchEvolve(a) => crate::bench::evolve::run(a),
+        Command::Bench(a) => crate::bench::sim::run(a),
+        Command::Characterise(a) => crate::characterise::batch::cli(a),
+        Command::Distances(a) => crate::distance::batch::cli(a),
+        Command::BenchCharacterise(a) => crate::bench::characterise::run(a),
         Command::Audit(a) => crate::audit::cli(a),
         Command::BenchAudit(a) => crate::audit::bench_cli(a),
-        Command::ExportMcap(a) => crate::mcap_export::cli(a),
+        Command::ExportMcap(a) => crate::export::mcap::cli(a),
     }
 }
 

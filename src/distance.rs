@@ -10,7 +10,7 @@
 //! [`matrix`] computes every cell independently (in parallel with rayon), so the matrix
 //! does not depend on the thread count.
 
-pub mod command;
+pub mod batch;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

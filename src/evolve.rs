@@ -8,8 +8,9 @@
 //! any moment resumes from `state.json`; everything is derived from seeded streams, so
 //! the resumed run's files are byte-identical to an uninterrupted run's.
 
-pub mod bench;
-pub mod command;
+pub mod neat;
+pub mod novelty;
+pub mod progress;
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -31,15 +32,15 @@ use crate::characterise::io::{CharMeta, CharWriter, SourceInfo};
 use crate::characterise::{
     Canonical, Characterisation, Measure, SimPartial, StateCounts, merge_partials, sim_partials,
 };
+use crate::controller::genome::Genome;
+use crate::controller::network::Network;
 use crate::distance::{self, DistanceKind};
-use crate::genome::Genome;
-use crate::neat::{self, GenomeId, Individual, NeatState, Origin, SpeciesId};
-use crate::network::Network;
-use crate::novelty::{self, Archive};
-use crate::pipeline::RunSpec;
+use crate::evolve::neat::{GenomeId, Individual, NeatState, Origin, SpeciesId};
+use crate::evolve::novelty::Archive;
+use crate::experiment::pipeline::RunSpec;
+use crate::model::task::{Task, harmonic_mean};
 use crate::rng::{Purpose, stream};
 use crate::sim::{WorldParams, simulate_network};
-use crate::task::{Task, harmonic_mean};
 use crate::trace::{AtomicFile, TraceBatch, TraceWriter, created_by};
 
 /// Errors of the evolution stage.
@@ -228,7 +229,7 @@ const TRACE_CHUNK: usize = 4;
 /// given (one row group per simulation, in order).
 fn evaluate(
     task: Task,
-    setting: &crate::setting::Setting,
+    setting: &crate::model::setting::Setting,
     genomes: &[(GenomeId, &Genome)],
     conditions: &[u64],
     steps: u32,
@@ -267,7 +268,7 @@ fn evaluate(
                 let mut b = TraceBatch::with_capacity(task, steps as usize * task.robots());
                 let ids = (genomes[i].0.0, k as u32);
                 simulate_network(task, setting, &nets[i], conditions[k], steps, ids, &mut b);
-                let f = task.fitness(&b);
+                let f = crate::sim::fitness::fitness(task, &b);
                 let t1 = Instant::now();
                 let partial = match measure {
                     Some(m) => Some(
@@ -669,7 +670,7 @@ pub fn run_until(
 
 /// Evaluates, records and reproduces one generation; on return its directory is in place
 /// and `state` (also saved) holds the next generation.
-fn generation(
+pub(crate) fn generation(
     spec: &RunSpec,
     dir: &Path,
     state: &mut RunState,
@@ -735,7 +736,7 @@ fn generation(
     )?;
     if let Some(mut w) = trace_writer {
         w.append_metadata(
-            crate::simulate::FITNESS_KEY,
+            crate::sim::simulate::FITNESS_KEY,
             serde_json::to_string(&eval.fitness_sims.concat()).expect("floats"),
         );
         w.finish().map_err(stage)?;
@@ -826,7 +827,7 @@ fn generation(
         Some(&mut post_writer),
     )?;
     post_writer.append_metadata(
-        crate::simulate::FITNESS_KEY,
+        crate::sim::simulate::FITNESS_KEY,
         serde_json::to_string(&post.fitness_sims[0]).expect("floats"),
     );
     post_writer.finish().map_err(stage)?;
@@ -958,7 +959,7 @@ fn generation(
         write_table(
             &tmp.join("distances.parquet"),
             "distances",
-            Arc::new(crate::distance::command::distances_schema()),
+            Arc::new(crate::distance::batch::distances_schema()),
             vec![
                 Arc::new(UInt32Array::from(
                     (0..n * cols).map(|c| (c / cols) as u32).collect::<Vec<_>>(),

@@ -11,6 +11,10 @@
 //! DIR/stage-log.jsonl            what each `run` did (ran, resumed or skipped), not hashed
 //! ```
 
+pub mod pipeline;
+pub mod recharacterise;
+pub mod slurm;
+
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -18,8 +22,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use crate::evolve::{self, ManifestEntry};
-use crate::pipeline::{Pipeline, RunSpec};
-use crate::task::Task;
+use crate::experiment::pipeline::{Pipeline, RunSpec};
+use crate::model::task::Task;
 use crate::trace::created_by;
 
 /// One run of an experiment.
@@ -259,7 +263,7 @@ pub fn run_experiment(
             RunStatus::Absent => "ran",
         };
         let summaries = if progress {
-            let mut pr = evolve::command::ConsoleProgress::new(&r.spec, 0);
+            let mut pr = evolve::progress::ConsoleProgress::new(&r.spec, 0);
             evolve::run(&r.spec, &rd, status == RunStatus::Partial, &mut pr)
         } else {
             evolve::run(
@@ -487,7 +491,7 @@ pub fn default_out(p: &Pipeline) -> PathBuf {
 }
 
 /// The genome `id` of a generation directory: from `genomes.parquet`, or `champion.json`.
-fn genome_of(gen_dir: &Path, id: u32) -> Result<crate::genome::Genome> {
+fn genome_of(gen_dir: &Path, id: u32) -> Result<crate::controller::genome::Genome> {
     use arrow_array::{Array, StringArray, UInt32Array};
     let path = gen_dir.join("genomes.parquet");
     let f = std::fs::File::open(&path).with_context(|| format!("{}", path.display()))?;
@@ -506,7 +510,7 @@ fn genome_of(gen_dir: &Path, id: u32) -> Result<crate::genome::Genome> {
             .with_context(|| format!("{}: no genome column", path.display()))?;
         for i in 0..ids.len() {
             if ids.value(i) == id {
-                return Ok(crate::genome::Genome::from_json(
+                return Ok(crate::controller::genome::Genome::from_json(
                     gs.value(i),
                     &path.display().to_string(),
                 )?);
@@ -573,19 +577,19 @@ pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
         let genome = genome_of(gen_dir, ind)?;
         let recorded = reader.read_row_group(rg)?;
         let mut fresh = crate::trace::TraceBatch::with_capacity(task, 0);
-        let setting = crate::setting::Setting::from_metadata(&md)
+        let setting = crate::model::setting::Setting::from_metadata(&md)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         crate::sim::simulate_network(
             task,
             &setting,
-            &crate::network::Network::new(&genome),
+            &crate::controller::network::Network::new(&genome),
             cond,
             steps,
             (ind, k as u32),
             &mut fresh,
         );
         let stored_fitness: Option<Vec<f64>> = parquet_fitness(&path)?;
-        let f = task.fitness(&fresh);
+        let f = crate::sim::fitness::fitness(task, &fresh);
         let problem = if fresh != recorded {
             Some("re-simulated rows differ from the recorded rows".to_string())
         } else if stored_fitness
@@ -620,7 +624,7 @@ fn parquet_fitness(path: &Path) -> Result<Option<Vec<f64>>> {
     Ok(kv
         .and_then(|kv| {
             kv.iter()
-                .find(|k| k.key == crate::simulate::FITNESS_KEY)
+                .find(|k| k.key == crate::sim::simulate::FITNESS_KEY)
                 .and_then(|k| k.value.clone())
         })
         .and_then(|v| serde_json::from_str(&v).ok()))

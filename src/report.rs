@@ -11,11 +11,11 @@
 
 pub mod analysis;
 pub mod csv;
-pub mod genome_export;
 pub mod html;
 pub mod load;
 pub mod replication;
 pub mod stats;
+pub mod summary;
 pub mod svg;
 
 use std::path::{Path, PathBuf};

@@ -6,51 +6,22 @@
 //! for its effectors, records the trace row of the step, then moves the robots in index
 //! order (and updates energy).
 
+pub mod fitness;
+pub mod rays;
+pub mod simulate;
+
 use serde::Serialize;
 
-use crate::network::{NetBatch, NetState, Network};
-use crate::rays::{Belt, belt_sectors, first_in_disc, first_in_walls};
-use crate::rng::{Purpose, stream};
-use crate::setting::{
+use crate::controller::network::{NetBatch, NetState, Network};
+use crate::model::setting::{
     ChargeRule, InputEncoding, NearSensor, ObstacleTargets, SensorModel, Setting,
 };
-use crate::task::{N_OUTPUTS, SECTORS, Task};
+use crate::model::task::{N_OUTPUTS, SECTORS, Task};
+use crate::rng::{Purpose, stream};
+use crate::sim::rays::{Belt, belt_sectors, first_in_disc, first_in_walls};
 use crate::trace::TraceBatch;
 
-/// Side of the square arena, m.
-pub const ARENA: f64 = 3.0;
-/// Control step, s.
-pub const DT: f64 = 0.1;
-/// Default number of control steps of a simulation (250 s).
-pub const DEFAULT_STEPS: u32 = 2500;
-/// Robot body radius, m.
-pub const RADIUS: f64 = 0.04;
-/// Distance between the wheels, m.
-pub const WHEEL_SEPARATION: f64 = 0.053;
-/// Maximum wheel speed, m/s.
-pub const MAX_SPEED: f64 = 0.12;
-/// Range of the obstacle (`wall`) array, m of surface gap.
-pub const WALL_RANGE: f64 = 0.10;
-/// Range of the `robot` array and of `near`, m of surface gap.
-pub const ROBOT_RANGE: f64 = 0.25;
-/// Range of the `station` array, m from centre to station centre.
-pub const STATION_RANGE: f64 = 1.0;
-/// A robot whose centre is within this distance of the station centre is on it, m.
-pub const STATION_RADIUS: f64 = 0.06;
-/// Station centre (the arena centre), m.
-pub const STATION: (f64, f64) = (ARENA / 2.0, ARENA / 2.0);
-/// Initial and maximum energy, units.
-pub const ENERGY_MAX: f64 = 1000.0;
-/// Energy drained per second at rest, units/s.
-pub const DRAIN_REST: f64 = 5.0;
-/// Additional drain per second at full speed on both wheels, units/s.
-pub const DRAIN_MOVE: f64 = 5.0;
-/// Energy gained per second while charging, units/s.
-pub const CHARGE_RATE: f64 = 100.0;
-/// Initial positions are drawn from [margin, ARENA − margin]², m.
-pub const START_MARGIN: f64 = 0.1;
-/// Minimum distance between initial robot centres, m.
-pub const START_SEPARATION: f64 = 0.13;
+use crate::model::world::*;
 
 /// The world's constants, as recorded in file metadata.
 #[derive(Clone, Debug, Serialize)]
@@ -82,7 +53,7 @@ pub struct WorldParams {
     /// [`CHARGE_RATE`]
     pub charge_per_s: f64,
     /// The simulation setting (omitted when it is the default).
-    #[serde(skip_serializing_if = "crate::setting::is_default")]
+    #[serde(skip_serializing_if = "crate::model::setting::is_default")]
     pub setting: Setting,
 }
 
@@ -135,7 +106,7 @@ pub fn initial_poses(task: Task, condition_seed: u64) -> Vec<Pose> {
     initial_poses_with(
         task,
         condition_seed,
-        &crate::setting::PlacementSetting::default(),
+        &crate::model::setting::PlacementSetting::default(),
     )
 }
 
@@ -143,7 +114,7 @@ pub fn initial_poses(task: Task, condition_seed: u64) -> Vec<Pose> {
 pub fn initial_poses_with(
     task: Task,
     condition_seed: u64,
-    placement: &crate::setting::PlacementSetting,
+    placement: &crate::model::setting::PlacementSetting,
 ) -> Vec<Pose> {
     let (margin, sep) = (placement.margin, placement.separation);
     let mut rng = stream(condition_seed, Purpose::InitialConditions, &[]);
@@ -286,7 +257,7 @@ pub struct World {
     /// Scratch: sensor values of every robot, sensor `k` of robot `i` at `k·stride + i`;
     /// between sensor refreshes, the last reading.
     inputs: Vec<f64>,
-    /// Row stride of `inputs` ([`crate::network::lanes`] of the robot count).
+    /// Row stride of `inputs` ([`crate::controller::network::lanes`] of the robot count).
     stride: usize,
     /// Scratch: effectors of every robot.
     outputs: Vec<[f64; N_OUTPUTS]>,
@@ -399,7 +370,7 @@ impl World {
                 Belt::new(24, RAY_STATION_START, STATION_RANGE),
             ])
         });
-        let lanes = crate::network::lanes(n);
+        let lanes = crate::controller::network::lanes(n);
         let (mut enc_a, mut enc_b) = (Vec::new(), Vec::new());
         for (a, b) in input_encoding(task, setting.network.inputs) {
             enc_a.extend(std::iter::repeat_n(a, lanes));
@@ -433,11 +404,11 @@ impl World {
             net_inputs: if setting.network.inputs == InputEncoding::Proximity {
                 Vec::new()
             } else {
-                vec![0.0; crate::network::lanes(n) * task.n_inputs()]
+                vec![0.0; crate::controller::network::lanes(n) * task.n_inputs()]
             },
             encoding,
-            inputs: vec![0.0; crate::network::lanes(n) * task.n_inputs()],
-            stride: crate::network::lanes(n),
+            inputs: vec![0.0; crate::controller::network::lanes(n) * task.n_inputs()],
+            stride: crate::controller::network::lanes(n),
             outputs: vec![[0.0; N_OUTPUTS]; n],
         }
     }
@@ -918,12 +889,6 @@ impl World {
         }
     }
 }
-
-/// Start of the station rays from the robot centre, m (`setChargingStationSensor`:
-/// a belt of radius 0.01).
-pub const RAY_STATION_START: f64 = 0.01;
-/// Radius of the station as the rays see it, m (Simbad's default agent bounding sphere).
-pub const RAY_STATION_RADIUS: f64 = 0.04;
 
 /// The affine map (a, b) per network input of an encoding: input = a·value + b.
 fn input_encoding(task: Task, enc: InputEncoding) -> Vec<(f64, f64)> {

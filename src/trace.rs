@@ -21,7 +21,7 @@ use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::types::ColumnPath;
 use rayon::prelude::*;
 
-use crate::task::{EFFECTOR_NAMES, Task};
+use crate::model::task::{EFFECTOR_NAMES, Task};
 
 /// Errors of the trace stage; each names the file and, where it applies, the column or
 /// row group at fault.

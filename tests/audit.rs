@@ -13,7 +13,7 @@ use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
-use swarmtrace::task::Task;
+use swarmtrace::model::task::Task;
 use swarmtrace::trace::writer_properties;
 
 struct TempDir(PathBuf);
@@ -361,7 +361,7 @@ fn a_changed_genome_is_found() {
                     l["weight"] = serde_json::json!(w + 0.5);
                 }
                 if rehash {
-                    let g: swarmtrace::genome::Genome =
+                    let g: swarmtrace::controller::genome::Genome =
                         serde_json::from_value(m["genomes"][0].clone()).unwrap();
                     m["genome_hashes"][0] = serde_json::json!(g.hash());
                 }

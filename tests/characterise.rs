@@ -20,12 +20,12 @@ use swarmtrace::characterise::{
     AverageStateParams, Canonical, FilterStage, StateCountParams, average_state, domain,
     state_count,
 };
-use swarmtrace::distance::command::distances_schema;
-use swarmtrace::genome::Genome;
-use swarmtrace::network::Network;
+use swarmtrace::controller::genome::Genome;
+use swarmtrace::controller::network::Network;
+use swarmtrace::distance::batch::distances_schema;
+use swarmtrace::model::task::Task;
+use swarmtrace::sim::simulate::condition_seed;
 use swarmtrace::sim::simulate_network;
-use swarmtrace::simulate::condition_seed;
-use swarmtrace::task::Task;
 use swarmtrace::trace::{self, TraceBatch, TraceReader};
 
 fn bin() -> &'static str {
@@ -76,7 +76,7 @@ fn simulate_population(
             let mut b = TraceBatch::with_capacity(task, steps as usize * task.robots());
             simulate_network(
                 task,
-                &swarmtrace::setting::Setting::default(),
+                &swarmtrace::model::setting::Setting::default(),
                 &net,
                 condition_seed(5, k),
                 steps,

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use swarmtrace::genome::Genome;
-use swarmtrace::task::{Task, harmonic_mean};
+use swarmtrace::controller::genome::Genome;
+use swarmtrace::model::task::{Task, harmonic_mean};
 use swarmtrace::trace::TraceReader;
 
 /// A fresh directory under the system temp dir, removed on drop.
@@ -165,7 +165,7 @@ fn prints_each_simulations_fitness_and_the_harmonic_mean() {
         let r = TraceReader::open(&out).unwrap();
         assert_eq!(r.num_row_groups(), 12);
         let fitness: Vec<f64> = (0..12)
-            .map(|k| task.fitness(&r.read_row_group(k).unwrap()))
+            .map(|k| swarmtrace::sim::fitness::fitness(task, &r.read_row_group(k).unwrap()))
             .collect();
         for (k, (p, f)) in printed.iter().zip(&fitness).enumerate() {
             assert!(

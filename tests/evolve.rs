@@ -20,10 +20,10 @@ use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use serde_json::Value;
 
 use swarmtrace::characterise::StateCounts;
+use swarmtrace::controller::genome::Genome;
 use swarmtrace::evolve::{self, GenerationSummary, Quiet, RunLock};
-use swarmtrace::genome::Genome;
-use swarmtrace::pipeline::{Pipeline, RunSpec};
-use swarmtrace::task::Task;
+use swarmtrace::experiment::pipeline::{Pipeline, RunSpec};
+use swarmtrace::model::task::Task;
 use swarmtrace::trace::TraceReader;
 
 // ---------------------------------------------------------------------------------------
@@ -1031,7 +1031,11 @@ fn check_artefacts(dir: &Path, spec: &RunSpec, summaries: &[GenerationSummary]) 
         for (k, f) in post_sims.iter().enumerate() {
             let b = tr.read_row_group(k).unwrap();
             assert_eq!(b.individual[0], ids[best]);
-            assert_eq!(task.fitness(&b), *f, "{what}: post-evaluation sim {k}");
+            assert_eq!(
+                swarmtrace::sim::fitness::fitness(task, &b),
+                *f,
+                "{what}: post-evaluation sim {k}"
+            );
         }
 
         // The population's traces where kept: one row group per (individual, simulation).
@@ -1042,7 +1046,11 @@ fn check_artefacts(dir: &Path, spec: &RunSpec, summaries: &[GenerationSummary]) 
                 for (k, f) in fs.iter().enumerate() {
                     let b = tr.read_row_group(i * sims + k).unwrap();
                     assert_eq!((b.individual[0], b.sim[0]), (ids[i], k as u32), "{what}");
-                    assert_eq!(task.fitness(&b), *f, "{what}: sim {i}/{k}");
+                    assert_eq!(
+                        swarmtrace::sim::fitness::fitness(task, &b),
+                        *f,
+                        "{what}: sim {i}/{k}"
+                    );
                 }
             }
         }
@@ -1071,7 +1079,7 @@ fn check_artefacts(dir: &Path, spec: &RunSpec, summaries: &[GenerationSummary]) 
             let (dist, schema, kv) = read_parquet(&gd.join("distances.parquet"));
             assert_eq!(
                 fields(&schema),
-                fields(&swarmtrace::distance::command::distances_schema())
+                fields(&swarmtrace::distance::batch::distances_schema())
             );
             let cols = n + prev_archive.len();
             assert_eq!(rows(&dist), n * cols, "{what}: distance cells");

@@ -5,11 +5,11 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use swarmtrace::controller::genome::{Activation, Genome, NodeKind};
+use swarmtrace::evolve::neat::Flavour;
 use swarmtrace::evolve::{self, Quiet};
-use swarmtrace::genome::{Activation, Genome, NodeKind};
-use swarmtrace::neat::Flavour;
-use swarmtrace::pipeline::Pipeline;
-use swarmtrace::task::Task;
+use swarmtrace::experiment::pipeline::Pipeline;
+use swarmtrace::model::task::Task;
 
 struct TempDir(PathBuf);
 
@@ -64,7 +64,7 @@ fn b3(path: &Path) -> String {
         .to_string()
 }
 
-fn run(text: &str, dir: &Path) -> swarmtrace::pipeline::RunSpec {
+fn run(text: &str, dir: &Path) -> swarmtrace::experiment::pipeline::RunSpec {
     let spec = Pipeline::parse(text, Path::new("p.toml"))
         .unwrap()
         .run_spec(Task::Aggregation, "Fit", 0)

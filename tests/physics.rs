@@ -9,11 +9,11 @@
 use std::cell::Cell;
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_8, PI, SQRT_2, TAU};
 
-use swarmtrace::genome::Genome;
-use swarmtrace::network::Network;
+use swarmtrace::controller::genome::Genome;
+use swarmtrace::controller::network::Network;
+use swarmtrace::model::task::Task;
 use swarmtrace::rng::{Purpose, stream};
 use swarmtrace::sim::{self, Controller, NetController, Pose, World, initial_poses};
-use swarmtrace::task::Task;
 use swarmtrace::trace::TraceBatch;
 
 const EPS: f64 = 1e-9;
@@ -872,7 +872,7 @@ fn robots_that_never_move_die_at_200_s_and_score_0_04002() {
         let mut b = TraceBatch::with_capacity(task, 0);
         let w = sim::simulate(
             task,
-            &swarmtrace::setting::Setting::default(),
+            &swarmtrace::model::setting::Setting::default(),
             &mut still,
             &poses,
             2500,
@@ -893,13 +893,18 @@ fn robots_that_never_move_die_at_200_s_and_score_0_04002() {
             };
             assert_eq!(b.energy[r] as f64, want, "step {t}");
         }
-        let f = task.fitness(&b);
+        let f = swarmtrace::sim::fitness::fitness(task, &b);
         assert_close(f, 0.04002, 1e-12, "fitness of robots that never move");
     }
     // Halted away from the station: the same.
     let mut w = rs_world(&[(0.5, 0.5, 0.0), (2.5, 0.5, 1.0), (0.5, 2.5, 2.0)]);
     let b = run(&mut w, &mut halted, 2500);
-    assert_close(task.fitness(&b), 0.04002, 1e-12, "halted robots");
+    assert_close(
+        swarmtrace::sim::fitness::fitness(task, &b),
+        0.04002,
+        1e-12,
+        "halted robots",
+    );
 }
 
 // ---------------------------------------------------------------------------------------
@@ -947,12 +952,10 @@ fn aggregation_fitness_on_constructed_end_states() {
         .map(|i| (0.2 + 0.4 * i as f64, 0.3 * i as f64 + 0.1))
         .collect();
     let f = |last: Vec<(f64, f64)>| {
-        task.fitness(&trace(
+        swarmtrace::sim::fitness::fitness(
             task,
-            &[spread.clone(), spread.clone(), last],
-            &[],
-            &[],
-        ))
+            &trace(task, &[spread.clone(), spread.clone(), last], &[], &[]),
+        )
     };
     // All seven at one point: mean distance 0, fitness 1 (only the last row counts).
     assert_close(f(vec![(2.0, 0.7); 7]), 1.0, 1e-12, "one point");
@@ -975,7 +978,7 @@ fn aggregation_fitness_on_constructed_end_states() {
     assert_close(f(hex), 1.0 - (3.0 / 7.0) / half_diag, 1e-6, "hexagon");
     // A one-step trace is its own last row.
     assert_close(
-        task.fitness(&trace(task, &[vec![(1.0, 1.0); 7]], &[], &[])),
+        swarmtrace::sim::fitness::fitness(task, &trace(task, &[vec![(1.0, 1.0); 7]], &[], &[])),
         1.0,
         1e-12,
         "one step",
@@ -1002,7 +1005,7 @@ fn resource_sharing_fitness_on_constructed_end_states() {
         vec![true, true, false],
     ];
     assert_close(
-        task.fitness(&trace(task, &pos, &energy, &alive)),
+        swarmtrace::sim::fitness::fitness(task, &trace(task, &pos, &energy, &alive)),
         0.645125,
         1e-9,
         "mixed",
@@ -1011,7 +1014,7 @@ fn resource_sharing_fitness_on_constructed_end_states() {
     let full = vec![vec![1000.0; 3]; 4];
     let all = vec![vec![true; 3]; 4];
     assert_close(
-        task.fitness(&trace(task, &pos, &full, &all)),
+        swarmtrace::sim::fitness::fitness(task, &trace(task, &pos, &full, &all)),
         1.0,
         1e-12,
         "all full",
@@ -1023,7 +1026,7 @@ fn resource_sharing_fitness_on_constructed_end_states() {
     let mut a = all.clone();
     a[3] = vec![false; 3];
     assert_close(
-        task.fitness(&trace(task, &pos, &e, &a)),
+        swarmtrace::sim::fitness::fitness(task, &trace(task, &pos, &e, &a)),
         0.075,
         1e-12,
         "all die at the end",
@@ -1032,7 +1035,7 @@ fn resource_sharing_fitness_on_constructed_end_states() {
     let e = vec![vec![1000.0, 0.0, 0.0]; 4];
     let a = vec![vec![true, false, false]; 4];
     assert_close(
-        task.fitness(&trace(task, &pos, &e, &a)),
+        swarmtrace::sim::fitness::fitness(task, &trace(task, &pos, &e, &a)),
         0.3 + 0.1 / 3.0,
         1e-12,
         "one survivor",

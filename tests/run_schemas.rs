@@ -28,5 +28,8 @@ fn run_artefact_schemas_match_the_code() {
     check("run-genomes.json", genomes_schema());
     check("run-archive.json", archive_schema());
     check("run-post-evaluation.json", post_schema());
-    check("run-summary.json", swarmtrace::summary::summary_schema());
+    check(
+        "run-summary.json",
+        swarmtrace::report::summary::summary_schema(),
+    );
 }

@@ -9,11 +9,11 @@ use arrow_schema::Schema;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::basic::Compression;
 use serde_json::Value;
-use swarmtrace::genome::Genome;
-use swarmtrace::network::Network;
+use swarmtrace::controller::genome::Genome;
+use swarmtrace::controller::network::Network;
+use swarmtrace::model::task::Task;
+use swarmtrace::sim::simulate::{self, FITNESS_KEY, SimulateConfig, condition_seed};
 use swarmtrace::sim::simulate_network;
-use swarmtrace::simulate::{self, FITNESS_KEY, SimulateConfig, condition_seed};
-use swarmtrace::task::Task;
 use swarmtrace::trace::{self, META_KEY, TraceBatch, TraceReader, TraceWriter};
 
 fn schema_file() -> Value {
@@ -166,7 +166,7 @@ fn simulate_batches(task: Task, sims: u32, steps: u32) -> Vec<TraceBatch> {
             let mut b = TraceBatch::with_capacity(task, steps as usize * task.robots());
             simulate_network(
                 task,
-                &swarmtrace::setting::Setting::default(),
+                &swarmtrace::model::setting::Setting::default(),
                 &net,
                 1000 + k as u64,
                 steps,
@@ -244,7 +244,7 @@ fn simulate_run_writes_the_simulations_and_their_provenance() {
             sims: 10,
             seed: 42,
             steps: 30,
-            setting: swarmtrace::setting::Setting::default(),
+            setting: swarmtrace::model::setting::Setting::default(),
         };
         let path = dir.join(format!("{task}.parquet"));
         let report = simulate::run(&cfg, &path).unwrap();
@@ -258,7 +258,7 @@ fn simulate_run_writes_the_simulations_and_their_provenance() {
             let mut b = TraceBatch::with_capacity(task, 0);
             simulate_network(
                 task,
-                &swarmtrace::setting::Setting::default(),
+                &swarmtrace::model::setting::Setting::default(),
                 &net,
                 condition_seed(42, k),
                 30,
@@ -267,7 +267,10 @@ fn simulate_run_writes_the_simulations_and_their_provenance() {
             );
             let got = r.read_row_group(k as usize).unwrap();
             assert_eq!(got, b, "{task}: simulation {k}");
-            assert_eq!(task.fitness(&got), report.fitness[k as usize]);
+            assert_eq!(
+                swarmtrace::sim::fitness::fitness(task, &got),
+                report.fitness[k as usize]
+            );
         }
 
         let m = r.metadata();

@@ -7,11 +7,11 @@
 use std::cell::RefCell;
 use std::f64::consts::PI;
 
-use swarmtrace::setting::{
+use swarmtrace::model::setting::{
     ChargeRule, InputEncoding, NearSensor, ObstacleTargets, PlacementSetting, SensorModel, Setting,
 };
+use swarmtrace::model::task::Task;
 use swarmtrace::sim::{Controller, Pose, World, initial_poses_with};
-use swarmtrace::task::Task;
 use swarmtrace::trace::TraceBatch;
 
 fn pose(x: f64, y: f64, heading: f64) -> Pose {
@@ -337,7 +337,7 @@ fn placement_margin_and_separation() {
 #[test]
 fn a_pipeline_carries_its_setting_into_the_run_spec_and_refuses_bad_values() {
     use std::path::Path;
-    use swarmtrace::pipeline::Pipeline;
+    use swarmtrace::experiment::pipeline::Pipeline;
     let base = "name = \"t\"\nseed = 1\nruns = 1\n[tasks.resource-sharing]\ngenerations = 1\n\
                 [treatments.Fit]\nmeasure = \"fitness\"\n";
     let plain = Pipeline::parse(base, Path::new("p.toml")).unwrap();

@@ -7,8 +7,8 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use swarmtrace::experiment::pipeline::Pipeline;
 use swarmtrace::experiment::runs;
-use swarmtrace::pipeline::Pipeline;
 
 const BIN: &str = env!("CARGO_BIN_EXE_swarmtrace");
 

@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{Characterisation, Measure, StateCounts};
 use crate::distance::DistanceKind;
-use crate::task::{EFFECTOR_NAMES, Task};
+use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::trace::{AtomicFile, ID_COLUMNS, TraceBatch, TraceError, created_by};
 
 /// File metadata key of a characterisation file.
@@ -901,13 +901,15 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("swarmtrace-pages-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         for task in Task::ALL {
-            let net = crate::network::Network::new(&crate::genome::Genome::random(task, 103));
+            let net = crate::controller::network::Network::new(
+                &crate::controller::genome::Genome::random(task, 103),
+            );
             let batches: Vec<TraceBatch> = (0..3)
                 .map(|k| {
                     let mut b = TraceBatch::with_capacity(task, 0);
                     crate::sim::simulate_network(
                         task,
-                        &crate::setting::Setting::default(),
+                        &crate::model::setting::Setting::default(),
                         &net,
                         9 + k as u64,
                         50,

@@ -10,7 +10,7 @@
 use super::load::{ExperimentData, RunData};
 use super::stats::{MannWhitney, Summary, mann_whitney_u, summarise};
 use crate::characterise::Measure;
-use crate::task::Task;
+use crate::model::task::Task;
 
 /// The paper's sampled generations of a task (DESIGN section 9) and the generation count
 /// they were chosen for.

@@ -9,7 +9,7 @@ use super::csv::CsvFile;
 use super::load::{ExperimentData, short};
 use super::svg::{self, BoxItem, BoxPanel, LineChart, Series, colour, esc, fmt_num};
 use crate::characterise::Measure;
-use crate::task::Task;
+use crate::model::task::Task;
 
 const CSS: &str = "
 body { font-family: sans-serif; color: #1d1d1d; background: #fff; margin: 0 auto; max-width: 1200px; padding: 0 24px 48px; line-height: 1.45; }

@@ -20,9 +20,9 @@ use super::ReportError;
 use crate::characterise::Measure;
 use crate::characterise::io::{Characterisations, read_characterisations};
 use crate::evolve::generation_dir;
+use crate::experiment::pipeline::Pipeline;
 use crate::experiment::{RunRef, runs};
-use crate::pipeline::Pipeline;
-use crate::task::Task;
+use crate::model::task::Task;
 
 /// An experiment as the report reads it.
 #[derive(Clone, Debug)]

@@ -45,9 +45,9 @@ use super::load::{ExperimentData, PostRow, RunData, StateCountRow, short};
 use super::stats::{MannWhitney, Summary, mann_whitney_u};
 use super::svg::standalone;
 use crate::characterise::Measure;
+use crate::experiment::pipeline::Pipeline;
 use crate::experiment::runs;
-use crate::pipeline::Pipeline;
-use crate::task::Task;
+use crate::model::task::Task;
 
 /// The index file of a replication directory.
 pub const INDEX_FILE: &str = "replication.toml";
@@ -222,7 +222,7 @@ fn load_one(
     rel: &str,
     pipeline: &Pipeline,
     hash: &str,
-    spec: &crate::pipeline::RunSpec,
+    spec: &crate::experiment::pipeline::RunSpec,
 ) -> Result<(Option<SummaryFile>, RunData), ReportError> {
     let path = dir.join(rel);
     let mut run = RunData {
@@ -242,12 +242,12 @@ fn load_one(
         run.missing.push("no summary yet".into());
         return Ok((None, run));
     }
-    let s = crate::summary::read(&path).map_err(|e| read_err(&path, e.to_string()))?;
+    let s = crate::report::summary::read(&path).map_err(|e| read_err(&path, e.to_string()))?;
     let md = &s.metadata;
     let bad = |what: String| {
         read_err(
             &path,
-            format!("metadata `{}`: {what}", crate::summary::META_KEY),
+            format!("metadata `{}`: {what}", crate::report::summary::META_KEY),
         )
     };
     let want = [
@@ -874,7 +874,7 @@ pub fn tables(r: &Replication, a: &Analysis, claims: &[Claim]) -> Vec<(String, S
                 *m.entry(f.golden.as_str()).or_default() += 1;
                 m
             });
-    let current = crate::summary::golden_digest_set();
+    let current = crate::report::summary::golden_digest_set();
     let current = current["blake3"].as_str().unwrap_or("");
     let _ = writeln!(
         status,

@@ -25,13 +25,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde_json::json;
 
-use crate::sim::{ARENA, RADIUS, STATION, STATION_RADIUS};
-use crate::task::{EFFECTOR_NAMES, Task};
+use crate::model::task::{EFFECTOR_NAMES, Task};
+use crate::model::world::{ARENA, RADIUS, STATION, STATION_RADIUS};
 use crate::trace::{TraceBatch, TraceReader, created_by};
 
 /// The official `foxglove.SceneUpdate` JSON schema (from the `@foxglove/schemas` package,
 /// version 2.1.0).
-pub const SCENE_UPDATE_SCHEMA: &str = include_str!("../schemas/foxglove/SceneUpdate.json");
+pub const SCENE_UPDATE_SCHEMA: &str = include_str!("../../schemas/foxglove/SceneUpdate.json");
 
 /// Nanoseconds per control step (0.1 s).
 pub const STEP_NS: u64 = 100_000_000;
@@ -317,7 +317,7 @@ fn robots_scene(task: Task, rows: &TraceBatch, b: usize, ns: u64) -> serde_json:
             let c = if !rows.alive[r] {
                 color(0.5, 0.5, 0.5, 0.8)
             } else if task.has_energy() {
-                let e = (rows.energy[r] as f64 / crate::sim::ENERGY_MAX).clamp(0.0, 1.0);
+                let e = (rows.energy[r] as f64 / crate::model::world::ENERGY_MAX).clamp(0.0, 1.0);
                 color(1.0 - e, e, 0.1, 1.0)
             } else {
                 color(0.15, 0.35, 0.9, 1.0)

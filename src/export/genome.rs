@@ -2,7 +2,7 @@
 //! network, nodes named by sensor and effector, links classified) or as a Graphviz DOT
 //! graph of its network.
 //!
-//! Link classes follow the network's evaluation rule (crate::network): taking the
+//! Link classes follow the network's evaluation rule (crate::controller::network): taking the
 //! enabled links in innovation order, a link is *recurrent* when it is a self link or
 //! would close a directed cycle among the feed-forward links accepted before it (it reads
 //! its source's previous activation); the others are *feed-forward*; disabled links are
@@ -15,8 +15,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde_json::json;
 
-use crate::genome::{Genome, NodeKind};
-use crate::task::{EFFECTOR_NAMES, Task};
+use crate::controller::genome::{Genome, NodeKind};
+use crate::model::task::{EFFECTOR_NAMES, Task};
 
 /// How a link of a genome is expressed in its network.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -361,7 +361,7 @@ pub fn cli(a: GenomeArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::genome::{LinkGene, NodeGene};
+    use crate::controller::genome::{LinkGene, NodeGene};
 
     fn link(innovation: u32, source: u32, target: u32, enabled: bool) -> LinkGene {
         LinkGene {

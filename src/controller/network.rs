@@ -12,7 +12,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::genome::{Activation, Genome, NodeKind};
+use crate::controller::genome::{Activation, Genome, NodeKind};
 
 /// Steepness of the sigmoid.
 pub const SIGMOID_SLOPE: f64 = 4.9;
@@ -411,7 +411,7 @@ fn reaches(succ: &[Vec<u32>], from: u32, to: u32) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::genome::{FORMAT, LinkGene, NodeGene};
+    use crate::controller::genome::{FORMAT, LinkGene, NodeGene};
 
     fn node(id: u32, kind: NodeKind, bias: f64) -> NodeGene {
         NodeGene {
@@ -548,7 +548,7 @@ mod tests {
     #[test]
     fn dense_and_sparse_rows_agree() {
         // A full genome (dense rows) and the same genome with hidden detours (sparse).
-        let g = Genome::random(crate::task::Task::Aggregation, 5);
+        let g = Genome::random(crate::model::task::Task::Aggregation, 5);
         let net = Network::new(&g);
         let inputs: Vec<f64> = (0..17).map(|i| (i as f64 * 0.37).sin().abs()).collect();
         let mut out = [0.0; 3];

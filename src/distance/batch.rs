@@ -17,14 +17,14 @@ use parquet::arrow::ArrowWriter;
 use parquet::file::metadata::KeyValue;
 use serde::{Deserialize, Serialize};
 
-use super::{DistanceKind, ShapeError, state_count_matrix, vector_matrix};
-use crate::characterise::command::file_name;
+use crate::characterise::batch::file_name;
 use crate::characterise::io::{
     CharFile, Characterisations, CharacteriseError, SourceInfo, check_output_path,
     output_properties, read_characterisations,
 };
 use crate::characterise::{Measure, io::CharMeta};
-use crate::task::Task;
+use crate::distance::{DistanceKind, ShapeError, state_count_matrix, vector_matrix};
+use crate::model::task::Task;
 use crate::trace::{AtomicFile, TraceError, created_by};
 
 /// File metadata key of a distances file.

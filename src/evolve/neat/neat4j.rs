@@ -12,7 +12,7 @@ use super::{
     Child, Flavour, Genome, Individual, InnovationTracker, LinkGene, NeatParams, NeatState,
     NodeGene, NodeKind, Origin, Reproduction, Species, SpeciesId, SpeciesSummary,
 };
-use crate::genome::Activation;
+use crate::controller::genome::Activation;
 use crate::rng::Stream;
 
 /// What the `neat4j` flavour keeps of one species between generations (NEAT4J's
@@ -576,10 +576,10 @@ pub(super) fn reproduce(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::genome::FORMAT;
-    use crate::neat::{GenomeId, Neat4jParams, initial_population};
+    use crate::controller::genome::FORMAT;
+    use crate::evolve::neat::{GenomeId, Neat4jParams, initial_population};
+    use crate::model::task::Task;
     use crate::rng::{Purpose, stream};
-    use crate::task::Task;
 
     fn params() -> NeatParams {
         NeatParams {

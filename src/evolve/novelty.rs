@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::neat::GenomeId;
+use crate::evolve::neat::GenomeId;
 use crate::rng::Stream;
 
 /// Errors of the novelty stage.

@@ -1,11 +1,10 @@
-//! The two tasks of the paper: their robot counts, sensor layouts and fitness functions.
+//! The two tasks of the paper: their robot counts and sensor layouts (their fitness
+//! functions, which read traces, are in [`crate::sim::fitness`]).
 //!
 //! Fitness is computed from trace rows alone (DESIGN section 4), so that it can be
 //! recomputed and audited from a recorded trace.
 
 use serde::{Deserialize, Serialize};
-
-use crate::trace::TraceBatch;
 
 /// Number of sectors in every sensor array.
 pub const SECTORS: usize = 8;
@@ -117,17 +116,6 @@ impl Task {
     pub fn has_energy(self) -> bool {
         matches!(self, Task::ResourceSharing)
     }
-
-    /// Fitness of one simulation, from its trace rows (DESIGN section 4).
-    ///
-    /// `rows` must hold exactly one simulation, ordered by (step, robot), as the simulator
-    /// writes it. Values are read as the stored f32 and computed in f64.
-    pub fn fitness(self, rows: &TraceBatch) -> f64 {
-        match self {
-            Task::Aggregation => aggregation_fitness(rows, self.robots()),
-            Task::ResourceSharing => resource_sharing_fitness(rows, self.robots()),
-        }
-    }
 }
 
 impl std::fmt::Display for Task {
@@ -151,29 +139,6 @@ pub fn mean_distance_to_centre(xs: &[f32], ys: &[f32]) -> f64 {
         .map(|(&x, &y)| ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt())
         .sum::<f64>()
         / n
-}
-
-fn aggregation_fitness(rows: &TraceBatch, n: usize) -> f64 {
-    let len = rows.len();
-    assert!(
-        len >= n && len.is_multiple_of(n),
-        "trace of one simulation expected"
-    );
-    let last = len - n;
-    let md = mean_distance_to_centre(&rows.x[last..], &rows.y[last..]);
-    1.0 - md / half_diagonal(crate::sim::ARENA)
-}
-
-fn resource_sharing_fitness(rows: &TraceBatch, n: usize) -> f64 {
-    let len = rows.len();
-    assert!(
-        len >= n && len.is_multiple_of(n),
-        "trace of one simulation expected"
-    );
-    let steps = (len / n) as f64;
-    let alive_t = rows.alive[len - n..].iter().filter(|&&a| a).count() as f64;
-    let energy: f64 = rows.energy.iter().map(|&e| e as f64).sum();
-    0.9 * alive_t / n as f64 + 0.1 * energy / (steps * n as f64 * crate::sim::ENERGY_MAX)
 }
 
 /// Harmonic mean of per-simulation fitnesses, each floored at [`FITNESS_FLOOR`].

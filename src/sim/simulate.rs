@@ -9,11 +9,11 @@ use std::path::PathBuf;
 use rayon::prelude::*;
 use serde_json::json;
 
-use crate::genome::Genome;
-use crate::network::Network;
+use crate::controller::genome::Genome;
+use crate::controller::network::Network;
+use crate::model::task::{Task, harmonic_mean};
 use crate::rng::{Purpose, stream};
 use crate::sim::{WorldParams, simulate_network};
-use crate::task::{Task, harmonic_mean};
 use crate::trace::{TraceBatch, TraceError, TraceWriter, created_by};
 
 /// File metadata key holding the per-simulation fitness (JSON array).
@@ -46,7 +46,7 @@ pub struct SimulateConfig {
     /// Control steps per simulation, ≥ 1.
     pub steps: u32,
     /// The simulation setting.
-    pub setting: crate::setting::Setting,
+    pub setting: crate::model::setting::Setting,
 }
 
 /// What a simulate run produced.
@@ -115,7 +115,7 @@ impl SimulateConfig {
             (0, k),
             &mut b,
         );
-        let f = self.task.fitness(&b);
+        let f = crate::sim::fitness::fitness(self.task, &b);
         (b, f)
     }
 }

@@ -33,9 +33,9 @@ use indexmap::IndexMap;
 use serde::{Deserialize, Serialize};
 
 use crate::characterise::{AverageStateParams, FilterStage, Measure, StateCountParams};
-use crate::neat::NeatParams;
-use crate::novelty::NoveltyParams;
-use crate::task::Task;
+use crate::evolve::neat::NeatParams;
+use crate::evolve::novelty::NoveltyParams;
+use crate::model::task::Task;
 
 /// Errors reading a pipeline file; each names the file and the key (and, for syntax
 /// errors, the line and column).
@@ -157,7 +157,7 @@ impl Default for EvaluationParams {
     fn default() -> Self {
         EvaluationParams {
             sims: 10,
-            steps: crate::sim::DEFAULT_STEPS,
+            steps: crate::model::world::DEFAULT_STEPS,
             post_sims: 50,
         }
     }
@@ -207,18 +207,18 @@ pub struct PipelineFile {
     /// Novelty parameters.
     #[serde(default)]
     pub novelty: NoveltyParams,
-    /// `[sensors]`: the sensor model (crate::setting).
+    /// `[sensors]`: the sensor model (crate::model::setting).
     #[serde(default)]
-    pub sensors: crate::setting::SensorSetting,
+    pub sensors: crate::model::setting::SensorSetting,
     /// `[network]`: the network input encoding.
     #[serde(default)]
-    pub network: crate::setting::NetworkSetting,
+    pub network: crate::model::setting::NetworkSetting,
     /// `[station]`: the charging rule (resource sharing).
     #[serde(default)]
-    pub station: crate::setting::StationSetting,
+    pub station: crate::model::setting::StationSetting,
     /// `[placement]`: initial positions.
     #[serde(default)]
-    pub placement: crate::setting::PlacementSetting,
+    pub placement: crate::model::setting::PlacementSetting,
     /// Treatments, by name, in file order.
     pub treatments: IndexMap<String, TreatmentSpec>,
 }
@@ -257,8 +257,8 @@ pub struct Pipeline {
     pub novelty: NoveltyParams,
     /// The simulation setting (omitted from the serialised form when default, so that
     /// pipelines written before it existed keep their hash).
-    #[serde(default, skip_serializing_if = "crate::setting::is_default")]
-    pub setting: crate::setting::Setting,
+    #[serde(default, skip_serializing_if = "crate::model::setting::is_default")]
+    pub setting: crate::model::setting::Setting,
     /// Treatments in file order.
     pub treatments: Vec<Treatment>,
 }
@@ -290,8 +290,8 @@ pub struct RunSpec {
     /// Novelty parameters.
     pub novelty: NoveltyParams,
     /// The simulation setting (omitted when default).
-    #[serde(default, skip_serializing_if = "crate::setting::is_default")]
-    pub setting: crate::setting::Setting,
+    #[serde(default, skip_serializing_if = "crate::model::setting::is_default")]
+    pub setting: crate::model::setting::Setting,
     /// Software version.
     pub software: String,
 }
@@ -538,7 +538,7 @@ impl PipelineFile {
         if treatments.is_empty() {
             return Err(bad("treatments", "at least one treatment is needed".into()));
         }
-        let setting = crate::setting::Setting {
+        let setting = crate::model::setting::Setting {
             sensors: self.sensors,
             network: self.network,
             station: self.station,

@@ -135,7 +135,7 @@ impl Default for StationSetting {
     fn default() -> Self {
         StationSetting {
             rule: ChargeRule::HaltedOnStation,
-            charge_distance: crate::sim::STATION_RADIUS,
+            charge_distance: crate::model::world::STATION_RADIUS,
             delay: 0,
         }
     }
@@ -154,8 +154,8 @@ pub struct PlacementSetting {
 impl Default for PlacementSetting {
     fn default() -> Self {
         PlacementSetting {
-            margin: crate::sim::START_MARGIN,
-            separation: crate::sim::START_SEPARATION,
+            margin: crate::model::world::START_MARGIN,
+            separation: crate::model::world::START_SEPARATION,
         }
     }
 }

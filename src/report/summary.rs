@@ -38,7 +38,7 @@ use serde_json::json;
 
 use crate::characterise::Measure;
 use crate::evolve::generation_dir;
-use crate::pipeline::RunSpec;
+use crate::experiment::pipeline::RunSpec;
 use crate::report::load::{
     generations_present, read_batches, read_post, state_count_generation, u32s,
 };
@@ -52,12 +52,15 @@ pub const FORMAT: &str = "swarmtrace-run-summary/1";
 
 /// The golden digest files (`data/golden/*.b3`, name order), embedded at compile time.
 pub const GOLDEN_FILES: &[(&str, &[u8])] = &[
-    ("simulate.b3", include_bytes!("../data/golden/simulate.b3")),
+    (
+        "simulate.b3",
+        include_bytes!("../../data/golden/simulate.b3"),
+    ),
     (
         "smoke-paper.b3",
-        include_bytes!("../data/golden/smoke-paper.b3"),
+        include_bytes!("../../data/golden/smoke-paper.b3"),
     ),
-    ("smoke.b3", include_bytes!("../data/golden/smoke.b3")),
+    ("smoke.b3", include_bytes!("../../data/golden/smoke.b3")),
 ];
 
 /// The golden digest set: blake3 of the concatenation of [`GOLDEN_FILES`] in name order,

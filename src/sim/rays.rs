@@ -16,7 +16,7 @@
 //! The proximity recorded in the trace is 1 − k·1 cm / range (1 touching, 0 when no ray
 //! hits), so the authors' network input 2·k·1 cm / range − 1 is 1 − 2·proximity.
 
-use crate::task::SECTORS;
+use crate::model::task::SECTORS;
 
 /// Sampling step along a ray, m (Simbad's `distanceSteps`, 0.01f).
 pub const STEP: f64 = 0.01;

@@ -17,9 +17,9 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use serde::{Deserialize, Serialize};
 
-use crate::genome::{Genome, InitialDraw, LinkGene, NodeGene, NodeKind};
+use crate::controller::genome::{Genome, InitialDraw, LinkGene, NodeGene, NodeKind};
+use crate::model::task::Task;
 use crate::rng::{Purpose, Stream, stream};
-use crate::task::Task;
 
 pub mod neat4j;
 
@@ -1283,7 +1283,7 @@ pub fn reproduce(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::genome::FORMAT;
+    use crate::controller::genome::FORMAT;
 
     fn node(id: u32, kind: NodeKind, bias: f64) -> NodeGene {
         NodeGene {

@@ -11,18 +11,18 @@ use std::time::Instant;
 
 use anyhow::Result;
 
-use crate::characterise::command::{CharacteriseConfig, TraceInput, run as characterise_run};
+use crate::characterise::batch::{CharacteriseConfig, TraceInput, run as characterise_run};
 use crate::characterise::io::{ProjectedTrace, measure_columns};
 use crate::characterise::{
     AverageStateParams, Canonical, Measure, StateCountParams, StateCounts, sim_partials,
 };
+use crate::controller::genome::Genome;
+use crate::controller::network::Network;
 use crate::distance::{DistanceKind, state_count_matrix, vector_matrix};
-use crate::genome::Genome;
-use crate::network::Network;
+use crate::model::task::Task;
 use crate::rng::{Purpose, stream};
+use crate::sim::simulate::condition_seed;
 use crate::sim::simulate_network;
-use crate::simulate::condition_seed;
-use crate::task::Task;
 use crate::trace::{TraceBatch, TraceWriter, created_by};
 
 /// Arguments of `swarmtrace bench-characterise`.
@@ -35,7 +35,7 @@ pub struct BenchCharacteriseArgs {
     #[arg(long, default_value_t = 10)]
     pub sims: u32,
     /// Steps per simulation.
-    #[arg(long, default_value_t = crate::sim::DEFAULT_STEPS)]
+    #[arg(long, default_value_t = crate::model::world::DEFAULT_STEPS)]
     pub steps: u32,
     /// Repetitions of each timing (the best is reported).
     #[arg(long, default_value_t = 3)]
@@ -109,7 +109,7 @@ fn simulate_batches(task: Task, a: &BenchCharacteriseArgs) -> Vec<TraceBatch> {
             let mut b = TraceBatch::with_capacity(task, a.steps as usize * task.robots());
             simulate_network(
                 task,
-                &crate::setting::Setting::default(),
+                &crate::model::setting::Setting::default(),
                 &net,
                 condition_seed(7, k),
                 a.steps,

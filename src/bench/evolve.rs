@@ -4,12 +4,12 @@ use std::time::Instant;
 
 use anyhow::Result;
 
-use super::{Member, RunState, StageTimes};
 use crate::characterise::{Measure, StateCountParams};
-use crate::neat::{GenomeId, Individual, NeatParams, NeatState};
-use crate::novelty::{Archive, NoveltyParams};
-use crate::pipeline::{EvaluationParams, KeepTraces, RunSpec, Treatment};
-use crate::task::Task;
+use crate::evolve::neat::{GenomeId, Individual, NeatParams, NeatState};
+use crate::evolve::novelty::{Archive, NoveltyParams};
+use crate::evolve::{Member, RunState, StageTimes};
+use crate::experiment::pipeline::{EvaluationParams, KeepTraces, RunSpec, Treatment};
+use crate::model::task::Task;
 
 /// Arguments of `swarmtrace bench-evolve`.
 #[derive(Debug, clap::Args)]
@@ -21,7 +21,7 @@ pub struct BenchEvolveArgs {
     #[arg(long, default_value_t = 10)]
     pub sims: u32,
     /// Steps per simulation.
-    #[arg(long, default_value_t = crate::sim::DEFAULT_STEPS)]
+    #[arg(long, default_value_t = crate::model::world::DEFAULT_STEPS)]
     pub steps: u32,
 }
 
@@ -48,7 +48,7 @@ fn spec(a: &BenchEvolveArgs) -> RunSpec {
             ..NeatParams::default()
         },
         novelty: NoveltyParams::default(),
-        setting: crate::setting::Setting::default(),
+        setting: crate::model::setting::Setting::default(),
         software: crate::trace::created_by(),
     }
 }
@@ -104,11 +104,11 @@ pub fn run(a: BenchEvolveArgs) -> Result<()> {
         rayon::current_num_threads()
     );
     let robot_steps = a.population as u64 * a.sims as u64 * a.steps as u64 * 7;
-    let initial = crate::neat::initial_population(Task::Aggregation, &spec.neat, 1, 0);
+    let initial = crate::evolve::neat::initial_population(Task::Aggregation, &spec.neat, 1, 0);
     let grown: Vec<Individual> = (0..a.population)
         .map(|i| Individual {
             id: GenomeId(i),
-            genome: crate::bench::grown_genome(Task::Aggregation, i as u64 + 1, 10, 2),
+            genome: crate::bench::sim::grown_genome(Task::Aggregation, i as u64 + 1, 10, 2),
         })
         .collect();
     for (label, pop) in [
@@ -137,7 +137,7 @@ pub fn run(a: BenchEvolveArgs) -> Result<()> {
             manifest: Vec::new(),
         };
         let t = Instant::now();
-        let s = super::generation(&spec, &dir, &mut state)?;
+        let s = crate::evolve::generation(&spec, &dir, &mut state)?;
         report(label, &s.times, t.elapsed().as_secs_f64(), robot_steps);
         std::fs::remove_dir_all(&dir)?;
     }

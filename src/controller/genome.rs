@@ -19,8 +19,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::model::task::{N_OUTPUTS, Task};
 use crate::rng::{Purpose, stream};
-use crate::task::{N_OUTPUTS, Task};
 
 /// Format tag written in every genome file.
 pub const FORMAT: &str = "swarmtrace-genome/1";

@@ -22,8 +22,8 @@ use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 
+use crate::experiment::pipeline::Pipeline;
 use crate::experiment::{default_out, open_experiment, runs};
-use crate::pipeline::Pipeline;
 use crate::trace::created_by;
 
 /// Arguments of `swarmtrace slurm`.

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use crate::characterise::command::{CharacteriseArgs, CharacteriseConfig};
+use crate::characterise::batch::{CharacteriseArgs, CharacteriseConfig};
 use crate::trace::created_by;
 
 /// Arguments of `swarmtrace recharacterise`.
@@ -126,7 +126,7 @@ pub fn recharacterise(
         let action = if current(&cache, &chars_rel, &ck) {
             "skipped"
         } else {
-            crate::characterise::command::run(&CharacteriseConfig {
+            crate::characterise::batch::run(&CharacteriseConfig {
                 traces: trace.clone(),
                 measure: *cfg_measure,
                 out: out.join(&chars_rel),
@@ -147,7 +147,7 @@ pub fn recharacterise(
         let action = if current(&cache, &dist_rel, &dk) {
             "skipped"
         } else {
-            crate::distance::command::run(&out.join(&chars_rel), None, &out.join(&dist_rel))?;
+            crate::distance::batch::run(&out.join(&chars_rel), None, &out.join(&dist_rel))?;
             cache.outputs.insert(
                 dist_rel.clone(),
                 (dk.clone(), hash_bytes(&out.join(&dist_rel))?),

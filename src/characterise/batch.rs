@@ -17,7 +17,7 @@ use super::io::{
     CharMeta, CharWriter, CharacteriseError, ProjectedTrace, SourceInfo, check_output_path,
     file_blake3, measure_columns,
 };
-use super::{
+use crate::characterise::{
     AverageStateParams, Canonical, Characterisation, FilterStage, Measure, SimPartial,
     StateCountParams, merge_partials, sim_partials,
 };
@@ -65,10 +65,12 @@ impl CharacteriseArgs {
     /// refused rather than ignored.
     pub fn config(&self) -> Result<CharacteriseConfig, CharacteriseError> {
         let misuse = |flag: &'static str, measure: &'static str| {
-            Err(CharacteriseError::Param(super::ParamError::NotApplicable {
-                name: flag,
-                measure,
-            }))
+            Err(CharacteriseError::Param(
+                crate::characterise::ParamError::NotApplicable {
+                    name: flag,
+                    measure,
+                },
+            ))
         };
         let measure = match self.measure.as_str() {
             "state-count" => {
@@ -80,11 +82,13 @@ impl CharacteriseArgs {
                     None | Some("merged") => FilterStage::Merged,
                     Some("per-sim") => FilterStage::PerSim,
                     Some(_) => {
-                        return Err(CharacteriseError::Param(super::ParamError::Range {
-                            name: "filter-stage",
-                            value: self.filter_stage.clone().unwrap_or_default(),
-                            expected: "merged or per-sim",
-                        }));
+                        return Err(CharacteriseError::Param(
+                            crate::characterise::ParamError::Range {
+                                name: "filter-stage",
+                                value: self.filter_stage.clone().unwrap_or_default(),
+                                expected: "merged or per-sim",
+                            },
+                        ));
                     }
                 };
                 Measure::StateCount(StateCountParams {
@@ -117,11 +121,13 @@ impl CharacteriseArgs {
                 }
             }
             other => {
-                return Err(CharacteriseError::Param(super::ParamError::Range {
-                    name: "measure",
-                    value: other.to_string(),
-                    expected: "state-count, average-state or domain",
-                }));
+                return Err(CharacteriseError::Param(
+                    crate::characterise::ParamError::Range {
+                        name: "measure",
+                        value: other.to_string(),
+                        expected: "state-count, average-state or domain",
+                    },
+                ));
             }
         };
         measure.validate()?;

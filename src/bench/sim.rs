@@ -1,0 +1,543 @@
+//! `swarmtrace bench`: throughput of the simulator and the trace writer.
+//!
+//! Figures are robot-steps per second, measured in this process against each other, with
+//! the conditions printed alongside (threads, steps, genome shape).
+
+use std::time::Instant;
+
+use anyhow::Result;
+use rayon::prelude::*;
+
+use crate::controller::genome::{Genome, LinkGene, NodeGene, NodeKind};
+use crate::controller::network::Network;
+use crate::model::task::Task;
+use crate::rng::{Purpose, stream};
+use crate::sim::simulate::{SimulateConfig, condition_seed};
+use crate::sim::simulate_network;
+use crate::trace::{TraceBatch, TraceWriter};
+use parquet::file::properties::WriterProperties;
+
+/// Arguments of `swarmtrace bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// Simulations per measurement.
+    #[arg(long, default_value_t = 16)]
+    pub sims: u32,
+    /// Steps per simulation.
+    #[arg(long, default_value_t = crate::model::world::DEFAULT_STEPS)]
+    pub steps: u32,
+    /// Only this task (default: both).
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Only this genome shape: initial or grown (default: both).
+    #[arg(long)]
+    pub genome: Option<String>,
+    /// Skip the Parquet-writing figures.
+    #[arg(long)]
+    pub no_parquet: bool,
+    /// Runs per figure; the fastest is reported.
+    #[arg(long, default_value_t = 3)]
+    pub repeat: u32,
+    /// Also compare trace encodings (dictionary, byte-stream-split, ZSTD levels).
+    #[arg(long)]
+    pub encodings: bool,
+    /// Simulate in the setting of this pipeline file (default: the original setting);
+    /// e.g. pipelines/paper/resource-sharing.toml for the paper's ray sensors.
+    #[arg(long, value_name = "PIPELINE.toml")]
+    pub setting: Option<std::path::PathBuf>,
+    /// Also time the ray belts alone: the analytic readings against 1 cm marching.
+    #[arg(long)]
+    pub rays: bool,
+}
+
+/// Times the ray belts of the `rays` sensor model on random placements: every robot belt
+/// (16 rays) against one robot disc and every station belt (24 rays) against the station,
+/// analytic against marching, one thread; checks both give the same readings.
+fn bench_rays(repeat: u32) {
+    use crate::sim::rays::{Belt, belt_sectors, first_in_disc, march};
+    let mut rng = stream(5, Purpose::InitialConditions, &[7]);
+    // (robot centre, heading (cos, sin), the other robot's centre)
+    type Placement = ((f64, f64), (f64, f64), (f64, f64));
+    let worlds: Vec<Placement> = (0..20_000)
+        .map(|_| {
+            let c = (rng.uniform(0.5, 2.5), rng.uniform(0.5, 2.5));
+            let a = rng.uniform(0.0, std::f64::consts::TAU);
+            let o = (c.0 + rng.uniform(-0.3, 0.3), c.1 + rng.uniform(-0.3, 0.3));
+            (c, (a.cos(), a.sin()), o)
+        })
+        .collect();
+    let robot = Belt::new(
+        16,
+        crate::model::world::RADIUS,
+        crate::model::world::ROBOT_RANGE,
+    );
+    let station = Belt::new(
+        24,
+        crate::model::world::RAY_STATION_START,
+        crate::model::world::STATION_RANGE,
+    );
+    let st = crate::model::world::STATION;
+    let r = crate::model::world::RAY_STATION_RADIUS;
+    let run = |analytic: bool| {
+        let mut sum = 0.0;
+        for &(c, h, o) in &worlds {
+            let mut a = [0.0; 8];
+            let mut b = [0.0; 8];
+            if analytic {
+                belt_sectors(&robot, c, h, &mut a, |s, u| {
+                    first_in_disc(s, u, o, crate::model::world::RADIUS, robot.samples)
+                });
+                belt_sectors(&station, c, h, &mut b, |s, u| {
+                    first_in_disc(s, u, st, r, station.samples)
+                });
+            } else {
+                let rr = crate::model::world::RADIUS * crate::model::world::RADIUS;
+                belt_sectors(&robot, c, h, &mut a, |s, u| {
+                    march(s, u, robot.samples, |x, y| {
+                        (x - o.0).powi(2) + (y - o.1).powi(2) <= rr
+                    })
+                });
+                belt_sectors(&station, c, h, &mut b, |s, u| {
+                    march(s, u, station.samples, |x, y| {
+                        (x - st.0).powi(2) + (y - st.1).powi(2) <= r * r
+                    })
+                });
+            }
+            sum += a.iter().sum::<f64>() + b.iter().sum::<f64>();
+        }
+        sum
+    };
+    let time = |analytic: bool| {
+        let mut best = f64::INFINITY;
+        let mut sum = 0.0;
+        for _ in 0..repeat.max(1) {
+            let t = Instant::now();
+            sum = std::hint::black_box(run(analytic));
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        (best, sum)
+    };
+    let (ta, sa) = time(true);
+    let (tm, sm) = time(false);
+    let belts = 2.0 * worlds.len() as f64;
+    println!(
+        "
+ray belts ({} placements x (16-ray robot belt + 24-ray station belt), 1 thread, best of {repeat}):",
+        worlds.len()
+    );
+    println!("  analytic  {:>8.3} M belts/s", belts / ta / 1e6);
+    println!(
+        "  marching  {:>8.3} M belts/s (1 cm steps)",
+        belts / tm / 1e6
+    );
+    println!(
+        "  analytic / marching: {:.1}x; sum of readings {sa:.6} vs {sm:.6} ({})",
+        tm / ta,
+        if (sa - sm).abs() < 1e-9 {
+            "same"
+        } else {
+            "DIFFER"
+        }
+    );
+}
+
+/// The encoding variants compared by `bench --encodings`.
+fn encoding_variants(task: Task) -> Vec<(&'static str, WriterProperties)> {
+    use parquet::basic::{Compression, Encoding, ZstdLevel};
+    use parquet::file::properties::EnabledStatistics;
+    use parquet::schema::types::ColumnPath;
+    let zstd = |l| Compression::ZSTD(ZstdLevel::try_new(l).expect("zstd level"));
+    let base = || {
+        WriterProperties::builder()
+            .set_created_by(crate::trace::created_by())
+            .set_max_row_group_row_count(None)
+    };
+    let floats: Vec<ColumnPath> = crate::trace::schema(task)
+        .fields()
+        .iter()
+        .filter(|f| matches!(f.data_type(), arrow_schema::DataType::Float32))
+        .map(|f| ColumnPath::from(f.name().as_str()))
+        .collect();
+    let per_float = |mut b: parquet::file::properties::WriterPropertiesBuilder,
+                     dict: bool,
+                     enc: Option<Encoding>| {
+        for c in &floats {
+            b = b.set_column_dictionary_enabled(c.clone(), dict);
+            if let Some(e) = enc {
+                b = b.set_column_encoding(c.clone(), e);
+            }
+        }
+        b
+    };
+    vec![
+        (
+            "defaults (dictionary everywhere), zstd 1",
+            base().set_compression(zstd(1)).build(),
+        ),
+        (
+            "floats PLAIN, no dictionary, zstd 1",
+            per_float(
+                base().set_compression(zstd(1)),
+                false,
+                Some(Encoding::PLAIN),
+            )
+            .build(),
+        ),
+        (
+            "floats PLAIN, no dictionary, stats on ids only, ids dictionary, zstd 1",
+            chosen_with(task, |mut b| {
+                for id in crate::trace::ID_COLUMNS {
+                    b = b
+                        .set_column_dictionary_enabled(ColumnPath::from(id), true)
+                        .set_column_encoding(ColumnPath::from(id), Encoding::PLAIN);
+                }
+                b
+            }),
+        ),
+        (
+            "as above, ids DELTA_BINARY_PACKED, no dictionary (chosen)",
+            crate::trace::writer_properties(task, Vec::new()),
+        ),
+        (
+            "as chosen, zstd 3",
+            chosen_with(task, |b| b.set_compression(zstd(3))),
+        ),
+        (
+            "as chosen, floats BYTE_STREAM_SPLIT",
+            chosen_with(task, |mut b| {
+                for c in &floats {
+                    b = b.set_column_encoding(c.clone(), Encoding::BYTE_STREAM_SPLIT);
+                }
+                b
+            }),
+        ),
+        (
+            "as chosen, data pages of 4096 rows",
+            chosen_with(task, |b| b.set_data_page_row_count_limit(4096)),
+        ),
+        (
+            "as chosen, uncompressed",
+            chosen_with(task, |b| b.set_compression(Compression::UNCOMPRESSED)),
+        ),
+        (
+            "floats BYTE_STREAM_SPLIT, zstd 1",
+            per_float(
+                base().set_compression(zstd(1)),
+                false,
+                Some(Encoding::BYTE_STREAM_SPLIT),
+            )
+            .build(),
+        ),
+        (
+            "floats BYTE_STREAM_SPLIT, zstd 3",
+            per_float(
+                base().set_compression(zstd(3)),
+                false,
+                Some(Encoding::BYTE_STREAM_SPLIT),
+            )
+            .build(),
+        ),
+        (
+            "floats BYTE_STREAM_SPLIT, zstd 1, no statistics",
+            per_float(
+                base()
+                    .set_compression(zstd(1))
+                    .set_statistics_enabled(EnabledStatistics::None),
+                false,
+                Some(Encoding::BYTE_STREAM_SPLIT),
+            )
+            .build(),
+        ),
+        (
+            "floats BYTE_STREAM_SPLIT, uncompressed",
+            per_float(
+                base().set_compression(Compression::UNCOMPRESSED),
+                false,
+                Some(Encoding::BYTE_STREAM_SPLIT),
+            )
+            .build(),
+        ),
+    ]
+}
+
+/// The chosen trace properties with one change.
+fn chosen_with(
+    task: Task,
+    change: impl FnOnce(
+        parquet::file::properties::WriterPropertiesBuilder,
+    ) -> parquet::file::properties::WriterPropertiesBuilder,
+) -> WriterProperties {
+    change(crate::trace::writer_properties(task, Vec::new()).into_builder()).build()
+}
+
+/// Encodes the same simulated batches with each variant on one thread (best of
+/// `repeat`); prints rows/s of encoding alone and bytes per row.
+fn encodings(task: Task, sims: u32, steps: u32, repeat: u32, dir: &std::path::Path) -> Result<()> {
+    let net = Network::new(&Genome::random(task, 1));
+    let batches: Vec<TraceBatch> = (0..sims)
+        .into_par_iter()
+        .map(|k| {
+            let mut b = TraceBatch::with_capacity(task, steps as usize * task.robots());
+            simulate_network(
+                task,
+                &crate::model::setting::Setting::default(),
+                &net,
+                condition_seed(9, k),
+                steps,
+                (0, k),
+                &mut b,
+            );
+            b
+        })
+        .collect();
+    let rows: usize = batches.iter().map(TraceBatch::len).sum();
+    let pool1 = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    println!(
+        "\n{task}: encodings, {rows} rows, 1 thread, best of {repeat} (encoding and writing only)"
+    );
+    println!(
+        "  {:<64} {:>7.3} M rows/s",
+        "(copying the batches, subtracted from nothing)",
+        {
+            let t = Instant::now();
+            let c = std::hint::black_box(batches.clone());
+            let r = rows as f64 / t.elapsed().as_secs_f64() / 1e6;
+            drop(c);
+            r
+        }
+    );
+    for (name, props) in encoding_variants(task) {
+        let path = dir.join("enc.parquet");
+        let (mut secs, mut cpu, mut bytes) = (f64::INFINITY, f64::INFINITY, 0);
+        for _ in 0..repeat.max(1) {
+            let copies = batches.clone();
+            let (t, c) = (Instant::now(), process_cpu_seconds());
+            bytes = pool1.install(|| -> Result<u64> {
+                let mut w = TraceWriter::create_with(
+                    &path,
+                    task,
+                    &serde_json::json!({"task": task.name()}),
+                    props.clone(),
+                )?;
+                for b in copies {
+                    w.write(b)?;
+                }
+                Ok(w.finish()?)
+            })?;
+            secs = secs.min(t.elapsed().as_secs_f64());
+            cpu = cpu.min(process_cpu_seconds() - c);
+        }
+        println!(
+            "  {name:<64} {:>6.2} M rows/s wall {:>6.2} M per CPU-s {:>6.2} bytes/row",
+            rows as f64 / secs / 1e6,
+            rows as f64 / cpu / 1e6,
+            bytes as f64 / rows as f64
+        );
+    }
+    Ok(())
+}
+
+/// A grown genome: the initial genome plus `hidden` hidden nodes, each fed by
+/// `fan_in` inputs and feeding every output, one self link each and a few recurrent links
+/// from outputs back to hidden nodes. With hidden = 10 this is about 100 extra links.
+pub fn grown_genome(task: Task, seed: u64, hidden: u32, fan_in: u32) -> Genome {
+    let mut g = Genome::random(task, seed);
+    let mut rng = stream(seed, Purpose::Reproduction, &[u64::MAX]);
+    let n_in = task.n_inputs() as u32;
+    let mut innov = g.links.iter().map(|l| l.innovation).max().unwrap_or(0) + 1;
+    let mut link = |g: &mut Genome, source: u32, target: u32, w: f64| {
+        g.links.push(LinkGene {
+            innovation: innov,
+            source,
+            target,
+            weight: w,
+            enabled: true,
+        });
+        innov += 1;
+    };
+    for h in 0..hidden {
+        let id = n_in + 3 + h;
+        g.nodes.push(NodeGene {
+            id,
+            kind: NodeKind::Hidden,
+            bias: rng.uniform(-1.0, 1.0),
+            activation: None,
+        });
+        for k in 0..fan_in {
+            let src = (h * 7 + k * 3) % n_in;
+            link(&mut g, src, id, rng.uniform(-1.0, 1.0));
+        }
+        for o in 0..3 {
+            link(&mut g, id, n_in + o, rng.uniform(-1.0, 1.0));
+        }
+        link(&mut g, id, id, rng.uniform(-1.0, 1.0));
+        if h % 3 == 0 {
+            link(&mut g, n_in + (h % 3), id, rng.uniform(-1.0, 1.0));
+        }
+    }
+    g
+}
+
+/// CPU time of this process (all threads), seconds.
+pub fn process_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// Runs `f` `repeat` times, prints robot-steps per second of the shortest wall time and
+/// of the least process CPU time (the CPU figure is the per-core rate; the best of
+/// several runs is robust to other load on a shared machine), and returns the wall rate.
+fn measure(label: &str, robot_steps: u64, repeat: u32, mut f: impl FnMut()) -> f64 {
+    let mut best = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..repeat.max(1) {
+        let (t, c) = (Instant::now(), process_cpu_seconds());
+        f();
+        let (s, cpu) = (t.elapsed().as_secs_f64(), process_cpu_seconds() - c);
+        best = (best.0.min(s), best.1.min(cpu));
+    }
+    let (s, cpu) = best;
+    let rate = robot_steps as f64 / s;
+    println!(
+        "{label:<46} {:>7.3} M robot-steps/s wall ({s:.3} s), {:>7.3} M per CPU-second",
+        rate / 1e6,
+        robot_steps as f64 / cpu / 1e6
+    );
+    rate
+}
+
+/// Runs the benchmark and prints its figures.
+pub fn run(a: BenchArgs) -> Result<()> {
+    let tasks: Vec<Task> = match &a.task {
+        Some(t) => vec![crate::cli::parse_task(t)?],
+        None => Task::ALL.to_vec(),
+    };
+    let threads = rayon::current_num_threads();
+    let setting = match &a.setting {
+        Some(p) => crate::experiment::pipeline::Pipeline::read(p)?.setting,
+        None => crate::model::setting::Setting::default(),
+    };
+    println!(
+        "swarmtrace bench: {} sims x {} steps per figure, best of {}; rayon threads available: {threads}; setting {}",
+        a.sims,
+        a.steps,
+        a.repeat,
+        match &a.setting {
+            Some(p) => format!("of {} ({})", p.display(), serde_json::to_string(&setting)?),
+            None => "original (default)".into(),
+        }
+    );
+    if a.rays {
+        bench_rays(a.repeat);
+    }
+    for task in tasks {
+        let initial = Genome::random(task, 1);
+        let grown = grown_genome(task, 1, 10, 2);
+        println!(
+            "\n{task}: {} robots; initial genome {} links, grown genome {} hidden / {} links",
+            task.robots(),
+            initial.links.len(),
+            grown.nodes.len() - task.n_inputs() - 3,
+            grown.links.len()
+        );
+        let rs = a.sims as u64 * a.steps as u64 * task.robots() as u64;
+        for (name, g) in [("initial", &initial), ("grown", &grown)] {
+            if a.genome.as_deref().is_some_and(|only| only != name) {
+                continue;
+            }
+            let net = Network::new(g);
+            // Each worker records its simulations into one reused batch (cleared, so its
+            // buffers are not freed and faulted in again for every simulation).
+            let fresh = || TraceBatch::with_capacity(task, a.steps as usize * task.robots());
+            let one = |b: &mut TraceBatch, k: u32| {
+                b.clear();
+                simulate_network(
+                    task,
+                    &setting,
+                    &net,
+                    condition_seed(9, k),
+                    a.steps,
+                    (0, k),
+                    b,
+                );
+                std::hint::black_box(crate::sim::fitness::fitness(task, b));
+            };
+            let r1 = measure(
+                &format!("{name}: in memory, 1 thread"),
+                rs,
+                a.repeat,
+                || {
+                    let mut b = fresh();
+                    (0..a.sims).for_each(|k| one(&mut b, k))
+                },
+            );
+            let rn = measure(
+                &format!("{name}: in memory, {threads} threads"),
+                rs,
+                a.repeat,
+                || {
+                    let per_worker = a.sims.div_ceil(threads as u32).max(1) as usize;
+                    (0..a.sims)
+                        .into_par_iter()
+                        .with_min_len(per_worker)
+                        .for_each_init(fresh, one)
+                },
+            );
+            println!(
+                "{name}: parallel speed-up {:.2}x on {threads} threads",
+                rn / r1
+            );
+        }
+        if a.no_parquet {
+            continue;
+        }
+        let dir = std::env::temp_dir().join(format!("swarmtrace-bench-{}", std::process::id()));
+        std::fs::create_dir_all(&dir)?;
+        if a.encodings {
+            encodings(task, a.sims, a.steps, a.repeat, &dir)?;
+        }
+        let out = dir.join("bench.parquet");
+        let cfg = SimulateConfig {
+            task,
+            genome: initial.clone(),
+            genome_spec: "random:1".into(),
+            sims: a.sims,
+            seed: 9,
+            steps: a.steps,
+            setting,
+        };
+        let mut bytes = 0;
+        let pool1 = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+        measure(
+            "initial: written to Parquet, 1 thread",
+            rs,
+            a.repeat,
+            || {
+                bytes = pool1
+                    .install(|| crate::sim::simulate::run(&cfg, &out))
+                    .map(|r| r.bytes)
+                    .unwrap_or(0)
+            },
+        );
+        measure(
+            &format!("initial: written to Parquet, {threads} threads"),
+            rs,
+            a.repeat,
+            || {
+                bytes = crate::sim::simulate::run(&cfg, &out)
+                    .map(|r| r.bytes)
+                    .unwrap_or(0)
+            },
+        );
+        println!(
+            "initial: {bytes} bytes on disk, {:.2} bytes per robot-step",
+            bytes as f64 / rs as f64
+        );
+        std::fs::remove_dir_all(&dir)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,6 @@
+//! Exports for other tools: a trace as MCAP for Foxglove ([`mcap`]) and a genome as JSON or
+//! a Graphviz graph ([`genome`]). The top of the stage layer: reads traces, audits and
+//! genomes, and nothing imports it but the command line.
+
+pub mod genome;
+pub mod mcap;

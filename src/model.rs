@@ -1,0 +1,7 @@
+//! The base model: the tasks ([`task`]), the world's constants ([`world`]) and the
+//! simulation setting ([`setting`]). Imports nothing but [`crate::fmath`] and
+//! [`crate::rng`]; everything else builds on it.
+
+pub mod setting;
+pub mod task;
+pub mod world;
