@@ -302,6 +302,29 @@ impl AverageStateParams {
     }
 }
 
+/// A distance between characterisations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DistanceKind {
+    /// Bray-Curtis dissimilarity of state-count maps.
+    BrayCurtis,
+    /// Manhattan (L1) distance of vectors.
+    Manhattan,
+    /// Euclidean (L2) distance of vectors.
+    Euclidean,
+}
+
+impl DistanceKind {
+    /// The name used in file metadata.
+    pub fn name(self) -> &'static str {
+        match self {
+            DistanceKind::BrayCurtis => "bray-curtis",
+            DistanceKind::Manhattan => "manhattan",
+            DistanceKind::Euclidean => "euclidean",
+        }
+    }
+}
+
 /// A measure with its parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "measure", content = "params", rename_all = "kebab-case")]
@@ -343,8 +366,7 @@ impl Measure {
     }
 
     /// The distance paired with the measure (DESIGN section 6).
-    pub fn distance(&self) -> crate::distance::DistanceKind {
-        use crate::distance::DistanceKind;
+    pub fn distance(&self) -> DistanceKind {
         match self {
             Measure::StateCount(_) => DistanceKind::BrayCurtis,
             Measure::AverageState(_) => DistanceKind::Manhattan,

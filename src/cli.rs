@@ -5,7 +5,7 @@ pub mod evolve;
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 use crate::controller::genome::Genome;
@@ -92,9 +92,7 @@ pub struct SimulateArgs {
 
 /// Parses a task name, with an error listing the known ones.
 pub fn parse_task(name: &str) -> Result<Task> {
-    Task::from_name(name).with_context(|| {
-        format!("unknown task `{name}`: expected one of aggregation, resource-sharing")
-    })
+    name.parse().map_err(anyhow::Error::msg)
 }
 
 fn simulate_cmd(a: SimulateArgs) -> Result<()> {
@@ -126,18 +124,10 @@ fn simulate_cmd(a: SimulateArgs) -> Result<()> {
         report.bytes,
         report.bytes as f64 / report.rows.max(1) as f64
     );
-    if let Some(kb) = peak_rss_kb() {
+    if let Some(kb) = crate::bench::peak_rss_kb() {
         eprintln!("peak RSS {:.1} MB", kb as f64 / 1024.0);
     }
     Ok(())
-}
-
-/// Peak resident set size of this process in KiB (`VmHWM` of `/proc/self/status`), where
-/// the platform has it.
-pub fn peak_rss_kb() -> Option<u64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 /// Runs the command line; errors are returned for `main` to print.

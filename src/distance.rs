@@ -13,32 +13,11 @@
 pub mod batch;
 
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use crate::characterise::StateCounts;
 
-/// A distance between characterisations.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum DistanceKind {
-    /// Bray-Curtis dissimilarity of state-count maps.
-    BrayCurtis,
-    /// Manhattan (L1) distance of vectors.
-    Manhattan,
-    /// Euclidean (L2) distance of vectors.
-    Euclidean,
-}
-
-impl DistanceKind {
-    /// The name used in file metadata.
-    pub fn name(self) -> &'static str {
-        match self {
-            DistanceKind::BrayCurtis => "bray-curtis",
-            DistanceKind::Manhattan => "manhattan",
-            DistanceKind::Euclidean => "euclidean",
-        }
-    }
-}
+/// The distance paired with a measure (defined beside the measures, which name it).
+pub use crate::characterise::DistanceKind;
 
 /// Errors of the pure distance functions.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]

@@ -11,6 +11,7 @@
 pub mod neat;
 pub mod novelty;
 pub mod progress;
+pub mod spec;
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -37,7 +38,7 @@ use crate::controller::network::Network;
 use crate::distance::{self, DistanceKind};
 use crate::evolve::neat::{GenomeId, Individual, NeatState, Origin, SpeciesId};
 use crate::evolve::novelty::Archive;
-use crate::experiment::pipeline::RunSpec;
+use crate::evolve::spec::RunSpec;
 use crate::model::task::{Task, harmonic_mean};
 use crate::rng::{Purpose, stream};
 use crate::sim::{WorldParams, simulate_network};

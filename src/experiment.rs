@@ -21,8 +21,9 @@ use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+use crate::evolve::spec::RunSpec;
 use crate::evolve::{self, ManifestEntry};
-use crate::experiment::pipeline::{Pipeline, RunSpec};
+use crate::experiment::pipeline::Pipeline;
 use crate::model::task::Task;
 use crate::trace::created_by;
 
@@ -79,7 +80,7 @@ impl Only {
                             .with_context(|| format!("--only: run `{v}` is not a number"))?,
                     )
                 }
-                "task" => o.task = Some(crate::cli::parse_task(v)?),
+                "task" => o.task = Some(v.parse::<Task>().map_err(anyhow::Error::msg)?),
                 _ => bail!("--only `{s}`: unknown key `{k}` (expected treatment, run, task)"),
             }
         }

@@ -21,8 +21,9 @@ use serde_json::Value;
 
 use swarmtrace::characterise::StateCounts;
 use swarmtrace::controller::genome::Genome;
+use swarmtrace::evolve::spec::RunSpec;
 use swarmtrace::evolve::{self, GenerationSummary, Quiet, RunLock};
-use swarmtrace::experiment::pipeline::{Pipeline, RunSpec};
+use swarmtrace::experiment::pipeline::Pipeline;
 use swarmtrace::model::task::Task;
 use swarmtrace::trace::TraceReader;
 

@@ -64,7 +64,7 @@ fn b3(path: &Path) -> String {
         .to_string()
 }
 
-fn run(text: &str, dir: &Path) -> swarmtrace::experiment::pipeline::RunSpec {
+fn run(text: &str, dir: &Path) -> swarmtrace::evolve::spec::RunSpec {
     let spec = Pipeline::parse(text, Path::new("p.toml"))
         .unwrap()
         .run_spec(Task::Aggregation, "Fit", 0)

@@ -145,7 +145,7 @@ fn write_trace(
 /// Runs the benchmark and prints its figures.
 pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
     let tasks: Vec<Task> = match &a.task {
-        Some(t) => vec![crate::cli::parse_task(t)?],
+        Some(t) => vec![t.parse::<Task>().map_err(anyhow::Error::msg)?],
         None => Task::ALL.to_vec(),
     };
     let threads = rayon::current_num_threads();

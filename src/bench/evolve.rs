@@ -7,8 +7,8 @@ use anyhow::Result;
 use crate::characterise::{Measure, StateCountParams};
 use crate::evolve::neat::{GenomeId, Individual, NeatParams, NeatState};
 use crate::evolve::novelty::{Archive, NoveltyParams};
+use crate::evolve::spec::{EvaluationParams, KeepTraces, RunSpec, Treatment};
 use crate::evolve::{Member, RunState, StageTimes};
-use crate::experiment::pipeline::{EvaluationParams, KeepTraces, RunSpec, Treatment};
 use crate::model::task::Task;
 
 /// Arguments of `swarmtrace bench-evolve`.
@@ -141,7 +141,7 @@ pub fn run(a: BenchEvolveArgs) -> Result<()> {
         report(label, &s.times, t.elapsed().as_secs_f64(), robot_steps);
         std::fs::remove_dir_all(&dir)?;
     }
-    if let Some(kb) = crate::cli::peak_rss_kb() {
+    if let Some(kb) = crate::bench::peak_rss_kb() {
         println!("peak RSS {:.1} MB", kb as f64 / 1024.0);
     }
     Ok(())

@@ -413,7 +413,7 @@ fn measure(label: &str, robot_steps: u64, repeat: u32, mut f: impl FnMut()) -> f
 /// Runs the benchmark and prints its figures.
 pub fn run(a: BenchArgs) -> Result<()> {
     let tasks: Vec<Task> = match &a.task {
-        Some(t) => vec![crate::cli::parse_task(t)?],
+        Some(t) => vec![t.parse::<Task>().map_err(anyhow::Error::msg)?],
         None => Task::ALL.to_vec(),
     };
     let threads = rayon::current_num_threads();

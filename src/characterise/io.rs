@@ -28,7 +28,7 @@ use parquet::file::properties::WriterProperties;
 use serde::{Deserialize, Serialize};
 
 use super::{Characterisation, Measure, StateCounts};
-use crate::distance::DistanceKind;
+use crate::characterise::DistanceKind;
 use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::trace::{AtomicFile, ID_COLUMNS, TraceBatch, TraceError, created_by};
 

@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 
 use crate::evolve::progress::ConsoleProgress;
-use crate::experiment::pipeline::{Pipeline, RunSpec};
+use crate::evolve::spec::RunSpec;
+use crate::experiment::pipeline::Pipeline;
 
 /// Arguments of `swarmtrace evolve`.
 #[derive(Debug, clap::Args)]
@@ -43,7 +44,9 @@ pub fn resolve(
     run: u32,
 ) -> Result<RunSpec> {
     let task = match task {
-        Some(t) => crate::cli::parse_task(t)?,
+        Some(t) => t
+            .parse::<crate::model::task::Task>()
+            .map_err(anyhow::Error::msg)?,
         None if pipeline.tasks.len() == 1 => pipeline.tasks[0].task,
         None => anyhow::bail!(
             "pipeline `{}` has several tasks ({}): pass --task",

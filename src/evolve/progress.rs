@@ -5,7 +5,7 @@ use std::io::IsTerminal;
 use std::time::Instant;
 
 use super::{GenerationSummary, Progress};
-use crate::experiment::pipeline::RunSpec;
+use crate::evolve::spec::RunSpec;
 
 /// Progress on stderr: a bar on a terminal, one plain line per generation otherwise.
 pub struct ConsoleProgress {

@@ -35,6 +35,7 @@ use serde::{Deserialize, Serialize};
 use crate::characterise::{AverageStateParams, FilterStage, Measure, StateCountParams};
 use crate::evolve::neat::NeatParams;
 use crate::evolve::novelty::NoveltyParams;
+use crate::evolve::spec::{EvaluationParams, KeepTraces, RunSpec, Treatment};
 use crate::model::task::Task;
 
 /// Errors reading a pipeline file; each names the file and the key (and, for syntax
@@ -69,55 +70,6 @@ pub enum PipelineError {
     },
 }
 
-/// Which traces of the evaluated population a run keeps.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(try_from = "String", into = "String")]
-pub enum KeepTraces {
-    /// None (post-evaluation traces of champions are always kept).
-    None,
-    /// Every generation's.
-    All,
-    /// Those of generations divisible by N.
-    Every(u32),
-}
-
-impl KeepTraces {
-    /// Whether generation `g`'s traces are kept.
-    pub fn keeps(self, g: u32) -> bool {
-        match self {
-            KeepTraces::None => false,
-            KeepTraces::All => true,
-            KeepTraces::Every(n) => g.is_multiple_of(n),
-        }
-    }
-}
-
-impl TryFrom<String> for KeepTraces {
-    type Error = String;
-    fn try_from(s: String) -> Result<Self, String> {
-        match s.as_str() {
-            "none" => Ok(KeepTraces::None),
-            "all" => Ok(KeepTraces::All),
-            _ => s
-                .strip_prefix("every:")
-                .and_then(|n| n.parse::<u32>().ok())
-                .filter(|&n| n > 0)
-                .map(KeepTraces::Every)
-                .ok_or_else(|| format!("traces = `{s}`: expected none, all or every:N with N ≥ 1")),
-        }
-    }
-}
-
-impl From<KeepTraces> for String {
-    fn from(k: KeepTraces) -> String {
-        match k {
-            KeepTraces::None => "none".into(),
-            KeepTraces::All => "all".into(),
-            KeepTraces::Every(n) => format!("every:{n}"),
-        }
-    }
-}
-
 /// Per-task settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -138,29 +90,6 @@ pub struct TaskPlan {
     pub generations: u32,
     /// Control steps per simulation.
     pub steps: u32,
-}
-
-/// Evaluation protocol (DESIGN section 9).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EvaluationParams {
-    /// Simulations per individual, on conditions shared by the generation. Default 10.
-    pub sims: u32,
-    /// Control steps per simulation (0.1 s each). Default 2500.
-    pub steps: u32,
-    /// Post-evaluation simulations of each generation's best, on fixed conditions.
-    /// Default 50.
-    pub post_sims: u32,
-}
-
-impl Default for EvaluationParams {
-    fn default() -> Self {
-        EvaluationParams {
-            sims: 10,
-            steps: crate::model::world::DEFAULT_STEPS,
-            post_sims: 50,
-        }
-    }
 }
 
 /// One treatment as written in the file.
@@ -227,15 +156,6 @@ fn keep_none() -> KeepTraces {
     KeepTraces::None
 }
 
-/// A treatment, resolved.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Treatment {
-    /// Its name.
-    pub name: String,
-    /// Its measure, or `None` for fitness-only.
-    pub measure: Option<Measure>,
-}
-
 /// A validated pipeline.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Pipeline {
@@ -261,52 +181,6 @@ pub struct Pipeline {
     pub setting: crate::model::setting::Setting,
     /// Treatments in file order.
     pub treatments: Vec<Treatment>,
-}
-
-/// Everything that determines one run (task × treatment × run index); its hash
-/// identifies the run directory's owner.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RunSpec {
-    /// Experiment name.
-    pub experiment: String,
-    /// Hash of the whole validated pipeline.
-    pub pipeline_hash: String,
-    /// Task.
-    pub task: Task,
-    /// Generations.
-    pub generations: u32,
-    /// Treatment.
-    pub treatment: Treatment,
-    /// Run index.
-    pub run: u32,
-    /// Experiment seed.
-    pub seed: u64,
-    /// Traces kept.
-    pub traces: KeepTraces,
-    /// Evaluation protocol.
-    pub evaluation: EvaluationParams,
-    /// NEAT parameters.
-    pub neat: NeatParams,
-    /// Novelty parameters.
-    pub novelty: NoveltyParams,
-    /// The simulation setting (omitted when default).
-    #[serde(default, skip_serializing_if = "crate::model::setting::is_default")]
-    pub setting: crate::model::setting::Setting,
-    /// Software version.
-    pub software: String,
-}
-
-impl RunSpec {
-    /// blake3 of the canonical JSON of the spec.
-    pub fn hash(&self) -> String {
-        blake3::hash(
-            serde_json::to_string(self)
-                .expect("spec serialises")
-                .as_bytes(),
-        )
-        .to_hex()
-        .to_string()
-    }
 }
 
 impl Pipeline {

@@ -118,6 +118,17 @@ impl Task {
     }
 }
 
+impl std::str::FromStr for Task {
+    type Err = String;
+
+    /// A task by name; the error lists the names.
+    fn from_str(name: &str) -> Result<Task, String> {
+        Task::from_name(name).ok_or_else(|| {
+            format!("unknown task `{name}`: expected one of aggregation, resource-sharing")
+        })
+    }
+}
+
 impl std::fmt::Display for Task {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())

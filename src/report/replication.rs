@@ -222,7 +222,7 @@ fn load_one(
     rel: &str,
     pipeline: &Pipeline,
     hash: &str,
-    spec: &crate::experiment::pipeline::RunSpec,
+    spec: &crate::evolve::spec::RunSpec,
 ) -> Result<(Option<SummaryFile>, RunData), ReportError> {
     let path = dir.join(rel);
     let mut run = RunData {

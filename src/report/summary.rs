@@ -38,7 +38,7 @@ use serde_json::json;
 
 use crate::characterise::Measure;
 use crate::evolve::generation_dir;
-use crate::experiment::pipeline::RunSpec;
+use crate::evolve::spec::RunSpec;
 use crate::report::load::{
     generations_present, read_batches, read_post, state_count_generation, u32s,
 };
