@@ -3,6 +3,7 @@
 //! with the timing and memory helpers they share. A face, like [`crate::cli`]: nothing in
 //! the library imports it.
 
+pub mod audit;
 pub mod characterise;
 pub mod evolve;
 pub mod sim;

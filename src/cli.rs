@@ -1,7 +1,17 @@
 //! The command line: plain `Args` structs of what the user typed (clap), each turned into
 //! a validated stage configuration before any work starts.
 
+pub mod audit;
+pub mod characterise;
+pub mod distance;
 pub mod evolve;
+pub mod genome;
+pub mod mcap;
+pub mod recharacterise;
+pub mod report;
+pub mod run;
+pub mod slurm;
+pub mod summarise;
 
 use std::path::PathBuf;
 
@@ -27,21 +37,21 @@ pub enum Command {
     /// Simulate one genome on a task and write the trace to Parquet.
     Simulate(SimulateArgs),
     /// Run every (task, treatment, run) of a pipeline into an experiment directory.
-    Run(crate::experiment::RunArgs),
+    Run(crate::cli::run::RunArgs),
     /// Recompute characterisations and distances over a run's kept traces (no simulation).
-    Recharacterise(crate::experiment::recharacterise::RecharacteriseArgs),
+    Recharacterise(crate::cli::recharacterise::RecharacteriseArgs),
     /// Re-hash every artefact of an experiment (and optionally replay simulations).
-    Verify(crate::experiment::VerifyArgs),
+    Verify(crate::cli::run::VerifyArgs),
     /// Write (and with --submit, submit) a Slurm job array running a pipeline on a cluster.
-    Slurm(crate::experiment::slurm::SlurmArgs),
+    Slurm(crate::cli::slurm::SlurmArgs),
     /// Write an experiment's report (index.html with figures, tests, tables; CSV files), or a
     /// replication's from its run summaries (SVG, CSV, Markdown tables).
-    Report(crate::report::ReportArgs),
+    Report(crate::cli::report::ReportArgs),
     /// Summarise one run directory: one row per generation (fitness, post-evaluation,
     /// novelty, archive, species, state counts) with its provenance, as Parquet.
-    Summarise(crate::report::summary::SummariseArgs),
+    Summarise(crate::cli::summarise::SummariseArgs),
     /// Genome tools: `genome export FILE --format json|dot`.
-    Genome(crate::export::genome::GenomeArgs),
+    Genome(crate::cli::genome::GenomeArgs),
     /// Evolve one run of one treatment of a pipeline (NEAT with novelty search).
     Evolve(crate::cli::evolve::EvolveArgs),
     /// Time one paper-scale evolution generation by stage.
@@ -49,18 +59,18 @@ pub enum Command {
     /// Measure simulator and trace-writer throughput (prints figures and conditions).
     Bench(crate::bench::sim::BenchArgs),
     /// Characterise every individual of a trace: state-count, average-state or domain.
-    Characterise(crate::characterise::batch::CharacteriseArgs),
+    Characterise(crate::cli::characterise::CharacteriseArgs),
     /// Distance matrix between characterisations (and a second file, e.g. an archive).
-    Distances(crate::distance::batch::DistancesArgs),
+    Distances(crate::cli::distance::DistancesArgs),
     /// Measure characterisation and distance throughput (prints figures and conditions).
     BenchCharacterise(crate::bench::characterise::BenchCharacteriseArgs),
     /// Check a trace file or every trace of a run directory: schema, ranges, ids, physics,
     /// energy, fitness, and (--replay) re-simulation bit for bit.
-    Audit(crate::audit::AuditArgs),
+    Audit(crate::cli::audit::AuditArgs),
     /// Measure audit throughput (robot-steps per second on one core, reading included).
-    BenchAudit(crate::audit::BenchAuditArgs),
+    BenchAudit(crate::bench::audit::BenchAuditArgs),
     /// Export one simulation of a trace as MCAP for Foxglove (3D scene and plots).
-    ExportMcap(crate::export::mcap::ExportMcapArgs),
+    ExportMcap(crate::cli::mcap::ExportMcapArgs),
 }
 
 /// Arguments of `swarmtrace simulate`.
@@ -135,21 +145,21 @@ pub fn run(args: Args) -> Result<()> {
     match args.command {
         Command::Simulate(a) => simulate_cmd(a),
         Command::Evolve(a) => crate::cli::evolve::cli(a),
-        Command::Run(a) => crate::experiment::run_cli(a),
-        Command::Recharacterise(a) => crate::experiment::recharacterise::cli(a),
-        Command::Verify(a) => crate::experiment::verify_cli(a),
-        Command::Slurm(a) => crate::experiment::slurm::cli(a),
-        Command::Report(a) => crate::report::cli(a),
-        Command::Summarise(a) => crate::report::summary::cli(a),
-        Command::Genome(a) => crate::export::genome::cli(a),
+        Command::Run(a) => crate::cli::run::run_cli(a),
+        Command::Recharacterise(a) => crate::cli::recharacterise::cli(a),
+        Command::Verify(a) => crate::cli::run::verify_cli(a),
+        Command::Slurm(a) => crate::cli::slurm::cli(a),
+        Command::Report(a) => crate::cli::report::cli(a),
+        Command::Summarise(a) => crate::cli::summarise::cli(a),
+        Command::Genome(a) => crate::cli::genome::cli(a),
         Command::BenchEvolve(a) => crate::bench::evolve::run(a),
         Command::Bench(a) => crate::bench::sim::run(a),
-        Command::Characterise(a) => crate::characterise::batch::cli(a),
-        Command::Distances(a) => crate::distance::batch::cli(a),
+        Command::Characterise(a) => crate::cli::characterise::cli(a),
+        Command::Distances(a) => crate::cli::distance::cli(a),
         Command::BenchCharacterise(a) => crate::bench::characterise::run(a),
-        Command::Audit(a) => crate::audit::cli(a),
-        Command::BenchAudit(a) => crate::audit::bench_cli(a),
-        Command::ExportMcap(a) => crate::export::mcap::cli(a),
+        Command::Audit(a) => crate::cli::audit::cli(a),
+        Command::BenchAudit(a) => crate::bench::audit::bench_cli(a),
+        Command::ExportMcap(a) => crate::cli::mcap::cli(a),
     }
 }
 

@@ -10,7 +10,6 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use anyhow::Result;
 use arrow_array::{ArrayRef, Float64Array, RecordBatch, UInt32Array};
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
@@ -69,21 +68,6 @@ pub enum DistanceError {
     /// Creating or renaming the output failed.
     #[error(transparent)]
     Output(#[from] TraceError),
-}
-
-/// Arguments of `swarmtrace distances`.
-#[derive(Debug, clap::Args)]
-pub struct DistancesArgs {
-    /// Characterisation file (the matrix rows, and the first columns).
-    #[arg(long)]
-    pub chars: PathBuf,
-    /// A second characterisation file of the same measure (further columns, e.g. an
-    /// archive).
-    #[arg(long)]
-    pub against: Option<PathBuf>,
-    /// Output Parquet file.
-    #[arg(long)]
-    pub out: PathBuf,
 }
 
 /// The file metadata of a distances file (JSON under [`META_KEY`]).
@@ -287,20 +271,4 @@ fn write(
     drop(handle);
     file.commit()?;
     Ok(bytes)
-}
-
-/// `swarmtrace distances`: run and print a summary.
-pub fn cli(a: DistancesArgs) -> Result<()> {
-    let t = std::time::Instant::now();
-    let r = run(&a.chars, a.against.as_deref(), &a.out)?;
-    eprintln!(
-        "{} distances: {} × {} matrix in {:.3} s; wrote {} ({} bytes)",
-        r.distance.name(),
-        r.rows,
-        r.cols,
-        t.elapsed().as_secs_f64(),
-        a.out.display(),
-        r.bytes
-    );
-    Ok(())
 }

@@ -10,33 +10,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use crate::characterise::batch::{CharacteriseArgs, CharacteriseConfig};
+use crate::characterise::batch::CharacteriseConfig;
 use crate::trace::created_by;
-
-/// Arguments of `swarmtrace recharacterise`.
-#[derive(Debug, clap::Args)]
-pub struct RecharacteriseArgs {
-    /// A run directory (as written by `evolve` or `run`) with kept traces.
-    pub run_dir: PathBuf,
-    /// The measure: state-count, average-state or domain.
-    #[arg(long)]
-    pub measure: String,
-    /// State count: discretisation levels K, 2..=255 [default: 3].
-    #[arg(long)]
-    pub k: Option<u32>,
-    /// State count: filter threshold T in [0, 1) [default: 0.01].
-    #[arg(long)]
-    pub filter: Option<f64>,
-    /// State count: where the filter applies, merged or per-sim [default: merged].
-    #[arg(long)]
-    pub filter_stage: Option<String>,
-    /// Average state: number of time windows W, dividing the steps [default: 10].
-    #[arg(long)]
-    pub windows: Option<u32>,
-    /// Output directory (one gen-NNNN/ per generation with kept traces).
-    #[arg(long)]
-    pub out: PathBuf,
-}
 
 /// One line of the stage log.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -173,29 +148,4 @@ pub fn recharacterise(
         }
     }
     Ok(records)
-}
-
-/// `swarmtrace recharacterise`.
-pub fn cli(a: RecharacteriseArgs) -> Result<()> {
-    let cfg = CharacteriseArgs {
-        traces: a.run_dir.join("unused"),
-        measure: a.measure.clone(),
-        k: a.k,
-        filter: a.filter,
-        filter_stage: a.filter_stage.clone(),
-        windows: a.windows,
-        out: std::env::temp_dir().join("swarmtrace-recharacterise.parquet"),
-    }
-    .config()?;
-    let recs = recharacterise(&a.run_dir, &cfg.measure, &a.out)?;
-    for r in &recs {
-        println!("{:<12} {:<8} {}", r.stage, r.action, r.output);
-    }
-    let ran = recs.iter().filter(|r| r.action == "ran").count();
-    eprintln!(
-        "{}: {ran} output(s) computed, {} current; no simulation run",
-        a.out.display(),
-        recs.len() - ran
-    );
-    Ok(())
 }

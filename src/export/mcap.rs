@@ -20,7 +20,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::io::Cursor;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use serde_json::json;
@@ -406,45 +406,4 @@ pub fn values_schema(task: Task) -> String {
         "properties": props,
     })
     .to_string()
-}
-
-/// Arguments of `swarmtrace export-mcap`.
-#[derive(Debug, clap::Args)]
-pub struct ExportMcapArgs {
-    /// The trace file.
-    pub trace: PathBuf,
-    /// The individual (its id in the trace's `individual` column; 0 for `simulate` traces).
-    #[arg(long, default_value_t = 0)]
-    pub individual: u32,
-    /// The simulation index.
-    #[arg(long, default_value_t = 0)]
-    pub sim: u32,
-    /// The MCAP file to write.
-    #[arg(long)]
-    pub out: PathBuf,
-}
-
-/// `swarmtrace export-mcap`.
-pub fn cli(a: ExportMcapArgs) -> Result<()> {
-    let out: &Path = &a.out;
-    if out.is_dir() {
-        bail!(
-            "--out {}: is a directory, expected a .mcap file path",
-            out.display()
-        );
-    }
-    let r = export(&ExportConfig {
-        trace: a.trace.clone(),
-        individual: a.individual,
-        sim: a.sim,
-        out: a.out.clone(),
-    })?;
-    eprintln!(
-        "wrote {} ({} steps, {} messages, {} bytes)",
-        a.out.display(),
-        r.steps,
-        r.messages,
-        r.bytes
-    );
-    Ok(())
 }

@@ -1,0 +1,39 @@
+//! `swarmtrace summarise RUN_DIR --out FILE`: a run's summary ([`crate::report::summary`]).
+
+use crate::report::summary::*;
+use std::path::PathBuf;
+
+/// Arguments of `swarmtrace summarise`.
+#[derive(Debug, clap::Args)]
+pub struct SummariseArgs {
+    /// The run directory (`DIR/<task>/<treatment>/run-<i>` of `swarmtrace run`, or the
+    /// `--out` of `swarmtrace evolve`).
+    pub run_dir: PathBuf,
+    /// Output Parquet file (its directory is created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Summarise an incomplete run up to its first missing generation instead of refusing.
+    #[arg(long)]
+    pub partial: bool,
+}
+
+/// `swarmtrace summarise`.
+pub fn cli(a: SummariseArgs) -> anyhow::Result<()> {
+    let s = summarise(&a.run_dir, a.partial)?;
+    write(&s, &a.out)?;
+    eprintln!(
+        "{}: {} generation(s) of {} {}/{} run {}{}",
+        a.out.display(),
+        s.rows.len(),
+        s.metadata["experiment"].as_str().unwrap_or("?"),
+        s.metadata["task"].as_str().unwrap_or("?"),
+        s.metadata["treatment"].as_str().unwrap_or("?"),
+        s.metadata["run"],
+        if s.metadata["complete"] == true {
+            ""
+        } else {
+            " (partial)"
+        }
+    );
+    Ok(())
+}
