@@ -446,32 +446,23 @@ pub fn post_schema() -> Schema {
     ])
 }
 
-/// An exclusive lock on a run directory (`.lock`, flock), released when dropped or when
-/// the process dies.
+/// An exclusive lock on a run directory (its `.lock`, [`crate::store::DirLock`]), released
+/// when dropped or when the process dies.
 pub struct RunLock {
-    _file: File,
+    _lock: crate::store::DirLock,
 }
 
 impl RunLock {
     /// Takes the lock or says who holds it.
     pub fn take(dir: &Path) -> Result<RunLock, EvolveError> {
-        use std::os::fd::AsRawFd;
-        let path = dir.join(".lock");
-        let file = std::fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&path)
-            .map_err(io_err(&path))?;
-        // SAFETY: flock on a descriptor we own.
-        let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
-        if r != 0 {
-            return Err(EvolveError::RunDir {
+        match crate::store::DirLock::try_take(dir) {
+            Ok(Some(lock)) => Ok(RunLock { _lock: lock }),
+            Ok(None) => Err(EvolveError::RunDir {
                 path: dir.to_path_buf(),
                 what: "another swarmtrace process is writing this run directory (lock held)".into(),
-            });
+            }),
+            Err(e) => Err(io_err(&dir.join(".lock"))(e)),
         }
-        Ok(RunLock { _file: file })
     }
 }
 
@@ -488,11 +479,7 @@ impl Progress for Quiet {
 }
 
 fn hash_file(path: &Path) -> Result<(String, u64), EvolveError> {
-    let bytes = std::fs::read(path).map_err(io_err(path))?;
-    Ok((
-        blake3::hash(&bytes).to_hex().to_string(),
-        bytes.len() as u64,
-    ))
+    crate::store::hash_file(path).map_err(io_err(path))
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> Result<(), EvolveError> {

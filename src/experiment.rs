@@ -184,56 +184,22 @@ fn is_creators_temp(name: &str) -> bool {
     name.starts_with(".experiment.json.") || name.starts_with(".pipeline.toml.")
 }
 
-/// Writes `text` to `path` through a temporary file and a rename.
+/// Writes `text` to `path` atomically ([`crate::store::write_atomic`]).
 pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
     write_atomic_bytes(path, text.as_bytes())
 }
 
-/// A complete temporary file next to `path`, named uniquely per process and call, so that
-/// concurrent writers of one path never share a temporary file.
-fn write_temp(path: &Path, bytes: &[u8]) -> Result<PathBuf> {
-    use std::io::Write;
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static NEXT: AtomicU64 = AtomicU64::new(0);
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(
-        ".{name}.{}-{}.partial",
-        std::process::id(),
-        NEXT.fetch_add(1, Ordering::Relaxed)
-    ));
-    let mut h = std::fs::File::create(&tmp).with_context(|| format!("{}", tmp.display()))?;
-    let written = h.write_all(bytes).and_then(|()| h.sync_all());
-    if let Err(e) = written {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e).with_context(|| format!("{}", tmp.display()));
-    }
-    Ok(tmp)
-}
-
 fn write_atomic_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = write_temp(path, bytes)?;
-    std::fs::rename(&tmp, path)
-        .inspect_err(|_| {
-            let _ = std::fs::remove_file(&tmp);
-        })
-        .with_context(|| format!("{}", path.display()))
+    crate::store::write_atomic(path, bytes).with_context(|| format!("{}", path.display()))
 }
 
 /// Creates `path` with `bytes` unless it exists (then leaves it alone): complete or absent
-/// for every reader, and exactly one of several concurrent creators writes it.
+/// for every reader, and exactly one of several concurrent creators writes it
+/// ([`crate::store::create_new`]).
 fn create_new_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = write_temp(path, bytes)?;
-    let linked = std::fs::hard_link(&tmp, path);
-    let _ = std::fs::remove_file(&tmp);
-    match linked {
-        Err(e) if e.kind() != std::io::ErrorKind::AlreadyExists => {
-            Err(e).with_context(|| format!("{}", path.display()))
-        }
-        _ => Ok(()),
-    }
+    crate::store::create_new(path, bytes)
+        .map(|_| ())
+        .with_context(|| format!("{}", path.display()))
 }
 
 /// Runs every selected (task, treatment, run) not yet complete, resuming partial ones,

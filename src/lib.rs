@@ -22,4 +22,5 @@ pub mod model;
 pub mod report;
 pub mod rng;
 pub mod sim;
+pub mod store;
 pub mod trace;

@@ -97,19 +97,12 @@ pub fn default_out(dir: &Path) -> PathBuf {
 }
 
 fn write_file(path: &Path, text: &str) -> Result<(), ReportError> {
-    let io = |source| ReportError::Io {
+    // A name unique to the writer: concurrent `run --only` tasks (a Slurm array) may write
+    // the same report at once; each renames its own complete file into place.
+    crate::store::write_atomic(path, text.as_bytes()).map_err(|source| ReportError::Io {
         path: path.to_path_buf(),
         source,
-    };
-    // A name unique to this process: concurrent `run --only` tasks (a Slurm array) may
-    // write the same report at once; each renames its own complete file into place.
-    let tmp = path.with_extension(format!(
-        "{}.{}.partial",
-        path.extension().and_then(|e| e.to_str()).unwrap_or(""),
-        std::process::id()
-    ));
-    std::fs::write(&tmp, text).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    })
 }
 
 /// Reads the experiment in `dir` and writes its report into `out` (created if needed):

@@ -244,65 +244,31 @@ pub fn writer_properties(task: Task, kv: Vec<KeyValue>) -> WriterProperties {
     b.build()
 }
 
-/// A file written to a temporary name beside its destination and renamed into place on
-/// [`AtomicFile::commit`]; dropped uncommitted, the temporary file is removed.
+/// A file written beside its destination and renamed into place
+/// ([`crate::store::AtomicFile`], with errors naming the destination): the one atomic
+/// write of every artefact writer. Commit with [`AtomicFile::commit`]; dropped
+/// uncommitted, the temporary file is removed. Two writers of one path write two
+/// temporary files; the last rename wins with a complete file.
 #[derive(Debug)]
-pub struct AtomicFile {
-    tmp: PathBuf,
-    dest: PathBuf,
-    committed: bool,
-}
+pub struct AtomicFile(crate::store::AtomicFile);
 
 impl AtomicFile {
-    /// Creates the temporary file for `dest`.
+    /// Creates the temporary file for `dest` and a handle to write it through.
     pub fn create(dest: &Path) -> Result<(Self, File), TraceError> {
-        Self::create_with_suffix(dest, "partial")
-    }
-
-    /// As [`AtomicFile::create`], with a temporary name unique to this process
-    /// (`.NAME.PID.partial`), so that two processes writing the same destination at once
-    /// never share a temporary file; the last rename wins.
-    pub fn create_unique(dest: &Path) -> Result<(Self, File), TraceError> {
-        Self::create_with_suffix(dest, &format!("{}.partial", std::process::id()))
-    }
-
-    /// The temporary file `.NAME.SUFFIX` beside `dest`.
-    fn create_with_suffix(dest: &Path, suffix: &str) -> Result<(Self, File), TraceError> {
-        let name = dest
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let tmp = dest.with_file_name(format!(".{name}.{suffix}"));
-        let file = File::create(&tmp).map_err(|source| TraceError::Io {
+        let io = |source| TraceError::Io {
             path: dest.to_path_buf(),
             source,
-        })?;
-        Ok((
-            AtomicFile {
-                tmp,
-                dest: dest.to_path_buf(),
-                committed: false,
-            },
-            file,
-        ))
+        };
+        let (f, h) = crate::store::AtomicFile::create(dest).map_err(io)?;
+        Ok((AtomicFile(f), h))
     }
 
-    /// Renames the temporary file into place.
-    pub fn commit(mut self) -> Result<(), TraceError> {
-        std::fs::rename(&self.tmp, &self.dest).map_err(|source| TraceError::Io {
-            path: self.dest.clone(),
-            source,
-        })?;
-        self.committed = true;
-        Ok(())
-    }
-}
-
-impl Drop for AtomicFile {
-    fn drop(&mut self) {
-        if !self.committed {
-            let _ = std::fs::remove_file(&self.tmp);
-        }
+    /// Flushes the temporary file to disk and renames it into place.
+    pub fn commit(self) -> Result<(), TraceError> {
+        let dest = self.0.dest().to_path_buf();
+        self.0
+            .commit()
+            .map_err(|source| TraceError::Io { path: dest, source })
     }
 }
 

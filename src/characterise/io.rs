@@ -137,17 +137,7 @@ pub fn check_output_path(out: &Path) -> Result<(), CharacteriseError> {
 
 /// blake3 hash (hex) of a file's bytes.
 pub fn file_blake3(path: &Path) -> Result<String, CharacteriseError> {
-    let mut f = File::open(path).map_err(io_err(path))?;
-    let mut h = blake3::Hasher::new();
-    let mut buf = vec![0u8; 1 << 20];
-    loop {
-        let n = f.read(&mut buf).map_err(io_err(path))?;
-        if n == 0 {
-            break;
-        }
-        h.update(&buf[..n]);
-    }
-    Ok(h.finalize().to_hex().to_string())
+    Ok(crate::store::hash_file(path).map_err(io_err(path))?.0)
 }
 
 /// The trace columns a measure reads.

@@ -33,11 +33,9 @@ struct Cache {
 }
 
 fn hash_bytes(path: &Path) -> Result<String> {
-    Ok(
-        blake3::hash(&std::fs::read(path).with_context(|| format!("{}", path.display()))?)
-            .to_hex()
-            .to_string(),
-    )
+    Ok(crate::store::hash_file(path)
+        .with_context(|| format!("{}", path.display()))?
+        .0)
 }
 
 /// Runs the recomputation; returns the stage records of this invocation.

@@ -460,7 +460,7 @@ pub fn write(summary: &Summary, out: &Path) -> Result<(), SummaryError> {
     ];
     let schema = Arc::new(summary_schema());
     let rb = RecordBatch::try_new(schema.clone(), cols).map_err(|e| werr(e.to_string()))?;
-    let (file, handle) = AtomicFile::create_unique(out).map_err(|e| werr(e.to_string()))?;
+    let (file, handle) = AtomicFile::create(out).map_err(|e| werr(e.to_string()))?;
     let kv = vec![KeyValue::new(
         META_KEY.to_string(),
         summary.metadata.to_string(),
