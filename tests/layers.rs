@@ -34,7 +34,6 @@ const ANYHOW_DEBT: &[&str] = &[
     "experiment.rs",
     "experiment/recharacterise.rs",
     "experiment/slurm.rs",
-    "export/mcap.rs",
 ];
 
 fn layer_of(module: &str) -> Option<usize> {

@@ -22,12 +22,41 @@ use std::fmt::Write as _;
 use std::io::Cursor;
 use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
 use serde_json::json;
 
 use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::model::world::{ARENA, RADIUS, STATION, STATION_RADIUS};
-use crate::trace::{TraceBatch, TraceReader, created_by};
+use crate::trace::{TraceBatch, TraceError, TraceReader, created_by};
+
+/// Errors of the MCAP export; each names the file at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// The trace is unreadable.
+    #[error(transparent)]
+    Trace(#[from] TraceError),
+    /// The trace does not hold what was asked for, or its metadata is malformed.
+    #[error("{path}: {what}")]
+    Invalid {
+        /// The trace.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+    /// A file operation failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// Path at fault.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// The MCAP writer failed.
+    #[error("writing MCAP: {0}")]
+    Mcap(#[from] mcap::McapError),
+}
+
+/// A [`Result`] with an [`ExportError`].
+pub type Result<T, E = ExportError> = std::result::Result<T, E>;
 
 /// The official `foxglove.SceneUpdate` JSON schema (from the `@foxglove/schemas` package,
 /// version 2.1.0).
@@ -74,30 +103,32 @@ pub struct ExportReport {
 
 /// Exports one simulation of a trace as MCAP.
 pub fn export(cfg: &ExportConfig) -> Result<ExportReport> {
+    let invalid = |what: String| ExportError::Invalid {
+        path: cfg.trace.clone(),
+        what,
+    };
     let reader = TraceReader::open(&cfg.trace)?;
     let task = reader.task();
     let md = reader.metadata().clone();
     let sims = md["sims"]
         .as_u64()
-        .context("trace metadata has no `sims`")? as usize;
+        .ok_or_else(|| invalid("trace metadata has no `sims`".into()))? as usize;
     let individuals: Vec<u32> = match md.get("individuals") {
-        Some(v) => serde_json::from_value(v.clone()).context("trace metadata `individuals`")?,
+        Some(v) => serde_json::from_value(v.clone())
+            .map_err(|e| invalid(format!("trace metadata `individuals`: {e}")))?,
         None => vec![0],
     };
     let Some(i) = individuals.iter().position(|&v| v == cfg.individual) else {
-        bail!(
-            "{}: no individual {} (the trace holds {:?})",
-            cfg.trace.display(),
-            cfg.individual,
-            individuals
-        );
+        return Err(invalid(format!(
+            "no individual {} (the trace holds {:?})",
+            cfg.individual, individuals
+        )));
     };
     if cfg.sim as usize >= sims {
-        bail!(
-            "{}: no simulation {} (the trace has {sims} per individual)",
-            cfg.trace.display(),
+        return Err(invalid(format!(
+            "no simulation {} (the trace has {sims} per individual)",
             cfg.sim
-        );
+        )));
     }
     let rg = i * sims + cfg.sim as usize;
     let batch = reader.read_row_group(rg)?;
@@ -107,14 +138,15 @@ pub fn export(cfg: &ExportConfig) -> Result<ExportReport> {
         || batch.individual.iter().any(|&v| v != cfg.individual)
         || batch.sim.iter().any(|&v| v != cfg.sim)
     {
-        bail!(
-            "{}: row group {rg} does not hold individual {} simulation {} (run `swarmtrace audit` on it)",
-            cfg.trace.display(),
-            cfg.individual,
-            cfg.sim
-        );
+        return Err(invalid(format!(
+            "row group {rg} does not hold individual {} simulation {} (run `swarmtrace audit` on it)",
+            cfg.individual, cfg.sim
+        )));
     }
-    let trace_bytes = std::fs::read(&cfg.trace).with_context(|| cfg.trace.display().to_string())?;
+    let trace_bytes = std::fs::read(&cfg.trace).map_err(|source| ExportError::Io {
+        path: cfg.trace.clone(),
+        source,
+    })?;
     let fitness = crate::audit::recorded_fitness(&cfg.trace)
         .ok()
         .and_then(|v| v.get(rg).copied());
@@ -147,9 +179,10 @@ pub fn export(cfg: &ExportConfig) -> Result<ExportReport> {
     {
         use std::io::Write;
         let (file, mut h) = crate::trace::AtomicFile::create(&cfg.out)?;
-        h.write_all(&bytes)
-            .and_then(|()| h.sync_all())
-            .with_context(|| cfg.out.display().to_string())?;
+        h.write_all(&bytes).map_err(|source| ExportError::Io {
+            path: cfg.out.clone(),
+            source,
+        })?;
         drop(h);
         file.commit()?;
     }
