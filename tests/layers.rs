@@ -32,7 +32,6 @@ const LAYERS: &[(&str, &[&str])] = &[
 const ANYHOW_DEBT: &[&str] = &[
     "audit.rs",
     "experiment.rs",
-    "experiment/recharacterise.rs",
     "experiment/slurm.rs",
 ];
 

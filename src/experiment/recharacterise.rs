@@ -7,7 +7,6 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::characterise::batch::CharacteriseConfig;
@@ -32,10 +31,52 @@ struct Cache {
     outputs: BTreeMap<String, (String, String)>,
 }
 
+/// Errors of the recomputation; each names the directory or file at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum RecharacteriseError {
+    /// The run directory cannot be recharacterised.
+    #[error("{dir}: {what}")]
+    Run {
+        /// The run directory.
+        dir: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+    /// A file operation failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// Path at fault.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// The stage cache is malformed.
+    #[error("{path}: unreadable cache: {source}")]
+    Cache {
+        /// `cache.json`.
+        path: PathBuf,
+        /// The parse error.
+        source: serde_json::Error,
+    },
+    /// The characterisation pass failed.
+    #[error(transparent)]
+    Characterise(#[from] crate::characterise::io::CharacteriseError),
+    /// The distance pass failed.
+    #[error(transparent)]
+    Distance(#[from] crate::distance::batch::DistanceError),
+}
+
+type Result<T, E = RecharacteriseError> = std::result::Result<T, E>;
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RecharacteriseError + '_ {
+    move |source| RecharacteriseError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
 fn hash_bytes(path: &Path) -> Result<String> {
-    Ok(crate::store::hash_file(path)
-        .with_context(|| format!("{}", path.display()))?
-        .0)
+    Ok(crate::store::hash_file(path).map_err(io_err(path))?.0)
 }
 
 /// Runs the recomputation; returns the stage records of this invocation.
@@ -45,9 +86,13 @@ pub fn recharacterise(
     out: &Path,
 ) -> Result<Vec<StageRecord>> {
     if !run_dir.join("run.json").exists() {
-        bail!("{}: not a run directory (no run.json)", run_dir.display());
+        return Err(RecharacteriseError::Run {
+            dir: run_dir.to_path_buf(),
+            what: "not a run directory (no run.json)".into(),
+        });
     }
-    let mut gens: Vec<PathBuf> = std::fs::read_dir(run_dir)?
+    let mut gens: Vec<PathBuf> = std::fs::read_dir(run_dir)
+        .map_err(io_err(run_dir))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
             p.file_name()
@@ -58,16 +103,20 @@ pub fn recharacterise(
         .collect();
     gens.sort();
     if gens.is_empty() {
-        bail!(
-            "{}: no generation kept its traces (pipeline `traces` = none?); nothing to recharacterise",
-            run_dir.display()
-        );
+        return Err(RecharacteriseError::Run {
+            dir: run_dir.to_path_buf(),
+            what: "no generation kept its traces (pipeline `traces` = none?); nothing to \
+                   recharacterise"
+                .into(),
+        });
     }
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::create_dir_all(out).map_err(io_err(out))?;
     let cache_path = out.join("cache.json");
     let mut cache: Cache = match std::fs::read_to_string(&cache_path) {
-        Ok(t) => serde_json::from_str(&t)
-            .with_context(|| format!("{}: unreadable cache", cache_path.display()))?,
+        Ok(t) => serde_json::from_str(&t).map_err(|source| RecharacteriseError::Cache {
+            path: cache_path.clone(),
+            source,
+        })?,
         Err(_) => Cache::default(),
     };
     let params =
@@ -81,7 +130,7 @@ pub fn recharacterise(
             .to_string_lossy()
             .into_owned();
         let od = out.join(&name);
-        std::fs::create_dir_all(&od)?;
+        std::fs::create_dir_all(&od).map_err(io_err(&od))?;
         let trace = g.join("traces.parquet");
         let chars_rel = format!("{name}/characterisations.parquet");
         let dist_rel = format!("{name}/distances.parquet");
@@ -134,15 +183,19 @@ pub fn recharacterise(
             key: dk,
         });
     }
-    crate::experiment::write_atomic(&cache_path, &(serde_json::to_string_pretty(&cache)? + "\n"))?;
+    let text = serde_json::to_string_pretty(&cache).expect("the cache serialises") + "\n";
+    crate::store::write_atomic(&cache_path, text.as_bytes()).map_err(io_err(&cache_path))?;
     {
         use std::io::Write;
+        let log = out.join("stage-log.jsonl");
         let mut f = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
-            .open(out.join("stage-log.jsonl"))?;
+            .open(&log)
+            .map_err(io_err(&log))?;
         for r in &records {
-            writeln!(f, "{}", serde_json::to_string(r)?)?;
+            let line = serde_json::to_string(r).expect("a stage record serialises");
+            writeln!(f, "{line}").map_err(io_err(&log))?;
         }
     }
     Ok(records)
