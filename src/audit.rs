@@ -17,6 +17,9 @@
 //! The checks are single passes over the column slices of each row group, so that
 //! auditing runs at several million robot-steps per second on one core, reading included
 //! (`swarmtrace bench-audit`).
+//!
+//! Stage layer: imports the simulator and [`crate::evolve`] (for the genomes of
+//! `--replay`). Must not write any file.
 
 use std::collections::HashMap;
 use std::fs::File;

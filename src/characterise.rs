@@ -29,6 +29,9 @@
 //! measures return an [`InputError`] rather than panic on any other input. Values are not
 //! checked for being finite here (the simulator only writes finite values); the
 //! `characterise` command checks them when it reads a file.
+//!
+//! Stage layer: imports [`crate::sim`] and below. Must not compute distances (that is
+//! [`crate::distance`]) or simulate.
 
 pub mod batch;
 

@@ -1,5 +1,8 @@
 //! The command line: plain `Args` structs of what the user typed (clap), each turned into
 //! a validated stage configuration before any work starts.
+//!
+//! Face: the only module (with [`crate::bench`]) that uses clap and anyhow; nothing imports
+//! it.
 
 pub mod audit;
 pub mod characterise;

@@ -9,6 +9,8 @@
 //!
 //! [`matrix`] computes every cell independently (in parallel with rayon), so the matrix
 //! does not depend on the thread count.
+//!
+//! Stage layer: imports [`crate::characterise`] and below. Must not read traces.
 
 pub mod batch;
 

@@ -7,6 +7,9 @@
 //! `manifest.json` (every artefact with its kind, path and blake3 hash). A run killed at
 //! any moment resumes from `state.json`; everything is derived from seeded streams, so
 //! the resumed run's files are byte-identical to an uninterrupted run's.
+//!
+//! Stage layer: imports the simulator, characterisations and distances. Must not know about
+//! pipelines, experiments or reports.
 
 pub mod neat;
 pub mod novelty;

@@ -10,6 +10,9 @@
 //! DIR/manifest.json              every artefact: path, kind, stage, blake3, bytes, run, generation
 //! DIR/stage-log.jsonl            what each `run` did (ran, resumed or skipped), not hashed
 //! ```
+//!
+//! Stage layer: imports [`crate::evolve`] and below. Must not write reports (the `run`
+//! command in [`crate::cli`] does).
 
 pub mod pipeline;
 pub mod recharacterise;

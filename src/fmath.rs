@@ -2,6 +2,9 @@
 //! machine (the platform's libm may pick different code paths by CPU). Each is within a
 //! few ulp of the correctly rounded value over the range the simulator uses; the tests
 //! compare them against the platform's functions.
+//!
+//! Base layer: imports nothing of the crate. Must not call the platform's `sin`, `cos`,
+//! `exp` or `atan2`.
 
 /// Rounds to the nearest integer (ties to even) with the 1.5·2^52 trick; exact for
 /// |x| < 2^51, and a plain addition (no libm call on baseline x86-64).

@@ -8,6 +8,8 @@
 //! experiment is reported for what it holds, and the page names the incomplete runs.
 //!
 //! [`genome_export`] writes a genome as JSON or as a Graphviz graph of its network.
+//!
+//! Stage layer: imports [`crate::experiment`] and below; reads artefacts, never simulates.
 
 pub mod analysis;
 pub mod csv;

@@ -5,6 +5,9 @@
 //! each other, of the thread count and of the order in which work is scheduled. Uniform
 //! floats are built from raw `u64` words here, not by a library's distribution code, so the
 //! values cannot change with a dependency's version.
+//!
+//! Base layer: imports nothing of the crate. Owns every seed derivation; nothing else may
+//! create a random stream.
 
 use rand_chacha::ChaCha8Rng;
 use rand_core::{Rng, SeedableRng};

@@ -5,6 +5,9 @@
 //! [`World::step`] reads every robot's sensors at the current pose, asks the controller
 //! for its effectors, records the trace row of the step, then moves the robots in index
 //! order (and updates energy).
+//!
+//! Stage layer, the lowest stage: imports the base and data layers only. Must not
+//! characterise, evolve or write anything but traces through [`crate::trace`].
 
 pub mod fitness;
 pub mod rays;

@@ -3,6 +3,9 @@
 //!
 //! One row per (individual, sim, step, robot), ordered by those keys. The schema is
 //! described in `schemas/trace.json`; `tests/schema.rs` checks this module against it.
+//!
+//! Data layer: imports only the base and [`crate::store`]. Must not simulate or
+//! characterise.
 
 use std::collections::BTreeMap;
 use std::fs::File;
