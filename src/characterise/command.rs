@@ -241,7 +241,10 @@ impl TraceInput {
         let groups = trace.num_row_groups();
         let window = rayon::current_num_threads().clamp(1, groups);
         let mut batches: Vec<TraceBatch> = (0..window)
-            .map(|_| TraceBatch::with_capacity(task, trace.row_group_rows(0) as usize))
+            .map(|_| {
+                let rows = usize::try_from(trace.row_group_rows(0)).unwrap_or(usize::MAX);
+                TraceBatch::with_capacity(task, rows.min(super::io::ROWS_HINT))
+            })
             .collect();
         let mut current: Vec<SimPartial> = Vec::new();
         let mut last: Option<(u32, u32)> = None;

@@ -172,6 +172,11 @@ pub fn measure_columns(task: Task, measure: &Measure) -> Vec<&'static str> {
     cols
 }
 
+/// The most rows a batch is allocated for before any is decoded (a row group's row count
+/// comes from the file's footer; a trace's row groups hold one simulation, some thousands
+/// of rows).
+pub const ROWS_HINT: usize = 1 << 20;
+
 /// A trace opened for reading selected columns, row group by row group, from any thread.
 ///
 /// The footer is parsed once; each [`ProjectedTrace::read_row_group`] opens its own file
@@ -180,6 +185,8 @@ pub struct ProjectedTrace {
     path: PathBuf,
     task: Task,
     meta: ArrowReaderMetadata,
+    /// The file's size, which bounds what its footer may claim.
+    file_len: u64,
     /// The columns read, with their leaf index in the Parquet schema.
     columns: Vec<(&'static str, usize)>,
 }
@@ -193,6 +200,7 @@ impl ProjectedTrace {
         columns: &[&'static str],
     ) -> Result<Self, CharacteriseError> {
         let file = File::open(path).map_err(io_err(path))?;
+        let file_len = file.metadata().map_err(io_err(path))?.len();
         let meta = ArrowReaderMetadata::load(&file, ArrowReaderOptions::new())
             .map_err(|e| parquet_err(path, e))?;
         let schema = meta.parquet_schema();
@@ -210,6 +218,7 @@ impl ProjectedTrace {
             path: path.to_path_buf(),
             task,
             meta,
+            file_len,
             columns: leaves,
         })
     }
@@ -264,7 +273,7 @@ impl ProjectedTrace {
         .map_err(perr)?;
         out.clear();
         if out.sensors.len() != self.task.n_inputs() {
-            *out = TraceBatch::with_capacity(self.task, rows);
+            *out = TraceBatch::with_capacity(self.task, rows.min(ROWS_HINT));
         }
         let schema = meta.file_metadata().schema_descr();
         let mut ints: Vec<i32> = Vec::new();
@@ -288,6 +297,13 @@ impl ProjectedTrace {
             let chunk = rg.column(leaf);
             let column = if matches!(chunk.compression(), parquet::basic::Compression::ZSTD(_)) {
                 let (start, len) = chunk.byte_range();
+                if start.checked_add(len).is_none_or(|end| end > self.file_len) {
+                    return Err(serr(format!(
+                        "column `{name}`: its chunk ({len} bytes at {start}) runs past the end \
+                         of the {}-byte file",
+                        self.file_len
+                    )));
+                }
                 let mut data =
                     vec![0u8; usize::try_from(len).map_err(|_| serr("chunk size".into()))?];
                 let mut f: &File = file.as_ref();
@@ -300,7 +316,10 @@ impl ProjectedTrace {
                 parquet::column::reader::get_column_reader(
                     schema.column(leaf),
                     // Values of these columns take at most 4 bytes, levels 4 more.
-                    Box::new(super::pages::ZstdPages::new(data, 8 * rows + (64 << 10))),
+                    Box::new(super::pages::ZstdPages::new(
+                        data,
+                        rows.saturating_mul(8).saturating_add(64 << 10),
+                    )),
                 )
             } else {
                 reader.get_column_reader(leaf).map_err(perr)?
@@ -648,6 +667,16 @@ pub struct CharFile {
     pub blake3: String,
 }
 
+/// Whether a column of type `found` holds what `expected` describes: the same type, where
+/// a list's item field may have any name and nullability (pyarrow and DuckDB name it
+/// `element`, Polars and arrow-rs `item`; null items are refused when the rows are read).
+fn same_column_type(found: &DataType, expected: &DataType) -> bool {
+    match (found, expected) {
+        (DataType::List(a), DataType::List(b)) => a.data_type() == b.data_type(),
+        (a, b) => a == b,
+    }
+}
+
 /// Reads and validates a characterisation file: schema, metadata, row order (by
 /// individual, then strictly increasing state), finite positive counts, vector lengths.
 pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError> {
@@ -656,8 +685,13 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
         what,
     };
     let file = File::open(path).map_err(io_err(path))?;
-    let builder =
-        ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| parquet_err(path, e))?;
+    // The Arrow types come from the Parquet schema, not from a writer's embedded Arrow
+    // schema: a list column reads as a list whoever wrote it (Polars embeds large lists).
+    let builder = ParquetRecordBatchReaderBuilder::try_new_with_options(
+        file,
+        ArrowReaderOptions::new().with_skip_arrow_metadata(true),
+    )
+    .map_err(|e| parquet_err(path, e))?;
     let raw = builder
         .metadata()
         .file_metadata()
@@ -697,7 +731,7 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
                 meta.measure.name()
             ))
         })?;
-        if g.data_type() != f.data_type() {
+        if !same_column_type(g.data_type(), f.data_type()) {
             return Err(schema_err(format!(
                 "column `{}` has type {}, expected {}",
                 f.name(),
