@@ -456,7 +456,13 @@ pub fn verify(dir: &Path) -> Result<(usize, Vec<Mismatch>)> {
         .with_context(|| format!("{}: malformed artefact list", mpath.display()))?;
     let mut bad = Vec::new();
     for a in &arts {
-        let path = dir.join(&a.path);
+        let Some(path) = artefact_path(dir, &a.path) else {
+            bad.push(Mismatch {
+                path: a.path.clone(),
+                what: "is not a relative path inside the experiment directory".into(),
+            });
+            continue;
+        };
         match std::fs::read(&path) {
             Err(e) => bad.push(Mismatch {
                 path: a.path.clone(),
@@ -479,6 +485,18 @@ pub fn verify(dir: &Path) -> Result<(usize, Vec<Mismatch>)> {
         }
     }
     Ok((arts.len(), bad))
+}
+
+/// `dir/rel` when `rel`, a path from a manifest, names something inside `dir` (relative,
+/// without `..`), so that a manifest cannot make `verify` or `replay` read other files.
+fn artefact_path(dir: &Path, rel: &str) -> Option<PathBuf> {
+    use std::path::Component;
+    let rel = Path::new(rel);
+    (!rel.as_os_str().is_empty()
+        && rel
+            .components()
+            .all(|c| matches!(c, Component::Normal(_) | Component::CurDir)))
+    .then(|| dir.join(rel))
 }
 
 /// Default experiment directory of a pipeline: `out/<name>`.
@@ -543,25 +561,35 @@ pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
     if traces.is_empty() {
         bail!("{}: the manifest lists no traces to replay", dir.display());
     }
-    let seed = u64::from_str_radix(
-        &m["pipeline_hash"].as_str().unwrap_or("0")
-            [..16.min(m["pipeline_hash"].as_str().unwrap_or("0").len())],
-        16,
-    )
-    .unwrap_or(0);
+    // The sampling seed: the pipeline hash's first 16 hex digits (0 when it has none).
+    let hash = m["pipeline_hash"].as_str().unwrap_or("0");
+    let seed = hash
+        .get(..16.min(hash.len()))
+        .and_then(|h| u64::from_str_radix(h, 16).ok())
+        .unwrap_or(0);
     let mut rng = stream(seed, Purpose::Replay, &[]);
     let mut out = Vec::new();
     for _ in 0..n {
         let a = traces[rng.below(traces.len() as u64) as usize];
-        let path = dir.join(&a.path);
+        let path = artefact_path(dir, &a.path).with_context(|| {
+            format!(
+                "{}: artefact `{}` is not a relative path inside the experiment directory",
+                dir.display(),
+                a.path
+            )
+        })?;
         let reader = crate::trace::TraceReader::open(&path)?;
         let rg = rng.below(reader.num_row_groups().max(1) as u64) as usize;
         let md = reader.metadata().clone();
         let task = reader.task();
-        let sims = md["sims"].as_u64().context("trace metadata has no sims")? as usize;
+        let sims = md["sims"]
+            .as_u64()
+            .filter(|&s| s > 0)
+            .context("trace metadata has no sims")? as usize;
         let steps = md["steps"]
             .as_u64()
-            .context("trace metadata has no steps")? as u32;
+            .and_then(|s| u32::try_from(s).ok())
+            .context("trace metadata has no steps")?;
         let (i, k) = (rg / sims, rg % sims);
         let ind = md["individuals"][i]
             .as_u64()
