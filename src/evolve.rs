@@ -522,7 +522,7 @@ pub fn generation_dir(g: u32) -> String {
 }
 
 /// Opens (or creates) a run directory for `spec` and returns the state to continue from.
-fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunState, EvolveError> {
+pub(crate) fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunState, EvolveError> {
     let run_json = dir.join("run.json");
     let spec_hash = spec.hash();
     let bad = |what: String| EvolveError::RunDir {
@@ -570,6 +570,12 @@ fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunState, Evolve
             .map_err(|e| bad(format!("state.json is unreadable: {e}")))?;
         if s.spec_hash != spec_hash {
             return Err(bad("state.json belongs to another run".into()));
+        }
+        // The population is evaluated next: each genome must make a network of the task.
+        for m in &s.population {
+            m.genome
+                .validate(spec.task, &format!("state.json population member {}", m.id))
+                .map_err(|e| bad(format!("state.json is unreadable: {e}")))?;
         }
         s
     } else {
