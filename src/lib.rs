@@ -17,6 +17,7 @@ pub mod distance;
 pub mod evolve;
 pub mod experiment;
 pub mod fmath;
+pub mod fuzz_targets;
 pub mod genome;
 pub mod mcap_export;
 pub mod neat;
