@@ -91,11 +91,32 @@ impl<'a> Thrift<'a> {
     }
 
     fn skip_bytes(&mut self, n: usize) -> Result<()> {
-        if self.pos + n > self.b.len() {
+        if n > self.b.len() - self.pos {
             return Err(err("page header runs past the column chunk"));
         }
         self.pos += n;
         Ok(())
+    }
+
+    /// Refuses a collection of `n` elements that cannot fit in the bytes left (each element
+    /// takes at least one byte), before skipping element by element.
+    fn check_count(&self, n: u64) -> Result<()> {
+        if n > (self.b.len() - self.pos) as u64 {
+            return Err(err(format!(
+                "page header: a collection of {n} elements runs past the column chunk"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Skips an element of a list, set or map: a boolean takes a byte there (unlike a
+    /// boolean field, whose value is in its field header).
+    fn skip_element(&mut self, t: u8, depth: u32) -> Result<()> {
+        if t == 1 || t == 2 {
+            self.skip_bytes(1)
+        } else {
+            self.skip(t, depth)
+        }
     }
 
     /// Skips a value of compact type `t` (`depth` guards against hostile nesting).
@@ -115,26 +136,24 @@ impl<'a> Thrift<'a> {
             9 | 10 => {
                 let h = self.byte()?;
                 let n = match h >> 4 {
-                    15 => self.varint()? as usize,
-                    n => n as usize,
+                    15 => self.varint()?,
+                    n => n as u64,
                 };
+                self.check_count(n)?;
                 let et = h & 0x0f;
                 for _ in 0..n {
-                    if et == 1 || et == 2 {
-                        self.skip_bytes(1)?;
-                    } else {
-                        self.skip(et, depth + 1)?;
-                    }
+                    self.skip_element(et, depth + 1)?;
                 }
                 Ok(())
             }
             11 => {
-                let n = self.varint()? as usize;
+                let n = self.varint()?;
+                self.check_count(n)?;
                 if n > 0 {
                     let kv = self.byte()?;
                     for _ in 0..n {
-                        self.skip(kv >> 4, depth + 1)?;
-                        self.skip(kv & 0x0f, depth + 1)?;
+                        self.skip_element(kv >> 4, depth + 1)?;
+                        self.skip_element(kv & 0x0f, depth + 1)?;
                     }
                 }
                 Ok(())
@@ -466,5 +485,30 @@ mod tests {
         assert_eq!(p.pos, b.len());
         let mut truncated = Thrift { b: &b[..5], pos: 0 };
         assert!(truncated.strukt(0, |_, _, _| Ok(false)).is_err());
+    }
+
+    /// Found by the `trace_pages` fuzz target: a header field holding a map of 71 million
+    /// boolean pairs (whose elements the skipper took for zero-byte boolean fields) kept
+    /// the reader looping for seconds; booleans in collections take a byte, and a
+    /// collection longer than the bytes left is refused at once.
+    #[test]
+    fn collections_longer_than_the_chunk_are_refused_at_once() {
+        // {1: i32 0, 2: i32 -337, 3: i32 -17, 5: bool, 12: map<bool, bool> (4 194 294 pairs)}
+        let b = [
+            0x15, 0x00, 0x15, 0xa0, 0x05, 0x15, 0x21, 0x21, 0x7b, 0xf6, 0xff, 0xff, 0x01, 0x21,
+        ];
+        let mut p = Thrift { b: &b, pos: 0 };
+        let e = p.strukt(0, |_, _, _| Ok(false)).unwrap_err();
+        assert!(e.to_string().contains("runs past the column chunk"), "{e}");
+        let slow =
+            include_bytes!("../../tests/fuzz/corpus/trace_pages/slow-thrift-map-of-booleans.bin");
+        let t = std::time::Instant::now();
+        assert!(
+            ZstdPages::new(slow.to_vec(), 1 << 20)
+                .next()
+                .unwrap()
+                .is_err()
+        );
+        assert!(t.elapsed().as_secs_f64() < 1.0);
     }
 }
