@@ -18,6 +18,7 @@ pub mod evolve;
 pub mod experiment;
 pub mod export;
 pub mod fmath;
+pub mod fuzz_targets;
 pub mod model;
 pub mod report;
 pub mod rng;

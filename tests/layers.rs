@@ -23,7 +23,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "export",
         ],
     ),
-    ("faces", &["bench", "cli"]),
+    ("faces", &["bench", "cli", "fuzz_targets"]),
 ];
 
 /// Library files that still return `anyhow` errors instead of typed ones (issue 13, item 1:
