@@ -426,6 +426,34 @@ impl TraceWriter {
     }
 }
 
+/// Checks that every column chunk of a Parquet footer lies within the file's `file_len`
+/// bytes, before a reader trusts it: the parquet crate panics on a negative offset or
+/// size (`ColumnChunkMetaData::byte_range`) and allocates whatever size the footer claims.
+pub fn check_chunk_ranges(
+    meta: &parquet::file::metadata::ParquetMetaData,
+    file_len: u64,
+) -> Result<(), String> {
+    for (g, rg) in meta.row_groups().iter().enumerate() {
+        for c in rg.columns() {
+            let start = c.dictionary_page_offset().unwrap_or(c.data_page_offset());
+            let len = c.compressed_size();
+            let inside = u64::try_from(start)
+                .ok()
+                .zip(u64::try_from(len).ok())
+                .and_then(|(s, l)| s.checked_add(l))
+                .is_some_and(|end| end <= file_len);
+            if !inside {
+                return Err(format!(
+                    "row group {g}: column `{}` claims {len} bytes at offset {start}, outside \
+                     the {file_len}-byte file",
+                    c.column_path().string()
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 fn parquet_err(path: &Path, e: impl std::fmt::Display) -> TraceError {
     TraceError::Parquet {
         path: path.to_path_buf(),
@@ -462,6 +490,14 @@ impl TraceReader {
             path: path.to_path_buf(),
             what,
         };
+        let file_len = file
+            .metadata()
+            .map_err(|source| TraceError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?
+            .len();
+        check_chunk_ranges(builder.metadata(), file_len).map_err(|e| parquet_err(path, e))?;
         let kv = builder.metadata().file_metadata().key_value_metadata();
         let raw = kv
             .and_then(|kv| kv.iter().find(|k| k.key == META_KEY))

@@ -203,6 +203,8 @@ impl ProjectedTrace {
         let file_len = file.metadata().map_err(io_err(path))?.len();
         let meta = ArrowReaderMetadata::load(&file, ArrowReaderOptions::new())
             .map_err(|e| parquet_err(path, e))?;
+        crate::trace::check_chunk_ranges(meta.metadata(), file_len)
+            .map_err(|e| parquet_err(path, e))?;
         let schema = meta.parquet_schema();
         let mut leaves = Vec::with_capacity(columns.len());
         for &name in columns {
@@ -692,6 +694,9 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
         ArrowReaderOptions::new().with_skip_arrow_metadata(true),
     )
     .map_err(|e| parquet_err(path, e))?;
+    let file_len = std::fs::metadata(path).map_err(io_err(path))?.len();
+    crate::trace::check_chunk_ranges(builder.metadata(), file_len)
+        .map_err(|e| parquet_err(path, e))?;
     let raw = builder
         .metadata()
         .file_metadata()
