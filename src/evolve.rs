@@ -45,6 +45,7 @@ use crate::evolve::spec::RunSpec;
 use crate::model::task::{Task, harmonic_mean};
 use crate::rng::{Purpose, stream};
 use crate::sim::{WorldParams, simulate_network};
+use crate::store::layout::{RunJson, RunManifest, sorted};
 use crate::trace::{AtomicFile, TraceBatch, TraceWriter, created_by};
 
 /// Errors of the evolution stage.
@@ -127,20 +128,7 @@ pub struct Member {
     pub mate: Option<GenomeId>,
 }
 
-/// One artefact of the manifest.
-#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
-pub struct ManifestEntry {
-    /// Path relative to the run directory.
-    pub path: String,
-    /// Kind of artefact.
-    pub kind: String,
-    /// blake3 of the file's bytes, hex.
-    pub blake3: String,
-    /// Size in bytes.
-    pub bytes: u64,
-    /// Generation it belongs to (`None` for run-level files).
-    pub generation: Option<u32>,
-}
+pub use crate::store::layout::ManifestEntry;
 
 /// What the next generation needs; saved after every complete generation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -500,10 +488,10 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<(), EvolveError> {
 fn write_manifest(dir: &Path, state: &RunState) -> Result<(), EvolveError> {
     write_json(
         &dir.join("manifest.json"),
-        &json!({
-            "run_spec_hash": state.spec_hash,
-            "generations_complete": state.next_generation,
-            "artefacts": state.manifest,
+        &sorted(&RunManifest {
+            artefacts: state.manifest.clone(),
+            generations_complete: state.next_generation,
+            run_spec_hash: state.spec_hash.clone(),
         }),
     )
 }
@@ -523,14 +511,14 @@ pub(crate) fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunSt
     };
     if run_json.exists() {
         let text = std::fs::read_to_string(&run_json).map_err(io_err(&run_json))?;
-        let found: serde_json::Value = serde_json::from_str(&text)
+        let found: RunJson = serde_json::from_str(&text)
             .map_err(|e| bad(format!("run.json is not valid JSON: {e}")))?;
-        if found.get("spec_hash").and_then(|h| h.as_str()) != Some(spec_hash.as_str()) {
+        if found.spec_hash != spec_hash {
             return Err(bad(format!(
                 "holds another run (experiment `{}`, treatment `{}`, run {}); it belongs to another pipeline or parameters, refusing to touch it",
-                found["spec"]["experiment"].as_str().unwrap_or("?"),
-                found["spec"]["treatment"]["name"].as_str().unwrap_or("?"),
-                found["spec"]["run"],
+                found.spec.experiment.as_deref().unwrap_or("?"),
+                found.spec.treatment_name().unwrap_or("?"),
+                found.spec.run.map_or("null".to_string(), |r| r.to_string()),
             )));
         }
         if !resume {
@@ -553,7 +541,13 @@ pub(crate) fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunSt
             ));
         }
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-        write_json(&run_json, &json!({ "spec_hash": spec_hash, "spec": spec }))?;
+        write_json(
+            &run_json,
+            &sorted(&RunJson {
+                spec,
+                spec_hash: spec_hash.clone(),
+            }),
+        )?;
     }
     let state_path = dir.join("state.json");
     let state = if state_path.exists() {

@@ -20,15 +20,104 @@ pub mod slurm;
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
-use serde_json::json;
 
-use crate::evolve::spec::RunSpec;
-use crate::evolve::{self, ManifestEntry};
+use crate::evolve::spec::{EvaluationParams, KeepTraces, RunSpec, Treatment};
+use crate::evolve::{self, EvolveError};
 use crate::experiment::pipeline::Pipeline;
 use crate::model::task::Task;
-use crate::trace::created_by;
+pub use crate::store::layout::ExperimentArtefact;
+use crate::store::layout::{ExperimentJson, ExperimentManifest, RunJson, RunManifest};
+use crate::trace::{TraceError, created_by};
+
+/// Errors of running, verifying and replaying an experiment.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    /// A `--only` filter is malformed or names nothing of the pipeline.
+    #[error("--only{0}")]
+    Only(String),
+    /// A directory or file cannot be used as asked, or is malformed.
+    #[error("{path}: {what}")]
+    Refused {
+        /// Path at fault.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+    /// A file operation failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// Path at fault.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// A JSON file is not valid JSON or lacks a field.
+    #[error("{path}: not valid JSON: {source}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The parse error.
+        source: serde_json::Error,
+    },
+    /// A Parquet file cannot be read.
+    #[error("{path}: not Parquet: {source}")]
+    Parquet {
+        /// The file.
+        path: PathBuf,
+        /// The reader's error.
+        source: parquet::errors::ParquetError,
+    },
+    /// A run failed.
+    #[error("run {run}: {source}")]
+    Run {
+        /// The run directory, relative.
+        run: String,
+        /// What failed.
+        source: EvolveError,
+    },
+    /// A trace cannot be read.
+    #[error(transparent)]
+    Trace(#[from] TraceError),
+    /// A stored genome cannot be read.
+    #[error(transparent)]
+    Genome(#[from] crate::controller::genome::GenomeError),
+}
+
+type Result<T, E = ExperimentError> = std::result::Result<T, E>;
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ExperimentError + '_ {
+    move |source| ExperimentError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn json_err(path: &Path) -> impl FnOnce(serde_json::Error) -> ExperimentError + '_ {
+    move |source| ExperimentError::Json {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn refused(path: &Path, what: impl Into<String>) -> ExperimentError {
+    ExperimentError::Refused {
+        path: path.to_path_buf(),
+        what: what.into(),
+    }
+}
+
+/// Reads and parses a JSON file into `T`.
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    serde_json::from_str(&text).map_err(json_err(path))
+}
+
+/// Pretty JSON with a final newline, as every JSON file of an experiment is written
+/// (through [`crate::store::layout::sorted`], so every object's keys are sorted).
+fn pretty(value: &impl Serialize) -> String {
+    serde_json::to_string_pretty(&crate::store::layout::sorted(value)).expect("serialises") + "\n"
+}
 
 /// One run of an experiment.
 #[derive(Clone, Debug)]
@@ -70,21 +159,27 @@ pub struct Only {
 impl Only {
     /// Parses the filter.
     pub fn parse(s: &str) -> Result<Only> {
+        let bad = |what: String| Err(ExperimentError::Only(what));
         let mut o = Only::default();
         for part in s.split(',') {
-            let (k, v) = part.split_once('=').with_context(|| {
-                format!("--only `{s}`: expected treatment=NAME[,run=I][,task=T]")
-            })?;
+            let Some((k, v)) = part.split_once('=') else {
+                return bad(format!(" `{s}`: expected treatment=NAME[,run=I][,task=T]"));
+            };
             match k {
                 "treatment" => o.treatment = Some(v.to_string()),
-                "run" => {
-                    o.run = Some(
-                        v.parse()
-                            .with_context(|| format!("--only: run `{v}` is not a number"))?,
-                    )
+                "run" => match v.parse() {
+                    Ok(r) => o.run = Some(r),
+                    Err(e) => return bad(format!(": run `{v}` is not a number: {e}")),
+                },
+                "task" => match v.parse::<Task>() {
+                    Ok(t) => o.task = Some(t),
+                    Err(e) => return bad(format!(": {e}")),
+                },
+                _ => {
+                    return bad(format!(
+                        " `{s}`: unknown key `{k}` (expected treatment, run, task)"
+                    ));
                 }
-                "task" => o.task = Some(v.parse::<Task>().map_err(anyhow::Error::msg)?),
-                _ => bail!("--only `{s}`: unknown key `{k}` (expected treatment, run, task)"),
             }
         }
         Ok(o)
@@ -102,12 +197,18 @@ impl Only {
         if let Some(t) = &self.treatment
             && p.treatment(t).is_none()
         {
-            bail!("--only: pipeline `{}` has no treatment `{t}`", p.name);
+            return Err(ExperimentError::Only(format!(
+                ": pipeline `{}` has no treatment `{t}`",
+                p.name
+            )));
         }
         if let Some(r) = self.run
             && r >= p.runs
         {
-            bail!("--only: run {r} is out of range 0..{}", p.runs);
+            return Err(ExperimentError::Only(format!(
+                ": run {r} is out of range 0..{}",
+                p.runs
+            )));
         }
         Ok(())
     }
@@ -124,13 +225,13 @@ pub struct StageLogEntry {
     pub generations: u32,
 }
 
-fn experiment_json(p: &Pipeline) -> serde_json::Value {
-    json!({
-        "experiment": p.name,
-        "pipeline_hash": p.hash(),
-        "software": created_by(),
-        "pipeline": p,
-    })
+fn experiment_json(p: &Pipeline) -> ExperimentJson<&Pipeline> {
+    ExperimentJson {
+        experiment: p.name.clone(),
+        pipeline: p,
+        pipeline_hash: p.hash(),
+        software: created_by(),
+    }
 }
 
 /// Checks (or creates) the experiment directory for `p`: a directory holding another
@@ -149,33 +250,29 @@ pub fn open_experiment(p: &Pipeline, source: &Path, dir: &Path) -> Result<()> {
             Ok(e) => !is_creators_temp(&e.file_name().to_string_lossy()),
             Err(_) => true,
         };
-        if dir.exists() && std::fs::read_dir(dir)?.any(foreign) && !ej.exists() {
-            bail!(
-                "{}: exists and is not an experiment directory (no experiment.json); refusing to write into it",
-                dir.display()
-            );
+        if dir.exists() && std::fs::read_dir(dir).map_err(io_err(dir))?.any(foreign) && !ej.exists()
+        {
+            return Err(refused(
+                dir,
+                "exists and is not an experiment directory (no experiment.json); refusing to write into it",
+            ));
         }
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        create_new_atomic(
-            &ej,
-            (serde_json::to_string_pretty(&experiment_json(p))? + "\n").as_bytes(),
-        )?;
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        create_new_atomic(&ej, pretty(&experiment_json(p)).as_bytes())?;
     }
-    let found: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(&ej).with_context(|| format!("{}", ej.display()))?,
-    )
-    .with_context(|| format!("{}: not valid JSON", ej.display()))?;
-    if found["pipeline_hash"].as_str() != Some(p.hash().as_str()) {
-        bail!(
-            "{}: holds the runs of another pipeline (experiment `{}`, pipeline hash {}); refusing to write into it. Use another --out.",
-            dir.display(),
-            found["experiment"].as_str().unwrap_or("?"),
-            found["pipeline_hash"].as_str().unwrap_or("?")
-        );
+    let found: ExperimentJson = read_json(&ej)?;
+    if found.pipeline_hash != p.hash() {
+        return Err(refused(
+            dir,
+            format!(
+                "holds the runs of another pipeline (experiment `{}`, pipeline hash {}); refusing to write into it. Use another --out.",
+                found.experiment, found.pipeline_hash
+            ),
+        ));
     }
     let pt = dir.join("pipeline.toml");
     if !pt.exists() {
-        let text = std::fs::read(source).with_context(|| format!("{}", source.display()))?;
+        let text = std::fs::read(source).map_err(io_err(source))?;
         create_new_atomic(&pt, &text)?;
     }
     Ok(())
@@ -193,7 +290,7 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
 }
 
 fn write_atomic_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
-    crate::store::write_atomic(path, bytes).with_context(|| format!("{}", path.display()))
+    crate::store::write_atomic(path, bytes).map_err(io_err(path))
 }
 
 /// Creates `path` with `bytes` unless it exists (then leaves it alone): complete or absent
@@ -202,7 +299,7 @@ fn write_atomic_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
 fn create_new_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     crate::store::create_new(path, bytes)
         .map(|_| ())
-        .with_context(|| format!("{}", path.display()))
+        .map_err(io_err(path))
 }
 
 /// Runs every selected (task, treatment, run) not yet complete, resuming partial ones,
@@ -243,7 +340,10 @@ pub fn run_experiment(
                 &mut evolve::Quiet,
             )
         }
-        .with_context(|| format!("run {}", r.rel))?;
+        .map_err(|source| ExperimentError::Run {
+            run: r.rel.clone(),
+            source,
+        })?;
         log.push(StageLogEntry {
             run: r.rel.clone(),
             action: action.into(),
@@ -261,14 +361,14 @@ fn append_log(dir: &Path, entries: &[StageLogEntry]) -> Result<()> {
     let mut f = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
-        .open(&path)?;
+        .open(&path)
+        .map_err(io_err(&path))?;
     // One write per invocation, so that lines of concurrent `run`s do not interleave.
     let mut text = String::new();
     for e in entries {
-        text += &(serde_json::to_string(e)? + "\n");
+        text += &(serde_json::to_string(e).expect("serialises") + "\n");
     }
-    f.write_all(text.as_bytes())?;
-    Ok(())
+    f.write_all(text.as_bytes()).map_err(io_err(&path))
 }
 
 /// The state of one run directory.
@@ -288,18 +388,14 @@ pub fn run_status(spec: &RunSpec, rd: &Path) -> Result<RunStatus> {
     if !rj.exists() {
         return Ok(RunStatus::Absent);
     }
-    let found: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&rj)?)
-        .with_context(|| format!("{}: not valid JSON", rj.display()))?;
-    if found["spec_hash"].as_str() != Some(spec.hash().as_str()) {
-        bail!(
-            "{}: holds a run of another pipeline or parameters",
-            rd.display()
-        );
+    let found: RunJson = read_json(&rj)?;
+    if found.spec_hash != spec.hash() {
+        return Err(refused(rd, "holds a run of another pipeline or parameters"));
     }
     let m = rd.join("manifest.json");
     if m.exists() {
-        let mj: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&m)?)?;
-        if mj["generations_complete"].as_u64() == Some(spec.generations as u64) {
+        let mj: RunManifest = read_json(&m)?;
+        if mj.generations_complete == spec.generations {
             return Ok(RunStatus::Complete);
         }
     }
@@ -317,33 +413,43 @@ pub fn stage_of(kind: &str) -> &'static str {
     }
 }
 
-/// One artefact of the experiment manifest.
+/// One run's entry in the experiment manifest: its parameters, seeds and progress.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ExperimentArtefact {
-    /// Path relative to the experiment directory.
-    pub path: String,
-    /// Kind.
-    pub kind: String,
-    /// Producing stage.
-    pub stage: String,
-    /// blake3 hex.
-    pub blake3: String,
-    /// Size in bytes.
-    pub bytes: u64,
-    /// Run directory it belongs to (key of `runs`), if any.
-    pub run: Option<String>,
-    /// Generation, if any.
-    pub generation: Option<u32>,
+pub struct ManifestRun {
+    /// How individuals are evaluated.
+    pub evaluation: EvaluationParams,
+    /// Generations of the run.
+    pub generations: u32,
+    /// Generations complete when the manifest was written.
+    pub generations_complete: u32,
+    /// NEAT's parameters.
+    pub neat: crate::evolve::neat::NeatParams,
+    /// Novelty search's parameters.
+    pub novelty: crate::evolve::novelty::NoveltyParams,
+    /// The run index.
+    pub run: u32,
+    /// The run's seed.
+    pub seed: u64,
+    /// The software the run was specified with.
+    pub software: String,
+    /// The run's spec hash.
+    pub spec_hash: String,
+    /// The task's name.
+    pub task: String,
+    /// Which traces are kept.
+    pub traces: KeepTraces,
+    /// The treatment.
+    pub treatment: Treatment,
 }
 
 /// Writes `DIR/manifest.json` from the run manifests: every artefact with its producing
 /// stage, and per run its parameters, seeds and software version.
 pub fn write_manifest(p: &Pipeline, dir: &Path) -> Result<()> {
     let mut artefacts = Vec::new();
-    let mut run_table = serde_json::Map::new();
+    let mut run_table = std::collections::BTreeMap::new();
     for name in ["experiment.json", "pipeline.toml"] {
         let path = dir.join(name);
-        let bytes = std::fs::read(&path)?;
+        let bytes = std::fs::read(&path).map_err(io_err(&path))?;
         artefacts.push(ExperimentArtefact {
             path: name.into(),
             kind: name
@@ -360,9 +466,8 @@ pub fn write_manifest(p: &Pipeline, dir: &Path) -> Result<()> {
     for r in runs(p) {
         let m = dir.join(&r.rel).join("manifest.json");
         let complete = if m.exists() {
-            let mj: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&m)?)?;
-            let entries: Vec<ManifestEntry> = serde_json::from_value(mj["artefacts"].clone())?;
-            for e in entries {
+            let mj: RunManifest = read_json(&m)?;
+            for e in mj.artefacts {
                 artefacts.push(ExperimentArtefact {
                     path: format!("{}/{}", r.rel, e.path),
                     stage: stage_of(&e.kind).into(),
@@ -373,40 +478,37 @@ pub fn write_manifest(p: &Pipeline, dir: &Path) -> Result<()> {
                     generation: e.generation,
                 });
             }
-            mj["generations_complete"].as_u64().unwrap_or(0)
+            mj.generations_complete
         } else {
             0
         };
         run_table.insert(
             r.rel.clone(),
-            json!({
-                "task": r.spec.task.name(),
-                "treatment": r.spec.treatment,
-                "run": r.spec.run,
-                "seed": r.spec.seed,
-                "generations": r.spec.generations,
-                "generations_complete": complete,
-                "evaluation": r.spec.evaluation,
-                "neat": r.spec.neat,
-                "novelty": r.spec.novelty,
-                "traces": r.spec.traces,
-                "software": r.spec.software,
-                "spec_hash": r.spec.hash(),
-            }),
+            ManifestRun {
+                evaluation: r.spec.evaluation,
+                generations: r.spec.generations,
+                generations_complete: complete,
+                neat: r.spec.neat,
+                novelty: r.spec.novelty,
+                run: r.spec.run,
+                seed: r.spec.seed,
+                software: r.spec.software.clone(),
+                spec_hash: r.spec.hash(),
+                task: r.spec.task.name().to_string(),
+                traces: r.spec.traces,
+                treatment: r.spec.treatment.clone(),
+            },
         );
     }
     artefacts.sort_by(|a, b| a.path.cmp(&b.path));
-    let manifest = json!({
-        "experiment": p.name,
-        "pipeline_hash": p.hash(),
-        "software": created_by(),
-        "runs": run_table,
-        "artefacts": artefacts,
-    });
-    write_atomic(
-        &dir.join("manifest.json"),
-        &(serde_json::to_string_pretty(&manifest)? + "\n"),
-    )
+    let manifest = ExperimentManifest {
+        artefacts,
+        experiment: p.name.clone(),
+        pipeline_hash: p.hash(),
+        runs: run_table,
+        software: created_by(),
+    };
+    write_atomic(&dir.join("manifest.json"), &pretty(&manifest))
 }
 
 /// A problem found by [`verify`].
@@ -423,11 +525,9 @@ pub struct Mismatch {
 pub fn verify(dir: &Path) -> Result<(usize, Vec<Mismatch>)> {
     let mpath = dir.join("manifest.json");
     let text = std::fs::read_to_string(&mpath)
-        .with_context(|| format!("{}: no experiment manifest", mpath.display()))?;
-    let m: serde_json::Value = serde_json::from_str(&text)
-        .with_context(|| format!("{}: not valid JSON", mpath.display()))?;
-    let arts: Vec<ExperimentArtefact> = serde_json::from_value(m["artefacts"].clone())
-        .with_context(|| format!("{}: malformed artefact list", mpath.display()))?;
+        .map_err(|e| refused(&mpath, format!("no experiment manifest: {e}")))?;
+    let m: ExperimentManifest = serde_json::from_str(&text).map_err(json_err(&mpath))?;
+    let arts = m.artefacts;
     let mut bad = Vec::new();
     for a in &arts {
         let Some(path) = artefact_path(dir, &a.path) else {
@@ -482,20 +582,24 @@ pub fn default_out(p: &Pipeline) -> PathBuf {
 fn genome_of(gen_dir: &Path, id: u32) -> Result<crate::controller::genome::Genome> {
     use arrow_array::{Array, StringArray, UInt32Array};
     let path = gen_dir.join("genomes.parquet");
-    let f = std::fs::File::open(&path).with_context(|| format!("{}", path.display()))?;
+    let f = std::fs::File::open(&path).map_err(io_err(&path))?;
+    let parquet_err = |source| ExperimentError::Parquet {
+        path: path.clone(),
+        source,
+    };
     let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f)
-        .with_context(|| format!("{}: not Parquet", path.display()))?
-        .build()?;
+        .and_then(|b| b.build())
+        .map_err(parquet_err)?;
     for rb in reader {
-        let rb = rb?;
+        let rb = rb.map_err(|e| parquet_err(e.into()))?;
         let ids = rb
             .column_by_name("genome_id")
             .and_then(|c| c.as_any().downcast_ref::<UInt32Array>().cloned())
-            .with_context(|| format!("{}: no genome_id column", path.display()))?;
+            .ok_or_else(|| refused(&path, "no genome_id column"))?;
         let gs = rb
             .column_by_name("genome")
             .and_then(|c| c.as_any().downcast_ref::<StringArray>().cloned())
-            .with_context(|| format!("{}: no genome column", path.display()))?;
+            .ok_or_else(|| refused(&path, "no genome column"))?;
         for i in 0..ids.len() {
             if ids.value(i) == id {
                 return Ok(crate::controller::genome::Genome::from_json(
@@ -505,7 +609,7 @@ fn genome_of(gen_dir: &Path, id: u32) -> Result<crate::controller::genome::Genom
             }
         }
     }
-    bail!("{}: no genome {id}", path.display())
+    Err(refused(&path, format!("no genome {id}")))
 }
 
 /// One replayed (individual, simulation) pair.
@@ -528,15 +632,17 @@ pub struct Replay {
 /// and compares rows and fitness bit for bit.
 pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
     use crate::rng::{Purpose, stream};
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json"))?)?;
-    let arts: Vec<ExperimentArtefact> = serde_json::from_value(m["artefacts"].clone())?;
-    let traces: Vec<&ExperimentArtefact> = arts.iter().filter(|a| a.stage == "simulate").collect();
+    let m: ExperimentManifest = read_json(&dir.join("manifest.json"))?;
+    let traces: Vec<&ExperimentArtefact> = m
+        .artefacts
+        .iter()
+        .filter(|a| a.stage == "simulate")
+        .collect();
     if traces.is_empty() {
-        bail!("{}: the manifest lists no traces to replay", dir.display());
+        return Err(refused(dir, "the manifest lists no traces to replay"));
     }
     // The sampling seed: the pipeline hash's first 16 hex digits (0 when it has none).
-    let hash = m["pipeline_hash"].as_str().unwrap_or("0");
+    let hash = m.pipeline_hash.as_str();
     let seed = hash
         .get(..16.min(hash.len()))
         .and_then(|h| u64::from_str_radix(h, 16).ok())
@@ -545,38 +651,42 @@ pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
     let mut out = Vec::new();
     for _ in 0..n {
         let a = traces[rng.below(traces.len() as u64) as usize];
-        let path = artefact_path(dir, &a.path).with_context(|| {
-            format!(
-                "{}: artefact `{}` is not a relative path inside the experiment directory",
-                dir.display(),
-                a.path
+        let path = artefact_path(dir, &a.path).ok_or_else(|| {
+            refused(
+                dir,
+                format!(
+                    "artefact `{}` is not a relative path inside the experiment directory",
+                    a.path
+                ),
             )
         })?;
         let reader = crate::trace::TraceReader::open(&path)?;
         let rg = rng.below(reader.num_row_groups().max(1) as u64) as usize;
         let md = reader.metadata().clone();
         let task = reader.task();
+        let no = |what: &str| refused(&path, format!("trace metadata has no {what}"));
         let sims = md["sims"]
             .as_u64()
             .filter(|&s| s > 0)
-            .context("trace metadata has no sims")? as usize;
+            .ok_or_else(|| no("sims"))? as usize;
         let steps = md["steps"]
             .as_u64()
             .and_then(|s| u32::try_from(s).ok())
-            .context("trace metadata has no steps")?;
+            .ok_or_else(|| no("steps"))?;
         let (i, k) = (rg / sims, rg % sims);
         let ind = md["individuals"][i]
             .as_u64()
-            .context("trace metadata has no individuals")? as u32;
+            .and_then(|i| u32::try_from(i).ok())
+            .ok_or_else(|| no("individuals"))?;
         let cond = md["condition_seeds"][k]
             .as_u64()
-            .context("trace metadata has no condition seeds")?;
+            .ok_or_else(|| no("condition seeds"))?;
         let gen_dir = path.parent().expect("trace in a generation directory");
         let genome = genome_of(gen_dir, ind)?;
         let recorded = reader.read_row_group(rg)?;
         let mut fresh = crate::trace::TraceBatch::with_capacity(task, 0);
-        let setting = crate::model::setting::Setting::from_metadata(&md)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let setting =
+            crate::model::setting::Setting::from_metadata(&md).map_err(|e| refused(&path, e))?;
         crate::sim::simulate_network(
             task,
             &setting,
@@ -615,8 +725,13 @@ pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
 }
 
 fn parquet_fitness(path: &Path) -> Result<Option<Vec<f64>>> {
-    let f = std::fs::File::open(path)?;
-    let r = parquet::file::reader::SerializedFileReader::new(f)?;
+    let f = std::fs::File::open(path).map_err(io_err(path))?;
+    let r = parquet::file::reader::SerializedFileReader::new(f).map_err(|source| {
+        ExperimentError::Parquet {
+            path: path.to_path_buf(),
+            source,
+        }
+    })?;
     use parquet::file::reader::FileReader;
     let kv = r.metadata().file_metadata().key_value_metadata();
     Ok(kv

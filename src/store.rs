@@ -1,6 +1,7 @@
 //! Files on disk, one mechanism for each job: atomic writes ([`AtomicFile`],
 //! [`write_atomic`], [`create_new`]), content hashes ([`hash_file`]) and the exclusive lock
-//! of a directory ([`DirLock`]). Data layer: imports nothing of the crate; every writer of
+//! of a directory ([`DirLock`]), and the typed JSON files of run and experiment directories
+//! ([`layout`]). Data layer: imports nothing of the crate; every writer of
 //! an artefact goes through it, so that a reader sees a file complete or not at all.
 //!
 //! A temporary file is named `.NAME.XXXXXX.partial` beside its destination, with random
@@ -10,6 +11,8 @@
 //! at most [`TEMP_NAME_KEEP`] bytes of NAME, so that it fits the file-name limit even when
 //! NAME is 255 bytes long. The name is never part of an artefact (no randomness reaches
 //! the results).
+
+pub mod layout;
 
 use std::fs::File;
 use std::io::Write;

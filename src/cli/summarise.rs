@@ -25,11 +25,11 @@ pub fn cli(a: SummariseArgs) -> anyhow::Result<()> {
         "{}: {} generation(s) of {} {}/{} run {}{}",
         a.out.display(),
         s.rows.len(),
-        s.metadata["experiment"].as_str().unwrap_or("?"),
-        s.metadata["task"].as_str().unwrap_or("?"),
-        s.metadata["treatment"].as_str().unwrap_or("?"),
-        s.metadata["run"],
-        if s.metadata["complete"] == true {
+        s.metadata.experiment,
+        s.metadata.task,
+        s.metadata.treatment,
+        s.metadata.run,
+        if s.metadata.complete {
             ""
         } else {
             " (partial)"

@@ -23,6 +23,17 @@ use crate::evolve::generation_dir;
 use crate::experiment::pipeline::Pipeline;
 use crate::experiment::{RunRef, runs};
 use crate::model::task::Task;
+use crate::store::layout::{ExperimentJson, RunJson};
+
+/// The provenance fields of a run spec the report shows (each optional, so that a run of
+/// another version still loads).
+#[derive(serde::Deserialize)]
+struct RunProvenance {
+    #[serde(default)]
+    seed: Option<u64>,
+    #[serde(default)]
+    software: Option<String>,
+}
 
 /// An experiment as the report reads it.
 #[derive(Clone, Debug)]
@@ -149,13 +160,10 @@ pub fn load(dir: &Path) -> Result<ExperimentData, ReportError> {
         path: ej.clone(),
         what,
     };
-    let j: serde_json::Value =
+    let j: ExperimentJson =
         serde_json::from_str(&text).map_err(|e| bad_ej(format!("not valid JSON: {e}")))?;
-    let pipeline_hash = j["pipeline_hash"]
-        .as_str()
-        .ok_or_else(|| bad_ej("has no `pipeline_hash`".into()))?
-        .to_string();
-    let pipeline: Pipeline = match serde_json::from_value(j["pipeline"].clone()) {
+    let pipeline_hash = j.pipeline_hash;
+    let pipeline: Pipeline = match serde_json::from_value(j.pipeline) {
         Ok(p) => p,
         Err(e) => {
             let toml = dir.join("pipeline.toml");
@@ -167,7 +175,7 @@ pub fn load(dir: &Path) -> Result<ExperimentData, ReportError> {
             })?
         }
     };
-    let software = j["software"].as_str().unwrap_or("unknown").to_string();
+    let software = j.software;
     check_one_pipeline(dir, &pipeline, &pipeline_hash)?;
     let refs = runs(&pipeline);
     let data: Vec<RunData> = refs.par_iter().map(|r| load_run(dir, r)).collect();
@@ -192,10 +200,7 @@ pub fn load(dir: &Path) -> Result<ExperimentData, ReportError> {
         }
     };
     Ok(ExperimentData {
-        name: j["experiment"]
-            .as_str()
-            .unwrap_or(&pipeline.name)
-            .to_string(),
+        name: j.experiment,
         pipeline_hash,
         pipeline,
         software,
@@ -230,38 +235,36 @@ fn check_one_pipeline(dir: &Path, p: &Pipeline, hash: &str) -> Result<(), Report
                     continue;
                 }
                 let rel = format!("{task}/{treatment}/{run}");
-                let v: serde_json::Value = match std::fs::read_to_string(&rj)
+                let spec = match std::fs::read_to_string(&rj)
                     .ok()
-                    .and_then(|t| serde_json::from_str(&t).ok())
+                    .and_then(|t| serde_json::from_str::<RunJson>(&t).ok())
                 {
-                    Some(v) => v,
+                    Some(v) => v.spec,
                     None => {
                         foreign.push(format!("{rel}/run.json is unreadable"));
                         continue;
                     }
                 };
-                let spec = &v["spec"];
-                let their = spec["pipeline_hash"].as_str().unwrap_or("?");
+                let their = spec.pipeline_hash.as_deref().unwrap_or("?");
                 if their != hash {
                     foreign.push(format!(
                         "{rel} is a run of pipeline `{}` (hash {})",
-                        spec["experiment"].as_str().unwrap_or("?"),
+                        spec.experiment.as_deref().unwrap_or("?"),
                         short(their)
                     ));
                     continue;
                 }
                 let fits = expected.get(rel.as_str()).is_some_and(|r| {
-                    spec["task"].as_str() == Some(r.spec.task.name())
-                        && spec["treatment"]["name"].as_str()
-                            == Some(r.spec.treatment.name.as_str())
-                        && spec["run"].as_u64() == Some(r.spec.run as u64)
+                    spec.task.as_deref() == Some(r.spec.task.name())
+                        && spec.treatment_name() == Some(r.spec.treatment.name.as_str())
+                        && spec.run == Some(r.spec.run as u64)
                 });
                 if !fits {
                     foreign.push(format!(
                         "{rel} holds run {} of treatment `{}` on {}, which this pipeline puts elsewhere",
-                        spec["run"],
-                        spec["treatment"]["name"].as_str().unwrap_or("?"),
-                        spec["task"].as_str().unwrap_or("?")
+                        spec.run.map_or("null".to_string(), |r| r.to_string()),
+                        spec.treatment_name().unwrap_or("?"),
+                        spec.task.as_deref().unwrap_or("?")
                     ));
                 }
             }
@@ -317,11 +320,11 @@ fn load_run(dir: &Path, r: &RunRef) -> RunData {
     }
     match std::fs::read_to_string(rd.join("run.json"))
         .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|t| serde_json::from_str::<RunJson<RunProvenance>>(&t).ok())
     {
         Some(v) => {
-            data.seed = v["spec"]["seed"].as_u64();
-            data.software = v["spec"]["software"].as_str().map(str::to_string);
+            data.seed = v.spec.seed;
+            data.software = v.spec.software;
         }
         None => data
             .missing

@@ -250,27 +250,26 @@ fn load_one(
             format!("metadata `{}`: {what}", crate::report::summary::META_KEY),
         )
     };
+    let q = |s: &str| format!("\"{s}\"");
     let want = [
-        ("task", serde_json::json!(spec.task.name())),
-        ("treatment", serde_json::json!(spec.treatment.name)),
-        ("run", serde_json::json!(spec.run)),
+        ("task", q(&md.task), q(spec.task.name())),
+        ("treatment", q(&md.treatment), q(&spec.treatment.name)),
+        ("run", md.run.to_string(), spec.run.to_string()),
     ];
-    for (k, v) in &want {
-        if &md[*k] != v {
+    for (k, have, v) in &want {
+        if have != v {
             return Err(bad(format!(
-                "`{k}` is {}, but the file's path says {v}: a summary sits at \
-                 <task>/<treatment>/run-<i>.parquet of its own run",
-                md[*k]
+                "`{k}` is {have}, but the file's path says {v}: a summary sits at \
+                 <task>/<treatment>/run-<i>.parquet of its own run"
             )));
         }
     }
-    let text = |k: &str| md[k].as_str().map(str::to_string);
     let bytes = std::fs::read(&path).map_err(|source| ReportError::Io {
         path: path.clone(),
         source,
     })?;
-    let their_hash = text("pipeline_hash").ok_or_else(|| bad("no `pipeline_hash`".into()))?;
-    let complete = md["complete"] == true;
+    let their_hash = md.pipeline_hash.clone();
+    let complete = md.complete;
     let stale = (their_hash != hash).then(|| {
         format!(
             "stale: computed for pipeline hash {}, the pipeline file now has {}; recompute it",
@@ -284,9 +283,9 @@ fn load_one(
         treatment: spec.treatment.name.clone(),
         run: spec.run,
         blake3: blake3::hash(&bytes).to_hex().to_string(),
-        manifest_blake3: text("manifest_blake3").unwrap_or_default(),
-        golden: md["golden"]["blake3"].as_str().unwrap_or("").to_string(),
-        run_software: text("run_software").unwrap_or_default(),
+        manifest_blake3: md.manifest_blake3.clone(),
+        golden: md.golden.blake3.clone(),
+        run_software: md.run_software.clone(),
         complete,
         stale: stale.clone(),
     };
@@ -301,8 +300,8 @@ fn load_one(
             spec.generations
         )));
     }
-    run.seed = md["seed"].as_u64();
-    run.software = text("run_software");
+    run.seed = Some(md.seed);
+    run.software = Some(md.run_software.clone());
     run.post = s
         .rows
         .iter()
@@ -874,8 +873,8 @@ pub fn tables(r: &Replication, a: &Analysis, claims: &[Claim]) -> Vec<(String, S
                 *m.entry(f.golden.as_str()).or_default() += 1;
                 m
             });
-    let current = crate::report::summary::golden_digest_set();
-    let current = current["blake3"].as_str().unwrap_or("");
+    let current = crate::report::summary::golden_digest_set().blake3;
+    let current = current.as_str();
     let _ = writeln!(
         status,
         "\nComplete runs: the summary covers every generation. Golden digest sets the runs were computed under: {}; this binary's: `{}`.{}",

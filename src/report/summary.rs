@@ -34,7 +34,7 @@ use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch, UInt32Array};
 use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::file::metadata::KeyValue;
-use serde_json::json;
+use serde::{Deserialize, Serialize};
 
 use crate::characterise::Measure;
 use crate::evolve::generation_dir;
@@ -42,6 +42,7 @@ use crate::evolve::spec::RunSpec;
 use crate::report::load::{
     generations_present, read_batches, read_post, state_count_generation, u32s,
 };
+use crate::store::layout::RunJson;
 use crate::trace::{AtomicFile, created_by};
 
 /// Key of the file metadata entry holding the summary's provenance (JSON).
@@ -65,21 +66,70 @@ pub const GOLDEN_FILES: &[(&str, &[u8])] = &[
 
 /// The golden digest set: blake3 of the concatenation of [`GOLDEN_FILES`] in name order,
 /// and each file's blake3 (hex).
-pub fn golden_digest_set() -> serde_json::Value {
+pub fn golden_digest_set() -> GoldenDigestSet {
     let mut all = blake3::Hasher::new();
-    let mut files = serde_json::Map::new();
+    let mut files = BTreeMap::new();
     for (name, bytes) in GOLDEN_FILES {
         all.update(bytes);
         files.insert(
             (*name).to_string(),
-            json!(blake3::hash(bytes).to_hex().to_string()),
+            blake3::hash(bytes).to_hex().to_string(),
         );
     }
-    json!({
-        "blake3": all.finalize().to_hex().to_string(),
-        "files": files,
-        "source": "data/golden/*.b3 embedded at compile time",
-    })
+    GoldenDigestSet {
+        blake3: all.finalize().to_hex().to_string(),
+        files,
+        source: "data/golden/*.b3 embedded at compile time".into(),
+    }
+}
+
+/// A golden digest set, as a summary's metadata records it.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GoldenDigestSet {
+    /// blake3 of the digest files concatenated in name order (hex).
+    pub blake3: String,
+    /// Each digest file's blake3, by name.
+    pub files: BTreeMap<String, String>,
+    /// Where the digests came from.
+    pub source: String,
+}
+
+/// The provenance of a run summary, stored as JSON under [`META_KEY`] (keys sorted, as
+/// [`crate::store::layout::sorted`] writes them).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SummaryMetadata {
+    /// Whether the summary covers every generation of the run.
+    pub complete: bool,
+    /// Generations the run has.
+    pub expected_generations: u32,
+    /// The experiment (pipeline) name.
+    pub experiment: String,
+    /// [`FORMAT`].
+    pub format: String,
+    /// Generations summarised (rows).
+    pub generations: u32,
+    /// The golden digest set of the software that summarised the run.
+    pub golden: GoldenDigestSet,
+    /// blake3 of the run's `manifest.json`.
+    pub manifest_blake3: String,
+    /// The treatment's measure (`None` for fitness-only).
+    pub measure: Option<String>,
+    /// The pipeline file's hash.
+    pub pipeline_hash: String,
+    /// The run index.
+    pub run: u32,
+    /// The software the run was computed with.
+    pub run_software: String,
+    /// The run's spec hash.
+    pub run_spec_hash: String,
+    /// The run's seed.
+    pub seed: u64,
+    /// The software that wrote the summary.
+    pub software: String,
+    /// The task's name.
+    pub task: String,
+    /// The treatment's name.
+    pub treatment: String,
 }
 
 /// Errors of `summarise`.
@@ -174,7 +224,7 @@ pub struct Summary {
     /// One row per generation, from 0.
     pub rows: Vec<SummaryRow>,
     /// The metadata stored under [`META_KEY`].
-    pub metadata: serde_json::Value,
+    pub metadata: SummaryMetadata,
 }
 
 /// Schema of a run summary file (`schemas/run-summary.json`).
@@ -301,14 +351,11 @@ pub fn summarise(dir: &Path, partial: bool) -> Result<Summary, SummaryError> {
         source,
     })?;
     let rj_err = read_err(rj.clone());
-    let v: serde_json::Value =
+    let v: RunJson<serde_json::Value> =
         serde_json::from_str(&text).map_err(|e| rj_err(format!("not valid JSON: {e}")))?;
-    let spec: RunSpec = serde_json::from_value(v["spec"].clone())
+    let spec: RunSpec = serde_json::from_value(v.spec)
         .map_err(|e| rj_err(format!("field `spec` is not a run spec: {e}")))?;
-    let spec_hash = v["spec_hash"]
-        .as_str()
-        .ok_or_else(|| rj_err("has no `spec_hash`".into()))?
-        .to_string();
+    let spec_hash = v.spec_hash;
 
     let present = generations_present(dir);
     let count = (0..spec.generations)
@@ -392,24 +439,24 @@ pub fn summarise(dir: &Path, partial: bool) -> Result<Summary, SummaryError> {
             sc_shared_archive: sc.map(|s| s.shared_archive),
         });
     }
-    let metadata = json!({
-        "format": FORMAT,
-        "task": spec.task.name(),
-        "treatment": spec.treatment.name,
-        "measure": measure.map(|m| m.name()),
-        "run": spec.run,
-        "experiment": spec.experiment,
-        "seed": spec.seed,
-        "generations": count,
-        "expected_generations": spec.generations,
-        "complete": complete,
-        "run_spec_hash": spec_hash,
-        "manifest_blake3": blake3::hash(&manifest_bytes).to_hex().to_string(),
-        "pipeline_hash": spec.pipeline_hash,
-        "run_software": spec.software,
-        "software": created_by(),
-        "golden": golden_digest_set(),
-    });
+    let metadata = SummaryMetadata {
+        complete,
+        expected_generations: spec.generations,
+        experiment: spec.experiment.clone(),
+        format: FORMAT.into(),
+        generations: count,
+        golden: golden_digest_set(),
+        manifest_blake3: blake3::hash(&manifest_bytes).to_hex().to_string(),
+        measure: measure.map(|m| m.name().to_string()),
+        pipeline_hash: spec.pipeline_hash.clone(),
+        run: spec.run,
+        run_software: spec.software.clone(),
+        run_spec_hash: spec_hash,
+        seed: spec.seed,
+        software: created_by(),
+        task: spec.task.name().to_string(),
+        treatment: spec.treatment.name.clone(),
+    };
     Ok(Summary { rows, metadata })
 }
 
@@ -463,7 +510,7 @@ pub fn write(summary: &Summary, out: &Path) -> Result<(), SummaryError> {
     let (file, handle) = AtomicFile::create(out).map_err(|e| werr(e.to_string()))?;
     let kv = vec![KeyValue::new(
         META_KEY.to_string(),
-        summary.metadata.to_string(),
+        crate::store::layout::sorted(&summary.metadata).to_string(),
     )];
     let mut w = ArrowWriter::try_new(handle, schema, Some(crate::evolve::props(kv)))
         .map_err(|e| werr(e.to_string()))?;
@@ -508,6 +555,8 @@ pub fn read(path: &Path) -> Result<Summary, SummaryError> {
             metadata["format"]
         )));
     }
+    let metadata: SummaryMetadata =
+        serde_json::from_value(metadata).map_err(|e| err(format!("metadata `{META_KEY}`: {e}")))?;
     let want = summary_schema();
     let have = builder.schema().clone();
     for (i, w) in want.fields().iter().enumerate() {
