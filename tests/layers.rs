@@ -29,7 +29,7 @@ const LAYERS: &[(&str, &[&str])] = &[
 /// Library files that still return `anyhow` errors instead of typed ones (issue 13, item 1:
 /// not yet converted; the list may only shrink: a file that no longer uses anyhow fails
 /// the test until it is removed from here).
-const ANYHOW_DEBT: &[&str] = &["audit.rs", "experiment/slurm.rs"];
+const ANYHOW_DEBT: &[&str] = &["audit.rs"];
 
 fn layer_of(module: &str) -> Option<usize> {
     LAYERS.iter().position(|(_, ms)| ms.contains(&module))

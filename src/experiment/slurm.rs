@@ -20,11 +20,50 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use anyhow::{Context, Result, bail};
-
 use crate::experiment::pipeline::Pipeline;
-use crate::experiment::{open_experiment, runs};
+use crate::experiment::{ExperimentError, open_experiment, runs};
 use crate::trace::created_by;
+
+/// Errors of writing and submitting the Slurm jobs.
+#[derive(Debug, thiserror::Error)]
+pub enum SlurmError {
+    /// An option is out of range or malformed.
+    #[error("{0}")]
+    Option(String),
+    /// A path cannot be written into a script.
+    #[error("{what} {path}: {problem}")]
+    Path {
+        /// Which path (`pipeline file`, `experiment directory`, …).
+        what: &'static str,
+        /// The path.
+        path: PathBuf,
+        /// What is wrong.
+        problem: String,
+    },
+    /// A file operation failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// Path at fault.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// `sbatch` failed or printed something unexpected.
+    #[error("{0}")]
+    Sbatch(String),
+    /// Opening the experiment directory failed.
+    #[error(transparent)]
+    Experiment(#[from] ExperimentError),
+}
+
+type Result<T, E = SlurmError> = std::result::Result<T, E>;
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> SlurmError + '_ {
+    move |source| SlurmError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
 
 /// Resource requests of the generated jobs.
 #[derive(Clone, Debug, Default)]
@@ -40,7 +79,7 @@ pub struct SlurmOptions {
 impl SlurmOptions {
     fn check(&self) -> Result<()> {
         if self.cpus == 0 {
-            bail!("--cpus must be at least 1");
+            return Err(SlurmError::Option("--cpus must be at least 1".into()));
         }
         if let Some(p) = &self.partition
             && (p.is_empty()
@@ -48,7 +87,9 @@ impl SlurmOptions {
                     .chars()
                     .all(|c| c.is_ascii_alphanumeric() || "_-.,".contains(c)))
         {
-            bail!("--partition `{p}`: expected a Slurm partition name (letters, digits, _ - . ,)");
+            return Err(SlurmError::Option(format!(
+                "--partition `{p}`: expected a Slurm partition name (letters, digits, _ - . ,)"
+            )));
         }
         if let Some(t) = &self.time
             && (t.is_empty()
@@ -57,7 +98,9 @@ impl SlurmOptions {
                     .chars()
                     .all(|c| c.is_ascii_digit() || c == ':' || c == '-'))
         {
-            bail!("--time `{t}`: expected a Slurm time limit such as HH:MM:SS or D-HH:MM:SS");
+            return Err(SlurmError::Option(format!(
+                "--time `{t}`: expected a Slurm time limit such as HH:MM:SS or D-HH:MM:SS"
+            )));
         }
         Ok(())
     }
@@ -94,19 +137,26 @@ fn sh_quote(s: &str) -> String {
 }
 
 /// `path` made absolute (and free of `.`/`..` and symlinks), as text for a script.
-fn absolute(path: &Path, what: &str) -> Result<String> {
-    let abs = std::fs::canonicalize(path)
-        .with_context(|| format!("{what} {}: cannot be resolved", path.display()))?;
+fn absolute(path: &Path, what: &'static str) -> Result<String> {
+    let bad = |path: &Path, problem: String| SlurmError::Path {
+        what,
+        path: path.to_path_buf(),
+        problem,
+    };
+    let abs =
+        std::fs::canonicalize(path).map_err(|e| bad(path, format!("cannot be resolved: {e}")))?;
     let s = abs
         .to_str()
-        .with_context(|| format!("{what} {}: not valid UTF-8", abs.display()))?
+        .ok_or_else(|| bad(&abs, "not valid UTF-8".into()))?
         .to_string();
     if s.chars()
         .any(|c| c.is_whitespace() || c.is_control() || c == '%')
     {
-        bail!(
-            "{what} {s}: contains whitespace or `%`, which Slurm's #SBATCH lines cannot hold; use another path"
-        );
+        return Err(bad(
+            &abs,
+            "contains whitespace or `%`, which Slurm's #SBATCH lines cannot hold; use another path"
+                .into(),
+        ));
     }
     Ok(s)
 }
@@ -123,7 +173,10 @@ pub fn write_scripts(
     opts.check()?;
     let all = runs(p);
     if all.is_empty() {
-        bail!("pipeline `{}` has no runs", p.name);
+        return Err(SlurmError::Option(format!(
+            "pipeline `{}` has no runs",
+            p.name
+        )));
     }
     let pipeline_abs = absolute(pipeline_file, "pipeline file")?;
     let bin = absolute(binary, "swarmtrace binary")?;
@@ -132,8 +185,8 @@ pub fn write_scripts(
     open_experiment(p, Path::new(&pipeline_abs), dir)?;
     let dir_abs = absolute(dir, "experiment directory")?;
     let sdir = Path::new(&dir_abs).join("slurm");
-    std::fs::create_dir_all(sdir.join("logs"))
-        .with_context(|| format!("creating {}", sdir.join("logs").display()))?;
+    let logs = sdir.join("logs");
+    std::fs::create_dir_all(&logs).map_err(io_err(&logs))?;
     let tasks: Vec<String> = all
         .iter()
         .map(|r| {
@@ -223,7 +276,7 @@ fn write_script(path: &Path, text: &str) -> Result<()> {
     {
         use std::os::unix::fs::PermissionsExt;
         std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o755))
-            .with_context(|| format!("{}", path.display()))?;
+            .map_err(io_err(path))?;
     }
     Ok(())
 }
@@ -234,24 +287,28 @@ pub fn sbatch(args: &[&str]) -> Result<String> {
         .arg("--parsable")
         .args(args)
         .output()
-        .context("running sbatch (is Slurm installed and on PATH?)")?;
+        .map_err(|e| {
+            SlurmError::Sbatch(format!(
+                "running sbatch (is Slurm installed and on PATH?): {e}"
+            ))
+        })?;
     if !out.status.success() {
-        bail!(
+        return Err(SlurmError::Sbatch(format!(
             "sbatch {} failed ({}): {}",
             args.join(" "),
             out.status,
             String::from_utf8_lossy(&out.stderr).trim()
-        );
+        )));
     }
     // `--parsable` prints `JOBID` or `JOBID;CLUSTER`.
     let text = String::from_utf8_lossy(&out.stdout);
     let id = text.trim().split(';').next().unwrap_or("").to_string();
     if id.is_empty() || !id.chars().all(|c| c.is_ascii_digit()) {
-        bail!(
+        return Err(SlurmError::Sbatch(format!(
             "sbatch {}: unexpected output `{}`",
             args.join(" "),
             text.trim()
-        );
+        )));
     }
     Ok(id)
 }
