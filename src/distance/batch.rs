@@ -68,6 +68,25 @@ pub enum DistanceError {
     /// Creating or renaming the output failed.
     #[error(transparent)]
     Output(#[from] TraceError),
+    /// A distance is not finite (values so large that the sum overflows): nothing is
+    /// written.
+    #[error(
+        "{chars}: the distance of row {row} (individual {row_individual}) to column {col} (individual {col_individual}) is {value}; a distance matrix holds finite values only (are the characterisations' values finite and of a sensible size?)"
+    )]
+    NonFinite {
+        /// The files involved.
+        chars: String,
+        /// Matrix row.
+        row: usize,
+        /// Matrix column.
+        col: usize,
+        /// The row's individual.
+        row_individual: u32,
+        /// The column's individual.
+        col_individual: u32,
+        /// The value.
+        value: f64,
+    },
 }
 
 /// The file metadata of a distances file (JSON under [`META_KEY`]).
@@ -158,24 +177,50 @@ pub fn compute(chars: &CharFile, against: Option<&CharFile>) -> Result<Vec<f64>,
         Some(b) => format!("{} and {}", chars.path.display(), b.path.display()),
         None => chars.path.display().to_string(),
     };
-    match (&chars.chars, against.map(|b| &b.chars)) {
-        (Characterisations::StateCounts(a), None) => Ok(state_count_matrix(a, &[])),
+    let d = match (&chars.chars, against.map(|b| &b.chars)) {
+        (Characterisations::StateCounts(a), None) => state_count_matrix(a, &[]),
         (Characterisations::StateCounts(a), Some(Characterisations::StateCounts(b))) => {
-            Ok(state_count_matrix(a, b))
+            state_count_matrix(a, b)
         }
         (Characterisations::Vectors(a), None) => vector_matrix(chars.meta.distance, a, &[])
             .map_err(|error| DistanceError::Shape {
-                chars: names,
+                chars: names.clone(),
                 error,
-            }),
+            })?,
         (Characterisations::Vectors(a), Some(Characterisations::Vectors(b))) => {
             vector_matrix(chars.meta.distance, a, b).map_err(|error| DistanceError::Shape {
-                chars: names,
+                chars: names.clone(),
                 error,
-            })
+            })?
         }
         _ => unreachable!("the measures were checked equal"),
+    };
+    if !d.iter().fold(true, |ok, x| ok & x.is_finite()) {
+        let i = d
+            .iter()
+            .position(|x| !x.is_finite())
+            .expect("a non-finite value");
+        let cols = chars.meta.individuals.len() + against.map_or(0, |b| b.meta.individuals.len());
+        let (row, col) = (i / cols, i % cols);
+        let individual = |c: usize| match c.checked_sub(chars.meta.individuals.len()) {
+            None => chars.meta.individuals[c],
+            Some(j) => {
+                against
+                    .expect("a column past the rows' file")
+                    .meta
+                    .individuals[j]
+            }
+        };
+        return Err(DistanceError::NonFinite {
+            chars: names,
+            row,
+            col,
+            row_individual: individual(row),
+            col_individual: individual(col),
+            value: d[i],
+        });
     }
+    Ok(d)
 }
 
 /// What a `distances` run produced.
