@@ -17,71 +17,261 @@ pub mod slurm;
 pub mod summarise;
 
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Result;
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use clap::{Parser, Subcommand};
 
 use crate::controller::genome::Genome;
 use crate::model::task::Task;
 use crate::sim::simulate::{self, SimulateConfig};
 
+/// Set by `-q/--quiet`: [`note!`] and [`say!`] print nothing.
+static QUIET: AtomicBool = AtomicBool::new(false);
+
+/// Whether `-q/--quiet` was given.
+pub fn quiet() -> bool {
+    QUIET.load(Ordering::Relaxed)
+}
+
+/// An informational line on stderr (what was written, how long it took), not printed under
+/// `-q`.
+macro_rules! note {
+    ($($t:tt)*) => {
+        if !$crate::cli::quiet() {
+            eprintln!($($t)*);
+        }
+    };
+}
+
+/// A line of a command's human-readable report on stdout, not printed under `-q` (a
+/// `--json` report and an export written to stdout are printed regardless).
+macro_rules! say {
+    ($($t:tt)*) => {
+        if !$crate::cli::quiet() {
+            println!($($t)*);
+        }
+    };
+}
+
+pub(crate) use {note, say};
+
+/// How a command ended when it did not fail: exit status 0, or 1 for a check (`audit`,
+/// `verify`) that found problems.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    /// Done; nothing wrong found (exit status 0).
+    Clean,
+    /// A check ran to the end and found problems, listed on stderr (exit status 1).
+    Problems,
+}
+
+/// The `--task` values (from [`Task::ALL`]), listed by `--help` and in the error for a
+/// bad one.
+pub fn task_parser() -> impl TypedValueParser<Value = Task> {
+    PossibleValuesParser::new(Task::ALL.map(|t| PossibleValue::new(t.name())))
+        .map(|s| Task::from_name(&s).expect("a listed task name"))
+}
+
+const ABOUT_LONG: &str = "\
+swarmtrace: evolutionary swarm robotics over recorded sensor-effector traces.
+
+A reimplementation of Gomes & Christensen (GECCO 2013): simulate controllers, characterise
+their recorded traces, evolve with novelty search, and run, check and report whole
+experiments. The commands are listed in pipeline order.";
+
+const AFTER_LONG: &str = "\
+Exit status: 0 success; 1 a check (audit, verify) that ran and found problems; 2 an error
+(bad arguments, unreadable input, a failed stage).
+
+Old command names, kept for this release (they print a note): bench-characterise,
+bench-evolve, bench-audit (now `bench characterise|evolve|audit`), `bench` without a
+subcommand (now `bench sim`), export-mcap (now `export mcap`), `genome export` (now
+`export genome`).
+
+Example:
+  swarmtrace -j 2 run pipelines/smoke.toml --out /tmp/smoke";
+
 /// swarmtrace: evolutionary swarm robotics over recorded sensor-effector traces.
 #[derive(Debug, Parser)]
-#[command(name = "swarmtrace", version, about)]
+#[command(
+    name = "swarmtrace",
+    version,
+    about,
+    long_about = ABOUT_LONG,
+    after_long_help = AFTER_LONG,
+    after_help = "Exit status: 0 success, 1 a check found problems (audit, verify), 2 an error.",
+)]
 pub struct Args {
+    /// Worker threads for simulation, characterisation and distances (default: every core,
+    /// or RAYON_NUM_THREADS). Results are byte-identical for any count.
+    #[arg(short = 'j', long, global = true, value_name = "N",
+          value_parser = clap::value_parser!(u32).range(1..))]
+    pub threads: Option<u32>,
+    /// Print nothing but errors and the problems a check found: no progress, no summaries,
+    /// no report text (a --json report, and an export to standard output, still print).
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
     /// The command to run.
     #[command(subcommand)]
     pub command: Command,
 }
 
-/// The commands.
+/// The commands, in pipeline order.
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Simulate one genome on a task and write the trace to Parquet.
+    #[command(after_long_help = "Example:
+  swarmtrace simulate --task aggregation --genome random:1 --sims 10 --seed 7 --out /tmp/agg.parquet")]
     Simulate(SimulateArgs),
-    /// Run every (task, treatment, run) of a pipeline into an experiment directory.
-    Run(crate::cli::run::RunArgs),
-    /// Recompute characterisations and distances over a run's kept traces (no simulation).
-    Recharacterise(crate::cli::recharacterise::RecharacteriseArgs),
-    /// Re-hash every artefact of an experiment (and optionally replay simulations).
-    Verify(crate::cli::run::VerifyArgs),
-    /// Write (and with --submit, submit) a Slurm job array running a pipeline on a cluster.
-    Slurm(crate::cli::slurm::SlurmArgs),
-    /// Write an experiment's report (index.html with figures, tests, tables; CSV files), or a
-    /// replication's from its run summaries (SVG, CSV, Markdown tables).
-    Report(crate::cli::report::ReportArgs),
-    /// Summarise one run directory: one row per generation (fitness, post-evaluation,
-    /// novelty, archive, species, state counts) with its provenance, as Parquet.
-    Summarise(crate::cli::summarise::SummariseArgs),
-    /// Genome tools: `genome export FILE --format json|dot`.
-    Genome(crate::cli::genome::GenomeArgs),
-    /// Evolve one run of one treatment of a pipeline (NEAT with novelty search).
-    Evolve(crate::cli::evolve::EvolveArgs),
-    /// Time one paper-scale evolution generation by stage.
-    BenchEvolve(crate::bench::evolve::BenchEvolveArgs),
-    /// Measure simulator and trace-writer throughput (prints figures and conditions).
-    Bench(crate::bench::sim::BenchArgs),
     /// Characterise every individual of a trace: state-count, average-state or domain.
+    #[command(after_long_help = "Example:
+  swarmtrace characterise --traces /tmp/agg.parquet --measure state-count --k 3 --filter 0.01 --out /tmp/sc.parquet")]
     Characterise(crate::cli::characterise::CharacteriseArgs),
     /// Distance matrix between characterisations (and a second file, e.g. an archive).
+    #[command(after_long_help = "Example:
+  swarmtrace distances --chars /tmp/sc.parquet --out /tmp/sc-dist.parquet")]
     Distances(crate::cli::distance::DistancesArgs),
-    /// Measure characterisation and distance throughput (prints figures and conditions).
-    BenchCharacterise(crate::bench::characterise::BenchCharacteriseArgs),
-    /// Check a trace file or every trace of a run directory: schema, ranges, ids, physics,
-    /// energy, fitness, and (--replay) re-simulation bit for bit.
+    /// Evolve one run of one treatment of a pipeline (NEAT with novelty search).
+    #[command(after_long_help = "Example:
+  swarmtrace evolve --pipeline pipelines/smoke.toml --task aggregation --treatment SC --run 0 --out /tmp/run")]
+    Evolve(crate::cli::evolve::EvolveArgs),
+    /// Run every (task, treatment, run) of a pipeline into an experiment directory.
+    #[command(after_long_help = "Example:
+  swarmtrace run pipelines/demo.toml --out out/demo --only treatment=SC,run=0")]
+    Run(crate::cli::run::RunArgs),
+    /// Write (with --submit, submit) a Slurm job array running a pipeline on a cluster.
+    #[command(after_long_help = "Example:
+  swarmtrace slurm pipelines/paper/resource-sharing.toml --out /shared/rs --cpus 4 --submit")]
+    Slurm(crate::cli::slurm::SlurmArgs),
+    /// Recompute characterisations and distances of a run's kept traces (no simulation).
+    #[command(after_long_help = "Example:
+  swarmtrace recharacterise out/demo/aggregation/SC/run-0 --measure state-count --k 2 --out /tmp/sc-k2")]
+    Recharacterise(crate::cli::recharacterise::RecharacteriseArgs),
+    /// Check trace files: schema, ranges, physics, energy, fitness (exit 1 on problems).
+    ///
+    /// Checks a trace file or every trace of a run or experiment directory: schema, ranges,
+    /// ids, physics, energy, fitness, and (--replay) re-simulation bit for bit. Exit status
+    /// 1 when it finds problems, 2 when it cannot run (no such path).
+    #[command(after_long_help = "Example:
+  swarmtrace audit out/demo --replay --json")]
     Audit(crate::cli::audit::AuditArgs),
-    /// Measure audit throughput (robot-steps per second on one core, reading included).
+    /// Re-hash an experiment's artefacts, optionally replay simulations (exit 1 on a mismatch).
+    ///
+    /// Re-hashes every artefact of the experiment manifest; --replay N also re-simulates N
+    /// sampled (individual, simulation) pairs bit for bit. Exit status 1 when an artefact or
+    /// a replay does not match, 2 when it cannot run (no manifest).
+    #[command(after_long_help = "Example:
+  swarmtrace verify out/demo --replay 5")]
+    Verify(crate::cli::run::VerifyArgs),
+    /// Summarise one run directory as Parquet: one row per generation, with provenance.
+    ///
+    /// One row per generation (fitness, post-evaluation, novelty, archive, species, state
+    /// counts) with the run's provenance.
+    #[command(after_long_help = "Example:
+  swarmtrace summarise out/demo/aggregation/SC/run-0 --out /tmp/sc-run-0.parquet")]
+    Summarise(crate::cli::summarise::SummariseArgs),
+    /// Write the report of an experiment, or of a replication from its run summaries.
+    ///
+    /// An experiment's report is index.html with figures, tests and tables, and CSV files;
+    /// a replication's (from its run summaries) is SVG, CSV and Markdown tables.
+    #[command(after_long_help = "Examples:
+  swarmtrace report out/demo
+  swarmtrace report data/replication --out docs/replication/")]
+    Report(crate::cli::report::ReportArgs),
+    /// Export an artefact for other tools: a trace as MCAP, a genome as JSON or Graphviz.
+    #[command(
+        subcommand,
+        after_long_help = "Examples:
+  swarmtrace export mcap /tmp/agg.parquet --sim 3 --out /tmp/agg-3.mcap
+  swarmtrace export genome gen-0039/champion.json --format dot --out champion.dot"
+    )]
+    Export(ExportCommand),
+    /// Benchmarks: print figures and their conditions.
+    Bench(BenchGroup),
+
+    // Old names, kept for one release (hidden from --help).
+    /// Old name of `bench characterise`.
+    #[command(hide = true)]
+    BenchCharacterise(crate::bench::characterise::BenchCharacteriseArgs),
+    /// Old name of `bench evolve`.
+    #[command(hide = true)]
+    BenchEvolve(crate::bench::evolve::BenchEvolveArgs),
+    /// Old name of `bench audit`.
+    #[command(hide = true)]
     BenchAudit(crate::bench::audit::BenchAuditArgs),
-    /// Export one simulation of a trace as MCAP for Foxglove (3D scene and plots).
+    /// Old name of `export mcap`.
+    #[command(hide = true)]
     ExportMcap(crate::cli::mcap::ExportMcapArgs),
+    /// Old name of `export genome` (`genome export FILE`).
+    #[command(hide = true)]
+    Genome(crate::cli::genome::GenomeArgs),
+}
+
+/// The `export` commands.
+#[derive(Debug, Subcommand)]
+pub enum ExportCommand {
+    /// One simulation of a trace as MCAP for Foxglove (3D scene and plots).
+    #[command(after_long_help = "Example:
+  swarmtrace export mcap /tmp/agg.parquet --individual 0 --sim 3 --out /tmp/agg-3.mcap")]
+    Mcap(crate::cli::mcap::ExportMcapArgs),
+    /// A genome as portable JSON or as a Graphviz graph of its network.
+    #[command(after_long_help = "Example:
+  swarmtrace export genome out/demo/aggregation/SC/run-0/gen-0039/champion.json --format dot")]
+    Genome(crate::cli::genome::ExportArgs),
+}
+
+/// Arguments of `swarmtrace bench`: a benchmark, or (the old form, kept for one release)
+/// the simulator benchmark's flags without `sim`.
+#[derive(Debug, clap::Args)]
+#[command(
+    args_conflicts_with_subcommands = true,
+    after_long_help = "Without a subcommand, `bench [FLAGS]` runs `bench sim [FLAGS]` (the old \
+form, kept for this release).
+
+Example:
+  swarmtrace bench sim --sims 200 --repeat 3 --no-parquet --genome initial --task aggregation"
+)]
+pub struct BenchGroup {
+    /// The benchmark.
+    #[command(subcommand)]
+    pub command: Option<BenchCommand>,
+    /// The flags of `bench sim`, for the old form `bench [FLAGS]`.
+    #[command(
+        flatten,
+        next_help_heading = "Old form `bench [FLAGS]` (= `bench sim [FLAGS]`)"
+    )]
+    pub sim: crate::bench::sim::BenchArgs,
+}
+
+/// The benchmarks.
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Simulator and trace-writer throughput, robot-steps per second.
+    #[command(after_long_help = "Example:
+  swarmtrace bench sim --sims 16 --encodings --task aggregation")]
+    Sim(crate::bench::sim::BenchArgs),
+    /// Characterisation and distance throughput.
+    #[command(after_long_help = "Example:
+  swarmtrace bench characterise --reps 5")]
+    Characterise(crate::bench::characterise::BenchCharacteriseArgs),
+    /// One paper-scale evolution generation, timed by stage.
+    #[command(after_long_help = "Example:
+  swarmtrace -j 2 bench evolve --population 200")]
+    Evolve(crate::bench::evolve::BenchEvolveArgs),
+    /// Audit throughput (robot-steps per second on one core, reading included).
+    #[command(after_long_help = "Example:
+  swarmtrace bench audit --sims 40 --repeat 5")]
+    Audit(crate::bench::audit::BenchAuditArgs),
 }
 
 /// Arguments of `swarmtrace simulate`.
 #[derive(Debug, clap::Args)]
 pub struct SimulateArgs {
-    /// Task: aggregation or resource-sharing.
-    #[arg(long)]
-    pub task: String,
+    /// The task.
+    #[arg(long, value_parser = task_parser())]
+    pub task: Task,
     /// Controller: a genome JSON file, or random:SEED for an initial-population genome.
     #[arg(long)]
     pub genome: String,
@@ -101,15 +291,14 @@ pub struct SimulateArgs {
     /// `[station]` and `[placement]` tables); default: swarmtrace's original setting.
     #[arg(long, value_name = "PIPELINE.toml")]
     pub setting: Option<PathBuf>,
-}
-
-/// Parses a task name, with an error listing the known ones.
-pub fn parse_task(name: &str) -> Result<Task> {
-    name.parse().map_err(anyhow::Error::msg)
+    /// Print the report as JSON on standard output (task, genome, seed, steps, the output
+    /// file, each simulation's fitness, their harmonic mean, rows and bytes).
+    #[arg(long)]
+    pub json: bool,
 }
 
 fn simulate_cmd(a: SimulateArgs) -> Result<()> {
-    let task = parse_task(&a.task)?;
+    let task = a.task;
     let genome = Genome::load(&a.genome, task)?;
     let cfg = SimulateConfig {
         task,
@@ -126,11 +315,27 @@ fn simulate_cmd(a: SimulateArgs) -> Result<()> {
     cfg.validate()?;
     let out = simulate::check_output_path(&a.out)?;
     let report = simulate::run(&cfg, &out)?;
-    for (k, f) in report.fitness.iter().enumerate() {
-        println!("sim {k}\tfitness {f:.6}");
+    if a.json {
+        let j = serde_json::json!({
+            "task": task.name(),
+            "genome": a.genome,
+            "sims": a.sims,
+            "seed": a.seed,
+            "steps": a.steps,
+            "out": out.display().to_string(),
+            "fitness": report.fitness,
+            "harmonic_mean": report.harmonic_mean,
+            "rows": report.rows,
+            "bytes": report.bytes,
+        });
+        println!("{}", serde_json::to_string_pretty(&j)?);
+    } else {
+        for (k, f) in report.fitness.iter().enumerate() {
+            say!("sim {k}\tfitness {f:.6}");
+        }
+        say!("harmonic mean fitness {:.6}", report.harmonic_mean);
     }
-    println!("harmonic mean fitness {:.6}", report.harmonic_mean);
-    eprintln!(
+    note!(
         "wrote {} ({} rows, {} bytes, {:.1} bytes/row)",
         out.display(),
         report.rows,
@@ -138,39 +343,86 @@ fn simulate_cmd(a: SimulateArgs) -> Result<()> {
         report.bytes as f64 / report.rows.max(1) as f64
     );
     if let Some(kb) = crate::bench::peak_rss_kb() {
-        eprintln!("peak RSS {:.1} MB", kb as f64 / 1024.0);
+        note!("peak RSS {:.1} MB", kb as f64 / 1024.0);
     }
     Ok(())
 }
 
+/// A note on stderr that an old command name was used (not under `-q`).
+fn renamed(old: &str, new: &str) {
+    note!(
+        "note: `swarmtrace {old}` is now `swarmtrace {new}`; the old name goes in the next release"
+    );
+}
+
 /// Runs the command line; errors are returned for `main` to print.
-pub fn run(args: Args) -> Result<()> {
+pub fn run(args: Args) -> Result<Outcome> {
+    let clean = |r: Result<()>| r.map(|()| Outcome::Clean);
     match args.command {
-        Command::Simulate(a) => simulate_cmd(a),
-        Command::Evolve(a) => crate::cli::evolve::cli(a),
-        Command::Run(a) => crate::cli::run::run_cli(a),
-        Command::Recharacterise(a) => crate::cli::recharacterise::cli(a),
-        Command::Verify(a) => crate::cli::run::verify_cli(a),
-        Command::Slurm(a) => crate::cli::slurm::cli(a),
-        Command::Report(a) => crate::cli::report::cli(a),
-        Command::Summarise(a) => crate::cli::summarise::cli(a),
-        Command::Genome(a) => crate::cli::genome::cli(a),
-        Command::BenchEvolve(a) => crate::bench::evolve::run(a),
-        Command::Bench(a) => crate::bench::sim::run(a),
-        Command::Characterise(a) => crate::cli::characterise::cli(a),
-        Command::Distances(a) => crate::cli::distance::cli(a),
-        Command::BenchCharacterise(a) => crate::bench::characterise::run(a),
+        Command::Simulate(a) => clean(simulate_cmd(a)),
+        Command::Characterise(a) => clean(crate::cli::characterise::cli(a)),
+        Command::Distances(a) => clean(crate::cli::distance::cli(a)),
+        Command::Evolve(a) => clean(crate::cli::evolve::cli(a)),
+        Command::Run(a) => clean(crate::cli::run::run_cli(a)),
+        Command::Slurm(a) => clean(crate::cli::slurm::cli(a)),
+        Command::Recharacterise(a) => clean(crate::cli::recharacterise::cli(a)),
         Command::Audit(a) => crate::cli::audit::cli(a),
-        Command::BenchAudit(a) => crate::bench::audit::bench_cli(a),
-        Command::ExportMcap(a) => crate::cli::mcap::cli(a),
+        Command::Verify(a) => crate::cli::run::verify_cli(a),
+        Command::Summarise(a) => clean(crate::cli::summarise::cli(a)),
+        Command::Report(a) => clean(crate::cli::report::cli(a)),
+        Command::Export(ExportCommand::Mcap(a)) => clean(crate::cli::mcap::cli(a)),
+        Command::Export(ExportCommand::Genome(a)) => clean(crate::cli::genome::cli(a)),
+        Command::Bench(b) => clean(match b.command {
+            Some(BenchCommand::Sim(a)) => crate::bench::sim::run(a),
+            Some(BenchCommand::Characterise(a)) => crate::bench::characterise::run(a),
+            Some(BenchCommand::Evolve(a)) => crate::bench::evolve::run(a),
+            Some(BenchCommand::Audit(a)) => crate::bench::audit::bench_cli(a),
+            None => {
+                renamed("bench [FLAGS]", "bench sim [FLAGS]");
+                crate::bench::sim::run(b.sim)
+            }
+        }),
+        Command::BenchCharacterise(a) => {
+            renamed("bench-characterise", "bench characterise");
+            clean(crate::bench::characterise::run(a))
+        }
+        Command::BenchEvolve(a) => {
+            renamed("bench-evolve", "bench evolve");
+            clean(crate::bench::evolve::run(a))
+        }
+        Command::BenchAudit(a) => {
+            renamed("bench-audit", "bench audit");
+            clean(crate::bench::audit::bench_cli(a))
+        }
+        Command::ExportMcap(a) => {
+            renamed("export-mcap", "export mcap");
+            clean(crate::cli::mcap::cli(a))
+        }
+        Command::Genome(a) => {
+            renamed("genome export", "export genome");
+            let crate::cli::genome::GenomeCommand::Export(a) = a.command;
+            clean(crate::cli::genome::cli(a))
+        }
     }
 }
 
-/// Entry point of the binary: parse, run, print errors, and exit non-zero on failure.
+/// Entry point of the binary: parse, set the global options, run, print errors; exit
+/// status 0 on success, 1 when a check found problems, 2 on an error (clap's own usage
+/// errors exit 2 too).
 pub fn main() -> std::process::ExitCode {
     let args = Args::parse();
+    QUIET.store(args.quiet, Ordering::Relaxed);
+    if let Some(n) = args.threads
+        && let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n as usize)
+            .build_global()
+    {
+        eprintln!("error: -j {n}: {e}");
+        return std::process::ExitCode::from(2);
+    }
     match run(args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+        Ok(Outcome::Clean) => std::process::ExitCode::SUCCESS,
+        Ok(Outcome::Problems) => std::process::ExitCode::from(1),
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::ExitCode::from(2)

@@ -205,6 +205,35 @@ fn create_new_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .with_context(|| format!("{}", path.display()))
 }
 
+/// What [`run_experiment`] reports as it goes (the `run` command's progress bars or lines).
+pub trait RunsProgress {
+    /// Run `k` (from 0) of the `n` selected runs starts, in `status`; returns the progress
+    /// of its generations (not called for a complete run, which is skipped).
+    fn run_started(
+        &mut self,
+        k: usize,
+        n: usize,
+        run: &RunRef,
+        status: RunStatus,
+    ) -> &mut dyn evolve::Progress;
+    /// Run `k` of `n` is done (or skipped as complete): what was done.
+    fn run_done(&mut self, k: usize, n: usize, entry: &StageLogEntry);
+}
+
+/// No progress output.
+impl RunsProgress for evolve::Quiet {
+    fn run_started(
+        &mut self,
+        _: usize,
+        _: usize,
+        _: &RunRef,
+        _: RunStatus,
+    ) -> &mut dyn evolve::Progress {
+        self
+    }
+    fn run_done(&mut self, _: usize, _: usize, _: &StageLogEntry) {}
+}
+
 /// Runs every selected (task, treatment, run) not yet complete, resuming partial ones,
 /// then writes the experiment manifest. Returns what was done per run.
 pub fn run_experiment(
@@ -212,12 +241,14 @@ pub fn run_experiment(
     source: &Path,
     dir: &Path,
     only: &Only,
-    progress: bool,
+    progress: &mut dyn RunsProgress,
 ) -> Result<Vec<StageLogEntry>> {
     only.check(p)?;
     open_experiment(p, source, dir)?;
     let mut log = Vec::new();
-    for r in runs(p).into_iter().filter(|r| only.matches(r)) {
+    let selected: Vec<RunRef> = runs(p).into_iter().filter(|r| only.matches(r)).collect();
+    let n = selected.len();
+    for (k, r) in selected.into_iter().enumerate() {
         let rd = dir.join(&r.rel);
         let status = run_status(&r.spec, &rd)?;
         let action = match status {
@@ -227,28 +258,21 @@ pub fn run_experiment(
                     action: "skipped".into(),
                     generations: 0,
                 });
+                progress.run_done(k, n, log.last().expect("just pushed"));
                 continue;
             }
             RunStatus::Partial => "resumed",
             RunStatus::Absent => "ran",
         };
-        let summaries = if progress {
-            let mut pr = evolve::progress::ConsoleProgress::new(&r.spec, 0);
-            evolve::run(&r.spec, &rd, status == RunStatus::Partial, &mut pr)
-        } else {
-            evolve::run(
-                &r.spec,
-                &rd,
-                status == RunStatus::Partial,
-                &mut evolve::Quiet,
-            )
-        }
-        .with_context(|| format!("run {}", r.rel))?;
+        let pr = progress.run_started(k, n, &r, status);
+        let summaries = evolve::run(&r.spec, &rd, status == RunStatus::Partial, pr)
+            .with_context(|| format!("run {}", r.rel))?;
         log.push(StageLogEntry {
             run: r.rel.clone(),
             action: action.into(),
             generations: summaries.len() as u32,
         });
+        progress.run_done(k, n, log.last().expect("just pushed"));
     }
     append_log(dir, &log)?;
     write_manifest(p, dir)?;

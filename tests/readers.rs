@@ -99,7 +99,8 @@ fn pyarrow_duckdb_and_mcap_read_every_artefact() {
         "treatment=SC,run=0,task=aggregation",
     ]);
     run_ok(&[
-        "export-mcap",
+        "export",
+        "mcap",
         &trace,
         "--individual",
         "0",
@@ -150,7 +151,8 @@ fn mcap_export_is_byte_deterministic() {
     ]);
     for out in ["a.mcap", "b.mcap"] {
         run_ok(&[
-            "export-mcap",
+            "export",
+            "mcap",
             &p("rs.parquet"),
             "--sim",
             "1",
@@ -168,7 +170,8 @@ fn mcap_export_is_byte_deterministic() {
     // Refuses what the trace does not hold.
     let o = Command::new(env!("CARGO_BIN_EXE_swarmtrace"))
         .args([
-            "export-mcap",
+            "export",
+            "mcap",
             "/nonexistent.parquet",
             "--out",
             "/tmp/x.mcap",

@@ -1,4 +1,4 @@
-//! Issue 6: `swarmtrace report` and `swarmtrace genome export`, end to end with the binary
+//! Issue 6: `swarmtrace report` and `swarmtrace export genome`, end to end with the binary
 //! on the smoke pipeline: every figure and table is on the page, every plotted number is
 //! in a CSV, the page is self-contained and deterministic, bad input gets a clear message
 //! and a partial experiment is reported for what it holds.
@@ -480,8 +480,8 @@ fn genome_export_writes_json_and_dot() {
     let exp = smoke_experiment();
     let champion = exp.join("aggregation/SC/run-0/gen-0002/champion.json");
     let dot = ok(&swarmtrace(&[
-        "genome",
         "export",
+        "genome",
         champion.to_str().unwrap(),
         "--format",
         "dot",
@@ -501,8 +501,8 @@ fn genome_export_writes_json_and_dot() {
     }
     let out = t.0.join("g.json");
     ok(&swarmtrace(&[
-        "genome",
         "export",
+        "genome",
         champion.to_str().unwrap(),
         "--format",
         "json",
@@ -540,8 +540,8 @@ fn genome_export_writes_json_and_dot() {
         .clone();
     let parquet = exp.join("aggregation/SC/run-0/gen-0002/genomes.parquet");
     let j = ok(&swarmtrace(&[
-        "genome",
         "export",
+        "genome",
         parquet.to_str().unwrap(),
         "--id",
         &id,
@@ -550,14 +550,14 @@ fn genome_export_writes_json_and_dot() {
     assert_eq!(w["genome"], file);
 
     let e = failed(&swarmtrace(&[
-        "genome",
         "export",
+        "genome",
         parquet.to_str().unwrap(),
     ]));
     assert!(e.contains("--id"), "{e}");
     let e = failed(&swarmtrace(&[
-        "genome",
         "export",
+        "genome",
         parquet.to_str().unwrap(),
         "--id",
         "999999",

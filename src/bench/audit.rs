@@ -1,4 +1,4 @@
-//! `swarmtrace bench-audit`: audit throughput on a fresh trace per task, wall and CPU time.
+//! `swarmtrace bench audit`: audit throughput on a fresh trace per task, wall and CPU time.
 
 use crate::audit::*;
 use crate::controller::genome::Genome;
@@ -8,7 +8,7 @@ use anyhow::{Result, bail};
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// Arguments of `swarmtrace bench-audit`.
+/// Arguments of `swarmtrace bench audit`.
 #[derive(Debug, clap::Args)]
 pub struct BenchAuditArgs {
     /// Simulations per task in the benchmark trace.
@@ -36,7 +36,7 @@ fn thread_cpu_seconds() -> f64 {
     ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
-/// `swarmtrace bench-audit`: writes one trace per task with `simulate` (random genome),
+/// `swarmtrace bench audit`: writes one trace per task with `simulate` (random genome),
 /// then times `audit` (without replay) on it, printing robot-steps per second with the
 /// conditions.
 pub fn bench_cli(a: BenchAuditArgs) -> Result<()> {
@@ -57,7 +57,7 @@ pub fn bench_cli(a: BenchAuditArgs) -> Result<()> {
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     let load = load.split_whitespace().next().unwrap_or("?").to_string();
     println!(
-        "bench-audit: {cpu}, {} cores, load average {load}; audit is single-threaded (one core); {} sims × {} steps per task; best of {}",
+        "bench audit: {cpu}, {} cores, load average {load}; audit is single-threaded (one core); {} sims × {} steps per task; best of {}",
         std::thread::available_parallelism().map_or(0, |n| n.get()),
         a.sims,
         a.steps,

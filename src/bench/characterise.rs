@@ -1,4 +1,4 @@
-//! `swarmtrace bench-characterise`: throughput of the characterisation and distance stages.
+//! `swarmtrace bench characterise`: throughput of the characterisation and distance stages.
 //!
 //! Figures: robot-steps per second of each measure on in-memory batches (the evolution
 //! loop's path) and through the `characterise` command from a Parquet trace (decoding,
@@ -25,7 +25,7 @@ use crate::sim::simulate::condition_seed;
 use crate::sim::simulate_network;
 use crate::trace::{TraceBatch, TraceWriter, created_by};
 
-/// Arguments of `swarmtrace bench-characterise`.
+/// Arguments of `swarmtrace bench characterise`.
 #[derive(Debug, clap::Args)]
 pub struct BenchCharacteriseArgs {
     /// Individuals in the benchmark trace.
@@ -41,8 +41,8 @@ pub struct BenchCharacteriseArgs {
     #[arg(long, default_value_t = 3)]
     pub reps: u32,
     /// Only this task (default: both).
-    #[arg(long)]
-    pub task: Option<String>,
+    #[arg(long, value_parser = crate::bench::task_parser())]
+    pub task: Option<Task>,
     /// Matrix rows (population).
     #[arg(long, default_value_t = 200)]
     pub population: u32,
@@ -144,14 +144,14 @@ fn write_trace(
 
 /// Runs the benchmark and prints its figures.
 pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
-    let tasks: Vec<Task> = match &a.task {
-        Some(t) => vec![t.parse::<Task>().map_err(anyhow::Error::msg)?],
+    let tasks: Vec<Task> = match a.task {
+        Some(t) => vec![t],
         None => Task::ALL.to_vec(),
     };
     let threads = rayon::current_num_threads();
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     println!(
-        "swarmtrace bench-characterise: {} individuals x {} sims x {} steps per task; best of {} \
+        "swarmtrace bench characterise: {} individuals x {} sims x {} steps per task; best of {} \
          runs; rayon threads available: {threads}; {}",
         a.individuals,
         a.sims,

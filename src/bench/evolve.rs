@@ -1,4 +1,4 @@
-//! `swarmtrace bench-evolve`: one paper-scale generation, timed by stage.
+//! `swarmtrace bench evolve`: one paper-scale generation, timed by stage.
 
 use std::time::Instant;
 
@@ -11,7 +11,7 @@ use crate::evolve::spec::{EvaluationParams, KeepTraces, RunSpec, Treatment};
 use crate::evolve::{Member, RunState, StageTimes};
 use crate::model::task::Task;
 
-/// Arguments of `swarmtrace bench-evolve`.
+/// Arguments of `swarmtrace bench evolve`.
 #[derive(Debug, clap::Args)]
 pub struct BenchEvolveArgs {
     /// Population size.
@@ -97,7 +97,7 @@ fn report(label: &str, t: &StageTimes, wall: f64, robot_steps: u64) {
 pub fn run(a: BenchEvolveArgs) -> Result<()> {
     let spec = spec(&a);
     println!(
-        "bench-evolve: one aggregation generation, {} individuals x {} sims x {} steps x 7 robots, state count (K 3, T 0.01), traces not kept; rayon threads {}",
+        "bench evolve: one aggregation generation, {} individuals x {} sims x {} steps x 7 robots, state count (K 3, T 0.01), traces not kept; rayon threads {}",
         a.population,
         a.sims,
         a.steps,

@@ -1,4 +1,4 @@
-//! `swarmtrace bench`: throughput of the simulator and the trace writer.
+//! `swarmtrace bench sim`: throughput of the simulator and the trace writer.
 //!
 //! Figures are robot-steps per second, measured in this process against each other, with
 //! the conditions printed alongside (threads, steps, genome shape).
@@ -27,10 +27,10 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = crate::model::world::DEFAULT_STEPS)]
     pub steps: u32,
     /// Only this task (default: both).
-    #[arg(long)]
-    pub task: Option<String>,
-    /// Only this genome shape: initial or grown (default: both).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::bench::task_parser())]
+    pub task: Option<Task>,
+    /// Only this genome shape (default: both).
+    #[arg(long, value_parser = ["initial", "grown"])]
     pub genome: Option<String>,
     /// Skip the Parquet-writing figures.
     #[arg(long)]
@@ -412,8 +412,8 @@ fn measure(label: &str, robot_steps: u64, repeat: u32, mut f: impl FnMut()) -> f
 
 /// Runs the benchmark and prints its figures.
 pub fn run(a: BenchArgs) -> Result<()> {
-    let tasks: Vec<Task> = match &a.task {
-        Some(t) => vec![t.parse::<Task>().map_err(anyhow::Error::msg)?],
+    let tasks: Vec<Task> = match a.task {
+        Some(t) => vec![t],
         None => Task::ALL.to_vec(),
     };
     let threads = rayon::current_num_threads();

@@ -1,8 +1,10 @@
 //! `swarmtrace audit PATH [--replay] [--json]`: the command line of the audit stage
-//! ([`crate::audit`]): prints each file's verdict and every finding.
+//! ([`crate::audit`]): prints each file's verdict and every finding; exit status 1 when it
+//! finds problems.
 
 use crate::audit::*;
-use anyhow::{Result, bail};
+use crate::cli::{Outcome, say};
+use anyhow::Result;
 use std::path::PathBuf;
 
 /// Arguments of `swarmtrace audit`.
@@ -13,7 +15,9 @@ pub struct AuditArgs {
     /// Also re-simulate every row group from the stored genome and seed (bit for bit).
     #[arg(long)]
     pub replay: bool,
-    /// Print a machine-readable report (JSON) on standard output.
+    /// Print the report as JSON on standard output: `files` (per trace file: `file`, `task`,
+    /// `row_groups`, `robot_steps`, `replayed`, `findings`, `more_findings`),
+    /// `robot_steps`, `seconds`, `ok`.
     #[arg(long)]
     pub json: bool,
     /// Findings listed per file (more are counted).
@@ -22,7 +26,7 @@ pub struct AuditArgs {
 }
 
 /// `swarmtrace audit`.
-pub fn cli(a: AuditArgs) -> Result<()> {
+pub fn cli(a: AuditArgs) -> Result<Outcome> {
     keep_freed_memory();
     let opts = AuditOptions {
         replay: a.replay,
@@ -44,12 +48,14 @@ pub fn cli(a: AuditArgs) -> Result<()> {
                 String::new()
             };
             let status = if f.ok() { "ok  " } else { "FAIL" };
-            println!(
+            say!(
                 "{status} {} ({} row groups, {} robot-steps{replay})",
-                f.file, f.row_groups, f.robot_steps
+                f.file,
+                f.row_groups,
+                f.robot_steps
             );
         }
-        println!(
+        say!(
             "audited {} file(s), {} robot-steps in {:.3} s ({:.2} M robot-steps/s): {problems} problem(s)",
             report.files.len(),
             report.robot_steps,
@@ -69,7 +75,8 @@ pub fn cli(a: AuditArgs) -> Result<()> {
         }
     }
     if !report.ok {
-        bail!("audit failed: {problems} problem(s)");
+        eprintln!("audit failed: {problems} problem(s)");
+        return Ok(Outcome::Problems);
     }
-    Ok(())
+    Ok(Outcome::Clean)
 }

@@ -5,8 +5,38 @@
 use crate::characterise::batch::*;
 use crate::characterise::io::{CharacteriseError, check_output_path};
 use crate::characterise::{AverageStateParams, FilterStage, Measure, StateCountParams};
+use crate::cli::note;
 use anyhow::Result;
 use std::path::PathBuf;
+
+/// The `--measure` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum MeasureName {
+    /// Combined state count (flags --k, --filter, --filter-stage); Bray-Curtis distance.
+    StateCount,
+    /// Average state over time windows (flag --windows); Manhattan distance.
+    AverageState,
+    /// The task's domain measures; Euclidean distance.
+    Domain,
+}
+
+/// The `--filter-stage` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum FilterStageName {
+    /// On the merged map of all simulations (the authors' code).
+    Merged,
+    /// On each simulation's map before merging (a reading of the paper's Algorithm 1).
+    PerSim,
+}
+
+impl From<FilterStageName> for FilterStage {
+    fn from(f: FilterStageName) -> FilterStage {
+        match f {
+            FilterStageName::Merged => FilterStage::Merged,
+            FilterStageName::PerSim => FilterStage::PerSim,
+        }
+    }
+}
 
 /// Arguments of `swarmtrace characterise`.
 #[derive(Debug, clap::Args)]
@@ -14,18 +44,18 @@ pub struct CharacteriseArgs {
     /// The trace (Parquet, as written by `simulate`).
     #[arg(long)]
     pub traces: PathBuf,
-    /// The measure: state-count, average-state or domain.
-    #[arg(long)]
-    pub measure: String,
+    /// The measure.
+    #[arg(long, value_enum)]
+    pub measure: MeasureName,
     /// State count: discretisation levels K, 2..=255 [default: 3].
     #[arg(long, allow_negative_numbers = true)]
     pub k: Option<u32>,
     /// State count: filter threshold T in [0, 1) [default: 0.01].
     #[arg(long, allow_negative_numbers = true)]
     pub filter: Option<f64>,
-    /// State count: where the filter applies, merged or per-sim [default: merged].
-    #[arg(long)]
-    pub filter_stage: Option<String>,
+    /// State count: where the filter applies [default: merged].
+    #[arg(long, value_enum)]
+    pub filter_stage: Option<FilterStageName>,
     /// Average state: number of time windows W, dividing the steps [default: 10].
     #[arg(long)]
     pub windows: Option<u32>,
@@ -46,32 +76,19 @@ impl CharacteriseArgs {
                 },
             ))
         };
-        let measure = match self.measure.as_str() {
-            "state-count" => {
+        let measure = match self.measure {
+            MeasureName::StateCount => {
                 if self.windows.is_some() {
                     return misuse("--windows", "average-state");
                 }
                 let d = StateCountParams::default();
-                let filter_stage = match self.filter_stage.as_deref() {
-                    None | Some("merged") => FilterStage::Merged,
-                    Some("per-sim") => FilterStage::PerSim,
-                    Some(_) => {
-                        return Err(CharacteriseError::Param(
-                            crate::characterise::ParamError::Range {
-                                name: "filter-stage",
-                                value: self.filter_stage.clone().unwrap_or_default(),
-                                expected: "merged or per-sim",
-                            },
-                        ));
-                    }
-                };
                 Measure::StateCount(StateCountParams {
                     k: self.k.unwrap_or(d.k),
                     filter: self.filter.unwrap_or(d.filter),
-                    filter_stage,
+                    filter_stage: self.filter_stage.map_or(d.filter_stage, FilterStage::from),
                 })
             }
-            "average-state" | "domain" => {
+            MeasureName::AverageState | MeasureName::Domain => {
                 for (flag, given) in [
                     ("--k", self.k.is_some()),
                     ("--filter", self.filter.is_some()),
@@ -81,7 +98,7 @@ impl CharacteriseArgs {
                         return misuse(flag, "state-count");
                     }
                 }
-                if self.measure == "domain" {
+                if self.measure == MeasureName::Domain {
                     if self.windows.is_some() {
                         return misuse("--windows", "average-state");
                     }
@@ -93,15 +110,6 @@ impl CharacteriseArgs {
                             .unwrap_or(AverageStateParams::default().windows),
                     })
                 }
-            }
-            other => {
-                return Err(CharacteriseError::Param(
-                    crate::characterise::ParamError::Range {
-                        name: "measure",
-                        value: other.to_string(),
-                        expected: "state-count, average-state or domain",
-                    },
-                ));
             }
         };
         measure.validate()?;
@@ -120,7 +128,7 @@ pub fn cli(a: CharacteriseArgs) -> Result<()> {
     let t = std::time::Instant::now();
     let r = run(&cfg)?;
     let s = t.elapsed().as_secs_f64();
-    eprintln!(
+    note!(
         "characterised {} individuals ({} simulations, {} robot-steps) by {} in {s:.3} s; \
          wrote {} ({} rows, {} bytes)",
         r.individuals,

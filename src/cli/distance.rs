@@ -1,6 +1,7 @@
 //! `swarmtrace distances`: the command line of the distance stage
 //! ([`crate::distance::batch`]).
 
+use crate::cli::note;
 use crate::distance::batch::*;
 use anyhow::Result;
 use std::path::PathBuf;
@@ -24,7 +25,7 @@ pub struct DistancesArgs {
 pub fn cli(a: DistancesArgs) -> Result<()> {
     let t = std::time::Instant::now();
     let r = run(&a.chars, a.against.as_deref(), &a.out)?;
-    eprintln!(
+    note!(
         "{} distances: {} × {} matrix in {:.3} s; wrote {} ({} bytes)",
         r.distance.name(),
         r.rows,

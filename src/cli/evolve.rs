@@ -1,5 +1,6 @@
 //! `swarmtrace evolve`: one run of one treatment of a pipeline.
 
+use crate::cli::note;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
@@ -7,6 +8,7 @@ use anyhow::{Context, Result};
 use crate::evolve::progress::ConsoleProgress;
 use crate::evolve::spec::RunSpec;
 use crate::experiment::pipeline::Pipeline;
+use crate::model::task::Task;
 
 /// Arguments of `swarmtrace evolve`.
 #[derive(Debug, clap::Args)]
@@ -21,8 +23,8 @@ pub struct EvolveArgs {
     #[arg(long)]
     pub run: u32,
     /// Task (needed when the pipeline has more than one).
-    #[arg(long)]
-    pub task: Option<String>,
+    #[arg(long, value_parser = crate::cli::task_parser())]
+    pub task: Option<Task>,
     /// The run directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -39,14 +41,12 @@ pub struct EvolveArgs {
 /// The run spec named by `--pipeline`, `--task`, `--treatment`, `--run`.
 pub fn resolve(
     pipeline: &Pipeline,
-    task: Option<&str>,
+    task: Option<Task>,
     treatment: &str,
     run: u32,
 ) -> Result<RunSpec> {
     let task = match task {
-        Some(t) => t
-            .parse::<crate::model::task::Task>()
-            .map_err(anyhow::Error::msg)?,
+        Some(t) => t,
         None if pipeline.tasks.len() == 1 => pipeline.tasks[0].task,
         None => anyhow::bail!(
             "pipeline `{}` has several tasks ({}): pass --task",
@@ -67,13 +67,17 @@ pub fn resolve(
 /// Runs the command.
 pub fn cli(a: EvolveArgs) -> Result<()> {
     let pipeline = Pipeline::read(&a.pipeline)?;
-    let spec = resolve(&pipeline, a.task.as_deref(), &a.treatment, a.run)?;
-    let mut progress = ConsoleProgress::new(&spec, 0);
+    let spec = resolve(&pipeline, a.task, &a.treatment, a.run)?;
+    let mut progress: Box<dyn crate::evolve::Progress> = if crate::cli::quiet() {
+        Box::new(crate::evolve::Quiet)
+    } else {
+        Box::new(ConsoleProgress::new(&spec, 0))
+    };
     let summaries =
-        crate::evolve::run_until(&spec, &a.out, a.resume, &mut progress, a.stop_at_post)
+        crate::evolve::run_until(&spec, &a.out, a.resume, progress.as_mut(), a.stop_at_post)
             .with_context(|| format!("evolve {} run {}", spec.treatment.name, spec.run))?;
     drop(progress);
-    eprintln!(
+    note!(
         "{}: {} generation(s) run, {} of {} complete",
         a.out.display(),
         summaries.len(),

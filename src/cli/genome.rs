@@ -1,12 +1,12 @@
-//! `swarmtrace genome export`: a genome (JSON file, or one row of a `genomes.parquet`) as
-//! portable JSON or a Graphviz graph ([`crate::export::genome`]).
+//! `swarmtrace export genome` (old name `genome export`): a genome (JSON file, or one row
+//! of a `genomes.parquet`) as portable JSON or a Graphviz graph ([`crate::export::genome`]).
 
 use crate::controller::genome::Genome;
 use crate::export::genome::*;
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 
-/// Output format of `genome export`.
+/// Output format of `export genome`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum ExportFormat {
     /// Portable JSON: the genome, its named nodes and classified links.
@@ -15,7 +15,8 @@ pub enum ExportFormat {
     Dot,
 }
 
-/// Arguments of `swarmtrace genome`.
+/// Arguments of `swarmtrace genome` (the old name of `export genome`, kept for one
+/// release).
 #[derive(Debug, clap::Args)]
 pub struct GenomeArgs {
     /// The genome command.
@@ -23,14 +24,14 @@ pub struct GenomeArgs {
     pub command: GenomeCommand,
 }
 
-/// The `genome` subcommands.
+/// The `genome` subcommands (old names).
 #[derive(Debug, clap::Subcommand)]
 pub enum GenomeCommand {
     /// Write a genome as portable JSON or as a Graphviz graph of its network.
     Export(ExportArgs),
 }
 
-/// Arguments of `swarmtrace genome export`.
+/// Arguments of `swarmtrace export genome`.
 #[derive(Debug, clap::Args)]
 pub struct ExportArgs {
     /// A genome JSON file (e.g. gen-NNNN/champion.json), or a genomes.parquet with --id.
@@ -88,9 +89,8 @@ fn genome_from_parquet(path: &Path, id: u32) -> Result<Genome> {
     bail!("{}: no genome with id {id}", path.display())
 }
 
-/// `swarmtrace genome`.
-pub fn cli(a: GenomeArgs) -> Result<()> {
-    let GenomeCommand::Export(a) = a.command;
+/// `swarmtrace export genome`.
+pub fn cli(a: ExportArgs) -> Result<()> {
     let is_parquet = a.file.extension().is_some_and(|e| e == "parquet");
     let name = a.file.display().to_string();
     let g = match (is_parquet, a.id) {
@@ -113,7 +113,10 @@ pub fn cli(a: GenomeArgs) -> Result<()> {
         ExportFormat::Dot => to_dot(&g, task, a.show_disabled),
     };
     match &a.out {
-        Some(p) => std::fs::write(p, text).with_context(|| format!("writing {}", p.display()))?,
+        Some(p) => {
+            std::fs::write(p, text).with_context(|| format!("writing {}", p.display()))?;
+            crate::cli::note!("wrote {}", p.display());
+        }
         None => print!("{text}"),
     }
     Ok(())

@@ -1,10 +1,11 @@
-//! `swarmtrace export-mcap`: a trace as MCAP for Foxglove ([`crate::export::mcap`]).
+//! `swarmtrace export mcap`: a trace as MCAP for Foxglove ([`crate::export::mcap`]).
 
+use crate::cli::note;
 use crate::export::mcap::*;
 use anyhow::{Result, bail};
 use std::path::{Path, PathBuf};
 
-/// Arguments of `swarmtrace export-mcap`.
+/// Arguments of `swarmtrace export mcap`.
 #[derive(Debug, clap::Args)]
 pub struct ExportMcapArgs {
     /// The trace file.
@@ -20,7 +21,7 @@ pub struct ExportMcapArgs {
     pub out: PathBuf,
 }
 
-/// `swarmtrace export-mcap`.
+/// `swarmtrace export mcap`.
 pub fn cli(a: ExportMcapArgs) -> Result<()> {
     let out: &Path = &a.out;
     if out.is_dir() {
@@ -35,7 +36,7 @@ pub fn cli(a: ExportMcapArgs) -> Result<()> {
         sim: a.sim,
         out: a.out.clone(),
     })?;
-    eprintln!(
+    note!(
         "wrote {} ({} steps, {} messages, {} bytes)",
         a.out.display(),
         r.steps,

@@ -1,6 +1,7 @@
 //! `swarmtrace report DIR`: the report of an experiment directory, or of a replication
 //! directory of run summaries ([`crate::report`]).
 
+use crate::cli::{note, say};
 use crate::report::*;
 use std::path::PathBuf;
 
@@ -20,7 +21,7 @@ pub fn cli(a: ReportArgs) -> anyhow::Result<()> {
     if replication::is_replication(&a.dir) {
         let out = a.out.clone().unwrap_or_else(|| default_out(&a.dir));
         let r = replication::write_replication_report(&a.dir, &out)?;
-        println!(
+        say!(
             "wrote {} files into {} ({} of {} runs complete){}",
             r.files.len(),
             out.display(),
@@ -32,16 +33,16 @@ pub fn cli(a: ReportArgs) -> anyhow::Result<()> {
                 .unwrap_or_default()
         );
         for c in &r.claims {
-            println!("({}) {}", c.id, c.verdict.words());
+            say!("({}) {}", c.id, c.verdict.words());
         }
         return Ok(());
     }
     let out = a.out.clone().unwrap_or_else(|| default_out(&a.dir));
     let s = write_report(&a.dir, &out)?;
     for (run, what) in &s.incomplete {
-        eprintln!("incomplete run {run}: {what}");
+        note!("incomplete run {run}: {what}");
     }
-    println!(
+    say!(
         "wrote {} and {} CSV files ({} runs, {} incomplete)",
         s.index.display(),
         s.csv.len(),

@@ -1,6 +1,7 @@
 //! `swarmtrace slurm PIPELINE`: the job-array scripts of an experiment, and their
 //! submission ([`crate::experiment::slurm`]).
 
+use crate::cli::{note, say};
 use crate::experiment::default_out;
 use crate::experiment::pipeline::Pipeline;
 use crate::experiment::slurm::*;
@@ -41,27 +42,27 @@ pub fn cli(a: SlurmArgs) -> Result<()> {
     let binary = std::env::current_exe().context("locating the swarmtrace binary")?;
     let s = write_scripts(&p, &a.pipeline, &dir, &binary, &opts)?;
     let (array, report) = (s.array.to_string_lossy(), s.report.to_string_lossy());
-    eprintln!(
+    note!(
         "wrote {array} ({} array tasks, one per (task, treatment, run); the RUNS table in it maps index to run) and {report}",
         s.tasks.len()
     );
     if !a.submit {
-        eprintln!(
+        note!(
             "submit: JOB=$(sbatch --parsable {array}) && sbatch --dependency=afterok:$JOB {report}"
         );
     } else {
         let job = sbatch(&[&array])?;
         let dep = format!("--dependency=afterok:{job}");
         let rjob = sbatch(&[&dep, &report])?;
-        println!("array job {job}");
-        println!("report job {rjob}");
-        eprintln!(
+        say!("array job {job}");
+        say!("report job {rjob}");
+        note!(
             "submitted array job {job} ({} tasks) and report job {rjob} (afterok:{job}); logs in {}",
             s.tasks.len(),
             s.array.with_file_name("logs").display()
         );
     }
-    eprintln!(
+    note!(
         "failed tasks K,L,... resume when resubmitted alone: JOB=$(sbatch --parsable --array=K,L {array}) && sbatch --dependency=afterok:$JOB {report}"
     );
     Ok(())

@@ -1,5 +1,6 @@
 //! `swarmtrace summarise RUN_DIR --out FILE`: a run's summary ([`crate::report::summary`]).
 
+use crate::cli::note;
 use crate::report::summary::*;
 use std::path::PathBuf;
 
@@ -21,7 +22,7 @@ pub struct SummariseArgs {
 pub fn cli(a: SummariseArgs) -> anyhow::Result<()> {
     let s = summarise(&a.run_dir, a.partial)?;
     write(&s, &a.out)?;
-    eprintln!(
+    note!(
         "{}: {} generation(s) of {} {}/{} run {}{}",
         a.out.display(),
         s.rows.len(),

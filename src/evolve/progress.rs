@@ -1,5 +1,5 @@
-//! Progress of a run on the console: a bar on a terminal, one plain line per generation
-//! otherwise.
+//! Progress of a run on the console: a bar on a terminal (alone, or under the `run`
+//! command's overall bar), one plain line per generation otherwise.
 
 use std::io::IsTerminal;
 use std::time::Instant;
@@ -13,34 +13,57 @@ pub struct ConsoleProgress {
     start: Instant,
     done: u32,
     best: f64,
+    /// Cleared from the screen when done (a bar of a [`indicatif::MultiProgress`]).
+    clear: bool,
 }
 
 impl ConsoleProgress {
     /// Progress for a run of `total` generations, `done` of them already complete.
     pub fn new(spec: &RunSpec, done: u32) -> Self {
-        let total = spec.generations as u64;
-        let bar = std::io::stderr().is_terminal().then(|| {
-            let b = indicatif::ProgressBar::new(total);
-            b.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{prefix} [{bar:30}] gen {pos}/{len} {msg} (eta {eta})",
-                )
-                .expect("template")
-                .progress_chars("=> "),
-            );
-            b.set_prefix(format!(
-                "{} {} run {}",
-                spec.task, spec.treatment.name, spec.run
-            ));
-            b.set_position(done as u64);
-            b
-        });
+        let bar = std::io::stderr()
+            .is_terminal()
+            .then(|| Self::bar(spec, done));
         ConsoleProgress {
             bar,
             start: Instant::now(),
             done: 0,
             best: f64::NEG_INFINITY,
+            clear: false,
         }
+    }
+
+    /// Progress for a run as a bar of `multi` (below the bars already in it), cleared when
+    /// the run is done; `None` for `multi` prints plain lines, as off a terminal.
+    pub fn in_multi(spec: &RunSpec, done: u32, multi: Option<&indicatif::MultiProgress>) -> Self {
+        ConsoleProgress {
+            bar: multi.map(|m| m.add(Self::bar(spec, done))),
+            start: Instant::now(),
+            done: 0,
+            best: f64::NEG_INFINITY,
+            clear: true,
+        }
+    }
+
+    fn bar(spec: &RunSpec, done: u32) -> indicatif::ProgressBar {
+        let b = indicatif::ProgressBar::new(spec.generations as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{bar:30}] gen {pos}/{len} {msg} (eta {eta})",
+            )
+            .expect("template")
+            .progress_chars("=> "),
+        );
+        b.set_prefix(format!(
+            "{} {} run {}",
+            spec.task, spec.treatment.name, spec.run
+        ));
+        b.set_position(done as u64);
+        b
+    }
+
+    /// The best post-evaluated fitness seen so far (−∞ before the first generation).
+    pub fn best_post(&self) -> f64 {
+        self.best
     }
 }
 
@@ -76,7 +99,11 @@ impl Progress for ConsoleProgress {
 impl Drop for ConsoleProgress {
     fn drop(&mut self) {
         if let Some(b) = &self.bar {
-            b.finish();
+            if self.clear {
+                b.finish_and_clear();
+            } else {
+                b.finish();
+            }
         }
     }
 }

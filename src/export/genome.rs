@@ -1,4 +1,4 @@
-//! `swarmtrace genome export`: a genome as portable JSON (the genome itself plus its
+//! `swarmtrace export genome`: a genome as portable JSON (the genome itself plus its
 //! network, nodes named by sensor and effector, links classified) or as a Graphviz DOT
 //! graph of its network.
 //!
