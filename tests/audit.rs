@@ -83,15 +83,17 @@ fn simulate(task: &str, genome: &str, sims: &str, steps: &str, out: &Path) {
     ]);
 }
 
-/// Runs `audit` expecting failure; returns stderr.
+/// Runs `audit` expecting it to find problems (exit status 1); returns stderr.
 fn audit_fails(args: &[&str]) -> String {
     let mut all = vec!["audit"];
     all.extend_from_slice(args);
     let o = swarmtrace(&all);
-    assert!(
-        !o.status.success(),
-        "audit {args:?} passed a tampered trace:\n{}",
-        text(&o.stdout)
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "audit {args:?} should find problems (exit 1):\n{}\n{}",
+        text(&o.stdout),
+        text(&o.stderr)
     );
     text(&o.stderr)
 }

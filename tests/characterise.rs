@@ -804,7 +804,10 @@ fn bad_inputs_are_clear_errors() {
             o,
         ],
         &out,
-        &["measure = novelty", "state-count, average-state or domain"],
+        &[
+            "invalid value 'novelty' for '--measure",
+            "[possible values: state-count, average-state, domain]",
+        ],
     );
     fails(
         &[

@@ -26,6 +26,14 @@ fn ok(o: &Output) {
     );
 }
 
+/// The stderr of a check (`verify`) that found problems: exit status 1, no panic.
+fn found_problems(o: &Output) -> String {
+    let e = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(1), "expected exit 1: {e}");
+    assert!(!e.contains("panicked"), "panic: {e}");
+    e
+}
+
 fn failed(o: &Output) -> String {
     let e = String::from_utf8_lossy(&o.stderr).into_owned();
     assert!(!o.status.success(), "expected a failure, got success: {e}");
@@ -276,7 +284,7 @@ fn verify_catches_a_flipped_byte_in_any_artefact_and_replay_passes() {
         bytes[i] ^= 0x01;
         std::fs::write(&p, &bytes).unwrap();
         let o = swarmtrace(&["verify", e.to_str().unwrap()]);
-        let err = failed(&o);
+        let err = found_problems(&o);
         assert!(err.contains(&format!("MISMATCH {rel}")), "{kind}: {err}");
         std::fs::write(&p, &orig).unwrap();
     }
@@ -285,7 +293,7 @@ fn verify_catches_a_flipped_byte_in_any_artefact_and_replay_passes() {
     let victim = e.join(arts[5]["path"].as_str().unwrap());
     std::fs::remove_file(&victim).unwrap();
     assert!(
-        failed(&swarmtrace(&["verify", e.to_str().unwrap()]))
+        found_problems(&swarmtrace(&["verify", e.to_str().unwrap()]))
             .contains(arts[5]["path"].as_str().unwrap())
     );
 }
