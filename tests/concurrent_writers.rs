@@ -159,9 +159,15 @@ fn two_writers_of_one_path_leave_one_complete_file() {
         3,
     );
 
-    // export-mcap
+    // export mcap
     let mcap_of = |traces: &Path, out: &Path| {
-        vec!["export-mcap".to_string(), s(traces), "--out".into(), s(out)]
+        vec![
+            "export".to_string(),
+            "mcap".into(),
+            s(traces),
+            "--out".into(),
+            s(out),
+        ]
     };
     let (ma, mb) = (t.join("a.mcap"), t.join("b.mcap"));
     ok(&swarmtrace(&strs(&mcap_of(&ta, &ma)), "1"));
