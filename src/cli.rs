@@ -424,8 +424,48 @@ pub fn main() -> std::process::ExitCode {
         Ok(Outcome::Clean) => std::process::ExitCode::SUCCESS,
         Ok(Outcome::Problems) => std::process::ExitCode::from(1),
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", message(e.chain()));
             std::process::ExitCode::from(2)
         }
+    }
+}
+
+/// An error and its causes joined by `: `, leaving out a cause whose text the message
+/// already holds (the typed errors print their source in their own message, as
+/// `{path}: {source}`, and also return it as their `source()`).
+fn message<'a>(chain: impl Iterator<Item = &'a (dyn std::error::Error + 'static)>) -> String {
+    let mut out = String::new();
+    for e in chain {
+        let text = e.to_string();
+        if out.is_empty() {
+            out = text;
+        } else if !out.contains(&text) {
+            out += ": ";
+            out += &text;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cause_already_in_the_message_is_printed_once() {
+        let io = || std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let typed = crate::trace::TraceError::Io {
+            path: "t.parquet".into(),
+            source: io(),
+        };
+        let e = anyhow::Error::new(typed);
+        assert_eq!(message(e.chain()), "t.parquet: no such file");
+        // A context above a cause it does not repeat keeps both.
+        let e = anyhow::Error::new(io()).context("reading t.parquet");
+        assert_eq!(message(e.chain()), "reading t.parquet: no such file");
+        assert_eq!(
+            message(anyhow::Error::msg("plain").chain()),
+            "plain".to_string()
+        );
     }
 }
