@@ -35,6 +35,7 @@ use serde::Serialize;
 
 use crate::controller::genome::Genome;
 use crate::controller::network::Network;
+use crate::model::geometry::{direction, norm2, point_f32, rotation};
 use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::model::world::{
     ARENA, CHARGE_RATE, DRAIN_MOVE, DRAIN_REST, DT, ENERGY_MAX, MAX_SPEED, RADIUS, STATION,
@@ -1091,10 +1092,9 @@ fn check_physics(
     'overlap: for t in 0..steps {
         let b = t * n;
         for i in 0..n {
-            let (xi, yi) = (c.x[b + i] as f64, c.y[b + i] as f64);
+            let pi = point_f32(c.x[b + i], c.y[b + i]);
             for j in i + 1..n {
-                let (dx, dy) = (c.x[b + j] as f64 - xi, c.y[b + j] as f64 - yi);
-                let d2 = dx * dx + dy * dy;
+                let d2 = norm2(&(point_f32(c.x[b + j], c.y[b + j]) - pi));
                 if d2 < min2 {
                     sink.push(ctx.at(
                         Some(b + j),
@@ -1226,9 +1226,9 @@ fn check_kinematics(c: &Cols, n: usize, ctx: &RgCtx, sink: &mut Sink) {
                 ok = true;
                 break;
             }
-            let (sn, cs) = (h1 as f64).sin_cos();
-            let (ex, ey) = (x0 as f64 + v * cs * DT, y0 as f64 + v * sn * DT);
-            if (x1 as f64 - ex).abs() <= MOVE_TOL && (y1 as f64 - ey).abs() <= MOVE_TOL {
+            let want = point_f32(x0, y0) + direction(&rotation(h1 as f64)) * v * DT;
+            let miss = point_f32(x1, y1) - want;
+            if miss.x.abs() <= MOVE_TOL && miss.y.abs() <= MOVE_TOL {
                 ok = true;
                 break;
             }
@@ -1319,10 +1319,7 @@ fn check_energy(c: &Cols, setting: &crate::model::setting::Setting, ctx: &RgCtx,
                     ),
                 ));
             }
-            let dist2 = |row: usize| {
-                let (dx, dy) = (c.x[row] as f64 - STATION.0, c.y[row] as f64 - STATION.1);
-                dx * dx + dy * dy
-            };
+            let dist2 = |row: usize| norm2(&(point_f32(c.x[row], c.y[row]) - STATION));
             let d2 = dist2(rr);
             let flag = on_station[r] == 1.0;
             // 1 on the station, 0 off it (either within the f32 tolerance of its edge); the

@@ -42,6 +42,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use crate::model::geometry::{norm2, point_f32};
 use crate::model::task::{EFFECTOR_NAMES, Task, half_diagonal, mean_distance_to_centre};
 use crate::model::world::{ARENA, ENERGY_MAX, MAX_SPEED, RADIUS, ROBOT_RANGE, STATION};
 use crate::trace::TraceBatch;
@@ -1605,9 +1606,8 @@ pub fn cluster_count(xs: &[f32], ys: &[f32]) -> usize {
     let mut clusters = n;
     for i in 0..n {
         for j in i + 1..n {
-            let dx = xs[i] as f64 - xs[j] as f64;
-            let dy = ys[i] as f64 - ys[j] as f64;
-            if (dx * dx + dy * dy).sqrt() - 2.0 * RADIUS < ROBOT_RANGE {
+            let d = point_f32(xs[i], ys[i]) - point_f32(xs[j], ys[j]);
+            if norm2(&d).sqrt() - 2.0 * RADIUS < ROBOT_RANGE {
                 let (a, b) = (root(&mut parent, i), root(&mut parent, j));
                 if a != b {
                     parent[a.max(b)] = a.min(b);
@@ -1687,9 +1687,8 @@ pub fn sim_domain_vectors(rows: &TraceBatch, task: Task) -> Result<Vec<SimVector
                         let vr = (2.0 * right[r] as f64 - 1.0) * MAX_SPEED;
                         movement += (vl.abs() + vr.abs()) / (2.0 * MAX_SPEED);
                     }
-                    let dx = rows.x[r] as f64 - STATION.0;
-                    let dy = rows.y[r] as f64 - STATION.1;
-                    dist += (dx * dx + dy * dy).sqrt() / hd;
+                    let d = point_f32(rows.x[r], rows.y[r]) - STATION;
+                    dist += norm2(&d).sqrt() / hd;
                 }
                 let mean = |s: f64| if count == 0 { 0.0 } else { s / count as f64 };
                 out.push(SimVector {

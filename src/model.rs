@@ -1,7 +1,8 @@
-//! The base model: the tasks ([`task`]), the world's constants ([`world`]) and the
-//! simulation setting ([`setting`]). Imports nothing but [`crate::fmath`] and
-//! [`crate::rng`]; everything else builds on it.
+//! The base model: the tasks ([`task`]), the world's constants ([`world`]), the plane
+//! geometry ([`geometry`]) and the simulation setting ([`setting`]). Imports nothing but
+//! [`crate::fmath`] and [`crate::rng`]; everything else builds on it.
 
+pub mod geometry;
 pub mod setting;
 pub mod task;
 pub mod world;

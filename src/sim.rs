@@ -16,6 +16,7 @@ pub mod simulate;
 use serde::Serialize;
 
 use crate::controller::network::{NetBatch, NetState, Network};
+use crate::model::geometry::{Point, Rotation, Vector, direction, norm2};
 use crate::model::setting::{
     ChargeRule, InputEncoding, NearSensor, ObstacleTargets, SensorModel, Setting,
 };
@@ -91,16 +92,7 @@ impl Default for WorldParams {
     }
 }
 
-/// A robot's pose.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Pose {
-    /// Centre x, m.
-    pub x: f64,
-    /// Centre y, m.
-    pub y: f64,
-    /// Heading, rad, counter-clockwise from +x.
-    pub heading: f64,
-}
+pub use crate::model::geometry::Pose;
 
 /// Initial poses of one simulation, from its condition seed: positions uniform in
 /// [0.1, 2.9]² (x then y per attempt), rejected while closer than 0.13 m to an earlier
@@ -125,12 +117,11 @@ pub fn initial_poses_with(
     while poses.len() < task.robots() {
         let x = rng.uniform(margin, ARENA - margin);
         let y = rng.uniform(margin, ARENA - margin);
-        let clear = poses
-            .iter()
-            .all(|p| (p.x - x).powi(2) + (p.y - y).powi(2) >= sep * sep);
+        let q = Point::new(x, y);
+        let clear = poses.iter().all(|p| norm2(&(p.position - q)) >= sep * sep);
         if clear {
             let heading = rng.uniform(0.0, std::f64::consts::TAU);
-            poses.push(Pose { x, y, heading });
+            poses.push(Pose::new(x, y, heading));
         }
     }
     poses
@@ -230,14 +221,12 @@ impl<F: FnMut(usize, &[f64]) -> [f64; N_OUTPUTS]> Controller for F {
 pub struct World {
     /// The task being simulated.
     pub task: Task,
-    /// Centre x per robot, m.
-    pub x: Vec<f64>,
-    /// Centre y per robot, m.
-    pub y: Vec<f64>,
+    /// Centre per robot, m.
+    pub position: Vec<Point>,
     /// Heading per robot, rad in [0, 2π).
     pub heading: Vec<f64>,
-    cos: Vec<f64>,
-    sin: Vec<f64>,
+    /// The rotation of each heading (from [`crate::fmath::sin_cos`]).
+    rotation: Vec<Rotation>,
     /// Whether each robot is alive.
     pub alive: Vec<bool>,
     /// Energy per robot (resource sharing; stays at the maximum otherwise).
@@ -266,32 +255,38 @@ pub struct World {
     outputs: Vec<[f64; N_OUTPUTS]>,
 }
 
+/// cos(π/8), written out (const fn trigonometry is unavailable).
+const COS_PI_8: f64 = 0.923_879_532_511_286_7;
+/// sin(π/8).
+const SIN_PI_8: f64 = 0.382_683_432_365_089_8;
+
 /// Sector boundary rays, relative to the heading: boundary k is at k·45° − 22.5°.
-const BOUNDARY: [(f64, f64); SECTORS] = {
-    // cos, sin of (k·π/4 − π/8), k = 0..7, written out (const fn trig is unavailable).
-    const C: f64 = 0.923_879_532_511_286_7; // cos(π/8)
-    const S: f64 = 0.382_683_432_365_089_8; // sin(π/8)
+const BOUNDARY: [Vector; SECTORS] = {
+    // (cos, sin) of (k·π/4 − π/8), k = 0..7.
+    const C: f64 = COS_PI_8;
+    const S: f64 = SIN_PI_8;
     [
-        (C, -S),
-        (C, S),
-        (S, C),
-        (-S, C),
-        (-C, S),
-        (-C, -S),
-        (-S, -C),
-        (S, -C),
+        Vector::new(C, -S),
+        Vector::new(C, S),
+        Vector::new(S, C),
+        Vector::new(-S, C),
+        Vector::new(-C, S),
+        Vector::new(-C, -S),
+        Vector::new(-S, -C),
+        Vector::new(S, -C),
     ]
 };
+
+/// The rotation by +22.5° that puts the sector boundaries on multiples of 45°.
+const HALF_SECTOR: Rotation = Rotation::from_cos_sin_unchecked(COS_PI_8, SIN_PI_8);
 
 /// Sector (0..8) of a direction given in the robot's frame: sector i spans
 /// [i·45° − 22.5°, i·45° + 22.5°).
 #[inline]
-pub fn sector(lx: f64, ly: f64) -> usize {
-    const C: f64 = 0.923_879_532_511_286_7;
-    const S: f64 = 0.382_683_432_365_089_8;
+pub fn sector(local: Vector) -> usize {
     // Rotate by +22.5° so that sector boundaries fall on multiples of 45°.
-    let x = lx * C - ly * S;
-    let y = lx * S + ly * C;
+    let v = HALF_SECTOR * local;
+    let (x, y) = (v.x, v.y);
     if y > 0.0 || (y == 0.0 && x >= 0.0) {
         if x > 0.0 {
             if y < x { 0 } else { 1 }
@@ -314,21 +309,20 @@ fn proximity(gap: f64, range: f64) -> f64 {
     (1.0 - gap / range).clamp(0.0, 1.0)
 }
 
-/// Wall readings of a robot at (cx, cy) with heading (c, s) against the wall segment
-/// from `a` along unit `u` for [`ARENA`] metres: per sector, the nearest wall point inside
-/// the sector.
+/// Wall readings of a robot at `centre` with heading `rot` against the wall segment from
+/// `a` along unit `u` for [`ARENA`] metres: per sector, the nearest wall point inside the
+/// sector.
 #[inline]
-fn wall_sectors(cx: f64, cy: f64, c: f64, s: f64, a: (f64, f64), u: (f64, f64), out: &mut [f64]) {
-    let (ax, ay) = (a.0 - cx, a.1 - cy);
-    let foot = -(ax * u.0 + ay * u.1);
+fn wall_sectors(centre: Point, rot: &Rotation, a: Point, u: Vector, out: &mut [f64]) {
+    let ac = a - centre;
+    let foot = -ac.dot(&u);
     // g_k(t) = cross(b_k, A − C + t·u) = alpha_k + t·beta_k for each boundary ray b_k.
     let mut alpha = [0.0; SECTORS];
     let mut beta = [0.0; SECTORS];
     for k in 0..SECTORS {
-        let (bc, bs) = BOUNDARY[k];
-        let (bx, by) = (c * bc - s * bs, s * bc + c * bs);
-        alpha[k] = bx * ay - by * ax;
-        beta[k] = bx * u.1 - by * u.0;
+        let b = rot * BOUNDARY[k];
+        alpha[k] = b.perp(&ac);
+        beta[k] = b.perp(&u);
     }
     for k in 0..SECTORS {
         let k1 = (k + 1) % SECTORS;
@@ -348,8 +342,7 @@ fn wall_sectors(cx: f64, cy: f64, c: f64, s: f64, a: (f64, f64), u: (f64, f64), 
             continue;
         }
         let t = foot.clamp(lo, hi);
-        let (px, py) = (ax + t * u.0, ay + t * u.1);
-        let gap = (px * px + py * py).sqrt() - RADIUS;
+        let gap = norm2(&(ac + u * t)).sqrt() - RADIUS;
         if gap < WALL_RANGE {
             out[k] = out[k].max(proximity(gap, WALL_RANGE));
         }
@@ -386,15 +379,10 @@ impl World {
             .collect();
         World {
             task,
-            x: poses.iter().map(|p| p.x).collect(),
-            y: poses.iter().map(|p| p.y).collect(),
-            cos: heading
+            position: poses.iter().map(|p| p.position).collect(),
+            rotation: heading
                 .iter()
-                .map(|&h| crate::fmath::sin_cos(h).1)
-                .collect(),
-            sin: heading
-                .iter()
-                .map(|&h| crate::fmath::sin_cos(h).0)
+                .map(|&h| crate::model::geometry::rotation(h))
                 .collect(),
             heading,
             alive: vec![true; n],
@@ -418,12 +406,12 @@ impl World {
 
     /// Number of robots.
     pub fn len(&self) -> usize {
-        self.x.len()
+        self.position.len()
     }
 
     /// Whether the world has no robots.
     pub fn is_empty(&self) -> bool {
-        self.x.is_empty()
+        self.position.is_empty()
     }
 
     /// Sensor values of robot `i` at the current poses, in the task's input order.
@@ -453,25 +441,26 @@ impl World {
         let st = self.stride;
         let reach = RADIUS + WALL_RANGE;
         for i in 0..n {
-            let (cx, cy) = (self.x[i], self.y[i]);
+            let p = self.position[i];
             if !self.alive[i]
-                || (cx >= reach && cy >= reach && ARENA - cx >= reach && ARENA - cy >= reach)
+                || (p.x >= reach && p.y >= reach && ARENA - p.x >= reach && ARENA - p.y >= reach)
             {
                 continue;
             }
-            let (c, s) = (self.cos[i], self.sin[i]);
+            let rot = &self.rotation[i];
             let mut wall = [0.0; SECTORS];
-            if cx < reach {
-                wall_sectors(cx, cy, c, s, (0.0, 0.0), (0.0, 1.0), &mut wall);
+            let (origin, up, right) = (Point::origin(), Vector::y(), Vector::x());
+            if p.x < reach {
+                wall_sectors(p, rot, origin, up, &mut wall);
             }
-            if ARENA - cx < reach {
-                wall_sectors(cx, cy, c, s, (ARENA, 0.0), (0.0, 1.0), &mut wall);
+            if ARENA - p.x < reach {
+                wall_sectors(p, rot, Point::new(ARENA, 0.0), up, &mut wall);
             }
-            if cy < reach {
-                wall_sectors(cx, cy, c, s, (0.0, 0.0), (1.0, 0.0), &mut wall);
+            if p.y < reach {
+                wall_sectors(p, rot, origin, right, &mut wall);
             }
-            if ARENA - cy < reach {
-                wall_sectors(cx, cy, c, s, (0.0, ARENA), (1.0, 0.0), &mut wall);
+            if ARENA - p.y < reach {
+                wall_sectors(p, rot, Point::new(0.0, ARENA), right, &mut wall);
             }
             for (k, &v) in wall.iter().enumerate() {
                 inp[k * st + i] = v;
@@ -483,10 +472,9 @@ impl World {
         let count_near = self.task == Task::Aggregation;
         let robots_are_obstacles =
             self.setting.sensors.obstacles == ObstacleTargets::WallsAndRobots;
-        // Robot i sees robot j at direction (dx, dy) in its frame; j sees i at (−dx, −dy).
-        let see = |inp: &mut [f64], i: usize, dx: f64, dy: f64, pr: f64, pw: f64| {
-            let (c, s) = (self.cos[i], self.sin[i]);
-            let k = sector(dx * c + dy * s, dy * c - dx * s);
+        // Robot i sees robot j at d = p_j − p_i, turned into its frame; j sees i at −d.
+        let see = |inp: &mut [f64], i: usize, d: Vector, pr: f64, pw: f64| {
+            let k = sector(self.rotation[i].inverse_transform_vector(&d));
             let r = &mut inp[(SECTORS + k) * st + i];
             *r = r.max(pr);
             if robots_are_obstacles {
@@ -495,10 +483,10 @@ impl World {
             }
         };
         for i in 0..n {
-            let (cx, cy) = (self.x[i], self.y[i]);
+            let p = self.position[i];
             for j in i + 1..n {
-                let (dx, dy) = (self.x[j] - cx, self.y[j] - cy);
-                let d2 = dx * dx + dy * dy;
+                let d = self.position[j] - p;
+                let d2 = norm2(&d);
                 if d2 >= far2 {
                     continue;
                 }
@@ -507,10 +495,10 @@ impl World {
                 // no-op there: no branch needed.
                 let (pr, pw) = (proximity(gap, ROBOT_RANGE), proximity(gap, WALL_RANGE));
                 if self.alive[i] {
-                    see(inp, i, dx, dy, pr, pw);
+                    see(inp, i, d, pr, pw);
                 }
                 if self.alive[j] {
-                    see(inp, j, -dx, -dy, pr, pw);
+                    see(inp, j, -d, pr, pw);
                 }
                 if count_near {
                     inp[rest + i] += 1.0;
@@ -531,34 +519,31 @@ impl World {
         // plus its radius of the ray's start.
         let wall_reach = RADIUS + WALL_RANGE;
         let robot_reach = 2.0 * RADIUS + ROBOT_RANGE;
-        let mut near: Vec<(f64, f64)> = Vec::with_capacity(n);
+        let mut near: Vec<Point> = Vec::with_capacity(n);
         for i in 0..n {
             if !self.alive[i] {
                 continue;
             }
-            let c = (self.x[i], self.y[i]);
-            let h = (self.cos[i], self.sin[i]);
+            let c = self.position[i];
+            let h = &self.rotation[i];
             near.clear();
             for j in 0..n {
-                if j != i {
-                    let (dx, dy) = (self.x[j] - c.0, self.y[j] - c.1);
-                    if dx * dx + dy * dy < robot_reach * robot_reach {
-                        near.push((self.x[j], self.y[j]));
-                    }
+                if j != i && norm2(&(self.position[j] - c)) < robot_reach * robot_reach {
+                    near.push(self.position[j]);
                 }
             }
-            let by_wall = c.0 < wall_reach
-                || c.1 < wall_reach
-                || ARENA - c.0 < wall_reach
-                || ARENA - c.1 < wall_reach;
+            let by_wall = c.x < wall_reach
+                || c.y < wall_reach
+                || ARENA - c.x < wall_reach
+                || ARENA - c.y < wall_reach;
             let mut wall = [0.0; SECTORS];
             // Obstacle rays reach 0.09 m beyond the surface: a disc is hit only within
             // 2·RADIUS + WALL_RANGE centre to centre.
             let obstacle_reach2 = (2.0 * RADIUS + WALL_RANGE).powi(2);
-            let close: Vec<(f64, f64)> = if robots_are_obstacles {
+            let close: Vec<Point> = if robots_are_obstacles {
                 near.iter()
                     .copied()
-                    .filter(|&(x, y)| (x - c.0).powi(2) + (y - c.1).powi(2) < obstacle_reach2)
+                    .filter(|&o| norm2(&(o - c)) < obstacle_reach2)
                     .collect()
             } else {
                 Vec::new()
@@ -600,8 +585,7 @@ impl World {
             let far2 = (2.0 * RADIUS + ROBOT_RANGE) * (2.0 * RADIUS + ROBOT_RANGE);
             for i in 0..n {
                 for j in i + 1..n {
-                    let (dx, dy) = (self.x[j] - self.x[i], self.y[j] - self.y[i]);
-                    if dx * dx + dy * dy < far2 {
+                    if norm2(&(self.position[j] - self.position[i])) < far2 {
                         inp[rest + i] += 1.0;
                         inp[rest + j] += 1.0;
                     }
@@ -637,13 +621,13 @@ impl World {
                     if !self.alive[i] {
                         continue;
                     }
-                    let (c, s) = (self.cos[i], self.sin[i]);
-                    let (dx, dy) = (STATION.0 - self.x[i], STATION.1 - self.y[i]);
-                    let d = (dx * dx + dy * dy).sqrt();
+                    let rot = &self.rotation[i];
+                    let to_station = STATION - self.position[i];
+                    let d = norm2(&to_station).sqrt();
                     match self.belts.as_deref() {
                         None => {
                             if d < STATION_RANGE {
-                                let k = sector(dx * c + dy * s, dy * c - dx * s);
+                                let k = sector(rot.inverse_transform_vector(&to_station));
                                 inp[rest + k * st + i] = proximity(d, STATION_RANGE);
                             }
                         }
@@ -651,13 +635,9 @@ impl World {
                             if d < RAY_STATION_START + STATION_RANGE + RAY_STATION_RADIUS {
                                 let mut arr = [0.0; SECTORS];
                                 let m = belt.samples;
-                                belt_sectors(
-                                    belt,
-                                    (self.x[i], self.y[i]),
-                                    (c, s),
-                                    &mut arr,
-                                    |p, u| first_in_disc(p, u, STATION, RAY_STATION_RADIUS, m),
-                                );
+                                belt_sectors(belt, self.position[i], rot, &mut arr, |p, u| {
+                                    first_in_disc(p, u, STATION, RAY_STATION_RADIUS, m)
+                                });
                                 for (sec, v) in arr.into_iter().enumerate() {
                                     inp[rest + sec * st + i] = v;
                                 }
@@ -678,23 +658,20 @@ impl World {
 
     /// Whether robot `i`'s centre is on the charging station.
     pub fn on_station(&self, i: usize) -> bool {
-        let (dx, dy) = (STATION.0 - self.x[i], STATION.1 - self.y[i]);
         let cd = self.setting.station.charge_distance;
-        dx * dx + dy * dy < cd * cd
+        norm2(&(STATION - self.position[i])) < cd * cd
     }
 
-    /// Whether a disc at (x, y) would overlap a wall or any robot other than `i`.
-    fn blocked(&self, i: usize, x: f64, y: f64) -> bool {
-        if x < RADIUS || y < RADIUS || x > ARENA - RADIUS || y > ARENA - RADIUS {
+    /// Whether a disc at `p` would overlap a wall or any robot other than `i`.
+    fn blocked(&self, i: usize, p: Point) -> bool {
+        if p.x < RADIUS || p.y < RADIUS || p.x > ARENA - RADIUS || p.y > ARENA - RADIUS {
             return true;
         }
         let min2 = 4.0 * RADIUS * RADIUS;
-        (0..self.len()).any(|j| {
-            j != i && {
-                let (dx, dy) = (self.x[j] - x, self.y[j] - y);
-                dx * dx + dy * dy < min2
-            }
-        })
+        self.position
+            .iter()
+            .enumerate()
+            .any(|(j, q)| j != i && norm2(&(q - p)) < min2)
     }
 
     /// One control step: sense, act, record row `step` into `out`, then move.
@@ -741,8 +718,8 @@ impl World {
         append(&mut out.sim, n, |_| ids.1);
         append(&mut out.step, n, |_| step);
         append(&mut out.robot, n, |i| i as u32);
-        append_f32(&mut out.x, &self.x);
-        append_f32(&mut out.y, &self.y);
+        append(&mut out.x, n, |i| self.position[i].x as f32);
+        append(&mut out.y, n, |i| self.position[i].y as f32);
         append_f32(&mut out.heading, &self.heading);
         if self.task.has_energy() {
             append_f32(&mut out.energy, &self.energy);
@@ -791,17 +768,13 @@ impl World {
                     h += std::f64::consts::TAU;
                 }
                 self.heading[i] = h;
-                let (s, c) = crate::fmath::sin_cos(h);
-                self.sin[i] = s;
-                self.cos[i] = c;
+                self.rotation[i] = crate::model::geometry::rotation(h);
             }
             let v = 0.5 * (vl + vr);
             if v != 0.0 {
-                let nx = self.x[i] + v * self.cos[i] * DT;
-                let ny = self.y[i] + v * self.sin[i] * DT;
-                if !self.blocked(i, nx, ny) {
-                    self.x[i] = nx;
-                    self.y[i] = ny;
+                let next = self.position[i] + direction(&self.rotation[i]) * v * DT;
+                if !self.blocked(i, next) {
+                    self.position[i] = next;
                 }
             }
             if energy {
@@ -847,7 +820,7 @@ impl World {
         let mut best: Option<(f64, usize)> = None;
         for i in 0..self.len() {
             if eligible(self, i) {
-                let d2 = (STATION.0 - self.x[i]).powi(2) + (STATION.1 - self.y[i]).powi(2);
+                let d2 = norm2(&(STATION - self.position[i]));
                 if best.is_none_or(|(b, _)| d2 < b) {
                     best = Some((d2, i));
                 }
@@ -874,7 +847,7 @@ impl World {
                 if !self.alive[i] {
                     continue;
                 }
-                let d2 = (STATION.0 - self.x[i]).powi(2) + (STATION.1 - self.y[i]).powi(2);
+                let d2 = norm2(&(STATION - self.position[i]));
                 if d2 <= cd2 && best.is_none_or(|(b, _)| d2 < b) {
                     best = Some((d2, i));
                 }

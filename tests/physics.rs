@@ -19,7 +19,13 @@ use swarmtrace::trace::TraceBatch;
 const EPS: f64 = 1e-9;
 
 fn pose(x: f64, y: f64, heading: f64) -> Pose {
-    Pose { x, y, heading }
+    Pose::new(x, y, heading)
+}
+
+/// (cos a, sin a) from the crate's own trigonometry (`clippy.toml` forbids the platform's).
+fn cos_sin(a: f64) -> (f64, f64) {
+    let (s, c) = swarmtrace::fmath::sin_cos(a);
+    (c, s)
 }
 
 /// Sensor values of robot `i` at the world's current poses.
@@ -106,19 +112,20 @@ fn initial_conditions_are_in_range_and_separated() {
             let p = initial_poses(task, seed);
             assert_eq!(p.len(), task.robots());
             assert_eq!(p, initial_poses(task, seed), "deterministic");
-            for (i, a) in p.iter().enumerate() {
+            for (i, pose) in p.iter().enumerate() {
+                let a = pose.position;
                 assert!(
                     (0.1..2.9).contains(&a.x) && (0.1..2.9).contains(&a.y),
-                    "{a:?}"
+                    "{pose:?}"
                 );
-                assert!((0.0..TAU).contains(&a.heading), "{a:?}");
-                for b in &p[i + 1..] {
-                    let d = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
+                assert!((0.0..TAU).contains(&pose.heading), "{pose:?}");
+                for other in &p[i + 1..] {
+                    let d = (other.position - a).norm();
                     assert!(d >= 0.13, "{task} seed {seed}: centres {d} apart");
                 }
                 sx += a.x;
                 sy += a.y;
-                sh += a.heading;
+                sh += pose.heading;
                 n += 1.0;
             }
         }
@@ -142,10 +149,10 @@ fn straight_driving_at_full_speed_covers_1_2_m_in_10_s() {
     ] {
         let mut w = World::new(task, &[pose(start.0, start.1, heading)]);
         let b = run(&mut w, &mut full_speed, 100);
-        let (c, s) = (heading.cos(), heading.sin());
+        let (c, s) = (cos_sin(heading).0, cos_sin(heading).1);
         let what = format!("{task} from {start:?} heading {heading}");
-        assert_close(w.x[0], start.0 + 1.2 * c, EPS, &what);
-        assert_close(w.y[0], start.1 + 1.2 * s, EPS, &what);
+        assert_close(w.position[0].x, start.0 + 1.2 * c, EPS, &what);
+        assert_close(w.position[0].y, start.1 + 1.2 * s, EPS, &what);
         assert_close(w.heading[0], heading, EPS, &what);
         // Row t holds the pose before step t's move: 0.012 m per step.
         assert_eq!(b.len(), 100);
@@ -167,15 +174,18 @@ fn reverse_driving_and_halt_threshold() {
     // Outputs 0,0: both wheels at −0.12 m/s, backwards 1.2 m in 10 s.
     let mut w = World::new(Task::Aggregation, &[pose(2.0, 1.0, 0.0)]);
     run(&mut w, &mut |_: usize, _: &[f64]| [0.0, 0.0, 0.0], 100);
-    assert_close(w.x[0], 0.8, EPS, "reverse");
-    assert_close(w.y[0], 1.0, EPS, "reverse");
+    assert_close(w.position[0].x, 0.8, EPS, "reverse");
+    assert_close(w.position[0].y, 1.0, EPS, "reverse");
     // halt > 0.5 stops both wheels, halt = 0.5 does not.
     let mut w = World::new(Task::Aggregation, &[pose(1.0, 1.0, 0.0)]);
     run(&mut w, &mut |_: usize, _: &[f64]| [1.0, 1.0, 0.51], 10);
-    assert_eq!((w.x[0], w.y[0], w.heading[0]), (1.0, 1.0, 0.0));
+    assert_eq!(
+        (w.position[0].x, w.position[0].y, w.heading[0]),
+        (1.0, 1.0, 0.0)
+    );
     let mut w = World::new(Task::Aggregation, &[pose(1.0, 1.0, 0.0)]);
     run(&mut w, &mut |_: usize, _: &[f64]| [1.0, 1.0, 0.5], 10);
-    assert_close(w.x[0], 1.12, EPS, "halt = 0.5 does not halt");
+    assert_close(w.position[0].x, 1.12, EPS, "halt = 0.5 does not halt");
 }
 
 #[test]
@@ -188,7 +198,7 @@ fn spinning_in_place_keeps_the_position() {
         let mut w = World::new(task, &[pose(1.2, 0.7, 0.25)]);
         let mut ctrl = |_: usize, _: &[f64]| outputs;
         run(&mut w, &mut ctrl, 1);
-        assert_eq!((w.x[0], w.y[0]), (1.2, 0.7), "{task}");
+        assert_eq!((w.position[0].x, w.position[0].y), (1.2, 0.7), "{task}");
         assert_close(
             w.heading[0],
             (0.25 + sign * omega * 0.1).rem_euclid(TAU),
@@ -196,7 +206,7 @@ fn spinning_in_place_keeps_the_position() {
             "heading after one step",
         );
         let b = run(&mut w, &mut ctrl, 99);
-        assert_eq!((w.x[0], w.y[0]), (1.2, 0.7), "{task}");
+        assert_eq!((w.position[0].x, w.position[0].y), (1.2, 0.7), "{task}");
         assert!(b.x.iter().all(|&x| x == 1.2f32) && b.y.iter().all(|&y| y == 0.7f32));
         assert_close(
             w.heading[0],
@@ -215,8 +225,8 @@ fn curved_motion_integrates_heading_before_position() {
     run(&mut w, &mut |_: usize, _: &[f64]| [0.75, 1.0, 0.0], 1);
     let h = 0.3 + 0.06 / 0.053 * 0.1;
     assert_close(w.heading[0], h, 1e-12, "heading");
-    assert_close(w.x[0], 1.5 + 0.09 * h.cos() * 0.1, 1e-12, "x");
-    assert_close(w.y[0], 1.5 + 0.09 * h.sin() * 0.1, 1e-12, "y");
+    assert_close(w.position[0].x, 1.5 + 0.09 * cos_sin(h).0 * 0.1, 1e-12, "x");
+    assert_close(w.position[0].y, 1.5 + 0.09 * cos_sin(h).1 * 0.1, 1e-12, "y");
 }
 
 #[test]
@@ -225,18 +235,18 @@ fn blocked_translation_is_cancelled_and_rotation_kept() {
     // into the wall, so it is cancelled; the rotation happens.
     let mut w = World::new(Task::Aggregation, &[pose(2.955, 1.5, 0.0)]);
     run(&mut w, &mut |_: usize, _: &[f64]| [0.75, 1.0, 0.0], 1);
-    assert_eq!((w.x[0], w.y[0]), (2.955, 1.5));
+    assert_eq!((w.position[0].x, w.position[0].y), (2.955, 1.5));
     assert_close(w.heading[0], 0.06 / 0.053 * 0.1, 1e-12, "rotation kept");
 
     // Driving straight into a wall stops at the wall and stays in the arena.
     let mut w = World::new(Task::Aggregation, &[pose(2.5, 1.5, 0.0)]);
     run(&mut w, &mut full_speed, 100);
     assert!(
-        w.x[0] <= 3.0 - 0.04 && w.x[0] > 3.0 - 0.04 - 0.012,
+        w.position[0].x <= 3.0 - 0.04 && w.position[0].x > 3.0 - 0.04 - 0.012,
         "x {}",
-        w.x[0]
+        w.position[0].x
     );
-    assert_eq!(w.y[0], 1.5);
+    assert_eq!(w.position[0].y, 1.5);
 }
 
 #[test]
@@ -254,15 +264,17 @@ fn robots_move_in_index_order() {
         } else {
             (1.083, 1.0)
         };
-        assert_close(w.x[0], moved, 1e-12, "robot 0 moves first");
+        assert_close(w.position[0].x, moved, 1e-12, "robot 0 moves first");
         assert_eq!(
-            w.x[1], blocked,
+            w.position[1].x, blocked,
             "robot 1 is blocked by robot 0's new position"
         );
-        let before = (w.x.clone(), w.y.clone());
+        let before = w.position.clone();
         run(&mut w, &mut full_speed, 5);
-        assert_eq!((w.x.clone(), w.y.clone()), before);
-        let d = ((w.x[0] - w.x[1]).powi(2) + (w.y[0] - w.y[1]).powi(2)).sqrt();
+        assert_eq!(w.position.clone(), before);
+        let d = ((w.position[0].x - w.position[1].x).powi(2)
+            + (w.position[0].y - w.position[1].y).powi(2))
+        .sqrt();
         assert!(d >= 0.08, "centre distance {d}");
     }
 }
@@ -272,7 +284,7 @@ fn robots_move_in_index_order() {
 fn check_invariants(w: &World, prev: &World, what: &str) -> (usize, usize) {
     let (mut walls, mut pairs) = (0, 0);
     for i in 0..w.len() {
-        let (x, y) = (w.x[i], w.y[i]);
+        let (x, y) = (w.position[i].x, w.position[i].y);
         assert!(
             (0.04..=2.96).contains(&x) && (0.04..=2.96).contains(&y),
             "{what}: robot {i} at ({x}, {y}) leaves the arena"
@@ -286,7 +298,7 @@ fn check_invariants(w: &World, prev: &World, what: &str) -> (usize, usize) {
             walls += 1;
         }
         for j in i + 1..w.len() {
-            let d2 = (x - w.x[j]).powi(2) + (y - w.y[j]).powi(2);
+            let d2 = (x - w.position[j].x).powi(2) + (y - w.position[j].y).powi(2);
             assert!(
                 d2 >= 0.08 * 0.08 - 1e-12,
                 "{what}: robots {i} and {j} overlap (centre distance {})",
@@ -299,8 +311,8 @@ fn check_invariants(w: &World, prev: &World, what: &str) -> (usize, usize) {
         if !prev.alive[i] {
             assert!(!w.alive[i], "{what}: robot {i} came back to life");
             assert_eq!(
-                (w.x[i], w.y[i], w.heading[i]),
-                (prev.x[i], prev.y[i], prev.heading[i])
+                (w.position[i].x, w.position[i].y, w.heading[i]),
+                (prev.position[i].x, prev.position[i].y, prev.heading[i])
             );
         }
     }
@@ -342,7 +354,10 @@ fn robots_never_overlap_nor_leave_the_arena() {
         for seed in 0..16u64 {
             let mut poses = initial_poses(task, 9000 + seed);
             for p in &mut poses {
-                p.heading = (1.5 - p.y).atan2(1.5 - p.x);
+                // A test input only (any heading towards the centre will do).
+                #[allow(clippy::disallowed_methods)]
+                let towards_centre = (1.5 - p.position.y).atan2(1.5 - p.position.x);
+                p.heading = towards_centre;
             }
             let mut rng = stream(seed, Purpose::Reproduction, &[]);
             let mut ctrl = |_: usize, _: &[f64]| {
@@ -378,7 +393,7 @@ fn robots_never_overlap_nor_leave_the_arena() {
 /// Proximity on the 22.5°-off sector boundary of a wall 0.09 m (5 cm surface gap) away:
 /// the nearest wall point inside the neighbouring sector is on the boundary ray.
 fn boundary_reading() -> f64 {
-    wall_point(0.09 / FRAC_PI_8.cos())
+    wall_point(0.09 / cos_sin(FRAC_PI_8).0)
 }
 
 #[test]
@@ -436,7 +451,7 @@ fn oblique_wall_and_corner() {
     // boundary, 37.5° from the normal; sector 1 starts 52.5° off: 0.09/cos 52.5° > 0.14.
     let w = World::new(Task::Aggregation, &[pose(2.91, 1.5, PI / 6.0)]);
     let v = sense(&w, 0);
-    let off = |deg: f64| wall_point(0.09 / deg.to_radians().cos());
+    let off = |deg: f64| wall_point(0.09 / cos_sin(deg.to_radians()).0);
     assert_close(off(7.5), 0.492_24, 1e-5, "hand value");
     assert_close(off(37.5), 0.265_57, 1e-5, "hand value");
     assert_array(
@@ -475,7 +490,7 @@ fn pair(task: Task, h: f64, rel: f64, gap: f64) -> World {
         task,
         &[
             pose(1.5, 1.5, h),
-            pose(1.5 + d * a.cos(), 1.5 + d * a.sin(), 0.7),
+            pose(1.5 + d * cos_sin(a).0, 1.5 + d * cos_sin(a).1, 0.7),
         ],
     )
 }
@@ -538,8 +553,8 @@ fn near_is_the_fraction_of_other_robots_within_0_25() {
     for (k, g) in gaps.iter().enumerate() {
         let a = (k as f64 * 60.0).to_radians();
         poses.push(pose(
-            1.5 + (0.08 + g) * a.cos(),
-            1.5 + (0.08 + g) * a.sin(),
+            1.5 + (0.08 + g) * cos_sin(a).0,
+            1.5 + (0.08 + g) * cos_sin(a).1,
             0.0,
         ));
     }
@@ -553,7 +568,11 @@ fn near_is_the_fraction_of_other_robots_within_0_25() {
         let n = (0..7)
             .filter(|&j| {
                 j != i
-                    && ((w.x[i] - w.x[j]).powi(2) + (w.y[i] - w.y[j]).powi(2)).sqrt() - 0.08 < 0.25
+                    && ((w.position[i].x - w.position[j].x).powi(2)
+                        + (w.position[i].y - w.position[j].y).powi(2))
+                    .sqrt()
+                        - 0.08
+                        < 0.25
             })
             .count();
         assert_close(
@@ -567,7 +586,7 @@ fn near_is_the_fraction_of_other_robots_within_0_25() {
     let poses: Vec<Pose> = (0..7)
         .map(|k| {
             let a = (k as f64 * 360.0 / 7.0).to_radians();
-            pose(1.5 + 0.12 * a.cos(), 1.5 + 0.12 * a.sin(), 0.0)
+            pose(1.5 + 0.12 * cos_sin(a).0, 1.5 + 0.12 * cos_sin(a).1, 0.0)
         })
         .collect();
     let w = World::new(Task::Aggregation, &poses);
@@ -750,7 +769,7 @@ fn the_charger_keeps_the_station_until_it_moves() {
                 assert_close(delta[1], 9.5, 1e-9, "robot 1 charges");
             }
             5..30 => {
-                assert_close(w.x[0], 1.46, 1e-9, "robot 0 parked");
+                assert_close(w.position[0].x, 1.46, 1e-9, "robot 0 parked");
                 assert!(w.on_station(0));
                 assert_eq!(
                     w.charger,
@@ -792,10 +811,15 @@ fn a_dead_robot_stays_put_and_its_rows_hold_the_dead_values() {
     let b = run(&mut w, &mut ctrl, 30);
     assert!(!w.alive[0]);
     assert_eq!(w.energy[0], 0.0);
-    assert_close(w.x[0], 1.024, 1e-12, "dead robot x");
-    assert_eq!((w.y[0], w.heading[0]), (1.0, 0.0));
+    assert_close(w.position[0].x, 1.024, 1e-12, "dead robot x");
+    assert_eq!((w.position[0].y, w.heading[0]), (1.0, 0.0));
     // Robot 1 is blocked by the dead robot: 1.21 − 8·0.012 = 1.114, 9 cm from its centre.
-    assert_close(w.x[1], 1.114, 1e-9, "robot 1 stopped by the dead robot");
+    assert_close(
+        w.position[1].x,
+        1.114,
+        1e-9,
+        "robot 1 stopped by the dead robot",
+    );
     assert!(w.alive[1]);
     // The dead robot is seen, 1 cm of surface gap straight ahead of robot 1.
     let v = sense(&w, 1);
@@ -881,7 +905,7 @@ fn robots_that_never_move_die_at_200_s_and_score_0_04002() {
         );
         assert!(w.alive.iter().all(|a| !a));
         for (i, p) in poses.iter().enumerate() {
-            assert_eq!((w.x[i], w.y[i]), (p.x, p.y));
+            assert_eq!(w.position[i], p.position);
         }
         for r in 0..b.len() {
             let t = b.step[r];
@@ -973,7 +997,7 @@ fn aggregation_fitness_on_constructed_end_states() {
     let mut hex = vec![(1.0, 2.0)];
     hex.extend((0..6).map(|k| {
         let a = (k as f64 * 60.0).to_radians();
-        (1.0 + 0.5 * a.cos(), 2.0 + 0.5 * a.sin())
+        (1.0 + 0.5 * cos_sin(a).0, 2.0 + 0.5 * cos_sin(a).1)
     }));
     assert_close(f(hex), 1.0 - (3.0 / 7.0) / half_diag, 1e-6, "hexagon");
     // A one-step trace is its own last row.

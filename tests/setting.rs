@@ -15,7 +15,13 @@ use swarmtrace::sim::{Controller, Pose, World, initial_poses_with};
 use swarmtrace::trace::TraceBatch;
 
 fn pose(x: f64, y: f64, heading: f64) -> Pose {
-    Pose { x, y, heading }
+    Pose::new(x, y, heading)
+}
+
+/// (cos a, sin a) from the crate's own trigonometry (`clippy.toml` forbids the platform's).
+fn cos_sin(a: f64) -> (f64, f64) {
+    let (s, c) = swarmtrace::fmath::sin_cos(a);
+    (c, s)
 }
 
 fn rays() -> Setting {
@@ -75,7 +81,7 @@ fn ray_robot_reading_and_the_gap_between_rays() {
         Task::Aggregation,
         &[
             pose(1.0, 1.0, 0.0),
-            pose(1.0 + 0.3 * a.cos(), 1.0 + 0.3 * a.sin(), 0.0),
+            pose(1.0 + 0.3 * cos_sin(a).0, 1.0 + 0.3 * cos_sin(a).1, 0.0),
         ],
         &s,
     );
@@ -86,7 +92,7 @@ fn ray_robot_reading_and_the_gap_between_rays() {
         Task::Aggregation,
         &[
             pose(1.0, 1.0, 0.0),
-            pose(1.0 + 0.3 * a.cos(), 1.0 + 0.3 * a.sin(), 0.0),
+            pose(1.0 + 0.3 * cos_sin(a).0, 1.0 + 0.3 * cos_sin(a).1, 0.0),
         ],
     );
     close(sense(&exact, 0)[8], 1.0 - 0.22 / 0.25, "exact");
@@ -117,7 +123,11 @@ fn near_all_or_none_reads_1_only_when_every_other_robot_is_near() {
     let mut poses = vec![pose(1.5, 1.5, 0.0)];
     for k in 0..5 {
         let a = k as f64 * 1.2;
-        poses.push(pose(1.5 + 0.2 * a.cos(), 1.5 + 0.2 * a.sin(), 0.0));
+        poses.push(pose(
+            1.5 + 0.2 * cos_sin(a).0,
+            1.5 + 0.2 * cos_sin(a).1,
+            0.0,
+        ));
     }
     poses.push(pose(2.5, 2.5, 0.0));
     let mut s = Setting::default();
@@ -154,7 +164,7 @@ fn ray_station_sensor_misses_the_station_far_away_between_rays() {
     let a = 7.5f64.to_radians();
     let off = World::with_setting(
         Task::ResourceSharing,
-        &[pose(st - 0.5 * a.cos(), st - 0.5 * a.sin(), 0.0)],
+        &[pose(st - 0.5 * cos_sin(a).0, st - 0.5 * cos_sin(a).1, 0.0)],
         &s,
     );
     let v = sense(&off, 0);
@@ -162,7 +172,7 @@ fn ray_station_sensor_misses_the_station_far_away_between_rays() {
     // Close by, the same bearing is seen: at 0.2 m the ray passes 0.026 m from the centre.
     let near = World::with_setting(
         Task::ResourceSharing,
-        &[pose(st - 0.2 * a.cos(), st - 0.2 * a.sin(), 0.0)],
+        &[pose(st - 0.2 * cos_sin(a).0, st - 0.2 * cos_sin(a).1, 0.0)],
         &s,
     );
     assert!(sense(&near, 0)[16] > 0.8);
@@ -325,10 +335,11 @@ fn placement_margin_and_separation() {
     };
     for seed in 0..200 {
         let poses = initial_poses_with(Task::Aggregation, seed, &p);
-        for (i, a) in poses.iter().enumerate() {
+        for (i, pose) in poses.iter().enumerate() {
+            let a = pose.position;
             assert!((0.5..=2.5).contains(&a.x) && (0.5..=2.5).contains(&a.y));
             for b in &poses[..i] {
-                assert!(((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt() >= 0.4);
+                assert!((b.position - a).norm() >= 0.4);
             }
         }
     }

@@ -54,16 +54,16 @@ pub struct BenchArgs {
 /// (16 rays) against one robot disc and every station belt (24 rays) against the station,
 /// analytic against marching, one thread; checks both give the same readings.
 fn bench_rays(repeat: u32) {
+    use crate::model::geometry::{Point, Rotation, Vector, norm2, rotation};
     use crate::sim::rays::{Belt, belt_sectors, first_in_disc, march};
     let mut rng = stream(5, Purpose::InitialConditions, &[7]);
-    // (robot centre, heading (cos, sin), the other robot's centre)
-    type Placement = ((f64, f64), (f64, f64), (f64, f64));
-    let worlds: Vec<Placement> = (0..20_000)
+    // (robot centre, heading, the other robot's centre)
+    let worlds: Vec<(Point, Rotation, Point)> = (0..20_000)
         .map(|_| {
-            let c = (rng.uniform(0.5, 2.5), rng.uniform(0.5, 2.5));
+            let c = Point::new(rng.uniform(0.5, 2.5), rng.uniform(0.5, 2.5));
             let a = rng.uniform(0.0, std::f64::consts::TAU);
-            let o = (c.0 + rng.uniform(-0.3, 0.3), c.1 + rng.uniform(-0.3, 0.3));
-            (c, (a.cos(), a.sin()), o)
+            let o = c + Vector::new(rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3));
+            (c, rotation(a), o)
         })
         .collect();
     let robot = Belt::new(
@@ -80,7 +80,8 @@ fn bench_rays(repeat: u32) {
     let r = crate::model::world::RAY_STATION_RADIUS;
     let run = |analytic: bool| {
         let mut sum = 0.0;
-        for &(c, h, o) in &worlds {
+        for (c, h, o) in &worlds {
+            let (c, o) = (*c, *o);
             let mut a = [0.0; 8];
             let mut b = [0.0; 8];
             if analytic {
@@ -93,14 +94,10 @@ fn bench_rays(repeat: u32) {
             } else {
                 let rr = crate::model::world::RADIUS * crate::model::world::RADIUS;
                 belt_sectors(&robot, c, h, &mut a, |s, u| {
-                    march(s, u, robot.samples, |x, y| {
-                        (x - o.0).powi(2) + (y - o.1).powi(2) <= rr
-                    })
+                    march(s, u, robot.samples, |p| norm2(&(p - o)) <= rr)
                 });
                 belt_sectors(&station, c, h, &mut b, |s, u| {
-                    march(s, u, station.samples, |x, y| {
-                        (x - st.0).powi(2) + (y - st.1).powi(2) <= r * r
-                    })
+                    march(s, u, station.samples, |p| norm2(&(p - st)) <= r * r)
                 });
             }
             sum += a.iter().sum::<f64>() + b.iter().sum::<f64>();

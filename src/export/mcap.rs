@@ -24,6 +24,7 @@ use std::path::PathBuf;
 
 use serde_json::json;
 
+use crate::model::geometry::{Point, point_f32, rotation};
 use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::model::world::{ARENA, RADIUS, STATION, STATION_RADIUS};
 use crate::trace::{TraceBatch, TraceError, TraceReader, created_by};
@@ -270,11 +271,13 @@ fn time(ns: u64) -> serde_json::Value {
     json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
 }
 
-fn pose(x: f64, y: f64, z: f64, yaw: f64) -> serde_json::Value {
-    let (s, c) = (yaw / 2.0).sin_cos();
+/// A Foxglove pose at `p`, height `z`, turned by `yaw` rad about +z: the quaternion
+/// (0, 0, sin(yaw/2), cos(yaw/2)), the half-angle rotation's (im, re).
+fn pose(p: Point, z: f64, yaw: f64) -> serde_json::Value {
+    let half = rotation(yaw / 2.0);
     json!({
-        "position": {"x": x, "y": y, "z": z},
-        "orientation": {"x": 0.0, "y": 0.0, "z": s, "w": c},
+        "position": {"x": p.x, "y": p.y, "z": z},
+        "orientation": {"x": 0.0, "y": 0.0, "z": half.im, "w": half.re},
     })
 }
 
@@ -305,7 +308,7 @@ fn arena_scene(task: Task) -> serde_json::Value {
     let (a, t, h) = (ARENA, WALL_THICKNESS, WALL_HEIGHT);
     let wall = |x: f64, y: f64, sx: f64, sy: f64| {
         json!({
-            "pose": pose(x, y, h / 2.0, 0.0),
+            "pose": pose(Point::new(x, y), h / 2.0, 0.0),
             "size": {"x": sx, "y": sy, "z": h},
             "color": color(0.55, 0.55, 0.6, 1.0),
         })
@@ -320,7 +323,7 @@ fn arena_scene(task: Task) -> serde_json::Value {
         ]),
     );
     let floor = json!({
-        "pose": pose(a / 2.0, a / 2.0, -0.001, 0.0),
+        "pose": pose(Point::new(a / 2.0, a / 2.0), -0.001, 0.0),
         "size": {"x": a, "y": a, "z": 0.002},
         "color": color(0.93, 0.93, 0.9, 1.0),
     });
@@ -329,7 +332,7 @@ fn arena_scene(task: Task) -> serde_json::Value {
         e.insert(
             "cylinders".into(),
             json!([{
-                "pose": pose(STATION.0, STATION.1, 0.001, 0.0),
+                "pose": pose(STATION, 0.001, 0.0),
                 "size": {"x": 2.0 * STATION_RADIUS, "y": 2.0 * STATION_RADIUS, "z": 0.002},
                 "bottom_scale": 1.0,
                 "top_scale": 1.0,
@@ -346,7 +349,7 @@ fn robots_scene(task: Task, rows: &TraceBatch, b: usize, ns: u64) -> serde_json:
     let entities: Vec<serde_json::Value> = (0..n)
         .map(|i| {
             let r = b + i;
-            let (x, y, h) = (rows.x[r] as f64, rows.y[r] as f64, rows.heading[r] as f64);
+            let (p, h) = (point_f32(rows.x[r], rows.y[r]), rows.heading[r] as f64);
             let c = if !rows.alive[r] {
                 color(0.5, 0.5, 0.5, 0.8)
             } else if task.has_energy() {
@@ -359,7 +362,7 @@ fn robots_scene(task: Task, rows: &TraceBatch, b: usize, ns: u64) -> serde_json:
             e.insert(
                 "cylinders".into(),
                 json!([{
-                    "pose": pose(x, y, ROBOT_HEIGHT / 2.0, h),
+                    "pose": pose(p, ROBOT_HEIGHT / 2.0, h),
                     "size": {"x": 2.0 * RADIUS, "y": 2.0 * RADIUS, "z": ROBOT_HEIGHT},
                     "bottom_scale": 1.0,
                     "top_scale": 1.0,
@@ -369,7 +372,7 @@ fn robots_scene(task: Task, rows: &TraceBatch, b: usize, ns: u64) -> serde_json:
             e.insert(
                 "arrows".into(),
                 json!([{
-                    "pose": pose(x, y, ROBOT_HEIGHT + 0.005, h),
+                    "pose": pose(p, ROBOT_HEIGHT + 0.005, h),
                     "shaft_length": 0.045,
                     "shaft_diameter": 0.012,
                     "head_length": 0.025,

@@ -6,6 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::model::geometry::{centre_of_mass, norm2, point_f32};
+
 /// Number of sectors in every sensor array.
 pub const SECTORS: usize = 8;
 /// Number of network outputs (effectors): `left`, `right`, `halt`.
@@ -142,14 +144,10 @@ pub fn half_diagonal(arena: f64) -> f64 {
 
 /// Mean distance of the given points to their centre of mass.
 pub fn mean_distance_to_centre(xs: &[f32], ys: &[f32]) -> f64 {
+    let points = || xs.iter().zip(ys).map(|(&x, &y)| point_f32(x, y));
     let n = xs.len() as f64;
-    let cx = xs.iter().map(|&v| v as f64).sum::<f64>() / n;
-    let cy = ys.iter().map(|&v| v as f64).sum::<f64>() / n;
-    xs.iter()
-        .zip(ys)
-        .map(|(&x, &y)| ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt())
-        .sum::<f64>()
-        / n
+    let centre = centre_of_mass(points());
+    points().map(|p| norm2(&(p - centre)).sqrt()).sum::<f64>() / n
 }
 
 /// Harmonic mean of per-simulation fitnesses, each floored at [`FITNESS_FLOOR`].

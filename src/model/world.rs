@@ -2,6 +2,8 @@
 //! (DESIGN sections 2–4). Plain numbers, shared by the simulator, the setting, the tasks'
 //! fitness and the audit.
 
+use crate::model::geometry::Point;
+
 /// Side of the square arena, m.
 pub const ARENA: f64 = 3.0;
 /// Control step, s.
@@ -23,7 +25,7 @@ pub const STATION_RANGE: f64 = 1.0;
 /// A robot whose centre is within this distance of the station centre is on it, m.
 pub const STATION_RADIUS: f64 = 0.06;
 /// Station centre (the arena centre), m.
-pub const STATION: (f64, f64) = (ARENA / 2.0, ARENA / 2.0);
+pub const STATION: Point = Point::new(ARENA / 2.0, ARENA / 2.0);
 /// Initial and maximum energy, units.
 pub const ENERGY_MAX: f64 = 1000.0;
 /// Energy drained per second at rest, units/s.

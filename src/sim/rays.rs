@@ -16,6 +16,7 @@
 //! The proximity recorded in the trace is 1 − k·1 cm / range (1 touching, 0 when no ray
 //! hits), so the authors' network input 2·k·1 cm / range − 1 is 1 − 2·proximity.
 
+use crate::model::geometry::{Point, Rotation, Vector, direction, norm2, rotation};
 use crate::model::task::SECTORS;
 
 /// Sampling step along a ray, m (Simbad's `distanceSteps`, 0.01f).
@@ -24,8 +25,8 @@ pub const STEP: f64 = 0.01;
 /// A belt of rays: their directions relative to the heading and the sectors each serves.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Belt {
-    /// (cos, sin) of each ray's angle from the heading.
-    pub dirs: Vec<(f64, f64)>,
+    /// Each ray's direction relative to the heading (a unit vector in the robot's frame).
+    pub dirs: Vec<Vector>,
     /// For each ray, the sectors (one or two) whose bounds hold its angle: a bit mask.
     pub sectors: Vec<u8>,
     /// Distance of each ray's start from the robot centre, m.
@@ -45,8 +46,7 @@ impl Belt {
         let mut sectors = Vec::with_capacity(n);
         for r in 0..n {
             let a = r as f64 * std::f64::consts::TAU / n as f64;
-            let (s, c) = crate::fmath::sin_cos(a);
-            dirs.push((c, s));
+            dirs.push(direction(&rotation(a)));
             // Ray r is at 360·r/n degrees; sector k spans [45k − 22.5, 45k + 22.5] (mod
             // 360), both bounds included. In units of 1/(2n) degree: ray 720·r, bound
             // n·(90k ± 45): exact integer comparisons.
@@ -81,16 +81,10 @@ impl Belt {
 /// First sample index k at which a ray from `s` (unit direction `u`) is inside the disc of
 /// centre `c` and radius `r`, if any below `samples`.
 #[inline]
-pub fn first_in_disc(
-    s: (f64, f64),
-    u: (f64, f64),
-    c: (f64, f64),
-    r: f64,
-    samples: u32,
-) -> Option<u32> {
-    let (ox, oy) = (s.0 - c.0, s.1 - c.1);
-    let b = ox * u.0 + oy * u.1;
-    let cc = ox * ox + oy * oy - r * r;
+pub fn first_in_disc(s: Point, u: Vector, c: Point, r: f64, samples: u32) -> Option<u32> {
+    let o = s - c;
+    let b = o.dot(&u);
+    let cc = norm2(&o) - r * r;
     let disc = b * b - cc;
     if disc < 0.0 {
         return None;
@@ -122,7 +116,7 @@ fn first_sample(t_in: f64, t_out: f64, samples: u32) -> Option<u32> {
 /// First sample index k at which a ray from `s` (unit direction `u`) is outside the open
 /// square (0, side)², i.e. in or beyond a wall, if any below `samples`.
 #[inline]
-pub fn first_in_walls(s: (f64, f64), u: (f64, f64), side: f64, samples: u32) -> Option<u32> {
+pub fn first_in_walls(s: Point, u: Vector, side: f64, samples: u32) -> Option<u32> {
     // The ray is inside the square for t < t_exit; the first sample at or beyond it hits.
     let exit = |p: f64, d: f64| -> f64 {
         if d > 0.0 {
@@ -133,38 +127,33 @@ pub fn first_in_walls(s: (f64, f64), u: (f64, f64), side: f64, samples: u32) -> 
             f64::INFINITY
         }
     };
-    let t = exit(s.0, u.0).min(exit(s.1, u.1));
+    let t = exit(s.x, u.x).min(exit(s.y, u.y));
     first_sample(t, f64::INFINITY, samples)
 }
 
 /// The first sample inside a target by marching, as `IRBeltSensorBounds.update` does: the
 /// reference the analytic functions are tested and benchmarked against.
-pub fn march(
-    s: (f64, f64),
-    u: (f64, f64),
-    samples: u32,
-    inside: impl Fn(f64, f64) -> bool,
-) -> Option<u32> {
+pub fn march(s: Point, u: Vector, samples: u32, inside: impl Fn(Point) -> bool) -> Option<u32> {
     (0..samples).find(|&k| {
         let t = k as f64 * STEP;
-        inside(s.0 + t * u.0, s.1 + t * u.1)
+        inside(s + u * t)
     })
 }
 
-/// The sector proximities of one belt for a robot at `c` with heading (cos, sin) `h`:
+/// The sector proximities of one belt for a robot at `c` with heading `h`:
 /// each sector the nearest hit over its rays, `hit(start, dir)` giving a ray's first
 /// sample index. Sectors with no hit keep their value in `out`; others take the maximum.
 #[inline]
 pub fn belt_sectors(
     belt: &Belt,
-    c: (f64, f64),
-    h: (f64, f64),
+    c: Point,
+    h: &Rotation,
     out: &mut [f64; SECTORS],
-    mut hit: impl FnMut((f64, f64), (f64, f64)) -> Option<u32>,
+    mut hit: impl FnMut(Point, Vector) -> Option<u32>,
 ) {
-    for (r, &(dc, ds)) in belt.dirs.iter().enumerate() {
-        let u = (h.0 * dc - h.1 * ds, h.1 * dc + h.0 * ds);
-        let s = (c.0 + belt.start * u.0, c.1 + belt.start * u.1);
+    for (r, d) in belt.dirs.iter().enumerate() {
+        let u = h * d;
+        let s = c + u * belt.start;
         if let Some(k) = hit(s, u) {
             let p = belt.proximity(k);
             let mut mask = belt.sectors[r];
@@ -214,7 +203,8 @@ mod tests {
         // 0.0873 m: k = 9, proximity 0.1. (From x = 0.1 it would need 0.1014 m: no hit.)
         let b = Belt::new(8, 0.04, 0.1);
         let mut out = [0.0; SECTORS];
-        belt_sectors(&b, (0.09, 1.5), (-1.0, 0.0), &mut out, |s, u| {
+        let west = Rotation::from_cos_sin_unchecked(-1.0, 0.0);
+        belt_sectors(&b, Point::new(0.09, 1.5), &west, &mut out, |s, u| {
             first_in_walls(s, u, 3.0, b.samples)
         });
         assert!((out[0] - 0.5).abs() < 1e-12, "{out:?}");
@@ -229,9 +219,13 @@ mod tests {
         // other disc (radius 0.04) at t = 0.12: k = 12, proximity 1 − 0.12/0.25 = 0.52.
         let b = Belt::new(16, 0.04, 0.25);
         let mut out = [0.0; SECTORS];
-        belt_sectors(&b, (1.0, 1.0), (1.0, 0.0), &mut out, |s, u| {
-            first_in_disc(s, u, (1.2, 1.0), 0.04, b.samples)
-        });
+        belt_sectors(
+            &b,
+            Point::new(1.0, 1.0),
+            &Rotation::identity(),
+            &mut out,
+            |s, u| first_in_disc(s, u, Point::new(1.2, 1.0), 0.04, b.samples),
+        );
         assert!((out[0] - 0.52).abs() < 1e-12, "{out:?}");
         // The 22.5° rays pass 0.2·sin 22.5° = 0.0765 from its centre: miss.
         assert_eq!(out[1], 0.0);
@@ -243,18 +237,16 @@ mod tests {
         let mut rng = crate::rng::stream(3, crate::rng::Purpose::InitialConditions, &[99]);
         let mut checked = 0;
         for _ in 0..20_000 {
-            let s = (rng.uniform(0.01, 2.99), rng.uniform(0.01, 2.99));
+            let s = Point::new(rng.uniform(0.01, 2.99), rng.uniform(0.01, 2.99));
             let a = rng.uniform(0.0, std::f64::consts::TAU);
-            let u = (a.cos(), a.sin());
-            let c = (s.0 + rng.uniform(-0.6, 0.6), s.1 + rng.uniform(-0.6, 0.6));
+            let u = direction(&rotation(a));
+            let c = s + Vector::new(rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6));
             let r = 0.04;
-            let want = march(s, u, 100, |x, y| {
-                (x - c.0).powi(2) + (y - c.1).powi(2) <= r * r
-            });
+            let want = march(s, u, 100, |p| norm2(&(p - c)) <= r * r);
             let got = first_in_disc(s, u, c, r, 100);
             assert_eq!(got, want, "disc s={s:?} u={u:?} c={c:?}");
-            let want = march(s, u, 10, |x, y| {
-                x <= 0.0 || y <= 0.0 || x >= 3.0 || y >= 3.0
+            let want = march(s, u, 10, |p| {
+                p.x <= 0.0 || p.y <= 0.0 || p.x >= 3.0 || p.y >= 3.0
             });
             assert_eq!(first_in_walls(s, u, 3.0, 10), want, "walls s={s:?} u={u:?}");
             checked += 1;
