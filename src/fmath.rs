@@ -105,6 +105,8 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 mod tests {
     use super::*;
 
+    // Compares with the platform's function on purpose.
+    #[allow(clippy::disallowed_methods)]
     #[test]
     fn exp_matches_the_platform() {
         let mut worst = 0.0f64;
@@ -119,6 +121,8 @@ mod tests {
     }
 
     /// The exponent-bit construction of 2^k gives the bits of the float-to-int one.
+    // Compares with the platform's function on purpose.
+    #[allow(clippy::disallowed_methods)]
     #[test]
     fn exp_scale_is_the_converted_power_of_two() {
         for i in -70_000..=70_000 {
@@ -133,6 +137,8 @@ mod tests {
         }
     }
 
+    // Compares with the platform's function on purpose.
+    #[allow(clippy::disallowed_methods)]
     #[test]
     fn sin_cos_match_the_platform() {
         let mut worst = 0.0f64;

@@ -463,11 +463,11 @@ mod tests {
             o = o_new;
         }
         // Step 0 by hand: h = σ(0.3) , o = σ(0.1 + 1.5 h).
-        let h0 = 1.0 / (1.0 + (-4.9f64 * 0.3).exp());
+        let h0 = 1.0 / (1.0 + crate::fmath::exp(-4.9f64 * 0.3));
         let mut s = net.state();
         let mut out = [0.0];
         net.step(&mut s, &[1.0], &mut out);
-        assert!((out[0] - 1.0 / (1.0 + (-4.9 * (0.1 + 1.5 * h0)).exp())).abs() < 1e-15);
+        assert!((out[0] - 1.0 / (1.0 + crate::fmath::exp(-4.9 * (0.1 + 1.5 * h0)))).abs() < 1e-15);
     }
 
     /// One input (0) → output (1) with factor f, weight 1 and bias 0: the output is
@@ -550,7 +550,9 @@ mod tests {
         // A full genome (dense rows) and the same genome with hidden detours (sparse).
         let g = Genome::random(crate::model::task::Task::Aggregation, 5);
         let net = Network::new(&g);
-        let inputs: Vec<f64> = (0..17).map(|i| (i as f64 * 0.37).sin().abs()).collect();
+        let inputs: Vec<f64> = (0..17)
+            .map(|i| crate::fmath::sin_cos(i as f64 * 0.37).0.abs())
+            .collect();
         let mut out = [0.0; 3];
         net.step(&mut net.state(), &inputs, &mut out);
         for (o, node) in out.iter().zip(17..20u32) {

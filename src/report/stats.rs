@@ -197,7 +197,19 @@ pub fn erfc(x: f64) -> f64 {
             break;
         }
     }
-    (-x * x).exp() / (f * PI.sqrt())
+    gauss(x) / (f * PI.sqrt())
+}
+
+/// e^(−x²) from [`crate::fmath::exp`], which clamps its argument at −700: beyond that
+/// (x ≤ 27.3 reaches −745) as the square of e^(−x²/2).
+fn gauss(x: f64) -> f64 {
+    let x2 = x * x;
+    if x2 <= 700.0 {
+        crate::fmath::exp(-x2)
+    } else {
+        let h = crate::fmath::exp(-0.5 * x2);
+        h * h
+    }
 }
 
 fn erf_series(x: f64) -> f64 {
@@ -213,7 +225,7 @@ fn erf_series(x: f64) -> f64 {
             break;
         }
     }
-    2.0 / PI.sqrt() * (-x2).exp() * sum
+    2.0 / PI.sqrt() * crate::fmath::exp(-x2) * sum
 }
 
 #[cfg(test)]

@@ -91,7 +91,7 @@ pub fn nice_axis(lo: f64, hi: f64, target: usize, integer: bool) -> Axis {
     // The smallest step of 1, 2 or 5 times a power of ten giving at most target + 1
     // intervals.
     let span = hi - lo;
-    let mag = 10f64.powf((span / target.max(1) as f64).log10().floor() - 1.0);
+    let mag = pow10(floor_log10(span / target.max(1) as f64) - 1);
     let mut step = mag;
     'find: for m in [1.0, 10.0, 100.0, 1000.0] {
         for f in [1.0, 2.0, 5.0] {
@@ -110,7 +110,10 @@ pub fn nice_axis(lo: f64, hi: f64, target: usize, integer: bool) -> Axis {
     let decimals = if step >= 1.0 {
         0
     } else {
-        (-step.log10() - 1e-9).ceil() as usize
+        // ⌈−log10(step) − 1e-9⌉: the fewest decimals d with step·10^d ≥ 10^(−1e-9).
+        (0..=330usize)
+            .find(|&d| step * pow10(d as i32) >= 1.0 - 2.302_585_1e-9)
+            .unwrap_or(330)
     };
     Axis {
         lo: k0 as f64 * step,
@@ -118,6 +121,45 @@ pub fn nice_axis(lo: f64, hi: f64, target: usize, integer: bool) -> Axis {
         ticks,
         decimals,
     }
+}
+
+/// 10^k for an integer k, without the platform's `powf`: exact for 0 ≤ k ≤ 22, the
+/// correctly rounded reciprocal of an exact power for −22 ≤ k < 0 (as `powf` gives them).
+fn pow10(k: i32) -> f64 {
+    let mut p = 1.0f64;
+    for _ in 0..k.unsigned_abs() {
+        p *= 10.0;
+    }
+    if k < 0 { 1.0 / p } else { p }
+}
+
+/// `log10(x).floor()` for a finite x > 0, without the platform's `log10`: the integer e
+/// with 10^e ≤ x < 10^(e+1), except that x just below 10^n counts as 10^n where a
+/// correctly rounded log10 rounds to n (within ln 10 · (n − the float below n)/2
+/// relative, n ≠ 0; e.g.
+/// 0.3/3 = 0.09999999999999999 gives −1, as the platform does). 0 for anything else.
+fn floor_log10(x: f64) -> i32 {
+    if !(x.is_finite() && x > 0.0) {
+        return 0;
+    }
+    let reaches = |n: i32| {
+        let slack = if n == 0 {
+            0.0
+        } else {
+            // Half the gap from n to the float below it, in log10, as a relative distance.
+            let n = n as f64;
+            std::f64::consts::LN_10 * 0.5 * (n - n.next_down())
+        };
+        x / pow10(n) >= 1.0 - slack
+    };
+    let mut e = 0;
+    while e > -330 && !reaches(e) {
+        e -= 1;
+    }
+    while e < 330 && reaches(e + 1) {
+        e += 1;
+    }
+    e
 }
 
 /// The y axis of data in `[lo, hi]`: padded by 4% of the range on each side (so that
@@ -586,6 +628,23 @@ pub fn fmt_num(v: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The tick helpers give what `powf` and `log10` gave.
+    #[allow(clippy::disallowed_methods)] // compares with the platform on purpose
+    #[test]
+    fn powers_of_ten_without_the_platform() {
+        for k in -22..=22 {
+            assert_eq!(pow10(k), 10f64.powf(k as f64), "10^{k}");
+        }
+        let mut x = 1e-9f64;
+        while x < 1e9 {
+            let near = [x.next_down(), x.next_down().next_down(), x.next_up()];
+            for v in [x, x * 0.3, x * 0.3 / 3.0, x * 0.7].into_iter().chain(near) {
+                assert_eq!(floor_log10(v), v.log10().floor() as i32, "{v}");
+            }
+            x *= 10.0;
+        }
+    }
 
     #[test]
     fn nice_axes_cover_the_data_with_round_ticks() {
