@@ -54,6 +54,41 @@ pub enum TraceError {
         /// What is wrong, naming the field or key.
         what: String,
     },
+    /// A batch to be written holds a NaN or an infinity: nothing of it is written, and
+    /// the file is not created.
+    #[error("{path}: refusing to write row group {row_group}: {value}")]
+    NonFinite {
+        /// The file being written.
+        path: PathBuf,
+        /// The row group the batch would have become.
+        row_group: usize,
+        /// Where the value is.
+        value: NonFinite,
+    },
+}
+
+/// A non-finite value of a [`TraceBatch`]: its row (with the row's ids) and column.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NonFinite {
+    /// Row in the batch.
+    pub row: usize,
+    /// The row's individual, simulation, step and robot.
+    pub ids: [u32; 4],
+    /// The column's name.
+    pub column: &'static str,
+    /// The value (NaN or ±∞).
+    pub value: f32,
+}
+
+impl std::fmt::Display for NonFinite {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let [i, k, t, r] = self.ids;
+        write!(
+            f,
+            "row {} (individual {i}, sim {k}, step {t}, robot {r}): `{}` is {}; a trace holds finite values only",
+            self.row, self.column, self.value
+        )
+    }
 }
 
 /// Names of the id columns.
@@ -124,6 +159,54 @@ impl TraceBatch {
     /// Whether the batch has no rows.
     pub fn is_empty(&self) -> bool {
         self.step.is_empty()
+    }
+
+    /// The first non-finite value (NaN or ±∞) of the float columns, by row then column in
+    /// schema order, named with `task`'s column names; `None` when all are finite.
+    pub fn first_non_finite(&self, task: Task) -> Option<NonFinite> {
+        let mut cols: Vec<(&'static str, &[f32])> =
+            vec![("x", &self.x), ("y", &self.y), ("heading", &self.heading)];
+        if task.has_energy() {
+            cols.push(("energy", &self.energy));
+        }
+        cols.extend(
+            task.sensor_names()
+                .iter()
+                .copied()
+                .zip(self.sensors.iter().map(Vec::as_slice)),
+        );
+        cols.extend(
+            EFFECTOR_NAMES
+                .iter()
+                .copied()
+                .zip(self.effectors.iter().map(Vec::as_slice)),
+        );
+        // A branch-free pass (vectorised) first; the position only when one is found.
+        if cols
+            .iter()
+            .all(|(_, c)| c.iter().fold(true, |ok, v| ok & v.is_finite()))
+        {
+            return None;
+        }
+        let (row, column, value) = cols
+            .iter()
+            .filter_map(|(name, c)| {
+                c.iter()
+                    .position(|v| !v.is_finite())
+                    .map(|row| (row, *name, c[row]))
+            })
+            .min_by_key(|&(row, _, _)| row)?;
+        Some(NonFinite {
+            row,
+            ids: [
+                self.individual[row],
+                self.sim[row],
+                self.step[row],
+                self.robot[row],
+            ],
+            column,
+            value,
+        })
     }
 
     /// Removes all rows, keeping the allocations.
@@ -284,6 +367,7 @@ pub struct TraceWriter {
     factory: ArrowRowGroupWriterFactory,
     file: AtomicFile,
     schema: SchemaRef,
+    task: Task,
     path: PathBuf,
     rows: u64,
     row_groups: usize,
@@ -320,14 +404,23 @@ impl TraceWriter {
             factory,
             file,
             schema,
+            task,
             path: path.to_path_buf(),
             rows: 0,
             row_groups: 0,
         })
     }
 
-    /// Writes one batch as its own row group.
+    /// Writes one batch as its own row group; a batch holding a non-finite value is
+    /// refused ([`TraceError::NonFinite`]).
     pub fn write(&mut self, batch: TraceBatch) -> Result<(), TraceError> {
+        if let Some(value) = batch.first_non_finite(self.task) {
+            return Err(TraceError::NonFinite {
+                path: self.path.clone(),
+                row_group: self.row_groups,
+                value,
+            });
+        }
         let rows = batch.len() as u64;
         let rb = batch.into_record_batch(&self.schema);
         let path = &self.path;
@@ -628,4 +721,65 @@ fn append_record_batch(out: &mut TraceBatch, task: Task, rb: &RecordBatch) -> Re
         f32s(rb, name, dst)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn batch(task: Task, rows: usize) -> TraceBatch {
+        let mut b = TraceBatch::with_capacity(task, rows);
+        for r in 0..rows {
+            b.individual.push(0);
+            b.sim.push(0);
+            b.step.push((r / task.robots()) as u32);
+            b.robot.push((r % task.robots()) as u32);
+            b.x.push(0.5);
+            b.y.push(0.5);
+            b.heading.push(0.0);
+            if task.has_energy() {
+                b.energy.push(1.0);
+            }
+            b.alive.push(true);
+            for c in &mut b.sensors {
+                c.push(0.0);
+            }
+            for c in &mut b.effectors {
+                c.push(0.5);
+            }
+        }
+        b
+    }
+
+    #[test]
+    fn a_batch_with_a_non_finite_value_is_not_written() {
+        for task in Task::ALL {
+            let rows = 2 * task.robots();
+            assert_eq!(batch(task, rows).first_non_finite(task), None);
+            let mut b = batch(task, rows);
+            b.effectors[2][rows - 1] = f32::NEG_INFINITY;
+            b.sensors[1][task.robots() + 1] = f32::NAN;
+            let nf = b.first_non_finite(task).expect("found");
+            // The earliest row wins, whatever the column order.
+            assert_eq!(nf.row, task.robots() + 1);
+            assert_eq!(nf.column, task.sensor_names()[1]);
+            assert_eq!(nf.ids, [0, 0, 1, 1]);
+
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("t.parquet");
+            let mut w = TraceWriter::create(&path, task, &serde_json::json!({})).unwrap();
+            w.write(batch(task, rows)).unwrap();
+            let e = w.write(b).unwrap_err();
+            assert!(
+                matches!(e, TraceError::NonFinite { row_group: 1, .. }),
+                "{e}"
+            );
+            assert!(
+                e.to_string().contains("refusing to write row group 1"),
+                "{e}"
+            );
+            drop(w);
+            assert!(!path.exists(), "an unfinished trace never appears");
+        }
+    }
 }

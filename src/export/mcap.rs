@@ -144,6 +144,11 @@ pub fn export(cfg: &ExportConfig) -> Result<ExportReport> {
             cfg.individual, cfg.sim
         )));
     }
+    if let Some(v) = batch.first_non_finite(task) {
+        return Err(invalid(format!(
+            "row group {rg}, {v}: the Foxglove schemas need numbers (run `swarmtrace audit` on it)"
+        )));
+    }
     let trace_bytes = std::fs::read(&cfg.trace).map_err(|source| ExportError::Io {
         path: cfg.trace.clone(),
         source,

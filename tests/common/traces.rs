@@ -1,0 +1,68 @@
+//! Reading a trace's row groups and writing them back changed, for tests that tamper with
+//! traces (the file metadata kept, so that only the changed value differs).
+
+use std::fs::File;
+use std::path::Path;
+use std::sync::Arc;
+
+use arrow_array::{Array, ArrayRef, Float32Array, RecordBatch};
+use parquet::arrow::ArrowWriter;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::file::metadata::KeyValue;
+use swarmtrace::model::task::Task;
+use swarmtrace::trace::writer_properties;
+
+/// Every row group of a trace as one record batch each, and the file metadata.
+pub fn read_groups(path: &Path) -> (Vec<RecordBatch>, Vec<KeyValue>) {
+    let b = ParquetRecordBatchReaderBuilder::try_new(File::open(path).unwrap()).unwrap();
+    let kv = b
+        .metadata()
+        .file_metadata()
+        .key_value_metadata()
+        .cloned()
+        .unwrap_or_default();
+    let n = b.metadata().num_row_groups();
+    let groups = (0..n)
+        .map(|rg| {
+            let r = ParquetRecordBatchReaderBuilder::try_new(File::open(path).unwrap())
+                .unwrap()
+                .with_row_groups(vec![rg])
+                .with_batch_size(1 << 20)
+                .build()
+                .unwrap();
+            let mut v: Vec<RecordBatch> = r.map(|b| b.unwrap()).collect();
+            assert_eq!(v.len(), 1);
+            v.pop().unwrap()
+        })
+        .collect();
+    (groups, kv)
+}
+
+/// Writes a trace, one row group per batch, with the given file metadata (the Arrow
+/// schema entry is left out: the writer adds its own).
+pub fn write_groups(path: &Path, task: Task, groups: &[RecordBatch], kv: Vec<KeyValue>) {
+    let kv: Vec<KeyValue> = kv.into_iter().filter(|k| k.key != "ARROW:schema").collect();
+    let props = writer_properties(task, kv);
+    let mut w =
+        ArrowWriter::try_new(File::create(path).unwrap(), groups[0].schema(), Some(props)).unwrap();
+    for g in groups {
+        w.write(g).unwrap();
+        w.flush().unwrap();
+    }
+    w.close().unwrap();
+}
+
+/// `rb` with its f32 column `name` replaced by `f(old)`.
+pub fn with_f32(rb: &RecordBatch, name: &str, f: impl Fn(&mut Vec<f32>)) -> RecordBatch {
+    let i = rb.schema().index_of(name).unwrap();
+    let a = rb
+        .column(i)
+        .as_any()
+        .downcast_ref::<Float32Array>()
+        .unwrap();
+    let mut v = a.values().to_vec();
+    f(&mut v);
+    let mut cols: Vec<ArrayRef> = rb.columns().to_vec();
+    cols[i] = Arc::new(Float32Array::from(v));
+    RecordBatch::try_new(rb.schema(), cols).unwrap()
+}
