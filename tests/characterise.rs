@@ -4,7 +4,7 @@
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::sync::Arc;
 
 use arrow_schema::{DataType, Field, Schema};
@@ -28,33 +28,8 @@ use swarmtrace::sim::simulate::condition_seed;
 use swarmtrace::sim::simulate_network;
 use swarmtrace::trace::{self, TraceBatch, TraceReader};
 
-fn bin() -> &'static str {
-    env!("CARGO_BIN_EXE_swarmtrace")
-}
-
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("swarmtrace-char-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> Output {
-    Command::new(bin())
-        .args(args)
-        .output()
-        .expect("binary runs")
-}
-
-fn run_ok(args: &[&str]) -> Output {
-    let o = run(args);
-    assert!(
-        o.status.success(),
-        "swarmtrace {args:?} failed:\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
+mod common;
+use common::{BIN, Tmp, python, run, run_ok};
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
@@ -105,43 +80,15 @@ fn write_trace(path: &Path, task: Task, steps: u32, sims: u32, batches: &[TraceB
     w.close().unwrap();
 }
 
-/// The Python interpreter with pyarrow: `SWARMTRACE_PYTHON` when set (as `.ci/run` sets
-/// it), else the crate's `.venv`. Fails the test, never skips it, when neither works.
-fn python() -> PathBuf {
-    let works = |p: &Path| {
-        Command::new(p)
-            .args(["-c", "import pyarrow"])
-            .output()
-            .is_ok_and(|o| o.status.success())
-    };
-    if let Some(p) = std::env::var_os("SWARMTRACE_PYTHON").map(PathBuf::from) {
-        assert!(
-            works(&p),
-            "SWARMTRACE_PYTHON={} cannot import pyarrow; run `bash .ci/run` (it creates .venv \
-             from .ci/requirements.txt)",
-            p.display()
-        );
-        return p;
-    }
-    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-    assert!(
-        works(&venv),
-        "no Python with pyarrow: SWARMTRACE_PYTHON is unset and {} cannot import pyarrow; run \
-         `bash .ci/run` (it creates .venv from .ci/requirements.txt)",
-        venv.display()
-    );
-    venv
-}
-
 struct Traces {
-    dir: PathBuf,
+    dir: Tmp,
     agg: PathBuf,
     rs: PathBuf,
     archive: PathBuf,
 }
 
 fn traces(name: &str) -> Traces {
-    let dir = tmpdir(name);
+    let dir = Tmp::new(name);
     let agg = dir.join("agg.parquet");
     write_trace(
         &agg,
@@ -177,7 +124,7 @@ fn traces(name: &str) -> Traces {
 
 #[test]
 fn python_recomputes_every_measure_and_distance() {
-    let py = python();
+    let py = python(&["pyarrow"]);
     let t = traces("python");
     let r = TraceReader::open(&t.rs).unwrap();
     let dead = (0..r.num_row_groups())
@@ -206,7 +153,7 @@ fn python_recomputes_every_measure_and_distance() {
         let mut args = vec!["characterise", "--traces", s(trace)];
         args.extend(flags);
         args.extend(["--out", s(&chars)]);
-        run_ok(&args);
+        run_ok(&args, None);
         let dist = t.dir.join(format!("{name}-d.parquet"));
         let mut case = json!({"name": name, "trace": s(trace), "measure": measure,
                               "params": params, "chars": s(&chars), "distances": s(&dist)});
@@ -217,10 +164,10 @@ fn python_recomputes_every_measure_and_distance() {
             case["against_chars"] = json!(s(&achars));
             dargs.extend(["--against", achars.to_str().unwrap()]);
             dargs.extend(["--out", s(&dist)]);
-            run_ok(&dargs);
+            run_ok(&dargs, None);
         } else {
             dargs.extend(["--out", s(&dist)]);
-            run_ok(&dargs);
+            run_ok(&dargs, None);
         }
         cases.push(case);
     };
@@ -333,12 +280,11 @@ fn python_recomputes_every_measure_and_distance() {
         "Python recomputation differs:\n{out}\n{err}"
     );
     assert_eq!(out.lines().count(), 13, "{out}");
-    std::fs::remove_dir_all(&t.dir).unwrap();
 }
 
 #[test]
 fn in_memory_characterisation_equals_the_command_output() {
-    let dir = tmpdir("memory");
+    let dir = Tmp::new("memory");
     let task = Task::ResourceSharing;
     let batches = simulate_population(task, 2, 3, 400, 103);
     let path = dir.join("rs.parquet");
@@ -357,15 +303,18 @@ fn in_memory_characterisation_equals_the_command_output() {
         filter_stage: FilterStage::Merged,
     };
     let out = dir.join("sc.parquet");
-    run_ok(&[
-        "characterise",
-        "--traces",
-        s(&path),
-        "--measure",
-        "state-count",
-        "--out",
-        s(&out),
-    ]);
+    run_ok(
+        &[
+            "characterise",
+            "--traces",
+            s(&path),
+            "--measure",
+            "state-count",
+            "--out",
+            s(&out),
+        ],
+        None,
+    );
     let f = read_characterisations(&out).unwrap();
     let Characterisations::StateCounts(maps) = f.chars else {
         panic!("state counts expected")
@@ -374,17 +323,20 @@ fn in_memory_characterisation_equals_the_command_output() {
         assert_eq!(m, &state_count(&one(i), &canon, &p).unwrap());
     }
     let out = dir.join("as.parquet");
-    run_ok(&[
-        "characterise",
-        "--traces",
-        s(&path),
-        "--measure",
-        "average-state",
-        "--windows",
-        "8",
-        "--out",
-        s(&out),
-    ]);
+    run_ok(
+        &[
+            "characterise",
+            "--traces",
+            s(&path),
+            "--measure",
+            "average-state",
+            "--windows",
+            "8",
+            "--out",
+            s(&out),
+        ],
+        None,
+    );
     let Characterisations::Vectors(vs) = read_characterisations(&out).unwrap().chars else {
         panic!("vectors expected")
     };
@@ -395,22 +347,24 @@ fn in_memory_characterisation_equals_the_command_output() {
         );
     }
     let out = dir.join("dd.parquet");
-    run_ok(&[
-        "characterise",
-        "--traces",
-        s(&path),
-        "--measure",
-        "domain",
-        "--out",
-        s(&out),
-    ]);
+    run_ok(
+        &[
+            "characterise",
+            "--traces",
+            s(&path),
+            "--measure",
+            "domain",
+            "--out",
+            s(&out),
+        ],
+        None,
+    );
     let Characterisations::Vectors(vs) = read_characterisations(&out).unwrap().chars else {
         panic!("vectors expected")
     };
     for (i, v) in vs.iter().enumerate() {
         assert_eq!(v, &domain(&one(i), task).unwrap());
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 fn append(dst: &mut TraceBatch, b: &TraceBatch) {
@@ -433,7 +387,7 @@ fn append(dst: &mut TraceBatch, b: &TraceBatch) {
 
 #[test]
 fn outputs_do_not_depend_on_the_thread_count() {
-    let dir = tmpdir("threads");
+    let dir = Tmp::new("threads");
     let path = dir.join("agg.parquet");
     write_trace(
         &path,
@@ -457,13 +411,13 @@ fn outputs_do_not_depend_on_the_thread_count() {
             let mut args = vec!["characterise", "--traces", s(&path)];
             args.extend(measure);
             args.extend(["--out", s(&c)]);
-            let o = Command::new(bin())
+            let o = Command::new(BIN)
                 .args(&args)
                 .env("RAYON_NUM_THREADS", threads)
                 .output()
                 .unwrap();
             assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-            let o = Command::new(bin())
+            let o = Command::new(BIN)
                 .args([
                     "distances",
                     "--chars",
@@ -484,7 +438,6 @@ fn outputs_do_not_depend_on_the_thread_count() {
             "{measure:?}: output differs between 1 and 3 threads"
         );
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// The field list of a schema file: (name, type, nullable).
@@ -521,7 +474,7 @@ fn fields_of(s: &Schema) -> Vec<(String, String, bool)> {
 
 #[test]
 fn schema_files_describe_the_written_files() {
-    let dir = tmpdir("schema");
+    let dir = Tmp::new("schema");
     let path = dir.join("agg.parquet");
     write_trace(
         &path,
@@ -557,12 +510,12 @@ fn schema_files_describe_the_written_files() {
         assert_eq!(v["file_metadata"]["key"], key, "{file}");
         let out = dir.join("out.parquet");
         if flags.is_empty() {
-            run_ok(&["distances", "--chars", s(&chars), "--out", s(&out)]);
+            run_ok(&["distances", "--chars", s(&chars), "--out", s(&out)], None);
         } else {
             let mut args = vec!["characterise", "--traces", s(&path)];
             args.extend(&flags);
             args.extend(["--out", s(&chars)]);
-            run_ok(&args);
+            run_ok(&args, None);
             std::fs::copy(&chars, &out).unwrap();
         }
         let b = ParquetRecordBatchReaderBuilder::try_new(File::open(&out).unwrap()).unwrap();
@@ -597,12 +550,11 @@ fn schema_files_describe_the_written_files() {
             );
         }
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn provenance_names_the_source_trace_and_its_hash() {
-    let dir = tmpdir("provenance");
+    let dir = Tmp::new("provenance");
     let path = dir.join("agg.parquet");
     write_trace(
         &path,
@@ -612,17 +564,20 @@ fn provenance_names_the_source_trace_and_its_hash() {
         &simulate_population(Task::Aggregation, 1, 2, 20, 500),
     );
     let out = dir.join("c.parquet");
-    run_ok(&[
-        "characterise",
-        "--traces",
-        s(&path),
-        "--measure",
-        "state-count",
-        "--k",
-        "2",
-        "--out",
-        s(&out),
-    ]);
+    run_ok(
+        &[
+            "characterise",
+            "--traces",
+            s(&path),
+            "--measure",
+            "state-count",
+            "--k",
+            "2",
+            "--out",
+            s(&out),
+        ],
+        None,
+    );
     let f = read_characterisations(&out).unwrap();
     let want = blake3::hash(&std::fs::read(&path).unwrap())
         .to_hex()
@@ -631,7 +586,6 @@ fn provenance_names_the_source_trace_and_its_hash() {
     assert_eq!(f.meta.source.file, "agg.parquet");
     assert_eq!(f.meta.source.metadata["steps"], 20);
     assert_eq!(f.meta.individuals, vec![0]);
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 // ---------------------------------------------------------------------------------------
@@ -640,7 +594,7 @@ fn provenance_names_the_source_trace_and_its_hash() {
 /// Runs a command that must fail: non-zero exit, no panic, no output file, and every
 /// `needle` in its error message.
 fn fails(args: &[&str], out: &Path, needles: &[&str]) {
-    let o = run(args);
+    let o = run(args, None);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "{args:?} should fail");
     assert!(!err.contains("panicked"), "{args:?} panicked:\n{err}");
@@ -689,7 +643,7 @@ fn rewrite(src: &Path, dst: &Path, f: impl Fn(Vec<Field>) -> Vec<Field>) {
 
 #[test]
 fn bad_inputs_are_clear_errors() {
-    let dir = tmpdir("bad");
+    let dir = Tmp::new("bad");
     let good = dir.join("good.parquet");
     write_trace(
         &good,
@@ -827,37 +781,46 @@ fn bad_inputs_are_clear_errors() {
     let c_sc = dir.join("sc.parquet");
     let c_sc2 = dir.join("sc2.parquet");
     let c_as = dir.join("as.parquet");
-    run_ok(&[
-        "characterise",
-        "--traces",
-        s(&good),
-        "--measure",
-        "state-count",
-        "--out",
-        s(&c_sc),
-    ]);
-    run_ok(&[
-        "characterise",
-        "--traces",
-        s(&good),
-        "--measure",
-        "state-count",
-        "--k",
-        "2",
-        "--out",
-        s(&c_sc2),
-    ]);
-    run_ok(&[
-        "characterise",
-        "--traces",
-        s(&good),
-        "--measure",
-        "average-state",
-        "--windows",
-        "4",
-        "--out",
-        s(&c_as),
-    ]);
+    run_ok(
+        &[
+            "characterise",
+            "--traces",
+            s(&good),
+            "--measure",
+            "state-count",
+            "--out",
+            s(&c_sc),
+        ],
+        None,
+    );
+    run_ok(
+        &[
+            "characterise",
+            "--traces",
+            s(&good),
+            "--measure",
+            "state-count",
+            "--k",
+            "2",
+            "--out",
+            s(&c_sc2),
+        ],
+        None,
+    );
+    run_ok(
+        &[
+            "characterise",
+            "--traces",
+            s(&good),
+            "--measure",
+            "average-state",
+            "--windows",
+            "4",
+            "--out",
+            s(&c_as),
+        ],
+        None,
+    );
     fails(
         &[
             "distances",
@@ -900,5 +863,4 @@ fn bad_inputs_are_clear_errors() {
         &out,
         &["text.parquet", "Parquet"],
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Output;
 
-use common::{Tmp, exit2, files_in, ok, swarmtrace};
+use common::{Tmp, exit2, ok, swarmtrace, tree_bytes};
 
 fn st(args: &[&str]) -> Output {
     swarmtrace(args, "2")
@@ -82,14 +82,9 @@ fn run_one(dir: &Path, global: &[&str], extra: &[&str]) -> Output {
 /// Every file under `dir` (relative path → bytes), except the stage log (which records
 /// what each invocation did) and the lock.
 fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    files_in(dir)
-        .into_iter()
-        .filter(|f| !f.ends_with("stage-log.jsonl") && !f.ends_with(".lock"))
-        .map(|f| {
-            let b = std::fs::read(dir.join(&f)).unwrap();
-            (f, b)
-        })
-        .collect()
+    let mut t = tree_bytes(dir);
+    t.retain(|f, _| !f.ends_with("stage-log.jsonl") && !f.ends_with(".lock"));
+    t
 }
 
 #[test]
@@ -401,7 +396,7 @@ fn artefacts_are_byte_identical_for_one_and_two_threads() {
     let t = Tmp::new("cli-threads");
     let mut snaps = Vec::new();
     for j in ["1", "2"] {
-        let d = t.join(&format!("j{j}"));
+        let d = t.join(format!("j{j}"));
         std::fs::create_dir_all(&d).unwrap();
         let trace = d.join("a.parquet");
         // The tests' RAYON_NUM_THREADS is 2: -j must win over it.

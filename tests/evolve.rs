@@ -8,8 +8,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 use arrow_array::cast::AsArray;
@@ -27,35 +26,11 @@ use swarmtrace::experiment::pipeline::Pipeline;
 use swarmtrace::model::task::Task;
 use swarmtrace::trace::TraceReader;
 
+mod common;
+use common::{Tmp, command, run_fails, run_ok, text};
+
 // ---------------------------------------------------------------------------------------
 // Helpers
-
-/// A fresh directory under the system temp dir, removed on drop.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> TempDir {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let dir = std::env::temp_dir().join(format!(
-            "swarmtrace-evolve-{tag}-{}-{}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// The knobs of the test pipelines (both tasks, treatments `SC` and `Fit`).
 #[derive(Clone, Debug)]
@@ -148,7 +123,7 @@ measure = "fitness"
         )
     }
 
-    fn write(&self, dir: &TempDir, name: &str) -> PathBuf {
+    fn write(&self, dir: &Tmp, name: &str) -> PathBuf {
         let p = dir.path(name);
         std::fs::write(&p, self.toml()).unwrap();
         p
@@ -193,62 +168,6 @@ fn evolve_args(
         a.push("--resume".into());
     }
     a
-}
-
-fn command(args: &[String], threads: Option<&str>) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_swarmtrace"));
-    c.args(args);
-    match threads {
-        Some(n) => c.env("RAYON_NUM_THREADS", n),
-        None => c.env_remove("RAYON_NUM_THREADS"),
-    };
-    c
-}
-
-fn swarmtrace(args: &[String], threads: Option<&str>) -> Output {
-    command(args, threads)
-        .output()
-        .expect("the swarmtrace binary runs")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-fn run_ok(args: &[String], threads: Option<&str>) -> Output {
-    let o = swarmtrace(args, threads);
-    assert!(
-        o.status.success(),
-        "swarmtrace {args:?} failed: {}\n{}",
-        o.status,
-        text(&o.stderr)
-    );
-    o
-}
-
-/// Runs a command that must fail cleanly: non-zero exit, no panic, not killed, and a
-/// message on stderr mentioning each of `mentions` (case-insensitive). Returns stderr.
-fn run_fails(args: &[String], mentions: &[&str]) -> String {
-    let o = swarmtrace(args, None);
-    let stderr = text(&o.stderr);
-    assert!(
-        !o.status.success(),
-        "swarmtrace {args:?} succeeded:\n{stderr}"
-    );
-    assert!(
-        o.status.code().is_some(),
-        "killed by a signal: {}",
-        o.status
-    );
-    assert_ne!(o.status.code(), Some(101), "exit code of a panic: {stderr}");
-    assert!(!stderr.contains("panicked"), "panic: {stderr}");
-    for m in mentions {
-        assert!(
-            stderr.to_lowercase().contains(&m.to_lowercase()),
-            "stderr of {args:?} does not mention `{m}`:\n{stderr}"
-        );
-    }
-    stderr
 }
 
 /// Every entry under a directory, by relative path: files with their bytes, directories
@@ -436,14 +355,14 @@ fn read_json(path: &Path) -> Value {
 
 #[test]
 fn same_command_gives_byte_identical_run_directories_whatever_the_thread_count() {
-    let dir = TempDir::new("determinism");
+    let dir = Tmp::new("determinism");
     let pipe = Pipe::small();
     let p = pipe.write(&dir, "p.toml");
     for task in Task::ALL {
         for treatment in ["SC", "Fit"] {
             let mut snaps = Vec::new();
             for (k, threads) in [None, None, Some("1"), Some("2")].into_iter().enumerate() {
-                let out = dir.path(&format!("{task}-{treatment}-{k}"));
+                let out = dir.path(format!("{task}-{treatment}-{k}"));
                 run_ok(&evolve_args(&p, treatment, task, &out, false), threads);
                 snaps.push(snapshot(&out));
             }
@@ -564,7 +483,7 @@ type KillPoint<'a> = (&'a str, &'a dyn Fn(&Path) -> bool);
 
 /// Kills a run at each kill point, resumes it, and compares with an uninterrupted run.
 fn kill_and_resume(task: Task, treatment: &str, points: &[KillPoint]) {
-    let dir = TempDir::new("resume");
+    let dir = Tmp::new("resume");
     let pipe = Pipe::long();
     let p = pipe.write(&dir, "p.toml");
     let reference = dir.path("reference");
@@ -573,7 +492,7 @@ fn kill_and_resume(task: Task, treatment: &str, points: &[KillPoint]) {
     assert_eq!(generation_dirs(&reference).len(), pipe.generations as usize);
     for (k, (what, ready)) in points.iter().enumerate() {
         let what = format!("{task} {treatment}, killed when {what}");
-        let out = dir.path(&format!("killed-{k}"));
+        let out = dir.path(format!("killed-{k}"));
         let mut child = spawn(&evolve_args(&p, treatment, task, &out, false));
         kill_when(&mut child, &out, &what, ready);
         let complete = check_interrupted(&out, &reference, &what);
@@ -671,7 +590,7 @@ fn a_killed_fitness_only_resource_sharing_run_resumes_to_the_same_bytes() {
 fn a_run_killed_before_run_json_resumes() {
     // A kill right after the lock is taken leaves `.lock` (and perhaps a partial
     // run.json): `--resume` starts the run, which ends as an uninterrupted one.
-    let dir = TempDir::new("resume-start");
+    let dir = Tmp::new("resume-start");
     let pipe = Pipe::small();
     let p = pipe.write(&dir, "p.toml");
     let reference = dir.path("reference");
@@ -693,7 +612,7 @@ fn a_run_killed_before_run_json_resumes() {
 
 #[test]
 fn a_second_process_is_locked_out_of_a_running_run() {
-    let dir = TempDir::new("lock");
+    let dir = Tmp::new("lock");
     let pipe = Pipe::long();
     let p = pipe.write(&dir, "p.toml");
     let reference = dir.path("reference");
@@ -749,7 +668,7 @@ fn a_second_process_is_locked_out_of_a_running_run() {
 
 #[test]
 fn a_lock_held_in_process_keeps_the_binary_out() {
-    let dir = TempDir::new("lock-in-process");
+    let dir = Tmp::new("lock-in-process");
     let p = Pipe::small().write(&dir, "p.toml");
     let out = dir.path("run");
     std::fs::create_dir(&out).unwrap();
@@ -780,7 +699,7 @@ fn a_lock_held_in_process_keeps_the_binary_out() {
 
 #[test]
 fn progress_is_one_plain_line_per_generation_off_a_terminal() {
-    let dir = TempDir::new("progress");
+    let dir = Tmp::new("progress");
     let pipe = Pipe::small();
     let p = pipe.write(&dir, "p.toml");
     let out = dir.path("run");
@@ -834,7 +753,7 @@ fn a_short_evolution_on_aggregation_beats_the_initial_population() {
     // of each generation post-evaluated on 10 fixed conditions. Checked by hand over seeds
     // 1–10: the best post-evaluated fitness of generations 1–14 beat generation 0's in
     // every one (by 0.003 to 0.13); seeds 4 and 6 by about 0.07 and 0.13.
-    let dir = TempDir::new("improve");
+    let dir = Tmp::new("improve");
     for seed in [4, 6] {
         let pipe = Pipe {
             seed,
@@ -847,7 +766,7 @@ fn a_short_evolution_on_aggregation_beats_the_initial_population() {
             ..Pipe::small()
         };
         let spec = pipe.spec(Task::Aggregation, "Fit");
-        let out = dir.path(&format!("seed-{seed}"));
+        let out = dir.path(format!("seed-{seed}"));
         let summaries = evolve::run(&spec, &out, false, &mut Quiet).unwrap();
         assert_eq!(summaries.len(), 15);
         let initial = summaries[0].post_fitness;
@@ -1235,7 +1154,7 @@ fn check_artefacts(dir: &Path, spec: &RunSpec, summaries: &[GenerationSummary]) 
 
 #[test]
 fn every_generation_holds_its_artefacts_and_the_manifest_lists_them() {
-    let dir = TempDir::new("artefacts");
+    let dir = Tmp::new("artefacts");
     // State count on aggregation, with archive evictions (0.5 × 12 joins a generation,
     // at most 8 kept) and traces every other generation.
     let sc = Pipe {
@@ -1255,7 +1174,7 @@ fn every_generation_holds_its_artefacts_and_the_manifest_lists_them() {
         (fit, Task::ResourceSharing, "Fit"),
     ] {
         let spec = pipe.spec(task, treatment);
-        let out = dir.path(&format!("{task}-{treatment}"));
+        let out = dir.path(format!("{task}-{treatment}"));
         let summaries = evolve::run(&spec, &out, false, &mut Quiet).unwrap();
         check_artefacts(&out, &spec, &summaries);
     }
@@ -1320,7 +1239,7 @@ fn bad_pipeline_text_is_refused_with_its_position_or_key() {
 
 #[test]
 fn bad_input_fails_cleanly_and_leaves_an_existing_run_intact() {
-    let dir = TempDir::new("bad-input");
+    let dir = Tmp::new("bad-input");
     let pipe = Pipe {
         generations: 2,
         population: 6,

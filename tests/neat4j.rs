@@ -2,36 +2,16 @@
 //! a short run reproducible byte for byte, and the default flavour's run directory
 //! unchanged from before the flavour existed (pinned from main's build).
 
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::path::Path;
 
 use swarmtrace::controller::genome::{Activation, Genome, NodeKind};
 use swarmtrace::evolve::neat::Flavour;
 use swarmtrace::evolve::{self, Quiet};
 use swarmtrace::experiment::pipeline::Pipeline;
+
+mod common;
+use common::Tmp;
 use swarmtrace::model::task::Task;
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> TempDir {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let dir = std::env::temp_dir().join(format!(
-            "swarmtrace-neat4j-{tag}-{}-{}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// The pipeline the pinned main run used, with `extra` appended to its `[neat]` table.
 fn pipeline(generations: u32, population: u32, extra: &str) -> String {
@@ -77,7 +57,7 @@ fn run(text: &str, dir: &Path) -> swarmtrace::evolve::spec::RunSpec {
 /// manifest (the hashes of every artefact) and this state.json.
 #[test]
 fn default_flavour_run_directory_is_unchanged() {
-    let t = TempDir::new("default");
+    let t = Tmp::new("default");
     let out = t.0.join("out");
     let spec = run(&pipeline(1, 4, ""), &out);
     assert_eq!(spec.neat.flavour, Flavour::Stanley);
@@ -103,7 +83,7 @@ fn neat4j_run_is_selected_by_the_pipeline_and_reproducible() {
         12,
         "flavour = \"neat4j\"\nadd_node_rate = 0.5\n\n[neat.neat4j]\ntournament_size = 3\n",
     );
-    let (a, b) = (TempDir::new("a"), TempDir::new("b"));
+    let (a, b) = (Tmp::new("a"), Tmp::new("b"));
     let spec = run(&text, &a.0.join("out"));
     assert_eq!(spec.neat.flavour, Flavour::Neat4j);
     assert_eq!(spec.neat.neat4j.tournament_size, 3);

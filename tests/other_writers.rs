@@ -7,7 +7,7 @@
 //! interpreter is `$SWARMTRACE_PYTHON`, else the `.venv` that `bash .ci/run` creates;
 //! without pyarrow, duckdb and polars the test fails and says so.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use swarmtrace::characterise::batch::TraceInput;
@@ -15,24 +15,10 @@ use swarmtrace::characterise::io::read_characterisations;
 use swarmtrace::characterise::{AverageStateParams, Characterisation, Measure, StateCountParams};
 use swarmtrace::trace::{TraceBatch, TraceReader};
 
-const WRITERS: [&str; 5] = ["pyarrow", "duckdb", "polars", "pyarrow-lz4", "pyarrow-gzip"];
+mod common;
+use common::python;
 
-fn python() -> PathBuf {
-    let p = std::env::var_os("SWARMTRACE_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python"));
-    let ok = Command::new(&p)
-        .args(["-c", "import pyarrow, duckdb, polars"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    assert!(
-        ok,
-        "{}: no Python with pyarrow, duckdb and polars; run `bash .ci/run` (it creates .venv \
-         from .ci/requirements.txt) or set SWARMTRACE_PYTHON",
-        p.display()
-    );
-    p
-}
+const WRITERS: [&str; 5] = ["pyarrow", "duckdb", "polars", "pyarrow-lz4", "pyarrow-gzip"];
 
 fn run_ok(cmd: &mut Command) -> String {
     let o = cmd.output().expect("the command runs");
@@ -88,7 +74,7 @@ fn characterise(path: &Path, m: &Measure) -> Vec<(u32, Characterisation)> {
 
 #[test]
 fn pyarrow_duckdb_and_polars_files_read_like_the_originals() {
-    let py = python();
+    let py = python(&["pyarrow", "duckdb", "polars"]);
     let dir = std::env::temp_dir().join(format!("swarmtrace-writers-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();

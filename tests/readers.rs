@@ -3,42 +3,15 @@
 //! (`tests/python/readers.py`). The interpreter is `$SWARMTRACE_PYTHON`, else the `.venv`
 //! that `bash .ci/run` creates; without it the test fails and says so.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Command;
 
-fn python() -> PathBuf {
-    let p = std::env::var_os("SWARMTRACE_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python"));
-    let ok = Command::new(&p)
-        .args(["-c", "import pyarrow, duckdb, mcap"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    assert!(
-        ok,
-        "{}: no Python with pyarrow, duckdb and mcap; run `bash .ci/run` (it creates .venv from \
-         .ci/requirements.txt) or set SWARMTRACE_PYTHON",
-        p.display()
-    );
-    p
-}
-
-fn run_ok(args: &[&str]) -> Output {
-    let o = Command::new(env!("CARGO_BIN_EXE_swarmtrace"))
-        .args(args)
-        .output()
-        .expect("the swarmtrace binary runs");
-    assert!(
-        o.status.success(),
-        "swarmtrace {args:?} failed:\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
+mod common;
+use common::{python, run_ok};
 
 #[test]
 fn pyarrow_duckdb_and_mcap_read_every_artefact() {
-    let py = python();
+    let py = python(&["pyarrow", "duckdb", "mcap"]);
     let dir = std::env::temp_dir().join(format!("swarmtrace-readers-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -50,21 +23,24 @@ fn pyarrow_duckdb_and_mcap_read_every_artefact() {
         p("smoke"),
         p("agg.mcap"),
     );
-    let o = run_ok(&[
-        "simulate",
-        "--task",
-        "aggregation",
-        "--genome",
-        "random:1",
-        "--sims",
-        "3",
-        "--seed",
-        "7",
-        "--steps",
-        "150",
-        "--out",
-        &trace,
-    ]);
+    let o = run_ok(
+        &[
+            "simulate",
+            "--task",
+            "aggregation",
+            "--genome",
+            "random:1",
+            "--sims",
+            "3",
+            "--seed",
+            "7",
+            "--steps",
+            "150",
+            "--out",
+            &trace,
+        ],
+        None,
+    );
     let printed: Vec<f64> = String::from_utf8_lossy(&o.stdout)
         .lines()
         .filter_map(|l| {
@@ -76,39 +52,48 @@ fn pyarrow_duckdb_and_mcap_read_every_artefact() {
         })
         .collect();
     assert_eq!(printed.len(), 3);
-    run_ok(&[
-        "characterise",
-        "--traces",
-        &trace,
-        "--measure",
-        "state-count",
-        "--k",
-        "3",
-        "--filter",
-        "0",
-        "--out",
-        &chars,
-    ]);
-    run_ok(&["distances", "--chars", &chars, "--out", &dist]);
-    run_ok(&[
-        "run",
-        "pipelines/smoke.toml",
-        "--out",
-        &exp,
-        "--only",
-        "treatment=SC,run=0,task=aggregation",
-    ]);
-    run_ok(&[
-        "export",
-        "mcap",
-        &trace,
-        "--individual",
-        "0",
-        "--sim",
-        "1",
-        "--out",
-        &mcap,
-    ]);
+    run_ok(
+        &[
+            "characterise",
+            "--traces",
+            &trace,
+            "--measure",
+            "state-count",
+            "--k",
+            "3",
+            "--filter",
+            "0",
+            "--out",
+            &chars,
+        ],
+        None,
+    );
+    run_ok(&["distances", "--chars", &chars, "--out", &dist], None);
+    run_ok(
+        &[
+            "run",
+            "pipelines/smoke.toml",
+            "--out",
+            &exp,
+            "--only",
+            "treatment=SC,run=0,task=aggregation",
+        ],
+        None,
+    );
+    run_ok(
+        &[
+            "export",
+            "mcap",
+            &trace,
+            "--individual",
+            "0",
+            "--sim",
+            "1",
+            "--out",
+            &mcap,
+        ],
+        None,
+    );
     let manifest = serde_json::json!({
         "trace": trace, "printed_fitness": printed, "chars": chars, "distances": dist,
         "gen_dir": format!("{exp}/aggregation/SC/run-0/gen-0000"),
@@ -136,29 +121,35 @@ fn mcap_export_is_byte_deterministic() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let p = |n: &str| dir.join(n).to_str().unwrap().to_string();
-    run_ok(&[
-        "simulate",
-        "--task",
-        "resource-sharing",
-        "--genome",
-        "random:2",
-        "--sims",
-        "2",
-        "--steps",
-        "120",
-        "--out",
-        &p("rs.parquet"),
-    ]);
-    for out in ["a.mcap", "b.mcap"] {
-        run_ok(&[
-            "export",
-            "mcap",
-            &p("rs.parquet"),
-            "--sim",
-            "1",
+    run_ok(
+        &[
+            "simulate",
+            "--task",
+            "resource-sharing",
+            "--genome",
+            "random:2",
+            "--sims",
+            "2",
+            "--steps",
+            "120",
             "--out",
-            &p(out),
-        ]);
+            &p("rs.parquet"),
+        ],
+        None,
+    );
+    for out in ["a.mcap", "b.mcap"] {
+        run_ok(
+            &[
+                "export",
+                "mcap",
+                &p("rs.parquet"),
+                "--sim",
+                "1",
+                "--out",
+                &p(out),
+            ],
+            None,
+        );
     }
     let (a, b) = (
         std::fs::read(p("a.mcap")).unwrap(),

@@ -5,47 +5,13 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::OnceLock;
 
-const BIN: &str = env!("CARGO_BIN_EXE_swarmtrace");
+mod common;
+use common::{Tmp, copy_tree, exit2, ok, tree_bytes};
 
-/// A scratch directory under Cargo's test temp dir, removed on drop.
-struct Tmp(PathBuf);
-impl Tmp {
-    fn new(name: &str) -> Tmp {
-        let p = Path::new(env!("CARGO_TARGET_TMPDIR"))
-            .join(format!("report-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).unwrap();
-        Tmp(p)
-    }
-}
-impl Drop for Tmp {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn swarmtrace(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().unwrap()
-}
-
-fn ok(o: &Output) -> String {
-    assert!(
-        o.status.success(),
-        "failed: {}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn failed(o: &Output) -> String {
-    let e = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(!o.status.success(), "expected a failure, got success: {e}");
-    assert!(!e.contains("panicked"), "panic: {e}");
-    e
+fn swarmtrace(args: &[&str]) -> std::process::Output {
+    common::run(args, None)
 }
 
 /// The smoke experiment, run once per test binary (never modified: tests copy it).
@@ -76,37 +42,11 @@ fn smoke_experiment() -> &'static Path {
     })
 }
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let p = e.path();
-        if p.is_dir() {
-            copy_dir(&p, &to.join(e.file_name()));
-        } else {
-            std::fs::copy(&p, to.join(e.file_name())).unwrap();
-        }
-    }
-}
-
 /// A private copy of the smoke experiment.
 fn smoke_copy(t: &Tmp, name: &str) -> PathBuf {
     let d = t.0.join(name);
-    copy_dir(smoke_experiment(), &d);
+    copy_tree(smoke_experiment(), &d);
     d
-}
-
-fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| {
-            let p = e.unwrap().path();
-            (
-                p.file_name().unwrap().to_string_lossy().into_owned(),
-                std::fs::read(&p).unwrap(),
-            )
-        })
-        .collect()
 }
 
 /// Rows of a CSV (no quoted commas in the smoke report) as maps from header to field.
@@ -219,7 +159,7 @@ fn the_smoke_report_has_every_figure_table_and_csv() {
     }
 
     // Every CSV exists and holds what the figures plot.
-    let names: Vec<String> = files(&rep).into_keys().collect();
+    let names: Vec<String> = tree_bytes(&rep).into_keys().collect();
     for f in swarmtrace::report::csv::CSV_NAMES {
         assert!(names.contains(&f.to_string()), "missing {f}");
         assert!(html.contains(&format!("href=\"{f}\"")), "{f} not linked");
@@ -318,22 +258,22 @@ fn the_report_is_deterministic_and_independent_of_where_the_experiment_lies() {
         t.0.join("again").to_str().unwrap(),
     ]));
     ok(&swarmtrace(&["report", b.to_str().unwrap()]));
-    let first = files(&a.join("report"));
+    let first = tree_bytes(&a.join("report"));
     assert_eq!(first.len(), 9);
-    assert_eq!(first, files(&t.0.join("again")));
-    assert_eq!(first, files(&b.join("report")));
+    assert_eq!(first, tree_bytes(&t.0.join("again")));
+    assert_eq!(first, tree_bytes(&b.join("report")));
 }
 
 #[test]
 fn bad_directories_get_a_clear_message() {
     let t = Tmp::new("bad");
     let nowhere = t.0.join("nowhere");
-    let e = failed(&swarmtrace(&["report", nowhere.to_str().unwrap()]));
+    let e = exit2(&swarmtrace(&["report", nowhere.to_str().unwrap()]));
     assert!(e.contains("nowhere") && e.contains("does not exist"), "{e}");
 
     let empty = t.0.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    let e = failed(&swarmtrace(&["report", empty.to_str().unwrap()]));
+    let e = exit2(&swarmtrace(&["report", empty.to_str().unwrap()]));
     assert!(
         e.contains("no experiment.json") && e.contains("swarmtrace run"),
         "{e}"
@@ -345,7 +285,7 @@ fn bad_directories_get_a_clear_message() {
     for f in ["experiment.json", "pipeline.toml"] {
         std::fs::copy(smoke_experiment().join(f), bare.join(f)).unwrap();
     }
-    let e = failed(&swarmtrace(&["report", bare.to_str().unwrap()]));
+    let e = exit2(&swarmtrace(&["report", bare.to_str().unwrap()]));
     assert!(
         e.contains("no runs to report")
             && e.contains("24 runs")
@@ -356,7 +296,7 @@ fn bad_directories_get_a_clear_message() {
 
     // A run directory given instead of the experiment.
     let run = smoke_experiment().join("aggregation/SC/run-0");
-    let e = failed(&swarmtrace(&[
+    let e = exit2(&swarmtrace(&[
         "report",
         run.to_str().unwrap(),
         "--out",
@@ -375,7 +315,7 @@ fn runs_of_another_pipeline_are_refused_by_name() {
     v["spec"]["pipeline_hash"] = "0123456789abcdef0123".into();
     v["spec"]["experiment"] = "elsewhere".into();
     std::fs::write(&rj, serde_json::to_string(&v).unwrap()).unwrap();
-    let e = failed(&swarmtrace(&["report", exp.to_str().unwrap()]));
+    let e = exit2(&swarmtrace(&["report", exp.to_str().unwrap()]));
     assert!(
         e.contains("another pipeline")
             && e.contains(
@@ -549,13 +489,13 @@ fn genome_export_writes_json_and_dot() {
     let w: serde_json::Value = serde_json::from_str(&j).unwrap();
     assert_eq!(w["genome"], file);
 
-    let e = failed(&swarmtrace(&[
+    let e = exit2(&swarmtrace(&[
         "export",
         "genome",
         parquet.to_str().unwrap(),
     ]));
     assert!(e.contains("--id"), "{e}");
-    let e = failed(&swarmtrace(&[
+    let e = exit2(&swarmtrace(&[
         "export",
         "genome",
         parquet.to_str().unwrap(),

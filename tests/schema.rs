@@ -3,7 +3,7 @@
 
 use std::collections::HashMap;
 use std::fs::File;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use arrow_schema::Schema;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
@@ -16,34 +16,13 @@ use swarmtrace::sim::simulate::{self, FITNESS_KEY, SimulateConfig, condition_see
 use swarmtrace::sim::simulate_network;
 use swarmtrace::trace::{self, META_KEY, TraceBatch, TraceReader, TraceWriter};
 
+mod common;
+use common::Tmp;
+
 fn schema_file() -> Value {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas/trace.json");
     let text = std::fs::read_to_string(&path).expect("schemas/trace.json exists");
     serde_json::from_str(&text).expect("schemas/trace.json is JSON")
-}
-
-/// A fresh, empty directory under the system temp dir, unique to this test, removed on
-/// drop (also when the test fails).
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> TempDir {
-        let dir =
-            std::env::temp_dir().join(format!("swarmtrace-schema-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-
-    fn join(&self, name: impl AsRef<Path>) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
 
 /// Checks an Arrow schema against the column list of `schemas/trace.json` for `task`:
@@ -180,7 +159,7 @@ fn simulate_batches(task: Task, sims: u32, steps: u32) -> Vec<TraceBatch> {
 
 #[test]
 fn trace_round_trips_through_parquet() {
-    let dir = TempDir::new("roundtrip");
+    let dir = Tmp::new("roundtrip");
     for task in Task::ALL {
         let batches = simulate_batches(task, 3, 40);
         let rows = 40 * task.robots();
@@ -234,7 +213,7 @@ fn trace_round_trips_through_parquet() {
 
 #[test]
 fn simulate_run_writes_the_simulations_and_their_provenance() {
-    let dir = TempDir::new("provenance");
+    let dir = Tmp::new("provenance");
     for task in Task::ALL {
         let genome = Genome::random(task, 11);
         let cfg = SimulateConfig {

@@ -5,8 +5,10 @@
 
 pub mod traces;
 
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The binary under test.
 pub const BIN: &str = env!("CARGO_BIN_EXE_swarmtrace");
@@ -15,16 +17,28 @@ pub const BIN: &str = env!("CARGO_BIN_EXE_swarmtrace");
 pub struct Tmp(pub PathBuf);
 
 impl Tmp {
-    /// Creates (empties) `swarmtrace-<name>-<pid>` in the system's temporary directory.
+    /// Creates (empties) `swarmtrace-<name>-<pid>-<n>` in the system's temporary directory
+    /// (`n` counts the directories made by the process, so tests running in parallel
+    /// threads never share one).
     pub fn new(name: &str) -> Tmp {
-        let p = std::env::temp_dir().join(format!("swarmtrace-{name}-{}", std::process::id()));
+        static COUNTER: AtomicUsize = AtomicUsize::new(0);
+        let p = std::env::temp_dir().join(format!(
+            "swarmtrace-{name}-{}-{}",
+            std::process::id(),
+            COUNTER.fetch_add(1, Ordering::Relaxed)
+        ));
         let _ = std::fs::remove_dir_all(&p);
         std::fs::create_dir_all(&p).unwrap();
         Tmp(p)
     }
 
     /// A path inside it.
-    pub fn join(&self, rel: &str) -> PathBuf {
+    pub fn join(&self, rel: impl AsRef<Path>) -> PathBuf {
+        self.0.join(rel)
+    }
+
+    /// A path inside it (the same as [`Tmp::join`]).
+    pub fn path(&self, rel: impl AsRef<Path>) -> PathBuf {
         self.0.join(rel)
     }
 }
@@ -50,14 +64,99 @@ pub fn swarmtrace(args: &[&str], threads: &str) -> Output {
         .unwrap()
 }
 
-/// Asserts that the command succeeded, printing its output if not.
-pub fn ok(o: &Output) {
+/// The binary with `args`, run from the repository root; `threads` sets
+/// `RAYON_NUM_THREADS` (`None` leaves it unset: every core).
+pub fn command<S: AsRef<OsStr>>(args: &[S], threads: Option<&str>) -> Command {
+    let mut c = Command::new(BIN);
+    c.args(args).current_dir(root());
+    match threads {
+        Some(n) => c.env("RAYON_NUM_THREADS", n),
+        None => c.env_remove("RAYON_NUM_THREADS"),
+    };
+    c
+}
+
+/// Runs [`command`] to completion.
+pub fn run<S: AsRef<OsStr>>(args: &[S], threads: Option<&str>) -> Output {
+    command(args, threads)
+        .output()
+        .expect("the swarmtrace binary runs")
+}
+
+/// Runs [`command`], which must succeed (its stderr printed if not).
+pub fn run_ok<S: AsRef<OsStr> + std::fmt::Debug>(args: &[S], threads: Option<&str>) -> Output {
+    let o = run(args, threads);
+    assert!(
+        o.status.success(),
+        "swarmtrace {args:?} failed: {}\n{}\n{}",
+        o.status,
+        text(&o.stdout),
+        text(&o.stderr)
+    );
+    o
+}
+
+/// Runs a command that must fail cleanly: a non-zero exit status (not a signal, not a
+/// panic's 101), no panic message, and a message on stderr mentioning each of `mentions`
+/// (case-insensitive). Returns stderr.
+pub fn run_fails<S: AsRef<OsStr> + std::fmt::Debug>(args: &[S], mentions: &[&str]) -> String {
+    let o = run(args, None);
+    let stderr = text(&o.stderr);
+    assert!(
+        !o.status.success(),
+        "swarmtrace {args:?} succeeded:\n{stderr}"
+    );
+    assert!(
+        o.status.code().is_some(),
+        "killed by a signal: {}",
+        o.status
+    );
+    assert_ne!(o.status.code(), Some(101), "exit code of a panic: {stderr}");
+    assert!(!stderr.contains("panicked"), "panic: {stderr}");
+    for m in mentions {
+        assert!(
+            stderr.to_lowercase().contains(&m.to_lowercase()),
+            "stderr of {args:?} does not mention `{m}`:\n{stderr}"
+        );
+    }
+    stderr
+}
+
+/// Bytes as text (lossy).
+pub fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// The Python interpreter for the tests that check against Python readers: the
+/// `SWARMTRACE_PYTHON` environment variable, else the `.venv` that `bash .ci/run` makes.
+/// Panics with the way to set it up unless it imports each module of `modules`.
+pub fn python(modules: &[&str]) -> PathBuf {
+    let p = std::env::var_os("SWARMTRACE_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join(".venv/bin/python"));
+    let imports = format!("import {}", modules.join(", "));
+    let works = Command::new(&p)
+        .args(["-c", &imports])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(
+        works,
+        "{}: no Python that can `{imports}`; run `bash .ci/run` (it creates .venv from \
+         .ci/requirements.txt) or set SWARMTRACE_PYTHON",
+        p.display()
+    );
+    p
+}
+
+/// Asserts that the command succeeded, printing its output if not; returns its stdout.
+pub fn ok(o: &Output) -> String {
     assert!(
         o.status.success(),
         "failed: {}\n{}",
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
+    text(&o.stdout)
 }
 
 /// The stderr of a failed command, which must exit with status 2 and not panic.
@@ -98,4 +197,15 @@ pub fn files_in(dir: &Path) -> Vec<String> {
     walk(dir, dir, &mut out);
     out.sort();
     out
+}
+
+/// Every file of a directory tree with its bytes, by relative path.
+pub fn tree_bytes(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    files_in(dir)
+        .into_iter()
+        .map(|f| {
+            let b = std::fs::read(dir.join(&f)).unwrap();
+            (f, b)
+        })
+        .collect()
 }
