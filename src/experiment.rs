@@ -690,22 +690,27 @@ pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
         let rg = rng.below(reader.num_row_groups().max(1) as u64) as usize;
         let md = reader.metadata().clone();
         let task = reader.task();
+        let meta = reader.meta()?;
         let no = |what: &str| refused(&path, format!("trace metadata has no {what}"));
-        let sims = md["sims"]
-            .as_u64()
+        let sims = meta
+            .sims
             .filter(|&s| s > 0)
-            .ok_or_else(|| no("sims"))? as usize;
-        let steps = md["steps"]
-            .as_u64()
+            .and_then(|s| usize::try_from(s).ok())
+            .ok_or_else(|| no("sims"))?;
+        let steps = meta
+            .steps
             .and_then(|s| u32::try_from(s).ok())
             .ok_or_else(|| no("steps"))?;
         let (i, k) = (rg / sims, rg % sims);
-        let ind = md["individuals"][i]
-            .as_u64()
-            .and_then(|i| u32::try_from(i).ok())
+        let ind = meta
+            .individuals
+            .as_ref()
+            .and_then(|v| v.get(i).copied())
             .ok_or_else(|| no("individuals"))?;
-        let cond = md["condition_seeds"][k]
-            .as_u64()
+        let cond = meta
+            .condition_seeds
+            .as_ref()
+            .and_then(|v| v.get(k).copied())
             .ok_or_else(|| no("condition seeds"))?;
         let gen_dir = path.parent().expect("trace in a generation directory");
         let genome = genome_of(gen_dir, ind)?;

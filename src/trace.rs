@@ -523,6 +523,54 @@ fn parquet_err(path: &Path, e: impl std::fmt::Display) -> TraceError {
     }
 }
 
+/// The fields of a trace's provenance (the JSON under [`META_KEY`]) that its readers use,
+/// each optional: `simulate` and `evolve` write them all, a trace from elsewhere may lack
+/// some, and each reader says which it needs.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TraceMeta {
+    /// `population` or `post-evaluation` (traces written by `evolve`).
+    pub what: Option<String>,
+    /// Simulations per individual.
+    pub sims: Option<u64>,
+    /// Control steps per simulation.
+    pub steps: Option<u64>,
+    /// The individuals, in row-group order (one per `sims` row groups).
+    pub individuals: Option<Vec<u32>>,
+    /// The condition seed of each simulation index.
+    pub condition_seeds: Option<Vec<u64>>,
+    /// The blake3 of each individual's genome JSON.
+    pub genome_hashes: Option<Vec<String>>,
+}
+
+impl TraceMeta {
+    /// Reads the fields from a provenance JSON object; a field of the wrong type is an
+    /// error naming its key.
+    pub fn from_json(md: &serde_json::Value) -> Result<TraceMeta, String> {
+        fn field<T: serde::de::DeserializeOwned>(
+            md: &serde_json::Value,
+            key: &str,
+        ) -> Result<Option<T>, String> {
+            match md.get(key) {
+                None | Some(serde_json::Value::Null) => Ok(None),
+                Some(v) => serde_json::from_value(v.clone())
+                    .map(Some)
+                    .map_err(|e| format!("file metadata `{META_KEY}`: key `{key}`: {e}")),
+            }
+        }
+        if !md.is_object() {
+            return Err(format!("file metadata `{META_KEY}` is not a JSON object"));
+        }
+        Ok(TraceMeta {
+            what: field(md, "what")?,
+            sims: field(md, "sims")?,
+            steps: field(md, "steps")?,
+            individuals: field(md, "individuals")?,
+            condition_seeds: field(md, "condition_seeds")?,
+            genome_hashes: field(md, "genome_hashes")?,
+        })
+    }
+}
+
 /// A trace file opened for reading, row group by row group.
 pub struct TraceReader {
     path: PathBuf,
@@ -632,6 +680,15 @@ impl TraceReader {
     /// The provenance stored under [`META_KEY`].
     pub fn metadata(&self) -> &serde_json::Value {
         &self.metadata
+    }
+
+    /// The provenance's fields that readers use, typed ([`TraceMeta::from_json`]); an
+    /// error names the file and the key.
+    pub fn meta(&self) -> Result<TraceMeta, TraceError> {
+        TraceMeta::from_json(&self.metadata).map_err(|what| TraceError::Schema {
+            path: self.path.clone(),
+            what,
+        })
     }
 
     /// `(min, max)` of every sensor and effector column, from its field metadata.
@@ -749,6 +806,23 @@ mod tests {
             }
         }
         b
+    }
+
+    #[test]
+    fn trace_metadata_is_read_typed_and_a_bad_key_is_named() {
+        let m = TraceMeta::from_json(&serde_json::json!({
+            "sims": 3, "steps": 10, "individuals": [4, 7], "condition_seeds": [1, 2, 3],
+            "what": "population", "other": {"ignored": true},
+        }))
+        .unwrap();
+        assert_eq!(m.sims, Some(3));
+        assert_eq!(m.individuals, Some(vec![4, 7]));
+        assert_eq!(m.genome_hashes, None);
+        let e = TraceMeta::from_json(&serde_json::json!({"sims": "three"})).unwrap_err();
+        assert!(e.contains("key `sims`"), "{e}");
+        let e = TraceMeta::from_json(&serde_json::json!({"individuals": [1, -2]})).unwrap_err();
+        assert!(e.contains("key `individuals`"), "{e}");
+        assert!(TraceMeta::from_json(&serde_json::json!([1])).is_err());
     }
 
     #[test]

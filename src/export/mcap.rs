@@ -111,14 +111,12 @@ pub fn export(cfg: &ExportConfig) -> Result<ExportReport> {
     let reader = TraceReader::open(&cfg.trace)?;
     let task = reader.task();
     let md = reader.metadata().clone();
-    let sims = md["sims"]
-        .as_u64()
-        .ok_or_else(|| invalid("trace metadata has no `sims`".into()))? as usize;
-    let individuals: Vec<u32> = match md.get("individuals") {
-        Some(v) => serde_json::from_value(v.clone())
-            .map_err(|e| invalid(format!("trace metadata `individuals`: {e}")))?,
-        None => vec![0],
-    };
+    let meta = reader.meta()?;
+    let sims = meta
+        .sims
+        .and_then(|s| usize::try_from(s).ok())
+        .ok_or_else(|| invalid("trace metadata has no `sims`".into()))?;
+    let individuals: Vec<u32> = meta.individuals.unwrap_or_else(|| vec![0]);
     let Some(i) = individuals.iter().position(|&v| v == cfg.individual) else {
         return Err(invalid(format!(
             "no individual {} (the trace holds {:?})",
