@@ -148,18 +148,18 @@ fn python_recomputes_every_measure_and_distance() {
                    flags: &[&str],
                    params: Value,
                    against: Option<(&Path, &str)>| {
-        let chars = t.dir.join(format!("{name}.parquet"));
+        let chars = t.dir.join(&format!("{name}.parquet"));
         let measure = flags[1];
         let mut args = vec!["characterise", "--traces", s(trace)];
         args.extend(flags);
         args.extend(["--out", s(&chars)]);
         run_ok(&args, None);
-        let dist = t.dir.join(format!("{name}-d.parquet"));
+        let dist = t.dir.join(&format!("{name}-d.parquet"));
         let mut case = json!({"name": name, "trace": s(trace), "measure": measure,
                               "params": params, "chars": s(&chars), "distances": s(&dist)});
         let mut dargs = vec!["distances", "--chars", s(&chars)];
         if let Some((atrace, aname)) = against {
-            let achars = t.dir.join(format!("{aname}.parquet"));
+            let achars = t.dir.join(&format!("{aname}.parquet"));
             case["against_trace"] = json!(s(atrace));
             case["against_chars"] = json!(s(&achars));
             dargs.extend(["--against", achars.to_str().unwrap()]);
@@ -404,7 +404,7 @@ fn outputs_do_not_depend_on_the_thread_count() {
         let mut outs = Vec::new();
         for threads in ["1", "3"] {
             // Same file names (they are recorded in the metadata), separate directories.
-            let sub = dir.join(format!("t{threads}"));
+            let sub = dir.join(&format!("t{threads}"));
             std::fs::create_dir_all(&sub).unwrap();
             let c = sub.join("c.parquet");
             let d = sub.join("d.parquet");

@@ -396,7 +396,7 @@ fn artefacts_are_byte_identical_for_one_and_two_threads() {
     let t = Tmp::new("cli-threads");
     let mut snaps = Vec::new();
     for j in ["1", "2"] {
-        let d = t.join(format!("j{j}"));
+        let d = t.join(&format!("j{j}"));
         std::fs::create_dir_all(&d).unwrap();
         let trace = d.join("a.parquet");
         // The tests' RAYON_NUM_THREADS is 2: -j must win over it.

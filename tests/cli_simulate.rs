@@ -2,64 +2,15 @@
 //! byte-identical output whatever the run or thread count, the printed fitnesses, bad
 //! input refused cleanly with nothing left behind, and flat memory over 2000 simulations.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::path::Path;
+use std::process::Command;
 
 use swarmtrace::controller::genome::Genome;
 use swarmtrace::model::task::{Task, harmonic_mean};
 use swarmtrace::trace::TraceReader;
 
-/// A fresh directory under the system temp dir, removed on drop.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> TempDir {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let dir = std::env::temp_dir().join(format!(
-            "swarmtrace-cli-{tag}-{}-{}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-
-    /// Names of the entries in the directory, sorted.
-    fn entries(&self) -> Vec<String> {
-        let mut v: Vec<String> = std::fs::read_dir(&self.0)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        v.sort();
-        v
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn swarmtrace(args: &[&str], threads: Option<&str>) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_swarmtrace"));
-    c.args(args);
-    match threads {
-        Some(n) => c.env("RAYON_NUM_THREADS", n),
-        None => c.env_remove("RAYON_NUM_THREADS"),
-    };
-    c.output().expect("the swarmtrace binary runs")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
+mod common;
+use common::{Tmp, run as swarmtrace, run_ok, text};
 
 fn simulate_args<'a>(task: &'a str, genome: &'a str, sims: &'a str, out: &'a str) -> Vec<&'a str> {
     vec![
@@ -68,20 +19,9 @@ fn simulate_args<'a>(task: &'a str, genome: &'a str, sims: &'a str, out: &'a str
     ]
 }
 
-fn run_ok(args: &[&str], threads: Option<&str>) -> Output {
-    let o = swarmtrace(args, threads);
-    assert!(
-        o.status.success(),
-        "swarmtrace {args:?} failed: {}\n{}",
-        o.status,
-        text(&o.stderr)
-    );
-    o
-}
-
 #[test]
 fn same_command_gives_byte_identical_files_whatever_the_thread_count() {
-    let dir = TempDir::new("determinism");
+    let dir = Tmp::new("determinism");
     for task in Task::ALL {
         let genome_file = dir.path(&format!("{task}-genome.json"));
         std::fs::write(&genome_file, Genome::random(task, 5).to_json()).unwrap();
@@ -129,7 +69,7 @@ fn last_number(line: &str) -> f64 {
 
 #[test]
 fn prints_each_simulations_fitness_and_the_harmonic_mean() {
-    let dir = TempDir::new("fitness");
+    let dir = Tmp::new("fitness");
     for task in Task::ALL {
         let out = dir.path(&format!("{task}.parquet"));
         let o = run_ok(
@@ -186,7 +126,7 @@ fn prints_each_simulations_fitness_and_the_harmonic_mean() {
 /// Runs a command that must fail: non-zero exit, no panic, a message on stderr naming each
 /// of `mentions`, no fitness printed, and nothing new in `dir` (no output file, no
 /// `.NAME.partial`).
-fn expect_failure(args: &[&str], mentions: &[&str], dir: &TempDir, out: &Path) {
+fn expect_failure(args: &[&str], mentions: &[&str], dir: &Tmp, out: &Path) {
     let before = dir.entries();
     let o = swarmtrace(args, None);
     let stderr = text(&o.stderr);
@@ -213,8 +153,8 @@ fn expect_failure(args: &[&str], mentions: &[&str], dir: &TempDir, out: &Path) {
     assert_eq!(dir.entries(), before, "{args:?} left files behind");
 }
 
-fn fail_case(tag: &str, make_args: impl FnOnce(&TempDir, &str) -> (Vec<String>, Vec<String>)) {
-    let dir = TempDir::new(tag);
+fn fail_case(tag: &str, make_args: impl FnOnce(&Tmp, &str) -> (Vec<String>, Vec<String>)) {
+    let dir = Tmp::new(tag);
     let out = dir.path("out.parquet");
     let (args, mentions) = make_args(&dir, out.to_str().unwrap());
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
@@ -347,7 +287,7 @@ fn output_that_is_a_directory_is_refused() {
 #[test]
 fn output_in_a_read_only_directory_is_refused() {
     use std::os::unix::fs::PermissionsExt;
-    let dir = TempDir::new("readonly");
+    let dir = Tmp::new("readonly");
     let ro = dir.path("ro");
     std::fs::create_dir(&ro).unwrap();
     std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o555)).unwrap();
@@ -380,7 +320,7 @@ fn a_write_error_mid_run_leaves_nothing_behind() {
     // The file-size limit makes a write fail once the file passes 64 KiB (SIGXFSZ ignored,
     // so the write returns EFBIG instead of killing the process); the limit applies to
     // root too. The trace of 40 full simulations is far larger.
-    let dir = TempDir::new("efbig");
+    let dir = Tmp::new("efbig");
     let out = dir.path("big.parquet");
     let script = format!(
         "trap '' XFSZ; ulimit -f 128 && exec \"$0\" simulate --task aggregation --genome random:1 \
@@ -414,7 +354,7 @@ fn a_write_error_mid_run_leaves_nothing_behind() {
 
 #[test]
 fn a_failed_command_leaves_an_existing_output_untouched() {
-    let dir = TempDir::new("existing");
+    let dir = Tmp::new("existing");
     let out = dir.path("keep.parquet");
     std::fs::write(&out, b"previous contents").unwrap();
     let g = dir.path("bad.json");
@@ -441,7 +381,7 @@ fn a_failed_command_leaves_an_existing_output_untouched() {
 
 #[test]
 fn two_thousand_aggregation_simulations_stay_under_300_mb() {
-    let dir = TempDir::new("memory");
+    let dir = Tmp::new("memory");
     let out = dir.path("big.parquet");
     let o = run_ok(
         &[

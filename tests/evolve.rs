@@ -362,7 +362,7 @@ fn same_command_gives_byte_identical_run_directories_whatever_the_thread_count()
         for treatment in ["SC", "Fit"] {
             let mut snaps = Vec::new();
             for (k, threads) in [None, None, Some("1"), Some("2")].into_iter().enumerate() {
-                let out = dir.path(format!("{task}-{treatment}-{k}"));
+                let out = dir.path(&format!("{task}-{treatment}-{k}"));
                 run_ok(&evolve_args(&p, treatment, task, &out, false), threads);
                 snaps.push(snapshot(&out));
             }
@@ -492,7 +492,7 @@ fn kill_and_resume(task: Task, treatment: &str, points: &[KillPoint]) {
     assert_eq!(generation_dirs(&reference).len(), pipe.generations as usize);
     for (k, (what, ready)) in points.iter().enumerate() {
         let what = format!("{task} {treatment}, killed when {what}");
-        let out = dir.path(format!("killed-{k}"));
+        let out = dir.path(&format!("killed-{k}"));
         let mut child = spawn(&evolve_args(&p, treatment, task, &out, false));
         kill_when(&mut child, &out, &what, ready);
         let complete = check_interrupted(&out, &reference, &what);
@@ -766,7 +766,7 @@ fn a_short_evolution_on_aggregation_beats_the_initial_population() {
             ..Pipe::small()
         };
         let spec = pipe.spec(Task::Aggregation, "Fit");
-        let out = dir.path(format!("seed-{seed}"));
+        let out = dir.path(&format!("seed-{seed}"));
         let summaries = evolve::run(&spec, &out, false, &mut Quiet).unwrap();
         assert_eq!(summaries.len(), 15);
         let initial = summaries[0].post_fitness;
@@ -1174,7 +1174,7 @@ fn every_generation_holds_its_artefacts_and_the_manifest_lists_them() {
         (fit, Task::ResourceSharing, "Fit"),
     ] {
         let spec = pipe.spec(task, treatment);
-        let out = dir.path(format!("{task}-{treatment}"));
+        let out = dir.path(&format!("{task}-{treatment}"));
         let summaries = evolve::run(&spec, &out, false, &mut Quiet).unwrap();
         check_artefacts(&out, &spec, &summaries);
     }

@@ -50,15 +50,15 @@ fn a_trace_with_a_nan_is_refused_by_every_reader_that_would_pass_it_on() {
         ("aggregation", Task::Aggregation, "x"),
         ("resource-sharing", Task::ResourceSharing, "energy"),
     ] {
-        let good = t.join(format!("{task}.parquet"));
+        let good = t.join(&format!("{task}.parquet"));
         simulate(task, &good);
         let (mut groups, kv) = read_groups(&good);
         groups[1] = with_f32(&groups[1], column, |v| v[7] = f32::NAN);
-        let bad = t.join(format!("{task}-nan.parquet"));
+        let bad = t.join(&format!("{task}-nan.parquet"));
         write_groups(&bad, name, &groups, kv);
 
         // export mcap: the Foxglove schemas need numbers; the error names the row.
-        let out = t.join(format!("{task}.mcap"));
+        let out = t.join(&format!("{task}.mcap"));
         let e = exit2(&swarmtrace(
             &["export", "mcap", s(&bad), "--sim", "1", "--out", s(&out)],
             "1",
@@ -80,7 +80,7 @@ fn a_trace_with_a_nan_is_refused_by_every_reader_that_would_pass_it_on() {
         let (mut groups, kv) = read_groups(&good);
         groups[1] = with_f32(&groups[1], sensor, |v| v[7] = f32::INFINITY);
         write_groups(&bad, name, &groups, kv);
-        let chars = t.join(format!("{task}-chars.parquet"));
+        let chars = t.join(&format!("{task}-chars.parquet"));
         let e = exit2(&swarmtrace(
             &[
                 "characterise",

@@ -169,7 +169,7 @@ fn trace_round_trips_through_parquet() {
             batches[0].energy.len(),
             if task.has_energy() { rows } else { 0 }
         );
-        let path = dir.join(format!("{task}.parquet"));
+        let path = dir.join(&format!("{task}.parquet"));
         let meta = serde_json::json!({"task": task.name(), "note": "round trip"});
         let mut w = TraceWriter::create(&path, task, &meta).unwrap();
         for b in &batches {
@@ -178,7 +178,7 @@ fn trace_round_trips_through_parquet() {
         assert_eq!(w.rows(), (3 * rows) as u64);
         let size = w.finish().unwrap();
         assert_eq!(size, std::fs::metadata(&path).unwrap().len());
-        assert!(!dir.join(format!(".{task}.parquet.partial")).exists());
+        assert!(!dir.join(&format!(".{task}.parquet.partial")).exists());
 
         let r = TraceReader::open(&path).unwrap();
         assert_eq!(r.task(), task);
@@ -225,7 +225,7 @@ fn simulate_run_writes_the_simulations_and_their_provenance() {
             steps: 30,
             setting: swarmtrace::model::setting::Setting::default(),
         };
-        let path = dir.join(format!("{task}.parquet"));
+        let path = dir.join(&format!("{task}.parquet"));
         let report = simulate::run(&cfg, &path).unwrap();
         assert_eq!(report.fitness.len(), 10);
         assert_eq!(report.rows, (10 * 30 * task.robots()) as u64);

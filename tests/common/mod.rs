@@ -33,13 +33,23 @@ impl Tmp {
     }
 
     /// A path inside it.
-    pub fn join(&self, rel: impl AsRef<Path>) -> PathBuf {
+    pub fn join(&self, rel: &str) -> PathBuf {
         self.0.join(rel)
     }
 
     /// A path inside it (the same as [`Tmp::join`]).
-    pub fn path(&self, rel: impl AsRef<Path>) -> PathBuf {
+    pub fn path(&self, rel: &str) -> PathBuf {
         self.0.join(rel)
+    }
+
+    /// Names of the entries in it (not recursive), sorted.
+    pub fn entries(&self) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(&self.0)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
     }
 }
 
