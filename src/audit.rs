@@ -26,7 +26,6 @@ use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
 use arrow_array::{Array, BooleanArray, Float32Array, RecordBatch, StringArray, UInt32Array};
 use parquet::arrow::arrow_reader::{
     ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder,
@@ -42,6 +41,105 @@ use crate::model::world::{
 };
 use crate::sim::simulate::FITNESS_KEY;
 use crate::trace::{META_KEY, TraceBatch, TraceReader, schema};
+
+/// Errors of the audit that stop it before any finding can be made (a missing path, an
+/// unreadable file); each names the file, row group or key at fault. Everything found in a
+/// readable trace is a [`Finding`] instead.
+#[derive(Debug, thiserror::Error)]
+pub enum AuditError {
+    /// The path to audit does not exist.
+    #[error("{path}: no such file or directory")]
+    NotFound {
+        /// The path given.
+        path: PathBuf,
+    },
+    /// A directory holds no trace files.
+    #[error("{path}: holds no trace files (traces.parquet, post-evaluation-traces.parquet)")]
+    NoTraces {
+        /// The directory.
+        path: PathBuf,
+    },
+    /// A file operation failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// Path at fault.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// A file is not Parquet, or its metadata cannot be read.
+    #[error("{path}: not Parquet: {source}")]
+    Parquet {
+        /// The file.
+        path: PathBuf,
+        /// The reader's error.
+        source: parquet::errors::ParquetError,
+    },
+    /// A row group cannot be decoded.
+    #[error("{path}: row group {row_group}: {source}")]
+    RowGroup {
+        /// The file.
+        path: PathBuf,
+        /// The row group.
+        row_group: usize,
+        /// The reader's error.
+        source: parquet::errors::ParquetError,
+    },
+    /// A row group decodes as several record batches.
+    #[error("{path}: row group {row_group}: read as {batches} batches, expected one")]
+    Batches {
+        /// The file.
+        path: PathBuf,
+        /// The row group.
+        row_group: usize,
+        /// Batches read.
+        batches: usize,
+    },
+    /// A file metadata entry is missing.
+    #[error("{path}: no `{key}` file metadata")]
+    MissingKey {
+        /// The file.
+        path: PathBuf,
+        /// The key.
+        key: &'static str,
+    },
+    /// A file metadata entry is malformed.
+    #[error("{path}: file metadata `{key}`: not a list of numbers: {source}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The key.
+        key: &'static str,
+        /// The parse error.
+        source: serde_json::Error,
+    },
+    /// A column is missing or of another type.
+    #[error("{path}: no `{column}` column of the expected type")]
+    Column {
+        /// The file.
+        path: PathBuf,
+        /// The column.
+        column: &'static str,
+    },
+}
+
+type Result<T, E = AuditError> = std::result::Result<T, E>;
+
+/// The error of an I/O operation on `path`.
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> AuditError + '_ {
+    move |source| AuditError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// The error of a Parquet reader on `path`.
+fn parquet_err(path: &Path) -> impl FnOnce(parquet::errors::ParquetError) -> AuditError + '_ {
+    move |source| AuditError::Parquet {
+        path: path.to_path_buf(),
+        source,
+    }
+}
 
 /// Tolerance on positions and distances for f32 storage, m.
 pub const POSITION_TOLERANCE: f64 = 1e-4;
@@ -172,13 +270,15 @@ pub fn trace_files(path: &Path) -> Result<Vec<PathBuf>> {
         return Ok(vec![path.to_path_buf()]);
     }
     if !path.is_dir() {
-        bail!("{}: no such file or directory", path.display());
+        return Err(AuditError::NotFound {
+            path: path.to_path_buf(),
+        });
     }
     let mut out = Vec::new();
     let mut stack = vec![path.to_path_buf()];
     while let Some(dir) = stack.pop() {
-        for e in std::fs::read_dir(&dir).with_context(|| format!("{}", dir.display()))? {
-            let p = e.with_context(|| format!("{}", dir.display()))?.path();
+        for e in std::fs::read_dir(&dir).map_err(io_err(&dir))? {
+            let p = e.map_err(io_err(&dir))?.path();
             let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
             if p.is_dir() {
                 if !name.as_deref().is_some_and(|n| n.ends_with(".partial")) {
@@ -194,10 +294,9 @@ pub fn trace_files(path: &Path) -> Result<Vec<PathBuf>> {
     }
     out.sort();
     if out.is_empty() {
-        bail!(
-            "{}: holds no trace files (traces.parquet, post-evaluation-traces.parquet)",
-            path.display()
-        );
+        return Err(AuditError::NoTraces {
+            path: path.to_path_buf(),
+        });
     }
     Ok(out)
 }
@@ -304,12 +403,21 @@ pub fn audit_file(path: &Path, opts: &AuditOptions) -> FileReport {
     let mut scratch = TraceBatch::with_capacity(task, 0);
     for rg in 0..meta.metadata().num_row_groups() {
         let rows = meta.metadata().row_group(rg).num_rows() as usize;
-        let batch = match read_row_group(&file, &meta, rg, rows) {
+        let batch = match read_row_group(path, &file, &meta, rg, rows) {
             Ok(b) => b,
             Err(e) => {
+                // The finding names the file and row group: the message gives the cause.
+                let cause = match &e {
+                    AuditError::RowGroup { source, .. } => source.to_string(),
+                    AuditError::Io { source, .. } => source.to_string(),
+                    AuditError::Batches { batches, .. } => {
+                        format!("read as {batches} batches, expected one")
+                    }
+                    e => e.to_string(),
+                };
                 sink.push(Finding {
                     row_group: Some(rg),
-                    ..whole(format!("cannot be read: {e}"))
+                    ..whole(format!("cannot be read: {cause}"))
                 });
                 file_row += rows as u64;
                 continue;
@@ -713,7 +821,7 @@ fn load_genomes(reader: &TraceReader, plan: &Plan, path: &Path, sink: &mut Sink)
                 gfile,
                 None,
                 "genome",
-                format!("the genomes of the trace cannot be read: {e:#}"),
+                format!("the genomes of the trace cannot be read: {e}"),
             ));
             return Genomes::Known(out);
         }
@@ -784,32 +892,46 @@ fn load_genomes(reader: &TraceReader, plan: &Plan, path: &Path, sink: &mut Sink)
 
 /// The per-row-group fitness recorded in a trace's `swarmtrace.fitness` file metadata.
 pub fn recorded_fitness(path: &Path) -> Result<Vec<f64>> {
-    let f = File::open(path).with_context(|| format!("{}", path.display()))?;
-    let meta = ArrowReaderMetadata::load(&f, ArrowReaderOptions::new())?;
+    let f = File::open(path).map_err(io_err(path))?;
+    let meta =
+        ArrowReaderMetadata::load(&f, ArrowReaderOptions::new()).map_err(parquet_err(path))?;
     let kv = meta.metadata().file_metadata().key_value_metadata();
     let text = kv
         .and_then(|kv| kv.iter().find(|k| k.key == FITNESS_KEY))
         .and_then(|k| k.value.as_deref())
-        .with_context(|| format!("{}: no `{FITNESS_KEY}` file metadata", path.display()))?;
-    Ok(serde_json::from_str(text)?)
+        .ok_or_else(|| AuditError::MissingKey {
+            path: path.to_path_buf(),
+            key: FITNESS_KEY,
+        })?;
+    serde_json::from_str(text).map_err(|source| AuditError::Json {
+        path: path.to_path_buf(),
+        key: FITNESS_KEY,
+        source,
+    })
 }
 
 /// `genome_id → (row, genome JSON)` of a `genomes.parquet` file.
 fn read_genomes(path: &Path) -> Result<HashMap<u32, (usize, String)>> {
-    let f = File::open(path).with_context(|| format!("{}", path.display()))?;
-    let reader = ParquetRecordBatchReaderBuilder::try_new(f)?.build()?;
+    let f = File::open(path).map_err(io_err(path))?;
+    let reader = ParquetRecordBatchReaderBuilder::try_new(f)
+        .and_then(|b| b.build())
+        .map_err(parquet_err(path))?;
     let mut out = HashMap::new();
     let mut row = 0;
+    let column = |column: &'static str| AuditError::Column {
+        path: path.to_path_buf(),
+        column,
+    };
     for rb in reader {
-        let rb = rb?;
+        let rb = rb.map_err(|e| parquet_err(path)(e.into()))?;
         let ids = rb
             .column_by_name("genome_id")
             .and_then(|c| c.as_any().downcast_ref::<UInt32Array>())
-            .context("no genome_id column")?;
+            .ok_or_else(|| column("genome_id"))?;
         let gs = rb
             .column_by_name("genome")
             .and_then(|c| c.as_any().downcast_ref::<StringArray>())
-            .context("no genome column")?;
+            .ok_or_else(|| column("genome"))?;
         for i in 0..rb.num_rows() {
             out.insert(ids.value(i), (row, gs.value(i).to_string()));
             row += 1;
@@ -820,21 +942,36 @@ fn read_genomes(path: &Path) -> Result<HashMap<u32, (usize, String)>> {
 
 /// Reads one row group as one record batch.
 fn read_row_group(
+    path: &Path,
     file: &File,
     meta: &ArrowReaderMetadata,
     rg: usize,
     rows: usize,
 ) -> Result<RecordBatch> {
-    let reader =
-        ParquetRecordBatchReaderBuilder::new_with_metadata(file.try_clone()?, meta.clone())
-            .with_row_groups(vec![rg])
-            .with_batch_size(rows.max(1))
-            .build()?;
-    let mut batches: Vec<RecordBatch> = reader.collect::<Result<_, _>>()?;
+    let bad = |source: parquet::errors::ParquetError| AuditError::RowGroup {
+        path: path.to_path_buf(),
+        row_group: rg,
+        source,
+    };
+    let reader = ParquetRecordBatchReaderBuilder::new_with_metadata(
+        file.try_clone().map_err(io_err(path))?,
+        meta.clone(),
+    )
+    .with_row_groups(vec![rg])
+    .with_batch_size(rows.max(1))
+    .build()
+    .map_err(bad)?;
+    let mut batches: Vec<RecordBatch> = reader
+        .collect::<Result<_, _>>()
+        .map_err(|e| bad(e.into()))?;
     match batches.len() {
         0 => Ok(RecordBatch::new_empty(meta.schema().clone())),
         1 => Ok(batches.pop().expect("one batch")),
-        n => bail!("read as {n} batches, expected one"),
+        n => Err(AuditError::Batches {
+            path: path.to_path_buf(),
+            row_group: rg,
+            batches: n,
+        }),
     }
 }
 

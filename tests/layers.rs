@@ -26,11 +26,6 @@ const LAYERS: &[(&str, &[&str])] = &[
     ("faces", &["bench", "cli", "fuzz_targets"]),
 ];
 
-/// Library files that still return `anyhow` errors instead of typed ones (issue 13, item 1:
-/// not yet converted; the list may only shrink: a file that no longer uses anyhow fails
-/// the test until it is removed from here).
-const ANYHOW_DEBT: &[&str] = &["audit.rs"];
-
 fn layer_of(module: &str) -> Option<usize> {
     LAYERS.iter().position(|(_, ms)| ms.contains(&module))
 }
@@ -136,23 +131,12 @@ fn imports_go_down_the_layers_without_cycles() {
             }
         }
         if lf < 3 {
-            let rel = f
-                .strip_prefix(&src)
-                .unwrap()
-                .to_string_lossy()
-                .replace('\\', "/");
             for dep in ["clap::", "anyhow"] {
-                let uses = text.contains(dep);
-                let debt = dep == "anyhow" && ANYHOW_DEBT.contains(&rel.as_str());
-                if uses && !debt {
+                if text.contains(dep) {
                     problems.push(format!(
                         "{}: `{from}` uses {}; only the faces (cli, bench) do",
                         f.display(),
                         dep.trim_end_matches("::")
-                    ));
-                } else if debt && !uses {
-                    problems.push(format!(
-                        "{rel} no longer uses anyhow: remove it from ANYHOW_DEBT"
                     ));
                 }
             }
