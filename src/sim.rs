@@ -11,18 +11,18 @@
 
 pub mod fitness;
 pub mod rays;
+pub mod sensors;
 pub mod simulate;
 
 use serde::Serialize;
 
 use crate::controller::network::{NetBatch, NetState, Network};
-use crate::model::geometry::{Point, Rotation, Vector, direction, norm2};
-use crate::model::setting::{
-    ChargeRule, InputEncoding, NearSensor, ObstacleTargets, SensorModel, Setting,
-};
-use crate::model::task::{N_OUTPUTS, SECTORS, Task};
+use crate::model::geometry::{Point, Rotation, direction, norm2};
+use crate::model::setting::{ChargeRule, InputEncoding, Setting};
+use crate::model::task::{N_OUTPUTS, Task};
 use crate::rng::{Purpose, stream};
-use crate::sim::rays::{Belt, belt_sectors, first_in_disc, first_in_walls};
+pub use crate::sim::sensors::sector;
+use crate::sim::sensors::{Scene, Sensors};
 use crate::trace::TraceBatch;
 
 use crate::model::world::*;
@@ -239,8 +239,8 @@ pub struct World {
     charging_now: bool,
     /// The simulation setting (sensor model, input encoding, charging rule).
     setting: Setting,
-    /// Ray belts of the `rays` sensor model (obstacle, robot, station).
-    belts: Option<Box<[Belt; 3]>>,
+    /// The sensor model of the task and setting.
+    sensors: Sensors,
     /// The network input encoding a·v + b, per value of the input buffer (each input's
     /// (a, b) repeated over its lanes, so that one flat loop applies it).
     encoding: (Vec<f64>, Vec<f64>),
@@ -255,100 +255,6 @@ pub struct World {
     outputs: Vec<[f64; N_OUTPUTS]>,
 }
 
-/// cos(π/8), written out (const fn trigonometry is unavailable).
-const COS_PI_8: f64 = 0.923_879_532_511_286_7;
-/// sin(π/8).
-const SIN_PI_8: f64 = 0.382_683_432_365_089_8;
-
-/// Sector boundary rays, relative to the heading: boundary k is at k·45° − 22.5°.
-const BOUNDARY: [Vector; SECTORS] = {
-    // (cos, sin) of (k·π/4 − π/8), k = 0..7.
-    const C: f64 = COS_PI_8;
-    const S: f64 = SIN_PI_8;
-    [
-        Vector::new(C, -S),
-        Vector::new(C, S),
-        Vector::new(S, C),
-        Vector::new(-S, C),
-        Vector::new(-C, S),
-        Vector::new(-C, -S),
-        Vector::new(-S, -C),
-        Vector::new(S, -C),
-    ]
-};
-
-/// The rotation by +22.5° that puts the sector boundaries on multiples of 45°.
-const HALF_SECTOR: Rotation = Rotation::from_cos_sin_unchecked(COS_PI_8, SIN_PI_8);
-
-/// Sector (0..8) of a direction given in the robot's frame: sector i spans
-/// [i·45° − 22.5°, i·45° + 22.5°).
-#[inline]
-pub fn sector(local: Vector) -> usize {
-    // Rotate by +22.5° so that sector boundaries fall on multiples of 45°.
-    let v = HALF_SECTOR * local;
-    let (x, y) = (v.x, v.y);
-    if y > 0.0 || (y == 0.0 && x >= 0.0) {
-        if x > 0.0 {
-            if y < x { 0 } else { 1 }
-        } else if y > -x {
-            2
-        } else {
-            3
-        }
-    } else if x < 0.0 {
-        if y > x { 4 } else { 5 }
-    } else if -y > x {
-        6
-    } else {
-        7
-    }
-}
-
-#[inline]
-fn proximity(gap: f64, range: f64) -> f64 {
-    (1.0 - gap / range).clamp(0.0, 1.0)
-}
-
-/// Wall readings of a robot at `centre` with heading `rot` against the wall segment from
-/// `a` along unit `u` for [`ARENA`] metres: per sector, the nearest wall point inside the
-/// sector.
-#[inline]
-fn wall_sectors(centre: Point, rot: &Rotation, a: Point, u: Vector, out: &mut [f64]) {
-    let ac = a - centre;
-    let foot = -ac.dot(&u);
-    // g_k(t) = cross(b_k, A − C + t·u) = alpha_k + t·beta_k for each boundary ray b_k.
-    let mut alpha = [0.0; SECTORS];
-    let mut beta = [0.0; SECTORS];
-    for k in 0..SECTORS {
-        let b = rot * BOUNDARY[k];
-        alpha[k] = b.perp(&ac);
-        beta[k] = b.perp(&u);
-    }
-    for k in 0..SECTORS {
-        let k1 = (k + 1) % SECTORS;
-        let (mut lo, mut hi) = (0.0f64, ARENA);
-        // Inside sector k: g_k ≥ 0 and g_{k+1} ≤ 0.
-        for (al, be, sign) in [(alpha[k], beta[k], 1.0), (alpha[k1], beta[k1], -1.0)] {
-            let (al, be) = (al * sign, be * sign);
-            if be > 0.0 {
-                lo = lo.max(-al / be);
-            } else if be < 0.0 {
-                hi = hi.min(-al / be);
-            } else if al < 0.0 {
-                hi = -1.0;
-            }
-        }
-        if lo > hi {
-            continue;
-        }
-        let t = foot.clamp(lo, hi);
-        let gap = norm2(&(ac + u * t)).sqrt() - RADIUS;
-        if gap < WALL_RANGE {
-            out[k] = out[k].max(proximity(gap, WALL_RANGE));
-        }
-    }
-}
-
 impl World {
     /// A world with robots at the given poses, full energy, all alive, in the default
     /// setting.
@@ -359,13 +265,6 @@ impl World {
     /// A world with robots at the given poses, full energy, all alive, in `setting`.
     pub fn with_setting(task: Task, poses: &[Pose], setting: &Setting) -> World {
         let n = poses.len();
-        let belts = (setting.sensors.model == SensorModel::Rays).then(|| {
-            Box::new([
-                Belt::new(8, RADIUS, WALL_RANGE),
-                Belt::new(16, RADIUS, ROBOT_RANGE),
-                Belt::new(24, RAY_STATION_START, STATION_RANGE),
-            ])
-        });
         let lanes = crate::controller::network::lanes(n);
         let (mut enc_a, mut enc_b) = (Vec::new(), Vec::new());
         for (a, b) in input_encoding(task, setting.network.inputs) {
@@ -391,7 +290,7 @@ impl World {
             held: 0,
             charging_now: false,
             setting: *setting,
-            belts,
+            sensors: Sensors::new(task, setting),
             net_inputs: if setting.network.inputs == InputEncoding::Proximity {
                 Vec::new()
             } else {
@@ -423,237 +322,22 @@ impl World {
         }
     }
 
+    /// The robots as the sensors read them at this step.
+    fn scene(&self) -> Scene<'_> {
+        Scene {
+            position: &self.position,
+            rotation: &self.rotation,
+            alive: &self.alive,
+            energy: &self.energy,
+            charger: self.charger,
+        }
+    }
+
     /// Sensor values of every robot at the current poses: sensor `k` of robot `i` at
-    /// `inp[k·stride + i]`. Each pair of robots is visited once; the values are exactly
-    /// those of a robot-by-robot computation (negating a difference is exact).
+    /// `inp[k·stride + i]` ([`Sensors::sense`]).
+    #[inline]
     fn sense_all(&self, inp: &mut [f64]) {
-        inp.fill(0.0);
-        match self.belts.as_deref() {
-            None => self.sense_exact(inp),
-            Some(belts) => self.sense_rays(belts, inp),
-        }
-        self.sense_singles(inp);
-    }
-
-    /// The wall and robot arrays (and aggregation's neighbour counts) of the exact model.
-    fn sense_exact(&self, inp: &mut [f64]) {
-        let n = self.len();
-        let st = self.stride;
-        let reach = RADIUS + WALL_RANGE;
-        for i in 0..n {
-            let p = self.position[i];
-            if !self.alive[i]
-                || (p.x >= reach && p.y >= reach && ARENA - p.x >= reach && ARENA - p.y >= reach)
-            {
-                continue;
-            }
-            let rot = &self.rotation[i];
-            let mut wall = [0.0; SECTORS];
-            let (origin, up, right) = (Point::origin(), Vector::y(), Vector::x());
-            if p.x < reach {
-                wall_sectors(p, rot, origin, up, &mut wall);
-            }
-            if ARENA - p.x < reach {
-                wall_sectors(p, rot, Point::new(ARENA, 0.0), up, &mut wall);
-            }
-            if p.y < reach {
-                wall_sectors(p, rot, origin, right, &mut wall);
-            }
-            if ARENA - p.y < reach {
-                wall_sectors(p, rot, Point::new(0.0, ARENA), right, &mut wall);
-            }
-            for (k, &v) in wall.iter().enumerate() {
-                inp[k * st + i] = v;
-            }
-        }
-        let far2 = (2.0 * RADIUS + ROBOT_RANGE) * (2.0 * RADIUS + ROBOT_RANGE);
-        let rest = 2 * SECTORS * st;
-        // Aggregation counts each robot's neighbours in its `near` slot (exact in f64).
-        let count_near = self.task == Task::Aggregation;
-        let robots_are_obstacles =
-            self.setting.sensors.obstacles == ObstacleTargets::WallsAndRobots;
-        // Robot i sees robot j at d = p_j − p_i, turned into its frame; j sees i at −d.
-        let see = |inp: &mut [f64], i: usize, d: Vector, pr: f64, pw: f64| {
-            let k = sector(self.rotation[i].inverse_transform_vector(&d));
-            let r = &mut inp[(SECTORS + k) * st + i];
-            *r = r.max(pr);
-            if robots_are_obstacles {
-                let w = &mut inp[k * st + i];
-                *w = w.max(pw);
-            }
-        };
-        for i in 0..n {
-            let p = self.position[i];
-            for j in i + 1..n {
-                let d = self.position[j] - p;
-                let d2 = norm2(&d);
-                if d2 >= far2 {
-                    continue;
-                }
-                let gap = d2.sqrt() - 2.0 * RADIUS;
-                // proximity(gap, WALL_RANGE) is 0 beyond the wall range, so the max is a
-                // no-op there: no branch needed.
-                let (pr, pw) = (proximity(gap, ROBOT_RANGE), proximity(gap, WALL_RANGE));
-                if self.alive[i] {
-                    see(inp, i, d, pr, pw);
-                }
-                if self.alive[j] {
-                    see(inp, j, -d, pr, pw);
-                }
-                if count_near {
-                    inp[rest + i] += 1.0;
-                    inp[rest + j] += 1.0;
-                }
-            }
-        }
-    }
-
-    /// The wall and robot arrays (and aggregation's neighbour counts) of the ray model.
-    fn sense_rays(&self, belts: &[Belt; 3], inp: &mut [f64]) {
-        let n = self.len();
-        let st = self.stride;
-        let [obstacle, robot, _] = belts;
-        let robots_are_obstacles =
-            self.setting.sensors.obstacles == ObstacleTargets::WallsAndRobots;
-        // A ray from the body surface reaches range − 1 cm; a disc is hit within that
-        // plus its radius of the ray's start.
-        let wall_reach = RADIUS + WALL_RANGE;
-        let robot_reach = 2.0 * RADIUS + ROBOT_RANGE;
-        let mut near: Vec<Point> = Vec::with_capacity(n);
-        for i in 0..n {
-            if !self.alive[i] {
-                continue;
-            }
-            let c = self.position[i];
-            let h = &self.rotation[i];
-            near.clear();
-            for j in 0..n {
-                if j != i && norm2(&(self.position[j] - c)) < robot_reach * robot_reach {
-                    near.push(self.position[j]);
-                }
-            }
-            let by_wall = c.x < wall_reach
-                || c.y < wall_reach
-                || ARENA - c.x < wall_reach
-                || ARENA - c.y < wall_reach;
-            let mut wall = [0.0; SECTORS];
-            // Obstacle rays reach 0.09 m beyond the surface: a disc is hit only within
-            // 2·RADIUS + WALL_RANGE centre to centre.
-            let obstacle_reach2 = (2.0 * RADIUS + WALL_RANGE).powi(2);
-            let close: Vec<Point> = if robots_are_obstacles {
-                near.iter()
-                    .copied()
-                    .filter(|&o| norm2(&(o - c)) < obstacle_reach2)
-                    .collect()
-            } else {
-                Vec::new()
-            };
-            if by_wall || !close.is_empty() {
-                let m = obstacle.samples;
-                belt_sectors(obstacle, c, h, &mut wall, |s, u| {
-                    let mut k = if by_wall {
-                        first_in_walls(s, u, ARENA, m)
-                    } else {
-                        None
-                    };
-                    for &o in &close {
-                        let hit = first_in_disc(s, u, o, RADIUS, k.map_or(m, |k| k));
-                        k = hit.or(k);
-                    }
-                    k
-                });
-            }
-            let mut rob = [0.0; SECTORS];
-            if !near.is_empty() {
-                let m = robot.samples;
-                belt_sectors(robot, c, h, &mut rob, |s, u| {
-                    let mut k = None;
-                    for &o in &near {
-                        let hit = first_in_disc(s, u, o, RADIUS, k.map_or(m, |k| k));
-                        k = hit.or(k);
-                    }
-                    k
-                });
-            }
-            for sec in 0..SECTORS {
-                inp[sec * st + i] = wall[sec];
-                inp[(SECTORS + sec) * st + i] = rob[sec];
-            }
-        }
-        if self.task == Task::Aggregation {
-            let rest = 2 * SECTORS * st;
-            let far2 = (2.0 * RADIUS + ROBOT_RANGE) * (2.0 * RADIUS + ROBOT_RANGE);
-            for i in 0..n {
-                for j in i + 1..n {
-                    if norm2(&(self.position[j] - self.position[i])) < far2 {
-                        inp[rest + i] += 1.0;
-                        inp[rest + j] += 1.0;
-                    }
-                }
-            }
-        }
-    }
-
-    /// `near` (from the neighbour counts), or the station array, `on_station` and
-    /// `energy`.
-    fn sense_singles(&self, inp: &mut [f64]) {
-        let n = self.len();
-        let st = self.stride;
-        let rest = 2 * SECTORS * st;
-        match self.task {
-            Task::Aggregation => {
-                let denom = (n - 1).max(1) as f64;
-                let all_or_none = self.setting.sensors.near == NearSensor::AllOrNone;
-                for (v, &alive) in inp[rest..rest + n].iter_mut().zip(&self.alive) {
-                    *v = if !alive {
-                        0.0
-                    } else if all_or_none {
-                        if *v >= denom { 1.0 } else { 0.0 }
-                    } else {
-                        *v / denom
-                    };
-                }
-            }
-            Task::ResourceSharing => {
-                let authors = self.setting.station.rule == ChargeRule::Authors;
-                let cd = self.setting.station.charge_distance;
-                for i in 0..n {
-                    if !self.alive[i] {
-                        continue;
-                    }
-                    let rot = &self.rotation[i];
-                    let to_station = STATION - self.position[i];
-                    let d = norm2(&to_station).sqrt();
-                    match self.belts.as_deref() {
-                        None => {
-                            if d < STATION_RANGE {
-                                let k = sector(rot.inverse_transform_vector(&to_station));
-                                inp[rest + k * st + i] = proximity(d, STATION_RANGE);
-                            }
-                        }
-                        Some([_, _, belt]) => {
-                            if d < RAY_STATION_START + STATION_RANGE + RAY_STATION_RADIUS {
-                                let mut arr = [0.0; SECTORS];
-                                let m = belt.samples;
-                                belt_sectors(belt, self.position[i], rot, &mut arr, |p, u| {
-                                    first_in_disc(p, u, STATION, RAY_STATION_RADIUS, m)
-                                });
-                                for (sec, v) in arr.into_iter().enumerate() {
-                                    inp[rest + sec * st + i] = v;
-                                }
-                            }
-                        }
-                    }
-                    let on = if authors {
-                        self.charger == Some(i)
-                    } else {
-                        d < cd
-                    };
-                    inp[rest + SECTORS * st + i] = if on { 1.0 } else { 0.0 };
-                    inp[rest + (SECTORS + 1) * st + i] = self.energy[i] / ENERGY_MAX;
-                }
-            }
-        }
+        self.sensors.sense(&self.scene(), inp, self.stride);
     }
 
     /// Whether robot `i`'s centre is on the charging station.
