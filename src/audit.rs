@@ -10,7 +10,11 @@
 //! sharing, energy changing step to step as the model says (drain from the recorded
 //! effectors, charge for at most one eligible robot, death at zero); the provenance
 //! (condition seeds from the seed, genome hashes against the stored genomes); the recorded
-//! fitness (`swarmtrace.fitness`) bit-equal to the fitness recomputed from the rows; and,
+//! fitness (`swarmtrace.fitness`) bit-equal to the fitness recomputed from the rows; the
+//! poses of step 0 from the condition seed, every later pose from the previous one, the
+//! recorded effectors and the collision rule; every sensor recomputed from the recorded
+//! poses with the simulator's own sensor model ([`crate::sim::sensors`], issue 16,
+//! `docs/audit.md`); and,
 //! with `--replay`, the rows re-simulated from the stored genome and condition seed equal
 //! bit for bit.
 //!
@@ -401,6 +405,7 @@ pub fn audit_file(path: &Path, opts: &AuditOptions) -> FileReport {
         .collect();
     let mut file_row = 0u64;
     let mut scratch = TraceBatch::with_capacity(task, 0);
+    let mut recompute = Recompute::new(task, &plan.setting);
     for rg in 0..meta.metadata().num_row_groups() {
         let rows = meta.metadata().row_group(rg).num_rows() as usize;
         let batch = match read_row_group(path, &file, &meta, rg, rows) {
@@ -433,6 +438,10 @@ pub fn audit_file(path: &Path, opts: &AuditOptions) -> FileReport {
         check_values(&cols, &ranges, &ctx, &mut sink);
         if structured {
             check_physics(&cols, task, &plan.setting, &ctx, &mut sink);
+            check_sensors(&cols, &mut recompute, &ctx, &mut sink);
+            if let Some(&seed) = plan.condition_seeds.get(rg % plan.sims) {
+                check_initial_poses(&cols, task, &plan.setting, seed, &ctx, &mut sink);
+            }
             if let Some(recorded) = plan.fitness.get(rg) {
                 scratch.clear();
                 scratch.step.extend_from_slice(cols.step);
@@ -1307,8 +1316,9 @@ fn check_physics(
 
 /// Motion from step t to t + 1 as the model says: the heading turns by
 /// (vr − vl)/0.053·dt, then the robot translates by v·(cos θ, sin θ)·dt at the new heading
-/// θ, or stays where it is (a blocked translation is cancelled); speeds from the
-/// recorded effectors (zero when halted); dead robots do not move.
+/// θ, or stays where it is when that translation would overlap a wall or a robot (the
+/// collision rule, [`may_be_blocked`]); speeds from the recorded effectors (zero when
+/// halted); dead robots do not move.
 fn check_kinematics(c: &Cols, n: usize, ctx: &RgCtx, sink: &mut Sink) {
     use crate::model::world::WHEEL_SEPARATION;
     use std::f64::consts::TAU;
@@ -1359,11 +1369,15 @@ fn check_kinematics(c: &Cols, n: usize, ctx: &RgCtx, sink: &mut Sink) {
             }
             turn_ok = true;
             let v = 0.5 * (vl + vr);
-            if still {
-                ok = true;
-                break;
-            }
             let want = point_f32(x0, y0) + direction(&rotation(h1 as f64)) * v * DT;
+            if still {
+                // Standing still: no translation, or a cancelled one (the collision rule).
+                if (v * DT).abs() <= MOVE_TOL || may_be_blocked(c, n, r, want, MOVE_TOL) {
+                    ok = true;
+                    break;
+                }
+                continue;
+            }
             let miss = point_f32(x1, y1) - want;
             if miss.x.abs() <= MOVE_TOL && miss.y.abs() <= MOVE_TOL {
                 ok = true;
@@ -1371,9 +1385,18 @@ fn check_kinematics(c: &Cols, n: usize, ctx: &RgCtx, sink: &mut Sink) {
             }
         }
         if !ok {
-            let (column, what) = if turn_ok {
+            let (column, what) = if turn_ok && still {
                 (
-                    if still { "y" } else { "x" },
+                    "x",
+                    format!(
+                        "robot {} stays at ({x0}, {y0}) after step {}, but its recorded effectors move it to a free place (no wall or robot in the way)",
+                        r % n,
+                        r / n
+                    ),
+                )
+            } else if turn_ok {
+                (
+                    "x",
                     format!(
                         "robot {} moves from ({x0}, {y0}) at step {} to ({x1}, {y1}), neither the translation of its recorded effectors nor a cancelled one",
                         r % n,
@@ -1396,6 +1419,61 @@ fn check_kinematics(c: &Cols, n: usize, ctx: &RgCtx, sink: &mut Sink) {
             }
         }
     }
+}
+
+/// The poses of step 0 are the initial poses of the row group's condition seed and the
+/// setting's placement ([`crate::sim::initial_poses_with`]), bit for bit.
+fn check_initial_poses(
+    c: &Cols,
+    task: Task,
+    setting: &crate::model::setting::Setting,
+    seed: u64,
+    ctx: &RgCtx,
+    sink: &mut Sink,
+) {
+    let poses = crate::sim::initial_poses_with(task, seed, &setting.placement);
+    for (i, p) in poses.iter().enumerate().take(c.len()) {
+        let want = [
+            ("x", p.position.x as f32, c.x[i]),
+            ("y", p.position.y as f32, c.y[i]),
+            ("heading", p.heading as f32, c.heading[i]),
+        ];
+        for (name, want, got) in want {
+            if want.to_bits() != got.to_bits() {
+                sink.push(ctx.at(
+                    Some(i),
+                    name,
+                    format!(
+                        "recorded {got} at step 0, the initial pose of condition seed {seed} has {want} (robot {i})"
+                    ),
+                ));
+            }
+        }
+    }
+}
+
+/// Whether the translation of the robot of row `r` to `q` may have been cancelled: `q`
+/// overlapping, or within `tol` of overlapping, a wall, or a robot at its position of the moment (the
+/// robots move in index order: those before it at the next step's pose, the others at this
+/// step's), as [`crate::sim::World`]'s collision rule says.
+fn may_be_blocked(
+    c: &Cols,
+    n: usize,
+    r: usize,
+    q: crate::model::geometry::Point,
+    tol: f64,
+) -> bool {
+    let (i, b) = (r % n, r - r % n);
+    let lo = RADIUS + tol;
+    let hi = ARENA - RADIUS - tol;
+    if q.x < lo || q.y < lo || q.x > hi || q.y > hi {
+        return true;
+    }
+    let min = 2.0 * RADIUS + tol;
+    (0..n).filter(|&j| j != i).any(|j| {
+        let row = if j < i { b + n + j } else { b + j };
+        norm2(&(point_f32(c.x[row], c.y[row]) - q)) < min * min
+    })
 }
 
 /// Resource sharing: energy from step t to t + 1 is the drain of the recorded effectors
@@ -1583,6 +1661,207 @@ fn check_energy(c: &Cols, setting: &crate::model::setting::Setting, ctx: &RgCtx,
             }
         }
     }
+}
+
+/// Tolerance on a sensor value recomputed from the recorded poses: the recorded f32 pose is
+/// within half an f32 ulp (1.2e-7 m, 2.4e-7 rad) of the simulator's f64 pose, and every
+/// proximity is continuous in the poses with a slope of at most 1/0.1 m (the wall range)
+/// away from its discontinuities, so a recomputed value moves by at most 4e-6 there.
+pub const SENSOR_TOLERANCE: f32 = 1e-5;
+/// Perturbation of a robot's recorded position, m, under which a sensor value that differs
+/// from the one recomputed at the recorded pose is accepted: more than the 2.4e-7 m by which
+/// two robots' rounded positions can move relative to each other (per axis).
+pub const SENSOR_SLACK_POSITION: f64 = 1e-6;
+/// Perturbation of a robot's recorded heading, rad, likewise: more than the 2.4e-7 rad of
+/// the heading's rounding plus the 4.3e-6 rad by which the direction of a touching robot
+/// (0.08 m apart) can turn from the rounding of both positions.
+pub const SENSOR_SLACK_HEADING: f64 = 1e-5;
+
+/// Scratch of the sensor recomputation: the simulator's sensor model of the trace's
+/// setting and one step's scene.
+struct Recompute {
+    sensors: crate::sim::sensors::Sensors,
+    task: Task,
+    period: usize,
+    authors: bool,
+    position: Vec<crate::model::geometry::Point>,
+    rotation: Vec<crate::model::geometry::Rotation>,
+    alive: Vec<bool>,
+    energy: Vec<f64>,
+    /// Sensors at the recorded poses, sensor `k` of robot `i` at `k·n + i`.
+    inp: Vec<f64>,
+    /// Sensors at a perturbed pose.
+    alt: Vec<f64>,
+    /// Per sensor of the robot being examined: whether a perturbation accepts its value.
+    accepted: Vec<bool>,
+}
+
+impl Recompute {
+    fn new(task: Task, setting: &crate::model::setting::Setting) -> Recompute {
+        let n = task.robots();
+        Recompute {
+            sensors: crate::sim::sensors::Sensors::new(task, setting),
+            task,
+            period: setting.sensor_period() as usize,
+            authors: setting.station.rule == crate::model::setting::ChargeRule::Authors,
+            position: Vec::with_capacity(n),
+            rotation: Vec::with_capacity(n),
+            alive: Vec::with_capacity(n),
+            energy: Vec::with_capacity(n),
+            inp: vec![0.0; task.n_inputs() * n],
+            alt: vec![0.0; task.n_inputs() * n],
+            accepted: vec![false; task.n_inputs()],
+        }
+    }
+
+    fn scene(&self, charger: Option<usize>) -> crate::sim::sensors::Scene<'_> {
+        crate::sim::sensors::Scene {
+            position: &self.position,
+            rotation: &self.rotation,
+            alive: &self.alive,
+            energy: &self.energy,
+            charger,
+        }
+    }
+}
+
+/// Whether a recorded sensor value is the recomputed one at the precision of the trace.
+#[inline]
+fn sensor_matches(recorded: f32, recomputed: f64) -> bool {
+    (recorded - recomputed as f32).abs() <= SENSOR_TOLERANCE
+}
+
+/// Every sensor of every alive robot recomputed from the recorded poses of all robots at
+/// its step, with the simulator's own sensor model ([`crate::sim::sensors::Sensors`]) of
+/// the trace's setting, and compared with the recorded value within
+/// [`SENSOR_TOLERANCE`]. A value that differs is accepted when the sensors of its robot
+/// with its pose perturbed by [`SENSOR_SLACK_POSITION`] along ±x or ±y, or by
+/// [`SENSOR_SLACK_HEADING`], give it: near a discontinuity (a sector boundary, the `near`
+/// or charge distance, a ray's 1 cm sample) the f64 pose the simulator read may lie on
+/// either side. Between sensor refreshes (`sensors.update_hz` below 10) a value must be
+/// the one recorded at the last refresh, bit for bit. Under the authors' charging rule
+/// the charger the sensors read is the robot whose recorded `s_on_station` flag is set.
+/// Dead rows are left to the dead-row check.
+fn check_sensors(c: &Cols, rc: &mut Recompute, ctx: &RgCtx, sink: &mut Sink) {
+    let task = rc.task;
+    let n = task.robots();
+    let ns = c.first_effector;
+    let steps = c.len() / n;
+    let on_col = (task == Task::ResourceSharing && rc.authors)
+        .then(|| {
+            c.values
+                .iter()
+                .position(|(name, _)| *name == "s_on_station")
+        })
+        .flatten();
+    let report = |sink: &mut Sink, r: usize, k: usize, what: String| {
+        sink.push(ctx.at(Some(r), c.values[k].0, what));
+    };
+    for t in 0..steps {
+        let b = t * n;
+        let last = t - t % rc.period;
+        if last != t {
+            // Held readings: the values of the last refresh.
+            let lb = last * n;
+            for (k, (_, col)) in c.values[..ns].iter().enumerate() {
+                for i in 0..n {
+                    if c.alive[b + i] && col[b + i].to_bits() != col[lb + i].to_bits() {
+                        report(
+                            sink,
+                            b + i,
+                            k,
+                            format!(
+                                "recorded {}, but the sensors of robot {i} were last read at step {last} (every {} steps), which recorded {}",
+                                col[b + i],
+                                rc.period,
+                                col[lb + i]
+                            ),
+                        );
+                        if sink.full() {
+                            return;
+                        }
+                    }
+                }
+            }
+            continue;
+        }
+        rc.position.clear();
+        rc.rotation.clear();
+        rc.alive.clear();
+        rc.energy.clear();
+        for i in b..b + n {
+            rc.position.push(point_f32(c.x[i], c.y[i]));
+            rc.rotation.push(rotation(c.heading[i] as f64));
+            rc.alive.push(c.alive[i]);
+            rc.energy.push(c.energy.map_or(ENERGY_MAX, |e| e[i] as f64));
+        }
+        let charger =
+            on_col.and_then(|k| (0..n).find(|&i| c.alive[b + i] && c.values[k].1[b + i] == 1.0));
+        let mut inp = std::mem::take(&mut rc.inp);
+        rc.sensors.sense(&rc.scene(charger), &mut inp, n);
+        let mut bad = false;
+        for (k, (_, col)) in c.values[..ns].iter().enumerate() {
+            for i in 0..n {
+                bad |= c.alive[b + i] && !sensor_matches(col[b + i], inp[k * n + i]);
+            }
+        }
+        if bad {
+            for i in (0..n).filter(|&i| c.alive[b + i]) {
+                let wrong = |k: usize| !sensor_matches(c.values[k].1[b + i], inp[k * n + i]);
+                if !(0..ns).any(wrong) {
+                    continue;
+                }
+                perturbed(rc, i, charger, b, c);
+                for k in (0..ns).filter(|&k| wrong(k) && !rc.accepted[k]) {
+                    report(
+                        sink,
+                        b + i,
+                        k,
+                        format!(
+                            "recorded {}, recomputed {} from the recorded poses of step {t} (robot {i})",
+                            c.values[k].1[b + i],
+                            inp[k * n + i] as f32
+                        ),
+                    );
+                    if sink.full() {
+                        rc.inp = inp;
+                        return;
+                    }
+                }
+            }
+        }
+        rc.inp = inp;
+    }
+}
+
+/// Sets `rc.accepted[k]` for each sensor `k` of robot `i` (rows from `b`) whose recorded
+/// value the sensors give with the robot's pose perturbed by the slack (±x, ±y, ±heading).
+fn perturbed(rc: &mut Recompute, i: usize, charger: Option<usize>, b: usize, c: &Cols) {
+    use crate::model::geometry::Vector;
+    rc.accepted.fill(false);
+    let (p, h) = (rc.position[i], c.heading[b + i] as f64);
+    let (dp, dh) = (SENSOR_SLACK_POSITION, SENSOR_SLACK_HEADING);
+    let moves = [
+        (Vector::new(dp, 0.0), 0.0),
+        (Vector::new(-dp, 0.0), 0.0),
+        (Vector::new(0.0, dp), 0.0),
+        (Vector::new(0.0, -dp), 0.0),
+        (Vector::zeros(), dh),
+        (Vector::zeros(), -dh),
+    ];
+    let n = rc.position.len();
+    let mut alt = std::mem::take(&mut rc.alt);
+    for (dpos, dhead) in moves {
+        rc.position[i] = p + dpos;
+        rc.rotation[i] = rotation(h + dhead);
+        rc.sensors.sense(&rc.scene(charger), &mut alt, n);
+        for (k, ok) in rc.accepted.iter_mut().enumerate() {
+            *ok |= sensor_matches(c.values[k].1[b + i], alt[k * n + i]);
+        }
+    }
+    rc.position[i] = p;
+    rc.rotation[i] = rotation(h);
+    rc.alt = alt;
 }
 
 /// Re-simulates the row group from the genome and its condition seed and compares
