@@ -10,7 +10,11 @@
 //! sharing, energy changing step to step as the model says (drain from the recorded
 //! effectors, charge for at most one eligible robot, death at zero); the provenance
 //! (condition seeds from the seed, genome hashes against the stored genomes); the recorded
-//! fitness (`swarmtrace.fitness`) bit-equal to the fitness recomputed from the rows; and,
+//! fitness (`swarmtrace.fitness`) bit-equal to the fitness recomputed from the rows; the
+//! poses of step 0 from the condition seed, every later pose from the previous one, the
+//! recorded effectors and the collision rule; every sensor recomputed from the recorded
+//! poses with the simulator's own sensor model ([`crate::sim::sensors`], issue 16,
+//! `docs/audit.md`); and,
 //! with `--replay`, the rows re-simulated from the stored genome and condition seed equal
 //! bit for bit.
 //!
@@ -26,7 +30,6 @@ use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
 use arrow_array::{Array, BooleanArray, Float32Array, RecordBatch, StringArray, UInt32Array};
 use parquet::arrow::arrow_reader::{
     ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder,
@@ -42,6 +45,105 @@ use crate::model::world::{
 };
 use crate::sim::simulate::FITNESS_KEY;
 use crate::trace::{META_KEY, TraceBatch, TraceReader, schema};
+
+/// Errors of the audit that stop it before any finding can be made (a missing path, an
+/// unreadable file); each names the file, row group or key at fault. Everything found in a
+/// readable trace is a [`Finding`] instead.
+#[derive(Debug, thiserror::Error)]
+pub enum AuditError {
+    /// The path to audit does not exist.
+    #[error("{path}: no such file or directory")]
+    NotFound {
+        /// The path given.
+        path: PathBuf,
+    },
+    /// A directory holds no trace files.
+    #[error("{path}: holds no trace files (traces.parquet, post-evaluation-traces.parquet)")]
+    NoTraces {
+        /// The directory.
+        path: PathBuf,
+    },
+    /// A file operation failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// Path at fault.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// A file is not Parquet, or its metadata cannot be read.
+    #[error("{path}: not Parquet: {source}")]
+    Parquet {
+        /// The file.
+        path: PathBuf,
+        /// The reader's error.
+        source: parquet::errors::ParquetError,
+    },
+    /// A row group cannot be decoded.
+    #[error("{path}: row group {row_group}: {source}")]
+    RowGroup {
+        /// The file.
+        path: PathBuf,
+        /// The row group.
+        row_group: usize,
+        /// The reader's error.
+        source: parquet::errors::ParquetError,
+    },
+    /// A row group decodes as several record batches.
+    #[error("{path}: row group {row_group}: read as {batches} batches, expected one")]
+    Batches {
+        /// The file.
+        path: PathBuf,
+        /// The row group.
+        row_group: usize,
+        /// Batches read.
+        batches: usize,
+    },
+    /// A file metadata entry is missing.
+    #[error("{path}: no `{key}` file metadata")]
+    MissingKey {
+        /// The file.
+        path: PathBuf,
+        /// The key.
+        key: &'static str,
+    },
+    /// A file metadata entry is malformed.
+    #[error("{path}: file metadata `{key}`: not a list of numbers: {source}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The key.
+        key: &'static str,
+        /// The parse error.
+        source: serde_json::Error,
+    },
+    /// A column is missing or of another type.
+    #[error("{path}: no `{column}` column of the expected type")]
+    Column {
+        /// The file.
+        path: PathBuf,
+        /// The column.
+        column: &'static str,
+    },
+}
+
+type Result<T, E = AuditError> = std::result::Result<T, E>;
+
+/// The error of an I/O operation on `path`.
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> AuditError + '_ {
+    move |source| AuditError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// The error of a Parquet reader on `path`.
+fn parquet_err(path: &Path) -> impl FnOnce(parquet::errors::ParquetError) -> AuditError + '_ {
+    move |source| AuditError::Parquet {
+        path: path.to_path_buf(),
+        source,
+    }
+}
 
 /// Tolerance on positions and distances for f32 storage, m.
 pub const POSITION_TOLERANCE: f64 = 1e-4;
@@ -172,13 +274,15 @@ pub fn trace_files(path: &Path) -> Result<Vec<PathBuf>> {
         return Ok(vec![path.to_path_buf()]);
     }
     if !path.is_dir() {
-        bail!("{}: no such file or directory", path.display());
+        return Err(AuditError::NotFound {
+            path: path.to_path_buf(),
+        });
     }
     let mut out = Vec::new();
     let mut stack = vec![path.to_path_buf()];
     while let Some(dir) = stack.pop() {
-        for e in std::fs::read_dir(&dir).with_context(|| format!("{}", dir.display()))? {
-            let p = e.with_context(|| format!("{}", dir.display()))?.path();
+        for e in std::fs::read_dir(&dir).map_err(io_err(&dir))? {
+            let p = e.map_err(io_err(&dir))?.path();
             let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
             if p.is_dir() {
                 if !name.as_deref().is_some_and(|n| n.ends_with(".partial")) {
@@ -194,10 +298,9 @@ pub fn trace_files(path: &Path) -> Result<Vec<PathBuf>> {
     }
     out.sort();
     if out.is_empty() {
-        bail!(
-            "{}: holds no trace files (traces.parquet, post-evaluation-traces.parquet)",
-            path.display()
-        );
+        return Err(AuditError::NoTraces {
+            path: path.to_path_buf(),
+        });
     }
     Ok(out)
 }
@@ -302,14 +405,24 @@ pub fn audit_file(path: &Path, opts: &AuditOptions) -> FileReport {
         .collect();
     let mut file_row = 0u64;
     let mut scratch = TraceBatch::with_capacity(task, 0);
+    let mut recompute = Recompute::new(task, &plan.setting);
     for rg in 0..meta.metadata().num_row_groups() {
         let rows = meta.metadata().row_group(rg).num_rows() as usize;
-        let batch = match read_row_group(&file, &meta, rg, rows) {
+        let batch = match read_row_group(path, &file, &meta, rg, rows) {
             Ok(b) => b,
             Err(e) => {
+                // The finding names the file and row group: the message gives the cause.
+                let cause = match &e {
+                    AuditError::RowGroup { source, .. } => source.to_string(),
+                    AuditError::Io { source, .. } => source.to_string(),
+                    AuditError::Batches { batches, .. } => {
+                        format!("read as {batches} batches, expected one")
+                    }
+                    e => e.to_string(),
+                };
                 sink.push(Finding {
                     row_group: Some(rg),
-                    ..whole(format!("cannot be read: {e}"))
+                    ..whole(format!("cannot be read: {cause}"))
                 });
                 file_row += rows as u64;
                 continue;
@@ -325,6 +438,10 @@ pub fn audit_file(path: &Path, opts: &AuditOptions) -> FileReport {
         check_values(&cols, &ranges, &ctx, &mut sink);
         if structured {
             check_physics(&cols, task, &plan.setting, &ctx, &mut sink);
+            check_sensors(&cols, &mut recompute, &ctx, &mut sink);
+            if let Some(&seed) = plan.condition_seeds.get(rg % plan.sims) {
+                check_initial_poses(&cols, task, &plan.setting, seed, &ctx, &mut sink);
+            }
             if let Some(recorded) = plan.fitness.get(rg) {
                 scratch.clear();
                 scratch.step.extend_from_slice(cols.step);
@@ -713,7 +830,7 @@ fn load_genomes(reader: &TraceReader, plan: &Plan, path: &Path, sink: &mut Sink)
                 gfile,
                 None,
                 "genome",
-                format!("the genomes of the trace cannot be read: {e:#}"),
+                format!("the genomes of the trace cannot be read: {e}"),
             ));
             return Genomes::Known(out);
         }
@@ -784,32 +901,46 @@ fn load_genomes(reader: &TraceReader, plan: &Plan, path: &Path, sink: &mut Sink)
 
 /// The per-row-group fitness recorded in a trace's `swarmtrace.fitness` file metadata.
 pub fn recorded_fitness(path: &Path) -> Result<Vec<f64>> {
-    let f = File::open(path).with_context(|| format!("{}", path.display()))?;
-    let meta = ArrowReaderMetadata::load(&f, ArrowReaderOptions::new())?;
+    let f = File::open(path).map_err(io_err(path))?;
+    let meta =
+        ArrowReaderMetadata::load(&f, ArrowReaderOptions::new()).map_err(parquet_err(path))?;
     let kv = meta.metadata().file_metadata().key_value_metadata();
     let text = kv
         .and_then(|kv| kv.iter().find(|k| k.key == FITNESS_KEY))
         .and_then(|k| k.value.as_deref())
-        .with_context(|| format!("{}: no `{FITNESS_KEY}` file metadata", path.display()))?;
-    Ok(serde_json::from_str(text)?)
+        .ok_or_else(|| AuditError::MissingKey {
+            path: path.to_path_buf(),
+            key: FITNESS_KEY,
+        })?;
+    serde_json::from_str(text).map_err(|source| AuditError::Json {
+        path: path.to_path_buf(),
+        key: FITNESS_KEY,
+        source,
+    })
 }
 
 /// `genome_id → (row, genome JSON)` of a `genomes.parquet` file.
 fn read_genomes(path: &Path) -> Result<HashMap<u32, (usize, String)>> {
-    let f = File::open(path).with_context(|| format!("{}", path.display()))?;
-    let reader = ParquetRecordBatchReaderBuilder::try_new(f)?.build()?;
+    let f = File::open(path).map_err(io_err(path))?;
+    let reader = ParquetRecordBatchReaderBuilder::try_new(f)
+        .and_then(|b| b.build())
+        .map_err(parquet_err(path))?;
     let mut out = HashMap::new();
     let mut row = 0;
+    let column = |column: &'static str| AuditError::Column {
+        path: path.to_path_buf(),
+        column,
+    };
     for rb in reader {
-        let rb = rb?;
+        let rb = rb.map_err(|e| parquet_err(path)(e.into()))?;
         let ids = rb
             .column_by_name("genome_id")
             .and_then(|c| c.as_any().downcast_ref::<UInt32Array>())
-            .context("no genome_id column")?;
+            .ok_or_else(|| column("genome_id"))?;
         let gs = rb
             .column_by_name("genome")
             .and_then(|c| c.as_any().downcast_ref::<StringArray>())
-            .context("no genome column")?;
+            .ok_or_else(|| column("genome"))?;
         for i in 0..rb.num_rows() {
             out.insert(ids.value(i), (row, gs.value(i).to_string()));
             row += 1;
@@ -820,21 +951,36 @@ fn read_genomes(path: &Path) -> Result<HashMap<u32, (usize, String)>> {
 
 /// Reads one row group as one record batch.
 fn read_row_group(
+    path: &Path,
     file: &File,
     meta: &ArrowReaderMetadata,
     rg: usize,
     rows: usize,
 ) -> Result<RecordBatch> {
-    let reader =
-        ParquetRecordBatchReaderBuilder::new_with_metadata(file.try_clone()?, meta.clone())
-            .with_row_groups(vec![rg])
-            .with_batch_size(rows.max(1))
-            .build()?;
-    let mut batches: Vec<RecordBatch> = reader.collect::<Result<_, _>>()?;
+    let bad = |source: parquet::errors::ParquetError| AuditError::RowGroup {
+        path: path.to_path_buf(),
+        row_group: rg,
+        source,
+    };
+    let reader = ParquetRecordBatchReaderBuilder::new_with_metadata(
+        file.try_clone().map_err(io_err(path))?,
+        meta.clone(),
+    )
+    .with_row_groups(vec![rg])
+    .with_batch_size(rows.max(1))
+    .build()
+    .map_err(bad)?;
+    let mut batches: Vec<RecordBatch> = reader
+        .collect::<Result<_, _>>()
+        .map_err(|e| bad(e.into()))?;
     match batches.len() {
         0 => Ok(RecordBatch::new_empty(meta.schema().clone())),
         1 => Ok(batches.pop().expect("one batch")),
-        n => bail!("read as {n} batches, expected one"),
+        n => Err(AuditError::Batches {
+            path: path.to_path_buf(),
+            row_group: rg,
+            batches: n,
+        }),
     }
 }
 
@@ -1170,8 +1316,9 @@ fn check_physics(
 
 /// Motion from step t to t + 1 as the model says: the heading turns by
 /// (vr − vl)/0.053·dt, then the robot translates by v·(cos θ, sin θ)·dt at the new heading
-/// θ, or stays where it is (a blocked translation is cancelled); speeds from the
-/// recorded effectors (zero when halted); dead robots do not move.
+/// θ, or stays where it is when that translation would overlap a wall or a robot (the
+/// collision rule, [`may_be_blocked`]); speeds from the recorded effectors (zero when
+/// halted); dead robots do not move.
 fn check_kinematics(c: &Cols, n: usize, ctx: &RgCtx, sink: &mut Sink) {
     use crate::model::world::WHEEL_SEPARATION;
     use std::f64::consts::TAU;
@@ -1222,11 +1369,15 @@ fn check_kinematics(c: &Cols, n: usize, ctx: &RgCtx, sink: &mut Sink) {
             }
             turn_ok = true;
             let v = 0.5 * (vl + vr);
-            if still {
-                ok = true;
-                break;
-            }
             let want = point_f32(x0, y0) + direction(&rotation(h1 as f64)) * v * DT;
+            if still {
+                // Standing still: no translation, or a cancelled one (the collision rule).
+                if (v * DT).abs() <= MOVE_TOL || may_be_blocked(c, n, r, want, MOVE_TOL) {
+                    ok = true;
+                    break;
+                }
+                continue;
+            }
             let miss = point_f32(x1, y1) - want;
             if miss.x.abs() <= MOVE_TOL && miss.y.abs() <= MOVE_TOL {
                 ok = true;
@@ -1234,9 +1385,18 @@ fn check_kinematics(c: &Cols, n: usize, ctx: &RgCtx, sink: &mut Sink) {
             }
         }
         if !ok {
-            let (column, what) = if turn_ok {
+            let (column, what) = if turn_ok && still {
                 (
-                    if still { "y" } else { "x" },
+                    "x",
+                    format!(
+                        "robot {} stays at ({x0}, {y0}) after step {}, but its recorded effectors move it to a free place (no wall or robot in the way)",
+                        r % n,
+                        r / n
+                    ),
+                )
+            } else if turn_ok {
+                (
+                    "x",
                     format!(
                         "robot {} moves from ({x0}, {y0}) at step {} to ({x1}, {y1}), neither the translation of its recorded effectors nor a cancelled one",
                         r % n,
@@ -1259,6 +1419,61 @@ fn check_kinematics(c: &Cols, n: usize, ctx: &RgCtx, sink: &mut Sink) {
             }
         }
     }
+}
+
+/// The poses of step 0 are the initial poses of the row group's condition seed and the
+/// setting's placement ([`crate::sim::initial_poses_with`]), bit for bit.
+fn check_initial_poses(
+    c: &Cols,
+    task: Task,
+    setting: &crate::model::setting::Setting,
+    seed: u64,
+    ctx: &RgCtx,
+    sink: &mut Sink,
+) {
+    let poses = crate::sim::initial_poses_with(task, seed, &setting.placement);
+    for (i, p) in poses.iter().enumerate().take(c.len()) {
+        let want = [
+            ("x", p.position.x as f32, c.x[i]),
+            ("y", p.position.y as f32, c.y[i]),
+            ("heading", p.heading as f32, c.heading[i]),
+        ];
+        for (name, want, got) in want {
+            if want.to_bits() != got.to_bits() {
+                sink.push(ctx.at(
+                    Some(i),
+                    name,
+                    format!(
+                        "recorded {got} at step 0, the initial pose of condition seed {seed} has {want} (robot {i})"
+                    ),
+                ));
+            }
+        }
+    }
+}
+
+/// Whether the translation of the robot of row `r` to `q` may have been cancelled: `q`
+/// overlapping, or within `tol` of overlapping, a wall, or a robot at its position of the moment (the
+/// robots move in index order: those before it at the next step's pose, the others at this
+/// step's), as [`crate::sim::World`]'s collision rule says.
+fn may_be_blocked(
+    c: &Cols,
+    n: usize,
+    r: usize,
+    q: crate::model::geometry::Point,
+    tol: f64,
+) -> bool {
+    let (i, b) = (r % n, r - r % n);
+    let lo = RADIUS + tol;
+    let hi = ARENA - RADIUS - tol;
+    if q.x < lo || q.y < lo || q.x > hi || q.y > hi {
+        return true;
+    }
+    let min = 2.0 * RADIUS + tol;
+    (0..n).filter(|&j| j != i).any(|j| {
+        let row = if j < i { b + n + j } else { b + j };
+        norm2(&(point_f32(c.x[row], c.y[row]) - q)) < min * min
+    })
 }
 
 /// Resource sharing: energy from step t to t + 1 is the drain of the recorded effectors
@@ -1446,6 +1661,207 @@ fn check_energy(c: &Cols, setting: &crate::model::setting::Setting, ctx: &RgCtx,
             }
         }
     }
+}
+
+/// Tolerance on a sensor value recomputed from the recorded poses: the recorded f32 pose is
+/// within half an f32 ulp (1.2e-7 m, 2.4e-7 rad) of the simulator's f64 pose, and every
+/// proximity is continuous in the poses with a slope of at most 1/0.1 m (the wall range)
+/// away from its discontinuities, so a recomputed value moves by at most 4e-6 there.
+pub const SENSOR_TOLERANCE: f32 = 1e-5;
+/// Perturbation of a robot's recorded position, m, under which a sensor value that differs
+/// from the one recomputed at the recorded pose is accepted: more than the 2.4e-7 m by which
+/// two robots' rounded positions can move relative to each other (per axis).
+pub const SENSOR_SLACK_POSITION: f64 = 1e-6;
+/// Perturbation of a robot's recorded heading, rad, likewise: more than the 2.4e-7 rad of
+/// the heading's rounding plus the 4.3e-6 rad by which the direction of a touching robot
+/// (0.08 m apart) can turn from the rounding of both positions.
+pub const SENSOR_SLACK_HEADING: f64 = 1e-5;
+
+/// Scratch of the sensor recomputation: the simulator's sensor model of the trace's
+/// setting and one step's scene.
+struct Recompute {
+    sensors: crate::sim::sensors::Sensors,
+    task: Task,
+    period: usize,
+    authors: bool,
+    position: Vec<crate::model::geometry::Point>,
+    rotation: Vec<crate::model::geometry::Rotation>,
+    alive: Vec<bool>,
+    energy: Vec<f64>,
+    /// Sensors at the recorded poses, sensor `k` of robot `i` at `k·n + i`.
+    inp: Vec<f64>,
+    /// Sensors at a perturbed pose.
+    alt: Vec<f64>,
+    /// Per sensor of the robot being examined: whether a perturbation accepts its value.
+    accepted: Vec<bool>,
+}
+
+impl Recompute {
+    fn new(task: Task, setting: &crate::model::setting::Setting) -> Recompute {
+        let n = task.robots();
+        Recompute {
+            sensors: crate::sim::sensors::Sensors::new(task, setting),
+            task,
+            period: setting.sensor_period() as usize,
+            authors: setting.station.rule == crate::model::setting::ChargeRule::Authors,
+            position: Vec::with_capacity(n),
+            rotation: Vec::with_capacity(n),
+            alive: Vec::with_capacity(n),
+            energy: Vec::with_capacity(n),
+            inp: vec![0.0; task.n_inputs() * n],
+            alt: vec![0.0; task.n_inputs() * n],
+            accepted: vec![false; task.n_inputs()],
+        }
+    }
+
+    fn scene(&self, charger: Option<usize>) -> crate::sim::sensors::Scene<'_> {
+        crate::sim::sensors::Scene {
+            position: &self.position,
+            rotation: &self.rotation,
+            alive: &self.alive,
+            energy: &self.energy,
+            charger,
+        }
+    }
+}
+
+/// Whether a recorded sensor value is the recomputed one at the precision of the trace.
+#[inline]
+fn sensor_matches(recorded: f32, recomputed: f64) -> bool {
+    (recorded - recomputed as f32).abs() <= SENSOR_TOLERANCE
+}
+
+/// Every sensor of every alive robot recomputed from the recorded poses of all robots at
+/// its step, with the simulator's own sensor model ([`crate::sim::sensors::Sensors`]) of
+/// the trace's setting, and compared with the recorded value within
+/// [`SENSOR_TOLERANCE`]. A value that differs is accepted when the sensors of its robot
+/// with its pose perturbed by [`SENSOR_SLACK_POSITION`] along ±x or ±y, or by
+/// [`SENSOR_SLACK_HEADING`], give it: near a discontinuity (a sector boundary, the `near`
+/// or charge distance, a ray's 1 cm sample) the f64 pose the simulator read may lie on
+/// either side. Between sensor refreshes (`sensors.update_hz` below 10) a value must be
+/// the one recorded at the last refresh, bit for bit. Under the authors' charging rule
+/// the charger the sensors read is the robot whose recorded `s_on_station` flag is set.
+/// Dead rows are left to the dead-row check.
+fn check_sensors(c: &Cols, rc: &mut Recompute, ctx: &RgCtx, sink: &mut Sink) {
+    let task = rc.task;
+    let n = task.robots();
+    let ns = c.first_effector;
+    let steps = c.len() / n;
+    let on_col = (task == Task::ResourceSharing && rc.authors)
+        .then(|| {
+            c.values
+                .iter()
+                .position(|(name, _)| *name == "s_on_station")
+        })
+        .flatten();
+    let report = |sink: &mut Sink, r: usize, k: usize, what: String| {
+        sink.push(ctx.at(Some(r), c.values[k].0, what));
+    };
+    for t in 0..steps {
+        let b = t * n;
+        let last = t - t % rc.period;
+        if last != t {
+            // Held readings: the values of the last refresh.
+            let lb = last * n;
+            for (k, (_, col)) in c.values[..ns].iter().enumerate() {
+                for i in 0..n {
+                    if c.alive[b + i] && col[b + i].to_bits() != col[lb + i].to_bits() {
+                        report(
+                            sink,
+                            b + i,
+                            k,
+                            format!(
+                                "recorded {}, but the sensors of robot {i} were last read at step {last} (every {} steps), which recorded {}",
+                                col[b + i],
+                                rc.period,
+                                col[lb + i]
+                            ),
+                        );
+                        if sink.full() {
+                            return;
+                        }
+                    }
+                }
+            }
+            continue;
+        }
+        rc.position.clear();
+        rc.rotation.clear();
+        rc.alive.clear();
+        rc.energy.clear();
+        for i in b..b + n {
+            rc.position.push(point_f32(c.x[i], c.y[i]));
+            rc.rotation.push(rotation(c.heading[i] as f64));
+            rc.alive.push(c.alive[i]);
+            rc.energy.push(c.energy.map_or(ENERGY_MAX, |e| e[i] as f64));
+        }
+        let charger =
+            on_col.and_then(|k| (0..n).find(|&i| c.alive[b + i] && c.values[k].1[b + i] == 1.0));
+        let mut inp = std::mem::take(&mut rc.inp);
+        rc.sensors.sense(&rc.scene(charger), &mut inp, n);
+        let mut bad = false;
+        for (k, (_, col)) in c.values[..ns].iter().enumerate() {
+            for i in 0..n {
+                bad |= c.alive[b + i] && !sensor_matches(col[b + i], inp[k * n + i]);
+            }
+        }
+        if bad {
+            for i in (0..n).filter(|&i| c.alive[b + i]) {
+                let wrong = |k: usize| !sensor_matches(c.values[k].1[b + i], inp[k * n + i]);
+                if !(0..ns).any(wrong) {
+                    continue;
+                }
+                perturbed(rc, i, charger, b, c);
+                for k in (0..ns).filter(|&k| wrong(k) && !rc.accepted[k]) {
+                    report(
+                        sink,
+                        b + i,
+                        k,
+                        format!(
+                            "recorded {}, recomputed {} from the recorded poses of step {t} (robot {i})",
+                            c.values[k].1[b + i],
+                            inp[k * n + i] as f32
+                        ),
+                    );
+                    if sink.full() {
+                        rc.inp = inp;
+                        return;
+                    }
+                }
+            }
+        }
+        rc.inp = inp;
+    }
+}
+
+/// Sets `rc.accepted[k]` for each sensor `k` of robot `i` (rows from `b`) whose recorded
+/// value the sensors give with the robot's pose perturbed by the slack (±x, ±y, ±heading).
+fn perturbed(rc: &mut Recompute, i: usize, charger: Option<usize>, b: usize, c: &Cols) {
+    use crate::model::geometry::Vector;
+    rc.accepted.fill(false);
+    let (p, h) = (rc.position[i], c.heading[b + i] as f64);
+    let (dp, dh) = (SENSOR_SLACK_POSITION, SENSOR_SLACK_HEADING);
+    let moves = [
+        (Vector::new(dp, 0.0), 0.0),
+        (Vector::new(-dp, 0.0), 0.0),
+        (Vector::new(0.0, dp), 0.0),
+        (Vector::new(0.0, -dp), 0.0),
+        (Vector::zeros(), dh),
+        (Vector::zeros(), -dh),
+    ];
+    let n = rc.position.len();
+    let mut alt = std::mem::take(&mut rc.alt);
+    for (dpos, dhead) in moves {
+        rc.position[i] = p + dpos;
+        rc.rotation[i] = rotation(h + dhead);
+        rc.sensors.sense(&rc.scene(charger), &mut alt, n);
+        for (k, ok) in rc.accepted.iter_mut().enumerate() {
+            *ok |= sensor_matches(c.values[k].1[b + i], alt[k * n + i]);
+        }
+    }
+    rc.position[i] = p;
+    rc.rotation[i] = rotation(h);
+    rc.alt = alt;
 }
 
 /// Re-simulates the row group from the genome and its condition seed and compares
