@@ -3,84 +3,43 @@
 //! a changed genome each make it fail, naming the file, row group, row and column.
 
 use std::fs::File;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-use arrow_array::{Array, ArrayRef, Float32Array, RecordBatch, StringArray, UInt32Array};
+use arrow_array::{Array, ArrayRef, RecordBatch, StringArray, UInt32Array};
 use parquet::arrow::ArrowWriter;
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 use swarmtrace::model::task::Task;
 use swarmtrace::trace::writer_properties;
 
-struct TempDir(PathBuf);
+mod common;
+use common::traces::{read_groups, with_f32, write_groups};
+use common::{Tmp, run_ok, text};
 
-impl TempDir {
-    fn new(tag: &str) -> TempDir {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let dir = std::env::temp_dir().join(format!(
-            "swarmtrace-audit-{tag}-{}-{}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn swarmtrace(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_swarmtrace"))
-        .args(args)
-        .output()
-        .expect("the swarmtrace binary runs")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-fn run_ok(args: &[&str]) -> Output {
-    let o = swarmtrace(args);
-    assert!(
-        o.status.success(),
-        "swarmtrace {args:?} failed: {}\n{}\n{}",
-        o.status,
-        text(&o.stdout),
-        text(&o.stderr)
-    );
-    o
+fn swarmtrace(args: &[&str]) -> std::process::Output {
+    common::run(args, None)
 }
 
 fn simulate(task: &str, genome: &str, sims: &str, steps: &str, out: &Path) {
-    run_ok(&[
-        "simulate",
-        "--task",
-        task,
-        "--genome",
-        genome,
-        "--sims",
-        sims,
-        "--seed",
-        "5",
-        "--steps",
-        steps,
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    run_ok(
+        &[
+            "simulate",
+            "--task",
+            task,
+            "--genome",
+            genome,
+            "--sims",
+            sims,
+            "--seed",
+            "5",
+            "--steps",
+            steps,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        None,
+    );
 }
 
 /// Runs `audit` expecting it to find problems (exit status 1); returns stderr.
@@ -98,90 +57,39 @@ fn audit_fails(args: &[&str]) -> String {
     text(&o.stderr)
 }
 
-/// The row groups and key-value metadata of a Parquet file.
-fn read_groups(path: &Path) -> (Vec<RecordBatch>, Vec<KeyValue>) {
-    let b = ParquetRecordBatchReaderBuilder::try_new(File::open(path).unwrap()).unwrap();
-    let kv = b
-        .metadata()
-        .file_metadata()
-        .key_value_metadata()
-        .cloned()
-        .unwrap_or_default();
-    let n = b.metadata().num_row_groups();
-    let groups = (0..n)
-        .map(|rg| {
-            let r = ParquetRecordBatchReaderBuilder::try_new(File::open(path).unwrap())
-                .unwrap()
-                .with_row_groups(vec![rg])
-                .with_batch_size(1 << 20)
-                .build()
-                .unwrap();
-            let mut v: Vec<RecordBatch> = r.map(|b| b.unwrap()).collect();
-            assert_eq!(v.len(), 1);
-            v.pop().unwrap()
-        })
-        .collect();
-    (groups, kv)
-}
-
-/// Rewrites a trace, one row group per batch, with the same schema and metadata.
-fn write_groups(path: &Path, task: Task, groups: &[RecordBatch], kv: Vec<KeyValue>) {
-    let kv: Vec<KeyValue> = kv.into_iter().filter(|k| k.key != "ARROW:schema").collect();
-    let props = writer_properties(task, kv);
-    let mut w =
-        ArrowWriter::try_new(File::create(path).unwrap(), groups[0].schema(), Some(props)).unwrap();
-    for g in groups {
-        w.write(g).unwrap();
-        w.flush().unwrap();
-    }
-    w.close().unwrap();
-}
-
-/// Replaces column `name` of `rb` by `f(old)`.
-fn with_f32(rb: &RecordBatch, name: &str, f: impl Fn(&mut Vec<f32>)) -> RecordBatch {
-    let i = rb.schema().index_of(name).unwrap();
-    let a = rb
-        .column(i)
-        .as_any()
-        .downcast_ref::<Float32Array>()
-        .unwrap();
-    let mut v = a.values().to_vec();
-    f(&mut v);
-    let mut cols: Vec<ArrayRef> = rb.columns().to_vec();
-    cols[i] = Arc::new(Float32Array::from(v));
-    RecordBatch::try_new(rb.schema(), cols).unwrap()
-}
-
 #[test]
 fn untouched_traces_and_runs_pass_with_replay() {
-    let d = TempDir::new("ok");
+    let d = Tmp::new("ok");
     let agg = d.path("agg.parquet");
     let rs = d.path("rs.parquet");
     simulate("aggregation", "random:3", "3", "200", &agg);
     // Long enough for robots to die (energy model, death, dead rows).
     simulate("resource-sharing", "random:4", "2", "2500", &rs);
     for p in [&agg, &rs] {
-        let o = run_ok(&["audit", p.to_str().unwrap(), "--replay"]);
+        let o = run_ok(&["audit", p.to_str().unwrap(), "--replay"], None);
         assert!(
             text(&o.stdout).contains("0 problem(s)"),
             "{}",
             text(&o.stdout)
         );
-        let o = run_ok(&["audit", p.to_str().unwrap(), "--json"]);
+        let o = run_ok(&["audit", p.to_str().unwrap(), "--json"], None);
         let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(j["ok"], true);
         assert!(j["robot_steps"].as_u64().unwrap() > 0);
     }
     let exp = d.path("smoke");
-    run_ok(&[
-        "run",
-        "pipelines/smoke.toml",
-        "--out",
-        exp.to_str().unwrap(),
-        "--only",
-        "treatment=SC,run=0",
-    ]);
-    let o = run_ok(&["audit", exp.to_str().unwrap(), "--replay"]);
+    run_ok(
+        &[
+            "run",
+            "pipelines/smoke.toml",
+            "--out",
+            exp.to_str().unwrap(),
+            "--only",
+            "treatment=SC,run=0",
+        ],
+        None,
+    );
+    let o = run_ok(&["audit", exp.to_str().unwrap(), "--replay"], None);
     let out = text(&o.stdout);
     assert!(out.contains("post-evaluation-traces.parquet"), "{out}");
     assert!(out.contains("gen-0000/traces.parquet"), "{out}");
@@ -190,7 +98,7 @@ fn untouched_traces_and_runs_pass_with_replay() {
 
 #[test]
 fn a_changed_value_is_found() {
-    let d = TempDir::new("value");
+    let d = Tmp::new("value");
     let src = d.path("src.parquet");
     simulate("aggregation", "random:3", "3", "100", &src);
     let (groups, kv) = read_groups(&src);
@@ -247,7 +155,7 @@ fn a_changed_value_is_found() {
 
 #[test]
 fn a_changed_energy_is_found() {
-    let d = TempDir::new("energy");
+    let d = Tmp::new("energy");
     let src = d.path("src.parquet");
     simulate("resource-sharing", "random:4", "2", "300", &src);
     let (groups, kv) = read_groups(&src);
@@ -262,7 +170,7 @@ fn a_changed_energy_is_found() {
 
 #[test]
 fn a_dropped_row_is_found() {
-    let d = TempDir::new("drop");
+    let d = Tmp::new("drop");
     let src = d.path("src.parquet");
     simulate("aggregation", "random:3", "3", "100", &src);
     let (groups, kv) = read_groups(&src);
@@ -295,7 +203,7 @@ fn a_dropped_row_is_found() {
 
 #[test]
 fn a_shuffled_row_group_order_is_found() {
-    let d = TempDir::new("shuffle");
+    let d = Tmp::new("shuffle");
     let src = d.path("src.parquet");
     simulate("aggregation", "random:3", "3", "100", &src);
     let (mut groups, kv) = read_groups(&src);
@@ -345,7 +253,7 @@ fn tamper_genomes(path: &Path, id: u32) {
 
 #[test]
 fn a_changed_genome_is_found() {
-    let d = TempDir::new("genome");
+    let d = Tmp::new("genome");
     // A simulate trace: the genome is in the file metadata.
     let src = d.path("src.parquet");
     simulate("aggregation", "random:3", "2", "100", &src);
@@ -381,21 +289,24 @@ fn a_changed_genome_is_found() {
     // Genome and hash changed together: the re-simulated rows differ.
     let t = d.path("rehash.parquet");
     write_groups(&t, Task::Aggregation, &groups, change(true));
-    run_ok(&["audit", t.to_str().unwrap()]);
+    run_ok(&["audit", t.to_str().unwrap()], None);
     let err = audit_fails(&[t.to_str().unwrap(), "--replay"]);
     assert!(err.contains("row group 0, row"), "{err}");
     assert!(err.contains("re-simulated"), "{err}");
 
     // A run: the genome is in the generation's genomes.parquet.
     let exp = d.path("smoke");
-    run_ok(&[
-        "run",
-        "pipelines/smoke.toml",
-        "--out",
-        exp.to_str().unwrap(),
-        "--only",
-        "treatment=Fit,run=0,task=aggregation",
-    ]);
+    run_ok(
+        &[
+            "run",
+            "pipelines/smoke.toml",
+            "--out",
+            exp.to_str().unwrap(),
+            "--only",
+            "treatment=Fit,run=0,task=aggregation",
+        ],
+        None,
+    );
     let gen_dir = exp.join("aggregation/Fit/run-0/gen-0000");
     let trace = gen_dir.join("traces.parquet");
     let ids: Vec<u32> = {
@@ -419,41 +330,47 @@ fn traces_of_the_paper_setting_pass_and_a_changed_held_reading_is_found() {
     // The paper pipelines' setting (5 Hz sensors, the authors' charging rule): the held
     // sensor readings and the charging flag are what the model says, with and without
     // --replay, for the smoke-paper run (with its evolved genomes) and simulate traces.
-    let d = TempDir::new("paper");
+    let d = Tmp::new("paper");
     let exp = d.path("smoke-paper");
-    run_ok(&[
-        "run",
-        "pipelines/smoke-paper.toml",
-        "--out",
-        exp.to_str().unwrap(),
-        "--only",
-        "treatment=Fit",
-    ]);
-    let o = run_ok(&["audit", exp.to_str().unwrap(), "--replay"]);
+    run_ok(
+        &[
+            "run",
+            "pipelines/smoke-paper.toml",
+            "--out",
+            exp.to_str().unwrap(),
+            "--only",
+            "treatment=Fit",
+        ],
+        None,
+    );
+    let o = run_ok(&["audit", exp.to_str().unwrap(), "--replay"], None);
     assert!(
         text(&o.stdout).contains("0 problem(s)"),
         "{}",
         text(&o.stdout)
     );
     let rs = d.path("rs.parquet");
-    run_ok(&[
-        "simulate",
-        "--task",
-        "resource-sharing",
-        "--genome",
-        "random:4",
-        "--sims",
-        "2",
-        "--steps",
-        "2500",
-        "--seed",
-        "5",
-        "--setting",
-        "pipelines/paper/resource-sharing.toml",
-        "--out",
-        rs.to_str().unwrap(),
-    ]);
-    let o = run_ok(&["audit", rs.to_str().unwrap(), "--replay"]);
+    run_ok(
+        &[
+            "simulate",
+            "--task",
+            "resource-sharing",
+            "--genome",
+            "random:4",
+            "--sims",
+            "2",
+            "--steps",
+            "2500",
+            "--seed",
+            "5",
+            "--setting",
+            "pipelines/paper/resource-sharing.toml",
+            "--out",
+            rs.to_str().unwrap(),
+        ],
+        None,
+    );
+    let o = run_ok(&["audit", rs.to_str().unwrap(), "--replay"], None);
     assert!(
         text(&o.stdout).contains("0 problem(s)"),
         "{}",

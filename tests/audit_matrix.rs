@@ -3,41 +3,19 @@
 //! each task in the default and the paper setting; and that untouched traces of several
 //! genomes, grown ones included, pass. The matrix is the one shown in `docs/audit.md`.
 
-use std::fs::File;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 use arrow_array::{Array, ArrayRef, BooleanArray, Float32Array, RecordBatch};
-use parquet::arrow::ArrowWriter;
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use parquet::file::metadata::KeyValue;
 use swarmtrace::audit::{AuditOptions, audit_file};
 use swarmtrace::controller::genome::Genome;
 use swarmtrace::model::setting::Setting;
 use swarmtrace::model::task::Task;
 use swarmtrace::sim::simulate::{SimulateConfig, run};
-use swarmtrace::trace::writer_properties;
 
-/// A fresh temporary directory, removed on drop.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> TempDir {
-        let p = std::env::temp_dir().join(format!(
-            "swarmtrace-audit-matrix-{tag}-{}",
-            std::process::id()
-        ));
-        let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).unwrap();
-        TempDir(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+mod common;
+use common::Tmp;
+use common::traces::{read_groups, write_groups};
 
 /// The setting of a pipeline file (its `[sensors]`, `[network]`, `[station]` and
 /// `[placement]` tables).
@@ -64,46 +42,6 @@ fn simulate(task: Task, setting: Setting, genome: Genome, sims: u32, steps: u32,
         setting,
     };
     run(&cfg, out).unwrap();
-}
-
-fn read_groups(path: &Path) -> (Vec<RecordBatch>, Vec<KeyValue>) {
-    let b = ParquetRecordBatchReaderBuilder::try_new(File::open(path).unwrap()).unwrap();
-    let kv = b
-        .metadata()
-        .file_metadata()
-        .key_value_metadata()
-        .cloned()
-        .unwrap_or_default();
-    let n = b.metadata().num_row_groups();
-    let groups = (0..n)
-        .map(|rg| {
-            let r = ParquetRecordBatchReaderBuilder::try_new(File::open(path).unwrap())
-                .unwrap()
-                .with_row_groups(vec![rg])
-                .with_batch_size(1 << 20)
-                .build()
-                .unwrap();
-            let mut v: Vec<RecordBatch> = r.map(|b| b.unwrap()).collect();
-            assert_eq!(v.len(), 1);
-            v.pop().unwrap()
-        })
-        .collect();
-    (groups, kv)
-}
-
-fn write_groups(path: &Path, task: Task, groups: &[RecordBatch], kv: Vec<KeyValue>) {
-    let kv: Vec<KeyValue> = kv.into_iter().filter(|k| k.key != "ARROW:schema").collect();
-    let mut w = ArrowWriter::try_new(
-        File::create(path).unwrap(),
-        groups[0].schema(),
-        Some(writer_properties(task, kv)),
-    )
-    .unwrap();
-    for g in groups {
-        w.write(g).unwrap();
-        w.flush().unwrap();
-    }
-    w.close().unwrap();
 }
 
 fn f32s<'a>(rb: &'a RecordBatch, name: &str) -> &'a [f32] {
@@ -233,7 +171,7 @@ fn matrix(task: Task, setting: Setting, label: &str, dir: &Path) -> (String, Vec
 
 #[test]
 fn every_single_changed_value_is_found_without_the_genome() {
-    let d = TempDir::new("matrix");
+    let d = Tmp::new("matrix");
     let mut doc = String::new();
     for task in Task::ALL {
         for (label, setting) in [
@@ -263,7 +201,7 @@ fn every_single_changed_value_is_found_without_the_genome() {
 
 #[test]
 fn untouched_traces_of_several_genomes_and_settings_pass() {
-    let d = TempDir::new("clean");
+    let d = Tmp::new("clean");
     for task in Task::ALL {
         let paper = pipeline_setting(&format!("pipelines/paper/{}.toml", task.name()));
         for setting in [Setting::default(), paper] {
