@@ -314,6 +314,10 @@ fn simulate_cmd(a: SimulateArgs) -> Result<()> {
     };
     cfg.validate()?;
     let out = simulate::check_output_path(&a.out)?;
+    // The genome file and the setting's pipeline are inputs (`random:SEED` names no file).
+    let mut inputs = vec![std::path::Path::new(&a.genome)];
+    inputs.extend(a.setting.as_deref());
+    crate::store::check_output_file(&out, &inputs)?;
     let report = simulate::run(&cfg, &out)?;
     if a.json {
         let j = serde_json::json!({

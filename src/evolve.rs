@@ -51,6 +51,9 @@ use crate::trace::{AtomicFile, TraceBatch, TraceWriter, created_by};
 /// Errors of the evolution stage.
 #[derive(Debug, thiserror::Error)]
 pub enum EvolveError {
+    /// The output path is refused ([`crate::store::output`]).
+    #[error(transparent)]
+    Output(#[from] crate::store::OutputError),
     /// A file or directory operation failed.
     #[error("{path}: {source}")]
     Io {
@@ -642,6 +645,10 @@ pub fn run_until(
             what: "is not a directory".into(),
         });
     }
+    // A directory holding anything but a run (or the store's leftovers) is not touched.
+    crate::store::check_output_dir(dir, &[], None, "a run directory (run.json)", |d| {
+        d.join("run.json").exists()
+    })?;
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let _lock = RunLock::take(dir)?;
     let mut state = open_run(spec, dir, resume)?;

@@ -33,6 +33,9 @@ use crate::trace::{TraceError, created_by};
 /// Errors of running, verifying and replaying an experiment.
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
+    /// The output path is refused ([`crate::store::output`]).
+    #[error(transparent)]
+    Output(#[from] crate::store::OutputError),
     /// A `--only` filter is malformed or names nothing of the pipeline.
     #[error("--only{0}")]
     Only(String),
@@ -245,18 +248,17 @@ fn experiment_json(p: &Pipeline) -> ExperimentJson<&Pipeline> {
 pub fn open_experiment(p: &Pipeline, source: &Path, dir: &Path) -> Result<()> {
     let ej = dir.join("experiment.json");
     if !ej.exists() {
-        // Another creator's experiment.json may appear while the directory is listed.
-        let foreign = |e: std::io::Result<std::fs::DirEntry>| match e {
-            Ok(e) => !is_creators_temp(&e.file_name().to_string_lossy()),
-            Err(_) => true,
-        };
-        if dir.exists() && std::fs::read_dir(dir).map_err(io_err(dir))?.any(foreign) && !ej.exists()
-        {
-            return Err(refused(
-                dir,
-                "exists and is not an experiment directory (no experiment.json); refusing to write into it",
-            ));
-        }
+        // Checked on the resolved path (links and `..` seen through). Another creator's
+        // experiment.json may appear while the directory is listed: it is looked for after
+        // the listing found something, and the store's leftovers (a creator's temporary
+        // files) do not count.
+        crate::store::check_output_dir(
+            dir,
+            &[source],
+            None,
+            "an experiment directory (experiment.json)",
+            |d| d.join("experiment.json").exists(),
+        )?;
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         create_new_atomic(&ej, pretty(&experiment_json(p)).as_bytes())?;
     }
@@ -276,12 +278,6 @@ pub fn open_experiment(p: &Pipeline, source: &Path, dir: &Path) -> Result<()> {
         create_new_atomic(&pt, &text)?;
     }
     Ok(())
-}
-
-/// Whether a directory entry is a temporary file of a concurrent [`open_experiment`]
-/// creating `experiment.json` or `pipeline.toml`.
-fn is_creators_temp(name: &str) -> bool {
-    name.starts_with(".experiment.json.") || name.starts_with(".pipeline.toml.")
 }
 
 /// Writes `text` to `path` atomically ([`crate::store::write_atomic`]).

@@ -25,6 +25,9 @@ use std::path::{Path, PathBuf};
 /// Errors of the report stage; each names the directory or file at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
+    /// The output path is refused ([`crate::store::output`]).
+    #[error(transparent)]
+    Output(#[from] crate::store::OutputError),
     /// The directory is not an experiment directory.
     #[error("{dir}: {what}")]
     NotAnExperiment {
@@ -98,6 +101,38 @@ pub fn default_out(dir: &Path) -> PathBuf {
     dir.join("report")
 }
 
+/// The file every report writes (both kinds), by which an existing directory is known as
+/// a report directory.
+const REPORT_MARK: &str = "runs.csv";
+
+/// Whether `dir` holds a report: its `runs.csv`, and nothing but files of the kinds a
+/// report writes (`.csv`, `.svg`, `.html`, `.md`) and the store's leftovers.
+fn is_report_dir(dir: &Path) -> bool {
+    dir.join(REPORT_MARK).is_file()
+        && crate::store::output::entries(dir).is_ok_and(|names| {
+            names.iter().all(|n| {
+                let p = dir.join(n);
+                p.is_file()
+                    && p.extension()
+                        .is_some_and(|e| ["csv", "svg", "html", "md"].iter().any(|k| e == *k))
+            })
+        })
+}
+
+/// Refuses a report directory `out` of the input `dir` that is `dir` itself, lies inside
+/// it (but for `dir/report`, the default), or is a non-empty directory holding other than
+/// a report ([`is_report_dir`]).
+pub(crate) fn check_report_dir(dir: &Path, out: &Path) -> Result<(), ReportError> {
+    crate::store::check_output_dir(
+        out,
+        &[dir],
+        Some(&default_out(dir)),
+        "a report directory (runs.csv and other .csv, .svg, .html, .md files)",
+        is_report_dir,
+    )?;
+    Ok(())
+}
+
 fn write_file(path: &Path, text: &str) -> Result<(), ReportError> {
     // A name unique to the writer: concurrent `run --only` tasks (a Slurm array) may write
     // the same report at once; each renames its own complete file into place.
@@ -110,6 +145,7 @@ fn write_file(path: &Path, text: &str) -> Result<(), ReportError> {
 /// Reads the experiment in `dir` and writes its report into `out` (created if needed):
 /// `index.html` and the CSV files of [`csv::CSV_NAMES`].
 pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError> {
+    check_report_dir(dir, out)?;
     let data = load::load(dir)?;
     let a = analysis::analyse(&data);
     let csvs = csv::csv_files(&data, &a);

@@ -13,6 +13,9 @@
 //! the results).
 
 pub mod layout;
+pub mod output;
+
+pub use output::{OutputError, check_output_dir, check_output_file};
 
 use std::fs::File;
 use std::io::Write;

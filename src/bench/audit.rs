@@ -44,6 +44,23 @@ pub fn bench_cli(a: BenchAuditArgs) -> Result<()> {
     let dir = a.dir.clone().unwrap_or_else(|| {
         std::env::temp_dir().join(format!("swarmtrace-bench-audit-{}", std::process::id()))
     });
+    // The directory receives `<task>.parquet` for each task: a directory holding anything
+    // else is refused.
+    crate::store::check_output_dir(
+        &dir,
+        &[],
+        None,
+        "a bench audit directory (only <task>.parquet files)",
+        |d| {
+            crate::store::output::entries(d).is_ok_and(|names| {
+                names.iter().all(|n| {
+                    Task::ALL
+                        .iter()
+                        .any(|t| n.to_string_lossy() == format!("{}.parquet", t.name()))
+                })
+            })
+        },
+    )?;
     std::fs::create_dir_all(&dir)?;
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()

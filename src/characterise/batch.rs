@@ -200,8 +200,10 @@ impl TraceInput {
     }
 }
 
-/// Runs a validated `characterise` command. The output appears only when complete.
+/// Runs a validated `characterise` command. The output appears only when complete; an
+/// output that is the trace (or a link to it) is refused before anything is read.
 pub fn run(cfg: &CharacteriseConfig) -> Result<CharacteriseReport, CharacteriseError> {
+    crate::store::check_output_file(&cfg.out, &[&cfg.traces])?;
     let input = TraceInput::open(&cfg.traces, &cfg.measure)?;
     let task = input.canon.task();
     let length = cfg.measure.vector_len(task);

@@ -39,6 +39,9 @@ pub const META_KEY: &str = "swarmtrace.characterisation";
 /// row group, column or metadata field at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum CharacteriseError {
+    /// The output path is refused ([`crate::store::output`]).
+    #[error(transparent)]
+    OutputPath(#[from] crate::store::OutputError),
     /// The trace could not be opened or is not a swarmtrace trace.
     #[error(transparent)]
     Trace(#[from] TraceError),

@@ -91,6 +91,9 @@ fn genome_from_parquet(path: &Path, id: u32) -> Result<Genome> {
 
 /// `swarmtrace export genome`.
 pub fn cli(a: ExportArgs) -> Result<()> {
+    if let Some(out) = &a.out {
+        crate::store::check_output_file(out, &[&a.file])?;
+    }
     let is_parquet = a.file.extension().is_some_and(|e| e == "parquet");
     let name = a.file.display().to_string();
     let g = match (is_parquet, a.id) {

@@ -30,6 +30,7 @@ pub fn cli(a: ExportMcapArgs) -> Result<()> {
             out.display()
         );
     }
+    crate::store::check_output_file(out, &[&a.trace])?;
     let r = export(&ExportConfig {
         trace: a.trace.clone(),
         individual: a.individual,

@@ -20,6 +20,7 @@ pub struct SummariseArgs {
 
 /// `swarmtrace summarise`.
 pub fn cli(a: SummariseArgs) -> anyhow::Result<()> {
+    crate::store::check_output_file(&a.out, &[&a.run_dir])?;
     let s = summarise(&a.run_dir, a.partial)?;
     write(&s, &a.out)?;
     note!(

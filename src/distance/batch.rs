@@ -243,6 +243,9 @@ pub fn run(
     out: &Path,
 ) -> Result<DistancesReport, DistanceError> {
     check_output_path(out)?;
+    let mut inputs = vec![chars];
+    inputs.extend(against);
+    crate::store::check_output_file(out, &inputs).map_err(CharacteriseError::from)?;
     let a = read_characterisations(chars)?;
     let b = against.map(read_characterisations).transpose()?;
     let d = compute(&a, b.as_ref())?;

@@ -260,6 +260,11 @@ impl Pipeline {
     }
 }
 
+/// Whether a name is `.` or `..`.
+fn is_dots(name: &str) -> bool {
+    name == "." || name == ".."
+}
+
 impl PipelineFile {
     fn validate(self, path: &Path) -> Result<Pipeline, PipelineError> {
         let bad = |key: &str, what: String| PipelineError::Invalid {
@@ -267,10 +272,12 @@ impl PipelineFile {
             key: key.to_string(),
             what,
         };
-        if self.name.is_empty() || self.name.contains(['/', '\\']) {
+        // Names are directory names (`out/<name>`, `DIR/<task>/<treatment>/`): `.` and `..`
+        // would name another directory.
+        if self.name.is_empty() || self.name.contains(['/', '\\']) || is_dots(&self.name) {
             return Err(bad(
                 "name",
-                "must be a non-empty name without slashes".into(),
+                "must be a non-empty name without slashes, other than `.` and `..`".into(),
             ));
         }
         if self.runs == 0 {
@@ -330,10 +337,11 @@ impl PipelineFile {
         let mut treatments = Vec::new();
         for (name, t) in &self.treatments {
             let key = |k: &str| format!("treatments.{name}.{k}");
-            if name.is_empty() || name.contains(['/', '\\', ',', '=']) {
+            if name.is_empty() || name.contains(['/', '\\', ',', '=']) || is_dots(name) {
                 return Err(bad(
                     &format!("treatments.{name}"),
-                    "treatment names must be non-empty, without / \\ , =".into(),
+                    "treatment names must be non-empty, without / \\ , =, other than `.` and `..`"
+                        .into(),
                 ));
             }
             let unused = |fields: &[(&str, bool)], measure: &str| -> Result<(), PipelineError> {

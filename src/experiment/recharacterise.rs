@@ -34,6 +34,9 @@ struct Cache {
 /// Errors of the recomputation; each names the directory or file at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum RecharacteriseError {
+    /// The output path is refused ([`crate::store::output`]).
+    #[error(transparent)]
+    Output(#[from] crate::store::OutputError),
     /// The run directory cannot be recharacterised.
     #[error("{dir}: {what}")]
     Run {
@@ -79,7 +82,22 @@ fn hash_bytes(path: &Path) -> Result<String> {
     Ok(crate::store::hash_file(path).map_err(io_err(path))?.0)
 }
 
-/// Runs the recomputation; returns the stage records of this invocation.
+/// Whether every entry of `dir` is one `recharacterise` writes (`cache.json`,
+/// `stage-log.jsonl`, a `gen-NNNN/` directory) or a leftover of the store.
+fn is_recharacterise_dir(dir: &Path) -> bool {
+    crate::store::output::entries(dir).is_ok_and(|names| {
+        names.iter().all(|n| {
+            let n = n.to_string_lossy();
+            n == "cache.json"
+                || n == "stage-log.jsonl"
+                || (n.starts_with("gen-") && dir.join(&*n).is_dir())
+        })
+    })
+}
+
+/// Runs the recomputation; returns the stage records of this invocation. The output
+/// directory must not be the run directory nor lie inside it, and if it holds anything it
+/// must be an earlier output of this command.
 pub fn recharacterise(
     run_dir: &Path,
     cfg_measure: &crate::characterise::Measure,
@@ -110,6 +128,13 @@ pub fn recharacterise(
                 .into(),
         });
     }
+    crate::store::check_output_dir(
+        out,
+        &[run_dir],
+        None,
+        "a recharacterise output directory (only cache.json, stage-log.jsonl and gen-NNNN/)",
+        is_recharacterise_dir,
+    )?;
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     let cache_path = out.join("cache.json");
     let mut cache: Cache = match std::fs::read_to_string(&cache_path) {

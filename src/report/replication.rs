@@ -1099,6 +1099,7 @@ pub fn doc_beside(out: &Path) -> Option<PathBuf> {
 /// Reads the replication in `dir` and writes its figures, CSV files and tables into `out`,
 /// and fills the blocks of the Markdown document beside `out` when it exists.
 pub fn write_replication_report(dir: &Path, out: &Path) -> Result<ReplicationReport, ReportError> {
+    super::check_report_dir(dir, out)?;
     let r = load(dir)?;
     let analyses: Vec<Analysis> = r.experiments.iter().map(analyse).collect();
     let all = Analysis {

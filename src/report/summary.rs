@@ -135,6 +135,9 @@ pub struct SummaryMetadata {
 /// Errors of `summarise`.
 #[derive(Debug, thiserror::Error)]
 pub enum SummaryError {
+    /// The output path is refused ([`crate::store::output`]).
+    #[error(transparent)]
+    Output(#[from] crate::store::OutputError),
     /// The directory is not a run directory.
     #[error("{dir}: not a run directory: {what}")]
     NotARun {
