@@ -105,9 +105,9 @@ Example:
 )]
 pub struct Args {
     /// Worker threads for simulation, characterisation and distances (default: every core,
-    /// or RAYON_NUM_THREADS). Results are byte-identical for any count.
+    /// or RAYON_NUM_THREADS). Results are byte-identical for any count. At most 1024.
     #[arg(short = 'j', long, global = true, value_name = "N",
-          value_parser = clap::value_parser!(u32).range(1..))]
+          value_parser = clap::value_parser!(u32).range(1..=crate::model::bounds::MAX_THREADS as i64))]
     pub threads: Option<u32>,
     /// Print nothing but errors and the problems a check found: no progress, no summaries,
     /// no report text (a --json report, and an export to standard output, still print).
@@ -313,6 +313,8 @@ fn simulate_cmd(a: SimulateArgs) -> Result<()> {
         },
     };
     cfg.validate()?;
+    crate::model::bounds::check_sims("--sims", a.sims as u64)?;
+    crate::model::bounds::check_steps("--steps", a.steps as u64)?;
     let out = simulate::check_output_path(&a.out)?;
     // The genome file and the setting's pipeline are inputs (`random:SEED` names no file).
     let mut inputs = vec![std::path::Path::new(&a.genome)];

@@ -1,7 +1,9 @@
-//! The base model: the tasks ([`task`]), the world's constants ([`world`]), the plane
+//! The base model: the tasks ([`task`]), the world's constants ([`world`]), the size bounds
+//! ([`bounds`]), the plane
 //! geometry ([`geometry`]) and the simulation setting ([`setting`]). Imports nothing but
 //! [`crate::fmath`] and [`crate::rng`]; everything else builds on it.
 
+pub mod bounds;
 pub mod geometry;
 pub mod setting;
 pub mod task;

@@ -40,6 +40,17 @@ fn thread_cpu_seconds() -> f64 {
 /// then times `audit` (without replay) on it, printing robot-steps per second with the
 /// conditions.
 pub fn bench_cli(a: BenchAuditArgs) -> Result<()> {
+    crate::bench::check_sizes(
+        &[("--sims", a.sims as u64, 1), ("--steps", a.steps as u64, 1)],
+        ("--steps", a.steps as u64),
+        ("--sims", a.sims as u64),
+        // simulate's chunks: at most 16 simulations in memory at once.
+        (
+            "--sims",
+            (a.sims as u64).min(crate::model::bounds::SIMS_IN_FLIGHT),
+        ),
+        Some(("--repeat", a.repeat)),
+    )?;
     keep_freed_memory();
     let dir = a.dir.clone().unwrap_or_else(|| {
         std::env::temp_dir().join(format!("swarmtrace-bench-audit-{}", std::process::id()))

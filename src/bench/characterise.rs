@@ -144,6 +144,41 @@ fn write_trace(
 
 /// Runs the benchmark and prints its figures.
 pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
+    // Every simulation of the benchmark population is held in memory; the average-state
+    // measures use 10 and 50 windows, which must divide the steps.
+    crate::bench::check_sizes(
+        &[
+            ("--individuals", a.individuals as u64, 1),
+            ("--sims", a.sims as u64, 1),
+            ("--steps", a.steps as u64, 1),
+            ("--population", a.population as u64, 1),
+            ("--map-states", a.map_states as u64, 1),
+        ],
+        ("--steps", a.steps as u64),
+        ("--sims", a.sims as u64),
+        (
+            "--individuals × --sims",
+            a.individuals as u64 * a.sims as u64,
+        ),
+        Some(("--reps", a.reps)),
+    )?;
+    if !a.steps.is_multiple_of(50) {
+        anyhow::bail!(
+            "--steps {} must be a multiple of 50 (the benchmark's average-state measures have 10 and 50 windows, which must divide the steps)",
+            a.steps
+        );
+    }
+    crate::model::bounds::check_matrix(
+        "--population",
+        a.population as u64,
+        a.population as u64 + a.archive as u64,
+    )?;
+    crate::model::bounds::check(
+        "--map-states",
+        a.map_states as u64,
+        1 << 20,
+        "a synthetic state-count map of more states than a million is not a benchmark of any measure",
+    )?;
     let tasks: Vec<Task> = match a.task {
         Some(t) => vec![t],
         None => Task::ALL.to_vec(),

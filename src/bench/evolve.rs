@@ -95,6 +95,37 @@ fn report(label: &str, t: &StageTimes, wall: f64, robot_steps: u64) {
 
 /// Runs the benchmark.
 pub fn run(a: BenchEvolveArgs) -> Result<()> {
+    for (key, v, min) in [
+        ("--population", a.population, 2),
+        ("--sims", a.sims, 1),
+        ("--steps", a.steps, 1),
+    ] {
+        if v < min {
+            anyhow::bail!("{key} must be at least {min} (got {v})");
+        }
+    }
+    // One generation of the pipeline these options make: the bounds of its keys, under
+    // the options' names.
+    crate::model::bounds::check_evaluation(
+        a.population as u64,
+        NoveltyParams::default().archive_max as u64,
+        a.sims as u64,
+        50,
+        a.steps as u64,
+        7,
+    )
+    .map_err(|e| {
+        let key = match e.key.as_str() {
+            "neat.population" => "--population",
+            "evaluation.sims" => "--sims",
+            "evaluation.steps" => "--steps",
+            k => k,
+        };
+        anyhow::anyhow!(crate::model::bounds::BoundError {
+            key: key.into(),
+            ..e
+        })
+    })?;
     let spec = spec(&a);
     println!(
         "bench evolve: one aggregation generation, {} individuals x {} sims x {} steps x 7 robots, state count (K 3, T 0.01), traces not kept; rayon threads {}",

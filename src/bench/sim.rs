@@ -409,6 +409,14 @@ fn measure(label: &str, robot_steps: u64, repeat: u32, mut f: impl FnMut()) -> f
 
 /// Runs the benchmark and prints its figures.
 pub fn run(a: BenchArgs) -> Result<()> {
+    // Each figure's simulations are held in memory (one batch per simulation).
+    crate::bench::check_sizes(
+        &[("--sims", a.sims as u64, 1), ("--steps", a.steps as u64, 1)],
+        ("--steps", a.steps as u64),
+        ("--sims", a.sims as u64),
+        ("--sims", a.sims as u64),
+        Some(("--repeat", a.repeat)),
+    )?;
     let tasks: Vec<Task> = match a.task {
         Some(t) => vec![t],
         None => Task::ALL.to_vec(),

@@ -254,6 +254,14 @@ pub fn run_cli(a: RunArgs) -> Result<()> {
 
 /// `swarmtrace verify`: exit status 1 when an artefact or a replay does not match.
 pub fn verify_cli(a: VerifyArgs) -> Result<Outcome> {
+    if let Some(k) = a.replay {
+        crate::model::bounds::check(
+            "--replay",
+            k as u64,
+            crate::model::bounds::MAX_REPLAYS,
+            "each replay re-simulates one simulation and is reported",
+        )?;
+    }
     let (n, bad) = verify(&a.dir)?;
     for b in &bad {
         eprintln!("MISMATCH {}: {}", b.path, b.what);

@@ -266,6 +266,53 @@ fn is_dots(name: &str) -> bool {
 }
 
 impl PipelineFile {
+    /// The size bounds ([`crate::model::bounds`]) of every task's generation and of the
+    /// experiment, each error naming its key.
+    fn check_bounds(
+        &self,
+        tasks: &[TaskPlan],
+        treatments: usize,
+        path: &Path,
+    ) -> Result<(), PipelineError> {
+        use crate::model::bounds::*;
+        let bad = |e: BoundError, key: Option<String>| PipelineError::Invalid {
+            path: path.to_path_buf(),
+            key: key.unwrap_or(e.key.clone()),
+            what: format!("{} is over its bound {}: {}", e.value, e.bound, e.why),
+        };
+        let ev = &self.evaluation;
+        let mut run_generations: u64 = 0;
+        for plan in tasks {
+            let name = plan.task.name();
+            let steps_key = match self.tasks.get(name).and_then(|t| t.steps) {
+                Some(_) => format!("tasks.{name}.steps"),
+                None => "evaluation.steps".to_string(),
+            };
+            check_steps(&steps_key, plan.steps as u64).map_err(|e| bad(e, None))?;
+            check(
+                &format!("tasks.{name}.generations"),
+                plan.generations as u64,
+                MAX_GENERATIONS,
+                "gen-NNNN directories sort in order up to 9999, and the run manifest grows with them",
+            )
+            .map_err(|e| bad(e, None))?;
+            check_evaluation(
+                self.neat.population as u64,
+                self.novelty.archive_max as u64,
+                ev.sims as u64,
+                ev.post_sims as u64,
+                plan.steps as u64,
+                plan.task.robots() as u64,
+            )
+            .map_err(|e| {
+                let key = (e.key == "evaluation.steps").then(|| steps_key.clone());
+                bad(e, key)
+            })?;
+            run_generations += plan.generations as u64 * treatments as u64 * self.runs as u64;
+        }
+        check_experiment(self.runs as u64, run_generations).map_err(|e| bad(e, None))
+    }
+
     fn validate(self, path: &Path) -> Result<Pipeline, PipelineError> {
         let bad = |key: &str, what: String| PipelineError::Invalid {
             path: path.to_path_buf(),
@@ -427,6 +474,7 @@ impl PipelineFile {
             placement: self.placement,
         };
         setting.validate().map_err(|e| bad(&e.key, e.what))?;
+        self.check_bounds(&tasks, treatments.len(), path)?;
         Ok(Pipeline {
             name: self.name,
             seed: self.seed,
