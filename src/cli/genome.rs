@@ -117,7 +117,8 @@ pub fn cli(a: ExportArgs) -> Result<()> {
     };
     match &a.out {
         Some(p) => {
-            std::fs::write(p, text).with_context(|| format!("writing {}", p.display()))?;
+            crate::store::write_atomic(p, text.as_bytes())
+                .with_context(|| format!("writing {}", p.display()))?;
             crate::cli::note!("wrote {}", p.display());
         }
         None => print!("{text}"),
