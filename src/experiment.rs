@@ -697,6 +697,10 @@ pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
             .steps
             .and_then(|s| u32::try_from(s).ok())
             .ok_or_else(|| no("steps"))?;
+        // Re-simulating allocates the steps' rows: a trace from elsewhere is held to the
+        // bound of a pipeline's steps.
+        crate::model::bounds::check_steps("trace metadata `steps`", steps as u64)
+            .map_err(|e| refused(&path, e.to_string()))?;
         let (i, k) = (rg / sims, rg % sims);
         let ind = meta
             .individuals

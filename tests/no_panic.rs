@@ -10,7 +10,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{BIN, Tmp, ok};
+use common::{BIN, Tmp, exit2, ok, swarmtrace};
 
 const VALUES: [&str; 4] = ["0", "1", "4294967295", "18446744073709551615"];
 
@@ -359,4 +359,81 @@ fn pipeline_sizes_at_0_and_huge_are_refused_naming_their_key() {
         "{err}"
     );
     assert!(!d.join("evo").exists());
+}
+
+/// A characterisation file of more individuals than a distance matrix can hold in the
+/// memory budget is refused by `distances` before the matrix is allocated.
+#[test]
+fn a_distance_matrix_over_the_memory_bound_is_refused_naming_the_file() {
+    use swarmtrace::characterise::io::{CharWriter, read_characterisations};
+    let t = Tmp::new("matrix-bound");
+    let trace = t.join("t.parquet");
+    let chars = t.join("c.parquet");
+    ok(&swarmtrace(
+        &[
+            "simulate",
+            "--task",
+            "aggregation",
+            "--genome",
+            "random:1",
+            "--sims",
+            "1",
+            "--steps",
+            "50",
+            "--seed",
+            "1",
+            "--out",
+            trace.to_str().unwrap(),
+            "-q",
+        ],
+        "1",
+    ));
+    ok(&swarmtrace(
+        &[
+            "characterise",
+            "--traces",
+            trace.to_str().unwrap(),
+            "--measure",
+            "average-state",
+            "--windows",
+            "1",
+            "--out",
+            chars.to_str().unwrap(),
+            "-q",
+        ],
+        "1",
+    ));
+    let f = read_characterisations(&chars).unwrap();
+    let one = match &f.chars {
+        swarmtrace::characterise::io::Characterisations::Vectors(v) => v[0].clone(),
+        _ => unreachable!("average state gives vectors"),
+    };
+    // 33 000 individuals: 33 000² × 8 bytes = 8.7 GB, over the 8 GiB budget.
+    let big = t.join("big.parquet");
+    let mut w = CharWriter::create(&big, &f.meta.measure, Some(one.len())).unwrap();
+    for i in 0..33_000u32 {
+        w.push(
+            i,
+            &swarmtrace::characterise::Characterisation::Vector(one.clone()),
+        )
+        .unwrap();
+    }
+    w.finish(f.meta.clone()).unwrap();
+    let out = t.join("d.parquet");
+    let e = exit2(&swarmtrace(
+        &[
+            "distances",
+            "--chars",
+            big.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "1",
+    ));
+    assert!(
+        e.contains("big.parquet")
+            && e.contains("individuals (matrix rows) = 33000 is over its bound"),
+        "{e}"
+    );
+    assert!(!out.exists());
 }

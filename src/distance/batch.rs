@@ -68,6 +68,14 @@ pub enum DistanceError {
     /// Creating or renaming the output failed.
     #[error(transparent)]
     Output(#[from] TraceError),
+    /// The matrix would not fit the memory budget ([`crate::model::bounds`]).
+    #[error("{chars}: {source}")]
+    TooLarge {
+        /// The files involved.
+        chars: String,
+        /// The bound exceeded.
+        source: crate::model::bounds::BoundError,
+    },
     /// A distance is not finite (values so large that the sum overflows): nothing is
     /// written.
     #[error(
@@ -248,6 +256,19 @@ pub fn run(
     crate::store::check_output_file(out, &inputs).map_err(CharacteriseError::from)?;
     let a = read_characterisations(chars)?;
     let b = against.map(read_characterisations).transpose()?;
+    let (n, m) = (
+        a.meta.individuals.len() as u64,
+        b.as_ref().map_or(0, |b| b.meta.individuals.len() as u64),
+    );
+    crate::model::bounds::check_matrix("individuals (matrix rows)", n, n + m).map_err(
+        |source| DistanceError::TooLarge {
+            chars: match against {
+                Some(b) => format!("{} and {}", chars.display(), b.display()),
+                None => chars.display().to_string(),
+            },
+            source,
+        },
+    )?;
     let d = compute(&a, b.as_ref())?;
     let rows = a.chars.len();
     let cols = rows + b.as_ref().map_or(0, |b| b.chars.len());
