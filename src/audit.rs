@@ -1799,10 +1799,13 @@ fn check_sensors(c: &Cols, rc: &mut Recompute, ctx: &RgCtx, sink: &mut Sink) {
             on_col.and_then(|k| (0..n).find(|&i| c.alive[b + i] && c.values[k].1[b + i] == 1.0));
         let mut inp = std::mem::take(&mut rc.inp);
         rc.sensors.sense(&rc.scene(charger), &mut inp, n);
+        // One branch-free pass over the step's sensors; the robots are examined only when
+        // a value differs.
         let mut bad = false;
-        for (k, (_, col)) in c.values[..ns].iter().enumerate() {
-            for i in 0..n {
-                bad |= c.alive[b + i] && !sensor_matches(col[b + i], inp[k * n + i]);
+        let alive = &c.alive[b..b + n];
+        for ((_, col), want) in c.values[..ns].iter().zip(inp.chunks_exact(n)) {
+            for ((&a, &got), &want) in alive.iter().zip(&col[b..b + n]).zip(want) {
+                bad |= a & !sensor_matches(got, want);
             }
         }
         if bad {
