@@ -10,28 +10,9 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{BIN, Tmp, exit2, ok, swarmtrace};
+use common::{BIN, TINY_PIPELINE, Tmp, exit2, ok, swarmtrace};
 
 const VALUES: [&str; 4] = ["0", "1", "4294967295", "18446744073709551615"];
-
-/// A pipeline small enough to run in a fraction of a second.
-const TINY: &str = r#"name = "tiny"
-seed = 1
-runs = 1
-traces = "every:1"
-[tasks.aggregation]
-generations = 1
-[evaluation]
-sims = 1
-steps = 50
-post_sims = 1
-[neat]
-population = 4
-[novelty]
-k = 2
-[treatments.SC]
-measure = "state-count"
-"#;
 
 /// Runs the binary in `dir` with a 120 s watchdog; returns (exit code, stderr).
 fn run_in(dir: &Path, args: &[String]) -> (Option<i32>, String) {
@@ -252,7 +233,7 @@ fn setup(t: &Tmp) {
         "--out",
         "c.parquet",
     ]);
-    std::fs::write(d.join("tiny.toml"), TINY).unwrap();
+    std::fs::write(d.join("tiny.toml"), TINY_PIPELINE).unwrap();
     run(&["-q", "run", "tiny.toml", "--out", "exp"]);
     std::fs::copy(
         d.join("exp/aggregation/SC/run-0/gen-0000/champion.json"),
@@ -314,7 +295,11 @@ fn pipeline_sizes_at_0_and_huge_are_refused_naming_their_key() {
         for value in ["0", "4294967295"] {
             let name = key.rsplit('.').next().unwrap();
             let p = d.join(format!("p-{name}-{value}.toml"));
-            std::fs::write(&p, TINY.replace(line, &format!("{name} = {value}"))).unwrap();
+            std::fs::write(
+                &p,
+                TINY_PIPELINE.replace(line, &format!("{name} = {value}")),
+            )
+            .unwrap();
             let out = format!("o-{name}-{value}");
             let (code, err) = run_in(
                 d,
@@ -335,7 +320,7 @@ fn pipeline_sizes_at_0_and_huge_are_refused_naming_their_key() {
     let p = d.join("huge.toml");
     std::fs::write(
         &p,
-        TINY.replace("population = 4", "population = 1000000000"),
+        TINY_PIPELINE.replace("population = 4", "population = 1000000000"),
     )
     .unwrap();
     let (code, err) = run_in(

@@ -8,26 +8,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use common::{Tmp, exit2, ok, swarmtrace};
-
-/// A pipeline of one run of one generation, small enough to run in a fraction of a second.
-const TINY: &str = r#"name = "tiny"
-seed = 1
-runs = 1
-traces = "every:1"
-[tasks.aggregation]
-generations = 1
-[evaluation]
-sims = 1
-steps = 20
-post_sims = 1
-[neat]
-population = 4
-[novelty]
-k = 2
-[treatments.SC]
-measure = "state-count"
-"#;
+use common::{TINY_PIPELINE, Tmp, exit2, ok, swarmtrace};
 
 /// Every file under `dir` and its bytes.
 fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
@@ -113,7 +94,7 @@ fn setup(t: &Tmp) {
         ],
         "1",
     ));
-    std::fs::write(t.join("tiny.toml"), TINY).unwrap();
+    std::fs::write(t.join("tiny.toml"), TINY_PIPELINE).unwrap();
     ok(&swarmtrace(
         &[
             "-q",
@@ -345,7 +326,7 @@ fn directory_outputs_that_are_inputs_or_foreign_are_refused() {
         ("[treatments.SC]", "[treatments.\"..\"]"),
     ] {
         let p = t.join("sub/dots.toml");
-        std::fs::write(&p, TINY.replace(from, to)).unwrap();
+        std::fs::write(&p, TINY_PIPELINE.replace(from, to)).unwrap();
         refused(&t, &["run", s(&p), "--out", s(&t.join("sub/x"))], "`..`");
         std::fs::remove_file(&p).unwrap();
     }

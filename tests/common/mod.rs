@@ -10,6 +10,26 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+/// A pipeline of one run of one generation of one treatment (SC on aggregation), small
+/// enough to run in a fraction of a second; tests vary it with `str::replace` on its lines.
+pub const TINY_PIPELINE: &str = r#"name = "tiny"
+seed = 1
+runs = 1
+traces = "every:1"
+[tasks.aggregation]
+generations = 1
+[evaluation]
+sims = 1
+steps = 50
+post_sims = 1
+[neat]
+population = 4
+[novelty]
+k = 2
+[treatments.SC]
+measure = "state-count"
+"#;
+
 /// The binary under test.
 pub const BIN: &str = env!("CARGO_BIN_EXE_swarmtrace");
 
