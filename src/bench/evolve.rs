@@ -23,13 +23,28 @@ pub struct BenchEvolveArgs {
     /// Steps per simulation.
     #[arg(long, default_value_t = crate::model::world::DEFAULT_STEPS)]
     pub steps: u32,
+    /// The task.
+    #[arg(long, value_parser = crate::bench::task_parser(), default_value = "aggregation")]
+    pub task: Task,
+    /// Simulate in the setting of this pipeline file (default: the original setting);
+    /// e.g. pipelines/paper/aggregation.toml for the paper's ray sensors.
+    #[arg(long, value_name = "PIPELINE.toml")]
+    pub setting: Option<std::path::PathBuf>,
+    /// Keep (write) every individual's traces, as `traces = "all"` does, and time the
+    /// generation both without and with them.
+    #[arg(long)]
+    pub keep_traces: bool,
 }
 
-fn spec(a: &BenchEvolveArgs) -> RunSpec {
+fn spec(
+    a: &BenchEvolveArgs,
+    setting: crate::model::setting::Setting,
+    traces: KeepTraces,
+) -> RunSpec {
     RunSpec {
         experiment: "bench".into(),
         pipeline_hash: String::new(),
-        task: Task::Aggregation,
+        task: a.task,
         generations: 1,
         treatment: Treatment {
             name: "SC".into(),
@@ -37,7 +52,7 @@ fn spec(a: &BenchEvolveArgs) -> RunSpec {
         },
         run: 0,
         seed: 1,
-        traces: KeepTraces::None,
+        traces,
         evaluation: EvaluationParams {
             sims: a.sims,
             steps: a.steps,
@@ -48,7 +63,7 @@ fn spec(a: &BenchEvolveArgs) -> RunSpec {
             ..NeatParams::default()
         },
         novelty: NoveltyParams::default(),
-        setting: crate::model::setting::Setting::default(),
+        setting,
         software: crate::trace::created_by(),
     }
 }
@@ -126,51 +141,90 @@ pub fn run(a: BenchEvolveArgs) -> Result<()> {
             ..e
         })
     })?;
-    let spec = spec(&a);
+    let setting = match &a.setting {
+        Some(p) => crate::experiment::pipeline::Pipeline::read(p)?.setting,
+        None => crate::model::setting::Setting::default(),
+    };
+    let task = a.task;
+    let robots = task.robots() as u64;
     println!(
-        "bench evolve: one aggregation generation, {} individuals x {} sims x {} steps x 7 robots, state count (K 3, T 0.01), traces not kept; rayon threads {}",
+        "bench evolve: one {task} generation, {} individuals x {} sims x {} steps x {robots} robots, state count (K 3, T 0.01), 50 post-evaluations; rayon threads {}; setting {}",
         a.population,
         a.sims,
         a.steps,
-        rayon::current_num_threads()
+        rayon::current_num_threads(),
+        match &a.setting {
+            Some(p) => format!("of {} ({})", p.display(), serde_json::to_string(&setting)?),
+            None => "original (default)".into(),
+        }
     );
-    let robot_steps = a.population as u64 * a.sims as u64 * a.steps as u64 * 7;
-    let initial = crate::evolve::neat::initial_population(Task::Aggregation, &spec.neat, 1, 0);
+    let robot_steps = a.population as u64 * a.sims as u64 * a.steps as u64 * robots;
+    let keeps: &[KeepTraces] = if a.keep_traces {
+        &[KeepTraces::None, KeepTraces::All]
+    } else {
+        &[KeepTraces::None]
+    };
+    let seed_spec = spec(&a, setting, KeepTraces::None);
+    let initial = crate::evolve::neat::initial_population(task, &seed_spec.neat, 1, 0);
     let grown: Vec<Individual> = (0..a.population)
         .map(|i| Individual {
             id: GenomeId(i),
-            genome: crate::bench::sim::grown_genome(Task::Aggregation, i as u64 + 1, 10, 2),
+            genome: crate::bench::sim::grown_genome(task, i as u64 + 1, 10, 2),
         })
         .collect();
     for (label, pop) in [
         ("initial population", initial),
         ("grown genomes (10 hidden nodes)", grown),
     ] {
-        let dir =
-            std::env::temp_dir().join(format!("swarmtrace-bench-evolve-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir)?;
-        let mut state = RunState {
-            spec_hash: spec.hash(),
-            next_generation: 0,
-            neat: NeatState::new(&pop, &spec.neat),
-            population: pop
-                .into_iter()
-                .map(|i| Member {
-                    id: i.id,
-                    genome: i.genome,
-                    origin: None,
-                    parent: None,
-                    mate: None,
-                })
-                .collect(),
-            archive: Archive::new(),
-            manifest: Vec::new(),
-        };
-        let t = Instant::now();
-        let s = crate::evolve::generation(&spec, &dir, &mut state)?;
-        report(label, &s.times, t.elapsed().as_secs_f64(), robot_steps);
-        std::fs::remove_dir_all(&dir)?;
+        let mut walls = Vec::new();
+        for &keep in keeps {
+            let spec = spec(&a, setting, keep);
+            let dir = std::env::temp_dir()
+                .join(format!("swarmtrace-bench-evolve-{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&dir);
+            std::fs::create_dir_all(&dir)?;
+            let mut state = RunState {
+                spec_hash: spec.hash(),
+                next_generation: 0,
+                neat: NeatState::new(&pop, &spec.neat),
+                population: pop
+                    .iter()
+                    .map(|i| Member {
+                        id: i.id,
+                        genome: i.genome.clone(),
+                        origin: None,
+                        parent: None,
+                        mate: None,
+                    })
+                    .collect(),
+                archive: Archive::new(),
+                manifest: Vec::new(),
+            };
+            let t = Instant::now();
+            let s = crate::evolve::generation(&spec, &dir, &mut state)?;
+            let wall = t.elapsed().as_secs_f64();
+            let traces = match keep {
+                KeepTraces::None => "traces not kept".to_string(),
+                _ => {
+                    let bytes = std::fs::metadata(dir.join("gen-0000").join("traces.parquet"))
+                        .map(|m| m.len())
+                        .unwrap_or(0);
+                    format!(
+                        "every trace kept: {bytes} bytes, {:.2} bytes per robot-step",
+                        bytes as f64 / robot_steps as f64
+                    )
+                }
+            };
+            report(&format!("{label}, {traces}"), &s.times, wall, robot_steps);
+            walls.push(wall);
+            std::fs::remove_dir_all(&dir)?;
+        }
+        if let [none, all] = walls[..] {
+            println!(
+                "{label}: keeping every trace costs {:.2}x the generation without",
+                all / none
+            );
+        }
     }
     if let Some(kb) = crate::bench::peak_rss_kb() {
         println!("peak RSS {:.1} MB", kb as f64 / 1024.0);
