@@ -44,7 +44,7 @@ use crate::evolve::novelty::Archive;
 use crate::evolve::spec::RunSpec;
 use crate::model::task::{Task, harmonic_mean};
 use crate::rng::{Purpose, stream};
-use crate::sim::{WorldParams, simulate_network};
+use crate::sim::{WorldParams, simulate_networks};
 use crate::store::layout::{RunJson, RunManifest, sorted};
 use crate::trace::{AtomicFile, TraceBatch, TraceWriter, created_by};
 
@@ -255,27 +255,63 @@ fn evaluate(
             Duration,
             Duration,
         );
-        let units: Vec<Result<Unit, EvolveError>> = (start * sims..end * sims)
+        // One unit per individual: its simulations run together (their robots share the
+        // network's evaluation, `simulate_networks`), each then characterised. Each
+        // worker reuses its trace batches when they are not kept (cleared, not freed).
+        let units: Vec<Result<Vec<Unit>, EvolveError>> = (start..end)
             .into_par_iter()
-            .map(|u| {
-                let (i, k) = (u / sims, u % sims);
+            .map_init(Vec::new, |spare: &mut Vec<TraceBatch>, i| {
                 let t0 = Instant::now();
-                let mut b = TraceBatch::with_capacity(task, steps as usize * task.robots());
-                let ids = (genomes[i].0.0, k as u32);
-                simulate_network(task, setting, &nets[i], conditions[k], steps, ids, &mut b);
-                let f = crate::sim::fitness::fitness(task, &b);
-                let t1 = Instant::now();
-                let partial = match measure {
-                    Some(m) => Some(
-                        sim_partials(&b, &canon, m)
-                            .map_err(stage)?
-                            .pop()
-                            .expect("one simulation gives one partial"),
-                    ),
-                    None => None,
-                };
-                let t2 = Instant::now();
-                Ok((f, partial, keep.then_some(b), t1 - t0, t2 - t1))
+                let mut batches: Vec<TraceBatch> = (0..sims)
+                    .map(|_| match spare.pop() {
+                        Some(mut b) => {
+                            b.clear();
+                            b
+                        }
+                        None => TraceBatch::with_capacity(task, steps as usize * task.robots()),
+                    })
+                    .collect();
+                let ids: Vec<(u32, u32)> = (0..sims).map(|k| (genomes[i].0.0, k as u32)).collect();
+                simulate_networks(
+                    task,
+                    setting,
+                    &nets[i],
+                    conditions,
+                    steps,
+                    &ids,
+                    &mut batches,
+                );
+                let sim_time = t0.elapsed() / sims.max(1) as u32;
+                let mut done = Vec::with_capacity(sims);
+                for b in batches {
+                    let t1 = Instant::now();
+                    let f = crate::sim::fitness::fitness(task, &b);
+                    let partial = match measure {
+                        Some(m) => Some(
+                            sim_partials(&b, &canon, m)
+                                .map_err(stage)?
+                                .pop()
+                                .expect("one simulation gives one partial"),
+                        ),
+                        None => None,
+                    };
+                    let tc = t1.elapsed();
+                    let kept = if keep {
+                        Some(b)
+                    } else {
+                        spare.push(b);
+                        None
+                    };
+                    done.push((f, partial, kept, sim_time, tc));
+                }
+                Ok(done)
+            })
+            .collect();
+        let units: Vec<Result<Unit, EvolveError>> = units
+            .into_iter()
+            .flat_map(|u| match u {
+                Ok(v) => v.into_iter().map(Ok).collect::<Vec<_>>(),
+                Err(e) => vec![Err(e)],
             })
             .collect();
         let mut fitness = Vec::new();

@@ -366,30 +366,56 @@ impl World {
         ids: (u32, u32),
         out: &mut TraceBatch,
     ) {
-        let n = self.len();
-        let mut inputs = std::mem::take(&mut self.inputs);
-        if step.is_multiple_of(self.setting.sensor_period()) {
-            self.sense_all(&mut inputs);
-        }
-        if self.net_inputs.is_empty() {
-            ctrl.act_all(&self.alive, &inputs, self.stride, &mut self.outputs);
+        self.refresh(step);
+        let inputs = if self.net_inputs.is_empty() {
+            &self.inputs
         } else {
-            let mut enc = std::mem::take(&mut self.net_inputs);
+            &self.net_inputs
+        };
+        ctrl.act_all(&self.alive, inputs, self.stride, &mut self.outputs);
+        self.finish_step(step, ids, out);
+    }
+
+    /// The first half of step `step`: reads the sensors when they refresh at this step
+    /// and encodes the network inputs. The controller's inputs are then
+    /// [`World::controller_inputs`].
+    #[inline]
+    fn refresh(&mut self, step: u32) {
+        if step.is_multiple_of(self.setting.sensor_period()) {
+            let mut inputs = std::mem::take(&mut self.inputs);
+            self.sense_all(&mut inputs);
+            self.inputs = inputs;
+        }
+        if !self.net_inputs.is_empty() {
             let (a, b) = &self.encoding;
-            for (((e, &v), &a), &b) in enc.iter_mut().zip(&inputs).zip(a).zip(b) {
+            for (((e, &v), &a), &b) in self.net_inputs.iter_mut().zip(&self.inputs).zip(a).zip(b) {
                 *e = a * v + b;
             }
-            ctrl.act_all(&self.alive, &enc, self.stride, &mut self.outputs);
-            self.net_inputs = enc;
         }
+    }
+
+    /// The network inputs of this step (after [`World::refresh`]): input `k` of robot `i`
+    /// at `k·stride + i`.
+    #[inline]
+    fn controller_inputs(&self) -> &[f64] {
+        if self.net_inputs.is_empty() {
+            &self.inputs
+        } else {
+            &self.net_inputs
+        }
+    }
+
+    /// The second half of step `step`, once the alive robots' effectors are set: dead
+    /// robots' effectors, the trace rows, the move.
+    #[inline]
+    fn finish_step(&mut self, step: u32, ids: (u32, u32), out: &mut TraceBatch) {
         for (o, &alive) in self.outputs.iter_mut().zip(&self.alive) {
             if !alive {
                 *o = [0.5, 0.5, 1.0];
             }
         }
-        debug_assert_eq!(self.outputs.len(), n);
-        self.record(&inputs, step, ids, out);
-        self.inputs = inputs;
+        debug_assert_eq!(self.outputs.len(), self.len());
+        self.record(&self.inputs, step, ids, out);
         self.advance();
     }
 
@@ -646,7 +672,89 @@ pub fn simulate_network(
     ids: (u32, u32),
     out: &mut TraceBatch,
 ) {
-    let poses = initial_poses_with(task, condition_seed, &setting.placement);
-    let mut ctrl = NetController::new(net, task.robots());
-    simulate(task, setting, &mut ctrl, &poses, steps, ids, out);
+    simulate_networks(
+        task,
+        setting,
+        net,
+        &[condition_seed],
+        steps,
+        &[ids],
+        std::slice::from_mut(out),
+    );
+}
+
+/// Runs one network in several simulations of `setting` at once, simulation `k` from
+/// `condition_seeds[k]` with trace ids `ids[k]`, appending its rows to `outs[k]`.
+///
+/// The simulations advance in lock step, and every step evaluates the network for the
+/// robots of all of them together (one [`NetBatch`] lane per robot: robot `i` of
+/// simulation `k` in lane `k·robots + i`), so the network's per-link work is shared by
+/// many lanes. Each lane computes exactly what it computes alone, so every simulation's
+/// rows are those of [`simulate_network`] of its seed, whatever the grouping.
+pub fn simulate_networks(
+    task: Task,
+    setting: &Setting,
+    net: &Network,
+    condition_seeds: &[u64],
+    steps: u32,
+    ids: &[(u32, u32)],
+    outs: &mut [TraceBatch],
+) {
+    assert_eq!(
+        condition_seeds.len(),
+        ids.len(),
+        "one id pair per simulation"
+    );
+    assert_eq!(
+        condition_seeds.len(),
+        outs.len(),
+        "one batch per simulation"
+    );
+    let n = task.robots();
+    let mut worlds: Vec<World> = condition_seeds
+        .iter()
+        .map(|&seed| {
+            let poses = initial_poses_with(task, seed, &setting.placement);
+            World::with_setting(task, &poses, setting)
+        })
+        .collect();
+    let mut batch = net.batch(worlds.len() * n);
+    let lanes = batch.lanes();
+    let n_in = net.n_inputs();
+    let mut inputs = vec![0.0; n_in * lanes];
+    for t in 0..steps {
+        for (k, w) in worlds.iter_mut().enumerate() {
+            w.refresh(t);
+            let (src, st) = (w.controller_inputs(), w.stride);
+            for (dst, row) in inputs.chunks_exact_mut(lanes).zip(src.chunks_exact(st)) {
+                copy_robots(&mut dst[k * n..(k + 1) * n], &row[..n]);
+            }
+        }
+        net.step_batch(&mut batch, &inputs);
+        let (l, r, h) = (batch.output(0), batch.output(1), batch.output(2));
+        for (k, (w, out)) in worlds.iter_mut().zip(outs.iter_mut()).enumerate() {
+            for (i, o) in w.outputs.iter_mut().enumerate() {
+                if w.alive[i] {
+                    let lane = k * n + i;
+                    *o = [l[lane], r[lane], h[lane]];
+                }
+            }
+            w.finish_step(t, ids[k], out);
+        }
+    }
+}
+
+/// `dst.copy_from_slice(src)`, inlined as fixed-size moves for the tasks' robot counts (a
+/// `memcpy` call per three values costs more than the copy).
+#[inline(always)]
+fn copy_robots(dst: &mut [f64], src: &[f64]) {
+    fn fixed<const N: usize>(dst: &mut [f64], src: &[f64]) {
+        let d: &mut [f64; N] = dst.try_into().expect("N values");
+        *d = *<&[f64; N]>::try_from(src).expect("N values");
+    }
+    match dst.len() {
+        3 => fixed::<3>(dst, src),
+        7 => fixed::<7>(dst, src),
+        _ => dst.copy_from_slice(src),
+    }
 }

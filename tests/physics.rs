@@ -1065,3 +1065,56 @@ fn resource_sharing_fitness_on_constructed_end_states() {
         "one survivor",
     );
 }
+
+/// Simulations run together (`simulate_networks`: one network batch for the robots of all
+/// of them) give every simulation exactly the rows it gets alone through the per-world
+/// controller path (`World::step` with a `NetController`), in the default and in the
+/// paper's setting (rays at 5 Hz, the authors' encoding and charging), with a recurrent
+/// grown genome, and whatever the grouping.
+#[test]
+fn simulations_run_together_equal_each_run_alone() {
+    for task in Task::ALL {
+        let paper = swarmtrace::experiment::pipeline::Pipeline::read(std::path::Path::new(
+            &format!("{}/pipelines/paper/{task}.toml", env!("CARGO_MANIFEST_DIR")),
+        ))
+        .expect("paper pipeline")
+        .setting;
+        for setting in [swarmtrace::model::setting::Setting::default(), paper] {
+            for genome in [
+                Genome::random(task, 4),
+                swarmtrace::bench::sim::grown_genome(task, 4, 10, 2),
+            ] {
+                let net = Network::new(&genome);
+                let seeds: Vec<u64> = (0..5).map(|k| 1000 + k).collect();
+                let ids: Vec<(u32, u32)> = (0..5).map(|k| (7, k)).collect();
+                let steps = 400;
+                let alone: Vec<TraceBatch> = seeds
+                    .iter()
+                    .zip(&ids)
+                    .map(|(&seed, &id)| {
+                        let poses = sim::initial_poses_with(task, seed, &setting.placement);
+                        let mut ctrl = NetController::new(&net, task.robots());
+                        let mut b = TraceBatch::with_capacity(task, 0);
+                        sim::simulate(task, &setting, &mut ctrl, &poses, steps, id, &mut b);
+                        b
+                    })
+                    .collect();
+                for group in [5, 2, 1] {
+                    let mut together = vec![TraceBatch::with_capacity(task, 0); 5];
+                    for ((s, i), b) in seeds
+                        .chunks(group)
+                        .zip(ids.chunks(group))
+                        .zip(together.chunks_mut(group))
+                    {
+                        sim::simulate_networks(task, &setting, &net, s, steps, i, b);
+                    }
+                    for (k, (a, t)) in alone.iter().zip(&together).enumerate() {
+                        assert_eq!(a.len(), t.len());
+                        assert_eq!(a.sensors.len(), task.n_inputs());
+                        assert!(a == t, "{task} sim {k} in groups of {group} differs");
+                    }
+                }
+            }
+        }
+    }
+}

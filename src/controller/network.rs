@@ -279,16 +279,60 @@ impl Network {
         // o + W ≤ lanes every access is inside `inputs`, `cur` and `prev` (lengths
         // asserted above). `lanes` is a multiple of 4, and of 8 on the 8-wide path.
         unsafe {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                self.eval_lanes_avx2(offsets, inputs, &mut s.cur, &s.prev, lanes);
+                return;
+            }
+            self.eval_lanes(offsets, inputs, &mut s.cur, &s.prev, lanes);
+        }
+    }
+
+    /// Evaluates every lane, 8 at a time when `lanes` is a multiple of 8, else 4.
+    ///
+    /// # Safety
+    /// As [`Network::eval`], for every `o` in steps of the width below `lanes`.
+    #[inline(always)]
+    unsafe fn eval_lanes(
+        &self,
+        offsets: (&[u32], &[u32], &[u32]),
+        inputs: &[f64],
+        cur: &mut [f64],
+        prev: &[f64],
+        lanes: usize,
+    ) {
+        // SAFETY: the caller's contract.
+        unsafe {
             if lanes.is_multiple_of(8) {
                 for o in (0..lanes).step_by(8) {
-                    self.eval::<8>(offsets, inputs, &mut s.cur, &s.prev, lanes, o);
+                    self.eval::<8>(offsets, inputs, cur, prev, lanes, o);
                 }
             } else {
                 for o in (0..lanes).step_by(4) {
-                    self.eval::<4>(offsets, inputs, &mut s.cur, &s.prev, lanes, o);
+                    self.eval::<4>(offsets, inputs, cur, prev, lanes, o);
                 }
             }
         }
+    }
+
+    /// [`Network::eval_lanes`] compiled for AVX2: the same operations in the same order
+    /// (separate multiplies and adds: Rust never fuses them), four lanes per instruction,
+    /// so every lane's result is bit for bit the baseline build's.
+    ///
+    /// # Safety
+    /// As [`Network::eval_lanes`], and the CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn eval_lanes_avx2(
+        &self,
+        offsets: (&[u32], &[u32], &[u32]),
+        inputs: &[f64],
+        cur: &mut [f64],
+        prev: &[f64],
+        lanes: usize,
+    ) {
+        // SAFETY: the caller's contract.
+        unsafe { self.eval_lanes(offsets, inputs, cur, prev, lanes) }
     }
 
     /// Evaluates every node for lanes `o..o + W`: input `k` of lane `o + j` is
