@@ -1,7 +1,9 @@
 //! `swarmtrace bench sim`: throughput of the simulator and the trace writer.
 //!
 //! Figures are robot-steps per second, measured in this process against each other, with
-//! the conditions printed alongside (threads, steps, genome shape).
+//! the conditions printed alongside (threads, steps, genome shape). The in-memory figures
+//! are set against a plain scalar loop of the same work ([`crate::bench::plain`]), run
+//! here on the same simulations: their ratio of per-core rates is printed.
 
 use std::time::Instant;
 
@@ -388,8 +390,9 @@ pub fn process_cpu_seconds() -> f64 {
 
 /// Runs `f` `repeat` times, prints robot-steps per second of the shortest wall time and
 /// of the least process CPU time (the CPU figure is the per-core rate; the best of
-/// several runs is robust to other load on a shared machine), and returns the wall rate.
-fn measure(label: &str, robot_steps: u64, repeat: u32, mut f: impl FnMut()) -> f64 {
+/// several runs is robust to other load on a shared machine), and returns both rates
+/// (wall, CPU).
+fn measure(label: &str, robot_steps: u64, repeat: u32, mut f: impl FnMut()) -> (f64, f64) {
     let mut best = (f64::INFINITY, f64::INFINITY);
     for _ in 0..repeat.max(1) {
         let (t, c) = (Instant::now(), process_cpu_seconds());
@@ -404,7 +407,7 @@ fn measure(label: &str, robot_steps: u64, repeat: u32, mut f: impl FnMut()) -> f
         rate / 1e6,
         robot_steps as f64 / cpu / 1e6
     );
-    rate
+    (rate, robot_steps as f64 / cpu)
 }
 
 /// Runs the benchmark and prints its figures.
@@ -494,7 +497,31 @@ pub fn run(a: BenchArgs) -> Result<()> {
             );
             println!(
                 "{name}: parallel speed-up {:.2}x on {threads} threads",
-                rn / r1
+                rn.0 / r1.0
+            );
+            // The baseline: the same simulations by the plain scalar loop, which records
+            // nothing (see crate::bench::plain).
+            let plain = crate::bench::plain::PlainNet::new(g);
+            let p1 = measure(
+                &format!("{name}: plain scalar loop, 1 thread"),
+                rs,
+                a.repeat,
+                || {
+                    for k in 0..a.sims {
+                        let sim = crate::bench::plain::simulate(
+                            task,
+                            &setting,
+                            &plain,
+                            condition_seed(9, k),
+                            a.steps,
+                        );
+                        std::hint::black_box(sim.fitness);
+                    }
+                },
+            );
+            println!(
+                "{name}: swarmtrace / plain loop = {:.2}x per core (1-thread CPU-second rates; the plain loop records no trace)",
+                r1.1 / p1.1
             );
         }
         if a.no_parquet {
