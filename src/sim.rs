@@ -251,6 +251,9 @@ pub struct World {
     inputs: Vec<f64>,
     /// Row stride of `inputs` ([`crate::controller::network::lanes`] of the robot count).
     stride: usize,
+    /// Whether `inputs` changed (a sensor refresh, a death) since
+    /// [`simulate_networks`] last encoded them.
+    changed: bool,
     /// Scratch: effectors of every robot.
     outputs: Vec<[f64; N_OUTPUTS]>,
 }
@@ -299,6 +302,7 @@ impl World {
             encoding,
             inputs: vec![0.0; crate::controller::network::lanes(n) * task.n_inputs()],
             stride: crate::controller::network::lanes(n),
+            changed: true,
             outputs: vec![[0.0; N_OUTPUTS]; n],
         }
     }
@@ -370,38 +374,48 @@ impl World {
         let inputs = if self.net_inputs.is_empty() {
             &self.inputs
         } else {
+            let (a, b) = &self.encoding;
+            for (((e, &v), &a), &b) in self.net_inputs.iter_mut().zip(&self.inputs).zip(a).zip(b) {
+                *e = a * v + b;
+            }
             &self.net_inputs
         };
         ctrl.act_all(&self.alive, inputs, self.stride, &mut self.outputs);
         self.finish_step(step, ids, out);
     }
 
-    /// The first half of step `step`: reads the sensors when they refresh at this step
-    /// and encodes the network inputs. The controller's inputs are then
-    /// [`World::controller_inputs`].
+    /// The first half of step `step`: reads the sensors when they refresh at this step.
     #[inline]
     fn refresh(&mut self, step: u32) {
         if step.is_multiple_of(self.setting.sensor_period()) {
             let mut inputs = std::mem::take(&mut self.inputs);
             self.sense_all(&mut inputs);
             self.inputs = inputs;
-        }
-        if !self.net_inputs.is_empty() {
-            let (a, b) = &self.encoding;
-            for (((e, &v), &a), &b) in self.net_inputs.iter_mut().zip(&self.inputs).zip(a).zip(b) {
-                *e = a * v + b;
-            }
+            self.changed = true;
         }
     }
 
-    /// The network inputs of this step (after [`World::refresh`]): input `k` of robot `i`
-    /// at `k·stride + i`.
+    /// Writes the network inputs of this step's robots (encoded as [`World::step`]
+    /// encodes them) into lanes `base..base + robots` of `dst`, a
+    /// buffer of rows of `lanes` values, one row per input.
     #[inline]
-    fn controller_inputs(&self) -> &[f64] {
+    fn encode_into(&self, dst: &mut [f64], lanes: usize, base: usize) {
+        let (n, st) = (self.len(), self.stride);
+        let rows = dst
+            .chunks_exact_mut(lanes)
+            .zip(self.inputs.chunks_exact(st));
         if self.net_inputs.is_empty() {
-            &self.inputs
+            for (d, row) in rows {
+                copy_robots(&mut d[base..base + n], &row[..n]);
+            }
         } else {
-            &self.net_inputs
+            let (a, b) = &self.encoding;
+            for (k, (d, row)) in rows.enumerate() {
+                let (a, b) = (a[k * st], b[k * st]);
+                for (e, &v) in d[base..base + n].iter_mut().zip(&row[..n]) {
+                    *e = a * v + b;
+                }
+            }
         }
     }
 
@@ -498,6 +512,7 @@ impl World {
                 if e <= 0.0 {
                     e = 0.0;
                     self.alive[i] = false;
+                    self.changed = true;
                     if self.charger == Some(i) {
                         self.charger = None;
                     }
@@ -725,9 +740,10 @@ pub fn simulate_networks(
     for t in 0..steps {
         for (k, w) in worlds.iter_mut().enumerate() {
             w.refresh(t);
-            let (src, st) = (w.controller_inputs(), w.stride);
-            for (dst, row) in inputs.chunks_exact_mut(lanes).zip(src.chunks_exact(st)) {
-                copy_robots(&mut dst[k * n..(k + 1) * n], &row[..n]);
+            // Inputs change only at a sensor refresh or a death: encode them then.
+            if w.changed {
+                w.encode_into(&mut inputs, lanes, k * n);
+                w.changed = false;
             }
         }
         net.step_batch(&mut batch, &inputs);

@@ -15,7 +15,7 @@ use crate::controller::network::Network;
 use crate::model::task::Task;
 use crate::rng::{Purpose, stream};
 use crate::sim::simulate::{SimulateConfig, condition_seed};
-use crate::sim::simulate_network;
+use crate::sim::{simulate_network, simulate_networks};
 use crate::trace::{TraceBatch, TraceWriter};
 use parquet::file::properties::WriterProperties;
 
@@ -410,6 +410,10 @@ fn measure(label: &str, robot_steps: u64, repeat: u32, mut f: impl FnMut()) -> (
     (rate, robot_steps as f64 / cpu)
 }
 
+/// Simulations per group in the in-memory figures: the paper's simulations per individual,
+/// which evolution runs together.
+const GROUP: u32 = 10;
+
 /// Runs the benchmark and prints its figures.
 pub fn run(a: BenchArgs) -> Result<()> {
     // Each figure's simulations are held in memory (one batch per simulation).
@@ -430,7 +434,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         None => crate::model::setting::Setting::default(),
     };
     println!(
-        "swarmtrace bench: {} sims x {} steps per figure, best of {}; rayon threads available: {threads}; setting {}",
+        "swarmtrace bench: {} sims x {} steps per figure, best of {}; in memory in groups of {GROUP} simulations run together; rayon threads available: {threads}; setting {}",
         a.sims,
         a.steps,
         a.repeat,
@@ -458,42 +462,43 @@ pub fn run(a: BenchArgs) -> Result<()> {
                 continue;
             }
             let net = Network::new(g);
-            // Each worker records its simulations into one reused batch (cleared, so its
-            // buffers are not freed and faulted in again for every simulation).
-            let fresh = || TraceBatch::with_capacity(task, a.steps as usize * task.robots());
-            let one = |b: &mut TraceBatch, k: u32| {
-                b.clear();
-                simulate_network(
-                    task,
-                    &setting,
-                    &net,
-                    condition_seed(9, k),
-                    a.steps,
-                    (0, k),
-                    b,
-                );
-                std::hint::black_box(crate::sim::fitness::fitness(task, b));
+            // Simulations run in groups of GROUP, as evolution runs an individual's
+            // (`simulate_networks`), each worker recording into reused batches (cleared,
+            // so their buffers are not freed and faulted in again for every group).
+            let groups: Vec<(u32, u32)> = (0..a.sims)
+                .step_by(GROUP as usize)
+                .map(|s| (s, (s + GROUP).min(a.sims)))
+                .collect();
+            let fresh = || {
+                vec![
+                    TraceBatch::with_capacity(task, a.steps as usize * task.robots());
+                    GROUP as usize
+                ]
+            };
+            let one = |bs: &mut Vec<TraceBatch>, &(s, e): &(u32, u32)| {
+                let bs = &mut bs[..(e - s) as usize];
+                bs.iter_mut().for_each(TraceBatch::clear);
+                let seeds: Vec<u64> = (s..e).map(|k| condition_seed(9, k)).collect();
+                let ids: Vec<(u32, u32)> = (s..e).map(|k| (0, k)).collect();
+                simulate_networks(task, &setting, &net, &seeds, a.steps, &ids, bs);
+                for b in bs.iter() {
+                    std::hint::black_box(crate::sim::fitness::fitness(task, b));
+                }
             };
             let r1 = measure(
                 &format!("{name}: in memory, 1 thread"),
                 rs,
                 a.repeat,
                 || {
-                    let mut b = fresh();
-                    (0..a.sims).for_each(|k| one(&mut b, k))
+                    let mut bs = fresh();
+                    groups.iter().for_each(|g| one(&mut bs, g))
                 },
             );
             let rn = measure(
                 &format!("{name}: in memory, {threads} threads"),
                 rs,
                 a.repeat,
-                || {
-                    let per_worker = a.sims.div_ceil(threads as u32).max(1) as usize;
-                    (0..a.sims)
-                        .into_par_iter()
-                        .with_min_len(per_worker)
-                        .for_each_init(fresh, one)
-                },
+                || groups.par_iter().for_each_init(fresh, one),
             );
             println!(
                 "{name}: parallel speed-up {:.2}x on {threads} threads",

@@ -105,12 +105,24 @@ fn first_sample(t_in: f64, t_out: f64, samples: u32) -> Option<u32> {
     } else {
         // A sample exactly on the entry point counts (Java3D's intersect is inclusive);
         // the small slack absorbs the rounding of t_in for such a sample.
-        (t_in / STEP - 1e-9).ceil()
+        ceil(t_in / STEP - 1e-9)
     };
     if k >= samples as f64 || k * STEP > t_out + 1e-12 {
         return None;
     }
     Some(k as u32)
+}
+
+/// `x.ceil()` without a call into libm (baseline x86-64 has no rounding instruction):
+/// for |x| < 2^52 the ceiling, up to the sign of a zero result (which [`first_sample`]
+/// does not see); beyond, and for NaN, `x.ceil()` itself.
+#[inline(always)]
+fn ceil(x: f64) -> f64 {
+    if x.abs() >= 4_503_599_627_370_496.0 || x.is_nan() {
+        return x.ceil();
+    }
+    let t = x as i64 as f64;
+    if t < x { t + 1.0 } else { t }
 }
 
 /// First sample index k at which a ray from `s` (unit direction `u`) is outside the open
@@ -230,6 +242,18 @@ mod tests {
         // The 22.5° rays pass 0.2·sin 22.5° = 0.0765 from its centre: miss.
         assert_eq!(out[1], 0.0);
         assert_eq!(out[7], 0.0);
+    }
+
+    #[test]
+    fn ceil_equals_the_platform_up_to_the_sign_of_zero() {
+        let mut rng = crate::rng::stream(4, crate::rng::Purpose::InitialConditions, &[1]);
+        let specials = [0.0, -0.0, 1.0, -1.0, 2.5, -2.5, 1e-300, 4.5e15, 1e20, -1e20];
+        let random = (0..10_000).map(|_| rng.uniform(-300.0, 300.0));
+        for x in specials.into_iter().chain(random) {
+            assert_eq!(ceil(x), x.ceil(), "{x}");
+        }
+        assert!(ceil(f64::NAN).is_nan());
+        assert_eq!(ceil(f64::INFINITY), f64::INFINITY);
     }
 
     #[test]
