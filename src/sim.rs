@@ -381,7 +381,7 @@ impl World {
             &self.net_inputs
         };
         ctrl.act_all(&self.alive, inputs, self.stride, &mut self.outputs);
-        self.finish_step(step, ids, out);
+        self.finish_step::<true, true>(step, ids, out);
     }
 
     /// The first half of step `step`: reads the sensors when they refresh at this step.
@@ -422,38 +422,58 @@ impl World {
     /// The second half of step `step`, once the alive robots' effectors are set: dead
     /// robots' effectors, the trace rows, the move.
     #[inline]
-    fn finish_step(&mut self, step: u32, ids: (u32, u32), out: &mut TraceBatch) {
+    fn finish_step<const RESERVE: bool, const SENSORS: bool>(
+        &mut self,
+        step: u32,
+        ids: (u32, u32),
+        out: &mut TraceBatch,
+    ) {
         for (o, &alive) in self.outputs.iter_mut().zip(&self.alive) {
             if !alive {
                 *o = [0.5, 0.5, 1.0];
             }
         }
         debug_assert_eq!(self.outputs.len(), self.len());
-        self.record(&self.inputs, step, ids, out);
+        self.record::<RESERVE, SENSORS>(&self.inputs, step, ids, out);
         self.advance();
     }
 
     /// Appends the rows of this step, column by column (one pass per column over the
     /// robots, so each column's buffer is touched once per step).
-    fn record(&self, inputs: &[f64], step: u32, ids: (u32, u32), out: &mut TraceBatch) {
+    ///
+    /// With `SENSORS` false the sensor columns are left to the caller ([`SensorStage`]).
+    /// With `RESERVE` false the columns must already have room for the rows (plus three
+    /// values of padding in the sensor columns, [`append_lanes`]): a column without it
+    /// panics rather than grows. The simulation loop reserves a whole simulation's rows
+    /// once ([`TraceBatch::reserve`]), which saves a capacity check per column and step.
+    #[inline]
+    fn record<const RESERVE: bool, const SENSORS: bool>(
+        &self,
+        inputs: &[f64],
+        step: u32,
+        ids: (u32, u32),
+        out: &mut TraceBatch,
+    ) {
         let n = self.len();
         let st = self.stride;
-        append(&mut out.individual, n, |_| ids.0);
-        append(&mut out.sim, n, |_| ids.1);
-        append(&mut out.step, n, |_| step);
-        append(&mut out.robot, n, |i| i as u32);
-        append(&mut out.x, n, |i| self.position[i].x as f32);
-        append(&mut out.y, n, |i| self.position[i].y as f32);
-        append_f32(&mut out.heading, &self.heading);
+        append::<_, RESERVE>(&mut out.individual, n, |_| ids.0);
+        append::<_, RESERVE>(&mut out.sim, n, |_| ids.1);
+        append::<_, RESERVE>(&mut out.step, n, |_| step);
+        append::<_, RESERVE>(&mut out.robot, n, |i| i as u32);
+        append::<_, RESERVE>(&mut out.x, n, |i| self.position[i].x as f32);
+        append::<_, RESERVE>(&mut out.y, n, |i| self.position[i].y as f32);
+        append::<_, RESERVE>(&mut out.heading, n, |i| self.heading[i] as f32);
         if self.task.has_energy() {
-            append_f32(&mut out.energy, &self.energy);
+            append::<_, RESERVE>(&mut out.energy, n, |i| self.energy[i] as f32);
         }
-        out.alive.extend_from_slice(&self.alive[..n]);
-        for (col, row) in out.sensors.iter_mut().zip(inputs.chunks_exact(st)) {
-            append_lanes(col, n, row);
+        append::<_, RESERVE>(&mut out.alive, n, |i| self.alive[i]);
+        if SENSORS {
+            for (col, row) in out.sensors.iter_mut().zip(inputs.chunks_exact(st)) {
+                append_lanes::<RESERVE>(col, n, row);
+            }
         }
         for (c, col) in out.effectors.iter_mut().enumerate() {
-            append(col, n, |i| self.outputs[i][c] as f32);
+            append::<_, RESERVE>(col, n, |i| self.outputs[i][c] as f32);
         }
     }
 
@@ -613,10 +633,13 @@ fn input_encoding(task: Task, enc: InputEncoding) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Appends `f(0), …, f(n − 1)` to `col` (one capacity check, then plain stores).
+/// Appends `f(0), …, f(n − 1)` to `col`: one capacity check (with `RESERVE`, growing the
+/// column if needed; without, a panic if it has no room), then plain stores.
 #[inline(always)]
-fn append<T>(col: &mut Vec<T>, n: usize, f: impl Fn(usize) -> T) {
-    col.reserve(n);
+fn append<T, const RESERVE: bool>(col: &mut Vec<T>, n: usize, f: impl Fn(usize) -> T) {
+    if RESERVE {
+        col.reserve(n);
+    }
     let spare = &mut col.spare_capacity_mut()[..n];
     for (i, v) in spare.iter_mut().enumerate() {
         v.write(f(i));
@@ -625,27 +648,17 @@ fn append<T>(col: &mut Vec<T>, n: usize, f: impl Fn(usize) -> T) {
     unsafe { col.set_len(col.len() + n) };
 }
 
-/// Appends `src` to `col` as f32.
-#[inline(always)]
-fn append_f32(col: &mut Vec<f32>, src: &[f64]) {
-    col.reserve(src.len());
-    let spare = &mut col.spare_capacity_mut()[..src.len()];
-    for (d, &v) in spare.iter_mut().zip(src) {
-        d.write(v as f32);
-    }
-    // SAFETY: the src.len() values past the old length were just initialised.
-    unsafe { col.set_len(col.len() + src.len()) };
-}
-
 /// Appends the first `n` values of `row` (a whole number of 4-lane chunks, `n` ≤ its
 /// length) to `col` as f32. Whole chunks are converted into the spare capacity, so up to
 /// three values past the new end are written there too (and stay uninitialised as far as
-/// the vector is concerned).
+/// the vector is concerned); without `RESERVE` the column must have room for them.
 #[inline(always)]
-fn append_lanes(col: &mut Vec<f32>, n: usize, row: &[f64]) {
+fn append_lanes<const RESERVE: bool>(col: &mut Vec<f32>, n: usize, row: &[f64]) {
     assert!(n <= row.len() && row.len().is_multiple_of(4));
     let padded = n.next_multiple_of(4);
-    col.reserve(padded);
+    if RESERVE {
+        col.reserve(padded);
+    }
     let spare = &mut col.spare_capacity_mut()[..padded];
     let (dst, _) = spare.as_chunks_mut::<4>();
     let (src, _) = row.as_chunks::<4>();
@@ -737,6 +750,11 @@ pub fn simulate_networks(
     let lanes = batch.lanes();
     let n_in = net.n_inputs();
     let mut inputs = vec![0.0; n_in * lanes];
+    for out in outs.iter_mut() {
+        // Every row of the simulation, and the padding of `append_lanes`.
+        out.reserve(task, steps as usize * n + 3);
+    }
+    let mut stages: Vec<SensorStage> = worlds.iter().map(SensorStage::new).collect();
     for t in 0..steps {
         for (k, w) in worlds.iter_mut().enumerate() {
             w.refresh(t);
@@ -755,8 +773,85 @@ pub fn simulate_networks(
                     *o = [l[lane], r[lane], h[lane]];
                 }
             }
-            w.finish_step(t, ids[k], out);
+            let stage = &mut stages[k];
+            stage.push(&w.inputs);
+            if stage.is_full() {
+                stage.flush(n, out);
+            }
+            w.finish_step::<false, false>(t, ids[k], out);
         }
+    }
+    for (stage, out) in stages.iter_mut().zip(outs.iter_mut()) {
+        stage.flush(n, out);
+    }
+}
+
+/// The sensor rows of a few steps of one world, kept as the world's input buffer holds
+/// them (sensor `k` of robot `i` at `k·stride + i`) and written to the trace's sensor
+/// columns in one pass per column every [`SensorStage::STEPS`] steps: a tight conversion
+/// loop per column instead of a column switch per value. The values written are those of
+/// [`World::record`] (the same f64 → f32 conversions).
+struct SensorStage {
+    /// `STEPS` copies of the input buffer, oldest first.
+    rows: Vec<f64>,
+    /// Length of one copy (inputs × stride).
+    len: usize,
+    /// Row stride of the input buffer (a multiple of 4).
+    stride: usize,
+    /// Steps held.
+    held: usize,
+}
+
+impl SensorStage {
+    /// Steps held before a flush.
+    const STEPS: usize = 16;
+
+    fn new(w: &World) -> SensorStage {
+        let len = w.inputs.len();
+        SensorStage {
+            rows: vec![0.0; len * Self::STEPS],
+            len,
+            stride: w.stride,
+            held: 0,
+        }
+    }
+
+    #[inline]
+    fn push(&mut self, inputs: &[f64]) {
+        let at = self.held * self.len;
+        self.rows[at..at + self.len].copy_from_slice(inputs);
+        self.held += 1;
+    }
+
+    #[inline]
+    fn is_full(&self) -> bool {
+        self.held == Self::STEPS
+    }
+
+    /// Appends the held steps' `n` robots to every sensor column of `out`, which must
+    /// have room for them and three values more.
+    fn flush(&mut self, n: usize, out: &mut TraceBatch) {
+        let (held, st) = (self.held, self.stride);
+        if held == 0 {
+            return;
+        }
+        for (k, col) in out.sensors.iter_mut().enumerate() {
+            // Each step's first 4-lane chunks are converted whole into the spare
+            // capacity (as `append_lanes` does); the values past a step's n robots are
+            // overwritten by the next step's, and the last step's stay past the length.
+            let padded = n.next_multiple_of(4);
+            let spare = &mut col.spare_capacity_mut()[..(held - 1) * n + padded];
+            for s in 0..held {
+                let src = &self.rows[s * self.len + k * st..][..padded];
+                let dst = &mut spare[s * n..s * n + padded];
+                for (d, &v) in dst.iter_mut().zip(src) {
+                    d.write(v as f32);
+                }
+            }
+            // SAFETY: the first held·n spare values were written above (each step's n).
+            unsafe { col.set_len(col.len() + held * n) };
+        }
+        self.held = 0;
     }
 }
 

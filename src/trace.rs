@@ -232,6 +232,28 @@ impl TraceBatch {
         self.effectors.iter_mut().for_each(Vec::clear);
     }
 
+    /// Reserves room for `rows` more rows in every column (`energy` only when the task
+    /// has it), so that appending them does not reallocate.
+    pub fn reserve(&mut self, task: Task, rows: usize) {
+        for c in [
+            &mut self.individual,
+            &mut self.sim,
+            &mut self.step,
+            &mut self.robot,
+        ] {
+            c.reserve(rows);
+        }
+        for c in [&mut self.x, &mut self.y, &mut self.heading] {
+            c.reserve(rows);
+        }
+        if task.has_energy() {
+            self.energy.reserve(rows);
+        }
+        self.alive.reserve(rows);
+        self.sensors.iter_mut().for_each(|c| c.reserve(rows));
+        self.effectors.iter_mut().for_each(|c| c.reserve(rows));
+    }
+
     /// Index of a sensor or effector column by name (`s_…` or `e_…`).
     pub fn value_column(&self, task: Task, name: &str) -> Option<&[f32]> {
         if let Some(i) = task.sensor_names().iter().position(|&n| n == name) {
