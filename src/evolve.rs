@@ -246,15 +246,14 @@ fn evaluate(
         simulate: Duration::ZERO,
         characterise: Duration::ZERO,
     };
-    for start in (0..genomes.len()).step_by(chunk) {
-        let end = (start + chunk).min(genomes.len());
-        type Unit = (
-            f64,
-            Option<SimPartial>,
-            Option<TraceBatch>,
-            Duration,
-            Duration,
-        );
+    type Unit = (
+        f64,
+        Option<SimPartial>,
+        Option<TraceBatch>,
+        Duration,
+        Duration,
+    );
+    let simulate_chunk = |start: usize, end: usize| {
         // One unit per individual: its simulations run together (their robots share the
         // network's evaluation, `simulate_networks`), each then characterised. Each
         // worker reuses its trace batches when they are not kept (cleared, not freed).
@@ -307,13 +306,33 @@ fn evaluate(
                 Ok(done)
             })
             .collect();
-        let units: Vec<Result<Unit, EvolveError>> = units
+        units
             .into_iter()
             .flat_map(|u| match u {
                 Ok(v) => v.into_iter().map(Ok).collect::<Vec<_>>(),
                 Err(e) => vec![Err(e)],
             })
-            .collect();
+            .collect::<Vec<Result<Unit, EvolveError>>>()
+    };
+    // While one chunk's traces are written (in order), the next chunk simulates.
+    let mut pending: Vec<TraceBatch> = Vec::new();
+    let starts: Vec<usize> = (0..genomes.len()).step_by(chunk).collect();
+    for &start in starts.iter().chain(std::iter::once(&genomes.len())) {
+        let end = (start + chunk).min(genomes.len());
+        let to_write = std::mem::take(&mut pending);
+        let writer = traces.as_deref_mut();
+        let (written, units) = rayon::join(
+            move || -> Result<(), EvolveError> {
+                if let Some(w) = writer {
+                    for b in to_write {
+                        w.write(b).map_err(stage)?;
+                    }
+                }
+                Ok(())
+            },
+            || simulate_chunk(start, end),
+        );
+        written?;
         let mut fitness = Vec::new();
         let mut partials = Vec::new();
         for u in units {
@@ -322,9 +341,7 @@ fn evaluate(
             out.characterise += tc;
             fitness.push(f);
             partials.push(p);
-            if let (Some(w), Some(b)) = (traces.as_deref_mut(), b) {
-                w.write(b).map_err(stage)?;
-            }
+            pending.extend(b);
         }
         for i in 0..end - start {
             out.fitness_sims
