@@ -30,6 +30,8 @@ pub enum Purpose {
     PostEvaluation = 6,
     /// Sampling of (individual, simulation) pairs by `verify --replay`.
     Replay = 7,
+    /// Permutations of the Mantel test of `compare` (one stream per permutation).
+    Mantel = 8,
 }
 
 /// A random stream derived from a seed, a purpose and a list of indices.

@@ -341,3 +341,144 @@ fn write(
     file.commit()?;
     Ok(bytes)
 }
+
+/// A distances file read back: its metadata and its cells, row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DistFile {
+    /// The file, as given.
+    pub path: PathBuf,
+    /// Its metadata.
+    pub meta: DistMeta,
+    /// `meta.rows × meta.cols` distances, row-major.
+    pub values: Vec<f64>,
+}
+
+/// Reads a distances file written by [`run`]: the metadata under [`META_KEY`], the
+/// columns of [`distances_schema`] and every cell once in row-major order, each finite
+/// and ≥ 0. A file of another kind, a truncated file, a missing or extra cell, or a NaN
+/// is an error naming the file (and the cell).
+pub fn read_distances(path: &Path) -> Result<DistFile, DistanceError> {
+    use arrow_array::Array;
+    use parquet::arrow::arrow_reader::{ArrowReaderOptions, ParquetRecordBatchReaderBuilder};
+
+    use crate::characterise::io::{io_err, parquet_err};
+    let schema_err = |what: String| {
+        DistanceError::Chars(CharacteriseError::Schema {
+            path: path.to_path_buf(),
+            what,
+        })
+    };
+    let file = std::fs::File::open(path).map_err(io_err(path))?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new_with_options(
+        file,
+        ArrowReaderOptions::new().with_skip_arrow_metadata(true),
+    )
+    .map_err(|e| parquet_err(path, e))?;
+    let file_len = std::fs::metadata(path).map_err(io_err(path))?.len();
+    crate::trace::check_chunk_ranges(builder.metadata(), file_len)
+        .map_err(|e| parquet_err(path, e))?;
+    let raw = builder
+        .metadata()
+        .file_metadata()
+        .key_value_metadata()
+        .and_then(|kv| kv.iter().find(|k| k.key == META_KEY))
+        .and_then(|k| k.value.clone())
+        .ok_or_else(|| {
+            schema_err(format!(
+                "missing file metadata key `{META_KEY}` (not a distances file written by `swarmtrace distances`)"
+            ))
+        })?;
+    let meta: DistMeta = serde_json::from_str(&raw)
+        .map_err(|e| schema_err(format!("file metadata `{META_KEY}`: {e}")))?;
+    let (rows, cols) = (meta.rows as usize, meta.cols as usize);
+    if meta.row_individuals.len() != rows || meta.col_individuals.len() != cols {
+        return Err(schema_err(format!(
+            "file metadata `{META_KEY}`: {} row and {} column individuals for a {rows} × {cols} matrix",
+            meta.row_individuals.len(),
+            meta.col_individuals.len()
+        )));
+    }
+    if cols < rows || meta.col_individuals[..rows] != meta.row_individuals[..] {
+        return Err(schema_err(format!(
+            "file metadata `{META_KEY}`: the first {rows} column individuals are not the row individuals"
+        )));
+    }
+    crate::model::bounds::check_matrix("matrix rows", rows as u64, cols as u64).map_err(
+        |source| DistanceError::TooLarge {
+            chars: path.display().to_string(),
+            source,
+        },
+    )?;
+    let expected = distances_schema();
+    let found = builder.schema().clone();
+    for f in expected.fields() {
+        let g = found
+            .field_with_name(f.name())
+            .map_err(|_| schema_err(format!("missing column `{}`", f.name())))?;
+        if g.data_type() != f.data_type() {
+            return Err(schema_err(format!(
+                "column `{}` has type {}, expected {}",
+                f.name(),
+                g.data_type(),
+                f.data_type()
+            )));
+        }
+    }
+    let total = rows * cols;
+    let reader = builder.build().map_err(|e| parquet_err(path, e))?;
+    let mut values = Vec::with_capacity(total);
+    for rb in reader {
+        let rb = rb.map_err(|e| parquet_err(path, e))?;
+        let col = |name: &str| rb.column_by_name(name).expect("schema checked");
+        for name in ["row", "col", "distance"] {
+            if col(name).null_count() > 0 {
+                return Err(schema_err(format!("column `{name}` holds nulls")));
+            }
+        }
+        let r = col("row")
+            .as_any()
+            .downcast_ref::<UInt32Array>()
+            .expect("u32");
+        let c = col("col")
+            .as_any()
+            .downcast_ref::<UInt32Array>()
+            .expect("u32");
+        let d = col("distance")
+            .as_any()
+            .downcast_ref::<Float64Array>()
+            .expect("f64");
+        for i in 0..rb.num_rows() {
+            let at = values.len();
+            if at >= total {
+                return Err(schema_err(format!(
+                    "more than the {total} cells of a {rows} × {cols} matrix"
+                )));
+            }
+            let (row, cl, v) = (r.value(i) as usize, c.value(i) as usize, d.value(i));
+            if (row, cl) != (at / cols, at % cols) {
+                return Err(schema_err(format!(
+                    "cell {at} is (row {row}, col {cl}), expected (row {}, col {}): cells must be in row-major order, each once",
+                    at / cols,
+                    at % cols
+                )));
+            }
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(schema_err(format!(
+                    "the distance at row {row}, col {cl} is {v}; expected a finite value ≥ 0"
+                )));
+            }
+            values.push(v);
+        }
+    }
+    if values.len() != total {
+        return Err(schema_err(format!(
+            "{} cells, expected the {total} of a {rows} × {cols} matrix",
+            values.len()
+        )));
+    }
+    Ok(DistFile {
+        path: path.to_path_buf(),
+        meta,
+        values,
+    })
+}
