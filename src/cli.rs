@@ -6,6 +6,7 @@
 
 pub mod audit;
 pub mod characterise;
+pub mod compare;
 pub mod distance;
 pub mod evolve;
 pub mod genome;
@@ -133,6 +134,17 @@ pub enum Command {
     #[command(after_long_help = "Example:
   swarmtrace distances --chars /tmp/sc.parquet --out /tmp/sc-dist.parquet")]
     Distances(crate::cli::distance::DistancesArgs),
+    /// Compare distance matrices of the same individuals: Spearman, Mantel, kNN, novelty.
+    ///
+    /// For every pair of matrices written by `distances` over the same individuals: the
+    /// Spearman correlation of their cells (each row's own cell left out), a rank Mantel
+    /// test of it (p-value from seeded permutations of the individuals), the mean agreement
+    /// of each row's k nearest neighbours, and the Spearman correlation of the novelty
+    /// scores each matrix gives the rows (what evolution would see). A table on standard
+    /// output, --json, --csv FILE. Same seed, same output, whatever -j.
+    #[command(after_long_help = "Example:
+  swarmtrace compare /tmp/d-sc-k2.parquet /tmp/d-sc-k3.parquet /tmp/d-as-w10.parquet --csv /tmp/cmp.csv")]
+    Compare(crate::cli::compare::CompareArgs),
     /// Evolve one run of one treatment of a pipeline (NEAT with novelty search).
     #[command(after_long_help = "Example:
   swarmtrace evolve --pipeline pipelines/smoke.toml --task aggregation --treatment SC --run 0 --out /tmp/run")]
@@ -368,6 +380,7 @@ pub fn run(args: Args) -> Result<Outcome> {
         Command::Simulate(a) => clean(simulate_cmd(a)),
         Command::Characterise(a) => clean(crate::cli::characterise::cli(a)),
         Command::Distances(a) => clean(crate::cli::distance::cli(a)),
+        Command::Compare(a) => clean(crate::cli::compare::cli(a)),
         Command::Evolve(a) => clean(crate::cli::evolve::cli(a)),
         Command::Run(a) => clean(crate::cli::run::run_cli(a)),
         Command::Slurm(a) => clean(crate::cli::slurm::cli(a)),

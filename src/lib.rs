@@ -12,6 +12,7 @@ pub mod audit;
 pub mod bench;
 pub mod characterise;
 pub mod cli;
+pub mod compare;
 pub mod controller;
 pub mod distance;
 pub mod evolve;

@@ -17,6 +17,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "characterise",
             "distance",
             "evolve",
+            "compare",
             "audit",
             "experiment",
             "report",
