@@ -558,6 +558,7 @@ fn every_command_has_an_example_in_its_long_help() {
         &["simulate"],
         &["characterise"],
         &["distances"],
+        &["compare"],
         &["evolve"],
         &["run"],
         &["slurm"],
