@@ -216,6 +216,11 @@ struct Evaluation {
     characterise: Duration,
 }
 
+/// Simulations of one individual run together (one parallel unit): the paper's 10
+/// evaluations; the 50 post-evaluations of a champion are 5 units, so they use every
+/// thread. Results do not depend on it.
+const SIM_GROUP: usize = 10;
+
 /// Individuals evaluated per parallel chunk when traces are written (bounds memory).
 const TRACE_CHUNK: usize = 4;
 
@@ -254,14 +259,22 @@ fn evaluate(
         Duration,
     );
     let simulate_chunk = |start: usize, end: usize| {
-        // One unit per individual: its simulations run together (their robots share the
-        // network's evaluation, `simulate_networks`), each then characterised. Each
-        // worker reuses its trace batches when they are not kept (cleared, not freed).
-        let units: Vec<Result<Vec<Unit>, EvolveError>> = (start..end)
+        // One unit per individual and group of up to SIM_GROUP of its simulations: they
+        // run together (their robots share the network's evaluation,
+        // `simulate_networks`), each then characterised. Each worker reuses its trace
+        // batches when they are not kept (cleared, not freed).
+        let groups: Vec<(usize, usize, usize)> = (start..end)
+            .flat_map(|i| {
+                (0..sims)
+                    .step_by(SIM_GROUP)
+                    .map(move |a| (i, a, (a + SIM_GROUP).min(sims)))
+            })
+            .collect();
+        let units: Vec<Result<Vec<Unit>, EvolveError>> = groups
             .into_par_iter()
-            .map_init(Vec::new, |spare: &mut Vec<TraceBatch>, i| {
+            .map_init(Vec::new, |spare: &mut Vec<TraceBatch>, (i, a, z)| {
                 let t0 = Instant::now();
-                let mut batches: Vec<TraceBatch> = (0..sims)
+                let mut batches: Vec<TraceBatch> = (a..z)
                     .map(|_| match spare.pop() {
                         Some(mut b) => {
                             b.clear();
@@ -270,18 +283,18 @@ fn evaluate(
                         None => TraceBatch::with_capacity(task, steps as usize * task.robots()),
                     })
                     .collect();
-                let ids: Vec<(u32, u32)> = (0..sims).map(|k| (genomes[i].0.0, k as u32)).collect();
+                let ids: Vec<(u32, u32)> = (a..z).map(|k| (genomes[i].0.0, k as u32)).collect();
                 simulate_networks(
                     task,
                     setting,
                     &nets[i],
-                    conditions,
+                    &conditions[a..z],
                     steps,
                     &ids,
                     &mut batches,
                 );
-                let sim_time = t0.elapsed() / sims.max(1) as u32;
-                let mut done = Vec::with_capacity(sims);
+                let sim_time = t0.elapsed() / (z - a).max(1) as u32;
+                let mut done = Vec::with_capacity(z - a);
                 for b in batches {
                     let t1 = Instant::now();
                     let f = crate::sim::fitness::fitness(task, &b);
