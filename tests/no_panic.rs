@@ -118,6 +118,7 @@ fn base(cmd: &str) -> Vec<&'static str> {
             "OUT",
         ],
         "distances" => vec!["--chars", "c.parquet", "--out", "OUT"],
+        "compare" => vec!["d.parquet", "d.parquet", "--permutations", "9"],
         "evolve" => vec![
             "--pipeline",
             "tiny.toml",
@@ -232,6 +233,14 @@ fn setup(t: &Tmp) {
         "domain",
         "--out",
         "c.parquet",
+    ]);
+    run(&[
+        "-q",
+        "distances",
+        "--chars",
+        "c.parquet",
+        "--out",
+        "d.parquet",
     ]);
     std::fs::write(d.join("tiny.toml"), TINY_PIPELINE).unwrap();
     run(&["-q", "run", "tiny.toml", "--out", "exp"]);

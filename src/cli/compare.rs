@@ -20,8 +20,10 @@ pub struct CompareArgs {
     #[arg(long, default_value_t = crate::evolve::novelty::NoveltyParams::default().k,
           value_parser = clap::value_parser!(u32).range(1..))]
     pub k: u32,
-    /// Permutations of the Mantel test (0 skips it).
-    #[arg(long, default_value_t = 999)]
+    /// Permutations of the Mantel test (0 skips it; at most 100 000, which is already
+    /// minutes on a paper-sized matrix).
+    #[arg(long, default_value_t = 999,
+          value_parser = clap::value_parser!(u32).range(0..=100_000))]
     pub permutations: u32,
     /// Seed of the Mantel permutations.
     #[arg(long, default_value_t = 1)]
