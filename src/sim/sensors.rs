@@ -249,7 +249,9 @@ impl Sensors {
         // plus its radius of the ray's start.
         let wall_reach = RADIUS + WALL_RANGE;
         let robot_reach = 2.0 * RADIUS + ROBOT_RANGE;
+        // Scratch lists, reused for every robot of the step.
         let mut near: Vec<Point> = Vec::with_capacity(n);
+        let mut close: Vec<Point> = Vec::with_capacity(n);
         for i in 0..n {
             if !sc.alive[i] {
                 continue;
@@ -270,14 +272,14 @@ impl Sensors {
             // Obstacle rays reach 0.09 m beyond the surface: a disc is hit only within
             // 2·RADIUS + WALL_RANGE centre to centre.
             let obstacle_reach2 = (2.0 * RADIUS + WALL_RANGE).powi(2);
-            let close: Vec<Point> = if robots_are_obstacles {
-                near.iter()
-                    .copied()
-                    .filter(|&o| norm2(&(o - c)) < obstacle_reach2)
-                    .collect()
-            } else {
-                Vec::new()
-            };
+            close.clear();
+            if robots_are_obstacles {
+                close.extend(
+                    near.iter()
+                        .copied()
+                        .filter(|&o| norm2(&(o - c)) < obstacle_reach2),
+                );
+            }
             if by_wall || !close.is_empty() {
                 let m = obstacle.samples;
                 belt_sectors(obstacle, c, h, &mut wall, |s, u| {
