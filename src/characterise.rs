@@ -397,6 +397,29 @@ impl Measure {
     }
 }
 
+/// What a measure's per-simulation partials ([`sim_partials`]) depend on: measures of the
+/// same kind share them (the state-count filter applies only when merging).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum PartialKind {
+    /// State counts at K levels.
+    StateCount(u32),
+    /// Average states over W windows.
+    AverageState(u32),
+    /// The domain vector.
+    Domain,
+}
+
+impl Measure {
+    /// The kind of the measure's per-simulation partials.
+    pub fn partial_kind(&self) -> PartialKind {
+        match self {
+            Measure::StateCount(p) => PartialKind::StateCount(p.k),
+            Measure::AverageState(p) => PartialKind::AverageState(p.windows),
+            Measure::Domain => PartialKind::Domain,
+        }
+    }
+}
+
 /// A state-count characterisation: `(state hash, count)` sorted by state, counts > 0.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct StateCounts {

@@ -86,7 +86,15 @@ pub struct StreamStats {
 impl TraceInput {
     /// Opens and validates `path` for `measure`.
     pub fn open(path: &Path, measure: &Measure) -> Result<Self, CharacteriseError> {
-        measure.validate()?;
+        Self::open_many(path, std::slice::from_ref(measure))
+    }
+
+    /// Opens and validates `path` for every one of `measures` (at least one): the reader
+    /// projects the union of their columns, so one decoded row group feeds them all.
+    pub fn open_many(path: &Path, measures: &[Measure]) -> Result<Self, CharacteriseError> {
+        for m in measures {
+            m.validate()?;
+        }
         // An unreadable path is reported here, once, before the trace reader opens it.
         File::open(path).map_err(|error| CharacteriseError::Io {
             path: path.to_path_buf(),
@@ -99,19 +107,29 @@ impl TraceInput {
                 path: path.to_path_buf(),
                 what: e.to_string(),
             })?;
-        if let Measure::AverageState(p) = measure
-            && let Some(steps) = reader.metadata().get("steps").and_then(|s| s.as_u64())
-            && steps % p.windows as u64 != 0
-        {
-            return Err(CharacteriseError::Windows {
-                path: path.to_path_buf(),
-                key: TRACE_META_KEY,
-                steps,
-                windows: p.windows,
-            });
+        for measure in measures {
+            if let Measure::AverageState(p) = measure
+                && let Some(steps) = reader.metadata().get("steps").and_then(|s| s.as_u64())
+                && steps % p.windows as u64 != 0
+            {
+                return Err(CharacteriseError::Windows {
+                    path: path.to_path_buf(),
+                    key: TRACE_META_KEY,
+                    steps,
+                    windows: p.windows,
+                });
+            }
         }
         let blake3 = file_blake3(path)?;
-        let trace = ProjectedTrace::open(path, task, &measure_columns(task, measure))?;
+        let mut columns: Vec<&'static str> = Vec::new();
+        for m in measures {
+            for c in measure_columns(task, m) {
+                if !columns.contains(&c) {
+                    columns.push(c);
+                }
+            }
+        }
+        let trace = ProjectedTrace::open(path, task, &columns)?;
         if trace.num_row_groups() == 0 {
             return Err(CharacteriseError::Schema {
                 path: path.to_path_buf(),
@@ -135,7 +153,40 @@ impl TraceInput {
         measure: &Measure,
         mut sink: impl FnMut(u32, Characterisation) -> Result<(), CharacteriseError>,
     ) -> Result<StreamStats, CharacteriseError> {
+        self.for_each_many(std::slice::from_ref(measure), |_, ind, c| sink(ind, c))
+    }
+
+    /// Characterises every individual by every one of `measures` (all validated by
+    /// [`TraceInput::open_many`]), reading and decoding each row group once: the decoded
+    /// batch feeds one per-simulation pass per distinct [`crate::characterise::PartialKind`]
+    /// (state counts with the same K share theirs whatever the filter), in parallel, and
+    /// each measure merges its own. `sink(m, individual, c)` is called in file order of
+    /// individuals and, for each individual, in the order of `measures`; the results do not
+    /// depend on the thread count and equal [`TraceInput::for_each`]'s for each measure.
+    pub fn for_each_many(
+        &self,
+        measures: &[Measure],
+        mut sink: impl FnMut(usize, u32, Characterisation) -> Result<(), CharacteriseError>,
+    ) -> Result<StreamStats, CharacteriseError> {
         let (path, task, trace) = (&self.path, self.canon.task(), &self.trace);
+        let mut stats = StreamStats::default();
+        if measures.is_empty() {
+            return Ok(stats);
+        }
+        // One representative measure per distinct partial kind.
+        let mut kinds: Vec<Measure> = Vec::new();
+        let kind_of: Vec<usize> = measures
+            .iter()
+            .map(|m| {
+                kinds
+                    .iter()
+                    .position(|r| r.partial_kind() == m.partial_kind())
+                    .unwrap_or_else(|| {
+                        kinds.push(*m);
+                        kinds.len() - 1
+                    })
+            })
+            .collect();
         let groups = trace.num_row_groups();
         let window = rayon::current_num_threads().clamp(1, groups);
         let mut batches: Vec<TraceBatch> = (0..window)
@@ -144,28 +195,47 @@ impl TraceInput {
                 TraceBatch::with_capacity(task, rows.min(super::io::ROWS_HINT))
             })
             .collect();
-        let mut current: Vec<SimPartial> = Vec::new();
+        let partials = |batch: &TraceBatch, g: usize, m: &Measure| {
+            sim_partials(batch, &self.canon, m).map_err(|error| CharacteriseError::Rows {
+                path: path.clone(),
+                row_group: g,
+                error,
+            })
+        };
+        let merge = |current: &[Vec<SimPartial>]| -> Vec<Characterisation> {
+            if measures.len() == 1 {
+                vec![merge_partials(&current[0], task, &measures[0])]
+            } else {
+                measures
+                    .par_iter()
+                    .zip(&kind_of)
+                    .map(|(m, &k)| merge_partials(&current[k], task, m))
+                    .collect()
+            }
+        };
+        let mut current: Vec<Vec<SimPartial>> = vec![Vec::new(); kinds.len()];
         let mut last: Option<(u32, u32)> = None;
-        let mut stats = StreamStats::default();
         for first in (0..groups).step_by(window) {
             let count = window.min(groups - first);
-            let results: Vec<Result<Vec<SimPartial>, CharacteriseError>> = batches[..count]
+            type Parts = Vec<Vec<SimPartial>>;
+            let results: Vec<Result<Parts, CharacteriseError>> = batches[..count]
                 .par_iter_mut()
                 .enumerate()
                 .map(|(k, batch)| {
                     let g = first + k;
                     trace.read_row_group(g, batch)?;
-                    sim_partials(batch, &self.canon, measure).map_err(|error| {
-                        CharacteriseError::Rows {
-                            path: path.clone(),
-                            row_group: g,
-                            error,
-                        }
-                    })
+                    let batch = &*batch;
+                    if kinds.len() == 1 {
+                        Ok(vec![partials(batch, g, &kinds[0])?])
+                    } else {
+                        kinds.par_iter().map(|m| partials(batch, g, m)).collect()
+                    }
                 })
                 .collect();
             for (g, r) in (first..).zip(results) {
-                for p in r? {
+                let mut per_kind: Vec<std::vec::IntoIter<SimPartial>> =
+                    r?.into_iter().map(Vec::into_iter).collect();
+                while let Some(p) = per_kind[0].next() {
                     let key = (p.individual(), p.sim());
                     if let Some(l) = last {
                         if key <= l {
@@ -180,20 +250,27 @@ impl TraceInput {
                             });
                         }
                         if key.0 != l.0 {
-                            sink(l.0, merge_partials(&current, task, measure))?;
+                            for (m, c) in merge(&current).into_iter().enumerate() {
+                                sink(m, l.0, c)?;
+                            }
                             stats.individuals += 1;
-                            current.clear();
+                            current.iter_mut().for_each(Vec::clear);
                         }
                     }
                     last = Some(key);
                     stats.sims += 1;
-                    current.push(p);
+                    current[0].push(p);
+                    for (k, it) in per_kind.iter_mut().enumerate().skip(1) {
+                        current[k].push(it.next().expect("every kind has every simulation"));
+                    }
                 }
                 stats.trace_rows += trace.row_group_rows(g);
             }
         }
         if let Some(l) = last {
-            sink(l.0, merge_partials(&current, task, measure))?;
+            for (m, c) in merge(&current).into_iter().enumerate() {
+                sink(m, l.0, c)?;
+            }
             stats.individuals += 1;
         }
         Ok(stats)
@@ -203,39 +280,59 @@ impl TraceInput {
 /// Runs a validated `characterise` command. The output appears only when complete; an
 /// output that is the trace (or a link to it) is refused before anything is read.
 pub fn run(cfg: &CharacteriseConfig) -> Result<CharacteriseReport, CharacteriseError> {
-    crate::store::check_output_file(&cfg.out, &[&cfg.traces])?;
-    let input = TraceInput::open(&cfg.traces, &cfg.measure)?;
+    let mut r = run_many(&cfg.traces, &[(cfg.measure, cfg.out.clone())])?;
+    Ok(r.remove(0))
+}
+
+/// Characterises `traces` by every `(measure, output file)` of `outputs`, reading and
+/// decoding the trace once ([`TraceInput::for_each_many`]). Each output's bytes equal
+/// those of a [`run`] with its measure alone; each appears only when complete.
+pub fn run_many(
+    traces: &Path,
+    outputs: &[(Measure, PathBuf)],
+) -> Result<Vec<CharacteriseReport>, CharacteriseError> {
+    for (_, out) in outputs {
+        crate::store::check_output_file(out, &[traces])?;
+    }
+    let measures: Vec<Measure> = outputs.iter().map(|(m, _)| *m).collect();
+    let input = TraceInput::open_many(traces, &measures)?;
     let task = input.canon.task();
-    let length = cfg.measure.vector_len(task);
-    let mut writer = CharWriter::create(&cfg.out, &cfg.measure, length)?;
-    let stats = input.for_each(&cfg.measure, |ind, c| writer.push(ind, &c))?;
-    let meta = CharMeta {
-        measure: cfg.measure,
-        distance: cfg.measure.distance(),
-        task,
-        elements: cfg
-            .measure
-            .element_names(task)
-            .iter()
-            .map(|s| s.to_string())
-            .collect(),
-        length,
-        individuals: Vec::new(),
-        software: created_by(),
-        source: SourceInfo {
-            file: file_name(&cfg.traces),
-            blake3: input.blake3.clone(),
-            metadata: trace_summary(input.reader.metadata()),
-        },
-    };
-    let (rows, bytes) = writer.finish(meta)?;
-    Ok(CharacteriseReport {
-        individuals: stats.individuals,
-        sims: stats.sims,
-        trace_rows: stats.trace_rows,
-        rows,
-        bytes,
-    })
+    let mut writers = outputs
+        .iter()
+        .map(|(m, out)| CharWriter::create(out, m, m.vector_len(task)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let stats = input.for_each_many(&measures, |m, ind, c| writers[m].push(ind, &c))?;
+    let mut reports = Vec::with_capacity(outputs.len());
+    for (writer, measure) in writers.into_iter().zip(&measures) {
+        let length = measure.vector_len(task);
+        let meta = CharMeta {
+            measure: *measure,
+            distance: measure.distance(),
+            task,
+            elements: measure
+                .element_names(task)
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            length,
+            individuals: Vec::new(),
+            software: created_by(),
+            source: SourceInfo {
+                file: file_name(traces),
+                blake3: input.blake3.clone(),
+                metadata: trace_summary(input.reader.metadata()),
+            },
+        };
+        let (rows, bytes) = writer.finish(meta)?;
+        reports.push(CharacteriseReport {
+            individuals: stats.individuals,
+            sims: stats.sims,
+            trace_rows: stats.trace_rows,
+            rows,
+            bytes,
+        });
+    }
+    Ok(reports)
 }
 
 /// The file name of a path, without directories.
