@@ -17,6 +17,7 @@
 pub mod pipeline;
 pub mod recharacterise;
 pub mod slurm;
+pub mod sweep;
 
 use std::path::{Path, PathBuf};
 

@@ -1,52 +1,126 @@
 //! `swarmtrace recharacterise`: new characterisations and distances over a run's kept
-//! traces ([`crate::experiment::recharacterise`]).
+//! traces ([`crate::experiment::recharacterise`]), of one measure or of a sweep of
+//! settings ([`crate::experiment::sweep`]).
 
 use crate::cli::characterise::{CharacteriseArgs, FilterStageName, MeasureName};
 use crate::cli::{note, say};
 use crate::experiment::recharacterise::*;
-use anyhow::Result;
-use std::path::PathBuf;
+use crate::experiment::sweep::{MeasureSweep, parse_spec, settings};
+use anyhow::{Context, Result};
+use std::path::{Path, PathBuf};
+
+const SWEEP_HELP: &str = "A sweep: a measure (state-count, average-state, domain) followed \
+by key=v1,v2,… lists; every combination of the lists is one setting. Repeat --sweep for \
+several measures (one measure per --sweep). Keys: state-count k, filter, filter-stage \
+(merged, per-sim); average-state windows; domain none. A key not given takes its default \
+(k=3, filter=0.01, filter-stage=merged, windows=10). Each setting's characterisations and \
+distances go to OUT/sweep/NAME/gen-NNNN/{characterisations,distances}.parquet, NAME as in \
+state-count-k3-filter0.01 (-per-sim appended for that filter stage), \
+average-state-windows10, domain; OUT/sweep.json lists them. Each trace is read once for \
+all settings; what is current is skipped.
+
+Example: --sweep 'state-count k=2,3,4 filter=0.005,0.01,0.02' --sweep 'average-state \
+windows=1,5,10,25,50'";
 
 /// Arguments of `swarmtrace recharacterise`.
 #[derive(Debug, clap::Args)]
 pub struct RecharacteriseArgs {
     /// A run directory (as written by `evolve` or `run`) with kept traces.
     pub run_dir: PathBuf,
-    /// The measure.
-    #[arg(long, value_enum)]
-    pub measure: MeasureName,
+    /// The measure (one setting into OUT/gen-NNNN/). Without --measure, --sweep or
+    /// --pipeline, the `[sweep]` table of the run's experiment pipeline
+    /// (RUN/../../../pipeline.toml) is swept.
+    #[arg(long, value_enum, conflicts_with_all = ["sweep", "pipeline"])]
+    pub measure: Option<MeasureName>,
     /// State count: discretisation levels K, 2..=255 [default: 3].
-    #[arg(long)]
+    #[arg(long, requires = "measure")]
     pub k: Option<u32>,
     /// State count: filter threshold T in [0, 1) [default: 0.01].
-    #[arg(long)]
+    #[arg(long, requires = "measure")]
     pub filter: Option<f64>,
     /// State count: where the filter applies [default: merged].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, requires = "measure")]
     pub filter_stage: Option<FilterStageName>,
     /// Average state: number of time windows W, dividing the steps [default: 10].
-    #[arg(long)]
+    #[arg(long, requires = "measure")]
     pub windows: Option<u32>,
-    /// Output directory (one gen-NNNN/ per generation with kept traces).
+    /// A sweep of settings of one measure (repeatable), e.g. 'state-count k=2,3 filter=0.01,0.02'.
+    #[arg(long, value_name = "SPEC", long_help = SWEEP_HELP, conflicts_with = "pipeline")]
+    pub sweep: Vec<String>,
+    /// Sweep the `[sweep]` table of this pipeline file (same meaning as --sweep).
+    #[arg(long, value_name = "FILE")]
+    pub pipeline: Option<PathBuf>,
+    /// Output directory (one gen-NNNN/ per generation with kept traces; a sweep's under
+    /// sweep/NAME/).
     #[arg(long)]
     pub out: PathBuf,
 }
 
+/// The sweeps of a pipeline file's `[sweep]` table.
+fn pipeline_sweeps(path: &Path) -> Result<Vec<MeasureSweep>> {
+    let p = crate::experiment::pipeline::Pipeline::read(path)?;
+    let t = p
+        .sweep
+        .with_context(|| format!("pipeline file {}: no [sweep] table", path.display()))?;
+    Ok(t.sweeps()
+        .with_context(|| format!("pipeline file {}", path.display()))?)
+}
+
 /// `swarmtrace recharacterise`.
 pub fn cli(a: RecharacteriseArgs) -> Result<()> {
-    let cfg = CharacteriseArgs {
-        traces: a.run_dir.join("unused"),
-        measure: a.measure,
-        k: a.k,
-        filter: a.filter,
-        filter_stage: a.filter_stage,
-        windows: a.windows,
-        out: std::env::temp_dir().join("swarmtrace-recharacterise.parquet"),
-    }
-    .config()?;
-    let recs = recharacterise(&a.run_dir, &cfg.measure, &a.out)?;
-    for r in &recs {
-        say!("{:<12} {:<8} {}", r.stage, r.action, r.output);
+    let recs = if let Some(measure) = a.measure {
+        let cfg = CharacteriseArgs {
+            traces: a.run_dir.join("unused"),
+            measure,
+            k: a.k,
+            filter: a.filter,
+            filter_stage: a.filter_stage,
+            windows: a.windows,
+            out: std::env::temp_dir().join("swarmtrace-recharacterise.parquet"),
+        }
+        .config()?;
+        recharacterise(&a.run_dir, &cfg.measure, &a.out)?
+    } else {
+        let sweeps: Vec<MeasureSweep> = if !a.sweep.is_empty() {
+            a.sweep
+                .iter()
+                .map(|s| parse_spec(s))
+                .collect::<Result<_, _>>()?
+        } else if let Some(p) = &a.pipeline {
+            pipeline_sweeps(p)?
+        } else {
+            let p = a
+                .run_dir
+                .ancestors()
+                .nth(3)
+                .map(|d| d.join("pipeline.toml"))
+                .filter(|p| p.exists())
+                .with_context(|| {
+                    format!(
+                        "{}: give --measure, --sweep or --pipeline (the run has no experiment \
+                         pipeline.toml three levels up)",
+                        a.run_dir.display()
+                    )
+                })?;
+            pipeline_sweeps(&p)?
+        };
+        let settings = settings(&sweeps);
+        let (recs, idx) = sweep(&a.run_dir, &settings, &a.out)?;
+        for r in &recs {
+            say!("{:<12} {:<8} {}", r.stage, r.action, r.output);
+        }
+        note!(
+            "{}: sweep of {} setting(s) over {} kept generation(s); index sweep.json",
+            a.out.display(),
+            idx.settings.len(),
+            idx.settings[0].generations.len()
+        );
+        recs
+    };
+    if a.measure.is_some() {
+        for r in &recs {
+            say!("{:<12} {:<8} {}", r.stage, r.action, r.output);
+        }
     }
     let ran = recs.iter().filter(|r| r.action == "ran").count();
     note!(

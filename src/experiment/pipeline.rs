@@ -25,6 +25,10 @@
 //! measure = "state-count"    # state-count | average-state | domain | fitness
 //! k = 3
 //! filter = 0.01
+//!
+//! [sweep]                    # optional: what `recharacterise` sweeps (experiment::sweep)
+//! state-count = { k = [2, 3, 4], filter = [0.005, 0.01] }
+//! average-state = { windows = [1, 10] }
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -150,6 +154,10 @@ pub struct PipelineFile {
     pub placement: crate::model::setting::PlacementSetting,
     /// Treatments, by name, in file order.
     pub treatments: IndexMap<String, TreatmentSpec>,
+    /// `[sweep]`: the settings `recharacterise` sweeps over the kept traces
+    /// ([`crate::experiment::sweep`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<crate::experiment::sweep::SweepTable>,
 }
 
 fn keep_none() -> KeepTraces {
@@ -181,6 +189,11 @@ pub struct Pipeline {
     pub setting: crate::model::setting::Setting,
     /// Treatments in file order.
     pub treatments: Vec<Treatment>,
+    /// `[sweep]`, checked: used by `recharacterise` only, so it is not part of the
+    /// pipeline's serialised form nor of its hash (adding a sweep to an experiment's
+    /// pipeline does not make its runs stale).
+    #[serde(skip)]
+    pub sweep: Option<crate::experiment::sweep::SweepTable>,
 }
 
 impl Pipeline {
@@ -475,6 +488,9 @@ impl PipelineFile {
         };
         setting.validate().map_err(|e| bad(&e.key, e.what))?;
         self.check_bounds(&tasks, treatments.len(), path)?;
+        if let Some(t) = &self.sweep {
+            t.sweeps().map_err(|e| bad(&e.key, e.what))?;
+        }
         Ok(Pipeline {
             name: self.name,
             seed: self.seed,
@@ -486,6 +502,7 @@ impl PipelineFile {
             novelty: self.novelty,
             setting,
             treatments,
+            sweep: self.sweep,
         })
     }
 }

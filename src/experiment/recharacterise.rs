@@ -83,26 +83,33 @@ fn hash_bytes(path: &Path) -> Result<String> {
 }
 
 /// Whether every entry of `dir` is one `recharacterise` writes (`cache.json`,
-/// `stage-log.jsonl`, a `gen-NNNN/` directory) or a leftover of the store.
+/// `stage-log.jsonl`, a `gen-NNNN/` directory, `sweep.json`, `sweep/`) or a leftover of
+/// the store.
 fn is_recharacterise_dir(dir: &Path) -> bool {
     crate::store::output::entries(dir).is_ok_and(|names| {
         names.iter().all(|n| {
             let n = n.to_string_lossy();
             n == "cache.json"
                 || n == "stage-log.jsonl"
+                || n == "sweep.json"
+                || (n == "sweep" && dir.join("sweep").is_dir())
                 || (n.starts_with("gen-") && dir.join(&*n).is_dir())
         })
     })
 }
 
-/// Runs the recomputation; returns the stage records of this invocation. The output
-/// directory must not be the run directory nor lie inside it, and if it holds anything it
-/// must be an earlier output of this command.
-pub fn recharacterise(
-    run_dir: &Path,
-    cfg_measure: &crate::characterise::Measure,
-    out: &Path,
-) -> Result<Vec<StageRecord>> {
+const OUT_WHAT: &str = "a recharacterise output directory (only cache.json, stage-log.jsonl, \
+                        gen-NNNN/, sweep.json and sweep/)";
+
+/// Checks the run and the output directory (created); returns the run's generation
+/// directories with kept traces, sorted, and the stage cache.
+fn prepare(run_dir: &Path, out: &Path) -> Result<(Vec<PathBuf>, Cache)> {
+    let gens = kept_generations(run_dir)?;
+    Ok((gens, open_output(run_dir, out)?))
+}
+
+/// The run's generation directories with kept traces, sorted.
+fn kept_generations(run_dir: &Path) -> Result<Vec<PathBuf>> {
     if !run_dir.join("run.json").exists() {
         return Err(RecharacteriseError::Run {
             dir: run_dir.to_path_buf(),
@@ -128,25 +135,32 @@ pub fn recharacterise(
                 .into(),
         });
     }
-    crate::store::check_output_dir(
-        out,
-        &[run_dir],
-        None,
-        "a recharacterise output directory (only cache.json, stage-log.jsonl and gen-NNNN/)",
-        is_recharacterise_dir,
-    )?;
+    Ok(gens)
+}
+
+/// Checks the output directory, creates it and reads its stage cache.
+fn open_output(run_dir: &Path, out: &Path) -> Result<Cache> {
+    crate::store::check_output_dir(out, &[run_dir], None, OUT_WHAT, is_recharacterise_dir)?;
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     let cache_path = out.join("cache.json");
-    let mut cache: Cache = match std::fs::read_to_string(&cache_path) {
+    Ok(match std::fs::read_to_string(&cache_path) {
         Ok(t) => serde_json::from_str(&t).map_err(|source| RecharacteriseError::Cache {
             path: cache_path.clone(),
             source,
         })?,
         Err(_) => Cache::default(),
-    };
-    let params =
-        serde_json::json!({"measure": cfg_measure.name(), "params": cfg_measure.params_json()})
-            .to_string();
+    })
+}
+
+/// Runs the recomputation; returns the stage records of this invocation. The output
+/// directory must not be the run directory nor lie inside it, and if it holds anything it
+/// must be an earlier output of this command.
+pub fn recharacterise(
+    run_dir: &Path,
+    cfg_measure: &crate::characterise::Measure,
+    out: &Path,
+) -> Result<Vec<StageRecord>> {
+    let (gens, mut cache) = prepare(run_dir, out)?;
     let mut records = Vec::new();
     for g in gens {
         let name = g
@@ -159,16 +173,8 @@ pub fn recharacterise(
         let trace = g.join("traces.parquet");
         let chars_rel = format!("{name}/characterisations.parquet");
         let dist_rel = format!("{name}/distances.parquet");
-        let key = |input_hash: &str, stage: &str| {
-            blake3::hash(format!("{stage}\n{input_hash}\n{params}\n{}", created_by()).as_bytes())
-                .to_hex()
-                .to_string()
-        };
-        let current = |cache: &Cache, rel: &str, k: &str| -> bool {
-            cache.outputs.get(rel).is_some_and(|(ck, h)| {
-                ck == k && hash_bytes(&out.join(rel)).is_ok_and(|now| &now == h)
-            })
-        };
+        let key = |input_hash: &str, stage: &str| stage_key(stage, input_hash, cfg_measure);
+        let current = |cache: &Cache, rel: &str, k: &str| is_current(out, cache, rel, k);
         let ck = key(&hash_bytes(&trace)?, "characterise");
         let action = if current(&cache, &chars_rel, &ck) {
             "skipped"
@@ -208,20 +214,211 @@ pub fn recharacterise(
             key: dk,
         });
     }
-    let text = serde_json::to_string_pretty(&cache).expect("the cache serialises") + "\n";
+    finish(out, &cache, &records)?;
+    Ok(records)
+}
+
+/// Writes the cache (atomically) and appends the records to the stage log.
+fn finish(out: &Path, cache: &Cache, records: &[StageRecord]) -> Result<()> {
+    let cache_path = out.join("cache.json");
+    let text = serde_json::to_string_pretty(cache).expect("the cache serialises") + "\n";
     crate::store::write_atomic(&cache_path, text.as_bytes()).map_err(io_err(&cache_path))?;
-    {
-        use std::io::Write;
-        let log = out.join("stage-log.jsonl");
-        let mut f = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&log)
-            .map_err(io_err(&log))?;
-        for r in &records {
-            let line = serde_json::to_string(r).expect("a stage record serialises");
-            writeln!(f, "{line}").map_err(io_err(&log))?;
+    use std::io::Write;
+    let log = out.join("stage-log.jsonl");
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log)
+        .map_err(io_err(&log))?;
+    for r in records {
+        let line = serde_json::to_string(r).expect("a stage record serialises");
+        writeln!(f, "{line}").map_err(io_err(&log))?;
+    }
+    Ok(())
+}
+
+/// The cache key of a stage's output: blake3 of (stage, input hash, measure and
+/// parameters, software version).
+fn stage_key(stage: &str, input_hash: &str, measure: &crate::characterise::Measure) -> String {
+    let params =
+        serde_json::json!({"measure": measure.name(), "params": measure.params_json()}).to_string();
+    blake3::hash(format!("{stage}\n{input_hash}\n{params}\n{}", created_by()).as_bytes())
+        .to_hex()
+        .to_string()
+}
+
+/// Whether the cache holds `rel` with key `key` and its bytes are unchanged.
+fn is_current(out: &Path, cache: &Cache, rel: &str, key: &str) -> bool {
+    cache
+        .outputs
+        .get(rel)
+        .is_some_and(|(ck, h)| ck == key && hash_bytes(&out.join(rel)).is_ok_and(|now| &now == h))
+}
+
+/// The index of a sweep (`OUT/sweep.json`): its settings and their files.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepIndex {
+    /// The settings, sorted by name.
+    pub settings: Vec<SweepSetting>,
+}
+
+/// One setting of a sweep (fields in sorted order, so the JSON's keys are sorted).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepSetting {
+    /// The distance paired with the measure.
+    pub distance: String,
+    /// Per kept generation: its characterisations and distances, relative to `OUT`.
+    pub generations: Vec<SweepFiles>,
+    /// The measure's name.
+    pub measure: String,
+    /// The setting's name (its directory `sweep/NAME/`).
+    pub name: String,
+    /// The measure's parameters.
+    pub params: serde_json::Value,
+}
+
+/// The files of one setting and generation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepFiles {
+    /// `sweep/NAME/gen-NNNN/characterisations.parquet`.
+    pub characterisations: String,
+    /// `sweep/NAME/gen-NNNN/distances.parquet`.
+    pub distances: String,
+    /// `gen-NNNN`.
+    pub generation: String,
+}
+
+/// Runs a sweep: every setting (named, as [`crate::experiment::sweep::settings`] gives
+/// them) over every kept trace of the run, into `OUT/sweep/NAME/gen-NNNN/`, through the
+/// stage cache. Each trace is read and decoded once for all the settings it has stale
+/// outputs of ([`crate::characterise::batch::run_many`]); the distance matrices of the
+/// settings are computed in parallel. Every file's bytes equal those of a
+/// [`recharacterise`] with that setting alone. Writes `OUT/sweep.json` (atomically) and
+/// returns the stage records with the index.
+pub fn sweep(
+    run_dir: &Path,
+    settings: &[(String, crate::characterise::Measure)],
+    out: &Path,
+) -> Result<(Vec<StageRecord>, SweepIndex)> {
+    use rayon::prelude::*;
+    if settings.is_empty() {
+        return Err(RecharacteriseError::Run {
+            dir: run_dir.to_path_buf(),
+            what: "the sweep has no settings".into(),
+        });
+    }
+    // Every average-state setting's windows must divide every trace's steps: checked
+    // before anything is written.
+    let gens = kept_generations(run_dir)?;
+    for t in gens.iter().map(|g| g.join("traces.parquet")) {
+        let reader = crate::trace::TraceReader::open(&t)
+            .map_err(crate::characterise::io::CharacteriseError::from)?;
+        if let Some(steps) = reader.metadata().get("steps").and_then(|s| s.as_u64()) {
+            for (name, m) in settings {
+                if let crate::characterise::Measure::AverageState(p) = m
+                    && steps % p.windows as u64 != 0
+                {
+                    return Err(RecharacteriseError::Run {
+                        dir: run_dir.to_path_buf(),
+                        what: format!(
+                            "sweep setting {name}: windows = {} does not divide the {steps} \
+                             steps of {}",
+                            p.windows,
+                            t.display()
+                        ),
+                    });
+                }
+            }
         }
     }
-    Ok(records)
+    let mut cache = open_output(run_dir, out)?;
+    let mut records = Vec::new();
+    let mut index: Vec<SweepSetting> = settings
+        .iter()
+        .map(|(name, m)| SweepSetting {
+            distance: m.distance().name().into(),
+            generations: Vec::new(),
+            measure: m.name().into(),
+            name: name.clone(),
+            params: m.params_json(),
+        })
+        .collect();
+    for g in gens {
+        let gen_name = g
+            .file_name()
+            .expect("dir name")
+            .to_string_lossy()
+            .into_owned();
+        let trace = g.join("traces.parquet");
+        let trace_hash = hash_bytes(&trace)?;
+        let rel = |name: &str, file: &str| format!("sweep/{name}/{gen_name}/{file}");
+        // Characterisations: the stale settings, from one read of the trace.
+        let mut stale: Vec<(crate::characterise::Measure, PathBuf)> = Vec::new();
+        let mut char_records = Vec::new();
+        for (name, m) in settings {
+            let r = rel(name, "characterisations.parquet");
+            let key = stage_key("characterise", &trace_hash, m);
+            let current = is_current(out, &cache, &r, &key);
+            if !current {
+                let p = out.join(&r);
+                let dir = p.parent().expect("a parent");
+                std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+                stale.push((*m, p));
+            }
+            char_records.push(StageRecord {
+                stage: "characterise".into(),
+                output: r,
+                action: if current { "skipped" } else { "ran" }.into(),
+                key,
+            });
+        }
+        if !stale.is_empty() {
+            crate::characterise::batch::run_many(&trace, &stale)?;
+        }
+        // Distances: every setting whose characterisations changed, in parallel.
+        let mut dist_jobs = Vec::new();
+        let mut dist_records = Vec::new();
+        for ((name, m), cr) in settings.iter().zip(&char_records) {
+            if cr.action == "ran" {
+                let h = hash_bytes(&out.join(&cr.output))?;
+                cache.outputs.insert(cr.output.clone(), (cr.key.clone(), h));
+            }
+            let chars_hash = cache.outputs[&cr.output].1.clone();
+            let r = rel(name, "distances.parquet");
+            let key = stage_key("distances", &chars_hash, m);
+            let current = is_current(out, &cache, &r, &key);
+            if !current {
+                dist_jobs.push((out.join(&cr.output), out.join(&r)));
+            }
+            dist_records.push(StageRecord {
+                stage: "distances".into(),
+                output: r,
+                action: if current { "skipped" } else { "ran" }.into(),
+                key,
+            });
+        }
+        dist_jobs
+            .par_iter()
+            .map(|(chars, dist)| crate::distance::batch::run(chars, None, dist).map(|_| ()))
+            .collect::<Result<Vec<()>, _>>()?;
+        for ((cr, dr), entry) in char_records.into_iter().zip(dist_records).zip(&mut index) {
+            if dr.action == "ran" {
+                let h = hash_bytes(&out.join(&dr.output))?;
+                cache.outputs.insert(dr.output.clone(), (dr.key.clone(), h));
+            }
+            entry.generations.push(SweepFiles {
+                characterisations: cr.output.clone(),
+                distances: dr.output.clone(),
+                generation: gen_name.clone(),
+            });
+            records.push(cr);
+            records.push(dr);
+        }
+    }
+    let idx = SweepIndex { settings: index };
+    let path = out.join("sweep.json");
+    let text = serde_json::to_string_pretty(&idx).expect("the index serialises") + "\n";
+    crate::store::write_atomic(&path, text.as_bytes()).map_err(io_err(&path))?;
+    finish(out, &cache, &records)?;
+    Ok((records, idx))
 }

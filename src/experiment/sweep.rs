@@ -1,0 +1,428 @@
+//! Parameter sweeps of the characterisation measures: a measure with lists of values per
+//! parameter, expanded to the Cartesian product of settings, each with a deterministic
+//! name (its output directory under `OUT/sweep/`).
+//!
+//! Two spellings mean the same sweep: a command-line spec, one measure per spec,
+//!
+//! ```text
+//! state-count k=2,3,4 filter=0.005,0.01 filter-stage=merged,per-sim
+//! average-state windows=1,5,10
+//! domain
+//! ```
+//!
+//! and a `[sweep]` table of a pipeline file:
+//!
+//! ```toml
+//! [sweep]
+//! state-count = { k = [2, 3, 4], filter = [0.005, 0.01] }
+//! average-state = { windows = [1, 5, 10] }
+//! domain = {}
+//! ```
+//!
+//! A parameter not listed takes its default (K = 3, T = 0.01, filter stage merged,
+//! W = 10). Setting names: `state-count-k3-filter0.01` (with `-per-sim` appended when
+//! the filter applies per simulation), `average-state-windows10`, `domain`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::characterise::{AverageStateParams, FilterStage, Measure, StateCountParams};
+
+/// A malformed sweep; names the spec (or `sweep` table) and the key at fault.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{source_name}: key `{key}`: {what}")]
+pub struct SweepError {
+    /// The spec as given (quoted) or the pipeline table (`[sweep]`).
+    pub source_name: String,
+    /// The key at fault (`k`, `filter`, `sweep.state-count.k`, or the measure's name).
+    pub key: String,
+    /// What is wrong.
+    pub what: String,
+}
+
+/// The measures a sweep may name.
+pub const MEASURES: &[&str] = &["state-count", "average-state", "domain"];
+
+/// One measure's lists of values (every list non-empty; defaults filled in).
+#[derive(Clone, Debug, PartialEq)]
+pub enum MeasureSweep {
+    /// State count: K × T × filter stage.
+    StateCount {
+        /// Levels K.
+        k: Vec<u32>,
+        /// Thresholds T.
+        filter: Vec<f64>,
+        /// Filter stages.
+        filter_stage: Vec<FilterStage>,
+    },
+    /// Average state: windows W.
+    AverageState {
+        /// Windows W.
+        windows: Vec<u32>,
+    },
+    /// The domain measure (no parameters).
+    Domain,
+}
+
+impl MeasureSweep {
+    /// The settings, in the order of the lists (the last key varies fastest).
+    pub fn settings(&self) -> Vec<Measure> {
+        match self {
+            MeasureSweep::StateCount {
+                k,
+                filter,
+                filter_stage,
+            } => {
+                let mut v = Vec::new();
+                for &k in k {
+                    for &filter in filter {
+                        for &filter_stage in filter_stage {
+                            v.push(Measure::StateCount(StateCountParams {
+                                k,
+                                filter,
+                                filter_stage,
+                            }));
+                        }
+                    }
+                }
+                v
+            }
+            MeasureSweep::AverageState { windows } => windows
+                .iter()
+                .map(|&windows| Measure::AverageState(AverageStateParams { windows }))
+                .collect(),
+            MeasureSweep::Domain => vec![Measure::Domain],
+        }
+    }
+}
+
+/// The deterministic name of a setting (its directory under `OUT/sweep/`).
+pub fn setting_name(m: &Measure) -> String {
+    match m {
+        Measure::StateCount(p) => {
+            let stage = match p.filter_stage {
+                FilterStage::Merged => "",
+                FilterStage::PerSim => "-per-sim",
+            };
+            format!("state-count-k{}-filter{}{stage}", p.k, p.filter)
+        }
+        Measure::AverageState(p) => format!("average-state-windows{}", p.windows),
+        Measure::Domain => "domain".to_string(),
+    }
+}
+
+/// Every setting of `sweeps`, each once, sorted by name.
+pub fn settings(sweeps: &[MeasureSweep]) -> Vec<(String, Measure)> {
+    let mut all: std::collections::BTreeMap<String, Measure> = Default::default();
+    for s in sweeps {
+        for m in s.settings() {
+            all.insert(setting_name(&m), m);
+        }
+    }
+    all.into_iter().collect()
+}
+
+/// Checks every value of a list and that the list is non-empty and has no repeats.
+fn check_list<T: PartialEq + std::fmt::Display + Copy>(
+    values: &[T],
+    err: &dyn Fn(String) -> SweepError,
+    validate: impl Fn(T) -> Result<(), crate::characterise::ParamError>,
+) -> Result<(), SweepError> {
+    if values.is_empty() {
+        return Err(err("the list of values is empty".into()));
+    }
+    for (i, &v) in values.iter().enumerate() {
+        if values[..i].contains(&v) {
+            return Err(err(format!("value {v} is listed twice")));
+        }
+        validate(v).map_err(|e| err(e.to_string()))?;
+    }
+    Ok(())
+}
+
+/// Builds and checks a state-count sweep (absent lists take the default).
+fn state_count(
+    k: Option<Vec<u32>>,
+    filter: Option<Vec<f64>>,
+    filter_stage: Option<Vec<FilterStage>>,
+    err: &dyn Fn(&str, String) -> SweepError,
+) -> Result<MeasureSweep, SweepError> {
+    let d = StateCountParams::default();
+    let k = k.unwrap_or(vec![d.k]);
+    let filter = filter.unwrap_or(vec![d.filter]);
+    let filter_stage = filter_stage.unwrap_or(vec![d.filter_stage]);
+    check_list(&k, &|w| err("k", w), |k| {
+        StateCountParams { k, ..d }.validate()
+    })?;
+    check_list(&filter, &|w| err("filter", w), |filter| {
+        StateCountParams { filter, ..d }.validate()
+    })?;
+    let names: Vec<&str> = filter_stage.iter().map(|s| s.name()).collect();
+    check_list(&names, &|w| err("filter-stage", w), |_| Ok(()))?;
+    Ok(MeasureSweep::StateCount {
+        k,
+        filter,
+        filter_stage,
+    })
+}
+
+/// Builds and checks an average-state sweep.
+fn average_state(
+    windows: Option<Vec<u32>>,
+    err: &dyn Fn(&str, String) -> SweepError,
+) -> Result<MeasureSweep, SweepError> {
+    let windows = windows.unwrap_or(vec![AverageStateParams::default().windows]);
+    check_list(&windows, &|w| err("windows", w), |windows| {
+        AverageStateParams { windows }.validate()
+    })?;
+    Ok(MeasureSweep::AverageState { windows })
+}
+
+/// Parses a command-line spec: a measure name, then `key=v1,v2,…` words.
+pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
+    let source_name = format!("--sweep '{spec}'");
+    let err = |key: &str, what: String| SweepError {
+        source_name: source_name.clone(),
+        key: key.to_string(),
+        what,
+    };
+    let mut words = spec.split_whitespace();
+    let measure = words.next().ok_or_else(|| {
+        err(
+            "measure",
+            format!("empty; expected a measure ({})", MEASURES.join(", ")),
+        )
+    })?;
+    let keys: &[&str] = match measure {
+        "state-count" => &["k", "filter", "filter-stage"],
+        "average-state" => &["windows"],
+        "domain" => &[],
+        "fitness" => {
+            return Err(err(
+                measure,
+                "fitness is not a characterisation; nothing to sweep".into(),
+            ));
+        }
+        _ => {
+            return Err(err(
+                measure,
+                format!("unknown measure; expected one of {}", MEASURES.join(", ")),
+            ));
+        }
+    };
+    let mut lists: Vec<(&str, Vec<&str>)> = Vec::new();
+    for w in words {
+        let (key, values) = w.split_once('=').ok_or_else(|| {
+            err(
+                w,
+                "expected key=v1,v2,… (no spaces around `=` or `,`)".into(),
+            )
+        })?;
+        if !keys.contains(&key) {
+            let known = if keys.is_empty() {
+                "it has no parameters".to_string()
+            } else {
+                format!("its keys are {}", keys.join(", "))
+            };
+            return Err(err(key, format!("unknown key of {measure}; {known}")));
+        }
+        if lists.iter().any(|(k, _)| *k == key) {
+            return Err(err(key, "given twice".into()));
+        }
+        let values: Vec<&str> = values.split(',').collect();
+        if values.iter().any(|v| v.is_empty()) {
+            return Err(err(
+                key,
+                "empty value (expected a comma-separated, non-empty list)".into(),
+            ));
+        }
+        lists.push((key, values));
+    }
+    fn parse<T: std::str::FromStr>(
+        lists: &[(&str, Vec<&str>)],
+        key: &str,
+        what: &str,
+        err: &dyn Fn(&str, String) -> SweepError,
+    ) -> Result<Option<Vec<T>>, SweepError> {
+        let Some((_, vs)) = lists.iter().find(|(k, _)| *k == key) else {
+            return Ok(None);
+        };
+        vs.iter()
+            .map(|v| {
+                v.parse::<T>()
+                    .map_err(|_| err(key, format!("`{v}` is not {what}")))
+            })
+            .collect::<Result<Vec<T>, _>>()
+            .map(Some)
+    }
+    match measure {
+        "state-count" => {
+            let stages = parse::<String>(&lists, "filter-stage", "", &err)?
+                .map(|vs| {
+                    vs.iter()
+                        .map(|v| match v.as_str() {
+                            "merged" => Ok(FilterStage::Merged),
+                            "per-sim" => Ok(FilterStage::PerSim),
+                            _ => Err(err(
+                                "filter-stage",
+                                format!("`{v}` is not merged or per-sim"),
+                            )),
+                        })
+                        .collect::<Result<Vec<_>, _>>()
+                })
+                .transpose()?;
+            state_count(
+                parse(&lists, "k", "an integer", &err)?,
+                parse(&lists, "filter", "a number", &err)?,
+                stages,
+                &err,
+            )
+        }
+        "average-state" => average_state(parse(&lists, "windows", "an integer", &err)?, &err),
+        _ => Ok(MeasureSweep::Domain),
+    }
+}
+
+/// `[sweep]` of a pipeline file: one optional entry per measure.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct SweepTable {
+    /// `state-count = { k = [...], filter = [...], filter-stage = [...] }`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_count: Option<StateCountLists>,
+    /// `average-state = { windows = [...] }`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub average_state: Option<AverageStateLists>,
+    /// `domain = {}`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub domain: Option<DomainLists>,
+}
+
+/// The state-count lists of a `[sweep]` table.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct StateCountLists {
+    /// Levels K.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k: Option<Vec<u32>>,
+    /// Thresholds T.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filter: Option<Vec<f64>>,
+    /// Filter stages.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filter_stage: Option<Vec<FilterStage>>,
+}
+
+/// The average-state lists of a `[sweep]` table.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct AverageStateLists {
+    /// Windows W.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub windows: Option<Vec<u32>>,
+}
+
+/// The domain entry of a `[sweep]` table (no parameters).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainLists {}
+
+impl SweepTable {
+    /// The table's sweeps, checked; errors name the dotted key (`sweep.state-count.k`).
+    pub fn sweeps(&self) -> Result<Vec<MeasureSweep>, SweepError> {
+        let mut v = Vec::new();
+        if let Some(s) = &self.state_count {
+            let err = |key: &str, what: String| SweepError {
+                source_name: "[sweep]".into(),
+                key: format!("sweep.state-count.{key}"),
+                what,
+            };
+            v.push(state_count(
+                s.k.clone(),
+                s.filter.clone(),
+                s.filter_stage.clone(),
+                &err,
+            )?);
+        }
+        if let Some(s) = &self.average_state {
+            let err = |key: &str, what: String| SweepError {
+                source_name: "[sweep]".into(),
+                key: format!("sweep.average-state.{key}"),
+                what,
+            };
+            v.push(average_state(s.windows.clone(), &err)?);
+        }
+        if self.domain.is_some() {
+            v.push(MeasureSweep::Domain);
+        }
+        if v.is_empty() {
+            return Err(SweepError {
+                source_name: "[sweep]".into(),
+                key: "sweep".into(),
+                what: format!("names no measure (expected {})", MEASURES.join(", ")),
+            });
+        }
+        Ok(v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_spec_expands_to_the_product_with_stable_names() {
+        let s = parse_spec("state-count k=2,3 filter=0.005,0.01").unwrap();
+        let names: Vec<String> = settings(&[s]).into_iter().map(|(n, _)| n).collect();
+        assert_eq!(
+            names,
+            [
+                "state-count-k2-filter0.005",
+                "state-count-k2-filter0.01",
+                "state-count-k3-filter0.005",
+                "state-count-k3-filter0.01"
+            ]
+        );
+        let a = parse_spec("average-state windows=1,10").unwrap();
+        assert_eq!(a.settings().len(), 2);
+        assert_eq!(parse_spec("domain").unwrap(), MeasureSweep::Domain);
+    }
+
+    #[test]
+    fn bad_specs_name_the_key() {
+        for (spec, key) in [
+            ("state-count kk=2", "kk"),
+            ("state-count k=1", "k"),
+            ("state-count k=2,,3", "k"),
+            ("state-count k=", "k"),
+            ("state-count filter=1.5", "filter"),
+            ("state-count k=x", "k"),
+            ("state-count k=2,2", "k"),
+            ("state-count filter-stage=both", "filter-stage"),
+            ("average-state windows=0", "windows"),
+            ("average-state k=3", "k"),
+            ("domain k=3", "k"),
+            ("novelty k=3", "novelty"),
+        ] {
+            let e = parse_spec(spec).unwrap_err();
+            assert_eq!(e.key, key, "{spec}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_table_means_the_same_as_the_specs() {
+        let t: SweepTable = toml::from_str(
+            "state-count = { k = [2, 3], filter = [0.005, 0.01] }\naverage-state = { windows = [1, 10] }",
+        )
+        .unwrap();
+        assert_eq!(
+            settings(&t.sweeps().unwrap()),
+            settings(&[
+                parse_spec("state-count k=2,3 filter=0.005,0.01").unwrap(),
+                parse_spec("average-state windows=1,10").unwrap()
+            ])
+        );
+        let t: SweepTable = toml::from_str("state-count = { k = [] }").unwrap();
+        assert_eq!(t.sweeps().unwrap_err().key, "sweep.state-count.k");
+        assert!(toml::from_str::<SweepTable>("state-count = { kk = [2] }").is_err());
+    }
+}
