@@ -52,6 +52,11 @@ pub struct BenchCharacteriseArgs {
     /// States per synthetic state-count map (at T = 0.01 a map holds at most 99).
     #[arg(long, default_value_t = 99)]
     pub map_states: u32,
+    /// Time only a sweep (state-count k=2,3,4 × filter=0.005,0.01,0.02 and average-state
+    /// windows=1,5,10,25,50: 14 settings) read once for all settings against one read
+    /// per setting, from the Parquet trace.
+    #[arg(long)]
+    pub sweep: bool,
 }
 
 /// CPU time of the whole process (all threads, user + system), seconds.
@@ -221,6 +226,10 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
             canon.columns().len(),
             batches.len()
         );
+        if a.sweep {
+            bench_sweep(&a, &trace, task, rs, threads, &one)?;
+            continue;
+        }
         for m in &measures {
             let s = one.install(|| {
                 best(a.reps, || {
@@ -297,9 +306,117 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
                 open_s * 1e3
             );
         }
-        bench_matrices(&a, task, threads, &one);
+        if !a.sweep {
+            bench_matrices(&a, task, threads, &one);
+        }
     }
     std::fs::remove_dir_all(&dir)?;
+    Ok(())
+}
+
+/// The sweep figures: one read of the trace for 14 settings against 14 reads, and the
+/// read + decode part alone (the union of the settings' columns), per CPU-second.
+fn bench_sweep(
+    a: &BenchCharacteriseArgs,
+    trace: &Path,
+    task: Task,
+    rs: u64,
+    threads: usize,
+    one: &rayon::ThreadPool,
+) -> Result<()> {
+    let mut settings = Vec::new();
+    for k in [2, 3, 4] {
+        for filter in [0.005, 0.01, 0.02] {
+            settings.push(Measure::StateCount(StateCountParams {
+                k,
+                filter,
+                ..StateCountParams::default()
+            }));
+        }
+    }
+    for windows in [1, 5, 10, 25, 50] {
+        settings.push(Measure::AverageState(AverageStateParams { windows }));
+    }
+    let n = settings.len() as u64;
+    let input = TraceInput::open_many(trace, &settings)?;
+    let once = || {
+        input
+            .for_each_many(&settings, |_, _, c| {
+                std::hint::black_box(c);
+                Ok(())
+            })
+            .expect("readable trace")
+    };
+    let singles: Vec<TraceInput> = settings
+        .iter()
+        .map(|m| TraceInput::open(trace, m))
+        .collect::<Result<_, _>>()?;
+    let separate = || {
+        for (m, input) in settings.iter().zip(&singles) {
+            input
+                .for_each(m, |_, c| {
+                    std::hint::black_box(c);
+                    Ok(())
+                })
+                .expect("readable trace");
+        }
+    };
+    let mut cols: Vec<&'static str> = Vec::new();
+    for m in &settings {
+        for c in measure_columns(task, m) {
+            if !cols.contains(&c) {
+                cols.push(c);
+            }
+        }
+    }
+    let pt = ProjectedTrace::open(trace, task, &cols)?;
+    let read = one.install(|| {
+        best(a.reps, || {
+            let mut b = TraceBatch::default();
+            for g in 0..pt.num_row_groups() {
+                pt.read_row_group(g, &mut b).expect("readable trace");
+                std::hint::black_box(&b);
+            }
+        })
+    });
+    println!(
+        "sweep of {n} settings (state-count k=2,3,4 x filter=0.005,0.01,0.02; average-state \
+         windows=1,5,10,25,50); {} columns read",
+        cols.len()
+    );
+    rate_line("setting-free read (read + decode once), 1 thread", rs, read);
+    let o1 = one.install(|| {
+        best(a.reps, || {
+            once();
+        })
+    });
+    let s1 = one.install(|| best(a.reps, separate));
+    rate_line("sweep, read once for all settings, 1 thread", rs, o1);
+    rate_line(&format!("sweep, {n} separate reads, 1 thread"), rs, s1);
+    let on = best(a.reps, || {
+        once();
+    });
+    let sn = best(a.reps, separate);
+    rate_line(&format!("sweep, read once, {threads} threads"), rs, on);
+    rate_line(
+        &format!("sweep, {n} separate reads, {threads} threads"),
+        rs,
+        sn,
+    );
+    println!(
+        "  = {:.2} M robot-steps x settings per CPU-second read once ({:.2} separately); \
+         read once takes {:.2}x less CPU than {n} reads ({:.2}x less wall on {threads} threads)",
+        (rs * n) as f64 / o1.cpu / 1e6,
+        (rs * n) as f64 / s1.cpu / 1e6,
+        s1.cpu / o1.cpu,
+        sn.wall / on.wall
+    );
+    println!(
+        "  setting-free read = robot-steps of the trace / CPU-seconds of reading and decoding \
+         its row groups (the union of the settings' columns) once, on one thread: {:.2} M \
+         robot-steps/s per core",
+        rs as f64 / read.cpu / 1e6
+    );
     Ok(())
 }
 
