@@ -62,8 +62,8 @@ fn pipeline_sweeps(path: &Path) -> Result<Vec<MeasureSweep>> {
     let t = p
         .sweep
         .with_context(|| format!("pipeline file {}: no [sweep] table", path.display()))?;
-    Ok(t.sweeps()
-        .with_context(|| format!("pipeline file {}", path.display()))?)
+    t.sweeps()
+        .with_context(|| format!("pipeline file {}", path.display()))
 }
 
 /// `swarmtrace recharacterise`.
