@@ -1118,3 +1118,46 @@ fn simulations_run_together_equal_each_run_alone() {
         }
     }
 }
+
+/// Every lane width the batch path uses (4, 8, 16 and a 16 + 8 mix, with or without
+/// AVX2) gives each lane exactly what a robot's own state gives, over steps with a
+/// recurrent genome.
+#[test]
+fn every_batch_width_equals_the_per_robot_step() {
+    let task = Task::Aggregation;
+    let g = swarmtrace::bench::sim::grown_genome(task, 3, 10, 2);
+    let net = Network::new(&g);
+    let n_in = net.n_inputs();
+    for robots in [3, 7, 15, 30, 35, 40, 70] {
+        let mut b = net.batch(robots);
+        let l = b.lanes();
+        let mut states: Vec<swarmtrace::controller::network::NetState> =
+            (0..robots).map(|_| net.state()).collect();
+        for t in 0..5 {
+            let value = |k: usize, r: usize| {
+                swarmtrace::fmath::sin_cos((t * 31 + k * 7 + r) as f64 * 0.173)
+                    .0
+                    .abs()
+            };
+            let mut inputs = vec![0.0; n_in * l];
+            for k in 0..n_in {
+                for r in 0..robots {
+                    inputs[k * l + r] = value(k, r);
+                }
+            }
+            net.step_batch(&mut b, &inputs);
+            for (r, s) in states.iter_mut().enumerate() {
+                let x: Vec<f64> = (0..n_in).map(|k| value(k, r)).collect();
+                let mut out = [0.0; 3];
+                net.step(s, &x, &mut out);
+                for (k, o) in out.iter().enumerate() {
+                    assert_eq!(
+                        o.to_bits(),
+                        b.output(k)[r].to_bits(),
+                        "{robots} robots, lane {r}, step {t}"
+                    );
+                }
+            }
+        }
+    }
+}
