@@ -33,12 +33,12 @@ DATA=${REPLICATION_DATA:-data/replication}
 OUT=${REPLICATION_OUT:-out/replication}
 REPORT=${REPLICATION_REPORT:-docs/replication}
 
-# Default wall time of one run (seconds, 2 cores, this machine, with other work running),
-# from the paper-scale fitness-only runs of the fidelity study (population 200, 10
-# simulations of 2500 steps, 50 post-evaluations): about 3 s per resource-sharing
-# generation and 5.5 s per aggregation generation, plus a margin for the novelty
-# treatments' characterisations and distances: 250 x 4 s and 150 x 6 s.
-declare -A DEFAULT_S=([resource-sharing]=1000 [aggregation]=900)
+# Default wall time of one run (seconds, 2 cores, this machine to itself), from
+# `bench evolve` in the paper's setting (docs/performance.md): about 1.5 s per
+# resource-sharing generation and 2.5 s per aggregation generation with the initial
+# population, more as genomes grow, plus the novelty treatments' characterisations and
+# distances: 250 x 1.8 s and 150 x 3 s.
+declare -A DEFAULT_S=([resource-sharing]=450 [aggregation]=450)
 FALLBACK_S=1000   # a task without a default
 
 mode=run
