@@ -16,6 +16,7 @@ pub mod csv;
 pub mod html;
 pub mod load;
 pub mod replication;
+pub mod sensitivity;
 pub mod stats;
 pub mod summary;
 pub mod svg;

@@ -9,7 +9,9 @@ use std::path::PathBuf;
 #[derive(Debug, clap::Args)]
 pub struct ReportArgs {
     /// Experiment directory (made by `swarmtrace run`), or a replication directory of run
-    /// summaries (one holding `replication.toml`, such as `data/replication`).
+    /// summaries (one holding `replication.toml`, such as `data/replication`), or a sweep
+    /// directory (made by `recharacterise --sweep`, holding `sweep.json`): its sensitivity
+    /// section.
     pub dir: PathBuf,
     /// Report directory (default: DIR/report).
     #[arg(long)]
@@ -35,6 +37,18 @@ pub fn cli(a: ReportArgs) -> anyhow::Result<()> {
         for c in &r.claims {
             say!("({}) {}", c.id, c.verdict.words());
         }
+        return Ok(());
+    }
+    if sensitivity::is_sweep(&a.dir) {
+        let out = a.out.clone().unwrap_or_else(|| default_out(&a.dir));
+        let r = sensitivity::write_sensitivity_report(&a.dir, &out)?;
+        say!(
+            "wrote {} files of the sensitivity section into {} ({} settings, {} kept generations)",
+            r.files.len(),
+            out.display(),
+            r.settings,
+            r.generations
+        );
         return Ok(());
     }
     let out = a.out.clone().unwrap_or_else(|| default_out(&a.dir));

@@ -83,8 +83,8 @@ fn hash_bytes(path: &Path) -> Result<String> {
 }
 
 /// Whether every entry of `dir` is one `recharacterise` writes (`cache.json`,
-/// `stage-log.jsonl`, a `gen-NNNN/` directory, `sweep.json`, `sweep/`) or a leftover of
-/// the store.
+/// `stage-log.jsonl`, a `gen-NNNN/` directory, `sweep.json`, `sweep/`), the default
+/// directory of its sensitivity report (`report/`) or a leftover of the store.
 fn is_recharacterise_dir(dir: &Path) -> bool {
     crate::store::output::entries(dir).is_ok_and(|names| {
         names.iter().all(|n| {
@@ -93,13 +93,14 @@ fn is_recharacterise_dir(dir: &Path) -> bool {
                 || n == "stage-log.jsonl"
                 || n == "sweep.json"
                 || (n == "sweep" && dir.join("sweep").is_dir())
+                || (n == "report" && dir.join("report").is_dir())
                 || (n.starts_with("gen-") && dir.join(&*n).is_dir())
         })
     })
 }
 
 const OUT_WHAT: &str = "a recharacterise output directory (only cache.json, stage-log.jsonl, \
-                        gen-NNNN/, sweep.json and sweep/)";
+                        gen-NNNN/, sweep.json, sweep/ and report/)";
 
 /// Checks the run and the output directory (created); returns the run's generation
 /// directories with kept traces, sorted, and the stage cache.

@@ -614,6 +614,100 @@ fn svg_open(o: &mut String, width: f64, height: f64, aria: &str) {
     );
 }
 
+/// The fill of a heatmap cell of value `v` in [-1, 1]: white at 0, blue towards 1, red
+/// towards -1, light grey when undefined.
+fn heat_fill(v: Option<f64>) -> String {
+    match v {
+        None => "#e0e0e0".into(),
+        Some(v) => {
+            let t = v.clamp(-1.0, 1.0);
+            let (r, g, b) = if t >= 0.0 {
+                (
+                    255.0 - t * (255.0 - 33.0),
+                    255.0 - t * (255.0 - 102.0),
+                    255.0 - t * (255.0 - 172.0),
+                )
+            } else {
+                let t = -t;
+                (
+                    255.0 - t * (255.0 - 178.0),
+                    255.0 - t * (255.0 - 24.0),
+                    255.0 - t * (255.0 - 43.0),
+                )
+            };
+            format!(
+                "#{:02x}{:02x}{:02x}",
+                r.round() as u8,
+                g.round() as u8,
+                b.round() as u8
+            )
+        }
+    }
+}
+
+/// Draws a square heatmap: `labels` on both axes (rows top to bottom, columns left to
+/// right, their labels rotated), `values[row][col]` in [-1, 1] coloured by [`heat_fill`]
+/// with the value printed (two decimals; `–` when undefined).
+pub fn heatmap(aria: &str, labels: &[String], values: &[Vec<Option<f64>>]) -> String {
+    let n = labels.len();
+    let cell = 44.0;
+    let longest = labels.iter().map(|l| l.chars().count()).max().unwrap_or(1) as f64;
+    let left = 12.0 + longest * 6.6;
+    let top = 12.0 + longest * 6.6 * 0.71;
+    let width = left + n as f64 * cell + 12.0;
+    let height = top + n as f64 * cell + 12.0;
+    let mut o = String::new();
+    svg_open(&mut o, width, height, aria);
+    for (i, l) in labels.iter().enumerate() {
+        let y = top + (i as f64 + 0.5) * cell;
+        let _ = writeln!(
+            o,
+            r#"<text x="{}" y="{}" text-anchor="end" dominant-baseline="middle" class="tick">{}</text>"#,
+            c(left - 6.0),
+            c(y),
+            esc(l)
+        );
+        let x = left + (i as f64 + 0.5) * cell;
+        let _ = writeln!(
+            o,
+            r#"<text x="{x}" y="{y}" transform="rotate(-45 {x} {y})" text-anchor="start" class="tick">{}</text>"#,
+            esc(l),
+            x = c(x),
+            y = c(top - 6.0)
+        );
+    }
+    for (i, row) in values.iter().enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            let (x, y) = (left + j as f64 * cell, top + i as f64 * cell);
+            let text = v.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
+            let ink = if v.is_some_and(|v| v.abs() > 0.6) {
+                "#fff"
+            } else {
+                "#222"
+            };
+            let _ = writeln!(
+                o,
+                r##"<rect x="{}" y="{}" width="{w}" height="{w}" fill="{}" stroke="#fff"><title>{} × {}: {}</title></rect>"##,
+                c(x),
+                c(y),
+                heat_fill(*v),
+                esc(&labels[i]),
+                esc(&labels[j]),
+                text,
+                w = c(cell)
+            );
+            let _ = writeln!(
+                o,
+                r#"<text x="{}" y="{}" text-anchor="middle" dominant-baseline="middle" fill="{ink}">{text}</text>"#,
+                c(x + cell / 2.0),
+                c(y + cell / 2.0)
+            );
+        }
+    }
+    o.push_str("</svg>\n");
+    o
+}
+
 /// A number for tables and tooltips: 4 significant decimals, scientific below 1e-4.
 pub fn fmt_num(v: f64) -> String {
     if v.is_nan() {

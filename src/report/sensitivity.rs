@@ -1,0 +1,360 @@
+//! The sensitivity section of a sweep (issue 17, item 3): `swarmtrace report SWEEP` on a
+//! directory written by `recharacterise --sweep` (one holding `sweep.json`).
+//!
+//! Per kept generation, the **agreement** of every pair of settings is the Spearman
+//! correlation of their distance matrices' cells, every cell but the individuals' own
+//! ([`crate::compare`], the `spearman` figure of `swarmtrace compare`; no Mantel
+//! permutations). The diagonal is 1 (empty when a matrix is constant, as is any undefined
+//! correlation). Per setting and generation, the **states** figure is, for a state-count
+//! setting, the mean over individuals of their number of distinct states, and for a vector
+//! setting (average state, domain), the **vector spread**: the mean over the vector's
+//! dimensions of the population standard deviation (divided by the number of individuals)
+//! of that dimension across the individuals.
+//!
+//! Writes `sensitivity.csv`, one heatmap `sensitivity-gen-NNNN.svg` per kept generation,
+//! `states-by-generation.csv`, the line charts `states-by-generation.svg` (state-count
+//! settings) and `spread-by-generation.svg` (vector settings; each only when there are
+//! such settings) and `sensitivity.md`, which embeds them. Everything is computed before
+//! anything is written; each file is written atomically; numbers are Rust's shortest
+//! round-trip form, so the same sweep gives the same bytes.
+
+use std::path::{Component, Path, PathBuf};
+
+use rayon::prelude::*;
+
+use super::ReportError;
+use super::svg;
+use crate::characterise::io::{Characterisations, read_characterisations};
+use crate::compare::{off_self, spearman};
+use crate::distance::batch::read_distances;
+use crate::experiment::recharacterise::SweepIndex;
+
+/// The file by which a directory is known as a sweep's.
+pub const SWEEP_INDEX: &str = "sweep.json";
+
+/// The file every sensitivity report writes.
+const MARK: &str = "sensitivity.csv";
+
+/// Whether `dir` is a sweep directory (holds `sweep.json`).
+pub fn is_sweep(dir: &Path) -> bool {
+    dir.join(SWEEP_INDEX).is_file()
+}
+
+/// What [`write_sensitivity_report`] wrote.
+#[derive(Clone, Debug)]
+pub struct SensitivitySummary {
+    /// Every file written, in writing order.
+    pub files: Vec<PathBuf>,
+    /// Settings of the sweep.
+    pub settings: usize,
+    /// Kept generations.
+    pub generations: usize,
+}
+
+/// One output file.
+struct OutFile {
+    name: String,
+    text: String,
+}
+
+fn read_err(path: &Path, what: impl Into<String>) -> ReportError {
+    ReportError::Read {
+        path: path.to_path_buf(),
+        what: what.into(),
+    }
+}
+
+/// A path of `sweep.json`, relative to the sweep directory, without `..` or a root.
+fn relative(index: &Path, rel: &str) -> Result<PathBuf, ReportError> {
+    let p = Path::new(rel);
+    if rel.is_empty() || !p.components().all(|c| matches!(c, Component::Normal(_))) {
+        return Err(read_err(
+            index,
+            format!("`{rel}` is not a path inside the sweep directory"),
+        ));
+    }
+    Ok(p.to_path_buf())
+}
+
+/// The generation number of `gen-NNNN`.
+fn generation_number(index: &Path, name: &str) -> Result<u32, ReportError> {
+    name.strip_prefix("gen-")
+        .and_then(|n| n.parse().ok())
+        .ok_or_else(|| read_err(index, format!("`{name}` is not a generation (gen-NNNN)")))
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map(|v| v.to_string()).unwrap_or_default()
+}
+
+/// The states figure of one characterisation file (see the module's documentation).
+fn states_figure(chars: &Characterisations) -> (&'static str, f64) {
+    match chars {
+        Characterisations::StateCounts(v) => {
+            let n = v.len().max(1) as f64;
+            let sum: usize = v.iter().map(|s| s.states.len()).sum();
+            ("mean-distinct-states", sum as f64 / n)
+        }
+        Characterisations::Vectors(v) => {
+            let n = v.len().max(1) as f64;
+            let dims = v.first().map_or(0, |x| x.len());
+            let mut total = 0.0;
+            for d in 0..dims {
+                let mean = v.iter().map(|x| x[d]).sum::<f64>() / n;
+                let var = v.iter().map(|x| (x[d] - mean) * (x[d] - mean)).sum::<f64>() / n;
+                total += var.sqrt();
+            }
+            ("vector-spread", total / dims.max(1) as f64)
+        }
+    }
+}
+
+/// Reads the sweep in `dir` and writes its sensitivity section into `out` (created if
+/// needed; by default `DIR/report`). A `sweep.json` that is malformed or names a missing
+/// or foreign file is an error naming the file, and nothing is written.
+pub fn write_sensitivity_report(dir: &Path, out: &Path) -> Result<SensitivitySummary, ReportError> {
+    crate::store::check_output_dir(
+        out,
+        &[dir],
+        Some(&super::default_out(dir)),
+        "a sensitivity report directory (sensitivity.csv and other .csv, .svg, .md files)",
+        |d| {
+            d.join(MARK).is_file()
+                && crate::store::output::entries(d).is_ok_and(|names| {
+                    names.iter().all(|n| {
+                        let p = d.join(n);
+                        p.is_file()
+                            && p.extension()
+                                .is_some_and(|e| ["csv", "svg", "md"].iter().any(|k| e == *k))
+                    })
+                })
+        },
+    )?;
+    let index_path = dir.join(SWEEP_INDEX);
+    let bytes = std::fs::read(&index_path).map_err(|source| ReportError::Io {
+        path: index_path.clone(),
+        source,
+    })?;
+    let mut index: SweepIndex = serde_json::from_slice(&bytes)
+        .map_err(|e| read_err(&index_path, format!("not a sweep index: {e}")))?;
+    index.settings.sort_by(|a, b| a.name.cmp(&b.name));
+    if index.settings.len() < 2 {
+        return Err(read_err(
+            &index_path,
+            format!(
+                "{} setting(s); a sensitivity section compares at least two",
+                index.settings.len()
+            ),
+        ));
+    }
+    let gens: Vec<String> = index.settings[0]
+        .generations
+        .iter()
+        .map(|g| g.generation.clone())
+        .collect();
+    for s in &index.settings {
+        let own: Vec<&str> = s
+            .generations
+            .iter()
+            .map(|g| g.generation.as_str())
+            .collect();
+        if own != gens.iter().map(String::as_str).collect::<Vec<_>>() {
+            return Err(read_err(
+                &index_path,
+                format!(
+                    "setting `{}` has generations {own:?}, `{}` has {gens:?}; a sweep's settings cover the same generations",
+                    s.name, index.settings[0].name
+                ),
+            ));
+        }
+    }
+    if gens.is_empty() {
+        return Err(read_err(&index_path, "no kept generations"));
+    }
+    let numbers = gens
+        .iter()
+        .map(|g| generation_number(&index_path, g))
+        .collect::<Result<Vec<_>, _>>()?;
+    let names: Vec<String> = index.settings.iter().map(|s| s.name.clone()).collect();
+    let n = names.len();
+
+    // Per generation: the agreement matrix and each setting's states figure.
+    type GenResult = (Vec<Vec<Option<f64>>>, Vec<(&'static str, f64)>);
+    let per_gen = (0..gens.len())
+        .into_par_iter()
+        .map(|gi| -> Result<GenResult, ReportError> {
+            let mut cells = Vec::with_capacity(n);
+            let mut figures = Vec::with_capacity(n);
+            let mut shape = None;
+            for s in &index.settings {
+                let files = &s.generations[gi];
+                let dpath = dir.join(relative(&index_path, &files.distances)?);
+                let cpath = dir.join(relative(&index_path, &files.characterisations)?);
+                let d = read_distances(&dpath)
+                    .map_err(|e| read_err(&index_path, format!("{}: {e}", files.distances)))?;
+                let c = read_characterisations(&cpath).map_err(|e| {
+                    read_err(&index_path, format!("{}: {e}", files.characterisations))
+                })?;
+                let (rows, cols) = (d.meta.rows as usize, d.meta.cols as usize);
+                match shape {
+                    None => shape = Some((rows, cols, files.distances.clone())),
+                    Some((r, k, ref first)) if (r, k) != (rows, cols) => {
+                        return Err(read_err(
+                            &index_path,
+                            format!(
+                                "{}: a {rows} × {cols} matrix, {first} is {r} × {k}; the settings of a generation are of the same individuals",
+                                files.distances
+                            ),
+                        ));
+                    }
+                    _ => {}
+                }
+                if rows < 2 {
+                    return Err(read_err(
+                        &index_path,
+                        format!("{}: {rows} rows; agreement needs at least 2", files.distances),
+                    ));
+                }
+                cells.push(off_self(&d.values, rows, cols));
+                figures.push(states_figure(&c.chars));
+            }
+            let mut m = vec![vec![None; n]; n];
+            for i in 0..n {
+                m[i][i] = spearman(&cells[i], &cells[i]).map(|_| 1.0);
+                for j in i + 1..n {
+                    let r = spearman(&cells[i], &cells[j]);
+                    m[i][j] = r;
+                    m[j][i] = r;
+                }
+            }
+            Ok((m, figures))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+
+    let mut files = Vec::new();
+    let mut agreement = String::from("generation,a,b,spearman\n");
+    for (gi, (m, _)) in per_gen.iter().enumerate() {
+        for i in 0..n {
+            for j in 0..n {
+                agreement.push_str(&format!(
+                    "{},{},{},{}\n",
+                    gens[gi],
+                    names[i],
+                    names[j],
+                    opt(m[i][j])
+                ));
+            }
+        }
+    }
+    files.push(OutFile {
+        name: MARK.into(),
+        text: agreement,
+    });
+    for (gi, (m, _)) in per_gen.iter().enumerate() {
+        files.push(OutFile {
+            name: format!("sensitivity-{}.svg", gens[gi]),
+            text: svg::standalone(&svg::heatmap(
+                &format!(
+                    "Spearman correlation of the distance matrices of every pair of settings, {}",
+                    gens[gi]
+                ),
+                &names,
+                m,
+            )),
+        });
+    }
+    let mut states = String::from("generation,setting,measure,figure,value\n");
+    for (gi, (_, figures)) in per_gen.iter().enumerate() {
+        for (s, (figure, v)) in index.settings.iter().zip(figures) {
+            states.push_str(&format!(
+                "{},{},{},{figure},{v}\n",
+                gens[gi], s.name, s.measure
+            ));
+        }
+    }
+    files.push(OutFile {
+        name: "states-by-generation.csv".into(),
+        text: states,
+    });
+    let mut charts = Vec::new();
+    for (file, figure, label) in [
+        (
+            "states-by-generation.svg",
+            "mean-distinct-states",
+            "mean distinct states per individual",
+        ),
+        (
+            "spread-by-generation.svg",
+            "vector-spread",
+            "vector spread (mean per-dimension SD)",
+        ),
+    ] {
+        let series: Vec<svg::Series> = (0..n)
+            .filter(|&i| per_gen[0].1[i].0 == figure)
+            .enumerate()
+            .map(|(k, i)| svg::Series {
+                name: names[i].clone(),
+                colour: svg::colour(k),
+                dash: None,
+                points: per_gen
+                    .iter()
+                    .zip(&numbers)
+                    .map(|((_, f), &g)| (g as f64, f[i].1))
+                    .collect(),
+                band: Vec::new(),
+            })
+            .collect();
+        if series.is_empty() {
+            continue;
+        }
+        let lo = *numbers.first().unwrap_or(&0) as f64;
+        let hi = *numbers.last().unwrap_or(&0) as f64;
+        files.push(OutFile {
+            name: file.into(),
+            text: svg::standalone(&svg::line_chart(&svg::LineChart {
+                aria: format!("{label} by generation, per setting"),
+                x_label: "generation".into(),
+                y_label: label.into(),
+                series,
+                vlines: Vec::new(),
+                x_range: (lo, hi.max(lo + 1.0)),
+                y_from_zero: true,
+            })),
+        });
+        charts.push((file, label));
+    }
+    let mut md = String::from("# Sensitivity of the behaviour space to the sweep's settings\n\n");
+    md.push_str(&format!(
+        "{n} settings, {} kept generations. Agreement: the Spearman correlation of two settings' distance matrices (every cell but an individual's own), as `swarmtrace compare` reports it; numbers in [`sensitivity.csv`](sensitivity.csv).\n\n",
+        gens.len()
+    ));
+    for g in &gens {
+        md.push_str(&format!(
+            "## {g}\n\n![Agreement of the settings, {g}](sensitivity-{g}.svg)\n\n"
+        ));
+    }
+    md.push_str("## States by generation\n\nState count: the mean over individuals of their number of distinct states. Vector measures: the vector spread, the mean over dimensions of the population standard deviation of that dimension across the individuals. Numbers in [`states-by-generation.csv`](states-by-generation.csv).\n\n");
+    for (file, label) in charts {
+        md.push_str(&format!("![{label}]({file})\n\n"));
+    }
+    files.push(OutFile {
+        name: "sensitivity.md".into(),
+        text: md,
+    });
+
+    std::fs::create_dir_all(out).map_err(|source| ReportError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let mut written = Vec::new();
+    for f in &files {
+        let path = out.join(&f.name);
+        super::write_file(&path, &f.text)?;
+        written.push(path);
+    }
+    Ok(SensitivitySummary {
+        files: written,
+        settings: n,
+        generations: gens.len(),
+    })
+}
