@@ -654,7 +654,8 @@ pub fn heatmap(aria: &str, labels: &[String], values: &[Vec<Option<f64>>]) -> St
     let longest = labels.iter().map(|l| l.chars().count()).max().unwrap_or(1) as f64;
     let left = 12.0 + longest * 6.6;
     let top = 12.0 + longest * 6.6 * 0.71;
-    let width = left + n as f64 * cell + 12.0;
+    // The column labels, rotated, reach right of the last column as far as above it.
+    let width = left + n as f64 * cell + (top - 12.0) + 12.0;
     let height = top + n as f64 * cell + 12.0;
     let mut o = String::new();
     svg_open(&mut o, width, height, aria);
