@@ -672,16 +672,16 @@ fn same_column_type(found: &DataType, expected: &DataType) -> bool {
     }
 }
 
-/// Reads and validates a characterisation file: schema, metadata, row order (by
-/// individual, then strictly increasing state), finite positive counts, vector lengths.
-pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError> {
-    let schema_err = |what: String| CharacteriseError::Schema {
-        path: path.to_path_buf(),
-        what,
-    };
+/// Opens a Parquet file for reading, checks that its column chunks lie inside the file
+/// (a truncated file is refused here, [`crate::trace::check_chunk_ranges`]), and returns
+/// the reader builder with the file metadata value under `key`, if any. The Arrow types
+/// come from the Parquet schema, not from a writer's embedded Arrow schema: a list column
+/// reads as a list whoever wrote it (Polars embeds large lists).
+pub(crate) fn open_with_metadata(
+    path: &Path,
+    key: &str,
+) -> Result<(ParquetRecordBatchReaderBuilder<File>, Option<String>), CharacteriseError> {
     let file = File::open(path).map_err(io_err(path))?;
-    // The Arrow types come from the Parquet schema, not from a writer's embedded Arrow
-    // schema: a list column reads as a list whoever wrote it (Polars embeds large lists).
     let builder = ParquetRecordBatchReaderBuilder::try_new_with_options(
         file,
         ArrowReaderOptions::new().with_skip_arrow_metadata(true),
@@ -694,13 +694,24 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
         .metadata()
         .file_metadata()
         .key_value_metadata()
-        .and_then(|kv| kv.iter().find(|k| k.key == META_KEY))
-        .and_then(|k| k.value.clone())
-        .ok_or_else(|| {
-            schema_err(format!(
-                "missing file metadata key `{META_KEY}` (not a characterisation file)"
-            ))
-        })?;
+        .and_then(|kv| kv.iter().find(|k| k.key == key))
+        .and_then(|k| k.value.clone());
+    Ok((builder, raw))
+}
+
+/// Reads and validates a characterisation file: schema, metadata, row order (by
+/// individual, then strictly increasing state), finite positive counts, vector lengths.
+pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError> {
+    let schema_err = |what: String| CharacteriseError::Schema {
+        path: path.to_path_buf(),
+        what,
+    };
+    let (builder, raw) = open_with_metadata(path, META_KEY)?;
+    let raw = raw.ok_or_else(|| {
+        schema_err(format!(
+            "missing file metadata key `{META_KEY}` (not a characterisation file)"
+        ))
+    })?;
     let meta: CharMeta = serde_json::from_str(&raw)
         .map_err(|e| schema_err(format!("file metadata `{META_KEY}`: {e}")))?;
     meta.measure

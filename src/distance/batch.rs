@@ -359,35 +359,20 @@ pub struct DistFile {
 /// is an error naming the file (and the cell).
 pub fn read_distances(path: &Path) -> Result<DistFile, DistanceError> {
     use arrow_array::Array;
-    use parquet::arrow::arrow_reader::{ArrowReaderOptions, ParquetRecordBatchReaderBuilder};
 
-    use crate::characterise::io::{io_err, parquet_err};
+    use crate::characterise::io::parquet_err;
     let schema_err = |what: String| {
         DistanceError::Chars(CharacteriseError::Schema {
             path: path.to_path_buf(),
             what,
         })
     };
-    let file = std::fs::File::open(path).map_err(io_err(path))?;
-    let builder = ParquetRecordBatchReaderBuilder::try_new_with_options(
-        file,
-        ArrowReaderOptions::new().with_skip_arrow_metadata(true),
-    )
-    .map_err(|e| parquet_err(path, e))?;
-    let file_len = std::fs::metadata(path).map_err(io_err(path))?.len();
-    crate::trace::check_chunk_ranges(builder.metadata(), file_len)
-        .map_err(|e| parquet_err(path, e))?;
-    let raw = builder
-        .metadata()
-        .file_metadata()
-        .key_value_metadata()
-        .and_then(|kv| kv.iter().find(|k| k.key == META_KEY))
-        .and_then(|k| k.value.clone())
-        .ok_or_else(|| {
-            schema_err(format!(
-                "missing file metadata key `{META_KEY}` (not a distances file written by `swarmtrace distances`)"
-            ))
-        })?;
+    let (builder, raw) = crate::characterise::io::open_with_metadata(path, META_KEY)?;
+    let raw = raw.ok_or_else(|| {
+        schema_err(format!(
+            "missing file metadata key `{META_KEY}` (not a distances file written by `swarmtrace distances`)"
+        ))
+    })?;
     let meta: DistMeta = serde_json::from_str(&raw)
         .map_err(|e| schema_err(format!("file metadata `{META_KEY}`: {e}")))?;
     let (rows, cols) = (meta.rows as usize, meta.cols as usize);
