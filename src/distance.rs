@@ -377,4 +377,46 @@ mod tests {
             })
         );
     }
+
+    /// The two tiny maps of `characterise`'s `smoothing_two_tiny_maps_by_hand`, smoothed
+    /// at radius `r` (n = 2 elements, K = 3).
+    fn tiny_smoothed(r: u32) -> (StateCounts, StateCounts) {
+        use crate::characterise::{jenkins_one_at_a_time, smooth_state_counts};
+        let map = |states: &[(&[u8], f64)]| {
+            let mut v: Vec<(u32, &[u8], f64)> = states
+                .iter()
+                .map(|&(l, c)| (jenkins_one_at_a_time(l), l, c))
+                .collect();
+            v.sort_by_key(|x| x.0);
+            let counts: Vec<(u32, f64)> = v.iter().map(|x| (x.0, x.2)).collect();
+            let levels: Vec<u8> = v.iter().flat_map(|x| x.1.iter().copied()).collect();
+            smooth_state_counts(&counts, &levels, 2, 3, r)
+        };
+        (
+            map(&[(&[0, 1], 2.0), (&[1, 1], 1.0), (&[0xFF, 0xFF], 0.5)]),
+            map(&[(&[2, 1], 1.0), (&[0, 1], 1.0)]),
+        )
+    }
+
+    #[test]
+    fn bray_curtis_of_smoothed_maps_by_hand() {
+        // R = 2 (z(1) = ½). Za = {[0,1] 2.5, [1,1] 2, [0,0] 1, [0,2] 1, [2,1] 0.5,
+        // [1,0] 0.5, [1,2] 0.5, dead 0.5} (Σ 8.5); Zb = {[2,1] 1, [0,1] 1, [1,1] 1,
+        // [2,0] 0.5, [2,2] 0.5, [0,0] 0.5, [0,2] 0.5} (Σ 5). Σ|Za − Zb| = [0,1] 1.5 +
+        // [1,1] 1 + [0,0] 0.5 + [0,2] 0.5 + [2,1] 0.5 + [1,0] 0.5 + [1,2] 0.5 + dead 0.5 +
+        // [2,0] 0.5 + [2,2] 0.5 = 6.5, over Σ(Za + Zb) = 13.5: d = 13/27 ≈ 0.481.
+        let (za, zb) = tiny_smoothed(2);
+        let d = bray_curtis(&za.states, &zb.states);
+        assert_eq!(d, 6.5 / 13.5);
+        // The plain maps (R = 1): only [0,1] is shared, min 1; (3.5 + 2 − 2)/5.5 = 7/11.
+        let (a, b) = tiny_smoothed(1);
+        let plain = bray_curtis(&a.states, &b.states);
+        assert_eq!(plain, 3.5 / 5.5);
+        assert!(d < plain, "similar states are credited");
+        // The matrix gives the same cells.
+        let m = state_count_matrix(&[za.clone(), zb.clone()], &[]);
+        assert_eq!(m, vec![0.0, d, d, 0.0]);
+        let m1 = state_count_matrix(&[a, b], &[]);
+        assert_eq!(m1[1].to_bits(), plain.to_bits());
+    }
 }

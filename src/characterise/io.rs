@@ -147,8 +147,11 @@ pub fn file_blake3(path: &Path) -> Result<String, CharacteriseError> {
 pub fn measure_columns(task: Task, measure: &Measure) -> Vec<&'static str> {
     let mut cols: Vec<&'static str> = ID_COLUMNS.to_vec();
     match measure {
-        Measure::StateCount(_) | Measure::AverageState(_) => {
-            if matches!(measure, Measure::StateCount(_)) {
+        Measure::StateCount(_) | Measure::SmoothedStateCount(_) | Measure::AverageState(_) => {
+            if matches!(
+                measure,
+                Measure::StateCount(_) | Measure::SmoothedStateCount(_)
+            ) {
                 cols.push("alive");
             }
             cols.extend(task.sensor_names());
@@ -519,7 +522,10 @@ impl CharWriter {
         length: Option<usize>,
     ) -> Result<Self, CharacteriseError> {
         let (file, handle) = AtomicFile::create(path)?;
-        let vectors = !matches!(measure, Measure::StateCount(_));
+        let vectors = !matches!(
+            measure,
+            Measure::StateCount(_) | Measure::SmoothedStateCount(_)
+        );
         let schema = Arc::new(if vectors {
             vector_schema()
         } else {
@@ -725,7 +731,10 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
             meta.measure.distance().name()
         )));
     }
-    let vectors = !matches!(meta.measure, Measure::StateCount(_));
+    let vectors = !matches!(
+        meta.measure,
+        Measure::StateCount(_) | Measure::SmoothedStateCount(_)
+    );
     let expected = if vectors {
         vector_schema()
     } else {
