@@ -14,7 +14,8 @@ use anyhow::Result;
 use crate::characterise::batch::{CharacteriseConfig, TraceInput, run as characterise_run};
 use crate::characterise::io::{ProjectedTrace, measure_columns};
 use crate::characterise::{
-    AverageStateParams, Canonical, Measure, StateCountParams, StateCounts, sim_partials,
+    AverageStateParams, Canonical, Measure, SmoothedStateCountParams, StateCountParams,
+    StateCounts, merge_partials, sim_partials,
 };
 use crate::controller::genome::Genome;
 use crate::controller::network::Network;
@@ -57,6 +58,13 @@ pub struct BenchCharacteriseArgs {
     /// per setting, from the Parquet trace.
     #[arg(long)]
     pub sweep: bool,
+    /// Time only the smoothed state count at R = 1, 2, 3 at the matrix's scale: simulate
+    /// population + archive individuals (random initial genomes; --sims × --steps each,
+    /// not timed), then per R the characterisation per individual (counting with level
+    /// vectors, merge, smoothing), the smoothed map sizes and the population × (population
+    /// + archive) Bray-Curtis matrix of the smoothed maps.
+    #[arg(long, conflicts_with = "sweep")]
+    pub smoothed: bool,
 }
 
 /// CPU time of the whole process (all threads, user + system), seconds.
@@ -206,13 +214,22 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
         Measure::AverageState(AverageStateParams { windows: 10 }),
         Measure::AverageState(AverageStateParams { windows: 50 }),
         Measure::Domain,
+        Measure::SmoothedStateCount(SmoothedStateCountParams::default()),
     ];
     let label = |m: &Measure| match m {
         Measure::StateCount(p) => format!("state-count K={} T={}", p.k, p.filter),
+        Measure::SmoothedStateCount(p) => format!(
+            "smoothed-state-count K={} T={} R={}",
+            p.k, p.filter, p.radius
+        ),
         Measure::AverageState(p) => format!("average-state W={}", p.windows),
         Measure::Domain => "domain".to_string(),
     };
     for &task in &tasks {
+        if a.smoothed {
+            bench_smoothed(&a, task, threads, &one);
+            continue;
+        }
         let batches = simulate_batches(task, &a);
         let rs: u64 = batches.iter().map(|b| b.len() as u64).sum();
         let trace = dir.join(format!("{task}.parquet"));
@@ -418,6 +435,118 @@ fn bench_sweep(
         rs as f64 / read.cpu / 1e6
     );
     Ok(())
+}
+
+/// The smoothed state count at R = 1, 2, 3 on population + archive simulated individuals.
+fn bench_smoothed(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &rayon::ThreadPool) {
+    use crate::characterise::{Characterisation, SimPartial};
+    use rayon::prelude::*;
+    let (p, arch) = (a.population as usize, a.archive as usize);
+    let canon = Canonical::for_task(task);
+    let base = SmoothedStateCountParams::default();
+    // One individual's partials at a time (its simulations in memory, then dropped).
+    let t = Instant::now();
+    let partials: Vec<Vec<SimPartial>> = (0..(p + arch) as u32)
+        .into_par_iter()
+        .map(|i| {
+            let net = Network::new(&Genome::random(task, 100 + i as u64));
+            let mut b = TraceBatch::with_capacity(task, a.steps as usize * task.robots());
+            let mut out = Vec::new();
+            for k in 0..a.sims {
+                b.clear();
+                simulate_network(
+                    task,
+                    &crate::model::setting::Setting::default(),
+                    &net,
+                    condition_seed(7, k),
+                    a.steps,
+                    (i, k),
+                    &mut b,
+                );
+                out.extend(
+                    sim_partials(&b, &canon, &Measure::SmoothedStateCount(base))
+                        .expect("valid batch"),
+                );
+            }
+            out
+        })
+        .collect();
+    println!(
+        "{task}: {} individuals x {} sims x {} steps simulated and counted in {:.1} s          (not timed below); canonical vector of {}",
+        p + arch,
+        a.sims,
+        a.steps,
+        t.elapsed().as_secs_f64(),
+        canon.len()
+    );
+    let batches = simulate_batches(task, a);
+    let per_ind = a.individuals.max(1) as f64;
+    let rs: u64 = batches.iter().map(|b| b.len() as u64).sum();
+    for radius in 1..=3 {
+        let m = Measure::SmoothedStateCount(SmoothedStateCountParams { radius, ..base });
+        let merge_all = || -> Vec<StateCounts> {
+            partials
+                .iter()
+                .map(|ps| match merge_partials(ps, task, &m) {
+                    Characterisation::StateCounts(s) => s,
+                    Characterisation::Vector(_) => unreachable!("a state map"),
+                })
+                .collect()
+        };
+        let maps = merge_all();
+        let sizes: Vec<usize> = maps.iter().map(|m| m.states.len()).collect();
+        let mean = sizes.iter().sum::<usize>() as f64 / sizes.len().max(1) as f64;
+        let max = sizes.iter().copied().max().unwrap_or(0);
+        let merge = one.install(|| best(a.reps, || drop(std::hint::black_box(merge_all()))));
+        let count = one.install(|| {
+            best(a.reps, || {
+                for b in &batches {
+                    std::hint::black_box(sim_partials(b, &canon, &m).expect("valid batch"));
+                }
+            })
+        });
+        let s1 = one.install(|| {
+            best(a.reps, || {
+                drop(std::hint::black_box(state_count_matrix(
+                    &maps[..p],
+                    &maps[p..],
+                )))
+            })
+        });
+        let sn = best(a.reps, || {
+            drop(std::hint::black_box(state_count_matrix(
+                &maps[..p],
+                &maps[p..],
+            )))
+        });
+        println!(
+            "R={radius}: smoothed map mean {mean:.1} states (max {max}); merge + smoothing              {:.3} ms per individual (CPU, 1 thread); counting with levels {:.2} ms per              individual of {} x {} steps ({:.1} M robot-steps/s per CPU-second); matrix {p} x              {}: {:.2} ms on 1 thread (CPU {:.2} ms), {:.2} ms wall on {threads}",
+            merge.cpu * 1e3 / (p + arch) as f64,
+            count.cpu * 1e3 / per_ind,
+            a.sims,
+            a.steps,
+            rs as f64 / count.cpu / 1e6,
+            p + arch,
+            s1.wall * 1e3,
+            s1.cpu * 1e3,
+            sn.wall * 1e3
+        );
+    }
+    let plain: Vec<StateCounts> = partials
+        .iter()
+        .map(|ps| {
+            let sims: Vec<crate::characterise::SimStateCount> = ps
+                .iter()
+                .filter_map(|s| match s {
+                    SimPartial::Levels(l) => Some(l.count.clone()),
+                    _ => None,
+                })
+                .collect();
+            crate::characterise::merge_state_counts(&sims, task.robots(), &base.state_count())
+        })
+        .collect();
+    let mean = plain.iter().map(|m| m.states.len()).sum::<usize>() as f64 / plain.len() as f64;
+    println!("  (the unsmoothed maps: mean {mean:.1} states)");
 }
 
 fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &rayon::ThreadPool) {

@@ -4,7 +4,9 @@
 
 use crate::characterise::batch::*;
 use crate::characterise::io::{CharacteriseError, check_output_path};
-use crate::characterise::{AverageStateParams, FilterStage, Measure, StateCountParams};
+use crate::characterise::{
+    AverageStateParams, FilterStage, Measure, SmoothedStateCountParams, StateCountParams,
+};
 use crate::cli::note;
 use anyhow::Result;
 use std::path::PathBuf;
@@ -18,6 +20,9 @@ pub enum MeasureName {
     AverageState,
     /// The task's domain measures; Euclidean distance.
     Domain,
+    /// State count smoothed by a state similarity within L1 distance < R (flags --k,
+    /// --filter, --filter-stage, --radius); Bray-Curtis over the smoothed maps.
+    SmoothedStateCount,
 }
 
 /// The `--filter-stage` values.
@@ -59,6 +64,10 @@ pub struct CharacteriseArgs {
     /// Average state: number of time windows W, dividing the steps [default: 10].
     #[arg(long)]
     pub windows: Option<u32>,
+    /// Smoothed state count: radius R of the state similarity, 1..=3 (1 = the plain state
+    /// count) [default: 2].
+    #[arg(long, allow_negative_numbers = true)]
+    pub radius: Option<u32>,
     /// Output Parquet file.
     #[arg(long)]
     pub out: PathBuf,
@@ -76,7 +85,22 @@ impl CharacteriseArgs {
                 },
             ))
         };
+        if self.radius.is_some() && self.measure != MeasureName::SmoothedStateCount {
+            return misuse("--radius", "smoothed-state-count");
+        }
         let measure = match self.measure {
+            MeasureName::SmoothedStateCount => {
+                if self.windows.is_some() {
+                    return misuse("--windows", "average-state");
+                }
+                let d = SmoothedStateCountParams::default();
+                Measure::SmoothedStateCount(SmoothedStateCountParams {
+                    k: self.k.unwrap_or(d.k),
+                    filter: self.filter.unwrap_or(d.filter),
+                    filter_stage: self.filter_stage.map_or(d.filter_stage, FilterStage::from),
+                    radius: self.radius.unwrap_or(d.radius),
+                })
+            }
             MeasureName::StateCount => {
                 if self.windows.is_some() {
                     return misuse("--windows", "average-state");

@@ -9,14 +9,15 @@ use crate::experiment::sweep::{MeasureSweep, parse_spec, settings};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
-const SWEEP_HELP: &str = "A sweep: a measure (state-count, average-state, domain) followed \
-by key=v1,v2,… lists; every combination of the lists is one setting. Repeat --sweep for \
-several measures (one measure per --sweep). Keys: state-count k, filter, filter-stage \
-(merged, per-sim); average-state windows; domain none. A key not given takes its default \
-(k=3, filter=0.01, filter-stage=merged, windows=10). Each setting's characterisations and \
+const SWEEP_HELP: &str = "A sweep: a measure (state-count, smoothed-state-count, \
+average-state, domain) followed by key=v1,v2,… lists; every combination of the lists is one \
+setting. Repeat --sweep for several measures (one measure per --sweep). Keys: state-count k, \
+filter, filter-stage (merged, per-sim); smoothed-state-count k, filter, filter-stage, radius \
+(1..=3); average-state windows; domain none. A key not given takes its default (k=3, \
+filter=0.01, filter-stage=merged, radius=2, windows=10). Each setting's characterisations and \
 distances go to OUT/sweep/NAME/gen-NNNN/{characterisations,distances}.parquet, NAME as in \
 state-count-k3-filter0.01 (-per-sim appended for that filter stage), \
-average-state-windows10, domain; OUT/sweep.json lists them. Each trace is read once for \
+smoothed-state-count-k3-filter0.01-radius2 (likewise), average-state-windows10, domain; OUT/sweep.json lists them. Each trace is read once for \
 all settings; what is current is skipped.
 
 Example: --sweep 'state-count k=2,3,4 filter=0.005,0.01,0.02' --sweep 'average-state \
@@ -44,6 +45,9 @@ pub struct RecharacteriseArgs {
     /// Average state: number of time windows W, dividing the steps [default: 10].
     #[arg(long, requires = "measure")]
     pub windows: Option<u32>,
+    /// Smoothed state count: radius R of the state similarity, 1..=3 [default: 2].
+    #[arg(long, requires = "measure")]
+    pub radius: Option<u32>,
     /// A sweep of settings of one measure (repeatable), e.g. 'state-count k=2,3 filter=0.01,0.02'.
     #[arg(long, value_name = "SPEC", long_help = SWEEP_HELP, conflicts_with = "pipeline")]
     pub sweep: Vec<String>,
@@ -76,6 +80,7 @@ pub fn cli(a: RecharacteriseArgs) -> Result<()> {
             filter: a.filter,
             filter_stage: a.filter_stage,
             windows: a.windows,
+            radius: a.radius,
             out: std::env::temp_dir().join("swarmtrace-recharacterise.parquet"),
         }
         .config()?;

@@ -22,9 +22,14 @@
 //! k = 15
 //!
 //! [treatments.SC]
-//! measure = "state-count"    # state-count | average-state | domain | fitness
-//! k = 3
+//! measure = "state-count"    # state-count | smoothed-state-count | average-state | domain
+//! k = 3                      #   | fitness
 //! filter = 0.01
+//! filter_stage = "merged"    # merged | per-sim (the paper's Algorithm 1)
+//!
+//! [treatments.SSC]
+//! measure = "smoothed-state-count"
+//! radius = 2                 # 1..=3 (and k, filter, filter_stage as the state count)
 //!
 //! [sweep]                    # optional: what `recharacterise` sweeps (experiment::sweep)
 //! state-count = { k = [2, 3, 4], filter = [0.005, 0.01] }
@@ -36,7 +41,9 @@ use std::path::{Path, PathBuf};
 use indexmap::IndexMap;
 use serde::{Deserialize, Serialize};
 
-use crate::characterise::{AverageStateParams, FilterStage, Measure, StateCountParams};
+use crate::characterise::{
+    AverageStateParams, FilterStage, Measure, SmoothedStateCountParams, StateCountParams,
+};
 use crate::evolve::neat::NeatParams;
 use crate::evolve::novelty::NoveltyParams;
 use crate::evolve::spec::{EvaluationParams, KeepTraces, RunSpec, Treatment};
@@ -100,7 +107,8 @@ pub struct TaskPlan {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TreatmentSpec {
-    /// `state-count`, `average-state`, `domain` or `fitness` (fitness-only).
+    /// `state-count`, `smoothed-state-count`, `average-state`, `domain` or `fitness`
+    /// (fitness-only).
     pub measure: String,
     /// State count: discretisation levels K (default 3).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -114,6 +122,9 @@ pub struct TreatmentSpec {
     /// Average state: windows W (default 10).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub windows: Option<u32>,
+    /// Smoothed state count: radius R of the state similarity, 1..=3 (default 2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius: Option<u32>,
 }
 
 /// A pipeline file as written.
@@ -416,8 +427,24 @@ impl PipelineFile {
                 Ok(())
             };
             let measure = match t.measure.as_str() {
+                "smoothed-state-count" => {
+                    unused(&[("windows", t.windows.is_some())], "smoothed-state-count")?;
+                    let d = SmoothedStateCountParams::default();
+                    Some(Measure::SmoothedStateCount(SmoothedStateCountParams {
+                        k: t.k.unwrap_or(d.k),
+                        filter: t.filter.unwrap_or(d.filter),
+                        filter_stage: t.filter_stage.unwrap_or(d.filter_stage),
+                        radius: t.radius.unwrap_or(d.radius),
+                    }))
+                }
                 "state-count" => {
-                    unused(&[("windows", t.windows.is_some())], "state-count")?;
+                    unused(
+                        &[
+                            ("windows", t.windows.is_some()),
+                            ("radius", t.radius.is_some()),
+                        ],
+                        "state-count",
+                    )?;
                     let d = StateCountParams::default();
                     Some(Measure::StateCount(StateCountParams {
                         k: t.k.unwrap_or(d.k),
@@ -431,6 +458,7 @@ impl PipelineFile {
                             ("k", t.k.is_some()),
                             ("filter", t.filter.is_some()),
                             ("filter_stage", t.filter_stage.is_some()),
+                            ("radius", t.radius.is_some()),
                         ],
                         "average-state",
                     )?;
@@ -454,6 +482,7 @@ impl PipelineFile {
                             ("filter", t.filter.is_some()),
                             ("filter_stage", t.filter_stage.is_some()),
                             ("windows", t.windows.is_some()),
+                            ("radius", t.radius.is_some()),
                         ],
                         m,
                     )?;
@@ -463,7 +492,8 @@ impl PipelineFile {
                     return Err(bad(
                         &key("measure"),
                         format!(
-                            "`{other}`: expected state-count, average-state, domain or fitness"
+                            "`{other}`: expected state-count, smoothed-state-count, \
+                             average-state, domain or fitness"
                         ),
                     ));
                 }
@@ -574,6 +604,37 @@ measure = "fitness"
     }
 
     #[test]
+    fn a_smoothed_state_count_treatment_resolves() {
+        let text = GOOD.replace(
+            "[treatments.Fit]",
+            "[treatments.SSC]\nmeasure = \"smoothed-state-count\"\nradius = 3\n\
+             filter_stage = \"per-sim\"\n[treatments.SSC-default]\n\
+             measure = \"smoothed-state-count\"\n[treatments.Fit]",
+        );
+        let p = parse(&text).unwrap();
+        let m = |name: &str| {
+            p.treatments
+                .iter()
+                .find(|t| t.name == name)
+                .unwrap()
+                .measure
+                .unwrap()
+        };
+        assert_eq!(
+            m("SSC"),
+            Measure::SmoothedStateCount(SmoothedStateCountParams {
+                radius: 3,
+                filter_stage: FilterStage::PerSim,
+                ..SmoothedStateCountParams::default()
+            })
+        );
+        assert_eq!(
+            m("SSC-default"),
+            Measure::SmoothedStateCount(SmoothedStateCountParams::default())
+        );
+    }
+
+    #[test]
     fn bad_files_name_the_key() {
         let cases = [
             (GOOD.replace("runs = 2", "runs = 2\nbogus = 1"), "bogus"),
@@ -606,6 +667,46 @@ measure = "fitness"
                 "tasks.foraging",
             ),
             ("name = \"t\"\nseed = [".to_string(), "line"),
+            (
+                GOOD.replace("k = 2", "k = 2\nradius = 2"),
+                "treatments.SC.radius",
+            ),
+            (
+                GOOD.replace("windows = 10", "windows = 10\nradius = 1"),
+                "treatments.AS-10.radius",
+            ),
+            (
+                GOOD.replace(
+                    "measure = \"state-count\"",
+                    "measure = \"smoothed-state-count\"",
+                )
+                .replace("k = 2", "radius = 0"),
+                "treatments.SC",
+            ),
+            (
+                GOOD.replace(
+                    "measure = \"state-count\"",
+                    "measure = \"smoothed-state-count\"",
+                )
+                .replace("k = 2", "radius = 4"),
+                "radius",
+            ),
+            (
+                GOOD.replace(
+                    "measure = \"state-count\"",
+                    "measure = \"smoothed-state-count\"",
+                )
+                .replace("k = 2", "windows = 10"),
+                "treatments.SC.windows",
+            ),
+            (
+                GOOD.replace(
+                    "measure = \"state-count\"",
+                    "measure = \"smoothed-state-count\"",
+                )
+                .replace("k = 2", "sigma = 1"),
+                "sigma",
+            ),
         ];
         for (text, needle) in cases {
             let e = parse(&text).unwrap_err().to_string();

@@ -6,6 +6,7 @@
 //!
 //! ```text
 //! state-count k=2,3,4 filter=0.005,0.01 filter-stage=merged,per-sim
+//! smoothed-state-count k=3 radius=1,2,3
 //! average-state windows=1,5,10
 //! domain
 //! ```
@@ -15,17 +16,21 @@
 //! ```toml
 //! [sweep]
 //! state-count = { k = [2, 3, 4], filter = [0.005, 0.01] }
+//! smoothed-state-count = { radius = [1, 2, 3] }
 //! average-state = { windows = [1, 5, 10] }
 //! domain = {}
 //! ```
 //!
 //! A parameter not listed takes its default (K = 3, T = 0.01, filter stage merged,
-//! W = 10). Setting names: `state-count-k3-filter0.01` (with `-per-sim` appended when
-//! the filter applies per simulation), `average-state-windows10`, `domain`.
+//! R = 2, W = 10). Setting names: `state-count-k3-filter0.01` (with `-per-sim` appended
+//! when the filter applies per simulation), `smoothed-state-count-k3-filter0.01-radius2`
+//! (likewise), `average-state-windows10`, `domain`.
 
 use serde::{Deserialize, Serialize};
 
-use crate::characterise::{AverageStateParams, FilterStage, Measure, StateCountParams};
+use crate::characterise::{
+    AverageStateParams, FilterStage, Measure, SmoothedStateCountParams, StateCountParams,
+};
 
 /// A malformed sweep; names the spec (or `sweep` table) and the key at fault.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -40,7 +45,12 @@ pub struct SweepError {
 }
 
 /// The measures a sweep may name.
-pub const MEASURES: &[&str] = &["state-count", "average-state", "domain"];
+pub const MEASURES: &[&str] = &[
+    "state-count",
+    "smoothed-state-count",
+    "average-state",
+    "domain",
+];
 
 /// One measure's lists of values (every list non-empty; defaults filled in).
 #[derive(Clone, Debug, PartialEq)]
@@ -53,6 +63,17 @@ pub enum MeasureSweep {
         filter: Vec<f64>,
         /// Filter stages.
         filter_stage: Vec<FilterStage>,
+    },
+    /// Smoothed state count: K × T × filter stage × radius R.
+    SmoothedStateCount {
+        /// Levels K.
+        k: Vec<u32>,
+        /// Thresholds T.
+        filter: Vec<f64>,
+        /// Filter stages.
+        filter_stage: Vec<FilterStage>,
+        /// Radii R.
+        radius: Vec<u32>,
     },
     /// Average state: windows W.
     AverageState {
@@ -86,6 +107,29 @@ impl MeasureSweep {
                 }
                 v
             }
+            MeasureSweep::SmoothedStateCount {
+                k,
+                filter,
+                filter_stage,
+                radius,
+            } => {
+                let mut v = Vec::new();
+                for &k in k {
+                    for &filter in filter {
+                        for &filter_stage in filter_stage {
+                            for &radius in radius {
+                                v.push(Measure::SmoothedStateCount(SmoothedStateCountParams {
+                                    k,
+                                    filter,
+                                    filter_stage,
+                                    radius,
+                                }));
+                            }
+                        }
+                    }
+                }
+                v
+            }
             MeasureSweep::AverageState { windows } => windows
                 .iter()
                 .map(|&windows| Measure::AverageState(AverageStateParams { windows }))
@@ -104,6 +148,16 @@ pub fn setting_name(m: &Measure) -> String {
                 FilterStage::PerSim => "-per-sim",
             };
             format!("state-count-k{}-filter{}{stage}", p.k, p.filter)
+        }
+        Measure::SmoothedStateCount(p) => {
+            let stage = match p.filter_stage {
+                FilterStage::Merged => "",
+                FilterStage::PerSim => "-per-sim",
+            };
+            format!(
+                "smoothed-state-count-k{}-filter{}-radius{}{stage}",
+                p.k, p.filter, p.radius
+            )
         }
         Measure::AverageState(p) => format!("average-state-windows{}", p.windows),
         Measure::Domain => "domain".to_string(),
@@ -165,6 +219,35 @@ fn state_count(
     })
 }
 
+/// Builds and checks a smoothed state-count sweep (absent lists take the default).
+fn smoothed_state_count(
+    k: Option<Vec<u32>>,
+    filter: Option<Vec<f64>>,
+    filter_stage: Option<Vec<FilterStage>>,
+    radius: Option<Vec<u32>>,
+    err: &dyn Fn(&str, String) -> SweepError,
+) -> Result<MeasureSweep, SweepError> {
+    let MeasureSweep::StateCount {
+        k,
+        filter,
+        filter_stage,
+    } = state_count(k, filter, filter_stage, err)?
+    else {
+        unreachable!("state_count builds a state-count sweep")
+    };
+    let d = SmoothedStateCountParams::default();
+    let radius = radius.unwrap_or(vec![d.radius]);
+    check_list(&radius, &|w| err("radius", w), |radius| {
+        SmoothedStateCountParams { radius, ..d }.validate()
+    })?;
+    Ok(MeasureSweep::SmoothedStateCount {
+        k,
+        filter,
+        filter_stage,
+        radius,
+    })
+}
+
 /// Builds and checks an average-state sweep.
 fn average_state(
     windows: Option<Vec<u32>>,
@@ -194,6 +277,7 @@ pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
     })?;
     let keys: &[&str] = match measure {
         "state-count" => &["k", "filter", "filter-stage"],
+        "smoothed-state-count" => &["k", "filter", "filter-stage", "radius"],
         "average-state" => &["windows"],
         "domain" => &[],
         "fitness" => {
@@ -255,7 +339,7 @@ pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
             .map(Some)
     }
     match measure {
-        "state-count" => {
+        "state-count" | "smoothed-state-count" => {
             let stages = parse::<String>(&lists, "filter-stage", "", &err)?
                 .map(|vs| {
                     vs.iter()
@@ -270,6 +354,15 @@ pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
                         .collect::<Result<Vec<_>, _>>()
                 })
                 .transpose()?;
+            if measure == "smoothed-state-count" {
+                return smoothed_state_count(
+                    parse(&lists, "k", "an integer", &err)?,
+                    parse(&lists, "filter", "a number", &err)?,
+                    stages,
+                    parse(&lists, "radius", "an integer", &err)?,
+                    &err,
+                );
+            }
             state_count(
                 parse(&lists, "k", "an integer", &err)?,
                 parse(&lists, "filter", "a number", &err)?,
@@ -289,6 +382,10 @@ pub struct SweepTable {
     /// `state-count = { k = [...], filter = [...], filter-stage = [...] }`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub state_count: Option<StateCountLists>,
+    /// `smoothed-state-count = { k = [...], filter = [...], filter-stage = [...],
+    /// radius = [...] }`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub smoothed_state_count: Option<SmoothedStateCountLists>,
     /// `average-state = { windows = [...] }`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub average_state: Option<AverageStateLists>,
@@ -310,6 +407,24 @@ pub struct StateCountLists {
     /// Filter stages.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub filter_stage: Option<Vec<FilterStage>>,
+}
+
+/// The smoothed state-count lists of a `[sweep]` table.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct SmoothedStateCountLists {
+    /// Levels K.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k: Option<Vec<u32>>,
+    /// Thresholds T.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filter: Option<Vec<f64>>,
+    /// Filter stages.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filter_stage: Option<Vec<FilterStage>>,
+    /// Radii R.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius: Option<Vec<u32>>,
 }
 
 /// The average-state lists of a `[sweep]` table.
@@ -340,6 +455,20 @@ impl SweepTable {
                 s.k.clone(),
                 s.filter.clone(),
                 s.filter_stage.clone(),
+                &err,
+            )?);
+        }
+        if let Some(s) = &self.smoothed_state_count {
+            let err = |key: &str, what: String| SweepError {
+                source_name: "[sweep]".into(),
+                key: format!("sweep.smoothed-state-count.{key}"),
+                what,
+            };
+            v.push(smoothed_state_count(
+                s.k.clone(),
+                s.filter.clone(),
+                s.filter_stage.clone(),
+                s.radius.clone(),
                 &err,
             )?);
         }
@@ -399,6 +528,12 @@ mod tests {
             ("state-count k=2,2", "k"),
             ("state-count filter-stage=both", "filter-stage"),
             ("average-state windows=0", "windows"),
+            ("smoothed-state-count radius=0", "radius"),
+            ("smoothed-state-count radius=4", "radius"),
+            ("smoothed-state-count radius=2,2", "radius"),
+            ("smoothed-state-count k=1 radius=2", "k"),
+            ("smoothed-state-count windows=10", "windows"),
+            ("state-count radius=2", "radius"),
             ("average-state k=3", "k"),
             ("domain k=3", "k"),
             ("novelty k=3", "novelty"),
@@ -424,5 +559,42 @@ mod tests {
         let t: SweepTable = toml::from_str("state-count = { k = [] }").unwrap();
         assert_eq!(t.sweeps().unwrap_err().key, "sweep.state-count.k");
         assert!(toml::from_str::<SweepTable>("state-count = { kk = [2] }").is_err());
+    }
+
+    #[test]
+    fn a_smoothed_sweep_spec_and_table_agree() {
+        let s = parse_spec("smoothed-state-count k=3 radius=1,2,3").unwrap();
+        let names: Vec<String> = settings(std::slice::from_ref(&s))
+            .into_iter()
+            .map(|(n, _)| n)
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "smoothed-state-count-k3-filter0.01-radius1",
+                "smoothed-state-count-k3-filter0.01-radius2",
+                "smoothed-state-count-k3-filter0.01-radius3"
+            ]
+        );
+        assert_eq!(
+            s.settings()[1],
+            Measure::SmoothedStateCount(SmoothedStateCountParams::default())
+        );
+        let t: SweepTable =
+            toml::from_str("smoothed-state-count = { k = [3], radius = [1, 2, 3] }").unwrap();
+        assert_eq!(settings(&t.sweeps().unwrap()), settings(&[s]));
+        let per = parse_spec("smoothed-state-count filter-stage=per-sim").unwrap();
+        assert_eq!(
+            settings(&[per])[0].0,
+            "smoothed-state-count-k3-filter0.01-radius2-per-sim"
+        );
+        let t: SweepTable = toml::from_str("smoothed-state-count = { radius = [4] }").unwrap();
+        assert_eq!(
+            t.sweeps().unwrap_err().key,
+            "sweep.smoothed-state-count.radius"
+        );
+        let e =
+            toml::from_str::<SweepTable>("smoothed-state-count = { windows = [2] }").unwrap_err();
+        assert!(e.to_string().contains("windows"), "{e}");
     }
 }
