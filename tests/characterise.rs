@@ -491,6 +491,12 @@ fn schema_files_describe_the_written_files() {
             "swarmtrace.characterisation",
         ),
         (
+            "characterisation-state-count.json",
+            state_count_schema(),
+            vec!["--measure", "smoothed-state-count", "--radius", "3"],
+            "swarmtrace.characterisation",
+        ),
+        (
             "characterisation-vector.json",
             vector_schema(),
             vec!["--measure", "average-state", "--windows", "2"],
@@ -547,6 +553,28 @@ fn schema_files_describe_the_written_files() {
             assert!(
                 documented.contains_key(k),
                 "{file}: metadata field `{k}` undocumented"
+            );
+        }
+        // The measure and every parameter name are documented.
+        let name = meta["measure"].as_str().unwrap();
+        assert!(
+            documented["measure"]
+                .as_str()
+                .unwrap()
+                .contains(&format!("`{name}`")),
+            "{file}: measure `{name}` undocumented"
+        );
+        for p in meta["params"]
+            .as_object()
+            .into_iter()
+            .flat_map(|o| o.keys())
+        {
+            assert!(
+                documented["params"]
+                    .as_str()
+                    .unwrap()
+                    .contains(&format!("`{p}`")),
+                "{file}: parameter `{p}` of {name} undocumented"
             );
         }
     }
@@ -760,7 +788,7 @@ fn bad_inputs_are_clear_errors() {
         &out,
         &[
             "invalid value 'novelty' for '--measure",
-            "[possible values: state-count, average-state, domain]",
+            "[possible values: state-count, average-state, domain, smoothed-state-count]",
         ],
     );
     fails(
