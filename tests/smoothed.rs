@@ -362,3 +362,77 @@ fn bad_radii_and_keys_exit_2_naming_the_key() {
         assert!(!o.exists(), "{to:?} wrote {}", o.display());
     }
 }
+
+#[test]
+fn a_killed_smoothed_run_resumes_to_the_bytes_of_an_uninterrupted_run() {
+    let t = Tmp::new("smoothed-resume");
+    let p = t.join("p.toml");
+    std::fs::write(
+        &p,
+        pipeline()
+            .replace("generations = 2", "generations = 8")
+            .replace("population = 6", "population = 10"),
+    )
+    .unwrap();
+    let args = |out: &Path, resume: bool| {
+        let mut a = vec![
+            "evolve",
+            "--pipeline",
+            s(&p),
+            "--task",
+            "aggregation",
+            "--treatment",
+            "SSC",
+            "--run",
+            "0",
+            "--out",
+            s(out),
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>();
+        if resume {
+            a.push("--resume".into());
+        }
+        a
+    };
+    let reference = t.join("reference");
+    run_ok(&args(&reference, false), None);
+    let killed = t.join("killed");
+    let mut child = command(&args(&killed, false), None)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while !killed.join("gen-0002").exists() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before gen-0002 appeared"
+        );
+        assert!(start.elapsed().as_secs() < 300, "timed out");
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    child.kill().unwrap();
+    assert!(
+        !child.wait().unwrap().success(),
+        "the run was not interrupted"
+    );
+    assert!(
+        !killed.join("gen-0007").exists(),
+        "the run was not interrupted"
+    );
+    run_ok(&args(&killed, true), None);
+    let mut a = tree_bytes(&reference);
+    let mut b = tree_bytes(&killed);
+    a.remove(".lock");
+    b.remove(".lock");
+    assert_eq!(
+        a.keys().collect::<Vec<_>>(),
+        b.keys().collect::<Vec<_>>(),
+        "entries differ"
+    );
+    for (k, v) in &a {
+        assert!(b[k] == *v, "{k}: resumed vs uninterrupted");
+    }
+}
