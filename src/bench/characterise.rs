@@ -472,7 +472,8 @@ fn bench_smoothed(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
         })
         .collect();
     println!(
-        "{task}: {} individuals x {} sims x {} steps simulated and counted in {:.1} s          (not timed below); canonical vector of {}",
+        "{task}: {} individuals x {} sims x {} steps simulated and counted in {:.1} s \
+         (not timed below); canonical vector of {}",
         p + arch,
         a.sims,
         a.steps,
@@ -520,7 +521,10 @@ fn bench_smoothed(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
             )))
         });
         println!(
-            "R={radius}: smoothed map mean {mean:.1} states (max {max}); merge + smoothing              {:.3} ms per individual (CPU, 1 thread); counting with levels {:.2} ms per              individual of {} x {} steps ({:.1} M robot-steps/s per CPU-second); matrix {p} x              {}: {:.2} ms on 1 thread (CPU {:.2} ms), {:.2} ms wall on {threads}",
+            "R={radius}: smoothed map mean {mean:.1} states (max {max}); merge + smoothing \
+             {:.3} ms per individual (CPU, 1 thread); counting with levels {:.2} ms per \
+             individual of {} x {} steps ({:.1} M robot-steps/s per CPU-second); matrix {p} x \
+             {}: {:.2} ms on 1 thread (CPU {:.2} ms), {:.2} ms wall on {threads}",
             merge.cpu * 1e3 / (p + arch) as f64,
             count.cpu * 1e3 / per_ind,
             a.sims,
