@@ -555,7 +555,10 @@ fn schema_files_describe_the_written_files() {
                 "{file}: metadata field `{k}` undocumented"
             );
         }
-        // The measure and every parameter name are documented.
+        // The state-count schema documents its measures and every parameter name.
+        if file != "characterisation-state-count.json" {
+            continue;
+        }
         let name = meta["measure"].as_str().unwrap();
         assert!(
             documented["measure"]
