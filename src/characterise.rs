@@ -2841,6 +2841,29 @@ mod tests {
     }
 
     #[test]
+    fn count_table_keeps_first_rows_through_growth() {
+        let mut t = CountTable::new();
+        let mut want: BTreeMap<u32, (u32, u32)> = BTreeMap::new();
+        let mut rng = crate::rng::stream(5, crate::rng::Purpose::Reproduction, &[79]);
+        for row in 0..50_000u32 {
+            let k = rng.below(3000) as u32 * 7919;
+            t.add_first(k, row);
+            let e = want.entry(k).or_insert((0, row));
+            e.0 += 1;
+        }
+        let mut out = Vec::new();
+        t.drain_sorted_first(&mut out);
+        assert!(out.len() > 2000, "the table grew past its first size");
+        let want: Vec<(u32, u32, u32)> = want.into_iter().map(|(k, (n, f))| (k, n, f)).collect();
+        assert_eq!(out, want);
+        // Reused after draining: first rows start again.
+        t.add_first(3, 7);
+        t.add_first(3, 8);
+        t.drain_sorted_first(&mut out);
+        assert_eq!(out, vec![(3, 2, 7)]);
+    }
+
+    #[test]
     fn in_memory_simulation_matches_row_by_row_definition() {
         let task = Task::ResourceSharing;
         let g = crate::controller::genome::Genome::random(task, 11);
