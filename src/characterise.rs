@@ -35,8 +35,11 @@
 
 pub mod batch;
 
+pub mod hamming;
 pub mod io;
 pub mod pages;
+
+pub use hamming::{BitSeq, SimBits, hamming_bit_names, merge_bits, sim_bits};
 
 use std::collections::BTreeMap;
 
@@ -306,6 +309,50 @@ impl AverageStateParams {
     }
 }
 
+/// Parameters of the Hamming measure over binarised sensor-effector sequences (Doncieux
+/// and Mouret's generic measure).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct HammingParams {
+    /// Binarisation threshold on the normalised value, in [0, 1) (default 0.5): a sensor
+    /// or effector value v gives bit 1 iff (v − min)/(max − min) > threshold.
+    pub threshold: f64,
+    /// Sampling stride in control steps, ≥ 1 (default 10, one sample per simulated
+    /// second): steps 0, stride, 2·stride, … of each simulation are kept; 1 keeps every
+    /// step. The characterisation's size and the distance's cost scale as 1/stride.
+    pub stride: u32,
+}
+
+impl Default for HammingParams {
+    fn default() -> Self {
+        HammingParams {
+            threshold: 0.5,
+            stride: 10,
+        }
+    }
+}
+
+impl HammingParams {
+    /// Checks threshold ∈ [0, 1) and stride ≥ 1.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        if !(0.0..1.0).contains(&self.threshold) {
+            return Err(ParamError::Range {
+                name: "threshold",
+                value: self.threshold.to_string(),
+                expected: "a fraction in [0, 1)",
+            });
+        }
+        if self.stride == 0 {
+            return Err(ParamError::Range {
+                name: "stride",
+                value: "0".into(),
+                expected: "an integer ≥ 1 (control steps between samples)",
+            });
+        }
+        Ok(())
+    }
+}
+
 /// A distance between characterisations.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -316,6 +363,8 @@ pub enum DistanceKind {
     Manhattan,
     /// Euclidean (L2) distance of vectors.
     Euclidean,
+    /// Normalised Hamming distance of bit sequences: the fraction of bits that differ.
+    Hamming,
 }
 
 impl DistanceKind {
@@ -325,6 +374,7 @@ impl DistanceKind {
             DistanceKind::BrayCurtis => "bray-curtis",
             DistanceKind::Manhattan => "manhattan",
             DistanceKind::Euclidean => "euclidean",
+            DistanceKind::Hamming => "hamming",
         }
     }
 }
@@ -339,15 +389,18 @@ pub enum Measure {
     AverageState(AverageStateParams),
     /// The task's domain-dependent vector.
     Domain,
+    /// Binarised sensor-effector sequence, compared by Hamming distance.
+    Hamming(HammingParams),
 }
 
 impl Measure {
-    /// The measure's name (`state-count`, `average-state`, `domain`).
+    /// The measure's name (`state-count`, `average-state`, `domain`, `hamming`).
     pub fn name(&self) -> &'static str {
         match self {
             Measure::StateCount(_) => "state-count",
             Measure::AverageState(_) => "average-state",
             Measure::Domain => "domain",
+            Measure::Hamming(_) => "hamming",
         }
     }
 
@@ -357,6 +410,7 @@ impl Measure {
             Measure::StateCount(p) => serde_json::to_value(p).expect("params serialise"),
             Measure::AverageState(p) => serde_json::to_value(p).expect("params serialise"),
             Measure::Domain => serde_json::json!({}),
+            Measure::Hamming(p) => serde_json::to_value(p).expect("params serialise"),
         }
     }
 
@@ -366,6 +420,7 @@ impl Measure {
             Measure::StateCount(p) => p.validate(),
             Measure::AverageState(p) => p.validate(),
             Measure::Domain => Ok(()),
+            Measure::Hamming(p) => p.validate(),
         }
     }
 
@@ -375,24 +430,36 @@ impl Measure {
             Measure::StateCount(_) => DistanceKind::BrayCurtis,
             Measure::AverageState(_) => DistanceKind::Manhattan,
             Measure::Domain => DistanceKind::Euclidean,
+            Measure::Hamming(_) => DistanceKind::Hamming,
         }
     }
 
     /// Element names of the measure's vector (one window's worth for the average state);
-    /// the canonical state vector's for the state count.
+    /// the canonical state vector's for the state count; the bits of one robot-step for
+    /// the Hamming measure.
     pub fn element_names(&self, task: Task) -> &'static [&'static str] {
         match self {
             Measure::StateCount(_) | Measure::AverageState(_) => canonical_names(task),
             Measure::Domain => domain_names(task),
+            Measure::Hamming(_) => hamming_bit_names(task),
         }
     }
 
-    /// Length of one characterisation vector (`None` for the state count's maps).
+    /// Length of one characterisation vector (`None` for the state count's maps and for
+    /// the Hamming measure's bit sequences, whose length depends on the simulations).
     pub fn vector_len(&self, task: Task) -> Option<usize> {
         match self {
-            Measure::StateCount(_) => None,
+            Measure::StateCount(_) | Measure::Hamming(_) => None,
             Measure::AverageState(p) => Some(canonical_names(task).len() * p.windows as usize),
             Measure::Domain => Some(domain_names(task).len()),
+        }
+    }
+
+    /// Bits per robot-step of the Hamming measure (`None` for the other measures).
+    pub fn bits_per_robot_step(&self, task: Task) -> Option<usize> {
+        match self {
+            Measure::Hamming(_) => Some(hamming_bit_names(task).len()),
+            _ => None,
         }
     }
 }
@@ -407,6 +474,13 @@ pub enum PartialKind {
     AverageState(u32),
     /// The domain vector.
     Domain,
+    /// Hamming bit sequences at a threshold (its f64 bits) and a stride.
+    Hamming {
+        /// `threshold.to_bits()`.
+        threshold: u64,
+        /// The stride.
+        stride: u32,
+    },
 }
 
 impl Measure {
@@ -416,6 +490,10 @@ impl Measure {
             Measure::StateCount(p) => PartialKind::StateCount(p.k),
             Measure::AverageState(p) => PartialKind::AverageState(p.windows),
             Measure::Domain => PartialKind::Domain,
+            Measure::Hamming(p) => PartialKind::Hamming {
+                threshold: p.threshold.to_bits(),
+                stride: p.stride,
+            },
         }
     }
 }
@@ -435,6 +513,8 @@ pub enum Characterisation {
     StateCounts(StateCounts),
     /// An average-state or domain vector.
     Vector(Vec<f64>),
+    /// A Hamming bit sequence.
+    Bits(BitSeq),
 }
 
 // ---------------------------------------------------------------------------------------
@@ -584,6 +664,9 @@ pub struct Canonical {
     elements: Vec<Element>,
     /// Source column names, for error messages and projections.
     columns: Vec<&'static str>,
+    /// Every raw sensor then effector column, in trace schema order, with its range (the
+    /// Hamming measure binarises these, not the compressed vector).
+    raw: Vec<Source>,
 }
 
 impl Canonical {
@@ -668,10 +751,15 @@ impl Canonical {
                 columns.push(n);
             }
         }
+        let mut raw = Vec::with_capacity(sensors.len() + EFFECTOR_NAMES.len());
+        for &n in sensors.iter().chain(&EFFECTOR_NAMES) {
+            raw.push(source(n)?);
+        }
         Ok(Canonical {
             task,
             elements,
             columns,
+            raw,
         })
     }
 
@@ -1747,6 +1835,8 @@ pub enum SimPartial {
     States(SimStateCount),
     /// A vector partial.
     Vector(SimVector),
+    /// A Hamming bit-sequence partial.
+    Bits(SimBits),
 }
 
 impl SimPartial {
@@ -1755,6 +1845,7 @@ impl SimPartial {
         match self {
             SimPartial::States(s) => s.individual,
             SimPartial::Vector(v) => v.individual,
+            SimPartial::Bits(b) => b.individual,
         }
     }
 
@@ -1763,6 +1854,7 @@ impl SimPartial {
         match self {
             SimPartial::States(s) => s.sim,
             SimPartial::Vector(v) => v.sim,
+            SimPartial::Bits(b) => b.sim,
         }
     }
 }
@@ -1786,6 +1878,10 @@ pub fn sim_partials(
             .into_iter()
             .map(SimPartial::Vector)
             .collect(),
+        Measure::Hamming(p) => sim_bits(rows, canon, p)?
+            .into_iter()
+            .map(SimPartial::Bits)
+            .collect(),
     })
 }
 
@@ -1797,7 +1893,7 @@ pub fn merge_partials(partials: &[SimPartial], task: Task, measure: &Measure) ->
                 .iter()
                 .filter_map(|s| match s {
                     SimPartial::States(s) => Some(s.clone()),
-                    SimPartial::Vector(_) => None,
+                    _ => None,
                 })
                 .collect();
             Characterisation::StateCounts(merge_state_counts(&sims, task.robots(), p))
@@ -1807,10 +1903,20 @@ pub fn merge_partials(partials: &[SimPartial], task: Task, measure: &Measure) ->
                 .iter()
                 .filter_map(|s| match s {
                     SimPartial::Vector(v) => Some(v.clone()),
-                    SimPartial::States(_) => None,
+                    _ => None,
                 })
                 .collect();
             Characterisation::Vector(merge_vectors(&sims))
+        }
+        Measure::Hamming(_) => {
+            let sims: Vec<&SimBits> = partials
+                .iter()
+                .filter_map(|s| match s {
+                    SimPartial::Bits(b) => Some(b),
+                    _ => None,
+                })
+                .collect();
+            Characterisation::Bits(merge_bits(&sims))
         }
     }
 }
@@ -1825,6 +1931,7 @@ pub fn characterise(
         Measure::StateCount(p) => Characterisation::StateCounts(state_count(rows, canon, p)?),
         Measure::AverageState(p) => Characterisation::Vector(average_state(rows, canon, p)?),
         Measure::Domain => Characterisation::Vector(domain(rows, canon.task)?),
+        Measure::Hamming(p) => Characterisation::Bits(hamming::hamming_bits(rows, canon, p)?),
     })
 }
 

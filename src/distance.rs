@@ -5,7 +5,8 @@
 //!   absolute differences over the union of states divided by the summed counts of both
 //!   maps; 0 for two empty maps, 1 for maps that share no state;
 //! - [`manhattan`] between average-state vectors;
-//! - [`euclidean`] between domain vectors.
+//! - [`euclidean`] between domain vectors;
+//! - [`hamming`] between Hamming bit sequences: popcount(a XOR b) / len.
 //!
 //! [`matrix`] computes every cell independently (in parallel with rayon), so the matrix
 //! does not depend on the thread count.
@@ -14,9 +15,11 @@
 
 pub mod batch;
 
+use std::borrow::Borrow;
+
 use rayon::prelude::*;
 
-use crate::characterise::StateCounts;
+use crate::characterise::{BitSeq, StateCounts};
 
 /// The distance paired with a measure (defined beside the measures, which name it).
 pub use crate::characterise::DistanceKind;
@@ -35,6 +38,18 @@ pub enum ShapeError {
         len: usize,
         /// The length of the first row vector.
         expected: usize,
+    },
+    /// Two bit sequences of different lengths.
+    #[error("bit sequence {index} of the {side} has {len} bits, expected {expected}")]
+    BitLength {
+        /// `rows`, `against`, or `second` for a pair.
+        side: &'static str,
+        /// Index of the sequence in its list.
+        index: usize,
+        /// Its length in bits.
+        len: u64,
+        /// The length of the first row sequence (the first of a pair).
+        expected: u64,
     },
 }
 
@@ -115,6 +130,113 @@ fn reduce8(a: &[f64], b: &[f64], f: impl Fn(f64, f64) -> f64) -> f64 {
     ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
 }
 
+/// The normalised Hamming distance of two bit sequences: popcount(a XOR b) / len, the
+/// fraction of bits that differ (for the Hamming measure, the mean over simulations,
+/// sampled steps and robots of the fraction of a robot-step's bits that differ); 0 when
+/// both are empty. The count is an exact integer, so the value is a single division.
+pub fn hamming(a: &BitSeq, b: &BitSeq) -> Result<f64, ShapeError> {
+    if a.len != b.len {
+        return Err(ShapeError::BitLength {
+            side: "second",
+            index: 0,
+            len: b.len,
+            expected: a.len,
+        });
+    }
+    Ok(hamming_from(xor_popcount(&a.words, &b.words), a.len))
+}
+
+#[inline(always)]
+fn hamming_from(differ: u64, len: u64) -> f64 {
+    if len == 0 {
+        0.0
+    } else {
+        differ as f64 / len as f64
+    }
+}
+
+/// Σ popcount(a_i XOR b_i) over equally long word slices, in four interleaved integer
+/// accumulators (exact, so any order gives the same count).
+#[inline(always)]
+fn xor_popcount(a: &[u64], b: &[u64]) -> u64 {
+    let mut acc = [0u64; 4];
+    let ca = a.chunks_exact(4);
+    let cb = b.chunks_exact(4);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += (x[k] ^ y[k]).count_ones() as u64;
+        }
+    }
+    for (&x, &y) in ra.iter().zip(rb) {
+        acc[0] += (x ^ y).count_ones() as u64;
+    }
+    acc.iter().sum()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "popcnt,avx2")]
+fn bits_row_popcnt(r: &BitSeq, cols: &[&BitSeq], line: &mut [f64]) {
+    bits_row_generic(r, cols, line)
+}
+
+#[inline(always)]
+fn bits_row_generic(r: &BitSeq, cols: &[&BitSeq], line: &mut [f64]) {
+    for (cell, c) in line.iter_mut().zip(cols) {
+        *cell = hamming_from(xor_popcount(&r.words, &c.words), r.len);
+    }
+}
+
+/// One matrix row of Hamming distances, with the `popcnt` instruction where the CPU has
+/// it (integer counts: the same results as [`hamming`] either way).
+fn bits_row(r: &BitSeq, cols: &[&BitSeq], line: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("popcnt") && std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports popcnt and AVX2 (checked just above).
+        return unsafe { bits_row_popcnt(r, cols, line) };
+    }
+    bits_row_generic(r, cols, line)
+}
+
+/// The Hamming matrix of bit sequences (see [`matrix`]), cell for cell equal to
+/// [`hamming`]; every sequence must have the length of the first row (or, with no rows,
+/// of the first of `against`).
+/// Takes sequences or references to them, so a caller need not copy them.
+pub fn bits_matrix<B: Borrow<BitSeq> + Sync>(
+    rows: &[B],
+    against: &[B],
+) -> Result<Vec<f64>, ShapeError> {
+    let expected = rows
+        .first()
+        .or(against.first())
+        .map_or(0, |b| b.borrow().len);
+    for (side, list) in [("rows", rows), ("against", against)] {
+        if let Some((index, b)) = list
+            .iter()
+            .map(Borrow::borrow)
+            .enumerate()
+            .find(|(_, b)| b.len != expected)
+        {
+            return Err(ShapeError::BitLength {
+                side,
+                index,
+                len: b.len,
+                expected,
+            });
+        }
+    }
+    let cols: Vec<&BitSeq> = rows.iter().chain(against).map(Borrow::borrow).collect();
+    let m = cols.len();
+    let mut out = vec![0.0; rows.len() * m];
+    if m == 0 {
+        return Ok(out);
+    }
+    out.par_chunks_mut(m)
+        .zip(rows.par_iter())
+        .for_each(|(line, r)| bits_row(r.borrow(), &cols, line));
+    Ok(out)
+}
+
 /// The distance matrix between `rows` and `rows ∪ against` (rows first, then against),
 /// row-major: cell (i, j) is `d(rows[i], cols[j])`, `rows.len() · (rows.len() +
 /// against.len())` cells. Rows are computed in parallel, each cell on its own.
@@ -188,7 +310,8 @@ pub fn state_count_matrix(rows: &[StateCounts], against: &[StateCounts]) -> Vec<
 /// the length of the first row.
 ///
 /// # Panics
-/// If `kind` is [`DistanceKind::BrayCurtis`], which applies to maps only.
+/// If `kind` is [`DistanceKind::BrayCurtis`] or [`DistanceKind::Hamming`], which apply to
+/// maps and bit sequences.
 pub fn vector_matrix(
     kind: DistanceKind,
     rows: &[Vec<f64>],
@@ -206,8 +329,9 @@ pub fn vector_matrix(
         }
     }
     assert!(
-        kind != DistanceKind::BrayCurtis,
-        "Bray-Curtis applies to state-count maps"
+        matches!(kind, DistanceKind::Manhattan | DistanceKind::Euclidean),
+        "{} does not apply to vectors",
+        kind.name()
     );
     let cols: Vec<&Vec<f64>> = rows.iter().chain(against).collect();
     let m = cols.len();
@@ -327,6 +451,63 @@ mod tests {
         assert_eq!(euclidean(&a, &b), (1.0f64 + 0.25 + 0.0625 + 1.0).sqrt());
         assert_eq!(manhattan(&a, &a), 0.0);
         assert_eq!(euclidean(&[], &[]), 0.0);
+    }
+
+    #[test]
+    fn hamming_counts_differing_bits() {
+        let a = BitSeq::from_bits(&[true, false, true, true, false]);
+        let b = BitSeq::from_bits(&[true, true, false, true, false]);
+        assert_eq!(hamming(&a, &b), Ok(2.0 / 5.0));
+        assert_eq!(hamming(&a, &a), Ok(0.0));
+        assert_eq!(hamming(&BitSeq::default(), &BitSeq::default()), Ok(0.0));
+        let ones = BitSeq::from_bits(&[true; 130]);
+        assert_eq!(hamming(&ones, &BitSeq::zeros(130)), Ok(1.0));
+        assert_eq!(
+            hamming(&a, &ones),
+            Err(ShapeError::BitLength {
+                side: "second",
+                index: 0,
+                len: 130,
+                expected: 5
+            })
+        );
+    }
+
+    #[test]
+    fn bits_matrix_equals_pairwise_hamming_on_any_thread_count() {
+        let seqs: Vec<BitSeq> = (0..9)
+            .map(|s| {
+                let mut r = stream(s, Purpose::Reproduction, &[93]);
+                BitSeq::from_bits(&(0..1000).map(|_| r.unit() < 0.3).collect::<Vec<_>>())
+            })
+            .collect();
+        let (rows, against) = seqs.split_at(4);
+        let m = bits_matrix(rows, against).unwrap();
+        assert_eq!(m.len(), 4 * 9);
+        for i in 0..4 {
+            for j in 0..9 {
+                assert_eq!(m[i * 9 + j], hamming(&seqs[i], &seqs[j]).unwrap());
+                let differ = (0..1000)
+                    .filter(|&k| seqs[i].get(k) != seqs[j].get(k))
+                    .count();
+                assert_eq!(m[i * 9 + j], differ as f64 / 1000.0, "bit by bit");
+            }
+        }
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        assert_eq!(one.install(|| bits_matrix(rows, against).unwrap()), m);
+        assert_eq!(
+            bits_matrix(rows, &[BitSeq::zeros(999)]),
+            Err(ShapeError::BitLength {
+                side: "against",
+                index: 0,
+                len: 999,
+                expected: 1000
+            })
+        );
+        assert_eq!(bits_matrix::<BitSeq>(&[], &[]), Ok(vec![]));
     }
 
     #[test]

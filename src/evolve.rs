@@ -34,7 +34,8 @@ use serde_json::json;
 
 use crate::characterise::io::{CharMeta, CharWriter, SourceInfo};
 use crate::characterise::{
-    Canonical, Characterisation, Measure, SimPartial, StateCounts, merge_partials, sim_partials,
+    BitSeq, Canonical, Characterisation, Measure, SimPartial, StateCounts, merge_partials,
+    sim_partials,
 };
 use crate::controller::genome::Genome;
 use crate::controller::network::Network;
@@ -94,6 +95,14 @@ pub enum StoredChar {
     States(Vec<(u32, f64)>),
     /// A vector.
     Vector(Vec<f64>),
+    /// A Hamming bit sequence: its length in bits and its packed bytes
+    /// ([`BitSeq::to_bytes`]) as hex, two characters per 8 bits.
+    Bits {
+        /// Number of bits.
+        len: u64,
+        /// The packed bytes, lower-case hex.
+        hex: String,
+    },
 }
 
 impl From<&Characterisation> for StoredChar {
@@ -101,18 +110,28 @@ impl From<&Characterisation> for StoredChar {
         match c {
             Characterisation::StateCounts(s) => StoredChar::States(s.states.clone()),
             Characterisation::Vector(v) => StoredChar::Vector(v.clone()),
+            Characterisation::Bits(b) => StoredChar::Bits {
+                len: b.len,
+                hex: b.to_hex(),
+            },
         }
     }
 }
 
 impl StoredChar {
-    fn to_char(&self) -> Characterisation {
-        match self {
+    /// The characterisation; a malformed stored bit sequence is an error naming what is
+    /// wrong.
+    fn try_to_char(&self) -> Result<Characterisation, EvolveError> {
+        Ok(match self {
             StoredChar::States(s) => {
                 Characterisation::StateCounts(StateCounts { states: s.clone() })
             }
             StoredChar::Vector(v) => Characterisation::Vector(v.clone()),
-        }
+            StoredChar::Bits { len, hex } => Characterisation::Bits(
+                BitSeq::from_hex(hex, *len)
+                    .map_err(|e| EvolveError::Stage(format!("state.json archive bits: {e}")))?,
+            ),
+        })
     }
 }
 
@@ -386,18 +405,34 @@ pub fn distance_matrix(
                 cs.iter()
                     .map(|c| match c {
                         Characterisation::StateCounts(s) => s.clone(),
-                        Characterisation::Vector(_) => StateCounts::default(),
+                        _ => StateCounts::default(),
                     })
                     .collect()
             };
             distance::state_count_matrix(&maps(pop), &maps(archive))
+        }
+        DistanceKind::Hamming => {
+            fn seqs(cs: &[Characterisation]) -> Vec<&BitSeq> {
+                const EMPTY: &BitSeq = &BitSeq {
+                    len: 0,
+                    words: Vec::new(),
+                };
+                cs.iter()
+                    .map(|c| match c {
+                        Characterisation::Bits(b) => b,
+                        _ => EMPTY,
+                    })
+                    .collect()
+            }
+            distance::bits_matrix(&seqs(pop), &seqs(archive))
+                .expect("sequences of one measure and evaluation have one length")
         }
         _ => {
             let vecs = |cs: &[Characterisation]| -> Vec<Vec<f64>> {
                 cs.iter()
                     .map(|c| match c {
                         Characterisation::Vector(v) => v.clone(),
-                        Characterisation::StateCounts(_) => Vec::new(),
+                        _ => Vec::new(),
                     })
                     .collect()
             };
@@ -817,8 +852,8 @@ pub(crate) fn generation(
     let archive_chars: Vec<Characterisation> = state
         .archive
         .characterisations()
-        .map(StoredChar::to_char)
-        .collect();
+        .map(StoredChar::try_to_char)
+        .collect::<Result<_, _>>()?;
     let (matrix, novelty) = match measure {
         Some(m) => {
             let d = distance_matrix(m.distance(), &chars, &archive_chars);
@@ -1005,6 +1040,7 @@ pub(crate) fn generation(
                 .map(|s| s.to_string())
                 .collect(),
             length: m.vector_len(task),
+            bits_per_robot_step: m.bits_per_robot_step(task),
             individuals: Vec::new(),
             software: created_by(),
             source: SourceInfo {

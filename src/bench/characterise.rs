@@ -14,11 +14,12 @@ use anyhow::Result;
 use crate::characterise::batch::{CharacteriseConfig, TraceInput, run as characterise_run};
 use crate::characterise::io::{ProjectedTrace, measure_columns};
 use crate::characterise::{
-    AverageStateParams, Canonical, Measure, StateCountParams, StateCounts, sim_partials,
+    AverageStateParams, BitSeq, Canonical, HammingParams, Measure, StateCountParams, StateCounts,
+    hamming_bit_names, sim_partials,
 };
 use crate::controller::genome::Genome;
 use crate::controller::network::Network;
-use crate::distance::{DistanceKind, state_count_matrix, vector_matrix};
+use crate::distance::{DistanceKind, bits_matrix, state_count_matrix, vector_matrix};
 use crate::model::task::Task;
 use crate::rng::{Purpose, stream};
 use crate::sim::simulate::condition_seed;
@@ -57,6 +58,10 @@ pub struct BenchCharacteriseArgs {
     /// per setting, from the Parquet trace.
     #[arg(long)]
     pub sweep: bool,
+    /// Time only the distance matrices (no benchmark trace is simulated); the Hamming
+    /// sequences are sized for --sims simulations of --steps steps.
+    #[arg(long, conflicts_with = "sweep")]
+    pub matrices: bool,
 }
 
 /// CPU time of the whole process (all threads, user + system), seconds.
@@ -206,13 +211,23 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
         Measure::AverageState(AverageStateParams { windows: 10 }),
         Measure::AverageState(AverageStateParams { windows: 50 }),
         Measure::Domain,
+        Measure::Hamming(HammingParams::default()),
+        Measure::Hamming(HammingParams {
+            stride: 1,
+            ..HammingParams::default()
+        }),
     ];
     let label = |m: &Measure| match m {
         Measure::StateCount(p) => format!("state-count K={} T={}", p.k, p.filter),
         Measure::AverageState(p) => format!("average-state W={}", p.windows),
         Measure::Domain => "domain".to_string(),
+        Measure::Hamming(p) => format!("hamming threshold={} stride={}", p.threshold, p.stride),
     };
     for &task in &tasks {
+        if a.matrices {
+            bench_matrices(&a, task, threads, &one);
+            continue;
+        }
         let batches = simulate_batches(task, &a);
         let rs: u64 = batches.iter().map(|b| b.len() as u64).sum();
         let trace = dir.join(format!("{task}.parquet"));
@@ -502,6 +517,46 @@ fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
             ))
         },
     );
+    // Hamming: random sequences of the length --sims simulations of --steps steps give
+    // (the cost does not depend on the bits).
+    for stride in [10u32, 1] {
+        let per_step = hamming_bit_names(task).len() as u64;
+        let len = a.sims as u64
+            * (a.steps as u64).div_ceil(stride as u64)
+            * task.robots() as u64
+            * per_step;
+        let seqs: Vec<BitSeq> = (0..p + arch)
+            .map(|_| {
+                let mut b = BitSeq::zeros(len);
+                for w in b.words.iter_mut() {
+                    *w = r.next_u64();
+                }
+                if !len.is_multiple_of(64)
+                    && let Some(last) = b.words.last_mut()
+                {
+                    *last &= (1u64 << (len % 64)) - 1;
+                }
+                b
+            })
+            .collect();
+        println!(
+            "hamming stride {stride}: {} sims x {} sampled steps x {} robots x {per_step} bits \
+             = {len} bits per individual = {} bytes in the Parquet column ({} hex characters \
+             per archive member in state.json); the {} sequences hold {:.1} MB",
+            a.sims,
+            (a.steps as u64).div_ceil(stride as u64),
+            task.robots(),
+            len.div_ceil(8),
+            2 * len.div_ceil(8),
+            p + arch,
+            ((p + arch) as u64 * len.div_ceil(8)) as f64 / 1e6
+        );
+        report(format!("hamming, stride {stride} ({len} bits)"), &|| {
+            drop(std::hint::black_box(
+                bits_matrix(&seqs[..p], &seqs[p..]).expect("lengths"),
+            ))
+        });
+    }
     report(
         format!("euclidean, domain ({} values)", dd[0].len()),
         &|| {

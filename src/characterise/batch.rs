@@ -315,6 +315,7 @@ pub fn run_many(
                 .map(|s| s.to_string())
                 .collect(),
             length,
+            bits_per_robot_step: measure.bits_per_robot_step(task),
             individuals: Vec::new(),
             software: created_by(),
             source: SourceInfo {

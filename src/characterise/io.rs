@@ -1,10 +1,12 @@
 //! Files of the characterisation stage: reading only the columns a measure needs from a
 //! trace, and writing and reading characterisation files.
 //!
-//! A characterisation file is Parquet with one of two schemas (described in
-//! `schemas/characterisation-state-count.json` and `schemas/characterisation-vector.json`):
-//! state counts as long rows (`individual`, `state`, `count`) sorted by individual then
-//! state; vectors as (`individual`, `values`). The file metadata key [`META_KEY`] holds a
+//! A characterisation file is Parquet with one of three schemas (described in
+//! `schemas/characterisation-state-count.json`, `schemas/characterisation-vector.json` and
+//! `schemas/characterisation-bits.json`): state counts as long rows (`individual`,
+//! `state`, `count`) sorted by individual then state; vectors as (`individual`,
+//! `values`); Hamming bit sequences as (`individual`, `bits`), the packed bytes of
+//! [`super::BitSeq::to_bytes`]. The file metadata key [`META_KEY`] holds a
 //! [`CharMeta`] (measure, parameters, distance, element names, the individuals in file
 //! order — an individual whose state map was filtered empty has no rows but is listed —
 //! and the source trace's file name, blake3 hash and metadata summary).
@@ -14,8 +16,10 @@ use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use arrow_array::builder::{Float64Builder, ListBuilder};
-use arrow_array::{Array, ArrayRef, Float64Array, ListArray, RecordBatch, UInt32Array};
+use arrow_array::builder::{BinaryBuilder, Float64Builder, ListBuilder};
+use arrow_array::{
+    Array, ArrayRef, BinaryArray, Float64Array, ListArray, RecordBatch, UInt32Array,
+};
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::ProjectionMask;
@@ -27,7 +31,7 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 use serde::{Deserialize, Serialize};
 
-use super::{Characterisation, Measure, StateCounts};
+use super::{BitSeq, Characterisation, Measure, StateCounts};
 use crate::characterise::DistanceKind;
 use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::trace::{AtomicFile, ID_COLUMNS, TraceBatch, TraceError, created_by};
@@ -160,6 +164,13 @@ pub fn measure_columns(task: Task, measure: &Measure) -> Vec<&'static str> {
                 cols.extend(["alive", "energy"]);
                 cols.extend(EFFECTOR_NAMES);
             }
+        }
+        Measure::Hamming(_) => {
+            if task.has_energy() {
+                cols.push("alive");
+            }
+            cols.extend(task.sensor_names());
+            cols.extend(EFFECTOR_NAMES);
         }
     }
     cols
@@ -446,6 +457,15 @@ pub fn vector_schema() -> Schema {
     ])
 }
 
+/// The Arrow schema of a Hamming characterisation file: one row per individual, its bit
+/// sequence packed as bytes ([`super::BitSeq::to_bytes`]).
+pub fn bits_schema() -> Schema {
+    Schema::new(vec![
+        Field::new("individual", DataType::UInt32, false),
+        Field::new("bits", DataType::Binary, false),
+    ])
+}
+
 /// Where a characterisation came from.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SourceInfo {
@@ -470,8 +490,14 @@ pub struct CharMeta {
     /// Element names (of one window for the average state; of the canonical vector that
     /// is hashed for the state count).
     pub elements: Vec<String>,
-    /// Length of every vector (`null` for state counts).
+    /// Length of every vector (`null` for state counts); for the Hamming measure, the
+    /// number of bits of every sequence (sims × sampled steps × robots × bits per
+    /// robot-step).
     pub length: Option<usize>,
+    /// Hamming measure: the bits per robot-step (the length of `elements`); absent for
+    /// the other measures.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bits_per_robot_step: Option<usize>,
     /// Every individual characterised, in file order.
     pub individuals: Vec<u32>,
     /// Software that wrote the file.
@@ -501,26 +527,35 @@ pub struct CharWriter {
     writer: Option<ArrowWriter<File>>,
     schema: SchemaRef,
     vectors: bool,
+    /// A Hamming file (bit sequences; `vectors` is false).
+    bits: bool,
     length: Option<usize>,
     ind: Vec<u32>,
     state: Vec<u32>,
     count: Vec<f64>,
     values: ListBuilder<Float64Builder>,
+    bit_values: BinaryBuilder,
+    /// Bits of every sequence, from the first one written.
+    bit_len: Option<u64>,
     buffered: usize,
     individuals: Vec<u32>,
     rows: u64,
 }
 
 impl CharWriter {
-    /// Opens `path` for characterisations of `measure` (vectors of length `length`).
+    /// Opens `path` for characterisations of `measure` (vectors of length `length`; bit
+    /// sequences take their length from the first one written).
     pub fn create(
         path: &Path,
         measure: &Measure,
         length: Option<usize>,
     ) -> Result<Self, CharacteriseError> {
         let (file, handle) = AtomicFile::create(path)?;
-        let vectors = !matches!(measure, Measure::StateCount(_));
-        let schema = Arc::new(if vectors {
+        let bits = matches!(measure, Measure::Hamming(_));
+        let vectors = !matches!(measure, Measure::StateCount(_)) && !bits;
+        let schema = Arc::new(if bits {
+            bits_schema()
+        } else if vectors {
             vector_schema()
         } else {
             state_count_schema()
@@ -533,12 +568,15 @@ impl CharWriter {
             writer: Some(writer),
             schema,
             vectors,
+            bits,
             length,
             ind: Vec::new(),
             state: Vec::new(),
             count: Vec::new(),
             values: ListBuilder::new(Float64Builder::new())
                 .with_field(Arc::new(values_item_field())),
+            bit_values: BinaryBuilder::new(),
+            bit_len: None,
             buffered: 0,
             individuals: Vec::new(),
             rows: 0,
@@ -546,9 +584,32 @@ impl CharWriter {
     }
 
     /// Appends the characterisation of `individual` (individuals in increasing order).
+    /// A bit sequence of another length than the file's first is refused.
     pub fn push(&mut self, individual: u32, c: &Characterisation) -> Result<(), CharacteriseError> {
+        match c {
+            Characterisation::Bits(b) => {
+                assert!(self.bits, "a bit sequence written to a non-Hamming file");
+                let want = *self.bit_len.get_or_insert(b.len);
+                if b.len != want {
+                    return Err(CharacteriseError::Schema {
+                        path: self.path.clone(),
+                        what: format!(
+                            "individual {individual}: a bit sequence of {} bits, expected the \
+                             {want} of the file's first (every individual needs the same \
+                             simulations and steps)",
+                            b.len
+                        ),
+                    });
+                }
+                self.ind.push(individual);
+                self.bit_values.append_value(b.to_bytes());
+                self.buffered += 1;
+            }
+            _ => assert!(!self.bits, "not a bit sequence, written to a Hamming file"),
+        }
         self.individuals.push(individual);
         match c {
+            Characterisation::Bits(_) => {}
             Characterisation::StateCounts(s) => {
                 assert!(!self.vectors, "state counts written to a vector file");
                 for &(h, n) in &s.states {
@@ -578,7 +639,9 @@ impl CharWriter {
             return Ok(());
         }
         let ind: ArrayRef = Arc::new(UInt32Array::from(std::mem::take(&mut self.ind)));
-        let cols: Vec<ArrayRef> = if self.vectors {
+        let cols: Vec<ArrayRef> = if self.bits {
+            vec![ind, Arc::new(self.bit_values.finish())]
+        } else if self.vectors {
             vec![ind, Arc::new(self.values.finish())]
         } else {
             vec![
@@ -604,11 +667,15 @@ impl CharWriter {
         &self.individuals
     }
 
-    /// Finishes the file with `meta` (its `individuals` replaced by those written) and
-    /// renames it into place; returns (rows, bytes).
+    /// Finishes the file with `meta` (its `individuals` replaced by those written; for a
+    /// Hamming file, its `length` by the sequences' bits) and renames it into place;
+    /// returns (rows, bytes).
     pub fn finish(mut self, mut meta: CharMeta) -> Result<(u64, u64), CharacteriseError> {
         self.flush()?;
         meta.individuals = std::mem::take(&mut self.individuals);
+        if self.bits {
+            meta.length = Some(self.bit_len.unwrap_or(0) as usize);
+        }
         let mut writer = self.writer.take().expect("writer open");
         writer.append_key_value_metadata(KeyValue::new(
             META_KEY.to_string(),
@@ -632,6 +699,8 @@ pub enum Characterisations {
     StateCounts(Vec<StateCounts>),
     /// Vectors, all of one length.
     Vectors(Vec<Vec<f64>>),
+    /// Hamming bit sequences, all of one length.
+    Bits(Vec<BitSeq>),
 }
 
 impl Characterisations {
@@ -640,6 +709,7 @@ impl Characterisations {
         match self {
             Characterisations::StateCounts(v) => v.len(),
             Characterisations::Vectors(v) => v.len(),
+            Characterisations::Bits(v) => v.len(),
         }
     }
 
@@ -724,6 +794,9 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
             meta.measure.name(),
             meta.measure.distance().name()
         )));
+    }
+    if let Measure::Hamming(_) = meta.measure {
+        return read_bits(path, builder, meta);
     }
     let vectors = !matches!(meta.measure, Measure::StateCount(_));
     let expected = if vectors {
@@ -892,6 +965,148 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
     })
 }
 
+/// The rest of [`read_characterisations`] for a Hamming file: metadata (bit names, bits
+/// per robot-step, a length that is a whole number of robot-steps), the columns of
+/// [`bits_schema`], one row per listed individual, each sequence `⌈length / 8⌉` bytes with
+/// no 1 bit past `length`. Errors name the file and, for a row, its row group.
+fn read_bits(
+    path: &Path,
+    builder: ParquetRecordBatchReaderBuilder<File>,
+    meta: CharMeta,
+) -> Result<CharFile, CharacteriseError> {
+    let schema_err = |what: String| CharacteriseError::Schema {
+        path: path.to_path_buf(),
+        what,
+    };
+    let names = meta.measure.element_names(meta.task);
+    if meta.elements != names {
+        return Err(schema_err(format!(
+            "file metadata `{META_KEY}` field `elements` is {:?}, expected the bit names {names:?} of {}",
+            meta.elements, meta.task
+        )));
+    }
+    let per_step = names.len();
+    if meta.bits_per_robot_step != Some(per_step) {
+        return Err(schema_err(format!(
+            "file metadata `{META_KEY}` field `bits_per_robot_step` is {:?}, expected {per_step} for {}",
+            meta.bits_per_robot_step, meta.task
+        )));
+    }
+    let robot_step = per_step * meta.task.robots();
+    let length = match meta.length {
+        Some(l) if l % robot_step == 0 => l as u64,
+        other => {
+            return Err(schema_err(format!(
+                "file metadata `{META_KEY}` field `length` is {other:?}, expected a number of \
+                 bits divisible by the {robot_step} of one step of {} robots",
+                meta.task.robots()
+            )));
+        }
+    };
+    if let Some(w) = meta.individuals.windows(2).find(|w| w[0] >= w[1]) {
+        return Err(schema_err(format!(
+            "file metadata `{META_KEY}` field `individuals` is not strictly increasing ({} then {})",
+            w[0], w[1]
+        )));
+    }
+    let expected = bits_schema();
+    let found = builder.schema().clone();
+    for f in expected.fields() {
+        let g = found.field_with_name(f.name()).map_err(|_| {
+            schema_err(format!(
+                "missing column `{}` of a hamming characterisation",
+                f.name()
+            ))
+        })?;
+        if g.data_type() != f.data_type() {
+            return Err(schema_err(format!(
+                "column `{}` has type {}, expected {}",
+                f.name(),
+                g.data_type(),
+                f.data_type()
+            )));
+        }
+    }
+    // First row of every row group, to name the row group of a faulty row.
+    let starts: Vec<u64> = builder
+        .metadata()
+        .row_groups()
+        .iter()
+        .scan(0u64, |at, rg| {
+            let s = *at;
+            *at += rg.num_rows().max(0) as u64;
+            Some(s)
+        })
+        .collect();
+    let row_group = |row: u64| starts.partition_point(|&s| s <= row).saturating_sub(1);
+    let reader = builder
+        .with_projection(ProjectionMask::all())
+        .build()
+        .map_err(|e| parquet_err(path, e))?;
+    let n = meta.individuals.len();
+    let mut seqs: Vec<Option<BitSeq>> = vec![None; n];
+    let mut row = 0u64;
+    for rb in reader {
+        let rb = rb.map_err(|e| parquet_err(path, e))?;
+        let col = |name: &str| rb.column_by_name(name).expect("schema checked");
+        for name in ["individual", "bits"] {
+            if col(name).null_count() > 0 {
+                return Err(schema_err(format!(
+                    "row group {}: column `{name}` holds nulls",
+                    row_group(row)
+                )));
+            }
+        }
+        let ind = col("individual")
+            .as_any()
+            .downcast_ref::<UInt32Array>()
+            .expect("u32");
+        let bits = col("bits")
+            .as_any()
+            .downcast_ref::<BinaryArray>()
+            .expect("binary");
+        for i in 0..rb.num_rows() {
+            let id = ind.value(i);
+            let at = |what: String| {
+                schema_err(format!("row group {}, row {row}: {what}", row_group(row)))
+            };
+            let k = meta
+                .individuals
+                .binary_search(&id)
+                .map_err(|_| {
+                    at(format!(
+                        "column `individual` = {id} is not in file metadata `{META_KEY}` field `individuals`"
+                    ))
+                })?;
+            if seqs[k].is_some() {
+                return Err(at(format!(
+                    "individual {id} appears twice in column `individual`"
+                )));
+            }
+            let b = BitSeq::from_bytes(bits.value(i), length)
+                .map_err(|e| at(format!("column `bits`: {e}")))?;
+            seqs[k] = Some(b);
+            row += 1;
+        }
+    }
+    let mut out = Vec::with_capacity(n);
+    for (k, b) in seqs.into_iter().enumerate() {
+        out.push(b.ok_or_else(|| {
+            schema_err(format!(
+                "individual {} of file metadata `{META_KEY}` field `individuals` has no row",
+                meta.individuals[k]
+            ))
+        })?);
+    }
+    let blake3 = file_blake3(path)?;
+    Ok(CharFile {
+        path: path.to_path_buf(),
+        meta,
+        chars: Characterisations::Bits(out),
+        blake3,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -901,6 +1116,7 @@ mod tests {
         CharMeta {
             distance: measure.distance(),
             length: measure.vector_len(Task::Aggregation),
+            bits_per_robot_step: measure.bits_per_robot_step(Task::Aggregation),
             measure,
             task: Task::Aggregation,
             elements: vec!["a".into()],

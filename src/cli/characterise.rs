@@ -4,7 +4,9 @@
 
 use crate::characterise::batch::*;
 use crate::characterise::io::{CharacteriseError, check_output_path};
-use crate::characterise::{AverageStateParams, FilterStage, Measure, StateCountParams};
+use crate::characterise::{
+    AverageStateParams, FilterStage, HammingParams, Measure, StateCountParams,
+};
 use crate::cli::note;
 use anyhow::Result;
 use std::path::PathBuf;
@@ -18,6 +20,8 @@ pub enum MeasureName {
     AverageState,
     /// The task's domain measures; Euclidean distance.
     Domain,
+    /// Binarised sensor-effector sequence (flags --threshold, --stride); Hamming distance.
+    Hamming,
 }
 
 /// The `--filter-stage` values.
@@ -59,6 +63,12 @@ pub struct CharacteriseArgs {
     /// Average state: number of time windows W, dividing the steps [default: 10].
     #[arg(long)]
     pub windows: Option<u32>,
+    /// Hamming: binarisation threshold on the normalised value, in [0, 1) [default: 0.5].
+    #[arg(long, allow_negative_numbers = true)]
+    pub threshold: Option<f64>,
+    /// Hamming: sampling stride in control steps, ≥ 1 [default: 10].
+    #[arg(long)]
+    pub stride: Option<u32>,
     /// Output Parquet file.
     #[arg(long)]
     pub out: PathBuf,
@@ -76,7 +86,34 @@ impl CharacteriseArgs {
                 },
             ))
         };
+        if self.measure != MeasureName::Hamming {
+            for (flag, given) in [
+                ("--threshold", self.threshold.is_some()),
+                ("--stride", self.stride.is_some()),
+            ] {
+                if given {
+                    return misuse(flag, "hamming");
+                }
+            }
+        }
         let measure = match self.measure {
+            MeasureName::Hamming => {
+                for (flag, given, measure) in [
+                    ("--k", self.k.is_some(), "state-count"),
+                    ("--filter", self.filter.is_some(), "state-count"),
+                    ("--filter-stage", self.filter_stage.is_some(), "state-count"),
+                    ("--windows", self.windows.is_some(), "average-state"),
+                ] {
+                    if given {
+                        return misuse(flag, measure);
+                    }
+                }
+                let d = HammingParams::default();
+                Measure::Hamming(HammingParams {
+                    threshold: self.threshold.unwrap_or(d.threshold),
+                    stride: self.stride.unwrap_or(d.stride),
+                })
+            }
             MeasureName::StateCount => {
                 if self.windows.is_some() {
                     return misuse("--windows", "average-state");

@@ -9,14 +9,15 @@ use crate::experiment::sweep::{MeasureSweep, parse_spec, settings};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
-const SWEEP_HELP: &str = "A sweep: a measure (state-count, average-state, domain) followed \
-by key=v1,v2,… lists; every combination of the lists is one setting. Repeat --sweep for \
-several measures (one measure per --sweep). Keys: state-count k, filter, filter-stage \
-(merged, per-sim); average-state windows; domain none. A key not given takes its default \
-(k=3, filter=0.01, filter-stage=merged, windows=10). Each setting's characterisations and \
-distances go to OUT/sweep/NAME/gen-NNNN/{characterisations,distances}.parquet, NAME as in \
+const SWEEP_HELP: &str = "A sweep: a measure (state-count, average-state, domain, hamming) \
+followed by key=v1,v2,… lists; every combination of the lists is one setting. Repeat --sweep \
+for several measures (one measure per --sweep). Keys: state-count k, filter, filter-stage \
+(merged, per-sim); average-state windows; domain none; hamming threshold, stride. A key not \
+given takes its default (k=3, filter=0.01, filter-stage=merged, windows=10, threshold=0.5, \
+stride=10). Each setting's characterisations and distances go to \
+OUT/sweep/NAME/gen-NNNN/{characterisations,distances}.parquet, NAME as in \
 state-count-k3-filter0.01 (-per-sim appended for that filter stage), \
-average-state-windows10, domain; OUT/sweep.json lists them. Each trace is read once for \
+average-state-windows10, domain, hamming-threshold0.5-stride10; OUT/sweep.json lists them. Each trace is read once for \
 all settings; what is current is skipped.
 
 Example: --sweep 'state-count k=2,3,4 filter=0.005,0.01,0.02' --sweep 'average-state \
@@ -44,6 +45,12 @@ pub struct RecharacteriseArgs {
     /// Average state: number of time windows W, dividing the steps [default: 10].
     #[arg(long, requires = "measure")]
     pub windows: Option<u32>,
+    /// Hamming: binarisation threshold in [0, 1) [default: 0.5].
+    #[arg(long, requires = "measure")]
+    pub threshold: Option<f64>,
+    /// Hamming: sampling stride in control steps, ≥ 1 [default: 10].
+    #[arg(long, requires = "measure")]
+    pub stride: Option<u32>,
     /// A sweep of settings of one measure (repeatable), e.g. 'state-count k=2,3 filter=0.01,0.02'.
     #[arg(long, value_name = "SPEC", long_help = SWEEP_HELP, conflicts_with = "pipeline")]
     pub sweep: Vec<String>,
@@ -76,6 +83,8 @@ pub fn cli(a: RecharacteriseArgs) -> Result<()> {
             filter: a.filter,
             filter_stage: a.filter_stage,
             windows: a.windows,
+            threshold: a.threshold,
+            stride: a.stride,
             out: std::env::temp_dir().join("swarmtrace-recharacterise.parquet"),
         }
         .config()?;

@@ -22,7 +22,7 @@ use crate::characterise::io::{
     output_properties, read_characterisations,
 };
 use crate::characterise::{Measure, io::CharMeta};
-use crate::distance::{DistanceKind, ShapeError, state_count_matrix, vector_matrix};
+use crate::distance::{DistanceKind, ShapeError, bits_matrix, state_count_matrix, vector_matrix};
 use crate::model::task::Task;
 use crate::trace::{AtomicFile, TraceError, created_by};
 
@@ -49,7 +49,7 @@ pub enum DistanceError {
         /// Its value in the second file.
         b: String,
     },
-    /// Vectors of different lengths.
+    /// Vectors or bit sequences of different lengths.
     #[error("{chars}: {error}")]
     Shape {
         /// The files involved.
@@ -197,6 +197,17 @@ pub fn compute(chars: &CharFile, against: Option<&CharFile>) -> Result<Vec<f64>,
             })?,
         (Characterisations::Vectors(a), Some(Characterisations::Vectors(b))) => {
             vector_matrix(chars.meta.distance, a, b).map_err(|error| DistanceError::Shape {
+                chars: names.clone(),
+                error,
+            })?
+        }
+        (Characterisations::Bits(a), b) => {
+            let b: &[_] = match b {
+                Some(Characterisations::Bits(b)) => b,
+                None => &[],
+                _ => unreachable!("the measures were checked equal"),
+            };
+            bits_matrix(a, b).map_err(|error| DistanceError::Shape {
                 chars: names.clone(),
                 error,
             })?

@@ -22,9 +22,14 @@
 //! k = 15
 //!
 //! [treatments.SC]
-//! measure = "state-count"    # state-count | average-state | domain | fitness
+//! measure = "state-count"    # state-count | average-state | domain | hamming | fitness
 //! k = 3
 //! filter = 0.01
+//!
+//! [treatments.H]
+//! measure = "hamming"        # binarised sensor-effector sequence, Hamming distance
+//! threshold = 0.5
+//! stride = 10
 //!
 //! [sweep]                    # optional: what `recharacterise` sweeps (experiment::sweep)
 //! state-count = { k = [2, 3, 4], filter = [0.005, 0.01] }
@@ -36,7 +41,9 @@ use std::path::{Path, PathBuf};
 use indexmap::IndexMap;
 use serde::{Deserialize, Serialize};
 
-use crate::characterise::{AverageStateParams, FilterStage, Measure, StateCountParams};
+use crate::characterise::{
+    AverageStateParams, FilterStage, HammingParams, Measure, StateCountParams,
+};
 use crate::evolve::neat::NeatParams;
 use crate::evolve::novelty::NoveltyParams;
 use crate::evolve::spec::{EvaluationParams, KeepTraces, RunSpec, Treatment};
@@ -100,7 +107,7 @@ pub struct TaskPlan {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TreatmentSpec {
-    /// `state-count`, `average-state`, `domain` or `fitness` (fitness-only).
+    /// `state-count`, `average-state`, `domain`, `hamming` or `fitness` (fitness-only).
     pub measure: String,
     /// State count: discretisation levels K (default 3).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -114,6 +121,12 @@ pub struct TreatmentSpec {
     /// Average state: windows W (default 10).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub windows: Option<u32>,
+    /// Hamming: binarisation threshold in [0, 1) (default 0.5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub threshold: Option<f64>,
+    /// Hamming: sampling stride in steps, ≥ 1 (default 10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stride: Option<u32>,
 }
 
 /// A pipeline file as written.
@@ -417,7 +430,14 @@ impl PipelineFile {
             };
             let measure = match t.measure.as_str() {
                 "state-count" => {
-                    unused(&[("windows", t.windows.is_some())], "state-count")?;
+                    unused(
+                        &[
+                            ("windows", t.windows.is_some()),
+                            ("threshold", t.threshold.is_some()),
+                            ("stride", t.stride.is_some()),
+                        ],
+                        "state-count",
+                    )?;
                     let d = StateCountParams::default();
                     Some(Measure::StateCount(StateCountParams {
                         k: t.k.unwrap_or(d.k),
@@ -431,6 +451,8 @@ impl PipelineFile {
                             ("k", t.k.is_some()),
                             ("filter", t.filter.is_some()),
                             ("filter_stage", t.filter_stage.is_some()),
+                            ("threshold", t.threshold.is_some()),
+                            ("stride", t.stride.is_some()),
                         ],
                         "average-state",
                     )?;
@@ -454,16 +476,42 @@ impl PipelineFile {
                             ("filter", t.filter.is_some()),
                             ("filter_stage", t.filter_stage.is_some()),
                             ("windows", t.windows.is_some()),
+                            ("threshold", t.threshold.is_some()),
+                            ("stride", t.stride.is_some()),
                         ],
                         m,
                     )?;
                     (m == "domain").then_some(Measure::Domain)
                 }
+                "hamming" => {
+                    unused(
+                        &[
+                            ("k", t.k.is_some()),
+                            ("filter", t.filter.is_some()),
+                            ("filter_stage", t.filter_stage.is_some()),
+                            ("windows", t.windows.is_some()),
+                        ],
+                        "hamming",
+                    )?;
+                    let d = HammingParams::default();
+                    let p = HammingParams {
+                        threshold: t.threshold.unwrap_or(d.threshold),
+                        stride: t.stride.unwrap_or(d.stride),
+                    };
+                    if let Err(e) = p.validate() {
+                        let k = match &e {
+                            crate::characterise::ParamError::Range { name, .. } => *name,
+                            crate::characterise::ParamError::NotApplicable { name, .. } => *name,
+                        };
+                        return Err(bad(&key(k), e.to_string()));
+                    }
+                    Some(Measure::Hamming(p))
+                }
                 other => {
                     return Err(bad(
                         &key("measure"),
                         format!(
-                            "`{other}`: expected state-count, average-state, domain or fitness"
+                            "`{other}`: expected state-count, average-state, domain, hamming or fitness"
                         ),
                     ));
                 }
@@ -531,6 +579,9 @@ measure = "average-state"
 windows = 10
 [treatments.Fit]
 measure = "fitness"
+[treatments.H]
+measure = "hamming"
+threshold = 0.25
 "#;
 
     fn parse(text: &str) -> Result<Pipeline, PipelineError> {
@@ -550,8 +601,15 @@ measure = "fitness"
         );
         assert_eq!(p.traces, KeepTraces::Every(5));
         let names: Vec<&str> = p.treatments.iter().map(|t| t.name.as_str()).collect();
-        assert_eq!(names, ["SC", "AS-10", "Fit"]);
+        assert_eq!(names, ["SC", "AS-10", "Fit", "H"]);
         assert!(p.treatments[2].measure.is_none());
+        assert_eq!(
+            p.treatments[3].measure,
+            Some(Measure::Hamming(HammingParams {
+                threshold: 0.25,
+                stride: 10
+            }))
+        );
         assert_eq!(p.evaluation.post_sims, 50);
         assert_eq!(p.neat.population, 10);
         assert_eq!(p.hash(), parse(GOOD).unwrap().hash());
@@ -606,6 +664,23 @@ measure = "fitness"
                 "tasks.foraging",
             ),
             ("name = \"t\"\nseed = [".to_string(), "line"),
+            (
+                GOOD.replace("threshold = 0.25", "threshold = 1.5"),
+                "treatments.H.threshold",
+            ),
+            (
+                GOOD.replace("threshold = 0.25", "stride = 0"),
+                "treatments.H.stride",
+            ),
+            (
+                GOOD.replace("threshold = 0.25", "windows = 10"),
+                "treatments.H.windows",
+            ),
+            (GOOD.replace("threshold = 0.25", "bits = 10"), "bits"),
+            (
+                GOOD.replace("k = 2", "k = 2\nstride = 5"),
+                "treatments.SC.stride",
+            ),
         ];
         for (text, needle) in cases {
             let e = parse(&text).unwrap_err().to_string();

@@ -8,6 +8,7 @@
 //! state-count k=2,3,4 filter=0.005,0.01 filter-stage=merged,per-sim
 //! average-state windows=1,5,10
 //! domain
+//! hamming threshold=0.25,0.5 stride=1,10
 //! ```
 //!
 //! and a `[sweep]` table of a pipeline file:
@@ -17,15 +18,19 @@
 //! state-count = { k = [2, 3, 4], filter = [0.005, 0.01] }
 //! average-state = { windows = [1, 5, 10] }
 //! domain = {}
+//! hamming = { threshold = [0.25, 0.5], stride = [1, 10] }
 //! ```
 //!
 //! A parameter not listed takes its default (K = 3, T = 0.01, filter stage merged,
-//! W = 10). Setting names: `state-count-k3-filter0.01` (with `-per-sim` appended when
-//! the filter applies per simulation), `average-state-windows10`, `domain`.
+//! W = 10, threshold 0.5, stride 10). Setting names: `state-count-k3-filter0.01` (with
+//! `-per-sim` appended when the filter applies per simulation), `average-state-windows10`,
+//! `domain`, `hamming-threshold0.5-stride10`.
 
 use serde::{Deserialize, Serialize};
 
-use crate::characterise::{AverageStateParams, FilterStage, Measure, StateCountParams};
+use crate::characterise::{
+    AverageStateParams, FilterStage, HammingParams, Measure, StateCountParams,
+};
 
 /// A malformed sweep; names the spec (or `sweep` table) and the key at fault.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -40,7 +45,7 @@ pub struct SweepError {
 }
 
 /// The measures a sweep may name.
-pub const MEASURES: &[&str] = &["state-count", "average-state", "domain"];
+pub const MEASURES: &[&str] = &["state-count", "average-state", "domain", "hamming"];
 
 /// One measure's lists of values (every list non-empty; defaults filled in).
 #[derive(Clone, Debug, PartialEq)]
@@ -61,6 +66,13 @@ pub enum MeasureSweep {
     },
     /// The domain measure (no parameters).
     Domain,
+    /// Hamming: threshold × stride.
+    Hamming {
+        /// Thresholds.
+        threshold: Vec<f64>,
+        /// Strides.
+        stride: Vec<u32>,
+    },
 }
 
 impl MeasureSweep {
@@ -91,6 +103,15 @@ impl MeasureSweep {
                 .map(|&windows| Measure::AverageState(AverageStateParams { windows }))
                 .collect(),
             MeasureSweep::Domain => vec![Measure::Domain],
+            MeasureSweep::Hamming { threshold, stride } => {
+                let mut v = Vec::new();
+                for &threshold in threshold {
+                    for &stride in stride {
+                        v.push(Measure::Hamming(HammingParams { threshold, stride }));
+                    }
+                }
+                v
+            }
         }
     }
 }
@@ -107,6 +128,7 @@ pub fn setting_name(m: &Measure) -> String {
         }
         Measure::AverageState(p) => format!("average-state-windows{}", p.windows),
         Measure::Domain => "domain".to_string(),
+        Measure::Hamming(p) => format!("hamming-threshold{}-stride{}", p.threshold, p.stride),
     }
 }
 
@@ -177,6 +199,24 @@ fn average_state(
     Ok(MeasureSweep::AverageState { windows })
 }
 
+/// Builds and checks a Hamming sweep.
+fn hamming(
+    threshold: Option<Vec<f64>>,
+    stride: Option<Vec<u32>>,
+    err: &dyn Fn(&str, String) -> SweepError,
+) -> Result<MeasureSweep, SweepError> {
+    let d = HammingParams::default();
+    let threshold = threshold.unwrap_or(vec![d.threshold]);
+    let stride = stride.unwrap_or(vec![d.stride]);
+    check_list(&threshold, &|w| err("threshold", w), |threshold| {
+        HammingParams { threshold, ..d }.validate()
+    })?;
+    check_list(&stride, &|w| err("stride", w), |stride| {
+        HammingParams { stride, ..d }.validate()
+    })?;
+    Ok(MeasureSweep::Hamming { threshold, stride })
+}
+
 /// Parses a command-line spec: a measure name, then `key=v1,v2,…` words.
 pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
     let source_name = format!("--sweep '{spec}'");
@@ -196,6 +236,7 @@ pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
         "state-count" => &["k", "filter", "filter-stage"],
         "average-state" => &["windows"],
         "domain" => &[],
+        "hamming" => &["threshold", "stride"],
         "fitness" => {
             return Err(err(
                 measure,
@@ -278,6 +319,11 @@ pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
             )
         }
         "average-state" => average_state(parse(&lists, "windows", "an integer", &err)?, &err),
+        "hamming" => hamming(
+            parse(&lists, "threshold", "a number", &err)?,
+            parse(&lists, "stride", "an integer", &err)?,
+            &err,
+        ),
         _ => Ok(MeasureSweep::Domain),
     }
 }
@@ -295,6 +341,21 @@ pub struct SweepTable {
     /// `domain = {}`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub domain: Option<DomainLists>,
+    /// `hamming = { threshold = [...], stride = [...] }`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hamming: Option<HammingLists>,
+}
+
+/// The Hamming lists of a `[sweep]` table.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct HammingLists {
+    /// Thresholds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub threshold: Option<Vec<f64>>,
+    /// Strides.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stride: Option<Vec<u32>>,
 }
 
 /// The state-count lists of a `[sweep]` table.
@@ -354,6 +415,14 @@ impl SweepTable {
         if self.domain.is_some() {
             v.push(MeasureSweep::Domain);
         }
+        if let Some(s) = &self.hamming {
+            let err = |key: &str, what: String| SweepError {
+                source_name: "[sweep]".into(),
+                key: format!("sweep.hamming.{key}"),
+                what,
+            };
+            v.push(hamming(s.threshold.clone(), s.stride.clone(), &err)?);
+        }
         if v.is_empty() {
             return Err(SweepError {
                 source_name: "[sweep]".into(),
@@ -402,6 +471,11 @@ mod tests {
             ("average-state k=3", "k"),
             ("domain k=3", "k"),
             ("novelty k=3", "novelty"),
+            ("hamming threshold=1.5", "threshold"),
+            ("hamming threshold=-0.1", "threshold"),
+            ("hamming stride=0", "stride"),
+            ("hamming stride=1,1", "stride"),
+            ("hamming windows=10", "windows"),
         ] {
             let e = parse_spec(spec).unwrap_err();
             assert_eq!(e.key, key, "{spec}: {e}");
@@ -421,6 +495,25 @@ mod tests {
                 parse_spec("average-state windows=1,10").unwrap()
             ])
         );
+        let t: SweepTable =
+            toml::from_str("hamming = { threshold = [0.25, 0.5], stride = [1, 10] }").unwrap();
+        let h = settings(&t.sweeps().unwrap());
+        assert_eq!(
+            h,
+            settings(&[parse_spec("hamming threshold=0.25,0.5 stride=1,10").unwrap()])
+        );
+        assert_eq!(
+            h.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>(),
+            [
+                "hamming-threshold0.25-stride1",
+                "hamming-threshold0.25-stride10",
+                "hamming-threshold0.5-stride1",
+                "hamming-threshold0.5-stride10"
+            ]
+        );
+        let t: SweepTable = toml::from_str("hamming = { stride = [0] }").unwrap();
+        assert_eq!(t.sweeps().unwrap_err().key, "sweep.hamming.stride");
+        assert!(toml::from_str::<SweepTable>("hamming = { k = [2] }").is_err());
         let t: SweepTable = toml::from_str("state-count = { k = [] }").unwrap();
         assert_eq!(t.sweeps().unwrap_err().key, "sweep.state-count.k");
         assert!(toml::from_str::<SweepTable>("state-count = { kk = [2] }").is_err());

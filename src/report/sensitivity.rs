@@ -9,12 +9,14 @@
 //! setting, the mean over individuals of their number of distinct states, and for a vector
 //! setting (average state, domain), the **vector spread**: the mean over the vector's
 //! dimensions of the population standard deviation (divided by the number of individuals)
-//! of that dimension across the individuals.
+//! of that dimension across the individuals; for a Hamming setting, the **fraction of 1
+//! bits** of the population's sequences (`mean-fraction-of-ones`: the sequences of one
+//! file have one length, so it is also the mean over individuals of their fraction).
 //!
 //! Writes `sensitivity.csv`, one heatmap `sensitivity-gen-NNNN.svg` per kept generation,
 //! `states-by-generation.csv`, the line charts `states-by-generation.svg` (state-count
-//! settings) and `spread-by-generation.svg` (vector settings; each only when there are
-//! such settings) and `sensitivity.md`, which embeds them. Everything is computed before
+//! settings), `spread-by-generation.svg` (vector settings) and `ones-by-generation.svg`
+//! (Hamming settings; each only when there are such settings) and `sensitivity.md`, which embeds them. Everything is computed before
 //! anything is written; each file is written atomically; numbers are Rust's shortest
 //! round-trip form, so the same sweep gives the same bytes.
 
@@ -105,6 +107,19 @@ fn states_figure(chars: &Characterisations) -> (&'static str, f64) {
                 total += var.sqrt();
             }
             ("vector-spread", total / dims.max(1) as f64)
+        }
+        Characterisations::Bits(v) => {
+            let (ones, bits) = v
+                .iter()
+                .fold((0u64, 0u64), |(o, b), s| (o + s.count_ones(), b + s.len));
+            (
+                "mean-fraction-of-ones",
+                if bits == 0 {
+                    0.0
+                } else {
+                    ones as f64 / bits as f64
+                },
+            )
         }
     }
 }
@@ -288,6 +303,11 @@ pub fn write_sensitivity_report(dir: &Path, out: &Path) -> Result<SensitivitySum
             "vector-spread",
             "vector spread (mean per-dimension SD)",
         ),
+        (
+            "ones-by-generation.svg",
+            "mean-fraction-of-ones",
+            "fraction of 1 bits (Hamming)",
+        ),
     ] {
         let series: Vec<svg::Series> = (0..n)
             .filter(|&i| per_gen[0].1[i].0 == figure)
@@ -333,7 +353,7 @@ pub fn write_sensitivity_report(dir: &Path, out: &Path) -> Result<SensitivitySum
             "## {g}\n\n![Agreement of the settings, {g}](sensitivity-{g}.svg)\n\n"
         ));
     }
-    md.push_str("## States by generation\n\nState count: the mean over individuals of their number of distinct states. Vector measures: the vector spread, the mean over dimensions of the population standard deviation of that dimension across the individuals. Numbers in [`states-by-generation.csv`](states-by-generation.csv).\n\n");
+    md.push_str("## States by generation\n\nState count: the mean over individuals of their number of distinct states. Vector measures: the vector spread, the mean over dimensions of the population standard deviation of that dimension across the individuals. Hamming: the population's fraction of 1 bits (all individuals have sequences of one length, so this is also the mean over individuals). Numbers in [`states-by-generation.csv`](states-by-generation.csv).\n\n");
     for (file, label) in charts {
         md.push_str(&format!("![{label}]({file})\n\n"));
     }
