@@ -14,7 +14,7 @@ use parquet::file::metadata::KeyValue;
 use serde_json::{Value, json};
 
 use swarmtrace::characterise::io::{
-    Characterisations, read_characterisations, state_count_schema, vector_schema,
+    Characterisations, bits_schema, read_characterisations, state_count_schema, vector_schema,
 };
 use swarmtrace::characterise::{
     AverageStateParams, Canonical, FilterStage, StateCountParams, average_state, domain,
@@ -501,6 +501,12 @@ fn schema_files_describe_the_written_files() {
             distances_schema(),
             vec![],
             "swarmtrace.distances",
+        ),
+        (
+            "characterisation-bits.json",
+            bits_schema(),
+            vec!["--measure", "hamming", "--stride", "3"],
+            "swarmtrace.characterisation",
         ),
     ];
     let chars = dir.join("c.parquet");

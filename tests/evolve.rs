@@ -32,7 +32,7 @@ use common::{Tmp, command, run_fails, run_ok, text};
 // ---------------------------------------------------------------------------------------
 // Helpers
 
-/// The knobs of the test pipelines (both tasks, treatments `SC` and `Fit`).
+/// The knobs of the test pipelines (both tasks, treatments `SC`, `Fit` and `H`, Hamming).
 #[derive(Clone, Debug)]
 struct Pipe {
     seed: u64,
@@ -109,6 +109,11 @@ filter = 0.01
 
 [treatments.Fit]
 measure = "fitness"
+
+[treatments.H]
+measure = "hamming"
+threshold = 0.5
+stride = 10
 "#,
             seed = self.seed,
             traces = self.traces,
@@ -359,7 +364,7 @@ fn same_command_gives_byte_identical_run_directories_whatever_the_thread_count()
     let pipe = Pipe::small();
     let p = pipe.write(&dir, "p.toml");
     for task in Task::ALL {
-        for treatment in ["SC", "Fit"] {
+        for treatment in ["SC", "Fit", "H"] {
             let mut snaps = Vec::new();
             for (k, threads) in [None, None, Some("1"), Some("2")].into_iter().enumerate() {
                 let out = dir.path(&format!("{task}-{treatment}-{k}"));
@@ -381,7 +386,7 @@ fn same_command_gives_byte_identical_run_directories_whatever_the_thread_count()
                 );
                 assert_eq!(
                     first.contains_key(&format!("{gd}/distances.parquet")),
-                    treatment == "SC"
+                    treatment != "Fit"
                 );
             }
             for (k, snap) in snaps.iter().enumerate().skip(1) {
@@ -584,6 +589,21 @@ fn a_run_killed_later_or_mid_generation_resumes_to_the_same_bytes() {
 fn a_killed_fitness_only_resource_sharing_run_resumes_to_the_same_bytes() {
     let gen2 = has("gen-0002");
     kill_and_resume(Task::ResourceSharing, "Fit", &[("gen-0002 appears", &gen2)]);
+}
+
+#[test]
+fn a_killed_hamming_resource_sharing_run_resumes_to_the_same_bytes() {
+    // The archive's bit sequences travel through state.json as hex.
+    let gen2 = has("gen-0002");
+    let partial = has_or("gen-0005.partial/population.parquet", "gen-0005");
+    kill_and_resume(
+        Task::ResourceSharing,
+        "H",
+        &[
+            ("gen-0002 appears", &gen2),
+            ("gen-0005.partial has its population", &partial),
+        ],
+    );
 }
 
 #[test]

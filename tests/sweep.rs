@@ -181,6 +181,75 @@ fn every_setting_equals_its_own_recharacterise_and_reruns_skip() {
 }
 
 #[test]
+fn a_hamming_sweep_setting_equals_its_own_recharacterise() {
+    let t = Tmp::new("sweep-hamming");
+    let run = make_run(&t, "");
+    let out = t.join("sw");
+    let recs = sweep(&run, &out, &["hamming threshold=0.25,0.5 stride=1,10"], "2");
+    // 4 settings × 2 kept generations × 2 stages.
+    assert_eq!(recs.len(), 16);
+    for (name, threshold, stride) in [
+        ("hamming-threshold0.25-stride1", "0.25", "1"),
+        ("hamming-threshold0.5-stride10", "0.5", "10"),
+    ] {
+        let o = t.join(&format!("single-{name}"));
+        run_ok(
+            &[
+                "-j",
+                "1",
+                "recharacterise",
+                run.to_str().unwrap(),
+                "--measure",
+                "hamming",
+                "--threshold",
+                threshold,
+                "--stride",
+                stride,
+                "--out",
+                o.to_str().unwrap(),
+            ],
+            None,
+        );
+        for g in ["gen-0000", "gen-0001"] {
+            for f in ["characterisations.parquet", "distances.parquet"] {
+                let a = std::fs::read(out.join(format!("sweep/{name}/{g}/{f}"))).unwrap();
+                let b = std::fs::read(o.join(format!("{g}/{f}"))).unwrap();
+                assert!(a == b, "{name} {g} {f}: the sweep's bytes differ");
+            }
+        }
+    }
+    // The [sweep] table means the same, byte for byte.
+    let p = t.join("table.toml");
+    std::fs::write(
+        &p,
+        pipeline("[sweep]\nhamming = { threshold = [0.25, 0.5], stride = [1, 10] }\n"),
+    )
+    .unwrap();
+    let tab = t.join("tab");
+    run_ok(
+        &[
+            "recharacterise",
+            run.to_str().unwrap(),
+            "--pipeline",
+            p.to_str().unwrap(),
+            "--out",
+            tab.to_str().unwrap(),
+        ],
+        None,
+    );
+    for name in [
+        "hamming-threshold0.25-stride10",
+        "hamming-threshold0.5-stride1",
+    ] {
+        let f = format!("sweep/{name}/gen-0001/distances.parquet");
+        assert!(
+            std::fs::read(out.join(&f)).unwrap() == std::fs::read(tab.join(&f)).unwrap(),
+            "{f}"
+        );
+    }
+}
+
+#[test]
 fn the_thread_count_and_the_pipeline_table_change_no_byte() {
     let t = Tmp::new("sweep-j");
     let run = make_run(&t, SWEEP_TABLE);
@@ -231,7 +300,10 @@ fn bad_sweeps_exit_2_naming_the_key_and_write_nothing() {
         ("average-state windows=0", "`windows`"),
         ("average-state windows=7", "windows = 7"),
         ("average-state k=3", "`k`"),
-        ("hamming k=3", "`hamming`"),
+        ("hamming k=3", "`k`"),
+        ("hamming threshold=1.5", "`threshold`"),
+        ("hamming stride=0", "`stride`"),
+        ("novelty k=3", "`novelty`"),
         ("fitness", "`fitness`"),
     ] {
         let o = common::run(
@@ -256,7 +328,16 @@ fn bad_sweeps_exit_2_naming_the_key_and_write_nothing() {
             "[sweep]\naverage-state = { windows = [0] }\n",
             "sweep.average-state.windows",
         ),
-        ("[sweep]\nhamming = {}\n", "hamming"),
+        ("[sweep]\nnovelty = {}\n", "novelty"),
+        (
+            "[sweep]\nhamming = { stride = [0] }\n",
+            "sweep.hamming.stride",
+        ),
+        (
+            "[sweep]\nhamming = { threshold = [1.5] }\n",
+            "sweep.hamming.threshold",
+        ),
+        ("[sweep]\nhamming = { bits = [1] }\n", "bits"),
     ] {
         let p = t.join("bad.toml");
         std::fs::write(&p, pipeline(table)).unwrap();
