@@ -1,7 +1,7 @@
 //! The characterisation stage (DESIGN section 6): behaviour characterisations computed from
 //! trace rows alone, so they can be recomputed with any parameters without re-simulating.
 //!
-//! Three measures, each a pure function over a [`TraceBatch`] holding one individual's
+//! Four measures, each a pure function over a [`TraceBatch`] holding one individual's
 //! simulations (the evolution loop calls them on in-memory batches; the `characterise`
 //! command on row groups read from Parquet):
 //!
@@ -9,11 +9,14 @@
 //!   discretised canonical state vector to the time the swarm spent in that state;
 //! - [`average_state`]: the sampled average state, the canonical vector averaged over
 //!   robots and `W` time windows;
-//! - [`domain`]: the task's hand-made characterisation (DESIGN section 4).
+//! - [`domain`]: the task's hand-made characterisation (DESIGN section 4);
+//! - [`hamming::hamming_bits`]: Doncieux and Mouret's generic measure, every raw sensor
+//!   and effector value of every sampled robot-step binarised at a threshold, the bits
+//!   concatenated ([`hamming`]).
 //!
 //! Each measure is split into a per-simulation part ([`sim_state_counts`],
-//! [`sim_average_states`], [`sim_domain_vectors`]) and a merge
-//! ([`merge_state_counts`], [`merge_vectors`]), so a caller can characterise simulations
+//! [`sim_average_states`], [`sim_domain_vectors`], [`sim_bits`]) and a merge
+//! ([`merge_state_counts`], [`merge_vectors`], [`merge_bits`]), so a caller can characterise simulations
 //! as they arrive and keep only their small partial results.
 //!
 //! The canonical state vector ([`Canonical`]) compresses each 8-sector array to four

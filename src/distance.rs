@@ -174,34 +174,77 @@ fn xor_popcount(a: &[u64], b: &[u64]) -> u64 {
     acc.iter().sum()
 }
 
+/// Matrix rows computed together: each column's words are read once per block of rows.
+const ROW_BLOCK: usize = 8;
+
+/// Words of a sequence taken at a time: a block's row chunks (8 × 2 KB) stay in L1 while
+/// every column's chunk streams past them.
+const WORD_CHUNK: usize = 256;
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "popcnt,avx2")]
-fn bits_row_popcnt(r: &BitSeq, cols: &[&BitSeq], line: &mut [f64]) {
-    bits_row_generic(r, cols, line)
+fn bits_block_popcnt(rows: &[&BitSeq], cols: &[&BitSeq], out: &mut [f64]) {
+    bits_block_generic(rows, cols, out)
 }
 
+/// Up to [`ROW_BLOCK`] matrix rows (`out` holds `rows.len()` lines of `cols.len()`
+/// cells): for each chunk of words, each column's chunk against every row's, the differing
+/// bits of each (row, column) summed as exact integers, so the cells equal [`hamming`]'s.
 #[inline(always)]
-fn bits_row_generic(r: &BitSeq, cols: &[&BitSeq], line: &mut [f64]) {
-    for (cell, c) in line.iter_mut().zip(cols) {
-        *cell = hamming_from(xor_popcount(&r.words, &c.words), r.len);
+fn bits_block_generic(rows: &[&BitSeq], cols: &[&BitSeq], out: &mut [f64]) {
+    let k = rows.len();
+    let m = cols.len();
+    // A partial block repeats its first row (computed, then not written).
+    let block: [&[u64]; ROW_BLOCK] =
+        std::array::from_fn(|r| rows[if r < k { r } else { 0 }].words.as_slice());
+    let words = block[0].len();
+    let mut acc = vec![[0u64; ROW_BLOCK]; m];
+    let mut a = 0;
+    while a < words {
+        let z = (a + WORD_CHUNK).min(words);
+        let rs: [&[u64]; ROW_BLOCK] = std::array::from_fn(|r| &block[r][a..z]);
+        for (cell, c) in acc.iter_mut().zip(cols) {
+            let cw = &c.words[a..z];
+            let mut part = [0u64; ROW_BLOCK];
+            for (i, &x) in cw.iter().enumerate() {
+                for r in 0..ROW_BLOCK {
+                    part[r] += (rs[r][i] ^ x).count_ones() as u64;
+                }
+            }
+            for r in 0..ROW_BLOCK {
+                cell[r] += part[r];
+            }
+        }
+        a = z;
+    }
+    let len = rows[0].len;
+    for (r, line) in out.chunks_exact_mut(m).enumerate().take(k) {
+        for (cell, counts) in line.iter_mut().zip(&acc) {
+            *cell = hamming_from(counts[r], len);
+        }
     }
 }
 
-/// One matrix row of Hamming distances, with the `popcnt` instruction where the CPU has
-/// it (integer counts: the same results as [`hamming`] either way).
-fn bits_row(r: &BitSeq, cols: &[&BitSeq], line: &mut [f64]) {
+/// A block of matrix rows of Hamming distances, with the `popcnt` instruction and AVX2
+/// where the CPU has them (integer counts: the same results as [`hamming`] either way).
+fn bits_block(rows: &[&BitSeq], cols: &[&BitSeq], out: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("popcnt") && std::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports popcnt and AVX2 (checked just above).
-        return unsafe { bits_row_popcnt(r, cols, line) };
+        return unsafe { bits_block_popcnt(rows, cols, out) };
     }
-    bits_row_generic(r, cols, line)
+    bits_block_generic(rows, cols, out)
 }
 
 /// The Hamming matrix of bit sequences (see [`matrix`]), cell for cell equal to
 /// [`hamming`]; every sequence must have the length of the first row (or, with no rows,
-/// of the first of `against`).
-/// Takes sequences or references to them, so a caller need not copy them.
+/// of the first of `against`). Takes sequences or references to them, so a caller need
+/// not copy them.
+///
+/// Rows are computed in blocks of 8 in parallel (rayon), the words 256 at a time, so each
+/// column is read from memory once per block rather than once per row; every cell is an
+/// exact integer count divided once, so the matrix does not depend on the blocking or the
+/// thread count.
 pub fn bits_matrix<B: Borrow<BitSeq> + Sync>(
     rows: &[B],
     against: &[B],
@@ -228,12 +271,13 @@ pub fn bits_matrix<B: Borrow<BitSeq> + Sync>(
     let cols: Vec<&BitSeq> = rows.iter().chain(against).map(Borrow::borrow).collect();
     let m = cols.len();
     let mut out = vec![0.0; rows.len() * m];
-    if m == 0 {
+    if m == 0 || rows.is_empty() {
         return Ok(out);
     }
-    out.par_chunks_mut(m)
-        .zip(rows.par_iter())
-        .for_each(|(line, r)| bits_row(r.borrow(), &cols, line));
+    let row_refs: Vec<&BitSeq> = cols[..rows.len()].to_vec();
+    out.par_chunks_mut(ROW_BLOCK * m)
+        .zip(row_refs.par_chunks(ROW_BLOCK))
+        .for_each(|(lines, block)| bits_block(block, &cols, lines));
     Ok(out)
 }
 
@@ -475,39 +519,52 @@ mod tests {
 
     #[test]
     fn bits_matrix_equals_pairwise_hamming_on_any_thread_count() {
-        let seqs: Vec<BitSeq> = (0..9)
+        // 11 rows (a full block of 8 and a partial one) of 20 000 bits (313 words: two
+        // word chunks, the second partial).
+        let (n, total, bits) = (11, 19, 20_000u64);
+        let seqs: Vec<BitSeq> = (0..total)
             .map(|s| {
                 let mut r = stream(s, Purpose::Reproduction, &[93]);
-                BitSeq::from_bits(&(0..1000).map(|_| r.unit() < 0.3).collect::<Vec<_>>())
+                BitSeq::from_bits(&(0..bits).map(|_| r.unit() < 0.3).collect::<Vec<_>>())
             })
             .collect();
-        let (rows, against) = seqs.split_at(4);
+        let (rows, against) = seqs.split_at(n);
         let m = bits_matrix(rows, against).unwrap();
-        assert_eq!(m.len(), 4 * 9);
-        for i in 0..4 {
-            for j in 0..9 {
-                assert_eq!(m[i * 9 + j], hamming(&seqs[i], &seqs[j]).unwrap());
-                let differ = (0..1000)
+        assert_eq!(m.len(), n * total as usize);
+        let t = total as usize;
+        for i in 0..n {
+            for j in 0..t {
+                assert_eq!(m[i * t + j], hamming(&seqs[i], &seqs[j]).unwrap());
+                let differ = (0..bits)
                     .filter(|&k| seqs[i].get(k) != seqs[j].get(k))
                     .count();
-                assert_eq!(m[i * 9 + j], differ as f64 / 1000.0, "bit by bit");
+                assert_eq!(m[i * t + j], differ as f64 / bits as f64, "bit by bit");
             }
+            assert_eq!(m[i * t + i], 0.0);
         }
         let one = rayon::ThreadPoolBuilder::new()
             .num_threads(1)
             .build()
             .unwrap();
+        let three = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap();
         assert_eq!(one.install(|| bits_matrix(rows, against).unwrap()), m);
+        assert_eq!(three.install(|| bits_matrix(rows, against).unwrap()), m);
+        let refs: Vec<&BitSeq> = seqs.iter().collect();
+        assert_eq!(bits_matrix(&refs[..n], &refs[n..]).unwrap(), m);
         assert_eq!(
             bits_matrix(rows, &[BitSeq::zeros(999)]),
             Err(ShapeError::BitLength {
                 side: "against",
                 index: 0,
                 len: 999,
-                expected: 1000
+                expected: bits
             })
         );
         assert_eq!(bits_matrix::<BitSeq>(&[], &[]), Ok(vec![]));
+        assert_eq!(bits_matrix(&[], &seqs[..2]).unwrap(), Vec::<f64>::new());
     }
 
     #[test]
