@@ -518,6 +518,45 @@ mod tests {
     }
 
     #[test]
+    fn hamming_of_the_hand_built_characterisations() {
+        // The sequences of individuals A and B of
+        // `characterise::hamming::tests::hand_built_sequences_and_their_distance`
+        // (resource sharing, 2 sampled steps × 3 robots × 30 bits).
+        let bits = |t: &str| -> BitSeq {
+            BitSeq::from_bits(
+                &t.chars()
+                    .filter(|c| !c.is_whitespace())
+                    .map(|c| c == '1')
+                    .collect::<Vec<_>>(),
+            )
+        };
+        let a = bits(
+            "1 10000000 00000000 00000000 01100 \
+             1 00000000 00000000 00000001 00000 \
+             0 00000000 00000000 00000000 00000 \
+             1 00000000 00000000 00000000 10000 \
+             1 00000000 00000000 00000000 00010 \
+             0 00000000 00000000 00000000 00000",
+        );
+        let b = bits(
+            "1 10010000 00000000 00000000 01100 \
+             1 00000000 00000000 00000001 00000 \
+             1 10000000 00000000 00000000 00000 \
+             1 00000000 00000000 00000000 10000 \
+             1 00000000 00000000 00000000 00000 \
+             0 00000000 00000000 00000000 00000",
+        );
+        // By hand: 1 (s_wall_3, step 0 robot 0) + 2 (alive and s_wall_0, step 0 robot 2)
+        // + 1 (e_right, step 2 robot 1) = 4 differing bits of 180: 4/180 = 1/45.
+        assert_eq!(a.len, 180);
+        assert_eq!(hamming(&a, &b), Ok(4.0 / 180.0));
+        assert_eq!(
+            bits_matrix(std::slice::from_ref(&a), std::slice::from_ref(&b)).unwrap()[1],
+            4.0 / 180.0
+        );
+    }
+
+    #[test]
     fn bits_matrix_equals_pairwise_hamming_on_any_thread_count() {
         // 11 rows (a full block of 8 and a partial one) of 20 000 bits (313 words: two
         // word chunks, the second partial).

@@ -34,6 +34,8 @@ fn make_sweep(t: &Tmp) -> std::path::PathBuf {
             "state-count k=2,3",
             "--sweep",
             "average-state windows=1,5",
+            "--sweep",
+            "hamming stride=1,10",
             "--out",
             out.to_str().unwrap(),
         ],
@@ -74,7 +76,11 @@ for path in sys.argv[1:]:
         ET.parse(path)
         continue
     t = pq.read_table(path).to_pydict()
-    if 'state' in t:
+    if 'bits' in t:
+        meta = json.loads(pq.read_metadata(path).metadata[b'swarmtrace.characterisation'])
+        ones = sum(bin(b).count('1') for bs in t['bits'] for b in bs)
+        out[path] = ones / (meta['length'] * len(t['bits']))
+    elif 'state' in t:
         inds = t['individual']
         out[path] = len(inds) / len(set(inds))
     else:
@@ -98,11 +104,14 @@ fn the_sensitivity_section_matches_compare_and_the_files() {
     let names = [
         "average-state-windows1",
         "average-state-windows5",
+        "hamming-threshold0.5-stride1",
+        "hamming-threshold0.5-stride10",
         "state-count-k2-filter0.01",
         "state-count-k3-filter0.01",
     ];
     let gens = ["gen-0000", "gen-0001"];
     let mut expected_files: Vec<String> = vec![
+        "ones-by-generation.svg".into(),
         "sensitivity-gen-0000.svg".into(),
         "sensitivity-gen-0001.svg".into(),
         "sensitivity.csv".into(),
@@ -136,7 +145,7 @@ fn the_sensitivity_section_matches_compare_and_the_files() {
         args.extend(files.iter().map(String::as_str));
         let o = run_ok(&args, None);
         let pairs: Vec<serde_json::Value> = serde_json::from_slice(&o.stdout).unwrap();
-        assert_eq!(pairs.len(), 6);
+        assert_eq!(pairs.len(), names.len() * (names.len() - 1) / 2);
         for p in &pairs {
             let i = files
                 .iter()
@@ -203,6 +212,10 @@ fn the_sensitivity_section_matches_compare_and_the_files() {
             assert_eq!(r[3], "mean-distinct-states");
             assert!(ours >= 1.0);
             ours
+        } else if r[1].starts_with("hamming") {
+            assert_eq!(r[3], "mean-fraction-of-ones");
+            assert!(ours > 0.0 && ours < 1.0, "{r:?}");
+            ours
         } else {
             assert_eq!(r[3], "vector-spread");
             ours
@@ -236,6 +249,8 @@ fn the_sensitivity_section_matches_compare_and_the_files() {
             "state-count k=2,3",
             "--sweep",
             "average-state windows=1,5",
+            "--sweep",
+            "hamming stride=1,10",
             "--out",
             sw.to_str().unwrap(),
         ],

@@ -452,11 +452,13 @@ mod tests {
         let got_b = hamming_bits(&b, &canon, &p).unwrap();
         assert_eq!(got_b, BitSeq::from_bits(&want_b));
         // They differ in 4 of 180 bits: s_wall_3 of (step 0, robot 0); alive and s_wall_0
-        // of (step 0, robot 2); e_right of (step 2, robot 1). Distance 4 / 180 = 1 / 45.
-        assert_eq!(
-            crate::distance::hamming(&got_a, &got_b).unwrap(),
-            4.0 / 180.0
-        );
+        // of (step 0, robot 2); e_right of (step 2, robot 1). Distance 4 / 180 = 1 / 45
+        // (`crate::distance` tests the distance of these two sequences; this stage may not
+        // import it).
+        let differ: Vec<u64> = (0..got_a.len)
+            .filter(|&i| got_a.get(i) != got_b.get(i))
+            .collect();
+        assert_eq!(differ, vec![4, 60, 61, 4 * 30 + 28]);
         // Stride 1 keeps all 3 steps: 270 bits; step 1's are B's only difference there.
         let p1 = HammingParams { stride: 1, ..p };
         assert_eq!(hamming_bits(&a, &canon, &p1).unwrap().len, 270);
