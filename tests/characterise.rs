@@ -766,7 +766,7 @@ fn bad_inputs_are_clear_errors() {
         &out,
         &[
             "invalid value 'novelty' for '--measure",
-            "[possible values: state-count, average-state, domain]",
+            "[possible values: state-count, average-state, domain, hamming]",
         ],
     );
     fails(

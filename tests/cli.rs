@@ -219,7 +219,7 @@ fn bad_values_of_enumerated_flags_exit_2_listing_the_possible_ones() {
                 "--out",
                 s(&out),
             ],
-            "state-count, average-state, domain",
+            "state-count, average-state, domain, hamming",
         ),
         (
             vec![
