@@ -12,11 +12,14 @@
 //!   similar states, not only identical ones ([`smooth_state_counts`]);
 //! - [`average_state`]: the sampled average state, the canonical vector averaged over
 //!   robots and `W` time windows;
-//! - [`domain`]: the task's hand-made characterisation (DESIGN section 4).
+//! - [`domain`]: the task's hand-made characterisation (DESIGN section 4);
+//! - [`hamming::hamming_bits`]: Doncieux and Mouret's generic measure, every raw sensor
+//!   and effector value of every sampled robot-step binarised at a threshold, the bits
+//!   concatenated ([`hamming`]).
 //!
 //! Each measure is split into a per-simulation part ([`sim_state_counts`],
-//! [`sim_average_states`], [`sim_domain_vectors`]) and a merge
-//! ([`merge_state_counts`], [`merge_vectors`]), so a caller can characterise simulations
+//! [`sim_average_states`], [`sim_domain_vectors`], [`sim_bits`]) and a merge
+//! ([`merge_state_counts`], [`merge_vectors`], [`merge_bits`]), so a caller can characterise simulations
 //! as they arrive and keep only their small partial results.
 //!
 //! The canonical state vector ([`Canonical`]) compresses each 8-sector array to four
@@ -38,8 +41,11 @@
 
 pub mod batch;
 
+pub mod hamming;
 pub mod io;
 pub mod pages;
+
+pub use hamming::{BitSeq, SimBits, hamming_bit_names, merge_bits, sim_bits};
 
 use std::collections::BTreeMap;
 
@@ -367,6 +373,50 @@ impl AverageStateParams {
     }
 }
 
+/// Parameters of the Hamming measure over binarised sensor-effector sequences (Doncieux
+/// and Mouret's generic measure).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct HammingParams {
+    /// Binarisation threshold on the normalised value, in [0, 1) (default 0.5): a sensor
+    /// or effector value v gives bit 1 iff (v − min)/(max − min) > threshold.
+    pub threshold: f64,
+    /// Sampling stride in control steps, ≥ 1 (default 10, one sample per simulated
+    /// second): steps 0, stride, 2·stride, … of each simulation are kept; 1 keeps every
+    /// step. The characterisation's size and the distance's cost scale as 1/stride.
+    pub stride: u32,
+}
+
+impl Default for HammingParams {
+    fn default() -> Self {
+        HammingParams {
+            threshold: 0.5,
+            stride: 10,
+        }
+    }
+}
+
+impl HammingParams {
+    /// Checks threshold ∈ [0, 1) and stride ≥ 1.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        if !(0.0..1.0).contains(&self.threshold) {
+            return Err(ParamError::Range {
+                name: "threshold",
+                value: self.threshold.to_string(),
+                expected: "a fraction in [0, 1)",
+            });
+        }
+        if self.stride == 0 {
+            return Err(ParamError::Range {
+                name: "stride",
+                value: "0".into(),
+                expected: "an integer ≥ 1 (control steps between samples)",
+            });
+        }
+        Ok(())
+    }
+}
+
 /// A distance between characterisations.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -377,6 +427,8 @@ pub enum DistanceKind {
     Manhattan,
     /// Euclidean (L2) distance of vectors.
     Euclidean,
+    /// Normalised Hamming distance of bit sequences: the fraction of bits that differ.
+    Hamming,
 }
 
 impl DistanceKind {
@@ -386,6 +438,7 @@ impl DistanceKind {
             DistanceKind::BrayCurtis => "bray-curtis",
             DistanceKind::Manhattan => "manhattan",
             DistanceKind::Euclidean => "euclidean",
+            DistanceKind::Hamming => "hamming",
         }
     }
 }
@@ -403,17 +456,20 @@ pub enum Measure {
     AverageState(AverageStateParams),
     /// The task's domain-dependent vector.
     Domain,
+    /// Binarised sensor-effector sequence, compared by Hamming distance.
+    Hamming(HammingParams),
 }
 
 impl Measure {
     /// The measure's name (`state-count`, `smoothed-state-count`, `average-state`,
-    /// `domain`).
+    /// `domain`, `hamming`).
     pub fn name(&self) -> &'static str {
         match self {
             Measure::StateCount(_) => "state-count",
             Measure::SmoothedStateCount(_) => "smoothed-state-count",
             Measure::AverageState(_) => "average-state",
             Measure::Domain => "domain",
+            Measure::Hamming(_) => "hamming",
         }
     }
 
@@ -424,6 +480,7 @@ impl Measure {
             Measure::SmoothedStateCount(p) => serde_json::to_value(p).expect("params serialise"),
             Measure::AverageState(p) => serde_json::to_value(p).expect("params serialise"),
             Measure::Domain => serde_json::json!({}),
+            Measure::Hamming(p) => serde_json::to_value(p).expect("params serialise"),
         }
     }
 
@@ -434,6 +491,7 @@ impl Measure {
             Measure::SmoothedStateCount(p) => p.validate(),
             Measure::AverageState(p) => p.validate(),
             Measure::Domain => Ok(()),
+            Measure::Hamming(p) => p.validate(),
         }
     }
 
@@ -443,26 +501,38 @@ impl Measure {
             Measure::StateCount(_) | Measure::SmoothedStateCount(_) => DistanceKind::BrayCurtis,
             Measure::AverageState(_) => DistanceKind::Manhattan,
             Measure::Domain => DistanceKind::Euclidean,
+            Measure::Hamming(_) => DistanceKind::Hamming,
         }
     }
 
     /// Element names of the measure's vector (one window's worth for the average state);
-    /// the canonical state vector's for the state count.
+    /// the canonical state vector's for the state count; the bits of one robot-step for
+    /// the Hamming measure.
     pub fn element_names(&self, task: Task) -> &'static [&'static str] {
         match self {
             Measure::StateCount(_) | Measure::SmoothedStateCount(_) | Measure::AverageState(_) => {
                 canonical_names(task)
             }
             Measure::Domain => domain_names(task),
+            Measure::Hamming(_) => hamming_bit_names(task),
         }
     }
 
-    /// Length of one characterisation vector (`None` for the state count's maps).
+    /// Length of one characterisation vector (`None` for the state count's maps and for
+    /// the Hamming measure's bit sequences, whose length depends on the simulations).
     pub fn vector_len(&self, task: Task) -> Option<usize> {
         match self {
-            Measure::StateCount(_) | Measure::SmoothedStateCount(_) => None,
+            Measure::StateCount(_) | Measure::SmoothedStateCount(_) | Measure::Hamming(_) => None,
             Measure::AverageState(p) => Some(canonical_names(task).len() * p.windows as usize),
             Measure::Domain => Some(domain_names(task).len()),
+        }
+    }
+
+    /// Bits per robot-step of the Hamming measure (`None` for the other measures).
+    pub fn bits_per_robot_step(&self, task: Task) -> Option<usize> {
+        match self {
+            Measure::Hamming(_) => Some(hamming_bit_names(task).len()),
+            _ => None,
         }
     }
 }
@@ -479,6 +549,13 @@ pub enum PartialKind {
     AverageState(u32),
     /// The domain vector.
     Domain,
+    /// Hamming bit sequences at a threshold (its f64 bits) and a stride.
+    Hamming {
+        /// `threshold.to_bits()`.
+        threshold: u64,
+        /// The stride.
+        stride: u32,
+    },
 }
 
 impl Measure {
@@ -489,6 +566,10 @@ impl Measure {
             Measure::SmoothedStateCount(p) => PartialKind::StateLevels(p.k),
             Measure::AverageState(p) => PartialKind::AverageState(p.windows),
             Measure::Domain => PartialKind::Domain,
+            Measure::Hamming(p) => PartialKind::Hamming {
+                threshold: p.threshold.to_bits(),
+                stride: p.stride,
+            },
         }
     }
 }
@@ -508,6 +589,8 @@ pub enum Characterisation {
     StateCounts(StateCounts),
     /// An average-state or domain vector.
     Vector(Vec<f64>),
+    /// A Hamming bit sequence.
+    Bits(BitSeq),
 }
 
 // ---------------------------------------------------------------------------------------
@@ -657,6 +740,9 @@ pub struct Canonical {
     elements: Vec<Element>,
     /// Source column names, for error messages and projections.
     columns: Vec<&'static str>,
+    /// Every raw sensor then effector column, in trace schema order, with its range (the
+    /// Hamming measure binarises these, not the compressed vector).
+    raw: Vec<Source>,
 }
 
 impl Canonical {
@@ -741,10 +827,15 @@ impl Canonical {
                 columns.push(n);
             }
         }
+        let mut raw = Vec::with_capacity(sensors.len() + EFFECTOR_NAMES.len());
+        for &n in sensors.iter().chain(&EFFECTOR_NAMES) {
+            raw.push(source(n)?);
+        }
         Ok(Canonical {
             task,
             elements,
             columns,
+            raw,
         })
     }
 
@@ -2109,6 +2200,8 @@ pub enum SimPartial {
     Levels(SimStateLevels),
     /// A vector partial.
     Vector(SimVector),
+    /// A Hamming bit-sequence partial.
+    Bits(SimBits),
 }
 
 impl SimPartial {
@@ -2118,6 +2211,7 @@ impl SimPartial {
             SimPartial::States(s) => s.individual,
             SimPartial::Levels(s) => s.count.individual,
             SimPartial::Vector(v) => v.individual,
+            SimPartial::Bits(b) => b.individual,
         }
     }
 
@@ -2127,6 +2221,7 @@ impl SimPartial {
             SimPartial::States(s) => s.sim,
             SimPartial::Levels(s) => s.count.sim,
             SimPartial::Vector(v) => v.sim,
+            SimPartial::Bits(b) => b.sim,
         }
     }
 }
@@ -2153,6 +2248,10 @@ pub fn sim_partials(
         Measure::Domain => sim_domain_vectors(rows, canon.task)?
             .into_iter()
             .map(SimPartial::Vector)
+            .collect(),
+        Measure::Hamming(p) => sim_bits(rows, canon, p)?
+            .into_iter()
+            .map(SimPartial::Bits)
             .collect(),
     })
 }
@@ -2191,6 +2290,16 @@ pub fn merge_partials(partials: &[SimPartial], task: Task, measure: &Measure) ->
                 .collect();
             Characterisation::Vector(merge_vectors(&sims))
         }
+        Measure::Hamming(_) => {
+            let sims: Vec<&SimBits> = partials
+                .iter()
+                .filter_map(|s| match s {
+                    SimPartial::Bits(b) => Some(b),
+                    _ => None,
+                })
+                .collect();
+            Characterisation::Bits(merge_bits(&sims))
+        }
     }
 }
 
@@ -2207,6 +2316,7 @@ pub fn characterise(
         }
         Measure::AverageState(p) => Characterisation::Vector(average_state(rows, canon, p)?),
         Measure::Domain => Characterisation::Vector(domain(rows, canon.task)?),
+        Measure::Hamming(p) => Characterisation::Bits(hamming::hamming_bits(rows, canon, p)?),
     })
 }
 

@@ -14,7 +14,7 @@ use parquet::file::metadata::KeyValue;
 use serde_json::{Value, json};
 
 use swarmtrace::characterise::io::{
-    Characterisations, read_characterisations, state_count_schema, vector_schema,
+    Characterisations, bits_schema, read_characterisations, state_count_schema, vector_schema,
 };
 use swarmtrace::characterise::{
     AverageStateParams, Canonical, FilterStage, StateCountParams, average_state, domain,
@@ -508,6 +508,12 @@ fn schema_files_describe_the_written_files() {
             vec![],
             "swarmtrace.distances",
         ),
+        (
+            "characterisation-bits.json",
+            bits_schema(),
+            vec!["--measure", "hamming", "--stride", "3"],
+            "swarmtrace.characterisation",
+        ),
     ];
     let chars = dir.join("c.parquet");
     for (file, schema, flags, key) in cases {
@@ -791,7 +797,7 @@ fn bad_inputs_are_clear_errors() {
         &out,
         &[
             "invalid value 'novelty' for '--measure",
-            "[possible values: state-count, average-state, domain, smoothed-state-count]",
+            "[possible values: state-count, average-state, domain, smoothed-state-count, hamming]",
         ],
     );
     fails(

@@ -5,7 +5,8 @@
 use crate::characterise::batch::*;
 use crate::characterise::io::{CharacteriseError, check_output_path};
 use crate::characterise::{
-    AverageStateParams, FilterStage, Measure, SmoothedStateCountParams, StateCountParams,
+    AverageStateParams, FilterStage, HammingParams, Measure, SmoothedStateCountParams,
+    StateCountParams,
 };
 use crate::cli::note;
 use anyhow::Result;
@@ -23,6 +24,8 @@ pub enum MeasureName {
     /// State count smoothed by a state similarity within L1 distance < R (flags --k,
     /// --filter, --filter-stage, --radius); Bray-Curtis over the smoothed maps.
     SmoothedStateCount,
+    /// Binarised sensor-effector sequence (flags --threshold, --stride); Hamming distance.
+    Hamming,
 }
 
 /// The `--filter-stage` values.
@@ -68,6 +71,12 @@ pub struct CharacteriseArgs {
     /// count) [default: 2].
     #[arg(long, allow_negative_numbers = true)]
     pub radius: Option<u32>,
+    /// Hamming: binarisation threshold on the normalised value, in [0, 1) [default: 0.5].
+    #[arg(long, allow_negative_numbers = true)]
+    pub threshold: Option<f64>,
+    /// Hamming: sampling stride in control steps, ≥ 1 [default: 10].
+    #[arg(long)]
+    pub stride: Option<u32>,
     /// Output Parquet file.
     #[arg(long)]
     pub out: PathBuf,
@@ -88,6 +97,16 @@ impl CharacteriseArgs {
         if self.radius.is_some() && self.measure != MeasureName::SmoothedStateCount {
             return misuse("--radius", "smoothed-state-count");
         }
+        if self.measure != MeasureName::Hamming {
+            for (flag, given) in [
+                ("--threshold", self.threshold.is_some()),
+                ("--stride", self.stride.is_some()),
+            ] {
+                if given {
+                    return misuse(flag, "hamming");
+                }
+            }
+        }
         let measure = match self.measure {
             MeasureName::SmoothedStateCount => {
                 if self.windows.is_some() {
@@ -99,6 +118,23 @@ impl CharacteriseArgs {
                     filter: self.filter.unwrap_or(d.filter),
                     filter_stage: self.filter_stage.map_or(d.filter_stage, FilterStage::from),
                     radius: self.radius.unwrap_or(d.radius),
+                })
+            }
+            MeasureName::Hamming => {
+                for (flag, given, measure) in [
+                    ("--k", self.k.is_some(), "state-count"),
+                    ("--filter", self.filter.is_some(), "state-count"),
+                    ("--filter-stage", self.filter_stage.is_some(), "state-count"),
+                    ("--windows", self.windows.is_some(), "average-state"),
+                ] {
+                    if given {
+                        return misuse(flag, measure);
+                    }
+                }
+                let d = HammingParams::default();
+                Measure::Hamming(HammingParams {
+                    threshold: self.threshold.unwrap_or(d.threshold),
+                    stride: self.stride.unwrap_or(d.stride),
                 })
             }
             MeasureName::StateCount => {

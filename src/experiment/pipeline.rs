@@ -23,13 +23,18 @@
 //!
 //! [treatments.SC]
 //! measure = "state-count"    # state-count | smoothed-state-count | average-state | domain
-//! k = 3                      #   | fitness
+//! k = 3                      #   | hamming | fitness
 //! filter = 0.01
 //! filter_stage = "merged"    # merged | per-sim (the paper's Algorithm 1)
 //!
 //! [treatments.SSC]
 //! measure = "smoothed-state-count"
 //! radius = 2                 # 1..=3 (and k, filter, filter_stage as the state count)
+//!
+//! [treatments.H]
+//! measure = "hamming"        # binarised sensor-effector sequence, Hamming distance
+//! threshold = 0.5
+//! stride = 10
 //!
 //! [sweep]                    # optional: what `recharacterise` sweeps (experiment::sweep)
 //! state-count = { k = [2, 3, 4], filter = [0.005, 0.01] }
@@ -42,7 +47,8 @@ use indexmap::IndexMap;
 use serde::{Deserialize, Serialize};
 
 use crate::characterise::{
-    AverageStateParams, FilterStage, Measure, SmoothedStateCountParams, StateCountParams,
+    AverageStateParams, FilterStage, HammingParams, Measure, SmoothedStateCountParams,
+    StateCountParams,
 };
 use crate::evolve::neat::NeatParams;
 use crate::evolve::novelty::NoveltyParams;
@@ -107,8 +113,8 @@ pub struct TaskPlan {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TreatmentSpec {
-    /// `state-count`, `smoothed-state-count`, `average-state`, `domain` or `fitness`
-    /// (fitness-only).
+    /// `state-count`, `smoothed-state-count`, `average-state`, `domain`, `hamming` or
+    /// `fitness` (fitness-only).
     pub measure: String,
     /// State count: discretisation levels K (default 3).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -125,6 +131,12 @@ pub struct TreatmentSpec {
     /// Smoothed state count: radius R of the state similarity, 1..=3 (default 2).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub radius: Option<u32>,
+    /// Hamming: binarisation threshold in [0, 1) (default 0.5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub threshold: Option<f64>,
+    /// Hamming: sampling stride in steps, ≥ 1 (default 10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stride: Option<u32>,
 }
 
 /// A pipeline file as written.
@@ -428,7 +440,14 @@ impl PipelineFile {
             };
             let measure = match t.measure.as_str() {
                 "smoothed-state-count" => {
-                    unused(&[("windows", t.windows.is_some())], "smoothed-state-count")?;
+                    unused(
+                        &[
+                            ("windows", t.windows.is_some()),
+                            ("threshold", t.threshold.is_some()),
+                            ("stride", t.stride.is_some()),
+                        ],
+                        "smoothed-state-count",
+                    )?;
                     let d = SmoothedStateCountParams::default();
                     Some(Measure::SmoothedStateCount(SmoothedStateCountParams {
                         k: t.k.unwrap_or(d.k),
@@ -442,6 +461,8 @@ impl PipelineFile {
                         &[
                             ("windows", t.windows.is_some()),
                             ("radius", t.radius.is_some()),
+                            ("threshold", t.threshold.is_some()),
+                            ("stride", t.stride.is_some()),
                         ],
                         "state-count",
                     )?;
@@ -459,6 +480,8 @@ impl PipelineFile {
                             ("filter", t.filter.is_some()),
                             ("filter_stage", t.filter_stage.is_some()),
                             ("radius", t.radius.is_some()),
+                            ("threshold", t.threshold.is_some()),
+                            ("stride", t.stride.is_some()),
                         ],
                         "average-state",
                     )?;
@@ -483,17 +506,44 @@ impl PipelineFile {
                             ("filter_stage", t.filter_stage.is_some()),
                             ("windows", t.windows.is_some()),
                             ("radius", t.radius.is_some()),
+                            ("threshold", t.threshold.is_some()),
+                            ("stride", t.stride.is_some()),
                         ],
                         m,
                     )?;
                     (m == "domain").then_some(Measure::Domain)
+                }
+                "hamming" => {
+                    unused(
+                        &[
+                            ("k", t.k.is_some()),
+                            ("filter", t.filter.is_some()),
+                            ("filter_stage", t.filter_stage.is_some()),
+                            ("windows", t.windows.is_some()),
+                            ("radius", t.radius.is_some()),
+                        ],
+                        "hamming",
+                    )?;
+                    let d = HammingParams::default();
+                    let p = HammingParams {
+                        threshold: t.threshold.unwrap_or(d.threshold),
+                        stride: t.stride.unwrap_or(d.stride),
+                    };
+                    if let Err(e) = p.validate() {
+                        let k = match &e {
+                            crate::characterise::ParamError::Range { name, .. } => *name,
+                            crate::characterise::ParamError::NotApplicable { name, .. } => *name,
+                        };
+                        return Err(bad(&key(k), e.to_string()));
+                    }
+                    Some(Measure::Hamming(p))
                 }
                 other => {
                     return Err(bad(
                         &key("measure"),
                         format!(
                             "`{other}`: expected state-count, smoothed-state-count, \
-                             average-state, domain or fitness"
+                             average-state, domain, hamming or fitness"
                         ),
                     ));
                 }
@@ -561,6 +611,9 @@ measure = "average-state"
 windows = 10
 [treatments.Fit]
 measure = "fitness"
+[treatments.H]
+measure = "hamming"
+threshold = 0.25
 "#;
 
     fn parse(text: &str) -> Result<Pipeline, PipelineError> {
@@ -580,8 +633,15 @@ measure = "fitness"
         );
         assert_eq!(p.traces, KeepTraces::Every(5));
         let names: Vec<&str> = p.treatments.iter().map(|t| t.name.as_str()).collect();
-        assert_eq!(names, ["SC", "AS-10", "Fit"]);
+        assert_eq!(names, ["SC", "AS-10", "Fit", "H"]);
         assert!(p.treatments[2].measure.is_none());
+        assert_eq!(
+            p.treatments[3].measure,
+            Some(Measure::Hamming(HammingParams {
+                threshold: 0.25,
+                stride: 10
+            }))
+        );
         assert_eq!(p.evaluation.post_sims, 50);
         assert_eq!(p.neat.population, 10);
         assert_eq!(p.hash(), parse(GOOD).unwrap().hash());
@@ -706,6 +766,23 @@ measure = "fitness"
                 )
                 .replace("k = 2", "sigma = 1"),
                 "sigma",
+            ),
+            (
+                GOOD.replace("threshold = 0.25", "threshold = 1.5"),
+                "treatments.H.threshold",
+            ),
+            (
+                GOOD.replace("threshold = 0.25", "stride = 0"),
+                "treatments.H.stride",
+            ),
+            (
+                GOOD.replace("threshold = 0.25", "windows = 10"),
+                "treatments.H.windows",
+            ),
+            (GOOD.replace("threshold = 0.25", "bits = 10"), "bits"),
+            (
+                GOOD.replace("k = 2", "k = 2\nstride = 5"),
+                "treatments.SC.stride",
             ),
         ];
         for (text, needle) in cases {
