@@ -13,7 +13,9 @@ use std::path::{Path, PathBuf};
 use crate::characterise::batch::TraceInput;
 use crate::characterise::io::read_characterisations;
 use crate::characterise::pages::ZstdPages;
-use crate::characterise::{AverageStateParams, Measure, StateCountParams};
+use crate::characterise::{
+    AverageStateParams, HammingParams, Measure, SmoothedStateCountParams, StateCountParams,
+};
 use crate::evolve::spec::RunSpec;
 use crate::experiment::pipeline::Pipeline;
 use crate::model::task::Task;
@@ -151,7 +153,7 @@ pub fn trace(data: &[u8]) {
 
 /// A trace through the project's own page and Thrift reader, as `characterise` reads it
 /// ([`TraceInput`], [`crate::characterise::io::ProjectedTrace`]): open and characterise
-/// (state count, average state or domain, by the input's length). Input that is not a
+/// (state count, average state, domain, smoothed state count or Hamming, by the input's length). Input that is not a
 /// Parquet file is read as one ZSTD column chunk by [`ZstdPages`].
 pub fn trace_pages(data: &[u8]) {
     if !data.starts_with(b"PAR1") {
@@ -163,10 +165,12 @@ pub fn trace_pages(data: &[u8]) {
         return;
     }
     let path = scratch_file("trace.parquet", data);
-    let measure = match data.len() % 3 {
+    let measure = match data.len() % 5 {
         0 => Measure::StateCount(StateCountParams::default()),
         1 => Measure::AverageState(AverageStateParams { windows: 1 }),
-        _ => Measure::Domain,
+        2 => Measure::Domain,
+        3 => Measure::SmoothedStateCount(SmoothedStateCountParams::default()),
+        _ => Measure::Hamming(HammingParams::default()),
     };
     let Ok(input) = TraceInput::open(&path, &measure) else {
         return;
