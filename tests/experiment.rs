@@ -386,3 +386,52 @@ fn bad_pipelines_and_foreign_output_directories_are_refused() {
     ]));
     assert!(e.contains("no treatment `XX`"), "{e}");
 }
+
+/// Every pipeline file shipped under `pipelines/` parses and checks; the measures pipeline
+/// holds every measure as a treatment and its `[sweep]` table the settings its comment
+/// promises.
+#[test]
+fn every_shipped_pipeline_parses_and_the_measures_pipeline_has_every_measure() {
+    use swarmtrace::characterise::{FilterStage, Measure};
+    use swarmtrace::experiment::pipeline::Pipeline;
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(&p, out);
+            } else if p.extension().is_some_and(|x| x == "toml") {
+                out.push(p);
+            }
+        }
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines");
+    let mut files = Vec::new();
+    walk(&root, &mut files);
+    files.sort();
+    assert!(files.len() >= 30, "{files:?}");
+    for f in &files {
+        Pipeline::read(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+    }
+    let p = Pipeline::read(&root.join("measures.toml")).unwrap();
+    let names: Vec<&str> = p
+        .treatments
+        .iter()
+        .map(|t| t.measure.as_ref().map_or("fitness", |m| m.name()))
+        .collect();
+    for m in [
+        "state-count",
+        "smoothed-state-count",
+        "hamming",
+        "average-state",
+        "domain",
+        "fitness",
+    ] {
+        assert!(names.contains(&m), "{m} missing from {names:?}");
+    }
+    assert!(p.treatments.iter().any(|t| matches!(
+        t.measure,
+        Some(Measure::StateCount(s)) if s.filter_stage == FilterStage::PerSim
+    )));
+    let sweeps = p.sweep.expect("a [sweep] table").sweeps().unwrap();
+    assert_eq!(swarmtrace::experiment::sweep::settings(&sweeps).len(), 17);
+}
