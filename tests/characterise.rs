@@ -260,6 +260,51 @@ fn python_recomputes_every_measure_and_distance() {
         None,
     );
     add("rs-dd", &t.rs, &["--measure", "domain"], json!({}), None);
+    // The two measures of the related and future work (issue 17): recomputed from their
+    // definitions in Python, not from the Rust code's structure.
+    let ssc = |r: u32| json!({"k": 3, "filter": 0.01, "filter-stage": "merged", "radius": r});
+    add(
+        "rs-ssc2",
+        &t.rs,
+        &["--measure", "smoothed-state-count"],
+        ssc(2),
+        None,
+    );
+    add(
+        "agg-ssc3-persim",
+        &t.agg,
+        &[
+            "--measure",
+            "smoothed-state-count",
+            "--radius",
+            "3",
+            "--filter-stage",
+            "per-sim",
+        ],
+        json!({"k": 3, "filter": 0.01, "filter-stage": "per-sim", "radius": 3}),
+        None,
+    );
+    add(
+        "rs-hamming",
+        &t.rs,
+        &["--measure", "hamming"],
+        json!({"threshold": 0.5, "stride": 10}),
+        None,
+    );
+    add(
+        "agg-hamming",
+        &t.agg,
+        &[
+            "--measure",
+            "hamming",
+            "--threshold",
+            "0.25",
+            "--stride",
+            "3",
+        ],
+        json!({"threshold": 0.25, "stride": 3}),
+        None,
+    );
     let manifest = t.dir.join("manifest.json");
     std::fs::write(
         &manifest,
@@ -279,7 +324,7 @@ fn python_recomputes_every_measure_and_distance() {
         o.status.success(),
         "Python recomputation differs:\n{out}\n{err}"
     );
-    assert_eq!(out.lines().count(), 13, "{out}");
+    assert_eq!(out.lines().count(), 17, "{out}");
 }
 
 #[test]

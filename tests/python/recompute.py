@@ -2,7 +2,8 @@
 """Independent recomputation of swarmtrace's characterisations and distances.
 
 Follows DESIGN section 6 (and section 4 for the domain vectors) row by row, in plain
-Python over pyarrow's reading of the trace, and compares with the files written by
+Python over pyarrow's reading of the trace (and, for the smoothed state count and the
+Hamming measure, their definitions in docs/characterise.md), and compares with the files written by
 `swarmtrace characterise` and `swarmtrace distances`.
 
 Usage: recompute.py MANIFEST.json, where the manifest is
@@ -24,6 +25,7 @@ HALF_DIAG = ARENA * math.sqrt(2) / 2
 SAMPLES = 10
 M32 = 0xFFFFFFFF
 TOL = 1e-12
+MAPS = ("state-count", "smoothed-state-count")  # measures whose characterisations are maps
 
 
 def jenkins(data):
@@ -57,10 +59,13 @@ class Trace:
         self.meta = json.loads(pf.metadata.metadata[b"swarmtrace.trace"])
         self.task = self.meta["task"]
         self.ranges = {}
+        self.raw = []  # sensor and effector columns, in schema order (the Hamming bits)
         for f in pf.schema_arrow:
             md = f.metadata or {}
             if b"min" in md:
                 self.ranges[f.name] = (float(md[b"min"]), float(md[b"max"]))
+            if md.get(b"role") in (b"sensor", b"effector"):
+                self.raw.append(f.name)
         self.cols = pf.read().to_pydict()
         self.robots = 7 if self.task == "aggregation" else 3
         sims = {}
@@ -125,6 +130,79 @@ def state_count(trace, individual, k, filt, stage):
         total = sum(len(rows) for rows in sims)
         merged = {h: n for h, n in merged.items() if n > filt * total}
     return {h: n / (n_robots * len(sims)) for h, n in merged.items()}
+
+
+def state_levels(trace, individual, k, filt, stage):
+    """The state count's map, with the level vector of each state (the first row seen;
+    None for the dead state): what the smoothed state count smooths."""
+    levels = {}
+    for rows in trace.sims_of(individual):
+        for i in rows:
+            v = trace.canonical(i)
+            if trace.cols["alive"][i]:
+                lv = tuple(round_half_up(x * (k - 1)) for x in v)
+                h = jenkins(bytes(lv))
+            else:
+                lv, h = None, jenkins(bytes([0xFF] * len(v)))
+            levels.setdefault(h, lv)
+    counts = state_count(trace, individual, k, filt, stage)
+    return {h: (n, levels[h]) for h, n in counts.items()}
+
+
+def neighbours(lv, k, budget):
+    """Every level vector within L1 distance <= budget of lv (levels in 0..k-1), with its
+    distance."""
+    out = []
+
+    def walk(j, cur, used):
+        if j == len(lv):
+            out.append((tuple(cur), used))
+            return
+        for d in range(-(budget - used), budget - used + 1):
+            x = lv[j] + d
+            if 0 <= x <= k - 1:
+                cur.append(x)
+                walk(j + 1, cur, used + abs(d))
+                cur.pop()
+
+    walk(0, [], 0)
+    return out
+
+
+def smoothed_state_count(trace, individual, k, filt, stage, radius):
+    """Za[u] = sum_s a_s * max(0, 1 - |v_u - v_s|_1 / R) over the whole level space; the
+    dead state similar only to itself; keyed by the Jenkins hash of u."""
+    out = {}
+    for h, (a, lv) in sorted(state_levels(trace, individual, k, filt, stage).items()):
+        if lv is None:
+            out[h] = out.get(h, 0.0) + a
+            continue
+        for u, d in neighbours(lv, k, radius - 1):
+            key = jenkins(bytes(u))
+            out[key] = out.get(key, 0.0) + a * (radius - d) / radius
+    return out
+
+
+def hamming_bits(trace, individual, threshold, stride):
+    """The binarised sensor-effector sequence: per simulation, sampled step (step % stride
+    == 0), robot: [alive (resource sharing)] + one bit per sensor and effector column,
+    1 iff (v - min)/(max - min) > threshold; a dead robot's bits all 0."""
+    energy = trace.task == "resource-sharing"
+    c = trace.cols
+    bits = []
+    for rows in trace.sims_of(individual):
+        for i in rows:
+            if c["step"][i] % stride:
+                continue
+            if energy:
+                if not c["alive"][i]:
+                    bits += [0] * (1 + len(trace.raw))
+                    continue
+                bits.append(1)
+            for name in trace.raw:
+                lo, hi = trace.ranges[name]
+                bits.append(1 if (c[name][i] - lo) / (hi - lo) > threshold else 0)
+    return bits
 
 
 def average_state(trace, individual, windows):
@@ -195,6 +273,11 @@ def characterise(trace, measure, params):
     for ind in trace.individuals:
         if measure == "state-count":
             out[ind] = state_count(trace, ind, params["k"], params["filter"], params["filter-stage"])
+        elif measure == "smoothed-state-count":
+            out[ind] = smoothed_state_count(trace, ind, params["k"], params["filter"],
+                                            params["filter-stage"], params["radius"])
+        elif measure == "hamming":
+            out[ind] = hamming_bits(trace, ind, params["threshold"], params["stride"])
         elif measure == "average-state":
             out[ind] = average_state(trace, ind, params["windows"])
         else:
@@ -206,10 +289,14 @@ def read_chars(path):
     pf = pq.ParquetFile(path)
     meta = json.loads(pf.metadata.metadata[b"swarmtrace.characterisation"])
     cols = pf.read().to_pydict()
-    chars = {i: ({} if meta["measure"] == "state-count" else None) for i in meta["individuals"]}
-    if meta["measure"] == "state-count":
+    maps = meta["measure"] in MAPS
+    chars = {i: ({} if maps else None) for i in meta["individuals"]}
+    if maps:
         for i, s, n in zip(cols["individual"], cols["state"], cols["count"]):
             chars[i][s] = n
+    elif meta["measure"] == "hamming":
+        for i, b in zip(cols["individual"], cols["bits"]):
+            chars[i] = [(b[j // 8] >> (j % 8)) & 1 for j in range(meta["length"])]
     else:
         for i, v in zip(cols["individual"], cols["values"]):
             chars[i] = v
@@ -225,8 +312,10 @@ def bray_curtis(a, b):
 
 
 def distance(measure, a, b):
-    if measure == "state-count":
+    if measure in MAPS:
         return bray_curtis(a, b)
+    if measure == "hamming":
+        return sum(x != y for x, y in zip(a, b)) / len(a) if a else 0.0
     if measure == "average-state":
         return math.fsum(abs(x - y) for x, y in zip(a, b))
     return math.sqrt(math.fsum((x - y) ** 2 for x, y in zip(a, b)))
@@ -239,7 +328,7 @@ def compare(name, mine, theirs, measure, errors):
     worst = 0.0
     for ind in mine:
         a, b = mine[ind], theirs[ind]
-        if measure == "state-count":
+        if measure in MAPS:
             if set(a) != set(b):
                 errors.append(f"{name}: individual {ind}: states {sorted(set(a) ^ set(b))} "
                               f"in only one of recomputed / file")
@@ -270,10 +359,14 @@ def main():
         if created_by != meta["software"]:
             errors.append(f"{name}: created_by {created_by!r} vs software {meta['software']!r}")
         worst = compare(name, mine, theirs, measure, errors)
-        sizes = (sum(len(m) for m in mine.values()) if measure == "state-count"
+        sizes = (sum(len(m) for m in mine.values()) if measure in MAPS
                  else len(next(iter(mine.values()))))
+        if measure == "hamming":
+            expect = (["alive"] if trace.task == "resource-sharing" else []) + trace.raw
+            if meta["elements"] != expect:
+                errors.append(f"{name}: bit names {meta['elements']} vs {expect}")
         line = (f"{name}: {len(mine)} individuals, "
-                f"{'states' if measure == 'state-count' else 'length'} {sizes}, "
+                f"{'states' if measure in MAPS else 'length'} {sizes}, "
                 f"max diff {worst:.3g}")
         if "distances" in case:
             rows = [mine[i] for i in trace.individuals]
