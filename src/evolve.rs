@@ -96,13 +96,46 @@ pub enum StoredChar {
     /// A vector.
     Vector(Vec<f64>),
     /// A Hamming bit sequence: its length in bits and its packed bytes
-    /// ([`BitSeq::to_bytes`]) as hex, two characters per 8 bits.
+    /// ([`BitSeq::to_bytes`]) compressed with ZSTD (level 3, deterministic for the
+    /// pinned library) and written as lower-case hex. Behaviour repeats, so an archive
+    /// of 500 sequences of 28–44 KB each (stride 10) or 281–438 KB (stride 1) shrinks many
+    /// times over in `state.json`, which is rewritten every generation.
     Bits {
         /// Number of bits.
         len: u64,
-        /// The packed bytes, lower-case hex.
-        hex: String,
+        /// The ZSTD-compressed packed bytes, lower-case hex.
+        zstd: String,
     },
+}
+
+/// ZSTD level of the archive's bit sequences in `state.json`.
+const BITS_ZSTD_LEVEL: i32 = 3;
+
+fn hex_encode(bytes: &[u8]) -> String {
+    const DIGITS: &[u8; 16] = b"0123456789abcdef";
+    let mut s = String::with_capacity(bytes.len() * 2);
+    for &b in bytes {
+        s.push(DIGITS[(b >> 4) as usize] as char);
+        s.push(DIGITS[(b & 15) as usize] as char);
+    }
+    s
+}
+
+fn hex_decode(hex: &str) -> Result<Vec<u8>, String> {
+    if !hex.len().is_multiple_of(2) {
+        return Err(format!("{} hex digits, not an even number", hex.len()));
+    }
+    let digit = |c: u8| -> Result<u8, String> {
+        match c {
+            b'0'..=b'9' => Ok(c - b'0'),
+            b'a'..=b'f' => Ok(c - b'a' + 10),
+            _ => Err(format!("`{}` is not a lower-case hex digit", c as char)),
+        }
+    };
+    hex.as_bytes()
+        .chunks_exact(2)
+        .map(|p| Ok((digit(p[0])? << 4) | digit(p[1])?))
+        .collect()
 }
 
 impl From<&Characterisation> for StoredChar {
@@ -112,7 +145,10 @@ impl From<&Characterisation> for StoredChar {
             Characterisation::Vector(v) => StoredChar::Vector(v.clone()),
             Characterisation::Bits(b) => StoredChar::Bits {
                 len: b.len,
-                hex: b.to_hex(),
+                zstd: hex_encode(
+                    &zstd::bulk::compress(&b.to_bytes(), BITS_ZSTD_LEVEL)
+                        .expect("ZSTD compresses a byte buffer in memory"),
+                ),
             },
         }
     }
@@ -127,10 +163,14 @@ impl StoredChar {
                 Characterisation::StateCounts(StateCounts { states: s.clone() })
             }
             StoredChar::Vector(v) => Characterisation::Vector(v.clone()),
-            StoredChar::Bits { len, hex } => Characterisation::Bits(
-                BitSeq::from_hex(hex, *len)
-                    .map_err(|e| EvolveError::Stage(format!("state.json archive bits: {e}")))?,
-            ),
+            StoredChar::Bits { len, zstd } => {
+                let bad = |e: String| EvolveError::Stage(format!("state.json archive bits: {e}"));
+                let packed = hex_decode(zstd).map_err(bad)?;
+                let expected = len.div_ceil(8) as usize;
+                let bytes = zstd::bulk::decompress(&packed, expected)
+                    .map_err(|e| bad(format!("ZSTD: {e}")))?;
+                Characterisation::Bits(BitSeq::from_bytes(&bytes, *len).map_err(bad)?)
+            }
         })
     }
 }
@@ -1147,4 +1187,51 @@ pub(crate) fn generation(
         species: repro.summary.len(),
         times,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn seq(len: u64, every: u64) -> BitSeq {
+        let mut b = BitSeq::zeros(len);
+        for i in (0..len).step_by(every as usize) {
+            b.set(i);
+        }
+        b
+    }
+
+    #[test]
+    fn archive_bits_round_trip_compressed_and_refuse_damage() {
+        for (len, every) in [(0, 1), (1, 1), (13, 3), (90_000, 7), (90_001, 1)] {
+            let c = Characterisation::Bits(seq(len, every));
+            let stored = StoredChar::from(&c);
+            let StoredChar::Bits { len: l, zstd } = &stored else {
+                panic!("bits stored as {stored:?}");
+            };
+            assert_eq!(*l, len);
+            if len >= 90_000 {
+                // Repeating behaviour compresses: far below the 2 hex digits per 8 bits.
+                assert!(zstd.len() < (len / 4 / 20) as usize, "{} hex", zstd.len());
+            }
+            let json = serde_json::to_string(&stored).unwrap();
+            let back: StoredChar = serde_json::from_str(&json).unwrap();
+            assert_eq!(back.try_to_char().unwrap(), c, "len {len}");
+        }
+        let good = StoredChar::from(&Characterisation::Bits(seq(100, 3)));
+        let StoredChar::Bits { zstd, .. } = &good else {
+            unreachable!()
+        };
+        for (len, z) in [
+            (100, format!("{zstd}0")),                // odd number of digits
+            (100, zstd.replacen(&zstd[..1], "G", 1)), // not hex
+            (100, "00ff00ff".to_string()),            // not a ZSTD frame
+            (5000, zstd.clone()),                     // more bits than the frame holds
+            (8, zstd.clone()),                        // fewer bits than the frame holds
+        ] {
+            let bad = StoredChar::Bits { len, zstd: z };
+            let e = bad.try_to_char().unwrap_err().to_string();
+            assert!(e.contains("state.json archive bits"), "{e}");
+        }
+    }
 }

@@ -250,8 +250,8 @@ fn an_evolution_run_equals_recharacterise_of_its_traces() {
         serde_json::from_slice(&std::fs::read(rd.join("state.json")).unwrap()).unwrap();
     let archive = state["archive"].to_string();
     assert!(
-        archive.contains("\"bits\"") && archive.contains("\"hex\""),
-        "the archive stores bit sequences as hex: {archive:.300}"
+        archive.contains("\"bits\"") && archive.contains("\"zstd\""),
+        "the archive stores bit sequences ZSTD-compressed: {archive:.300}"
     );
     let o = t.join("re");
     run_ok(
