@@ -32,6 +32,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+use crate::characterise::hamming::{hex_decode, hex_encode};
 use crate::characterise::io::{CharMeta, CharWriter, SourceInfo};
 use crate::characterise::{
     BitSeq, Canonical, Characterisation, Measure, SimPartial, StateCounts, merge_partials,
@@ -110,33 +111,6 @@ pub enum StoredChar {
 
 /// ZSTD level of the archive's bit sequences in `state.json`.
 const BITS_ZSTD_LEVEL: i32 = 3;
-
-fn hex_encode(bytes: &[u8]) -> String {
-    const DIGITS: &[u8; 16] = b"0123456789abcdef";
-    let mut s = String::with_capacity(bytes.len() * 2);
-    for &b in bytes {
-        s.push(DIGITS[(b >> 4) as usize] as char);
-        s.push(DIGITS[(b & 15) as usize] as char);
-    }
-    s
-}
-
-fn hex_decode(hex: &str) -> Result<Vec<u8>, String> {
-    if !hex.len().is_multiple_of(2) {
-        return Err(format!("{} hex digits, not an even number", hex.len()));
-    }
-    let digit = |c: u8| -> Result<u8, String> {
-        match c {
-            b'0'..=b'9' => Ok(c - b'0'),
-            b'a'..=b'f' => Ok(c - b'a' + 10),
-            _ => Err(format!("`{}` is not a lower-case hex digit", c as char)),
-        }
-    };
-    hex.as_bytes()
-        .chunks_exact(2)
-        .map(|p| Ok((digit(p[0])? << 4) | digit(p[1])?))
-        .collect()
-}
 
 impl From<&Characterisation> for StoredChar {
     fn from(c: &Characterisation) -> Self {

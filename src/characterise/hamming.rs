@@ -19,7 +19,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{Canonical, HammingParams, InputError, check_len, one_individual_sims, sim_spans};
-use crate::model::task::Task;
+use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::trace::TraceBatch;
 
 /// A packed bit sequence: bit i is bit `i % 64` of `words[i / 64]`; bits past `len` are 0.
@@ -120,95 +120,77 @@ impl BitSeq {
         }
         Ok(s)
     }
-
-    /// The packed bytes ([`BitSeq::to_bytes`]) as lower-case hex.
-    pub fn to_hex(&self) -> String {
-        const HEX: &[u8; 16] = b"0123456789abcdef";
-        let bytes = self.to_bytes();
-        let mut s = String::with_capacity(bytes.len() * 2);
-        for b in bytes {
-            s.push(HEX[(b >> 4) as usize] as char);
-            s.push(HEX[(b & 15) as usize] as char);
-        }
-        s
-    }
-
-    /// The sequence of `len` bits from [`BitSeq::to_hex`]'s text.
-    pub fn from_hex(hex: &str, len: u64) -> Result<Self, String> {
-        if !hex.len().is_multiple_of(2) {
-            return Err(format!("odd number of hex digits ({})", hex.len()));
-        }
-        let digit = |c: u8| -> Result<u8, String> {
-            match c {
-                b'0'..=b'9' => Ok(c - b'0'),
-                b'a'..=b'f' => Ok(c - b'a' + 10),
-                _ => Err(format!("`{}` is not a lower-case hex digit", c as char)),
-            }
-        };
-        let bytes = hex
-            .as_bytes()
-            .chunks_exact(2)
-            .map(|p| Ok(digit(p[0])? << 4 | digit(p[1])?))
-            .collect::<Result<Vec<u8>, String>>()?;
-        BitSeq::from_bytes(&bytes, len)
-    }
 }
 
-const AGGREGATION_BITS: [&str; 20] = [
-    "s_wall_0",
-    "s_wall_1",
-    "s_wall_2",
-    "s_wall_3",
-    "s_wall_4",
-    "s_wall_5",
-    "s_wall_6",
-    "s_wall_7",
-    "s_robot_0",
-    "s_robot_1",
-    "s_robot_2",
-    "s_robot_3",
-    "s_robot_4",
-    "s_robot_5",
-    "s_robot_6",
-    "s_robot_7",
-    "s_near",
-    "e_left",
-    "e_right",
-    "e_halt",
-];
+/// Bytes as lower-case hex, two digits a byte, high nibble first: how `state.json` stores
+/// an archive's (compressed) packed bit sequences.
+pub fn hex_encode(bytes: &[u8]) -> String {
+    const DIGITS: &[u8; 16] = b"0123456789abcdef";
+    let mut s = String::with_capacity(bytes.len() * 2);
+    for &b in bytes {
+        s.push(DIGITS[(b >> 4) as usize] as char);
+        s.push(DIGITS[(b & 15) as usize] as char);
+    }
+    s
+}
 
-const RESOURCE_SHARING_BITS: [&str; 30] = [
-    "alive",
-    "s_wall_0",
-    "s_wall_1",
-    "s_wall_2",
-    "s_wall_3",
-    "s_wall_4",
-    "s_wall_5",
-    "s_wall_6",
-    "s_wall_7",
-    "s_robot_0",
-    "s_robot_1",
-    "s_robot_2",
-    "s_robot_3",
-    "s_robot_4",
-    "s_robot_5",
-    "s_robot_6",
-    "s_robot_7",
-    "s_station_0",
-    "s_station_1",
-    "s_station_2",
-    "s_station_3",
-    "s_station_4",
-    "s_station_5",
-    "s_station_6",
-    "s_station_7",
-    "s_on_station",
-    "s_energy",
-    "e_left",
-    "e_right",
-    "e_halt",
-];
+/// The bytes of [`hex_encode`]'s text; an odd digit count or a character that is not a
+/// lower-case hex digit is an error saying so.
+pub fn hex_decode(hex: &str) -> Result<Vec<u8>, String> {
+    if !hex.len().is_multiple_of(2) {
+        return Err(format!("{} hex digits, not an even number", hex.len()));
+    }
+    let digit = |c: u8| -> Result<u8, String> {
+        match c {
+            b'0'..=b'9' => Ok(c - b'0'),
+            b'a'..=b'f' => Ok(c - b'a' + 10),
+            _ => Err(format!("`{}` is not a lower-case hex digit", c as char)),
+        }
+    };
+    hex.as_bytes()
+        .chunks_exact(2)
+        .map(|p| Ok((digit(p[0])? << 4) | digit(p[1])?))
+        .collect()
+}
+
+/// Number of bits of one robot-step of `task`: its `alive` bit, sensors and effectors.
+const fn bits_per_step(task: Task) -> usize {
+    task.has_energy() as usize + task.n_inputs() + EFFECTOR_NAMES.len()
+}
+
+/// The bit names of one robot-step of `task`, derived at compile time from the task's
+/// sensor names and [`EFFECTOR_NAMES`], so that they cannot drift from the trace schema.
+const fn derive_bit_names<const N: usize>(task: Task) -> [&'static str; N] {
+    assert!(
+        N == bits_per_step(task),
+        "bit-name table of the wrong length"
+    );
+    let mut out = [""; N];
+    let mut i = 0;
+    if task.has_energy() {
+        out[0] = "alive";
+        i = 1;
+    }
+    let sensors = task.sensor_names();
+    let mut j = 0;
+    while j < sensors.len() {
+        out[i] = sensors[j];
+        i += 1;
+        j += 1;
+    }
+    let mut k = 0;
+    while k < EFFECTOR_NAMES.len() {
+        out[i] = EFFECTOR_NAMES[k];
+        i += 1;
+        k += 1;
+    }
+    out
+}
+
+const AGGREGATION_BITS: [&str; bits_per_step(Task::Aggregation)] =
+    derive_bit_names(Task::Aggregation);
+const RESOURCE_SHARING_BITS: [&str; bits_per_step(Task::ResourceSharing)] =
+    derive_bit_names(Task::ResourceSharing);
 
 /// Names of the bits of one robot-step of `task`, in order: `alive` first for a task
 /// with energy, then every sensor and effector column in trace schema order.
@@ -513,18 +495,20 @@ mod tests {
             let bytes = s.to_bytes();
             assert_eq!(bytes.len(), all.len().div_ceil(8));
             assert_eq!(BitSeq::from_bytes(&bytes, s.len).unwrap(), s);
-            assert_eq!(BitSeq::from_hex(&s.to_hex(), s.len).unwrap(), s);
+            assert_eq!(hex_decode(&hex_encode(&bytes)).unwrap(), bytes);
         }
         // Bit i is bit i % 8 of byte i / 8.
         let s = BitSeq::from_bits(&[true, false, false, false, false, false, false, false, true]);
         assert_eq!(s.to_bytes(), vec![0x01, 0x01]);
-        assert_eq!(s.to_hex(), "0101");
+        assert_eq!(hex_encode(&s.to_bytes()), "0101");
         assert!(BitSeq::from_bytes(&[0x01], 9).is_err(), "too few bytes");
         assert!(
             BitSeq::from_bytes(&[0x01, 0x02], 9).is_err(),
             "a bit past len"
         );
-        assert!(BitSeq::from_hex("0G", 8).is_err());
-        assert!(BitSeq::from_hex("010", 9).is_err());
+        assert_eq!(hex_decode("00ff7a").unwrap(), vec![0x00, 0xff, 0x7a]);
+        assert!(hex_decode("0G").is_err());
+        assert!(hex_decode("0A").is_err(), "upper case is refused");
+        assert!(hex_decode("010").is_err());
     }
 }

@@ -102,7 +102,7 @@ impl Task {
     }
 
     /// Sensor column names, in network input order.
-    pub fn sensor_names(self) -> &'static [&'static str] {
+    pub const fn sensor_names(self) -> &'static [&'static str] {
         match self {
             Task::Aggregation => &AGGREGATION_SENSORS,
             Task::ResourceSharing => &RESOURCE_SHARING_SENSORS,
@@ -110,12 +110,12 @@ impl Task {
     }
 
     /// Number of network inputs (one per sensor value).
-    pub fn n_inputs(self) -> usize {
+    pub const fn n_inputs(self) -> usize {
         self.sensor_names().len()
     }
 
     /// Whether robots carry energy (and can die).
-    pub fn has_energy(self) -> bool {
+    pub const fn has_energy(self) -> bool {
         matches!(self, Task::ResourceSharing)
     }
 }
