@@ -139,6 +139,35 @@ pub struct TreatmentSpec {
     pub stride: Option<u32>,
 }
 
+/// The measures a treatment may name, each with the parameter keys it takes; a key given
+/// for a measure that does not take it is an error naming it.
+pub const TREATMENT_MEASURES: [(&str, &[&str]); 6] = [
+    ("state-count", &["k", "filter", "filter_stage"]),
+    (
+        "smoothed-state-count",
+        &["k", "filter", "filter_stage", "radius"],
+    ),
+    ("average-state", &["windows"]),
+    ("domain", &[]),
+    ("hamming", &["threshold", "stride"]),
+    ("fitness", &[]),
+];
+
+impl TreatmentSpec {
+    /// Every parameter key of a treatment, in file order, and whether it is given.
+    fn given_keys(&self) -> [(&'static str, bool); 7] {
+        [
+            ("k", self.k.is_some()),
+            ("filter", self.filter.is_some()),
+            ("filter_stage", self.filter_stage.is_some()),
+            ("windows", self.windows.is_some()),
+            ("radius", self.radius.is_some()),
+            ("threshold", self.threshold.is_some()),
+            ("stride", self.stride.is_some()),
+        ]
+    }
+}
+
 /// A pipeline file as written.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -427,27 +456,32 @@ impl PipelineFile {
                         .into(),
                 ));
             }
-            let unused = |fields: &[(&str, bool)], measure: &str| -> Result<(), PipelineError> {
-                for (f, given) in fields {
-                    if *given {
-                        return Err(bad(
-                            &key(f),
-                            format!("does not apply to measure `{measure}`"),
-                        ));
-                    }
-                }
-                Ok(())
+            let unknown = || {
+                bad(
+                    &key("measure"),
+                    format!(
+                        "`{}`: expected {}",
+                        t.measure,
+                        TREATMENT_MEASURES.map(|(m, _)| m).join(", ")
+                    ),
+                )
             };
+            let Some(&(_, applies)) = TREATMENT_MEASURES.iter().find(|(m, _)| *m == t.measure)
+            else {
+                return Err(unknown());
+            };
+            if let Some((f, _)) = t
+                .given_keys()
+                .into_iter()
+                .find(|(f, given)| *given && !applies.contains(f))
+            {
+                return Err(bad(
+                    &key(f),
+                    format!("does not apply to measure `{}`", t.measure),
+                ));
+            }
             let measure = match t.measure.as_str() {
                 "smoothed-state-count" => {
-                    unused(
-                        &[
-                            ("windows", t.windows.is_some()),
-                            ("threshold", t.threshold.is_some()),
-                            ("stride", t.stride.is_some()),
-                        ],
-                        "smoothed-state-count",
-                    )?;
                     let d = SmoothedStateCountParams::default();
                     Some(Measure::SmoothedStateCount(SmoothedStateCountParams {
                         k: t.k.unwrap_or(d.k),
@@ -457,15 +491,6 @@ impl PipelineFile {
                     }))
                 }
                 "state-count" => {
-                    unused(
-                        &[
-                            ("windows", t.windows.is_some()),
-                            ("radius", t.radius.is_some()),
-                            ("threshold", t.threshold.is_some()),
-                            ("stride", t.stride.is_some()),
-                        ],
-                        "state-count",
-                    )?;
                     let d = StateCountParams::default();
                     Some(Measure::StateCount(StateCountParams {
                         k: t.k.unwrap_or(d.k),
@@ -474,17 +499,6 @@ impl PipelineFile {
                     }))
                 }
                 "average-state" => {
-                    unused(
-                        &[
-                            ("k", t.k.is_some()),
-                            ("filter", t.filter.is_some()),
-                            ("filter_stage", t.filter_stage.is_some()),
-                            ("radius", t.radius.is_some()),
-                            ("threshold", t.threshold.is_some()),
-                            ("stride", t.stride.is_some()),
-                        ],
-                        "average-state",
-                    )?;
                     let w = t.windows.unwrap_or(AverageStateParams::default().windows);
                     if let Some(plan) = tasks.iter().find(|p| w == 0 || !p.steps.is_multiple_of(w))
                     {
@@ -498,32 +512,8 @@ impl PipelineFile {
                     }
                     Some(Measure::AverageState(AverageStateParams { windows: w }))
                 }
-                m @ ("domain" | "fitness") => {
-                    unused(
-                        &[
-                            ("k", t.k.is_some()),
-                            ("filter", t.filter.is_some()),
-                            ("filter_stage", t.filter_stage.is_some()),
-                            ("windows", t.windows.is_some()),
-                            ("radius", t.radius.is_some()),
-                            ("threshold", t.threshold.is_some()),
-                            ("stride", t.stride.is_some()),
-                        ],
-                        m,
-                    )?;
-                    (m == "domain").then_some(Measure::Domain)
-                }
+                m @ ("domain" | "fitness") => (m == "domain").then_some(Measure::Domain),
                 "hamming" => {
-                    unused(
-                        &[
-                            ("k", t.k.is_some()),
-                            ("filter", t.filter.is_some()),
-                            ("filter_stage", t.filter_stage.is_some()),
-                            ("windows", t.windows.is_some()),
-                            ("radius", t.radius.is_some()),
-                        ],
-                        "hamming",
-                    )?;
                     let d = HammingParams::default();
                     let p = HammingParams {
                         threshold: t.threshold.unwrap_or(d.threshold),
@@ -538,15 +528,7 @@ impl PipelineFile {
                     }
                     Some(Measure::Hamming(p))
                 }
-                other => {
-                    return Err(bad(
-                        &key("measure"),
-                        format!(
-                            "`{other}`: expected state-count, smoothed-state-count, \
-                             average-state, domain, hamming or fitness"
-                        ),
-                    ));
-                }
+                _ => return Err(unknown()),
             };
             if let Some(m) = &measure {
                 m.validate()
@@ -789,5 +771,70 @@ threshold = 0.25
             let e = parse(&text).unwrap_err().to_string();
             assert!(e.contains("p.toml") && e.contains(needle), "{needle}: {e}");
         }
+    }
+
+    #[test]
+    fn every_measure_takes_its_keys_and_refuses_the_others() {
+        // The key list is the struct's: a field added to `TreatmentSpec` must be added to
+        // `given_keys` and to the table.
+        let all = TreatmentSpec {
+            measure: "state-count".into(),
+            k: Some(3),
+            filter: Some(0.01),
+            filter_stage: Some(FilterStage::Merged),
+            windows: Some(10),
+            radius: Some(2),
+            threshold: Some(0.5),
+            stride: Some(10),
+        };
+        let fields: Vec<String> = match toml::Value::try_from(&all).unwrap() {
+            toml::Value::Table(t) => t.keys().filter(|k| *k != "measure").cloned().collect(),
+            _ => unreachable!(),
+        };
+        let mut given: Vec<String> = all.given_keys().map(|(k, _)| k.to_string()).to_vec();
+        assert!(all.given_keys().iter().all(|(_, g)| *g));
+        given.sort();
+        let mut fields = fields;
+        fields.sort();
+        assert_eq!(given, fields);
+        let value = |k: &str| match k {
+            "k" => "3",
+            "filter" => "0.01",
+            "filter_stage" => "\"per-sim\"",
+            "windows" => "10",
+            "radius" => "2",
+            "threshold" => "0.5",
+            "stride" => "5",
+            _ => unreachable!("{k}"),
+        };
+        for (measure, keys) in TREATMENT_MEASURES {
+            for (k, _) in all.given_keys() {
+                let text = GOOD.replace(
+                    "[treatments.Fit]\nmeasure = \"fitness\"",
+                    &format!(
+                        "[treatments.Fit]\nmeasure = \"{measure}\"\n{k} = {}",
+                        value(k)
+                    ),
+                );
+                let r = parse(&text);
+                if keys.contains(&k) {
+                    assert!(r.is_ok(), "{measure} takes {k}: {:?}", r.err());
+                } else {
+                    let e = r.unwrap_err().to_string();
+                    assert!(
+                        e.contains(&format!("treatments.Fit.{k}"))
+                            && e.contains(&format!("does not apply to measure `{measure}`")),
+                        "{measure} refuses {k}: {e}"
+                    );
+                }
+            }
+        }
+        let e = parse(&GOOD.replace("\"fitness\"", "\"novelty\""))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("treatments.Fit.measure") && e.contains("hamming, fitness"),
+            "{e}"
+        );
     }
 }

@@ -502,16 +502,22 @@ pub struct AverageStateLists {
 #[serde(deny_unknown_fields)]
 pub struct DomainLists {}
 
+/// The error maker of the `[sweep]` entry of `measure`: its keys are
+/// `sweep.<measure>.<key>`.
+fn table_err(measure: &'static str) -> impl Fn(&str, String) -> SweepError {
+    move |key, what| SweepError {
+        source_name: "[sweep]".into(),
+        key: format!("sweep.{measure}.{key}"),
+        what,
+    }
+}
+
 impl SweepTable {
     /// The table's sweeps, checked; errors name the dotted key (`sweep.state-count.k`).
     pub fn sweeps(&self) -> Result<Vec<MeasureSweep>, SweepError> {
         let mut v = Vec::new();
         if let Some(s) = &self.state_count {
-            let err = |key: &str, what: String| SweepError {
-                source_name: "[sweep]".into(),
-                key: format!("sweep.state-count.{key}"),
-                what,
-            };
+            let err = table_err("state-count");
             v.push(state_count(
                 s.k.clone(),
                 s.filter.clone(),
@@ -520,11 +526,7 @@ impl SweepTable {
             )?);
         }
         if let Some(s) = &self.smoothed_state_count {
-            let err = |key: &str, what: String| SweepError {
-                source_name: "[sweep]".into(),
-                key: format!("sweep.smoothed-state-count.{key}"),
-                what,
-            };
+            let err = table_err("smoothed-state-count");
             v.push(smoothed_state_count(
                 s.k.clone(),
                 s.filter.clone(),
@@ -534,22 +536,14 @@ impl SweepTable {
             )?);
         }
         if let Some(s) = &self.average_state {
-            let err = |key: &str, what: String| SweepError {
-                source_name: "[sweep]".into(),
-                key: format!("sweep.average-state.{key}"),
-                what,
-            };
+            let err = table_err("average-state");
             v.push(average_state(s.windows.clone(), &err)?);
         }
         if self.domain.is_some() {
             v.push(MeasureSweep::Domain);
         }
         if let Some(s) = &self.hamming {
-            let err = |key: &str, what: String| SweepError {
-                source_name: "[sweep]".into(),
-                key: format!("sweep.hamming.{key}"),
-                what,
-            };
+            let err = table_err("hamming");
             v.push(hamming(s.threshold.clone(), s.stride.clone(), &err)?);
         }
         if v.is_empty() {
