@@ -10,7 +10,6 @@ use std::sync::Arc;
 use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use parquet::file::metadata::KeyValue;
 use serde_json::{Value, json};
 
 use swarmtrace::characterise::io::{
@@ -20,64 +19,16 @@ use swarmtrace::characterise::{
     AverageStateParams, Canonical, FilterStage, StateCountParams, average_state, domain,
     state_count,
 };
-use swarmtrace::controller::genome::Genome;
-use swarmtrace::controller::network::Network;
 use swarmtrace::distance::batch::distances_schema;
 use swarmtrace::model::task::Task;
-use swarmtrace::sim::simulate::condition_seed;
-use swarmtrace::sim::simulate_network;
 use swarmtrace::trace::{self, TraceBatch, TraceReader};
 
 mod common;
+use common::traces::{append, simulate_population, write_trace};
 use common::{BIN, Tmp, python, run, run_ok};
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
-}
-
-/// The simulations of `individuals` random genomes (seeds `genome_seed + i`), `sims` each
-/// on the conditions of `simulate --seed 5`, in memory: one batch per simulation.
-fn simulate_population(
-    task: Task,
-    individuals: u32,
-    sims: u32,
-    steps: u32,
-    genome_seed: u64,
-) -> Vec<TraceBatch> {
-    let mut out = Vec::new();
-    for i in 0..individuals {
-        let net = Network::new(&Genome::random(task, genome_seed + i as u64));
-        for k in 0..sims {
-            let mut b = TraceBatch::with_capacity(task, steps as usize * task.robots());
-            simulate_network(
-                task,
-                &swarmtrace::model::setting::Setting::default(),
-                &net,
-                condition_seed(5, k),
-                steps,
-                (i, k),
-                &mut b,
-            );
-            out.push(b);
-        }
-    }
-    out
-}
-
-/// Writes batches as a trace, one row group each, with the trace writer's properties.
-fn write_trace(path: &Path, task: Task, steps: u32, sims: u32, batches: &[TraceBatch]) {
-    let schema = Arc::new(trace::schema(task));
-    let meta = json!({"task": task.name(), "steps": steps, "sims": sims, "robots": task.robots(),
-                      "software": trace::created_by(), "seed": 5});
-    let kv = vec![KeyValue::new(trace::META_KEY.to_string(), meta.to_string())];
-    let props = trace::writer_properties(task, kv);
-    let mut w =
-        ArrowWriter::try_new(File::create(path).unwrap(), schema.clone(), Some(props)).unwrap();
-    for b in batches {
-        w.write(&b.to_record_batch(&schema)).unwrap();
-        w.flush().unwrap();
-    }
-    w.close().unwrap();
 }
 
 struct Traces {
@@ -409,24 +360,6 @@ fn in_memory_characterisation_equals_the_command_output() {
     };
     for (i, v) in vs.iter().enumerate() {
         assert_eq!(v, &domain(&one(i), task).unwrap());
-    }
-}
-
-fn append(dst: &mut TraceBatch, b: &TraceBatch) {
-    dst.individual.extend(&b.individual);
-    dst.sim.extend(&b.sim);
-    dst.step.extend(&b.step);
-    dst.robot.extend(&b.robot);
-    dst.x.extend(&b.x);
-    dst.y.extend(&b.y);
-    dst.heading.extend(&b.heading);
-    dst.energy.extend(&b.energy);
-    dst.alive.extend(&b.alive);
-    for (d, c) in dst.sensors.iter_mut().zip(&b.sensors) {
-        d.extend(c);
-    }
-    for (d, c) in dst.effectors.iter_mut().zip(&b.effectors) {
-        d.extend(c);
     }
 }
 

@@ -13,90 +13,22 @@ use arrow_array::{Array, ArrayRef, BinaryArray, RecordBatch, StringArray};
 use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use parquet::file::metadata::KeyValue;
-use serde_json::json;
 
 use swarmtrace::characterise::io::{Characterisations, read_characterisations};
 use swarmtrace::characterise::{
     BitSeq, Canonical, Characterisation, HammingParams, hamming::hamming_bits,
 };
-use swarmtrace::controller::genome::Genome;
-use swarmtrace::controller::network::Network;
 use swarmtrace::distance::DistanceKind;
 use swarmtrace::distance::batch::read_distances;
 use swarmtrace::model::task::Task;
-use swarmtrace::sim::simulate::condition_seed;
-use swarmtrace::sim::simulate_network;
-use swarmtrace::trace::{self, TraceBatch};
+use swarmtrace::trace::TraceBatch;
 
 mod common;
+use common::traces::{append, simulate_population, write_trace};
 use common::{BIN, TINY_PIPELINE, Tmp, exit2, run, run_ok};
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
-}
-
-/// One batch per (individual, simulation) of `individuals` random genomes (seeds
-/// `genome_seed + i`) on the conditions of `simulate --seed 5`.
-fn simulate_population(
-    task: Task,
-    individuals: u32,
-    sims: u32,
-    steps: u32,
-    genome_seed: u64,
-) -> Vec<TraceBatch> {
-    let mut out = Vec::new();
-    for i in 0..individuals {
-        let net = Network::new(&Genome::random(task, genome_seed + i as u64));
-        for k in 0..sims {
-            let mut b = TraceBatch::with_capacity(task, steps as usize * task.robots());
-            simulate_network(
-                task,
-                &swarmtrace::model::setting::Setting::default(),
-                &net,
-                condition_seed(5, k),
-                steps,
-                (i, k),
-                &mut b,
-            );
-            out.push(b);
-        }
-    }
-    out
-}
-
-/// Writes batches as a trace, one row group each, with the trace writer's properties.
-fn write_trace(path: &Path, task: Task, steps: u32, sims: u32, batches: &[TraceBatch]) {
-    let schema = Arc::new(trace::schema(task));
-    let meta = json!({"task": task.name(), "steps": steps, "sims": sims, "robots": task.robots(),
-                      "software": trace::created_by(), "seed": 5});
-    let kv = vec![KeyValue::new(trace::META_KEY.to_string(), meta.to_string())];
-    let props = trace::writer_properties(task, kv);
-    let mut w =
-        ArrowWriter::try_new(File::create(path).unwrap(), schema.clone(), Some(props)).unwrap();
-    for b in batches {
-        w.write(&b.to_record_batch(&schema)).unwrap();
-        w.flush().unwrap();
-    }
-    w.close().unwrap();
-}
-
-fn append(dst: &mut TraceBatch, b: &TraceBatch) {
-    dst.individual.extend(&b.individual);
-    dst.sim.extend(&b.sim);
-    dst.step.extend(&b.step);
-    dst.robot.extend(&b.robot);
-    dst.x.extend(&b.x);
-    dst.y.extend(&b.y);
-    dst.heading.extend(&b.heading);
-    dst.energy.extend(&b.energy);
-    dst.alive.extend(&b.alive);
-    for (d, c) in dst.sensors.iter_mut().zip(&b.sensors) {
-        d.extend(c);
-    }
-    for (d, c) in dst.effectors.iter_mut().zip(&b.effectors) {
-        d.extend(c);
-    }
 }
 
 fn bits_of(path: &Path) -> Vec<BitSeq> {
