@@ -942,11 +942,10 @@ pub fn add_link(
 /// (bias 0): source → node with weight 1, node → target with the old weight; the old link
 /// is disabled. Returns false, drawing nothing, when no link is enabled.
 pub fn add_node(g: &mut Genome, tracker: &mut InnovationTracker, rng: &mut Stream) -> bool {
-    let mut enabled: Vec<usize> = (0..g.links.len()).filter(|&i| g.links[i].enabled).collect();
+    let enabled = enabled_in_innovation_order(g);
     if enabled.is_empty() {
         return false;
     }
-    enabled.sort_by_key(|&i| g.links[i].innovation);
     let at = enabled[rng.below(enabled.len() as u64) as usize];
     let old = g.links[at].clone();
     let split = tracker.split(&old);
@@ -961,6 +960,21 @@ pub fn add_node(g: &mut Genome, tracker: &mut InnovationTracker, rng: &mut Strea
         bias: 0.0,
         activation: None,
     });
+    push_split_links(g, &split, &old);
+    true
+}
+
+/// The indices of `g`'s enabled links, in innovation order: the candidates of an add-node
+/// mutation, of which one is drawn uniformly.
+pub(crate) fn enabled_in_innovation_order(g: &Genome) -> Vec<usize> {
+    let mut enabled: Vec<usize> = (0..g.links.len()).filter(|&i| g.links[i].enabled).collect();
+    enabled.sort_by_key(|&i| g.links[i].innovation);
+    enabled
+}
+
+/// The two links of a split of `old`: source → new node with weight 1, then new node →
+/// target with the old weight.
+pub(crate) fn push_split_links(g: &mut Genome, split: &Split, old: &LinkGene) {
     g.links.push(LinkGene {
         innovation: split.in_link,
         source: old.source,
@@ -975,7 +989,6 @@ pub fn add_node(g: &mut Genome, tracker: &mut InnovationTracker, rng: &mut Strea
         weight: old.weight,
         enabled: true,
     });
-    true
 }
 
 /// Splits `total` into integer parts proportional to `shares` by the largest remainder:

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use super::{
     Child, Flavour, Genome, Individual, InnovationTracker, LinkGene, NeatParams, NeatState,
     NodeGene, NodeKind, Origin, Reproduction, Species, SpeciesId, SpeciesSummary,
+    enabled_in_innovation_order, push_split_links,
 };
 use crate::controller::genome::Activation;
 use crate::rng::Stream;
@@ -274,11 +275,10 @@ pub fn add_node(
     params: &NeatParams,
     rng: &mut Stream,
 ) -> bool {
-    let mut enabled: Vec<usize> = (0..g.links.len()).filter(|&i| g.links[i].enabled).collect();
+    let enabled = enabled_in_innovation_order(g);
     if enabled.is_empty() {
         return false;
     }
-    enabled.sort_by_key(|&i| g.links[i].innovation);
     let at = enabled[rng.below(enabled.len() as u64) as usize];
     let old = g.links.remove(at);
     let split = tracker.split(&old);
@@ -290,20 +290,7 @@ pub fn add_node(
         bias,
         activation: Some(Activation::Tanh),
     });
-    g.links.push(LinkGene {
-        innovation: split.in_link,
-        source: old.source,
-        target: split.node,
-        weight: 1.0,
-        enabled: true,
-    });
-    g.links.push(LinkGene {
-        innovation: split.out_link,
-        source: split.node,
-        target: old.target,
-        weight: old.weight,
-        enabled: true,
-    });
+    push_split_links(g, &split, &old);
     true
 }
 
