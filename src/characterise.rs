@@ -2324,6 +2324,27 @@ pub fn characterise(
 mod tests {
     use super::*;
 
+    /// Two simulations of `steps` steps of random genome `genome_seed` (individual 0,
+    /// simulations 0 and 1, condition seeds `seed` and `seed + 1`), in one batch.
+    fn two_simulations(task: Task, genome_seed: u64, seed: u64, steps: u32) -> TraceBatch {
+        let net = crate::controller::network::Network::new(
+            &crate::controller::genome::Genome::random(task, genome_seed),
+        );
+        let mut b = TraceBatch::with_capacity(task, 0);
+        for k in 0..2 {
+            crate::sim::simulate_network(
+                task,
+                &crate::model::setting::Setting::default(),
+                &net,
+                seed + k as u64,
+                steps,
+                (0, k),
+                &mut b,
+            );
+        }
+        b
+    }
+
     #[test]
     fn jenkins_test_vectors() {
         assert_eq!(jenkins_one_at_a_time(b""), 0);
@@ -2425,20 +2446,7 @@ mod tests {
     #[test]
     fn threshold_and_direct_kernels_agree_on_a_simulation() {
         for task in Task::ALL {
-            let g = crate::controller::genome::Genome::random(task, 12);
-            let net = crate::controller::network::Network::new(&g);
-            let mut b = TraceBatch::with_capacity(task, 0);
-            for k in 0..2 {
-                crate::sim::simulate_network(
-                    task,
-                    &crate::model::setting::Setting::default(),
-                    &net,
-                    50 + k as u64,
-                    300,
-                    (0, k),
-                    &mut b,
-                );
-            }
+            let b = two_simulations(task, 12, 50, 300);
             let mut ranges = BTreeMap::new();
             for n in task.sensor_names().iter().chain(&EFFECTOR_NAMES) {
                 ranges.insert(n.to_string(), (0.0, 1.0));
@@ -2976,20 +2984,7 @@ mod tests {
     #[test]
     fn in_memory_simulation_matches_row_by_row_definition() {
         let task = Task::ResourceSharing;
-        let g = crate::controller::genome::Genome::random(task, 11);
-        let net = crate::controller::network::Network::new(&g);
-        let mut b = TraceBatch::with_capacity(task, 0);
-        for k in 0..2 {
-            crate::sim::simulate_network(
-                task,
-                &crate::model::setting::Setting::default(),
-                &net,
-                40 + k as u64,
-                120,
-                (0, k),
-                &mut b,
-            );
-        }
+        let b = two_simulations(task, 11, 40, 120);
         let c = Canonical::for_task(task);
         for k in [2, 3, 5] {
             let mut want: BTreeMap<u32, u64> = BTreeMap::new();
@@ -3176,20 +3171,7 @@ mod tests {
     #[test]
     fn state_levels_count_as_the_state_count_and_hash_to_their_states() {
         for task in Task::ALL {
-            let g = crate::controller::genome::Genome::random(task, 12);
-            let net = crate::controller::network::Network::new(&g);
-            let mut b = TraceBatch::with_capacity(task, 0);
-            for k in 0..2 {
-                crate::sim::simulate_network(
-                    task,
-                    &crate::model::setting::Setting::default(),
-                    &net,
-                    50 + k as u64,
-                    300,
-                    (0, k),
-                    &mut b,
-                );
-            }
+            let b = two_simulations(task, 12, 50, 300);
             let c = Canonical::for_task(task);
             for k in [2, 3, 10] {
                 let plain = sim_state_counts(&b, &c, k).unwrap();
