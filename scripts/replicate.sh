@@ -6,7 +6,9 @@
 # is skipped; any other runs with
 #   nice -n 19 target/release/swarmtrace run PIPELINE --out out/replication/<task> \
 #       --only task=<task>,treatment=<treatment>,run=<i>
-# (which resumes an interrupted run), then `swarmtrace summarise` writes its summary.
+# (which resumes an interrupted run), then `swarmtrace summarise` writes its summary, and
+# the run directory's bulk is pruned (below): the summary is the result kept, and any run
+# can be recomputed bit for bit with the same `run --only`.
 # Before each run it prints how many runs have summaries and an estimate of the compute
 # left: per task, the mean wall time of the runs of that task this invocation completed,
 # or until one has, the default below.
@@ -14,6 +16,7 @@
 #   scripts/replicate.sh             run what is missing (stop with Ctrl-C; rerun resumes)
 #   scripts/replicate.sh --dry-run   print the order (run or skip) and the estimate only
 #   scripts/replicate.sh --status    print the table of summaries per task and treatment
+#   scripts/replicate.sh --prune     prune the run directories of every run with a summary
 #
 # Environment (for tests and other machines): SWARMTRACE_BIN (default
 # target/release/swarmtrace), REPLICATION_PIPELINES (space-separated pipeline files),
@@ -21,6 +24,12 @@
 # REPLICATION_REPORT (default docs/replication; `none`: no report). After each summary the
 # script refreshes the report from the summaries (`swarmtrace report DATA --out REPORT`,
 # which also fills the tables of REPORT.md) when DATA holds replication.toml.
+# REPLICATION_PRUNE: `traces` (default) deletes, once a run's summary is written, its
+# per-generation post-evaluation traces and distance matrices (1.58 GB of a paper-scale
+# resource-sharing SC run's 1.62 GB; genomes, populations, champions and the run's state
+# are kept), `none` keeps everything. REPLICATION_MIN_FREE_MB (default 4000): before each run,
+# the free space of OUT's file system must be at least this, or the script stops (exit 3)
+# before starting the run, rather than let a run fail half-way on a full disk.
 #
 # The pipelines are read with sed: `runs = N`, `[tasks.NAME]` and `[treatments.NAME]`
 # headers with bare (unquoted) names, as every pipeline of this repository writes them.
@@ -32,6 +41,10 @@ read -r -a PIPELINES <<< "${REPLICATION_PIPELINES:-pipelines/paper/resource-shar
 DATA=${REPLICATION_DATA:-data/replication}
 OUT=${REPLICATION_OUT:-out/replication}
 REPORT=${REPLICATION_REPORT:-docs/replication}
+PRUNE=${REPLICATION_PRUNE:-traces}
+MIN_FREE_MB=${REPLICATION_MIN_FREE_MB:-4000}
+case "$PRUNE" in traces|none) ;; *) echo "error: REPLICATION_PRUNE=$PRUNE: expected traces or none" >&2; exit 2 ;; esac
+case "$MIN_FREE_MB" in ''|*[!0-9]*) echo "error: REPLICATION_MIN_FREE_MB=$MIN_FREE_MB: expected a whole number of MB" >&2; exit 2 ;; esac
 
 # Default wall time of one run (seconds, 2 cores, this machine to itself), from
 # `bench evolve` in the paper's setting (docs/performance.md): about 1.5 s per
@@ -46,8 +59,9 @@ case "${1:-}" in
   "") ;;
   --dry-run) mode=dry ;;
   --status) mode=status ;;
-  -h|--help) sed -n '2,25p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-  *) echo "usage: $0 [--dry-run | --status]" >&2; exit 2 ;;
+  --prune) mode=prune ;;
+  -h|--help) sed -n '2,35p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+  *) echo "usage: $0 [--dry-run | --status | --prune]" >&2; exit 2 ;;
 esac
 
 # The plan: one line per run, "pipeline task treatment run", in replication order.
@@ -68,6 +82,25 @@ for p in "${PIPELINES[@]}"; do
 done
 
 summary() { echo "$DATA/$1/$2/run-$3.parquet"; }   # task treatment run
+rundir() { echo "$OUT/$1/$1/$2/run-$3"; }           # task treatment run
+
+# Deletes the bulk of a summarised run's directory (REPLICATION_PRUNE=traces): its
+# generations' post-evaluation traces and distance matrices. Prints the MB freed.
+prune_run() {
+  local d kb
+  d=$(rundir "$1" "$2" "$3")
+  [ "$PRUNE" = traces ] && [ -d "$d" ] || { echo 0; return 0; }
+  kb=$(find "$d" -path "$d/gen-*" \( -name post-evaluation-traces.parquet -o -name distances.parquet \) \
+         -printf '%k\n' | awk '{s += $1} END {print s + 0}')
+  find "$d" -path "$d/gen-*" \( -name post-evaluation-traces.parquet -o -name distances.parquet \) -delete
+  echo $(( kb / 1024 ))
+}
+
+free_mb() {   # free MB of the file system holding OUT (or the nearest existing parent)
+  local d=$OUT
+  while [ ! -d "$d" ]; do d=$(dirname "$d"); done
+  df -Pm "$d" | awk 'NR == 2 {print $4}'
+}
 
 if [ $mode = status ]; then
   # Columns: the treatments in first-appearance order; rows: the tasks.
@@ -99,6 +132,18 @@ if [ $mode = status ]; then
   done
   echo
   echo "$total_h of $total_w runs summarised in $DATA/"
+  exit 0
+fi
+
+if [ $mode = prune ]; then
+  freed=0 n=0
+  for line in "${plan[@]}"; do
+    read -r p task t r <<< "$line"
+    [ -f "$(summary "$task" "$t" "$r")" ] || continue
+    mb=$(prune_run "$task" "$t" "$r")
+    freed=$(( freed + mb )); n=$(( n + 1 ))
+  done
+  echo "pruned the directories of $n summarised run(s) under $OUT/ (REPLICATION_PRUNE=$PRUNE): $freed MB freed"
   exit 0
 fi
 
@@ -162,10 +207,17 @@ for line in "${plan[@]}"; do
   if [ -f "$s" ]; then i=$(( i + 1 )); continue; fi
   echo "== $(existing) of $total runs summarised; estimated compute left $(hms "$(estimate $i)")" \
        "($(basis "$task")); next: $task $t run $r"
+  free=$(free_mb)
+  if [ "$free" -lt "$MIN_FREE_MB" ]; then
+    echo "error: $OUT: $free MB free, under REPLICATION_MIN_FREE_MB=$MIN_FREE_MB;" \
+         "free space (\`$0 --prune\` prunes summarised runs) and run the script again" >&2
+    exit 3
+  fi
   start=$SECONDS
   nice -n 19 "$B" run "$p" --out "$OUT/$task" --only "task=$task,treatment=$t,run=$r"
-  "$B" summarise "$OUT/$task/$task/$t/run-$r" --out "$s"
+  "$B" summarise "$(rundir "$task" "$t" "$r")" --out "$s"
   refresh_report
+  prune_run "$task" "$t" "$r" > /dev/null
   done_s[$task]=$(( ${done_s[$task]:-0} + SECONDS - start ))
   done_n[$task]=$(( ${done_n[$task]:-0} + 1 ))
   i=$(( i + 1 ))
