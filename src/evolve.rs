@@ -579,6 +579,23 @@ impl RunLock {
 pub trait Progress {
     /// Called after each complete generation.
     fn generation(&mut self, spec: &RunSpec, s: &GenerationSummary);
+    /// Called once when a run resumes with `done` generations already complete, with the
+    /// best post-evaluated fitness among them (`None` when it cannot be read back), so
+    /// that "best so far" covers the whole run.
+    fn resumed(&mut self, _spec: &RunSpec, _done: u32, _best_post: Option<f64>) {}
+}
+
+/// The best post-evaluated harmonic mean of generations `0..done` of the run in `dir`,
+/// read from their `post-evaluation.parquet`; `None` when one cannot be read.
+fn best_post_of(dir: &Path, done: u32) -> Option<f64> {
+    (0..done)
+        .map(|g| {
+            let path = dir.join(generation_dir(g)).join("post-evaluation.parquet");
+            crate::report::load::read_post(&path, g)
+                .ok()
+                .map(|r| r.harmonic_mean)
+        })
+        .try_fold(f64::NEG_INFINITY, |best, h| h.map(|h| best.max(h)))
 }
 
 /// No progress output.
@@ -767,6 +784,10 @@ pub fn run_until(
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let _lock = RunLock::take(dir)?;
     let mut state = open_run(spec, dir, resume)?;
+    if state.next_generation > 0 {
+        let done = state.next_generation;
+        progress.resumed(spec, done, best_post_of(dir, done));
+    }
     let mut summaries = Vec::new();
     while state.next_generation < spec.generations {
         let s = generation(spec, dir, &mut state)?;

@@ -229,6 +229,27 @@ fn generation_dirs(dir: &Path) -> Vec<String> {
 }
 
 /// Progress lines (`… gen G/N …`) of a stderr text.
+/// The highest post-evaluated harmonic mean of generations `0..generations` of a run.
+fn best_post(run: &Path, generations: u32) -> f64 {
+    (0..generations)
+        .map(|g| {
+            let path = run
+                .join(evolve::generation_dir(g))
+                .join("post-evaluation.parquet");
+            let f = File::open(&path).unwrap();
+            let mut r = ParquetRecordBatchReaderBuilder::try_new(f)
+                .unwrap()
+                .build()
+                .unwrap();
+            let b = r.next().unwrap().unwrap();
+            b.column_by_name("harmonic_mean")
+                .unwrap()
+                .as_primitive::<Float64Type>()
+                .value(0)
+        })
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
 fn progress_lines(stderr: &str) -> Vec<&str> {
     stderr
         .lines()
@@ -492,9 +513,22 @@ fn kill_and_resume(task: Task, treatment: &str, points: &[KillPoint]) {
     let pipe = Pipe::long();
     let p = pipe.write(&dir, "p.toml");
     let reference = dir.path("reference");
-    run_ok(&evolve_args(&p, treatment, task, &reference, false), None);
+    let ref_stderr =
+        text(&run_ok(&evolve_args(&p, treatment, task, &reference, false), None).stderr);
     let want = snapshot(&reference);
     assert_eq!(generation_dirs(&reference).len(), pipe.generations as usize);
+    // "best so far" of the last progress line: the best post-evaluation of the whole run.
+    let best_so_far = |stderr: &str| -> String {
+        let last = *progress_lines(stderr).last().expect("progress lines");
+        token_after(last, "(best so far")
+            .trim_end_matches(')')
+            .to_string()
+    };
+    assert_eq!(
+        best_so_far(&ref_stderr),
+        format!("{:.4}", best_post(&reference, pipe.generations)),
+        "the uninterrupted run's best so far"
+    );
     for (k, (what, ready)) in points.iter().enumerate() {
         let what = format!("{task} {treatment}, killed when {what}");
         let out = dir.path(&format!("killed-{k}"));
@@ -522,6 +556,11 @@ fn kill_and_resume(task: Task, treatment: &str, points: &[KillPoint]) {
             &want,
             &snapshot(&out),
             &format!("{what}: resumed vs uninterrupted"),
+        );
+        assert_eq!(
+            best_so_far(&stderr),
+            best_so_far(&ref_stderr),
+            "{what}: the resumed run's best so far covers the generations before the kill"
         );
     }
     // --resume on a complete run does nothing.

@@ -184,6 +184,12 @@ impl RunsProgress for RunBars {
 }
 
 impl Progress for RunBars {
+    fn resumed(&mut self, spec: &RunSpec, done: u32, best_post: Option<f64>) {
+        if let Some(c) = &mut self.current {
+            c.resumed(spec, done, best_post);
+        }
+    }
+
     fn generation(&mut self, spec: &RunSpec, s: &GenerationSummary) {
         self.computed += 1;
         // Generations left: the rest of this run and all of the runs after it.

@@ -68,6 +68,15 @@ impl ConsoleProgress {
 }
 
 impl Progress for ConsoleProgress {
+    fn resumed(&mut self, _spec: &RunSpec, done: u32, best_post: Option<f64>) {
+        if let Some(b) = best_post {
+            self.best = self.best.max(b);
+        }
+        if let Some(bar) = &self.bar {
+            bar.set_position(done as u64);
+        }
+    }
+
     fn generation(&mut self, spec: &RunSpec, s: &GenerationSummary) {
         self.done += 1;
         self.best = self.best.max(s.post_fitness);
