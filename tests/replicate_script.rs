@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 mod common;
-use common::{BIN, TINY_PIPELINE, Tmp, run_ok};
+use common::{BIN, TINY_PIPELINE, Tmp, run_ok, text};
 
 /// Two treatments × two runs of the tiny pipeline, two generations each.
 fn pipeline(dir: &Tmp) -> PathBuf {
@@ -36,10 +36,6 @@ fn script(dir: &Tmp, pipeline: &Path, env: &[(&str, &str)], args: &[&str]) -> Ou
         c.env(k, v);
     }
     c.output().unwrap()
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
 }
 
 fn ok(o: Output) -> String {
