@@ -588,14 +588,24 @@ pub trait Progress {
 /// The best post-evaluated harmonic mean of generations `0..done` of the run in `dir`,
 /// read from their `post-evaluation.parquet`; `None` when one cannot be read.
 fn best_post_of(dir: &Path, done: u32) -> Option<f64> {
-    (0..done)
-        .map(|g| {
-            let path = dir.join(generation_dir(g)).join("post-evaluation.parquet");
-            crate::report::load::read_post(&path, g)
-                .ok()
-                .map(|r| r.harmonic_mean)
-        })
-        .try_fold(f64::NEG_INFINITY, |best, h| h.map(|h| best.max(h)))
+    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+    let mut best = f64::NEG_INFINITY;
+    for g in 0..done {
+        let path = dir.join(generation_dir(g)).join("post-evaluation.parquet");
+        let reader = ParquetRecordBatchReaderBuilder::try_new(File::open(&path).ok()?)
+            .ok()?
+            .build()
+            .ok()?;
+        for batch in reader {
+            let batch = batch.ok()?;
+            let h = batch
+                .column_by_name("harmonic_mean")?
+                .as_any()
+                .downcast_ref::<Float64Array>()?;
+            best = h.values().iter().fold(best, |b, &x| b.max(x));
+        }
+    }
+    Some(best)
 }
 
 /// No progress output.
