@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 mod common;
-use common::{BIN, TINY_PIPELINE, Tmp, run_ok, text};
+use common::{BIN, TINY_PIPELINE, Tmp, ok, root, run_ok, text};
 
 /// Two treatments × two runs of the tiny pipeline, two generations each.
 fn pipeline(dir: &Tmp) -> PathBuf {
@@ -21,9 +21,8 @@ fn pipeline(dir: &Tmp) -> PathBuf {
 }
 
 fn script(dir: &Tmp, pipeline: &Path, env: &[(&str, &str)], args: &[&str]) -> Output {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut c = Command::new("bash");
-    c.arg(root.join("scripts/replicate.sh"))
+    c.arg(root().join("scripts/replicate.sh"))
         .args(args)
         .env("SWARMTRACE_BIN", BIN)
         .env("REPLICATION_PIPELINES", pipeline)
@@ -36,17 +35,6 @@ fn script(dir: &Tmp, pipeline: &Path, env: &[(&str, &str)], args: &[&str]) -> Ou
         c.env(k, v);
     }
     c.output().unwrap()
-}
-
-fn ok(o: Output) -> String {
-    assert!(
-        o.status.success(),
-        "replicate.sh failed: {}\n{}\n{}",
-        o.status,
-        text(&o.stdout),
-        text(&o.stderr)
-    );
-    text(&o.stdout)
 }
 
 /// The `gen-*/<name>` files under `dir`.
@@ -67,7 +55,7 @@ const ORDER: [(&str, u32); 4] = [("SC", 0), ("AS-10", 0), ("SC", 1), ("AS-10", 1
 fn runs_in_order_summarises_prunes_and_skips_what_exists() {
     let dir = Tmp::new("replicate-script");
     let p = pipeline(&dir);
-    let plan = ok(script(&dir, &p, &[], &["--dry-run"]));
+    let plan = ok(&script(&dir, &p, &[], &["--dry-run"]));
     let lines: Vec<&str> = plan.lines().skip(1).collect();
     assert_eq!(lines.len(), 4, "{plan}");
     for (line, (t, r)) in lines.iter().zip(ORDER) {
@@ -78,7 +66,7 @@ fn runs_in_order_summarises_prunes_and_skips_what_exists() {
     }
     assert!(plan.starts_with("0 of 4 runs summarised"), "{plan}");
 
-    let out = ok(script(&dir, &p, &[], &[]));
+    let out = ok(&script(&dir, &p, &[], &[]));
     let next: Vec<&str> = out.lines().filter(|l| l.starts_with("== ")).collect();
     assert_eq!(next.len(), 5, "{out}");
     for (i, (line, (t, r))) in next.iter().zip(ORDER).enumerate() {
@@ -126,7 +114,7 @@ fn runs_in_order_summarises_prunes_and_skips_what_exists() {
 
     // A second invocation skips every run and changes no summary.
     let before = std::fs::read(dir.join("data/aggregation/SC/run-0.parquet")).unwrap();
-    let out = ok(script(&dir, &p, &[], &[]));
+    let out = ok(&script(&dir, &p, &[], &[]));
     assert_eq!(
         out.trim(),
         "== all 4 runs summarised in ".to_string()
@@ -137,7 +125,7 @@ fn runs_in_order_summarises_prunes_and_skips_what_exists() {
         before,
         std::fs::read(dir.join("data/aggregation/SC/run-0.parquet")).unwrap()
     );
-    let status = ok(script(&dir, &p, &[], &["--status"]));
+    let status = ok(&script(&dir, &p, &[], &["--status"]));
     assert!(
         status.contains("| aggregation | 2/2 | 2/2 | 4/4 |"),
         "{status}"
@@ -153,14 +141,14 @@ fn prune_none_keeps_the_traces_and_prune_mode_prunes_them_later() {
         .unwrap()
         .replace("runs = 2", "runs = 1");
     std::fs::write(&p, text).unwrap();
-    ok(script(&dir, &p, &[("REPLICATION_PRUNE", "none")], &[]));
+    ok(&script(&dir, &p, &[("REPLICATION_PRUNE", "none")], &[]));
     let sc = dir.join("out/aggregation/aggregation/SC/run-0");
     let as10 = dir.join("out/aggregation/aggregation/AS-10/run-0");
     assert_eq!(gen_files(&sc, "post-evaluation-traces.parquet"), 2);
     assert_eq!(gen_files(&as10, "distances.parquet"), 2);
     // A run without a summary is not pruned.
     std::fs::remove_file(dir.join("data/aggregation/AS-10/run-0.parquet")).unwrap();
-    let out = ok(script(&dir, &p, &[], &["--prune"]));
+    let out = ok(&script(&dir, &p, &[], &["--prune"]));
     assert!(
         out.starts_with("pruned the directories of 1 summarised run(s)"),
         "{out}"
