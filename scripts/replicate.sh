@@ -46,12 +46,14 @@ MIN_FREE_MB=${REPLICATION_MIN_FREE_MB:-4000}
 case "$PRUNE" in traces|none) ;; *) echo "error: REPLICATION_PRUNE=$PRUNE: expected traces or none" >&2; exit 2 ;; esac
 case "$MIN_FREE_MB" in ''|*[!0-9]*) echo "error: REPLICATION_MIN_FREE_MB=$MIN_FREE_MB: expected a whole number of MB" >&2; exit 2 ;; esac
 
-# Default wall time of one run (seconds, 2 cores, this machine to itself), from
-# `bench evolve` in the paper's setting (docs/performance.md): about 1.5 s per
-# resource-sharing generation and 2.5 s per aggregation generation with the initial
-# population, more as genomes grow, plus the novelty treatments' characterisations and
-# distances: 250 x 1.8 s and 150 x 3 s.
-declare -A DEFAULT_S=([resource-sharing]=450 [aggregation]=450)
+# Default wall time of one run (seconds, 2 cores, this machine to itself), used until a
+# run of the task completes in this invocation. Resource sharing: measured over the
+# replication's runs on this machine (docs/replication.md): 9-14 min a run with the
+# machine otherwise idle, about 12 min typical (grown genomes, the archive of 500 and the
+# novelty passes make a run about 1.9x `bench evolve`'s initial-population figure of
+# 1.5 s a generation). Aggregation: `bench evolve`'s 2.5 s a generation x 150, times the
+# same 1.9, until its runs are measured.
+declare -A DEFAULT_S=([resource-sharing]=720 [aggregation]=720)
 FALLBACK_S=1000   # a task without a default
 
 mode=run
