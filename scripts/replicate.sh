@@ -51,10 +51,10 @@ case "$MIN_FREE_MB" in ''|*[!0-9]*) echo "error: REPLICATION_MIN_FREE_MB=$MIN_FR
 # replication's runs on this machine (docs/replication.md): 9-14 min a run with the
 # machine otherwise idle, about 12 min typical (grown genomes, the archive of 500 and the
 # novelty passes make a run about 1.9x `bench evolve`'s initial-population figure of
-# 1.5 s a generation). Aggregation: measured likewise, 12.5-17 min a run over run 0 of
-# five treatments with the machine otherwise idle, 15 min their mean: 2.4x `bench
-# evolve`'s 2.5 s a generation x 150.
-declare -A DEFAULT_S=([resource-sharing]=720 [aggregation]=900)
+# 1.5 s a generation). Aggregation: measured likewise, 12.5-19 min a run over the 13 of
+# its first 17 runs computed with the machine otherwise idle, 16 min their mean: 2.6x
+# `bench evolve`'s 2.5 s a generation x 150.
+declare -A DEFAULT_S=([resource-sharing]=720 [aggregation]=960)
 FALLBACK_S=1000   # a task without a default
 
 mode=run
