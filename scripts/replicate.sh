@@ -53,7 +53,8 @@ case "$MIN_FREE_MB" in ''|*[!0-9]*) echo "error: REPLICATION_MIN_FREE_MB=$MIN_FR
 # novelty passes make a run about 1.9x `bench evolve`'s initial-population figure of
 # 1.5 s a generation). Aggregation: measured likewise, 12.5-19 min a run over the 13 of
 # its first 17 runs computed with the machine otherwise idle, 16 min their mean: 2.6x
-# `bench evolve`'s 2.5 s a generation x 150.
+# `bench evolve`'s 2.5 s a generation x 150; the 7 idle runs of runs 3-5 on a later
+# machine state took 9.6-16 min (mean 12.2), so the default errs on the long side.
 declare -A DEFAULT_S=([resource-sharing]=720 [aggregation]=960)
 FALLBACK_S=1000   # a task without a default
 
