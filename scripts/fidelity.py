@@ -12,12 +12,25 @@
                                    generations 10 and 20 of the full runs
   fidelity.py agg NAME=DIR...      aggregation: gen-0 median and best, gen-0 count above 0.6,
                                    best post-evaluated at generations 5, 10, 20
+  fidelity.py csv DIR              every finished run of DIR (run-*/ with `done`) as CSV on
+                                   standard output: run, generation, best, median (training
+                                   fitness of the population), post (the champion's
+                                   post-evaluated harmonic mean), gen0_above_0.6; the record
+                                   committed under data/fidelity/ (pyarrow needed)
+
+`table` and `agg` read a study either from DIR (run directories) or from a CSV written by
+`csv` (NAME=FILE.csv): the tables of docs/fidelity.md recompute from data/fidelity/ alone,
+with the standard library only.
 """
+import csv as csvmod
 import glob
 import os
 import sys
 
-import pyarrow.parquet as pq
+try:
+    import pyarrow.parquet as pq
+except ImportError:  # `table` and `agg` over committed CSVs need only the standard library
+    pq = None
 
 STILL_RS = 0.04002  # resource sharing: robots that never move (rounded as printed)
 
@@ -84,20 +97,56 @@ def best_post_by(r, g):
     return max(post(x) for x in gens[: g + 1])
 
 
+def load(d):
+    """A study's finished runs: per run, per generation (best, median, post, above_0.6)."""
+    if d.endswith(".csv"):
+        runs = {}
+        with open(d, newline="") as f:
+            for row in csvmod.DictReader(f):
+                runs.setdefault(int(row["run"]), []).append(
+                    (int(row["generation"]), float(row["best"]), float(row["median"]),
+                     float(row["post"]), int(row["gen0_above_0.6"] or 0)))
+        out = []
+        for r in sorted(runs):
+            rows = sorted(runs[r])
+            assert [g for g, *_ in rows] == list(range(len(rows))), f"{d}: run {r}: generations not 0..n"
+            out.append([x[1:] for x in rows])
+        return out
+    out = []
+    for r in runs_of(d):
+        recs = []
+        for i, g in enumerate(gens_of(r)):
+            f = fitness(g)
+            recs.append((f[-1], median(f), post(g), sum(v > 0.6 for v in f) if i == 0 else 0))
+        out.append(recs)
+    return out
+
+
+def to_csv(args):
+    (d,) = args
+    w = csvmod.writer(sys.stdout, lineterminator="\n")
+    w.writerow(["run", "generation", "best", "median", "post", "gen0_above_0.6"])
+    for r in runs_of(d):
+        run = int(os.path.basename(r).split("-")[1])
+        for i, g in enumerate(gens_of(r)):
+            f = fitness(g)
+            w.writerow([run, i, repr(f[-1]), repr(median(f)), repr(post(g)),
+                        sum(v > 0.6 for v in f) if i == 0 else ""])
+
+
 def table(args):
     print("| study | runs | below 0.1 at the end | escape generation: post-evaluated ≥ 0.1 (median, range) | population best ≥ 0.1 (median, range) | gen-0 best (median) | best post-evaluated at 10 / 20 / 50 (median of the full runs) |")
     print("|---|---|---|---|---|---|---|")
     for a in args:
         name, d = a.split("=", 1)
-        runs = runs_of(d)
+        runs = load(d)
         if not runs:
             continue
         below, esc, g0, pesc = 0, [], [], []
         marks = {10: [], 20: [], 49: []}
-        for r in runs:
-            gens = gens_of(r)
-            posts = [post(g) for g in gens]
-            bests = [fitness(g)[-1] for g in gens]
+        for recs in runs:
+            bests = [x[0] for x in recs]
+            posts = [x[2] for x in recs]
             g0.append(bests[0])
             pf = next((i for i, b in enumerate(bests) if b >= 0.1), None)
             if pf is not None:
@@ -121,23 +170,47 @@ def agg(args):
     print("|---|---|---|---|---|---|---|")
     for a in args:
         name, d = a.split("=", 1)
-        runs = runs_of(d)
+        runs = load(d)
         if not runs:
             continue
         meds, bests, above, marks, reach = [], [], [], [], []
-        for r in runs:
-            f = fitness(gens_of(r)[0])
-            meds.append(median(f))
-            bests.append(f[-1])
-            above.append(sum(v > 0.6 for v in f))
-            b = [fitness(g)[-1] for g in gens_of(r)]
+        for recs in runs:
+            meds.append(recs[0][1])
+            bests.append(recs[0][0])
+            above.append(recs[0][3])
+            b = [x[0] for x in recs]
+            posts = [x[2] for x in recs]
             reach.append(next((str(i) for i, v in enumerate(b) if v >= 0.66), f">{len(b) - 1}"))
             marks.append("/".join(
-                "–" if (b := best_post_by(r, g)) is None else f"{b:.2f}" for g in (5, 10, 19)))
+                "–" if len(posts) <= g else f"{max(posts[: g + 1]):.2f}" for g in (5, 10, 19)))
         print(f"| {name} | {len(runs)} | {median(meds):.3f} | {', '.join(f'{b:.2f}' for b in bests)} "
               f"| {', '.join(map(str, above))} | {', '.join(reach)} | {'; '.join(marks)} |")
 
 
+def reach(args):
+    """Aggregation, item 1 of issue 31: generations to a training best >= 0.66 and the
+    training best at generation 20 (median over runs; a run that never reaches it counts
+    as its length)."""
+    print("| study | runs | generation of training best ≥ 0.66 (median; per run) | training best at generation 20 (median; range) |")
+    print("|---|---|---|---|")
+    for a in args:
+        name, d = a.split("=", 1)
+        runs = load(d)
+        if not runs:
+            continue
+        gens, at20 = [], []
+        for recs in runs:
+            b = [x[0] for x in recs]
+            gens.append(next((i for i, v in enumerate(b) if v >= 0.66), None))
+            if len(b) > 20:
+                at20.append(b[20])
+        shown = [str(g) if g is not None else f">{len(r) - 1}" for g, r in zip(gens, runs)]
+        g_med = median([g if g is not None else len(r) for g, r in zip(gens, runs)])
+        t = f"{median(at20):.3f} ({min(at20):.3f}–{max(at20):.3f})" if at20 else "–"
+        print(f"| {name} | {len(runs)} | {g_med:.1f}; {', '.join(shown)} | {t} |")
+
+
 if __name__ == "__main__":
     cmd, runs = sys.argv[1], sys.argv[2:]
-    {"gen0": gen0, "curve": curve, "table": table, "agg": agg}[cmd](runs)
+    {"gen0": gen0, "curve": curve, "table": table, "agg": agg, "csv": to_csv,
+     "reach": reach}[cmd](runs)

@@ -8,11 +8,18 @@
 # did the run escape the never-moving maximum by generation 50?). Done runs are skipped; a
 # killed run resumes.
 #
-#   scripts/fidelity.sh [NAME...]        default: every pipeline, paper setting first
+# The studies of issue 31 (the station-sensing sweep rs-range-*, rs-charge-0.02,
+# rs-station-sep-*, and the evaluation-conditions study ag-conditions-*) are run by name;
+# ag-conditions-* runs go to their last generation (10 runs each).
+#
+#   scripts/fidelity.sh [NAME...]        default: every pipeline of issue 9, paper setting first
 #   scripts/fidelity.sh --report [NAME...]  the tables of docs/fidelity.md
+#
+# SWARMTRACE_BIN names the binary (default target/release/swarmtrace): a copy lets a study
+# run on while the tree is rebuilt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-B=target/release/swarmtrace
+B=${SWARMTRACE_BIN:-target/release/swarmtrace}
 PY=${SWARMTRACE_PYTHON:-.venv/bin/python}
 report=0
 if [ "${1:-}" = --report ]; then report=1; shift; fi
@@ -43,7 +50,9 @@ for name in "${names[@]}"; do
     [ -e "$d/done" ] && continue
     stop=(--stop-at-post 0.1)
     case $name in rs-paper|rs-present|ag-*|*+*) [ "$run" -lt 3 ] && stop=() ;; esac
+    case $name in ag-conditions-*) stop=() ;; esac
     case $name in
+      ag-conditions-*) ;;
       ag-paper|ag-present|*+*) [ "$run" -ge 3 ] && continue ;;
       ag-*) [ "$run" -ge 2 ] && continue ;;  # the aggregation ablations: 2 runs each
     esac

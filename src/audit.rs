@@ -439,7 +439,7 @@ pub fn audit_file(path: &Path, opts: &AuditOptions) -> FileReport {
         if structured {
             check_physics(&cols, task, &plan.setting, &ctx, &mut sink);
             check_sensors(&cols, &mut recompute, &ctx, &mut sink);
-            if let Some(&seed) = plan.condition_seeds.get(rg % plan.sims) {
+            if let Some(seed) = plan.condition_seed(rg) {
                 check_initial_poses(&cols, task, &plan.setting, seed, &ctx, &mut sink);
             }
             if let Some(recorded) = plan.fitness.get(rg) {
@@ -577,6 +577,9 @@ struct Plan {
     robots: usize,
     individuals: Vec<u32>,
     condition_seeds: Vec<u64>,
+    /// Whether `condition_seeds` holds one seed per row group (per-individual
+    /// conditions) rather than one per simulation index.
+    per_individual: bool,
     genome_hashes: Vec<String>,
     fitness: Vec<f64>,
     /// `simulate` traces carry their genomes in the file metadata.
@@ -586,6 +589,15 @@ struct Plan {
 }
 
 impl Plan {
+    /// The condition seed of row group `rg`.
+    fn condition_seed(&self, rg: usize) -> Option<u64> {
+        if self.per_individual {
+            self.condition_seeds.get(rg).copied()
+        } else {
+            self.condition_seeds.get(rg % self.sims.max(1)).copied()
+        }
+    }
+
     fn genomes_needed(&self, opts: &AuditOptions, path: &Path) -> bool {
         // The genome hashes are always checked where the genomes are at hand.
         opts.replay
@@ -648,7 +660,32 @@ fn check_metadata(
             bad("condition_seeds", format!("missing or malformed: {e}"));
             Vec::new()
         });
-    if condition_seeds.len() != sims {
+    let per_individual = match md.get("conditions") {
+        None => false,
+        Some(v) if v.as_str() == Some(crate::trace::PER_INDIVIDUAL) => true,
+        Some(v) => {
+            bad(
+                "conditions",
+                format!(
+                    "{v}: expected \"{}\" or no key",
+                    crate::trace::PER_INDIVIDUAL
+                ),
+            );
+            false
+        }
+    };
+    if per_individual {
+        if condition_seeds.len() != sims * individuals.len() {
+            bad(
+                "condition_seeds",
+                format!(
+                    "{} seeds for {} individuals × {sims} simulations of their own",
+                    condition_seeds.len(),
+                    individuals.len()
+                ),
+            );
+        }
+    } else if condition_seeds.len() != sims {
         bad(
             "condition_seeds",
             format!("{} seeds for {sims} simulations", condition_seeds.len()),
@@ -657,10 +694,20 @@ fn check_metadata(
     // The condition seeds follow from the seed.
     if let Some(seed) = uint("seed") {
         let what = md["what"].as_str();
-        for (k, &s) in condition_seeds.iter().enumerate() {
+        for (j, &s) in condition_seeds.iter().enumerate() {
+            // Per-individual seeds are listed by row group: individual j / sims,
+            // simulation j % sims.
+            let k = if per_individual { j % sims.max(1) } else { j };
             let expected = match what {
                 None => Some(crate::sim::simulate::condition_seed(seed, k as u32)),
                 Some("population") => match (uint("run"), uint("generation")) {
+                    (Some(r), Some(g)) if per_individual => {
+                        individuals.get(j / sims.max(1)).map(|&id| {
+                            crate::evolve::individual_condition(
+                                seed, task, r as u32, g as u32, k as u32, id,
+                            )
+                        })
+                    }
                     (Some(r), Some(g)) => Some(crate::evolve::generation_condition(
                         seed, task, r as u32, g as u32, k as u32,
                     )),
@@ -676,7 +723,7 @@ fn check_metadata(
             {
                 bad(
                     "condition_seeds",
-                    format!("seed {k} is {s}, the seed {seed} gives {e}"),
+                    format!("seed {j} is {s}, the seed {seed} gives {e}"),
                 );
                 break;
             }
@@ -763,6 +810,7 @@ fn check_metadata(
         robots: task.robots(),
         individuals,
         condition_seeds,
+        per_individual,
         genome_hashes,
         fitness,
         inline_genomes: md.get("genomes").is_some(),
@@ -1880,7 +1928,7 @@ fn replay_row_group(
 ) {
     let (i, k) = (rg / plan.sims, rg % plan.sims);
     let ind = plan.individuals[i];
-    let Some(&seed) = plan.condition_seeds.get(k) else {
+    let Some(seed) = plan.condition_seed(rg) else {
         return;
     };
     let mut fresh = TraceBatch::with_capacity(task, plan.steps * plan.robots);

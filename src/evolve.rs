@@ -43,7 +43,7 @@ use crate::controller::network::Network;
 use crate::distance::{self, DistanceKind};
 use crate::evolve::neat::{GenomeId, Individual, NeatState, Origin, SpeciesId};
 use crate::evolve::novelty::Archive;
-use crate::evolve::spec::RunSpec;
+use crate::evolve::spec::{Conditions, RunSpec};
 use crate::model::task::{Task, harmonic_mean};
 use crate::rng::{Purpose, stream};
 use crate::sim::{WorldParams, simulate_networks};
@@ -233,6 +233,44 @@ pub fn generation_condition(seed: u64, task: Task, run: u32, g: u32, k: u32) -> 
     .next_u64()
 }
 
+/// The condition seed of simulation `k` of the individual with genome id `id` in
+/// generation `g` of run `run`, under `conditions = "per-individual"` (one more index than
+/// [`generation_condition`], so the two families never collide).
+pub fn individual_condition(seed: u64, task: Task, run: u32, g: u32, k: u32, id: u32) -> u64 {
+    stream(
+        seed,
+        Purpose::Conditions,
+        &[task as u64, run as u64, g as u64, k as u64, id as u64],
+    )
+    .next_u64()
+}
+
+/// The condition seeds of every individual of generation `g`, one list of `sims` per
+/// genome in population order: the generation's shared list for each under
+/// [`Conditions::Shared`], each its own under [`Conditions::PerIndividual`].
+pub fn generation_conditions(
+    spec: &RunSpec,
+    g: u32,
+    ids: impl Iterator<Item = GenomeId>,
+) -> Vec<Vec<u64>> {
+    let (seed, task, run, sims) = (spec.seed, spec.task, spec.run, spec.evaluation.sims);
+    match spec.evaluation.conditions {
+        Conditions::Shared => {
+            let shared: Vec<u64> = (0..sims)
+                .map(|k| generation_condition(seed, task, run, g, k))
+                .collect();
+            ids.map(|_| shared.clone()).collect()
+        }
+        Conditions::PerIndividual => ids
+            .map(|id| {
+                (0..sims)
+                    .map(|k| individual_condition(seed, task, run, g, k, id.0))
+                    .collect()
+            })
+            .collect(),
+    }
+}
+
 /// The condition seed of post-evaluation simulation `k` (the same for every generation,
 /// run and treatment).
 pub fn post_condition(seed: u64, task: Task, k: u32) -> u64 {
@@ -264,14 +302,23 @@ fn evaluate(
     task: Task,
     setting: &crate::model::setting::Setting,
     genomes: &[(GenomeId, &Genome)],
-    conditions: &[u64],
+    conditions: &[Vec<u64>],
     steps: u32,
     measure: Option<&Measure>,
     mut traces: Option<&mut TraceWriter>,
 ) -> Result<Evaluation, EvolveError> {
     let canon = Canonical::for_task(task);
     let nets: Vec<Network> = genomes.iter().map(|(_, g)| Network::new(g)).collect();
-    let sims = conditions.len();
+    assert_eq!(
+        conditions.len(),
+        genomes.len(),
+        "one condition list per genome"
+    );
+    let sims = conditions.first().map_or(0, Vec::len);
+    assert!(
+        conditions.iter().all(|c| c.len() == sims),
+        "every genome has the same number of simulations"
+    );
     let keep = traces.is_some();
     let chunk = if keep {
         TRACE_CHUNK
@@ -321,7 +368,7 @@ fn evaluate(
                     task,
                     setting,
                     &nets[i],
-                    &conditions[a..z],
+                    &conditions[i][a..z],
                     steps,
                     &ids,
                     &mut batches,
@@ -830,8 +877,17 @@ pub(crate) fn generation(
         std::fs::remove_dir_all(&tmp).map_err(io_err(&tmp))?;
     }
     std::fs::create_dir_all(&tmp).map_err(io_err(&tmp))?;
-    let trace_meta = |what: &str, conditions: &[u64], genomes: &[(GenomeId, &Genome)]| {
-        json!({
+    let per_individual = ev.conditions == Conditions::PerIndividual;
+    let trace_meta = |what: &str, conditions: &[Vec<u64>], genomes: &[(GenomeId, &Genome)]| {
+        // Shared conditions are recorded once (`sims` seeds); per-individual ones as every
+        // individual's list in row-group order, marked so (`conditions`).
+        let shared = what != "population" || !per_individual;
+        let seeds: Vec<u64> = if shared {
+            conditions.first().cloned().unwrap_or_default()
+        } else {
+            conditions.concat()
+        };
+        let mut md = json!({
             "task": task.name(),
             "software": created_by(),
             "experiment": spec.experiment,
@@ -840,23 +896,25 @@ pub(crate) fn generation(
             "generation": g,
             "what": what,
             "seed": spec.seed,
-            "sims": conditions.len(),
+            "sims": conditions.first().map_or(0, Vec::len),
             "steps": ev.steps,
             "robots": task.robots(),
-            "condition_seeds": conditions,
+            "condition_seeds": seeds,
             "individuals": genomes.iter().map(|(id, _)| id.0).collect::<Vec<_>>(),
             "genome_hashes": genomes.iter().map(|(_, g)| g.hash()).collect::<Vec<_>>(),
             "params": serde_json::to_value(WorldParams::with_setting(&spec.setting)).expect("params serialise"),
-        })
+        });
+        if !shared {
+            md["conditions"] = json!("per-individual");
+        }
+        md
     };
 
     // Evaluate: simulate + characterise.
     let t = Instant::now();
-    let conditions: Vec<u64> = (0..ev.sims)
-        .map(|k| generation_condition(spec.seed, task, spec.run, g, k))
-        .collect();
     let genomes: Vec<(GenomeId, &Genome)> =
         state.population.iter().map(|m| (m.id, &m.genome)).collect();
+    let conditions = generation_conditions(spec, g, genomes.iter().map(|(id, _)| *id));
     let mut trace_writer = if spec.traces.keeps(g) {
         Some(
             TraceWriter::create(
@@ -951,9 +1009,11 @@ pub(crate) fn generation(
     // Post-evaluation of the best (highest fitness, first on ties).
     let t = Instant::now();
     let best = (0..n).fold(0, |b, i| if fitness[i] > fitness[b] { i } else { b });
-    let post_conditions: Vec<u64> = (0..ev.post_sims)
-        .map(|k| post_condition(spec.seed, task, k))
-        .collect();
+    let post_conditions: Vec<Vec<u64>> = vec![
+        (0..ev.post_sims)
+            .map(|k| post_condition(spec.seed, task, k))
+            .collect(),
+    ];
     let champion = [(genomes[best].0, genomes[best].1)];
     let mut post_writer = TraceWriter::create(
         &tmp.join("post-evaluation-traces.parquet"),
@@ -1063,7 +1123,7 @@ pub(crate) fn generation(
             Arc::new(Float64Array::from(vec![post_h])),
             Arc::new(Float64Array::from(vec![post_a])),
         ],
-        json!({"generation": g, "condition_seeds": post_conditions, "software": created_by()}),
+        json!({"generation": g, "condition_seeds": post_conditions[0], "software": created_by()}),
     )?;
     if let (Some(m), Some(d)) = (measure, &matrix) {
         let mut w = CharWriter::create(

@@ -709,9 +709,7 @@ pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
             .and_then(|v| v.get(i).copied())
             .ok_or_else(|| no("individuals"))?;
         let cond = meta
-            .condition_seeds
-            .as_ref()
-            .and_then(|v| v.get(k).copied())
+            .condition_seed(rg, sims)
             .ok_or_else(|| no("condition seeds"))?;
         let gen_dir = path.parent().expect("trace in a generation directory");
         let genome = genome_of(gen_dir, ind)?;

@@ -65,6 +65,7 @@ impl WorldParams {
     /// The world's constants with `setting`.
     pub fn with_setting(setting: &Setting) -> WorldParams {
         WorldParams {
+            station_range_m: setting.sensors.station_range,
             setting: *setting,
             ..WorldParams::default()
         }
@@ -105,20 +106,26 @@ pub fn initial_poses(task: Task, condition_seed: u64) -> Vec<Pose> {
     )
 }
 
-/// [`initial_poses`] with the placement margin and separation of `placement`.
+/// [`initial_poses`] with the placement margin, separation and station separation of
+/// `placement` (a candidate closer than the station separation to the arena centre is
+/// rejected like one too close to an earlier robot).
 pub fn initial_poses_with(
     task: Task,
     condition_seed: u64,
     placement: &crate::model::setting::PlacementSetting,
 ) -> Vec<Pose> {
     let (margin, sep) = (placement.margin, placement.separation);
+    let station_sep = placement.station_separation;
     let mut rng = stream(condition_seed, Purpose::InitialConditions, &[]);
     let mut poses: Vec<Pose> = Vec::with_capacity(task.robots());
     while poses.len() < task.robots() {
         let x = rng.uniform(margin, ARENA - margin);
         let y = rng.uniform(margin, ARENA - margin);
         let q = Point::new(x, y);
-        let clear = poses.iter().all(|p| norm2(&(p.position - q)) >= sep * sep);
+        // At station separation 0 the first test always holds: the draws, and so the
+        // poses, are those of the placement without it.
+        let clear = norm2(&(STATION - q)) >= station_sep * station_sep
+            && poses.iter().all(|p| norm2(&(p.position - q)) >= sep * sep);
         if clear {
             let heading = rng.uniform(0.0, std::f64::consts::TAU);
             poses.push(Pose::new(x, y, heading));

@@ -558,11 +558,33 @@ pub struct TraceMeta {
     pub steps: Option<u64>,
     /// The individuals, in row-group order (one per `sims` row groups).
     pub individuals: Option<Vec<u32>>,
-    /// The condition seed of each simulation index.
+    /// The condition seed of each simulation index (shared conditions), or of each row
+    /// group (`conditions` = `per-individual`).
     pub condition_seeds: Option<Vec<u64>>,
     /// The blake3 of each individual's genome JSON.
     pub genome_hashes: Option<Vec<String>>,
+    /// `per-individual` when each individual ran on its own conditions (`evolve` with
+    /// `[evaluation] conditions = "per-individual"`); absent for shared conditions.
+    pub conditions: Option<String>,
 }
+
+impl TraceMeta {
+    /// The condition seed of row group `rg` (individual `rg / sims`, simulation
+    /// `rg % sims`): the `rg`-th seed of per-individual conditions, else that of its
+    /// simulation index.
+    pub fn condition_seed(&self, rg: usize, sims: usize) -> Option<u64> {
+        let seeds = self.condition_seeds.as_ref()?;
+        if self.conditions.as_deref() == Some(PER_INDIVIDUAL) {
+            seeds.get(rg).copied()
+        } else {
+            seeds.get(rg % sims.max(1)).copied()
+        }
+    }
+}
+
+/// The `conditions` metadata value of a trace whose individuals each ran on their own
+/// conditions.
+pub const PER_INDIVIDUAL: &str = "per-individual";
 
 impl TraceMeta {
     /// Reads the fields from a provenance JSON object; a field of the wrong type is an
@@ -589,6 +611,7 @@ impl TraceMeta {
             individuals: field(md, "individuals")?,
             condition_seeds: field(md, "condition_seeds")?,
             genome_hashes: field(md, "genome_hashes")?,
+            conditions: field(md, "conditions")?,
         })
     }
 }

@@ -332,6 +332,7 @@ fn placement_margin_and_separation() {
     let p = PlacementSetting {
         margin: 0.5,
         separation: 0.4,
+        station_separation: 0.0,
     };
     for seed in 0..200 {
         let poses = initial_poses_with(Task::Aggregation, seed, &p);
@@ -343,6 +344,82 @@ fn placement_margin_and_separation() {
             }
         }
     }
+}
+
+#[test]
+fn station_separation_keeps_starts_off_the_centre_and_zero_changes_nothing() {
+    let far = PlacementSetting {
+        station_separation: 1.0,
+        ..PlacementSetting::default()
+    };
+    let centre = swarmtrace::model::world::STATION;
+    let mut moved = 0;
+    for seed in 0..200 {
+        let plain = initial_poses_with(Task::ResourceSharing, seed, &PlacementSetting::default());
+        let zero = initial_poses_with(
+            Task::ResourceSharing,
+            seed,
+            &PlacementSetting {
+                station_separation: 0.0,
+                ..PlacementSetting::default()
+            },
+        );
+        assert_eq!(
+            plain, zero,
+            "station separation 0 is the original placement"
+        );
+        let poses = initial_poses_with(Task::ResourceSharing, seed, &far);
+        for pose in &poses {
+            assert!(
+                (pose.position - centre).norm() >= 1.0,
+                "seed {seed}: {pose:?}"
+            );
+        }
+        if poses != plain {
+            moved += 1;
+        }
+    }
+    // About 40 % of the arena is within 1 m of the centre: most placements change.
+    assert!(moved > 100, "{moved} of 200 placements changed");
+}
+
+#[test]
+fn on_top_only_station_rays_see_the_station_only_from_on_top_of_it() {
+    // Range 0.001 m: one sample per ray, at its start 1 cm from the robot centre, which
+    // reads "touching" (proximity 1) when it lies in the 0.04 m station disc. A robot
+    // centred 0.02 m from the station centre has every ray start inside: all 8 sectors
+    // read 1. At 0.045 m only the rays pointing at the station start inside; at 0.06 m
+    // none does, and at 0.3 m (seen at range 1 m) nothing is seen.
+    let mut s = rays();
+    s.sensors.station_range = 0.001;
+    let st = 1.5;
+    let on = World::with_setting(Task::ResourceSharing, &[pose(st - 0.02, st, 0.3)], &s);
+    let v = sense(&on, 0);
+    assert!(v[16..24].iter().all(|&x| x == 1.0), "on top: {v:?}");
+    let edge = World::with_setting(Task::ResourceSharing, &[pose(st - 0.045, st, 0.0)], &s);
+    let v = sense(&edge, 0);
+    assert_eq!(
+        v[16], 1.0,
+        "the ray toward the station starts inside it: {v:?}"
+    );
+    assert_eq!(v[20], 0.0, "the ray away from it does not: {v:?}");
+    let off = World::with_setting(Task::ResourceSharing, &[pose(st - 0.06, st, 0.0)], &s);
+    assert!(sense(&off, 0)[16..24].iter().all(|&x| x == 0.0));
+    let far = World::with_setting(Task::ResourceSharing, &[pose(st - 0.3, st, 0.0)], &s);
+    assert!(sense(&far, 0)[16..24].iter().all(|&x| x == 0.0));
+    // The same robot at the default range sees it ahead: 0.3 − 0.05 = 0.25 m, k = 25.
+    let far = World::with_setting(Task::ResourceSharing, &[pose(st - 0.3, st, 0.0)], &rays());
+    close(sense(&far, 0)[16], 0.75, "range 1 m");
+    // A half-metre range: the same ray reads 1 − 0.25/0.5.
+    let mut half = rays();
+    half.sensors.station_range = 0.5;
+    let far = World::with_setting(Task::ResourceSharing, &[pose(st - 0.3, st, 0.0)], &half);
+    close(sense(&far, 0)[16], 0.5, "range 0.5 m");
+    // The exact model honours the range too: 0.3 m centre to centre, range 0.5 m.
+    let mut exact = Setting::default();
+    exact.sensors.station_range = 0.5;
+    let far = World::with_setting(Task::ResourceSharing, &[pose(st - 0.3, st, 0.0)], &exact);
+    close(sense(&far, 0)[16], 0.4, "exact, range 0.5 m");
 }
 
 #[test]

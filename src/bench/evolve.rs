@@ -57,6 +57,7 @@ fn spec(
             sims: a.sims,
             steps: a.steps,
             post_sims: 50,
+            ..EvaluationParams::default()
         },
         neat: NeatParams {
             population: a.population,

@@ -63,13 +63,35 @@ impl From<KeepTraces> for String {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EvaluationParams {
-    /// Simulations per individual, on conditions shared by the generation. Default 10.
+    /// Simulations per individual (on conditions shared by the generation, or drawn per
+    /// individual: `conditions`). Default 10.
     pub sims: u32,
     /// Control steps per simulation (0.1 s each). Default 2500.
     pub steps: u32,
     /// Post-evaluation simulations of each generation's best, on fixed conditions.
     /// Default 50.
     pub post_sims: u32,
+    /// Whose conditions the `sims` simulations of a generation run on. Default `shared`.
+    /// Left out of the serialised spec when it is the default, so the pipelines and runs
+    /// written before it existed keep their hashes.
+    #[serde(skip_serializing_if = "crate::model::setting::is_default")]
+    pub conditions: Conditions,
+}
+
+/// Where the evaluation conditions of a generation come from (`[evaluation] conditions`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Conditions {
+    /// Every individual of a generation is evaluated on the same `sims` conditions
+    /// (DESIGN section 9: a paired comparison within the generation, and across
+    /// treatments of one run index).
+    #[default]
+    Shared,
+    /// Each individual draws its own `sims` conditions, from a stream keyed by (seed,
+    /// task, run, generation, simulation, the individual's genome id), as the authors'
+    /// code draws fresh (unseeded) placements for every evaluation. Results stay
+    /// byte-identical at any thread count.
+    PerIndividual,
 }
 
 impl Default for EvaluationParams {
@@ -78,6 +100,7 @@ impl Default for EvaluationParams {
             sims: 10,
             steps: crate::model::world::DEFAULT_STEPS,
             post_sims: 50,
+            conditions: Conditions::Shared,
         }
     }
 }

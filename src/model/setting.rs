@@ -12,6 +12,7 @@
 //! update_hz = 5               # sensor refresh rate, Hz; divides the 10 Hz control rate
 //! obstacles = "walls-and-robots"  # walls-and-robots (paper, default) | walls (their code)
 //! near = "fraction"           # fraction (paper, default) | all-or-none (their code)
+//! station_range = 1.0         # m, range of the station array (0.001: seen only on top)
 //!
 //! [network]
 //! inputs = "authors"          # proximity (default) | authors: every input in [−1, 1]
@@ -24,6 +25,7 @@
 //! [placement]
 //! margin = 0.1                # m from the walls
 //! separation = 0.2            # m between robot centres
+//! station_separation = 0.0    # m from a robot's start centre to the station centre
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -78,6 +80,22 @@ pub struct SensorSetting {
     pub obstacles: ObstacleTargets,
     /// The `near` sensor. Default `fraction`.
     pub near: NearSensor,
+    /// Range of the station array, m, in [0.001, 1.5]. Default 1.0 ([`STATION_RANGE`],
+    /// the paper's). In the ray model the station rays sample every 1 cm out to it, as
+    /// Simbad does (`i < range / 0.01` in float: 0.001 m is one sample at the rays' start,
+    /// so the station is seen, as "touching", only by a robot on top of it); in the exact
+    /// model the station is seen within it, centre to centre. Left out of the recorded
+    /// setting when it is the default, so traces written before it existed keep their
+    /// bytes.
+    ///
+    /// [`STATION_RANGE`]: crate::model::world::STATION_RANGE
+    #[serde(skip_serializing_if = "is_default_station_range")]
+    pub station_range: f64,
+}
+
+/// Whether a station range is the default (for `skip_serializing_if`).
+fn is_default_station_range(r: &f64) -> bool {
+    *r == crate::model::world::STATION_RANGE
 }
 
 /// How sensor values are presented to the network.
@@ -149,6 +167,18 @@ pub struct PlacementSetting {
     pub margin: f64,
     /// Minimum distance between initial robot centres, m, in [0.08, 0.5]. Default 0.13.
     pub separation: f64,
+    /// Minimum distance from an initial robot centre to the arena centre (the station in
+    /// resource sharing), m, in [0, 1.4]. Default 0: no constraint, swarmtrace's
+    /// original placement. The authors' `RandomAgentPlacer` keeps robots `separation` from
+    /// every agent already placed, the station among them, so their code has it equal to
+    /// `separation`. Left out of the recorded setting when 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub station_separation: f64,
+}
+
+/// Whether a value is 0 (for `skip_serializing_if`).
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for PlacementSetting {
@@ -156,6 +186,7 @@ impl Default for PlacementSetting {
         PlacementSetting {
             margin: crate::model::world::START_MARGIN,
             separation: crate::model::world::START_SEPARATION,
+            station_separation: 0.0,
         }
     }
 }
@@ -185,6 +216,7 @@ impl Default for SensorSetting {
             update_hz: 10,
             obstacles: ObstacleTargets::WallsAndRobots,
             near: NearSensor::Fraction,
+            station_range: crate::model::world::STATION_RANGE,
         }
     }
 }
@@ -222,6 +254,13 @@ impl Setting {
                 ),
             );
         }
+        let r = self.sensors.station_range;
+        if !(r.is_finite() && (0.001..=1.5).contains(&r)) {
+            return bad(
+                "sensors.station_range",
+                format!("{r} m is not in [0.001, 1.5]"),
+            );
+        }
         let cd = self.station.charge_distance;
         if !(cd.is_finite() && cd > 0.0 && cd < 1.5) {
             return bad(
@@ -251,6 +290,13 @@ impl Setting {
             return bad(
                 "placement.separation",
                 format!("{s} m is not in [0.08, 0.5]"),
+            );
+        }
+        let ss = self.placement.station_separation;
+        if !(ss.is_finite() && (0.0..=1.4).contains(&ss)) {
+            return bad(
+                "placement.station_separation",
+                format!("{ss} m is not in [0, 1.4]"),
             );
         }
         Ok(())
@@ -303,6 +349,46 @@ mod tests {
         let mut s = Setting::default();
         s.placement.separation = 0.01;
         assert_eq!(s.validate().unwrap_err().key, "placement.separation");
+        let mut s = Setting::default();
+        s.sensors.station_range = 0.0;
+        assert_eq!(s.validate().unwrap_err().key, "sensors.station_range");
+        s.sensors.station_range = 0.001;
+        assert!(s.validate().is_ok());
+        let mut s = Setting::default();
+        s.placement.station_separation = -0.1;
+        assert_eq!(
+            s.validate().unwrap_err().key,
+            "placement.station_separation"
+        );
+        s.placement.station_separation = f64::NAN;
+        assert_eq!(
+            s.validate().unwrap_err().key,
+            "placement.station_separation"
+        );
+    }
+
+    #[test]
+    fn new_keys_at_their_defaults_leave_the_recorded_setting_as_it_was() {
+        // The paper pipelines' setting, as recorded before station_range and
+        // station_separation existed: its bytes must not change.
+        let s: Setting = toml::from_str(
+            "[sensors]\nmodel = \"rays\"\nupdate_hz = 5\n[placement]\nseparation = 0.2\n",
+        )
+        .unwrap();
+        assert_eq!(
+            serde_json::to_string(&s).unwrap(),
+            "{\"sensors\":{\"model\":\"rays\",\"update_hz\":5,\"obstacles\":\"walls-and-robots\",\
+             \"near\":\"fraction\"},\"placement\":{\"margin\":0.1,\"separation\":0.2}}"
+        );
+        let t: Setting = toml::from_str(
+            "[sensors]\nstation_range = 0.001\n[placement]\nstation_separation = 0.5\n",
+        )
+        .unwrap();
+        let json = serde_json::to_string(&t).unwrap();
+        assert!(json.contains("\"station_range\":0.001"), "{json}");
+        assert!(json.contains("\"station_separation\":0.5"), "{json}");
+        let back: Setting = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, t);
     }
 
     #[test]

@@ -33,8 +33,8 @@ pub struct Belt {
     pub start: f64,
     /// Range, m: samples at k·STEP for k < `samples`.
     pub range: f64,
-    /// Number of samples per ray, ⌊range / STEP + ½⌋ (Simbad: `i < maxRange / distanceSteps`
-    /// in float, which is the rounded ratio for the ranges used).
+    /// Number of samples per ray: Simbad's `i < maxRange / distanceSteps`, the ratio taken
+    /// in float ([`samples`]): 100, 50, 25, 10 for 1, 0.5, 0.25, 0.1 m; 1 for 0.001 m.
     pub samples: u32,
 }
 
@@ -68,7 +68,7 @@ impl Belt {
             sectors,
             start,
             range,
-            samples: (range / STEP + 0.5).floor() as u32,
+            samples: samples(range),
         }
     }
 
@@ -76,6 +76,15 @@ impl Belt {
     pub fn proximity(&self, k: u32) -> f64 {
         1.0 - k as f64 * STEP / self.range
     }
+}
+
+/// The number of samples of a ray of `range` m: the count of i ≥ 0 with
+/// `(float) i < (float) range / (float) STEP`, as Simbad's loop runs, in exact integer and
+/// f32 arithmetic (no libm): the ceiling of the f32 ratio.
+pub fn samples(range: f64) -> u32 {
+    let ratio = range as f32 / STEP as f32;
+    let t = ratio as u32;
+    if (t as f32) < ratio { t + 1 } else { t }
 }
 
 /// First sample index k at which a ray from `s` (unit direction `u`) is inside the disc of
@@ -204,6 +213,32 @@ mod tests {
                 b24.sectors.iter().filter(|&&m| m & (1 << k) != 0).count(),
                 3
             );
+        }
+    }
+
+    #[test]
+    fn sample_counts_are_simbads_float_loop() {
+        // The ranges of the paper setting keep the rounded ratio they always had.
+        for (range, n) in [(0.1, 10), (0.25, 25), (0.5, 50), (1.0, 100)] {
+            assert_eq!(samples(range), n, "{range}");
+            assert_eq!(
+                samples(range),
+                (range / STEP + 0.5).floor() as u32,
+                "{range}"
+            );
+        }
+        // Below one step: Simbad's loop still runs once (0 < 0.1f).
+        assert_eq!(samples(0.001), 1);
+        assert_eq!(samples(0.015), 2);
+        // By the loop itself, in float, for a sweep of ranges.
+        for mm in 1..=1500u32 {
+            let range = mm as f64 / 1000.0;
+            let limit = range as f32 / STEP as f32;
+            let mut i = 0u32;
+            while (i as f32) < limit {
+                i += 1;
+            }
+            assert_eq!(samples(range), i, "{range}");
         }
     }
 

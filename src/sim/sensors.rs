@@ -139,7 +139,7 @@ impl Sensors {
             Box::new([
                 Belt::new(8, RADIUS, WALL_RANGE),
                 Belt::new(16, RADIUS, ROBOT_RANGE),
-                Belt::new(24, RAY_STATION_START, STATION_RANGE),
+                Belt::new(24, RAY_STATION_START, setting.sensors.station_range),
             ])
         });
         Sensors {
@@ -348,6 +348,7 @@ impl Sensors {
             Task::ResourceSharing => {
                 let authors = self.setting.station.rule == ChargeRule::Authors;
                 let cd = self.setting.station.charge_distance;
+                let station_range = self.setting.sensors.station_range;
                 for i in 0..n {
                     if !sc.alive[i] {
                         continue;
@@ -357,13 +358,13 @@ impl Sensors {
                     let d = norm2(&to_station).sqrt();
                     match self.belts.as_deref() {
                         None => {
-                            if d < STATION_RANGE {
+                            if d < station_range {
                                 let k = sector(rot.inverse_transform_vector(&to_station));
-                                inp[rest + k * st + i] = proximity(d, STATION_RANGE);
+                                inp[rest + k * st + i] = proximity(d, station_range);
                             }
                         }
                         Some([_, _, belt]) => {
-                            if d < RAY_STATION_START + STATION_RANGE + RAY_STATION_RADIUS {
+                            if d < RAY_STATION_START + station_range + RAY_STATION_RADIUS {
                                 let mut arr = [0.0; SECTORS];
                                 let m = belt.samples;
                                 belt_sectors(belt, sc.position[i], rot, &mut arr, |p, u| {
