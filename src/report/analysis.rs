@@ -151,6 +151,16 @@ pub struct Analysis {
     pub tasks: Vec<TaskAnalysis>,
 }
 
+/// Which mean of a champion's post-evaluation simulations the analysis reads.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PostStatistic {
+    /// The harmonic mean (the paper's fitness over several simulations; the default).
+    #[default]
+    Harmonic,
+    /// The arithmetic mean (a robustness reading: less pulled down by one bad simulation).
+    Arithmetic,
+}
+
 fn treatment(
     runs: &[&RunData],
     name: &str,
@@ -158,13 +168,22 @@ fn treatment(
     expected: usize,
     generations: u32,
     samples: &[u32],
+    statistic: PostStatistic,
 ) -> TreatmentAnalysis {
     let series: Vec<RunSeries> = runs
         .iter()
         .filter(|r| !r.post.is_empty())
         .map(|r| RunSeries {
             run: r.run,
-            best: best_so_far(&r.post.iter().map(|p| p.harmonic_mean).collect::<Vec<_>>()),
+            best: best_so_far(
+                &r.post
+                    .iter()
+                    .map(|p| match statistic {
+                        PostStatistic::Harmonic => p.harmonic_mean,
+                        PostStatistic::Arithmetic => p.arithmetic_mean,
+                    })
+                    .collect::<Vec<_>>(),
+            ),
         })
         .collect();
     let at = |g: u32| -> Vec<(u32, f64)> {
@@ -217,8 +236,13 @@ fn treatment(
     }
 }
 
-/// Computes every number of the report.
+/// Computes every number of the report (best-so-far post-evaluated harmonic means).
 pub fn analyse(e: &ExperimentData) -> Analysis {
+    analyse_with(e, PostStatistic::Harmonic)
+}
+
+/// [`analyse`], reading the champions' post-evaluations by `statistic`.
+pub fn analyse_with(e: &ExperimentData, statistic: PostStatistic) -> Analysis {
     let p = &e.pipeline;
     let tasks = p
         .tasks
@@ -242,6 +266,7 @@ pub fn analyse(e: &ExperimentData) -> Analysis {
                         p.runs as usize,
                         generations,
                         &samples,
+                        statistic,
                     )
                 })
                 .collect();

@@ -29,7 +29,11 @@
 //! The paper's claims (a)–(g) are checked by fixed rules ([`claims`]): each gets the
 //! evidence (n, medians, Mann-Whitney p-values, counts) and a verdict, *not yet testable*
 //! while a treatment it needs has too few runs for a Mann-Whitney test at these sample sizes
-//! to reach p < 0.05 even with complete separation (4 runs each, with this test).
+//! to reach p < 0.05 even with complete separation (4 runs each, with this test). Beside
+//! each verdict stand two robustness readings (issue 31 item 5): the verdict with every
+//! between-treatment test a paired Wilcoxon signed-rank test over run indices (run i of
+//! every treatment starts from the same initial population), and the verdict reading the
+//! champions' arithmetic post-evaluation mean instead of the harmonic one.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write;
@@ -38,11 +42,11 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::ReportError;
-use super::analysis::{ALPHA, Analysis, TaskAnalysis, analyse};
+use super::analysis::{ALPHA, Analysis, PostStatistic, TaskAnalysis, analyse, analyse_with};
 use super::csv::{CSV_NAMES, csv_files};
 use super::html::{boxplot_svg, curve_svg, fmt_p, state_count_svg, task_title};
 use super::load::{ExperimentData, PostRow, RunData, StateCountRow, short};
-use super::stats::{MannWhitney, Summary, mann_whitney_u};
+use super::stats::{Summary, mann_whitney_u, wilcoxon_signed_rank};
 use super::svg::standalone;
 use crate::characterise::Measure;
 use crate::experiment::pipeline::Pipeline;
@@ -381,6 +385,13 @@ pub struct Claim {
     pub evidence: String,
     /// The verdict.
     pub verdict: Verdict,
+    /// The verdict with every between-treatment test a paired Wilcoxon signed-rank test
+    /// over run indices (run i of every treatment starts from the same population), where
+    /// the claim rests on such tests.
+    pub paired: Option<Verdict>,
+    /// The verdict reading the champions' arithmetic post-evaluation mean instead of the
+    /// harmonic one, where the claim reads post-evaluated fitness.
+    pub arithmetic: Option<Verdict>,
 }
 
 /// Runs per treatment a claim needs before it is testable: the smallest n for which the
@@ -403,11 +414,30 @@ pub fn separable(na: usize, nb: usize) -> bool {
 struct At<'a> {
     t: &'a TaskAnalysis,
     k: usize,
+    /// Tests pair the runs by index (Wilcoxon signed-rank) rather than compare the two
+    /// samples (Mann-Whitney).
+    paired: bool,
+}
+
+/// The outcome of one between-treatment test.
+struct PairResult {
+    p: f64,
+    /// Whether the first treatment is the higher one.
+    a_higher: bool,
 }
 
 impl<'a> At<'a> {
-    fn new(t: &'a TaskAnalysis, g: u32) -> Option<At<'a>> {
-        t.samples.iter().position(|&s| s == g).map(|k| At { t, k })
+    fn new(t: &'a TaskAnalysis, g: u32, paired: bool) -> Option<At<'a>> {
+        t.samples
+            .iter()
+            .position(|&s| s == g)
+            .map(|k| At { t, k, paired })
+    }
+
+    fn pairs(&self, name: &str) -> Vec<(u32, f64)> {
+        self.index(name)
+            .map(|i| self.t.treatments[i].samples[self.k].values.clone())
+            .unwrap_or_default()
     }
 
     fn g(&self) -> u32 {
@@ -439,16 +469,34 @@ impl<'a> At<'a> {
         self.values(name).len()
     }
 
-    /// The test of `a` against `b` (U oriented for `a`), with the sizes.
-    fn test(&self, a: &str, b: &str) -> Option<(MannWhitney, usize, usize)> {
-        let (va, vb) = (self.values(a), self.values(b));
-        mann_whitney_u(&va, &vb).map(|r| (r, va.len(), vb.len()))
+    /// The test of `a` against `b`: Mann-Whitney of the two samples, or (paired) the
+    /// Wilcoxon signed-rank test of the runs both have, matched by run index.
+    fn test(&self, a: &str, b: &str) -> Option<PairResult> {
+        if self.paired {
+            let (pa, pb) = (self.pairs(a), self.pairs(b));
+            let (mut x, mut y) = (Vec::new(), Vec::new());
+            for &(run, v) in &pa {
+                if let Some(&(_, w)) = pb.iter().find(|&&(r, _)| r == run) {
+                    x.push(v);
+                    y.push(w);
+                }
+            }
+            wilcoxon_signed_rank(&x, &y).map(|r| PairResult {
+                p: r.p,
+                a_higher: r.w_plus > r.n as f64 * (r.n as f64 + 1.0) / 4.0,
+            })
+        } else {
+            let (va, vb) = (self.values(a), self.values(b));
+            mann_whitney_u(&va, &vb).map(|r| PairResult {
+                p: r.p,
+                a_higher: r.u > va.len() as f64 * vb.len() as f64 / 2.0,
+            })
+        }
     }
 
-    /// Whether `a` has significantly higher ranks than `b`.
+    /// Whether `a` is significantly higher than `b`.
     fn beats(&self, a: &str, b: &str) -> bool {
-        self.test(a, b)
-            .is_some_and(|(r, na, nb)| r.p < ALPHA && r.u > na as f64 * nb as f64 / 2.0)
+        self.test(a, b).is_some_and(|r| r.p < ALPHA && r.a_higher)
     }
 
     fn testable(&self, names: &[&str]) -> bool {
@@ -460,9 +508,9 @@ impl<'a> At<'a> {
     fn pair_text(&self, a: &str, b: &str) -> String {
         match self.test(a, b) {
             None => format!("{a} vs {b}: –"),
-            Some((r, na, nb)) => {
+            Some(r) => {
                 let dir = if r.p < ALPHA {
-                    if r.u > na as f64 * nb as f64 / 2.0 {
+                    if r.a_higher {
                         format!(" ({a} higher)")
                     } else {
                         format!(" ({b} higher)")
@@ -499,8 +547,9 @@ pub const NEAR_004: f64 = 0.1;
 pub const NEAR_038: (f64, f64) = (0.3, 0.46);
 /// "Almost all" runs of claim (a): at least this share.
 pub const ALMOST_ALL: f64 = 0.7;
-/// "Good solutions under every treatment" of claim (d): every treatment's median at the last
-/// sampled generation is at least this share of the highest treatment median.
+/// Claim (d) reports which treatments' medians at the last sampled generation are below
+/// this share of the highest (its verdict is the paper's finding: DD above SC, no other
+/// significant pair).
 pub const GOOD_SHARE: f64 = 0.9;
 
 fn not_testable(at: &At, names: &[&str]) -> String {
@@ -546,17 +595,39 @@ fn all_beat(at: &At, winners: &[&str], loser: &str) -> (bool, String) {
 }
 
 /// Checks the paper's claims (a)–(g) against the analysis (see the module documentation
-/// and `docs/replication.md` for each rule). A claim whose task is not in the analysis is
-/// left out.
-pub fn claims(a: &Analysis) -> Vec<Claim> {
+/// and `docs/replication.md` for each rule), with the two robustness readings beside each
+/// verdict: every test paired by run index, and `arithmetic` (the same experiment analysed
+/// with [`PostStatistic::Arithmetic`]). A claim whose task is not in the analysis is left
+/// out.
+pub fn claims(a: &Analysis, arithmetic: &Analysis) -> Vec<Claim> {
+    let mut out = claims_with(a, false);
+    let paired = claims_with(a, true);
+    let arith = claims_with(arithmetic, false);
+    for c in &mut out {
+        // (a) reads bands of fitness-only alone and (g) state counts: no between-treatment
+        // test; (g) reads no post-evaluated fitness either.
+        let tested = !(c.id == "a" || c.id.starts_with("g"));
+        let find = |v: &[Claim]| v.iter().find(|x| x.id == c.id).map(|x| x.verdict);
+        c.paired = if tested { find(&paired) } else { None };
+        c.arithmetic = if c.id.starts_with("g") {
+            None
+        } else {
+            find(&arith)
+        };
+    }
+    out
+}
+
+/// The claims under one reading: tests paired by run index or not.
+fn claims_with(a: &Analysis, paired: bool) -> Vec<Claim> {
     let task = |t: Task| a.tasks.iter().find(|x| x.task == t);
     let mut out = Vec::new();
     let rs = task(Task::ResourceSharing);
     let ag = task(Task::Aggregation);
     if let Some(rs) = rs {
         // (a) fitness-only stalls near 0.04 or 0.38.
-        let early = At::new(rs, 50);
-        let last = At::new(rs, *rs.samples.last().unwrap_or(&1));
+        let early = At::new(rs, 50, paired);
+        let last = At::new(rs, *rs.samples.last().unwrap_or(&1), paired);
         if let (Some(early), Some(last)) = (early, last) {
             let count = |at: &At| {
                 let v = at.values(FIT);
@@ -590,10 +661,12 @@ pub fn claims(a: &Analysis) -> Vec<Claim> {
                 rule: format!("at generation 50 at least {:.0}% of Fit runs ≤ {NEAR_004}, and at the last generation at least {:.0}% ≤ {NEAR_004} or in [{}, {}]", ALMOST_ALL * 100.0, ALMOST_ALL * 100.0, NEAR_038.0, NEAR_038.1),
                 evidence: ev,
                 verdict: verdict(testable, holds),
+                paired: None,
+                arithmetic: None,
             });
         }
         // (b) every novelty treatment beats fitness-only at the end.
-        if let Some(last) = At::new(rs, 250) {
+        if let Some(last) = At::new(rs, 250, paired) {
             let mut names = NOVELTY.to_vec();
             names.push(FIT);
             let testable = last.testable(&names);
@@ -604,11 +677,13 @@ pub fn claims(a: &Analysis) -> Vec<Claim> {
                 rule: "each of SC, AS-1, AS-10, AS-50, DD has higher ranks than Fit at generation 250, p < 0.05".into(),
                 evidence: prefix(testable, &last, &names, format!("medians {}; {text}", last.median_text(&names))),
                 verdict: verdict(testable, holds),
+                paired: None,
+                arithmetic: None,
             });
         }
     }
     // (c) novelty bootstraps faster early on.
-    if let Some(at) = ag.and_then(|t| At::new(t, 20)) {
+    if let Some(at) = ag.and_then(|t| At::new(t, 20, paired)) {
         let winners = ["AS-1", "AS-10", "AS-50", "DD"];
         let mut names = winners.to_vec();
         names.push(FIT);
@@ -621,9 +696,11 @@ pub fn claims(a: &Analysis) -> Vec<Claim> {
             rule: "each of AS-1, AS-10, AS-50, DD has higher ranks than Fit at generation 20, p < 0.05 (SC is reported, not required)".into(),
             evidence: prefix(testable, &at, &names, format!("medians {}; {text}; {sc}", at.median_text(&["SC", "AS-1", "AS-10", "AS-50", "DD", FIT]))),
             verdict: verdict(testable, holds),
+            paired: None,
+            arithmetic: None,
         });
     }
-    if let Some(at) = rs.and_then(|t| At::new(t, 50)) {
+    if let Some(at) = rs.and_then(|t| At::new(t, 50, paired)) {
         let mut names = NOVELTY.to_vec();
         names.push(FIT);
         let testable = at.testable(&names);
@@ -634,12 +711,14 @@ pub fn claims(a: &Analysis) -> Vec<Claim> {
             rule: "each of SC, AS-1, AS-10, AS-50, DD has higher ranks than Fit at generation 50, p < 0.05".into(),
             evidence: prefix(testable, &at, &names, format!("medians {}; {text}", at.median_text(&names))),
             verdict: verdict(testable, holds),
+            paired: None,
+            arithmetic: None,
         });
     }
     // (d) aggregation: good solutions under every treatment.
     if let Some(ag) = ag {
         let g = *ag.samples.last().unwrap_or(&1);
-        if let Some(at) = At::new(ag, g) {
+        if let Some(at) = At::new(ag, g, paired) {
             let names: Vec<&str> = ag.treatments.iter().map(|t| t.name.as_str()).collect();
             let testable = at.testable(&names);
             let medians: Vec<(String, f64)> = names
@@ -668,7 +747,7 @@ pub fn claims(a: &Analysis) -> Vec<Claim> {
             out.push(Claim {
                 id: "d".into(),
                 claim: format!("Aggregation, generation {g}: every treatment reaches good solutions (fitness-only almost always does); only DD > SC is significant"),
-                rule: format!("every treatment's median ≥ {GOOD_SHARE} × the highest median at generation {g}; the significant pairs are reported beside the paper's one (DD > SC)"),
+                rule: format!("the paper's finding at generation {g}: DD higher than SC (p < {ALPHA}) and no other pair of treatments significantly different; each median against {GOOD_SHARE} × the highest is reported"),
                 evidence: prefix(testable, &at, &names, if medians.is_empty() {
                     format!("no run reached generation {g}")
                 } else {
@@ -679,13 +758,15 @@ pub fn claims(a: &Analysis) -> Vec<Claim> {
                         if sig.is_empty() { "none".to_string() } else { sig.join(", ") }
                     )
                 }),
-                verdict: verdict(testable && !medians.is_empty(), low.is_empty()),
+                verdict: verdict(testable && !medians.is_empty(), sig == ["DD > SC"]),
+                paired: None,
+                arithmetic: None,
             });
         }
     }
     if let Some(rs) = rs {
         // (e) AS-50 against AS-1 and the other generic measures.
-        if let (Some(mid), Some(last)) = (At::new(rs, 125), At::new(rs, 250)) {
+        if let (Some(mid), Some(last)) = (At::new(rs, 125, paired), At::new(rs, 250, paired)) {
             let names = GENERIC.to_vec();
             let testable = last.testable(&names);
             let holds = last.beats("AS-50", "SC") && last.beats("AS-50", "AS-1");
@@ -710,10 +791,12 @@ pub fn claims(a: &Analysis) -> Vec<Claim> {
                     if mid_sig.is_empty() { "none".to_string() } else { mid_sig.join("; ") }
                 )),
                 verdict: verdict(testable, holds),
+                paired: None,
+                arithmetic: None,
             });
         }
         // (f) DD stands out by the middle.
-        if let Some(mid) = At::new(rs, 125) {
+        if let Some(mid) = At::new(rs, 125, paired) {
             let losers = [FIT, "SC", "AS-1", "AS-10"];
             let mut names = losers.to_vec();
             names.push("DD");
@@ -739,6 +822,8 @@ pub fn claims(a: &Analysis) -> Vec<Claim> {
                     won.len()
                 )),
                 verdict: verdict(testable, won.len() == losers.len()),
+                paired: None,
+                arithmetic: None,
             });
         }
     }
@@ -763,7 +848,7 @@ pub fn claims(a: &Analysis) -> Vec<Claim> {
                     l.shared_population / l.states.max(f64::MIN_POSITIVE),
                 );
                 (
-                    l.states > f.states && rl < rf,
+                    l.states > f.states && l.shared_population <= f.shared_population,
                     format!(
                         "runs: {}; generation 1: {:.1} states per individual, {:.1} shared with the population ({:.0}%), {:.1} with the archive; generation {g}: {:.1} states, {:.1} shared ({:.0}%), {:.1} with the archive",
                         runs,
@@ -793,9 +878,11 @@ pub fn claims(a: &Analysis) -> Vec<Claim> {
         out.push(Claim {
             id: format!("g, {}", task_title(t.task).to_lowercase()),
             claim: format!("{}, {} (Figure 3): the states an individual visits grow over evolution, the states it shares with the population and the archive do not follow", task_title(t.task), sc.name),
-            rule: format!("mean states per individual higher at generation {g} than at 1, and the share of them shared with the population lower"),
+            rule: format!("mean states per individual higher at generation {g} than at 1, and the mean states shared with the population not higher (they do not follow the growth)"),
             evidence: ev,
             verdict: verdict(testable, holds),
+            paired: None,
+            arithmetic: None,
         });
     }
     out
@@ -1012,12 +1099,24 @@ pub fn tables(r: &Replication, a: &Analysis, claims: &[Claim]) -> Vec<(String, S
                 c.claim.clone(),
                 c.evidence.clone(),
                 format!("**{}**", c.verdict.words()),
+                c.paired.map_or("–", Verdict::words).to_string(),
+                c.arithmetic.map_or("–", Verdict::words).to_string(),
             ]
         })
         .collect();
     out.push((
         "claims".into(),
-        md_table(&["claim", "the paper", "here", "verdict"], &rows),
+        md_table(
+            &[
+                "claim",
+                "the paper",
+                "here",
+                "verdict",
+                "paired Wilcoxon",
+                "arithmetic mean",
+            ],
+            &rows,
+        ),
     ));
     let rows: Vec<Vec<String>> = claims
         .iter()
@@ -1105,7 +1204,14 @@ pub fn write_replication_report(dir: &Path, out: &Path) -> Result<ReplicationRep
     let all = Analysis {
         tasks: analyses.iter().flat_map(|a| a.tasks.clone()).collect(),
     };
-    let claims = claims(&all);
+    let arithmetic = Analysis {
+        tasks: r
+            .experiments
+            .iter()
+            .flat_map(|e| analyse_with(e, PostStatistic::Arithmetic).tasks)
+            .collect(),
+    };
+    let claims = claims(&all, &arithmetic);
     std::fs::create_dir_all(out).map_err(|source| ReportError::Io {
         path: out.to_path_buf(),
         source,
@@ -1147,7 +1253,8 @@ pub fn write_replication_report(dir: &Path, out: &Path) -> Result<ReplicationRep
     for (name, text) in CSV_NAMES.iter().zip(&csv) {
         put(name.to_string(), text)?;
     }
-    let mut c = String::from("claim,verdict,claim_text,rule,evidence\n");
+    let mut c =
+        String::from("claim,verdict,paired_wilcoxon,arithmetic_mean,claim_text,rule,evidence\n");
     for cl in &claims {
         let f = |s: &str| {
             if s.contains([',', '"', '\n']) {
@@ -1158,9 +1265,11 @@ pub fn write_replication_report(dir: &Path, out: &Path) -> Result<ReplicationRep
         };
         let _ = writeln!(
             c,
-            "{},{},{},{},{}",
+            "{},{},{},{},{},{},{}",
             f(&cl.id),
             cl.verdict.words(),
+            cl.paired.map_or("", Verdict::words),
+            cl.arithmetic.map_or("", Verdict::words),
             f(&cl.claim),
             f(&cl.rule),
             f(&cl.evidence)

@@ -149,6 +149,63 @@ pub fn mann_whitney_u(x: &[f64], y: &[f64]) -> Option<MannWhitney> {
     Some(MannWhitney { u: u1, z, p })
 }
 
+/// The result of a two-sided Wilcoxon signed-rank test of paired samples.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Wilcoxon {
+    /// The sum of the ranks of the positive differences `x − y` (W₊).
+    pub w_plus: f64,
+    /// Pairs with a non-zero difference (the zeros are dropped).
+    pub n: usize,
+    /// The standardised statistic `(|W₊ − n(n+1)/4| − 0.5) / σ`.
+    pub z: f64,
+    /// Two-sided p-value `min(1, 2·Φ̄(z))`; 1 when no difference is non-zero.
+    pub p: f64,
+}
+
+/// Two-sided Wilcoxon signed-rank test of the pairs `(x[i], y[i])` by the normal
+/// approximation with tie and continuity correction, zero differences dropped, as SciPy's
+/// `wilcoxon(x, y, zero_method='wilcox', correction=True, method='approx')`:
+/// `σ = √(n(n+1)(2n+1)/24 − Σ(t³ − t)/48)` over the ranks of |x − y|. `None` when the
+/// samples are empty or of different lengths.
+pub fn wilcoxon_signed_rank(x: &[f64], y: &[f64]) -> Option<Wilcoxon> {
+    if x.is_empty() || x.len() != y.len() {
+        return None;
+    }
+    let d: Vec<f64> = x
+        .iter()
+        .zip(y)
+        .map(|(a, b)| a - b)
+        .filter(|&v| v != 0.0)
+        .collect();
+    let n = d.len();
+    if n == 0 {
+        return Some(Wilcoxon {
+            w_plus: 0.0,
+            n: 0,
+            z: 0.0,
+            p: 1.0,
+        });
+    }
+    let abs: Vec<f64> = d.iter().map(|v| v.abs()).collect();
+    let (ranks, ties) = ranks_and_ties(&abs);
+    let w_plus: f64 = d
+        .iter()
+        .zip(&ranks)
+        .filter(|(v, _)| **v > 0.0)
+        .map(|(_, r)| r)
+        .sum();
+    let nf = n as f64;
+    let mean = nf * (nf + 1.0) / 4.0;
+    let sigma = (nf * (nf + 1.0) * (2.0 * nf + 1.0) / 24.0 - ties / 48.0).sqrt();
+    let z = ((w_plus - mean).abs() - 0.5).max(0.0) / sigma;
+    let p = if sigma > 0.0 {
+        (2.0 * normal_sf(z)).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    Some(Wilcoxon { w_plus, n, z, p })
+}
+
 /// The standard normal survival function `Φ̄(z) = P(Z > z) = erfc(z/√2)/2`.
 pub fn normal_sf(z: f64) -> f64 {
     if z.is_nan() {
@@ -298,6 +355,39 @@ mod tests {
         assert_eq!(r.z, f64::NEG_INFINITY);
         assert!(mann_whitney_u(&[], &[1.0]).is_none());
         assert!(mann_whitney_u(&[1.0], &[]).is_none());
+    }
+
+    #[test]
+    fn wilcoxon_signed_rank_by_hand() {
+        // Ten positive differences: W₊ = 55, mean 27.5, σ = √96.25, z = 27/σ = 2.7521,
+        // p = 0.00592 (SciPy `wilcoxon(x, y, correction=True, method='approx')`).
+        let x: Vec<f64> = (1..=10).map(f64::from).collect();
+        let y = vec![0.0; 10];
+        let r = wilcoxon_signed_rank(&x, &y).unwrap();
+        assert_eq!((r.w_plus, r.n), (55.0, 10));
+        assert!((r.z - 27.0 / 96.25f64.sqrt()).abs() < 1e-12);
+        assert!((r.p - 0.005922).abs() < 5e-6, "{}", r.p);
+        // Symmetric: the same p the other way round, W₊ then 0.
+        let s = wilcoxon_signed_rank(&y, &x).unwrap();
+        assert_eq!(s.w_plus, 0.0);
+        assert_eq!(s.p, r.p);
+        // A zero dropped and two tied pairs: |d| = 1, 1, 2, 2, 3 ranked 1.5, 1.5, 3.5,
+        // 3.5, 5; W₊ = 13.5 of n = 5, σ = √(13.75 − 12/48), z = (6 − 0.5)/σ.
+        let x = [5.0, 1.0, 0.0, 2.0, 2.0, 3.0];
+        let y = [5.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+        let r = wilcoxon_signed_rank(&x, &y).unwrap();
+        assert_eq!((r.w_plus, r.n), (13.5, 5));
+        let z = 5.5 / 13.5f64.sqrt();
+        assert!((r.z - z).abs() < 1e-12);
+        assert!((r.p - 2.0 * normal_sf(z)).abs() < 1e-15);
+        assert!((r.p - 0.13441).abs() < 1e-4, "{}", r.p);
+        // Nothing differs: p = 1; mismatched or empty samples: no test.
+        assert_eq!(
+            wilcoxon_signed_rank(&[1.0, 2.0], &[1.0, 2.0]).unwrap().p,
+            1.0
+        );
+        assert!(wilcoxon_signed_rank(&[1.0], &[1.0, 2.0]).is_none());
+        assert!(wilcoxon_signed_rank(&[], &[]).is_none());
     }
 
     /// `scipy.stats.norm.sf(z)` (SciPy 1.17.1).
