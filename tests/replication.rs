@@ -11,24 +11,46 @@ use common::{Tmp, copy_tree, exit2, files_in, ok, root, swarmtrace};
 /// `docs/replication.md`.
 #[test]
 fn committed_report_and_tables_are_what_report_computes() {
+    committed_report_is_computed(
+        "data/replication",
+        "docs/replication",
+        &[
+            "runs",
+            "claims",
+            "rules",
+            "medians-resource-sharing",
+            "tests-aggregation",
+        ],
+    );
+}
+
+/// The same for the deceptive variant (issue 31 item 4), a replication of its own nested in
+/// `data/replication/`, which the original's report does not read.
+#[test]
+fn committed_deceptive_report_and_tables_are_what_report_computes() {
+    committed_report_is_computed(
+        "data/replication/resource-sharing-deceptive",
+        "docs/replication-deceptive",
+        &["runs", "claims", "rules", "medians-resource-sharing"],
+    );
+}
+
+fn committed_report_is_computed(data: &str, docs: &str, blocks: &[&str]) {
     let tmp = Tmp::new("replication-report");
     let out = tmp.join("replication");
     let doc = tmp.join("replication.md");
-    let committed_doc = root().join("docs/replication.md");
+    let committed_doc = root().join(format!("{docs}.md"));
     std::fs::copy(&committed_doc, &doc).unwrap();
-    let o = swarmtrace(
-        &["report", "data/replication", "--out", out.to_str().unwrap()],
-        "2",
-    );
+    let o = swarmtrace(&["report", data, "--out", out.to_str().unwrap()], "2");
     ok(&o);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("filled the tables of"), "{stdout}");
-    let committed = root().join("docs/replication");
+    let committed = root().join(docs);
     assert_eq!(
         files_in(&out),
         files_in(&committed),
-        "docs/replication/ holds other files than `report` writes: rerun \
-         `swarmtrace report data/replication --out docs/replication/`"
+        "{docs}/ holds other files than `report` writes: rerun \
+         `swarmtrace report {data} --out {docs}/`"
     );
     for f in files_in(&out) {
         let (a, b) = (
@@ -37,8 +59,8 @@ fn committed_report_and_tables_are_what_report_computes() {
         );
         assert!(
             a == b,
-            "docs/replication/{f} is not what `report` computes from data/replication now: \
-             rerun `swarmtrace report data/replication --out docs/replication/`"
+            "{docs}/{f} is not what `report` computes from {data} now: \
+             rerun `swarmtrace report {data} --out {docs}/`"
         );
     }
     let (a, b) = (
@@ -47,28 +69,25 @@ fn committed_report_and_tables_are_what_report_computes() {
     );
     assert!(
         a == b,
-        "a table of docs/replication.md is not what `report` computes from data/replication now"
+        "a table of {docs}.md is not what `report` computes from {data} now"
     );
     // The blocks the page promises are there and filled.
-    for block in [
-        "runs",
-        "claims",
-        "rules",
-        "medians-resource-sharing",
-        "tests-aggregation",
-    ] {
+    for block in blocks {
         let open = format!("<!-- report:{block} -->\n|");
-        assert!(
-            a.contains(&open),
-            "docs/replication.md has no filled block `{block}`"
-        );
+        assert!(a.contains(&open), "{docs}.md has no filled block `{block}`");
     }
-    // Every summary is accounted for in summaries.csv, with its golden digest set.
-    let summaries = std::fs::read_to_string(out.join("summaries.csv")).unwrap();
-    let on_disk = files_in(&root().join("data/replication"))
+    // Every summary is accounted for in summaries.csv, with its golden digest set; a
+    // nested replication (a directory with its own index) is not this one's.
+    let dir = root().join(data);
+    let on_disk = files_in(&dir)
         .into_iter()
         .filter(|f| f.ends_with(".parquet"))
+        .filter(|f| {
+            let top = f.split('/').next().unwrap();
+            !dir.join(top).join("replication.toml").is_file()
+        })
         .count();
+    let summaries = std::fs::read_to_string(out.join("summaries.csv")).unwrap();
     assert_eq!(summaries.lines().count() - 1, on_disk, "{summaries}");
 }
 
@@ -207,4 +226,37 @@ fn bad_replications_are_refused_naming_the_file_and_stale_runs_left_out() {
     );
     let t = std::fs::read_to_string(out.join("tables.md")).unwrap();
     assert!(t.contains("Stale (left out, to recompute)"), "{t}");
+}
+
+/// A subdirectory with its own index is another replication: the outer report does not
+/// read (or refuse) its summaries, and the inner one reads them as its own.
+#[test]
+fn a_nested_replication_is_left_to_its_own_index() {
+    let tmp = Tmp::new("replication-nested");
+    let paper = root().join("pipelines/paper/resource-sharing.toml");
+    let outer = replication(&tmp, "outer", &paper);
+    let inner = outer.join("variant");
+    copy_tree(
+        &root().join("data/replication/resource-sharing"),
+        &inner.join("resource-sharing"),
+    );
+    // Without an index the copied summaries are foreign to the outer replication.
+    let o = report(&outer, &tmp.join("refused"));
+    let err = exit2(&o);
+    assert!(err.contains("variant/resource-sharing/"), "{err}");
+    std::fs::write(
+        inner.join("replication.toml"),
+        format!("pipelines = [{:?}]\n", paper.to_str().unwrap()),
+    )
+    .unwrap();
+    let have = files_in(&root().join("data/replication/resource-sharing")).len();
+    for (dir, name) in [(&outer, "outer-out"), (&inner, "inner-out")] {
+        let o = report(dir, &tmp.join(name));
+        ok(&o);
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            stdout.contains(&format!("({have} of 60 runs complete)")),
+            "{name}: {stdout}"
+        );
+    }
 }

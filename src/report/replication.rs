@@ -112,7 +112,9 @@ fn read_err(path: &Path, what: String) -> ReportError {
     }
 }
 
-/// Every `*.parquet` file under `dir`, relative, sorted.
+/// Every `*.parquet` file under `dir`, relative, sorted. A subdirectory holding its own
+/// [`INDEX_FILE`] is another replication (e.g. `data/replication/resource-sharing-deceptive/`
+/// inside `data/replication/`) and is not entered.
 fn parquet_files(dir: &Path) -> Vec<String> {
     fn walk(root: &Path, d: &Path, out: &mut Vec<String>) {
         let Ok(rd) = std::fs::read_dir(d) else {
@@ -121,6 +123,9 @@ fn parquet_files(dir: &Path) -> Vec<String> {
         for e in rd.flatten() {
             let p = e.path();
             if p.is_dir() {
+                if p.join(INDEX_FILE).is_file() {
+                    continue;
+                }
                 walk(root, &p, out);
             } else if p.extension().is_some_and(|x| x == "parquet") {
                 let rel = p.strip_prefix(root).unwrap_or(&p);
