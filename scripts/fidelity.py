@@ -210,7 +210,22 @@ def reach(args):
         print(f"| {name} | {len(runs)} | {g_med:.1f}; {', '.join(shown)} | {t} |")
 
 
+def start(args):
+    """The initial population of each run: its best and median (training fitness), median
+    and range over the runs (resource sharing, item 1 of issue 31)."""
+    print("| study | runs | gen-0 best of the population (median; range over runs) | gen-0 population median (median over runs) |")
+    print("|---|---|---|---|")
+    for a in args:
+        name, d = a.split("=", 1)
+        runs = load(d)
+        if not runs:
+            continue
+        bests = [recs[0][0] for recs in runs]
+        meds = [recs[0][1] for recs in runs]
+        print(f"| {name} | {len(runs)} | {median(bests):.3f}; {min(bests):.3f}–{max(bests):.3f} | {median(meds):.4f} |")
+
+
 if __name__ == "__main__":
     cmd, runs = sys.argv[1], sys.argv[2:]
     {"gen0": gen0, "curve": curve, "table": table, "agg": agg, "csv": to_csv,
-     "reach": reach}[cmd](runs)
+     "reach": reach, "start": start}[cmd](runs)

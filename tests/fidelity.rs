@@ -1,0 +1,118 @@
+//! Issue 31: the tables of `docs/fidelity.md` built from the committed per-run records of
+//! `data/fidelity/` are what `scripts/fidelity.py` computes from them now (standard-library
+//! Python, no run directory needed), and the records themselves are well formed.
+
+use std::path::Path;
+use std::process::Command;
+
+mod common;
+use common::root;
+
+/// The studies of the station-sensing table, in its order.
+const SENSING: [&str; 9] = [
+    "rs-range-0.5",
+    "rs-range-0.25",
+    "rs-range-0.1",
+    "rs-range-on-top",
+    "rs-charge-0.02",
+    "rs-station-sep-0.2",
+    "rs-station-sep-0.5",
+    "rs-station-sep-1.0",
+    "rs-conditions-per-individual",
+];
+
+/// The studies of the aggregation conditions table.
+const CONDITIONS: [&str; 2] = ["ag-conditions-shared", "ag-conditions-per-individual"];
+
+fn rows(cmd: &str, studies: &[&str]) -> Vec<String> {
+    let args: Vec<String> = studies
+        .iter()
+        .filter(|s| root().join(format!("data/fidelity/{s}.csv")).is_file())
+        .map(|s| format!("{s}=data/fidelity/{s}.csv"))
+        .collect();
+    if args.is_empty() {
+        return Vec::new();
+    }
+    let o = Command::new("python3")
+        .current_dir(root())
+        .arg("scripts/fidelity.py")
+        .arg(cmd)
+        .args(&args)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        o.status.success(),
+        "fidelity.py {cmd}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let text = String::from_utf8(o.stdout).unwrap();
+    // The header and rule rows, then one row per study.
+    let lines: Vec<String> = text.lines().skip(2).map(str::to_string).collect();
+    assert_eq!(lines.len(), args.len(), "{text}");
+    lines
+}
+
+#[test]
+fn fidelity_tables_are_what_the_committed_records_give() {
+    let doc = std::fs::read_to_string(root().join("docs/fidelity.md")).unwrap();
+    let sensing = rows("table", &SENSING);
+    let conditions = rows("reach", &CONDITIONS);
+    let starts = rows("start", &["rs-conditions-per-individual"]);
+    assert!(
+        !sensing.is_empty(),
+        "data/fidelity/ holds no station-sensing record"
+    );
+    for row in sensing.iter().chain(&conditions).chain(&starts) {
+        assert!(
+            doc.contains(row.as_str()),
+            "docs/fidelity.md lacks the row `{row}`: rerun scripts/fidelity.py on data/fidelity/"
+        );
+    }
+}
+
+#[test]
+fn fidelity_records_have_their_columns_and_whole_runs() {
+    let dir = root().join("data/fidelity");
+    let mut seen = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_none_or(|x| x != "csv") {
+            continue;
+        }
+        seen += 1;
+        check_record(&p);
+    }
+    assert!(seen >= 1, "no record in data/fidelity/");
+}
+
+fn check_record(p: &Path) {
+    let text = std::fs::read_to_string(p).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("run,generation,best,median,post,gen0_above_0.6"),
+        "{}",
+        p.display()
+    );
+    let mut last: Option<(u32, u32)> = None;
+    let mut runs = std::collections::BTreeSet::new();
+    for (i, line) in lines.enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), 6, "{}: line {}", p.display(), i + 2);
+        let (run, g): (u32, u32) = (f[0].parse().unwrap(), f[1].parse().unwrap());
+        for v in &f[2..5] {
+            let x: f64 = v.parse().unwrap();
+            assert!((0.0..=1.0).contains(&x), "{}: line {}: {x}", p.display(), i + 2);
+        }
+        // Runs in order, each from generation 0 without gaps.
+        match last {
+            Some((r, lg)) if r == run => assert_eq!(g, lg + 1, "{}", p.display()),
+            _ => {
+                assert_eq!(g, 0, "{}: run {run} starts at {g}", p.display());
+                assert!(runs.insert(run), "{}: run {run} twice", p.display());
+            }
+        }
+        last = Some((run, g));
+    }
+    assert!(!runs.is_empty(), "{}: no rows", p.display());
+}
