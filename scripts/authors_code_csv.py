@@ -4,6 +4,10 @@ says) as the CSV committed under data/authors-code/: its log, as the driver prin
 one row per generation out (standard library only).
 
   authors_code_csv.py RUN.log > RUN.csv
+  authors_code_csv.py table STUDY_DIR...   one table row per run of each study directory
+                                           (data/authors-code/<study>/run-*.csv), as in
+                                           docs/fidelity.md ("Their code at the paper's
+                                           protocol")
 
 Columns: generation (0 = the initial population; the driver prints it as generation 1),
 best, median, mean (the population's training fitness: the harmonic mean over its 10
@@ -39,5 +43,40 @@ def main(path):
         print(",".join(str(x) for x in r))
 
 
+def load(path):
+    import csv
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def table(dirs):
+    import glob
+    import os
+    print("| study | run | generations | first generation post-evaluated ≥ 0.1 | best post-evaluated so far at 10 / 20 / last | training best: first ≥ 0.66 / at 20 | population median at the last generation |")
+    print("|---|---|---|---|---|---|---|")
+    for d in dirs:
+        study = os.path.basename(os.path.normpath(d))
+        files = sorted(glob.glob(os.path.join(d, "run-*.csv")),
+                       key=lambda p: int(os.path.basename(p)[4:-4]))
+        for p in files:
+            rows = load(p)
+            run = os.path.basename(p)[4:-4]
+            n = len(rows)
+            posts = [float(r["post"]) for r in rows if r["post"] != ""]
+            bests = [float(r["best"]) for r in rows]
+            if posts:
+                first = next((str(i) for i, v in enumerate(posts) if v >= 0.1), "never")
+                so_far = lambda g: f"{max(posts[: g + 1]):.3f}" if len(posts) > g else "–"
+                marks = f"{so_far(10)} / {so_far(20)} / {max(posts):.3f}"
+            else:
+                first, marks = "–", "–"
+            reach = next((str(i) for i, v in enumerate(bests) if v >= 0.66), "never")
+            at20 = f"{bests[20]:.3f}" if n > 20 else "–"
+            print(f"| {study} | {run} | {n} | {first} | {marks} | {reach} / {at20} | {float(rows[-1]['median']):.3f} |")
+
+
 if __name__ == "__main__":
-    main(sys.argv[1])
+    if sys.argv[1] == "table":
+        table(sys.argv[2:])
+    else:
+        main(sys.argv[1])

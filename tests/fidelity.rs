@@ -70,6 +70,78 @@ fn fidelity_tables_are_what_the_committed_records_give() {
     }
 }
 
+/// The study directories of `data/authors-code/`, sorted.
+fn authors_studies() -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(root().join("data/authors-code"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_dir())
+        .map(|p| {
+            format!(
+                "data/authors-code/{}",
+                p.file_name().unwrap().to_string_lossy()
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn the_authors_code_table_is_what_its_committed_runs_give() {
+    let studies = authors_studies();
+    assert!(
+        !studies.is_empty(),
+        "no run of the authors' code in data/authors-code/"
+    );
+    let o = Command::new("python3")
+        .current_dir(root())
+        .arg("scripts/authors_code_csv.py")
+        .arg("table")
+        .args(&studies)
+        .output()
+        .expect("python3 runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let doc = std::fs::read_to_string(root().join("docs/fidelity.md")).unwrap();
+    let runs: usize = studies
+        .iter()
+        .map(|d| {
+            std::fs::read_dir(root().join(d))
+                .unwrap()
+                .filter(|e| {
+                    e.as_ref()
+                        .unwrap()
+                        .path()
+                        .extension()
+                        .is_some_and(|x| x == "csv")
+                })
+                .count()
+        })
+        .sum();
+    let rows: Vec<&str> = text.lines().skip(2).collect();
+    assert_eq!(rows.len(), runs, "{text}");
+    for row in rows {
+        assert!(
+            doc.contains(row),
+            "docs/fidelity.md lacks `{row}`: rerun scripts/authors_code_csv.py table"
+        );
+    }
+    // Every run has the command it was run with beside it.
+    for d in &studies {
+        for e in std::fs::read_dir(root().join(d)).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "csv") {
+                assert!(
+                    p.with_extension("cmd").is_file(),
+                    "{}: no .cmd",
+                    p.display()
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn fidelity_records_have_their_columns_and_whole_runs() {
     let dir = root().join("data/fidelity");
@@ -102,7 +174,12 @@ fn check_record(p: &Path) {
         let (run, g): (u32, u32) = (f[0].parse().unwrap(), f[1].parse().unwrap());
         for v in &f[2..5] {
             let x: f64 = v.parse().unwrap();
-            assert!((0.0..=1.0).contains(&x), "{}: line {}: {x}", p.display(), i + 2);
+            assert!(
+                (0.0..=1.0).contains(&x),
+                "{}: line {}: {x}",
+                p.display(),
+                i + 2
+            );
         }
         // Runs in order, each from generation 0 without gaps.
         match last {
