@@ -18,6 +18,9 @@
                                    post-evaluated harmonic mean), gen0_above_0.6; the record
                                    committed under data/fidelity/ (pyarrow needed)
 
+  fidelity.py fill [DOC]           rewrites the `<!-- table:NAME -->` blocks of DOC (default
+                                   docs/fidelity.md) from data/fidelity/ and data/authors-code/
+
 `table` and `agg` read a study either from DIR (run directories) or from a CSV written by
 `csv` (NAME=FILE.csv): the tables of docs/fidelity.md recompute from data/fidelity/ alone,
 with the standard library only.
@@ -122,6 +125,15 @@ def load(d):
     return out
 
 
+def studies(args):
+    """(name, runs) of each NAME=DIR or NAME=FILE.csv argument that has finished runs."""
+    for a in args:
+        name, d = a.split("=", 1)
+        runs = load(d)
+        if runs:
+            yield name, runs
+
+
 def to_csv(args):
     (d,) = args
     w = csvmod.writer(sys.stdout, lineterminator="\n")
@@ -137,11 +149,7 @@ def to_csv(args):
 def table(args):
     print("| study | runs | below 0.1 at the end | escape generation: post-evaluated ≥ 0.1 (median, range) | population best ≥ 0.1 (median, range) | gen-0 best (median) | best post-evaluated at 10 / 20 / 50 (median of the full runs) |")
     print("|---|---|---|---|---|---|---|")
-    for a in args:
-        name, d = a.split("=", 1)
-        runs = load(d)
-        if not runs:
-            continue
+    for name, runs in studies(args):
         below, esc, g0, pesc = 0, [], [], []
         marks = {10: [], 20: [], 49: []}
         for recs in runs:
@@ -168,11 +176,7 @@ def table(args):
 def agg(args):
     print("| study | runs | gen-0 median | gen-0 best (per run) | gen-0 above 0.6 | first generation with best ≥ 0.66 (per run) | best post-evaluated at 5 / 10 / 20 (per run) |")
     print("|---|---|---|---|---|---|---|")
-    for a in args:
-        name, d = a.split("=", 1)
-        runs = load(d)
-        if not runs:
-            continue
+    for name, runs in studies(args):
         meds, bests, above, marks, reach = [], [], [], [], []
         for recs in runs:
             meds.append(recs[0][1])
@@ -193,11 +197,7 @@ def reach(args):
     as its length)."""
     print("| study | runs | generation of training best ≥ 0.66 (median; per run) | training best at generation 20 (median; range) |")
     print("|---|---|---|---|")
-    for a in args:
-        name, d = a.split("=", 1)
-        runs = load(d)
-        if not runs:
-            continue
+    for name, runs in studies(args):
         gens, at20 = [], []
         for recs in runs:
             b = [x[0] for x in recs]
@@ -215,17 +215,57 @@ def start(args):
     and range over the runs (resource sharing, item 1 of issue 31)."""
     print("| study | runs | gen-0 best of the population (median; range over runs) | gen-0 population median (median over runs) |")
     print("|---|---|---|---|")
-    for a in args:
-        name, d = a.split("=", 1)
-        runs = load(d)
-        if not runs:
-            continue
+    for name, runs in studies(args):
         bests = [recs[0][0] for recs in runs]
         meds = [recs[0][1] for recs in runs]
         print(f"| {name} | {len(runs)} | {median(bests):.3f}; {min(bests):.3f}–{max(bests):.3f} | {median(meds):.4f} |")
 
 
+# The tables of docs/fidelity.md kept between `<!-- table:NAME -->` markers, and how each
+# is computed from data/fidelity/ (and data/authors-code/).
+SENSING = ["rs-range-0.5", "rs-range-0.25", "rs-range-0.1", "rs-range-on-top", "rs-charge-0.02",
+           "rs-station-sep-0.2", "rs-station-sep-0.5", "rs-station-sep-1.0"]
+BLOCKS = {
+    "sensing": ("table", SENSING),
+    "conditions": ("reach", ["ag-conditions-shared", "ag-conditions-per-individual"]),
+    "starts": ("start", ["rs-conditions-per-individual"]),
+    "rs-conditions": ("table", ["rs-conditions-per-individual"]),
+}
+
+
+def fill(args):
+    """Rewrites the `<!-- table:NAME -->` blocks of the given Markdown file (default
+    docs/fidelity.md) from the committed records."""
+    import contextlib
+    import io
+    import re
+    import subprocess
+    doc = args[0] if args else "docs/fidelity.md"
+    text = open(doc).read()
+    tables = {}
+    for block, (cmd, names) in BLOCKS.items():
+        have = [f"{n}=data/fidelity/{n}.csv" for n in names if os.path.exists(f"data/fidelity/{n}.csv")]
+        if have:
+            out = io.StringIO()
+            with contextlib.redirect_stdout(out):
+                COMMANDS[cmd](have)
+            tables[block] = out.getvalue().rstrip("\n")
+    dirs = sorted(glob.glob("data/authors-code/*/"))
+    if dirs:
+        tables["authors"] = subprocess.run(
+            [sys.executable, "scripts/authors_code_csv.py", "table", *dirs],
+            capture_output=True, text=True, check=True).stdout.rstrip("\n")
+    for block, t in tables.items():
+        pat = re.compile(r"<!-- table:%s -->\n.*?<!-- /table:%s -->" % (re.escape(block), re.escape(block)), re.S)
+        if not pat.search(text):
+            sys.exit(f"{doc}: no <!-- table:{block} --> block")
+        text = pat.sub(lambda m: f"<!-- table:{block} -->\n{t}\n<!-- /table:{block} -->", text)
+    open(doc, "w").write(text)
+
+
+COMMANDS = {"gen0": gen0, "curve": curve, "table": table, "agg": agg, "csv": to_csv,
+            "reach": reach, "start": start, "fill": fill}
+
 if __name__ == "__main__":
     cmd, runs = sys.argv[1], sys.argv[2:]
-    {"gen0": gen0, "curve": curve, "table": table, "agg": agg, "csv": to_csv,
-     "reach": reach, "start": start}[cmd](runs)
+    COMMANDS[cmd](runs)

@@ -591,11 +591,7 @@ struct Plan {
 impl Plan {
     /// The condition seed of row group `rg`.
     fn condition_seed(&self, rg: usize) -> Option<u64> {
-        if self.per_individual {
-            self.condition_seeds.get(rg).copied()
-        } else {
-            self.condition_seeds.get(rg % self.sims.max(1)).copied()
-        }
+        crate::trace::row_group_seed(&self.condition_seeds, self.per_individual, rg, self.sims)
     }
 
     fn genomes_needed(&self, opts: &AuditOptions, path: &Path) -> bool {

@@ -905,7 +905,7 @@ pub(crate) fn generation(
             "params": serde_json::to_value(WorldParams::with_setting(&spec.setting)).expect("params serialise"),
         });
         if !shared {
-            md["conditions"] = json!("per-individual");
+            md["conditions"] = json!(crate::trace::PER_INDIVIDUAL);
         }
         md
     };

@@ -573,13 +573,16 @@ impl TraceMeta {
     /// `rg % sims`): the `rg`-th seed of per-individual conditions, else that of its
     /// simulation index.
     pub fn condition_seed(&self, rg: usize, sims: usize) -> Option<u64> {
-        let seeds = self.condition_seeds.as_ref()?;
-        if self.conditions.as_deref() == Some(PER_INDIVIDUAL) {
-            seeds.get(rg).copied()
-        } else {
-            seeds.get(rg % sims.max(1)).copied()
-        }
+        let per_individual = self.conditions.as_deref() == Some(PER_INDIVIDUAL);
+        row_group_seed(self.condition_seeds.as_ref()?, per_individual, rg, sims)
     }
+}
+
+/// The condition seed of row group `rg` from a trace's `condition_seeds`: the `rg`-th seed
+/// of per-individual conditions, else that of its simulation index `rg % sims`.
+pub fn row_group_seed(seeds: &[u64], per_individual: bool, rg: usize, sims: usize) -> Option<u64> {
+    let i = if per_individual { rg } else { rg % sims.max(1) };
+    seeds.get(i).copied()
 }
 
 /// The `conditions` metadata value of a trace whose individuals each ran on their own

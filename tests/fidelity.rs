@@ -143,6 +143,50 @@ fn the_authors_code_table_is_what_its_committed_runs_give() {
 }
 
 #[test]
+fn filling_the_fidelity_tables_from_the_records_changes_nothing() {
+    let tmp = std::env::temp_dir().join(format!("swarmtrace-fidelity-fill-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let doc = tmp.join("fidelity.md");
+    let committed = std::fs::read_to_string(root().join("docs/fidelity.md")).unwrap();
+    // Emptied blocks, filled again, give the committed page.
+    let emptied = empty_table_blocks(&committed);
+    assert_ne!(emptied, committed, "docs/fidelity.md has no table blocks");
+    std::fs::write(&doc, &emptied).unwrap();
+    let o = Command::new("python3")
+        .current_dir(root())
+        .args(["scripts/fidelity.py", "fill"])
+        .arg(&doc)
+        .output()
+        .expect("python3 runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let filled = std::fs::read_to_string(&doc).unwrap();
+    std::fs::remove_dir_all(&tmp).unwrap();
+    assert!(
+        filled == committed,
+        "docs/fidelity.md is not what `scripts/fidelity.py fill` gives from data/: rerun it"
+    );
+}
+
+/// `text` with every `<!-- table:NAME -->` block's rows removed.
+fn empty_table_blocks(text: &str) -> String {
+    let mut out = String::new();
+    let mut inside = false;
+    for line in text.lines() {
+        if line.starts_with("<!-- /table:") {
+            inside = false;
+        }
+        if !inside {
+            out.push_str(line);
+            out.push('\n');
+        }
+        if line.starts_with("<!-- table:") {
+            inside = true;
+        }
+    }
+    out
+}
+
+#[test]
 fn fidelity_records_have_their_columns_and_whole_runs() {
     let dir = root().join("data/fidelity");
     let mut seen = 0;
