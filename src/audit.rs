@@ -57,6 +57,18 @@ pub enum AuditError {
         /// The path given.
         path: PathBuf,
     },
+    /// The path exists but is neither a regular file nor a directory (a FIFO, a device, a
+    /// socket).
+    #[error("{path}: is {what}, expected a trace file or a directory of them")]
+    NotRegular {
+        /// The path given.
+        path: PathBuf,
+        /// What it is.
+        what: &'static str,
+    },
+    /// A directory walk failed (it could not be listed, or it is too deep).
+    #[error("{0}")]
+    Walk(String),
     /// A directory holds no trace files.
     #[error("{path}: holds no trace files (traces.parquet, post-evaluation-traces.parquet)")]
     NoTraces {
@@ -270,33 +282,42 @@ impl Sink<'_> {
 /// The trace files to audit under `path`: the file itself, or every
 /// `traces.parquet` / `post-evaluation-traces.parquet` below a directory, sorted.
 pub fn trace_files(path: &Path) -> Result<Vec<PathBuf>> {
-    if path.is_file() {
-        return Ok(vec![path.to_path_buf()]);
-    }
-    if !path.is_dir() {
-        return Err(AuditError::NotFound {
-            path: path.to_path_buf(),
-        });
-    }
-    let mut out = Vec::new();
-    let mut stack = vec![path.to_path_buf()];
-    while let Some(dir) = stack.pop() {
-        for e in std::fs::read_dir(&dir).map_err(io_err(&dir))? {
-            let p = e.map_err(io_err(&dir))?.path();
-            let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
-            if p.is_dir() {
-                if !name.as_deref().is_some_and(|n| n.ends_with(".partial")) {
-                    stack.push(p);
-                }
-            } else if matches!(
-                name.as_deref(),
-                Some("traces.parquet" | "post-evaluation-traces.parquet")
-            ) {
-                out.push(p);
-            }
+    match std::fs::metadata(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(AuditError::NotFound {
+                path: path.to_path_buf(),
+            });
         }
+        Err(source) => {
+            return Err(AuditError::Io {
+                path: path.to_path_buf(),
+                source,
+            });
+        }
+        Ok(m) if m.is_file() => return Ok(vec![path.to_path_buf()]),
+        Ok(m) if !m.is_dir() => {
+            return Err(AuditError::NotRegular {
+                path: path.to_path_buf(),
+                what: crate::store::input::kind_of(&m.file_type()),
+            });
+        }
+        Ok(_) => {}
     }
-    out.sort();
+    // Links are followed once each and the depth is bounded (`store::walk`).
+    let out = crate::store::walk::files(
+        path,
+        |d| {
+            !d.file_name()
+                .is_some_and(|n| n.to_string_lossy().ends_with(".partial"))
+        },
+        |p| {
+            matches!(
+                p.file_name().and_then(|n| n.to_str()),
+                Some("traces.parquet" | "post-evaluation-traces.parquet")
+            )
+        },
+    )
+    .map_err(|e| AuditError::Walk(e.to_string()))?;
     if out.is_empty() {
         return Err(AuditError::NoTraces {
             path: path.to_path_buf(),
@@ -358,7 +379,7 @@ pub fn audit_file(path: &Path, opts: &AuditOptions) -> FileReport {
         column: None,
         message,
     };
-    let reader = match TraceReader::open(path) {
+    let reader = match TraceReader::open_unchecked_counts(path) {
         Ok(r) => r,
         Err(e) => {
             let message = e.to_string();
@@ -372,7 +393,7 @@ pub fn audit_file(path: &Path, opts: &AuditOptions) -> FileReport {
     };
     let task = reader.task();
     sink.report.task = Some(task.name().to_string());
-    let file = match File::open(path) {
+    let file = match crate::store::open_input(path) {
         Ok(f) => f,
         Err(e) => {
             sink.push(whole(e.to_string()));
@@ -465,7 +486,10 @@ pub fn audit_file(path: &Path, opts: &AuditOptions) -> FileReport {
                     });
                 }
             }
+            // Only a row group of the claimed shape is replayed: a claimed `steps` that
+            // the rows contradict (reported above) would size the simulation.
             if opts.replay
+                && structured
                 && let Some(Genomes::Known(gs)) = &genomes
             {
                 let i = rg / plan.sims;
@@ -945,7 +969,7 @@ fn load_genomes(reader: &TraceReader, plan: &Plan, path: &Path, sink: &mut Sink)
 
 /// The per-row-group fitness recorded in a trace's `swarmtrace.fitness` file metadata.
 pub fn recorded_fitness(path: &Path) -> Result<Vec<f64>> {
-    let f = File::open(path).map_err(io_err(path))?;
+    let f = crate::store::open_input(path).map_err(io_err(path))?;
     let meta =
         ArrowReaderMetadata::load(&f, ArrowReaderOptions::new()).map_err(parquet_err(path))?;
     let kv = meta.metadata().file_metadata().key_value_metadata();
@@ -965,7 +989,7 @@ pub fn recorded_fitness(path: &Path) -> Result<Vec<f64>> {
 
 /// `genome_id → (row, genome JSON)` of a `genomes.parquet` file.
 fn read_genomes(path: &Path) -> Result<HashMap<u32, (usize, String)>> {
-    let f = File::open(path).map_err(io_err(path))?;
+    let f = crate::store::open_input(path).map_err(io_err(path))?;
     let reader = ParquetRecordBatchReaderBuilder::try_new(f)
         .and_then(|b| b.build())
         .map_err(parquet_err(path))?;
@@ -1927,7 +1951,9 @@ fn replay_row_group(
     let Some(seed) = plan.condition_seed(rg) else {
         return;
     };
-    let mut fresh = TraceBatch::with_capacity(task, plan.steps * plan.robots);
+    // A capacity hint only: the steps are the trace's claim, which may be a lie the audit
+    // reports elsewhere, so it never sizes a buffer beyond a million rows up front.
+    let mut fresh = TraceBatch::with_capacity(task, (plan.steps * plan.robots).min(1 << 20));
     crate::sim::simulate_network(
         task,
         &plan.setting,

@@ -41,7 +41,7 @@ pub fn quiet() -> bool {
 macro_rules! note {
     ($($t:tt)*) => {
         if !$crate::cli::quiet() {
-            eprintln!($($t)*);
+            $crate::errln!($($t)*);
         }
     };
 }
@@ -51,7 +51,7 @@ macro_rules! note {
 macro_rules! say {
     ($($t:tt)*) => {
         if !$crate::cli::quiet() {
-            println!($($t)*);
+            $crate::outln!($($t)*);
         }
     };
 }
@@ -346,7 +346,7 @@ fn simulate_cmd(a: SimulateArgs) -> Result<()> {
             "rows": report.rows,
             "bytes": report.bytes,
         });
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        crate::outln!("{}", serde_json::to_string_pretty(&j)?);
     } else {
         for (k, f) in report.fitness.iter().enumerate() {
             say!("sim {k}\tfitness {f:.6}");
@@ -431,21 +431,61 @@ pub fn run(args: Args) -> Result<Outcome> {
 pub fn main() -> std::process::ExitCode {
     let args = Args::parse();
     QUIET.store(args.quiet, Ordering::Relaxed);
-    if let Some(n) = args.threads
+    let threads = match args.threads {
+        Some(n) => Some(n),
+        None => match rayon_threads(std::env::var_os("RAYON_NUM_THREADS")) {
+            Ok(n) => n,
+            Err(e) => {
+                crate::errln!("error: {e}");
+                return std::process::ExitCode::from(2);
+            }
+        },
+    };
+    if let Some(n) = threads
         && let Err(e) = rayon::ThreadPoolBuilder::new()
             .num_threads(n as usize)
             .build_global()
     {
-        eprintln!("error: -j {n}: {e}");
+        crate::errln!("error: -j {n}: {e}");
         return std::process::ExitCode::from(2);
     }
-    match run(args) {
+    let code = match run(args) {
         Ok(Outcome::Clean) => std::process::ExitCode::SUCCESS,
         Ok(Outcome::Problems) => std::process::ExitCode::from(1),
         Err(e) => {
-            eprintln!("error: {}", message(e.chain()));
+            crate::errln!("error: {}", message(e.chain()));
             std::process::ExitCode::from(2)
         }
+    };
+    // A closed stdout pipe ended the output quietly; any other write error is exit 2.
+    if let Some(e) = crate::store::stdio::stdout_error() {
+        crate::errln!("error: writing to standard output: {e}");
+        return std::process::ExitCode::from(2);
+    }
+    code
+}
+
+/// The thread count `RAYON_NUM_THREADS` asks for, under the bound of `-j`
+/// ([`crate::model::bounds::MAX_THREADS`]): `None` when unset, empty or 0 (rayon's
+/// default, one per core).
+fn rayon_threads(v: Option<std::ffi::OsString>) -> Result<Option<u32>, String> {
+    let Some(v) = v else { return Ok(None) };
+    let text = v.to_string_lossy();
+    let t = text.trim();
+    if t.is_empty() {
+        return Ok(None);
+    }
+    let max = crate::model::bounds::MAX_THREADS;
+    match t.parse::<u64>() {
+        Ok(0) => Ok(None),
+        Ok(n) if n <= max => Ok(Some(n as u32)),
+        Ok(n) => Err(format!(
+            "RAYON_NUM_THREADS={n}: at most {max} threads (the bound of -j)"
+        )),
+        Err(_) => Err(format!(
+            "RAYON_NUM_THREADS=`{}`: expected a thread count from 1 to {max}",
+            text.escape_debug()
+        )),
     }
 }
 

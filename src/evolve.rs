@@ -639,10 +639,11 @@ fn best_post_of(dir: &Path, done: u32) -> Option<f64> {
     let mut best = f64::NEG_INFINITY;
     for g in 0..done {
         let path = dir.join(generation_dir(g)).join("post-evaluation.parquet");
-        let reader = ParquetRecordBatchReaderBuilder::try_new(File::open(&path).ok()?)
-            .ok()?
-            .build()
-            .ok()?;
+        let reader =
+            ParquetRecordBatchReaderBuilder::try_new(crate::store::open_input(&path).ok()?)
+                .ok()?
+                .build()
+                .ok()?;
         for batch in reader {
             let batch = batch.ok()?;
             let h = batch
@@ -702,7 +703,7 @@ pub(crate) fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunSt
         what,
     };
     if run_json.exists() {
-        let text = std::fs::read_to_string(&run_json).map_err(io_err(&run_json))?;
+        let text = crate::store::read_text(&run_json).map_err(io_err(&run_json))?;
         let found: RunJson = serde_json::from_str(&text)
             .map_err(|e| bad(format!("run.json is not valid JSON: {e}")))?;
         if found.spec_hash != spec_hash {
@@ -743,7 +744,7 @@ pub(crate) fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunSt
     }
     let state_path = dir.join("state.json");
     let state = if state_path.exists() {
-        let text = std::fs::read_to_string(&state_path).map_err(io_err(&state_path))?;
+        let text = crate::store::read_text(&state_path).map_err(io_err(&state_path))?;
         let s: RunState = serde_json::from_str(&text)
             .map_err(|e| bad(format!("state.json is unreadable: {e}")))?;
         if s.spec_hash != spec_hash {
@@ -783,6 +784,37 @@ pub(crate) fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunSt
             }],
         }
     };
+    // A complete generation beyond the checkpoint's next one cannot come from an
+    // interruption (a generation is renamed into place just before `state.json` is
+    // rewritten, so at most generation `next_generation` can be complete without it): the
+    // checkpoint is missing or older than the generations. Refused, nothing deleted.
+    let mut ahead: Vec<u32> = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(io_err(dir))? {
+        let name = entry.map_err(io_err(dir))?.file_name();
+        if let Some(g) = name
+            .to_str()
+            .and_then(|n| n.strip_prefix("gen-"))
+            .and_then(|r| r.parse::<u32>().ok())
+            && g > state.next_generation
+        {
+            ahead.push(g);
+        }
+    }
+    if !ahead.is_empty() {
+        ahead.sort_unstable();
+        let what = if state_path.exists() {
+            format!(
+                "state.json continues from generation {}",
+                state.next_generation
+            )
+        } else {
+            "there is no state.json (the checkpoint a resume continues from)".to_string()
+        };
+        return Err(bad(format!(
+            "holds complete generations up to {} but {what}; refusing to resume and delete them (restore state.json, or move the run directory away to start it again)",
+            generation_dir(*ahead.last().expect("not empty")),
+        )));
+    }
     // Anything from an interrupted generation is recomputed (identically).
     for entry in std::fs::read_dir(dir).map_err(io_err(dir))? {
         let entry = entry.map_err(io_err(dir))?;
@@ -835,9 +867,14 @@ pub fn run_until(
         });
     }
     // A directory holding anything but a run (or the store's leftovers) is not touched.
-    crate::store::check_output_dir(dir, &[], None, "a run directory (run.json)", |d| {
-        d.join("run.json").exists()
-    })?;
+    crate::store::check_output_dir(
+        dir,
+        &[],
+        None,
+        &["experiment.json"],
+        "a run directory (run.json)",
+        |d| d.join("run.json").exists(),
+    )?;
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let _lock = RunLock::take(dir)?;
     let mut state = open_run(spec, dir, resume)?;

@@ -113,7 +113,7 @@ fn refused(path: &Path, what: impl Into<String>) -> ExperimentError {
 
 /// Reads and parses a JSON file into `T`.
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
-    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let text = crate::store::read_text(path).map_err(io_err(path))?;
     serde_json::from_str(&text).map_err(json_err(path))
 }
 
@@ -165,10 +165,15 @@ impl Only {
     pub fn parse(s: &str) -> Result<Only> {
         let bad = |what: String| Err(ExperimentError::Only(what));
         let mut o = Only::default();
+        let mut seen: Vec<&str> = Vec::new();
         for part in s.split(',') {
             let Some((k, v)) = part.split_once('=') else {
                 return bad(format!(" `{s}`: expected treatment=NAME[,run=I][,task=T]"));
             };
+            if seen.contains(&k) {
+                return bad(format!(" `{s}`: `{k}` is given twice; give each key once"));
+            }
+            seen.push(k);
             match k {
                 "treatment" => o.treatment = Some(v.to_string()),
                 "run" => match v.parse() {
@@ -257,6 +262,7 @@ pub fn open_experiment(p: &Pipeline, source: &Path, dir: &Path) -> Result<()> {
             dir,
             &[source],
             None,
+            &[],
             "an experiment directory (experiment.json)",
             |d| d.join("experiment.json").exists(),
         )?;
@@ -275,7 +281,8 @@ pub fn open_experiment(p: &Pipeline, source: &Path, dir: &Path) -> Result<()> {
     }
     let pt = dir.join("pipeline.toml");
     if !pt.exists() {
-        let text = std::fs::read(source).map_err(io_err(source))?;
+        let text =
+            crate::store::read_input(source, crate::store::TEXT_LIMIT).map_err(io_err(source))?;
         create_new_atomic(&pt, &text)?;
     }
     Ok(())
@@ -419,6 +426,19 @@ pub fn run_status(spec: &RunSpec, rd: &Path) -> Result<RunStatus> {
     if m.exists() {
         let mj: RunManifest = read_json(&m)?;
         if mj.generations_complete == spec.generations {
+            // Complete only with every generation present.
+            if let Some(g) =
+                (0..spec.generations).find(|&g| !rd.join(crate::evolve::generation_dir(g)).is_dir())
+            {
+                return Err(refused(
+                    rd,
+                    format!(
+                        "its manifest.json says all {} generations are complete, yet {} is missing; the run is damaged (restore the generation, or move the run directory away to run it again)",
+                        spec.generations,
+                        crate::evolve::generation_dir(g)
+                    ),
+                ));
+            }
             return Ok(RunStatus::Complete);
         }
     }
@@ -472,7 +492,8 @@ pub fn write_manifest(p: &Pipeline, dir: &Path) -> Result<()> {
     let mut run_table = std::collections::BTreeMap::new();
     for name in ["experiment.json", "pipeline.toml"] {
         let path = dir.join(name);
-        let bytes = std::fs::read(&path).map_err(io_err(&path))?;
+        let bytes =
+            crate::store::read_input(&path, crate::store::TEXT_LIMIT).map_err(io_err(&path))?;
         artefacts.push(ExperimentArtefact {
             path: name.into(),
             kind: name
@@ -547,7 +568,7 @@ pub struct Mismatch {
 /// it); returns the mismatches.
 pub fn verify(dir: &Path) -> Result<(usize, Vec<Mismatch>)> {
     let mpath = dir.join("manifest.json");
-    let text = std::fs::read_to_string(&mpath)
+    let text = crate::store::read_text(&mpath)
         .map_err(|e| refused(&mpath, format!("no experiment manifest: {e}")))?;
     let m: ExperimentManifest = serde_json::from_str(&text).map_err(json_err(&mpath))?;
     let arts = m.artefacts;
@@ -560,21 +581,26 @@ pub fn verify(dir: &Path) -> Result<(usize, Vec<Mismatch>)> {
             });
             continue;
         };
-        match std::fs::read(&path) {
+        if let Some(what) = leaves_tree(dir, &path) {
+            bad.push(Mismatch {
+                path: a.path.clone(),
+                what,
+            });
+            continue;
+        }
+        // Hashed in a stream: an artefact is never read whole into memory.
+        match crate::store::hash_file(&path) {
             Err(e) => bad.push(Mismatch {
                 path: a.path.clone(),
                 what: format!("cannot be read: {e}"),
             }),
-            Ok(bytes) => {
-                let h = blake3::hash(&bytes).to_hex().to_string();
-                if h != a.blake3 || bytes.len() as u64 != a.bytes {
+            Ok((h, len)) => {
+                if h != a.blake3 || len != a.bytes {
                     bad.push(Mismatch {
                         path: a.path.clone(),
                         what: format!(
-                            "blake3 {h} ({} bytes), manifest says {} ({} bytes)",
-                            bytes.len(),
-                            a.blake3,
-                            a.bytes
+                            "blake3 {h} ({len} bytes), manifest says {} ({} bytes)",
+                            a.blake3, a.bytes
                         ),
                     });
                 }
@@ -596,6 +622,35 @@ fn artefact_path(dir: &Path, rel: &str) -> Option<PathBuf> {
     .then(|| dir.join(rel))
 }
 
+/// Why `path` (inside `dir` by name) is not verified: a symbolic link in it, between `dir`
+/// and the file, whose target lies outside `dir` (`verify` does not follow a link out of
+/// the tree it verifies). `None` when every link on the way stays inside.
+fn leaves_tree(dir: &Path, path: &Path) -> Option<String> {
+    let root = std::fs::canonicalize(dir).ok()?;
+    let rel = path.strip_prefix(dir).ok()?;
+    let mut cur = dir.to_path_buf();
+    for c in rel.components() {
+        cur.push(c);
+        let Ok(m) = std::fs::symlink_metadata(&cur) else {
+            return None; // missing: `cannot be read` says so
+        };
+        if m.file_type().is_symlink() {
+            match std::fs::canonicalize(&cur) {
+                Ok(t) if t.starts_with(&root) => {}
+                Ok(t) => {
+                    return Some(format!(
+                        "is reached through the symbolic link {}, which leads out of the experiment directory (to {}); not followed",
+                        cur.display(),
+                        t.display()
+                    ));
+                }
+                Err(e) => return Some(format!("{}: a broken symbolic link: {e}", cur.display())),
+            }
+        }
+    }
+    None
+}
+
 /// Default experiment directory of a pipeline: `out/<name>`.
 pub fn default_out(p: &Pipeline) -> PathBuf {
     PathBuf::from("out").join(&p.name)
@@ -605,7 +660,7 @@ pub fn default_out(p: &Pipeline) -> PathBuf {
 fn genome_of(gen_dir: &Path, id: u32) -> Result<crate::controller::genome::Genome> {
     use arrow_array::{Array, StringArray, UInt32Array};
     let path = gen_dir.join("genomes.parquet");
-    let f = std::fs::File::open(&path).map_err(io_err(&path))?;
+    let f = crate::store::open_input(&path).map_err(io_err(&path))?;
     let parquet_err = |source| ExperimentError::Parquet {
         path: path.clone(),
         source,
@@ -755,7 +810,7 @@ pub fn replay(dir: &Path, n: usize) -> Result<Vec<Replay>> {
 }
 
 fn parquet_fitness(path: &Path) -> Result<Option<Vec<f64>>> {
-    let f = std::fs::File::open(path).map_err(io_err(path))?;
+    let f = crate::store::open_input(path).map_err(io_err(path))?;
     let r = parquet::file::reader::SerializedFileReader::new(f).map_err(|source| {
         ExperimentError::Parquet {
             path: path.to_path_buf(),

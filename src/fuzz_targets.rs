@@ -33,6 +33,7 @@ pub const TARGETS: &[(&str, Entry)] = &[
     ("trace_pages", trace_pages),
     ("characterisations", characterisations),
     ("distances", distances),
+    ("distance_matrix", distance_matrix),
     ("run_state", run_state),
     ("manifest", manifest),
 ];
@@ -195,6 +196,13 @@ pub fn distances(data: &[u8]) {
     if c.chars.len() <= 256 {
         let _ = crate::distance::batch::compute(&c, Some(&c));
     }
+}
+
+/// A distances file, as `compare` reads it ([`crate::distance::batch::read_distances`]):
+/// its metadata's counts checked against the file before anything is allocated.
+pub fn distance_matrix(data: &[u8]) {
+    let path = scratch_file("distances.parquet", data);
+    let _ = crate::distance::batch::read_distances(&path);
 }
 
 /// A run directory's `state.json` (and, second, its `run.json`), as resuming a run reads

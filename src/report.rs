@@ -128,6 +128,7 @@ pub(crate) fn check_report_dir(dir: &Path, out: &Path) -> Result<(), ReportError
         out,
         &[dir],
         Some(&default_out(dir)),
+        &[],
         "a report directory (runs.csv and other .csv, .svg, .html, .md files)",
         is_report_dir,
     )?;

@@ -12,9 +12,13 @@
 //! NAME is 255 bytes long. The name is never part of an artefact (no randomness reaches
 //! the results).
 
+pub mod input;
 pub mod layout;
 pub mod output;
+pub mod stdio;
+pub mod walk;
 
+pub use input::{TEXT_LIMIT, open_input, read_input, read_text};
 pub use output::{OutputError, check_output_dir, check_output_file};
 
 use std::fs::File;
@@ -52,7 +56,23 @@ fn prefix_bytes(s: &str, n: usize) -> &str {
 impl AtomicFile {
     /// Creates the temporary file for `dest`; returns it and a handle to write through
     /// (the writer may take ownership of the handle, e.g. a Parquet writer).
+    ///
+    /// Refuses (`InvalidInput`) a destination that exists and is not a regular file: a
+    /// symbolic link, a FIFO, a device, a socket or a directory is never replaced. The file
+    /// is created with mode 0666 less the process umask (0644 under the usual 022), as any
+    /// file a command-line tool writes.
     pub fn create(dest: &Path) -> std::io::Result<(AtomicFile, File)> {
+        if let Ok(m) = std::fs::symlink_metadata(dest)
+            && !m.file_type().is_file()
+        {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!(
+                    "is {}, not a regular file; refusing to replace it",
+                    input::kind_of(&m.file_type())
+                ),
+            ));
+        }
         let name = dest
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -61,6 +81,7 @@ impl AtomicFile {
             .prefix(&format!(".{}.", prefix_bytes(&name, TEMP_NAME_KEEP)))
             .suffix(".partial")
             .rand_bytes(6)
+            .permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666))
             .tempfile_in(dir_of(dest))?;
         let handle = tmp.as_file().try_clone()?;
         Ok((
@@ -82,12 +103,18 @@ impl AtomicFile {
         &self.dest
     }
 
-    /// Flushes the file to disk and renames it into place.
+    /// Flushes the file to disk, renames it into place and fsyncs the directory, so that
+    /// a crash after the call cannot lose the rename.
     pub fn commit(self) -> std::io::Result<()> {
         self.tmp.as_file().sync_all()?;
         self.tmp.persist(&self.dest).map_err(|e| e.error)?;
-        Ok(())
+        sync_dir(dir_of(&self.dest))
     }
+}
+
+/// Fsyncs a directory (its entries: a rename or a link made in it).
+pub fn sync_dir(dir: &Path) -> std::io::Result<()> {
+    File::open(dir)?.sync_all()
 }
 
 /// Writes `bytes` to `path` atomically (an [`AtomicFile`]).
@@ -108,7 +135,10 @@ pub fn create_new(path: &Path, bytes: &[u8]) -> std::io::Result<bool> {
     handle.sync_all()?;
     drop(handle);
     match std::fs::hard_link(file.temp_path(), path) {
-        Ok(()) => Ok(true),
+        Ok(()) => {
+            sync_dir(dir_of(path))?;
+            Ok(true)
+        }
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
         Err(e) => Err(e),
     }
@@ -117,7 +147,7 @@ pub fn create_new(path: &Path, bytes: &[u8]) -> std::io::Result<bool> {
 
 /// blake3 (hex) and size in bytes of a file's contents, read in a stream.
 pub fn hash_file(path: &Path) -> std::io::Result<(String, u64)> {
-    let mut f = File::open(path)?;
+    let mut f = open_input(path)?;
     let mut h = blake3::Hasher::new();
     h.update_reader(&mut f)?;
     let len = f.metadata()?.len();

@@ -538,6 +538,80 @@ pub fn check_chunk_ranges(
     Ok(())
 }
 
+/// Checks every count a trace's provenance claims against what the file holds, before
+/// any reader sizes a buffer by it (issue 32 item 6). Independent of how the rows are
+/// grouped (a trace rewritten by another writer may hold several simulations in a row
+/// group): the rows are a whole number of simulations of `steps` × robots rows, those
+/// simulations `sims` per individual and `sims` for each `individuals` entry, and the
+/// seeds and genome hashes as many as they describe.
+fn check_claims(
+    m: &TraceMeta,
+    meta: &parquet::file::metadata::ParquetMetaData,
+    task: Task,
+) -> Result<(), String> {
+    let rows = meta.file_metadata().num_rows().max(0) as u64;
+    let robots = task.robots() as u64;
+    let key = |k: &str| format!("file metadata `{META_KEY}`: key `{k}`");
+    // Simulations in the file, when `steps` says how long one is.
+    let mut simulations = None;
+    if let Some(steps) = m.steps {
+        let per_sim = steps.checked_mul(robots).filter(|&n| n > 0);
+        match per_sim {
+            Some(n) if rows.is_multiple_of(n) => simulations = Some(rows / n),
+            _ => {
+                return Err(format!(
+                    "{} claims {steps} steps of {robots} robots per simulation, but the file's {rows} rows are not a whole number of such simulations",
+                    key("steps")
+                ));
+            }
+        }
+    }
+    if let (Some(sims), Some(total)) = (m.sims, simulations) {
+        if sims == 0 || !total.is_multiple_of(sims) {
+            return Err(format!(
+                "{} claims {sims} simulations per individual, but the file holds {total} simulations",
+                key("sims")
+            ));
+        }
+        if let Some(ind) = &m.individuals
+            && ind.len() as u64 * sims != total
+        {
+            return Err(format!(
+                "{} lists {} individuals of {sims} simulations each, but the file holds {total} simulations",
+                key("individuals"),
+                ind.len()
+            ));
+        }
+        if let Some(seeds) = &m.condition_seeds {
+            let per_individual = m.conditions.as_deref() == Some(PER_INDIVIDUAL);
+            let want = if per_individual { total } else { sims };
+            if seeds.len() as u64 != want {
+                return Err(format!(
+                    "{} lists {} seeds, expected {want} ({})",
+                    key("condition_seeds"),
+                    seeds.len(),
+                    if per_individual {
+                        "one per simulation of the file"
+                    } else {
+                        "one per simulation index"
+                    }
+                ));
+            }
+        }
+    }
+    if let (Some(ind), Some(h)) = (&m.individuals, &m.genome_hashes)
+        && ind.len() != h.len()
+    {
+        return Err(format!(
+            "{} lists {} hashes for {} individuals",
+            key("genome_hashes"),
+            h.len(),
+            ind.len()
+        ));
+    }
+    Ok(())
+}
+
 fn parquet_err(path: &Path, e: impl std::fmt::Display) -> TraceError {
     TraceError::Parquet {
         path: path.to_path_buf(),
@@ -630,9 +704,21 @@ pub struct TraceReader {
 }
 
 impl TraceReader {
-    /// Opens and validates a trace: its task, columns and `min`/`max` field metadata.
+    /// Opens and validates a trace: its task, columns and `min`/`max` field metadata, and
+    /// the counts its provenance claims against the row groups it holds (`steps`, `sims`,
+    /// `individuals`, `condition_seeds`, `genome_hashes`).
     pub fn open(path: &Path) -> Result<Self, TraceError> {
-        let file = File::open(path).map_err(|source| TraceError::Io {
+        Self::open_with(path, true)
+    }
+
+    /// [`TraceReader::open`] without the check of the provenance's counts, for the audit,
+    /// which checks every row against them itself and reports each mismatch at its row.
+    pub fn open_unchecked_counts(path: &Path) -> Result<Self, TraceError> {
+        Self::open_with(path, false)
+    }
+
+    fn open_with(path: &Path, counts: bool) -> Result<Self, TraceError> {
+        let file = crate::store::open_input(path).map_err(|source| TraceError::Io {
             path: path.to_path_buf(),
             source,
         })?;
@@ -710,6 +796,10 @@ impl TraceReader {
             }
         }
         let num_row_groups = builder.metadata().num_row_groups();
+        if counts {
+            let claims = TraceMeta::from_json(&metadata).map_err(schema_err)?;
+            check_claims(&claims, builder.metadata(), task).map_err(schema_err)?;
+        }
         Ok(TraceReader {
             path: path.to_path_buf(),
             task,

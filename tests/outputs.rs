@@ -327,7 +327,11 @@ fn directory_outputs_that_are_inputs_or_foreign_are_refused() {
     ] {
         let p = t.join("sub/dots.toml");
         std::fs::write(&p, TINY_PIPELINE.replace(from, to)).unwrap();
-        refused(&t, &["run", s(&p), "--out", s(&t.join("sub/x"))], "`..`");
+        refused(
+            &t,
+            &["run", s(&p), "--out", s(&t.join("sub/x"))],
+            "may not start with `.`",
+        );
         std::fs::remove_file(&p).unwrap();
     }
     // evolve: a non-empty directory that is not a run.
@@ -356,9 +360,10 @@ fn directory_outputs_that_are_inputs_or_foreign_are_refused() {
             t.join("exp/aggregation/SC/run-0/gen-0000/.."),
             "is the input",
         ),
+        // The treatment's directory: inside the experiment (issue 32).
         (
             t.join("exp/aggregation/SC/run-0/gen-0000/../.."),
-            "non-empty directory",
+            "lies inside an experiment directory",
         ),
     ] {
         refused(

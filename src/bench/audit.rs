@@ -61,6 +61,7 @@ pub fn bench_cli(a: BenchAuditArgs) -> Result<()> {
         &dir,
         &[],
         None,
+        &[],
         "a bench audit directory (only <task>.parquet files)",
         |d| {
             crate::store::output::entries(d).is_ok_and(|names| {
@@ -84,7 +85,7 @@ pub fn bench_cli(a: BenchAuditArgs) -> Result<()> {
         .unwrap_or_else(|| "unknown CPU".into());
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     let load = load.split_whitespace().next().unwrap_or("?").to_string();
-    println!(
+    crate::outln!(
         "bench audit: {cpu}, {} cores, load average {load}; audit is single-threaded (one core); {} sims × {} steps per task; best of {}",
         std::thread::available_parallelism().map_or(0, |n| n.get()),
         a.sims,
@@ -118,7 +119,7 @@ pub fn bench_cli(a: BenchAuditArgs) -> Result<()> {
             steps = r.robot_steps;
             best = best.min(s);
         }
-        println!(
+        crate::outln!(
             "{:<17} {} robot-steps ({} rows × {} columns, {:.1} MB zstd): wall {:.3} s = {:.2} M robot-steps/s; CPU {:.3} s = {:.2} M robot-steps/s",
             task.name(),
             steps,

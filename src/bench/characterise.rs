@@ -106,7 +106,7 @@ fn best(reps: u32, mut f: impl FnMut()) -> Timing {
 }
 
 fn rate_line(label: &str, robot_steps: u64, t: Timing) {
-    println!(
+    crate::outln!(
         "{label:<58} {:>7.2} M robot-steps/s per CPU-second  (wall {:.1} ms: {:.2} M/s)",
         robot_steps as f64 / t.cpu / 1e6,
         t.wall * 1e3,
@@ -202,7 +202,7 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
     };
     let threads = rayon::current_num_threads();
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
-    println!(
+    crate::outln!(
         "swarmtrace bench characterise: {} individuals x {} sims x {} steps per task; best of {} \
          runs; rayon threads available: {threads}; {}",
         a.individuals,
@@ -249,7 +249,7 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
         let trace = dir.join(format!("{task}.parquet"));
         let bytes = write_trace(&trace, task, &a, &batches)?;
         let canon = Canonical::for_task(task);
-        println!(
+        crate::outln!(
             "\n{task}: {} robots, {rs} robot-steps, canonical vector of {} from {} columns; \
              trace {bytes} bytes, {} row groups",
             task.robots(),
@@ -329,7 +329,7 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
                     characterise_run(&cfg).expect("runs");
                 })
             });
-            println!(
+            crate::outln!(
                 "{:<58} {:>7.1} ms CPU, {:.1} ms wall (open, validate and hash the trace {:.1} ms)",
                 format!("{}: whole command, 1 thread", label(m)),
                 sc.cpu * 1e3,
@@ -410,7 +410,7 @@ fn bench_sweep(
             }
         })
     });
-    println!(
+    crate::outln!(
         "sweep of {n} settings (state-count k=2,3,4 x filter=0.005,0.01,0.02; average-state \
          windows=1,5,10,25,50); {} columns read",
         cols.len()
@@ -434,7 +434,7 @@ fn bench_sweep(
         rs,
         sn,
     );
-    println!(
+    crate::outln!(
         "  = {:.2} M robot-steps x settings per CPU-second read once ({:.2} separately); \
          read once takes {:.2}x less CPU than {n} reads ({:.2}x less wall on {threads} threads)",
         (rs * n) as f64 / o1.cpu / 1e6,
@@ -442,7 +442,7 @@ fn bench_sweep(
         s1.cpu / o1.cpu,
         sn.wall / on.wall
     );
-    println!(
+    crate::outln!(
         "  setting-free read = robot-steps of the trace / CPU-seconds of reading and decoding \
          its row groups (the union of the settings' columns) once, on one thread: {:.2} M \
          robot-steps/s per core",
@@ -485,7 +485,7 @@ fn bench_smoothed(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
             out
         })
         .collect();
-    println!(
+    crate::outln!(
         "{task}: {} individuals x {} sims x {} steps simulated and counted in {:.1} s \
          (not timed below); canonical vector of {}",
         p + arch,
@@ -536,7 +536,7 @@ fn bench_smoothed(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
                 &maps[p..],
             )))
         });
-        println!(
+        crate::outln!(
             "R={radius}: smoothed map mean {mean:.1} states (max {max}); merge + smoothing \
              {:.3} ms per individual (CPU, 1 thread); counting with levels {:.2} ms per \
              individual of {} x {} steps ({:.1} M robot-steps/s per CPU-second); matrix {p} x \
@@ -566,7 +566,7 @@ fn bench_smoothed(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
         })
         .collect();
     let mean = plain.iter().map(|m| m.states.len()).sum::<usize>() as f64 / plain.len() as f64;
-    println!("  (the unsmoothed maps: mean {mean:.1} states)");
+    crate::outln!("  (the unsmoothed maps: mean {mean:.1} states)");
 }
 
 fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &rayon::ThreadPool) {
@@ -596,14 +596,14 @@ fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
     };
     let as50 = vectors(Canonical::for_task(task).len() * 50, &mut r);
     let dd = vectors(crate::characterise::domain_names(task).len(), &mut r);
-    println!(
+    crate::outln!(
         "{task}: distance matrices {p} x {} (population x (population + archive))",
         p + arch
     );
     let report = |name: String, f: &(dyn Fn() + Sync)| {
         let s1 = one.install(|| best(a.reps, f));
         let sn = best(a.reps, f);
-        println!(
+        crate::outln!(
             "{name:<58} {:>7.2} ms on 1 thread (CPU {:.2} ms), {:>6.2} ms wall on {threads}",
             s1.wall * 1e3,
             s1.cpu * 1e3,
@@ -673,7 +673,7 @@ fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
                 b
             })
             .collect();
-        println!(
+        crate::outln!(
             "hamming stride {stride}: {} sims x {} sampled steps x {} robots x {per_step} bits \
              = {len} bits per individual = {} bytes in the Parquet column ({} hex characters \
              per archive member in state.json); the {} sequences hold {:.1} MB",

@@ -76,34 +76,34 @@ fn report(label: &str, t: &StageTimes, wall: f64, robot_steps: u64) {
     let sim_wall = evaluate * t.simulate.as_secs_f64() / threads;
     let char_wall = evaluate * t.characterise.as_secs_f64() / threads;
     let rest = (char_wall + t.distances.as_secs_f64() + t.reproduce.as_secs_f64()) / wall;
-    println!("{label}");
-    println!(
+    crate::outln!("{label}");
+    crate::outln!(
         "  generation wall {wall:.2} s for {:.1} M robot-steps ({:.2} M robot-steps/s)",
         robot_steps as f64 / 1e6,
         robot_steps as f64 / wall / 1e6
     );
-    println!(
+    crate::outln!(
         "  simulate     {sim_wall:>7.3} s (share of the evaluation's wall time; thread time {:.2} s)",
         t.simulate.as_secs_f64()
     );
-    println!(
+    crate::outln!(
         "  characterise {char_wall:>7.3} s (share; thread time {:.2} s)",
         t.characterise.as_secs_f64()
     );
-    println!("  distances    {:>7.3} s", t.distances.as_secs_f64());
-    println!(
+    crate::outln!("  distances    {:>7.3} s", t.distances.as_secs_f64());
+    crate::outln!(
         "  reproduce    {:>7.3} s (novelty, score, archive, NEAT)",
         t.reproduce.as_secs_f64()
     );
-    println!(
+    crate::outln!(
         "  post-evaluate{:>7.3} s (50 simulations of the best, traces written)",
         t.post_evaluate.as_secs_f64()
     );
-    println!(
+    crate::outln!(
         "  write        {:>7.3} s (artefacts, hashes)",
         t.write.as_secs_f64()
     );
-    println!(
+    crate::outln!(
         "  characterise + distances + reproduce = {:.1}% of the generation",
         rest * 100.0
     );
@@ -148,7 +148,7 @@ pub fn run(a: BenchEvolveArgs) -> Result<()> {
     };
     let task = a.task;
     let robots = task.robots() as u64;
-    println!(
+    crate::outln!(
         "bench evolve: one {task} generation, {} individuals x {} sims x {} steps x {robots} robots, state count (K 3, T 0.01), 50 post-evaluations; rayon threads {}; setting {}",
         a.population,
         a.sims,
@@ -221,14 +221,14 @@ pub fn run(a: BenchEvolveArgs) -> Result<()> {
             std::fs::remove_dir_all(&dir)?;
         }
         if let [none, all] = walls[..] {
-            println!(
+            crate::outln!(
                 "{label}: keeping every trace costs {:.2}x the generation without",
                 all / none
             );
         }
     }
     if let Some(kb) = crate::bench::peak_rss_kb() {
-        println!("peak RSS {:.1} MB", kb as f64 / 1024.0);
+        crate::outln!("peak RSS {:.1} MB", kb as f64 / 1024.0);
     }
     Ok(())
 }

@@ -119,17 +119,17 @@ fn bench_rays(repeat: u32) {
     let (ta, sa) = time(true);
     let (tm, sm) = time(false);
     let belts = 2.0 * worlds.len() as f64;
-    println!(
+    crate::outln!(
         "
 ray belts ({} placements x (16-ray robot belt + 24-ray station belt), 1 thread, best of {repeat}):",
         worlds.len()
     );
-    println!("  analytic  {:>8.3} M belts/s", belts / ta / 1e6);
-    println!(
+    crate::outln!("  analytic  {:>8.3} M belts/s", belts / ta / 1e6);
+    crate::outln!(
         "  marching  {:>8.3} M belts/s (1 cm steps)",
         belts / tm / 1e6
     );
-    println!(
+    crate::outln!(
         "  analytic / marching: {:.1}x; sum of readings {sa:.6} vs {sm:.6} ({})",
         tm / ta,
         if (sa - sm).abs() < 1e-9 {
@@ -291,10 +291,10 @@ fn encodings(task: Task, sims: u32, steps: u32, repeat: u32, dir: &std::path::Pa
         .collect();
     let rows: usize = batches.iter().map(TraceBatch::len).sum();
     let pool1 = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
-    println!(
+    crate::outln!(
         "\n{task}: encodings, {rows} rows, 1 thread, best of {repeat} (encoding and writing only)"
     );
-    println!(
+    crate::outln!(
         "  {:<64} {:>7.3} M rows/s",
         "(copying the batches, subtracted from nothing)",
         {
@@ -326,7 +326,7 @@ fn encodings(task: Task, sims: u32, steps: u32, repeat: u32, dir: &std::path::Pa
             secs = secs.min(t.elapsed().as_secs_f64());
             cpu = cpu.min(process_cpu_seconds() - c);
         }
-        println!(
+        crate::outln!(
             "  {name:<64} {:>6.2} M rows/s wall {:>6.2} M per CPU-s {:>6.2} bytes/row",
             rows as f64 / secs / 1e6,
             rows as f64 / cpu / 1e6,
@@ -402,7 +402,7 @@ fn measure(label: &str, robot_steps: u64, repeat: u32, mut f: impl FnMut()) -> (
     }
     let (s, cpu) = best;
     let rate = robot_steps as f64 / s;
-    println!(
+    crate::outln!(
         "{label:<46} {:>7.3} M robot-steps/s wall ({s:.3} s), {:>7.3} M per CPU-second",
         rate / 1e6,
         robot_steps as f64 / cpu / 1e6
@@ -433,7 +433,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         Some(p) => crate::experiment::pipeline::Pipeline::read(p)?.setting,
         None => crate::model::setting::Setting::default(),
     };
-    println!(
+    crate::outln!(
         "swarmtrace bench: {} sims x {} steps per figure, best of {}; in memory in groups of {GROUP} simulations run together; rayon threads available: {threads}; setting {}",
         a.sims,
         a.steps,
@@ -449,7 +449,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     for task in tasks {
         let initial = Genome::random(task, 1);
         let grown = grown_genome(task, 1, 10, 2);
-        println!(
+        crate::outln!(
             "\n{task}: {} robots; initial genome {} links, grown genome {} hidden / {} links",
             task.robots(),
             initial.links.len(),
@@ -500,7 +500,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
                 a.repeat,
                 || groups.par_iter().for_each_init(fresh, one),
             );
-            println!(
+            crate::outln!(
                 "{name}: parallel speed-up {:.2}x on {threads} threads",
                 rn.0 / r1.0
             );
@@ -524,7 +524,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
                     }
                 },
             );
-            println!(
+            crate::outln!(
                 "{name}: swarmtrace / plain loop = {:.2}x per core (1-thread CPU-second rates; the plain loop records no trace)",
                 r1.1 / p1.1
             );
@@ -570,7 +570,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
                     .unwrap_or(0)
             },
         );
-        println!(
+        crate::outln!(
             "initial: {bytes} bytes on disk, {:.2} bytes per robot-step",
             bytes as f64 / rs as f64
         );

@@ -7,7 +7,6 @@
 //! one window of row groups plus one individual's partials, and the output does not
 //! depend on the thread count.
 
-use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
@@ -96,7 +95,7 @@ impl TraceInput {
             m.validate()?;
         }
         // An unreadable path is reported here, once, before the trace reader opens it.
-        File::open(path).map_err(|error| CharacteriseError::Io {
+        crate::store::open_input(path).map_err(|error| CharacteriseError::Io {
             path: path.to_path_buf(),
             error,
         })?;
@@ -291,8 +290,18 @@ pub fn run_many(
     traces: &Path,
     outputs: &[(Measure, PathBuf)],
 ) -> Result<Vec<CharacteriseReport>, CharacteriseError> {
+    run_many_in(traces, outputs, None)
+}
+
+/// [`run_many`] writing inside `own`, a directory the caller owns (`recharacterise`'s
+/// output), which the output checks then accept ([`crate::store::output::check_output_file_in`]).
+pub fn run_many_in(
+    traces: &Path,
+    outputs: &[(Measure, PathBuf)],
+    own: Option<&Path>,
+) -> Result<Vec<CharacteriseReport>, CharacteriseError> {
     for (_, out) in outputs {
-        crate::store::check_output_file(out, &[traces])?;
+        crate::store::output::check_output_file_in(out, &[traces], own)?;
     }
     let measures: Vec<Measure> = outputs.iter().map(|(m, _)| *m).collect();
     let input = TraceInput::open_many(traces, &measures)?;

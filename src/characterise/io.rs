@@ -206,7 +206,7 @@ impl ProjectedTrace {
         task: Task,
         columns: &[&'static str],
     ) -> Result<Self, CharacteriseError> {
-        let file = File::open(path).map_err(io_err(path))?;
+        let file = crate::store::open_input(path).map_err(io_err(path))?;
         let file_len = file.metadata().map_err(io_err(path))?.len();
         let meta = ArrowReaderMetadata::load(&file, ArrowReaderOptions::new())
             .map_err(|e| parquet_err(path, e))?;
@@ -267,7 +267,7 @@ impl ProjectedTrace {
             path: path.clone(),
             what: format!("row group {index}: {what}"),
         };
-        let file = Arc::new(File::open(path).map_err(io_err(path))?);
+        let file = Arc::new(crate::store::open_input(path).map_err(io_err(path))?);
         let meta = self.meta.metadata();
         let rg = meta.row_group(index);
         let rows = usize::try_from(rg.num_rows()).map_err(|_| serr("negative row count".into()))?;
@@ -757,7 +757,7 @@ pub(crate) fn open_with_metadata(
     path: &Path,
     key: &str,
 ) -> Result<(ParquetRecordBatchReaderBuilder<File>, Option<String>), CharacteriseError> {
-    let file = File::open(path).map_err(io_err(path))?;
+    let file = crate::store::open_input(path).map_err(io_err(path))?;
     let builder = ParquetRecordBatchReaderBuilder::try_new_with_options(
         file,
         ArrowReaderOptions::new().with_skip_arrow_metadata(true),
@@ -1291,7 +1291,8 @@ mod tests {
         w.finish(meta(m)).unwrap();
         let f = read_characterisations(&p).unwrap();
         assert_eq!(f.chars, Characterisations::Vectors(vec![v.clone(), v]));
-        let arrow = ParquetRecordBatchReaderBuilder::try_new(File::open(&p).unwrap()).unwrap();
+        let arrow = ParquetRecordBatchReaderBuilder::try_new(crate::store::open_input(&p).unwrap())
+            .unwrap();
         assert_eq!(
             arrow.schema().fields(),
             vector_schema().fields(),

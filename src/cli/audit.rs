@@ -39,7 +39,7 @@ pub fn cli(a: AuditArgs) -> Result<Outcome> {
         .map(|f| f.findings.len() + f.more_findings)
         .sum();
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        crate::outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         for f in &report.files {
             let replay = if opts.replay {
@@ -65,17 +65,18 @@ pub fn cli(a: AuditArgs) -> Result<Outcome> {
     }
     for f in &report.files {
         for x in &f.findings {
-            eprintln!("AUDIT FAILURE {x}");
+            crate::errln!("AUDIT FAILURE {x}");
         }
         if f.more_findings > 0 {
-            eprintln!(
+            crate::errln!(
                 "AUDIT FAILURE {}: {} more problem(s) not listed",
-                f.file, f.more_findings
+                f.file,
+                f.more_findings
             );
         }
     }
     if !report.ok {
-        eprintln!("audit failed: {problems} problem(s)");
+        crate::errln!("audit failed: {problems} problem(s)");
         return Ok(Outcome::Problems);
     }
     Ok(Outcome::Clean)

@@ -83,7 +83,7 @@ pub fn cli(a: CompareArgs) -> Result<()> {
             .with_context(|| format!("writing {}", out.display()))?;
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&pairs)?);
+        crate::outln!("{}", serde_json::to_string_pretty(&pairs)?);
     } else {
         for line in table(&pairs, a.k) {
             say!("{line}");

@@ -53,7 +53,7 @@ pub struct ExportArgs {
 /// Reads genome `id` from a `genomes.parquet`.
 fn genome_from_parquet(path: &Path, id: u32) -> Result<Genome> {
     use arrow_array::{Array, StringArray, UInt32Array};
-    let f = std::fs::File::open(path).with_context(|| format!("{}", path.display()))?;
+    let f = crate::store::open_input(path).with_context(|| format!("{}", path.display()))?;
     let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f)
         .with_context(|| format!("{}: not a readable Parquet file", path.display()))?
         .build()?;
@@ -121,7 +121,7 @@ pub fn cli(a: ExportArgs) -> Result<()> {
                 .with_context(|| format!("writing {}", p.display()))?;
             crate::cli::note!("wrote {}", p.display());
         }
-        None => print!("{text}"),
+        None => crate::out!("{text}"),
     }
     Ok(())
 }

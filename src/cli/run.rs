@@ -125,7 +125,7 @@ impl RunBars {
             Some((m, _)) => {
                 let _ = m.println(text);
             }
-            None => eprintln!("{text}"),
+            None => crate::errln!("{text}"),
         }
     }
 }
@@ -253,7 +253,7 @@ pub fn run_cli(a: RunArgs) -> Result<()> {
                 .map(|(run, what)| json!({"run": run, "what": what}))
                 .collect::<Vec<_>>(),
         });
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        crate::outln!("{}", serde_json::to_string_pretty(&j)?);
     }
     Ok(())
 }
@@ -270,7 +270,7 @@ pub fn verify_cli(a: VerifyArgs) -> Result<Outcome> {
     }
     let (n, bad) = verify(&a.dir)?;
     for b in &bad {
-        eprintln!("MISMATCH {}: {}", b.path, b.what);
+        crate::errln!("MISMATCH {}: {}", b.path, b.what);
     }
     let mut failed = !bad.is_empty();
     if !a.json {
@@ -299,9 +299,12 @@ pub fn verify_cli(a: VerifyArgs) -> Result<Outcome> {
             }
             Some(p) => {
                 failed = true;
-                eprintln!(
+                crate::errln!(
                     "REPLAY MISMATCH {} row group {} (individual {}, sim {}): {p}",
-                    r.path, r.row_group, r.individual, r.sim
+                    r.path,
+                    r.row_group,
+                    r.individual,
+                    r.sim
                 );
             }
         }
@@ -326,10 +329,10 @@ pub fn verify_cli(a: VerifyArgs) -> Result<Outcome> {
                 .collect::<Vec<_>>(),
             "ok": !failed,
         });
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        crate::outln!("{}", serde_json::to_string_pretty(&j)?);
     }
     if failed {
-        eprintln!("verification failed");
+        crate::errln!("verification failed");
         return Ok(Outcome::Problems);
     }
     Ok(Outcome::Clean)

@@ -236,7 +236,7 @@ impl Genome {
     /// Reads a genome file.
     pub fn read(path: &Path) -> Result<Genome, GenomeError> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| GenomeError::Io {
+        let text = crate::store::read_text(path).map_err(|source| GenomeError::Io {
             path: name.clone(),
             source,
         })?;

@@ -261,10 +261,22 @@ pub fn run(
     against: Option<&Path>,
     out: &Path,
 ) -> Result<DistancesReport, DistanceError> {
+    run_in(chars, against, out, None)
+}
+
+/// [`run`] writing inside `own`, a directory the caller owns (`recharacterise`'s output),
+/// which the output checks then accept.
+pub fn run_in(
+    chars: &Path,
+    against: Option<&Path>,
+    out: &Path,
+    own: Option<&Path>,
+) -> Result<DistancesReport, DistanceError> {
     check_output_path(out)?;
     let mut inputs = vec![chars];
     inputs.extend(against);
-    crate::store::check_output_file(out, &inputs).map_err(CharacteriseError::from)?;
+    crate::store::output::check_output_file_in(out, &inputs, own)
+        .map_err(CharacteriseError::from)?;
     let a = read_characterisations(chars)?;
     let b = against.map(read_characterisations).transpose()?;
     let (n, m) = (
@@ -421,6 +433,22 @@ pub fn read_distances(path: &Path) -> Result<DistFile, DistanceError> {
         }
     }
     let total = rows * cols;
+    // The cells the metadata claims are checked against the rows the file holds before
+    // anything is allocated for them.
+    let held = builder.metadata().file_metadata().num_rows();
+    if held != total as i64 {
+        return Err(schema_err(format!(
+            "file metadata `{META_KEY}` claims a {rows} × {cols} matrix ({total} cells), but the file holds {held} rows"
+        )));
+    }
+    // The rows are what `compare` aligns by individual: each at most once. (Columns may
+    // repeat one: `distances --against` the same file.)
+    let mut seen = std::collections::BTreeSet::new();
+    if let Some(dup) = meta.row_individuals.iter().find(|&&i| !seen.insert(i)) {
+        return Err(schema_err(format!(
+            "file metadata `{META_KEY}`: individual {dup} appears twice among the row individuals"
+        )));
+    }
     let reader = builder.build().map_err(|e| parquet_err(path, e))?;
     let mut values = Vec::with_capacity(total);
     for rb in reader {

@@ -91,7 +91,7 @@ impl Progress for ConsoleProgress {
                 b.set_message(msg);
                 b.set_position(s.generation as u64 + 1);
             }
-            None => eprintln!(
+            None => crate::errln!(
                 "{} {} run {}: gen {}/{} {msg} ({:.1} s, eta {:.0} s)",
                 spec.task,
                 spec.treatment.name,

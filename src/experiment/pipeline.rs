@@ -2,7 +2,7 @@
 //! and evaluation parameters, generations, seed, traces to keep), validated once when read.
 //!
 //! ```toml
-//! name = "demo"
+//! name = "demo"            # experiment and treatment names: ASCII letters, digits, . _ - + (see check_name)
 //! seed = 2013
 //! runs = 2
 //! traces = "none"            # none | all | every:N (post-evaluation traces always kept)
@@ -251,7 +251,7 @@ pub struct Pipeline {
 impl Pipeline {
     /// Reads and validates a pipeline file.
     pub fn read(path: &Path) -> Result<Pipeline, PipelineError> {
-        let text = std::fs::read_to_string(path).map_err(|source| PipelineError::Io {
+        let text = crate::store::read_text(path).map_err(|source| PipelineError::Io {
             path: path.to_path_buf(),
             source,
         })?;
@@ -325,9 +325,34 @@ impl Pipeline {
     }
 }
 
-/// Whether a name is `.` or `..`.
-fn is_dots(name: &str) -> bool {
-    name == "." || name == ".."
+/// The longest experiment or treatment name, in bytes.
+pub const NAME_MAX: usize = 64;
+
+/// Checks an experiment or treatment name. Names become directory names
+/// (`out/<name>`, `DIR/<task>/<treatment>/`), Slurm job names and words of generated shell
+/// scripts, so they are restricted to a safe set: 1 to [`NAME_MAX`] ASCII letters, digits,
+/// `.`, `_`, `-` and `+`, not starting with `.` or `-` (which would make a hidden file or
+/// an option).
+pub fn check_name(name: &str) -> Result<(), String> {
+    let allowed = |c: char| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-' | '+');
+    if name.is_empty() {
+        Err("must not be empty".into())
+    } else if name.len() > NAME_MAX {
+        Err(format!("is {} bytes long, over {NAME_MAX}", name.len()))
+    } else if let Some(c) = name.chars().find(|&c| !allowed(c)) {
+        Err(format!(
+            "`{}` holds {:?}: names may hold only ASCII letters, digits, `.`, `_`, `-` and `+`",
+            name.escape_debug(),
+            c
+        ))
+    } else if name.starts_with(['.', '-']) {
+        Err(format!(
+            "`{name}` starts with `{}`: a name may not start with `.` or `-`",
+            &name[..1]
+        ))
+    } else {
+        Ok(())
+    }
 }
 
 impl PipelineFile {
@@ -386,11 +411,8 @@ impl PipelineFile {
         };
         // Names are directory names (`out/<name>`, `DIR/<task>/<treatment>/`): `.` and `..`
         // would name another directory.
-        if self.name.is_empty() || self.name.contains(['/', '\\']) || is_dots(&self.name) {
-            return Err(bad(
-                "name",
-                "must be a non-empty name without slashes, other than `.` and `..`".into(),
-            ));
+        if let Err(what) = check_name(&self.name) {
+            return Err(bad("name", what));
         }
         if self.runs == 0 {
             return Err(bad("runs", "must be at least 1".into()));
@@ -449,11 +471,10 @@ impl PipelineFile {
         let mut treatments = Vec::new();
         for (name, t) in &self.treatments {
             let key = |k: &str| format!("treatments.{name}.{k}");
-            if name.is_empty() || name.contains(['/', '\\', ',', '=']) || is_dots(name) {
+            if let Err(what) = check_name(name) {
                 return Err(bad(
-                    &format!("treatments.{name}"),
-                    "treatment names must be non-empty, without / \\ , =, other than `.` and `..`"
-                        .into(),
+                    &format!("treatments.{}", name.escape_debug()),
+                    format!("treatment name: {what}"),
                 ));
             }
             let unknown = || {

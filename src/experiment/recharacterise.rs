@@ -9,7 +9,6 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::characterise::batch::CharacteriseConfig;
 use crate::trace::created_by;
 
 /// One line of the stage log.
@@ -128,6 +127,35 @@ fn kept_generations(run_dir: &Path) -> Result<Vec<PathBuf>> {
         })
         .collect();
     gens.sort();
+    // Every kept trace must be of the run's task: a trace of another task put in a
+    // generation would make a matrix of the wrong task.
+    let rj = run_dir.join("run.json");
+    let text = crate::store::read_text(&rj).map_err(io_err(&rj))?;
+    let found: crate::store::layout::RunJson =
+        serde_json::from_str(&text).map_err(|e| RecharacteriseError::Run {
+            dir: run_dir.to_path_buf(),
+            what: format!("run.json is not valid JSON: {e}"),
+        })?;
+    if let Some(task) = found.spec.task.as_deref() {
+        for g in &gens {
+            let t = g.join("traces.parquet");
+            let reader = crate::trace::TraceReader::open(&t).map_err(|e| {
+                RecharacteriseError::Characterise(crate::characterise::io::CharacteriseError::from(
+                    e,
+                ))
+            })?;
+            if reader.task().name() != task {
+                return Err(RecharacteriseError::Run {
+                    dir: run_dir.to_path_buf(),
+                    what: format!(
+                        "{} is a trace of {}, but the run (run.json) is of {task}; refusing to recharacterise it",
+                        t.display(),
+                        reader.task().name()
+                    ),
+                });
+            }
+        }
+    }
     if gens.is_empty() {
         return Err(RecharacteriseError::Run {
             dir: run_dir.to_path_buf(),
@@ -141,10 +169,10 @@ fn kept_generations(run_dir: &Path) -> Result<Vec<PathBuf>> {
 
 /// Checks the output directory, creates it and reads its stage cache.
 fn open_output(run_dir: &Path, out: &Path) -> Result<Cache> {
-    crate::store::check_output_dir(out, &[run_dir], None, OUT_WHAT, is_recharacterise_dir)?;
+    crate::store::check_output_dir(out, &[run_dir], None, &[], OUT_WHAT, is_recharacterise_dir)?;
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     let cache_path = out.join("cache.json");
-    Ok(match std::fs::read_to_string(&cache_path) {
+    Ok(match crate::store::read_text(&cache_path) {
         Ok(t) => serde_json::from_str(&t).map_err(|source| RecharacteriseError::Cache {
             path: cache_path.clone(),
             source,
@@ -180,11 +208,11 @@ pub fn recharacterise(
         let action = if current(&cache, &chars_rel, &ck) {
             "skipped"
         } else {
-            crate::characterise::batch::run(&CharacteriseConfig {
-                traces: trace.clone(),
-                measure: *cfg_measure,
-                out: out.join(&chars_rel),
-            })?;
+            crate::characterise::batch::run_many_in(
+                &trace,
+                &[(*cfg_measure, out.join(&chars_rel))],
+                Some(out),
+            )?;
             cache.outputs.insert(
                 chars_rel.clone(),
                 (ck.clone(), hash_bytes(&out.join(&chars_rel))?),
@@ -201,7 +229,12 @@ pub fn recharacterise(
         let action = if current(&cache, &dist_rel, &dk) {
             "skipped"
         } else {
-            crate::distance::batch::run(&out.join(&chars_rel), None, &out.join(&dist_rel))?;
+            crate::distance::batch::run_in(
+                &out.join(&chars_rel),
+                None,
+                &out.join(&dist_rel),
+                Some(out),
+            )?;
             cache.outputs.insert(
                 dist_rel.clone(),
                 (dk.clone(), hash_bytes(&out.join(&dist_rel))?),
@@ -374,7 +407,7 @@ pub fn sweep(
             });
         }
         if !stale.is_empty() {
-            crate::characterise::batch::run_many(&trace, &stale)?;
+            crate::characterise::batch::run_many_in(&trace, &stale, Some(out))?;
         }
         // Distances: every setting whose characterisations changed, in parallel.
         let mut dist_jobs = Vec::new();
@@ -400,7 +433,9 @@ pub fn sweep(
         }
         dist_jobs
             .par_iter()
-            .map(|(chars, dist)| crate::distance::batch::run(chars, None, dist).map(|_| ()))
+            .map(|(chars, dist)| {
+                crate::distance::batch::run_in(chars, None, dist, Some(out)).map(|_| ())
+            })
             .collect::<Result<Vec<()>, _>>()?;
         for ((cr, dr), entry) in char_records.into_iter().zip(dist_records).zip(&mut index) {
             if dr.action == "ran" {

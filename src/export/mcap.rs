@@ -147,10 +147,11 @@ pub fn export(cfg: &ExportConfig) -> Result<ExportReport> {
             "row group {rg}, {v}: the Foxglove schemas need numbers (run `swarmtrace audit` on it)"
         )));
     }
-    let trace_bytes = std::fs::read(&cfg.trace).map_err(|source| ExportError::Io {
-        path: cfg.trace.clone(),
-        source,
-    })?;
+    let trace_bytes =
+        crate::store::read_input(&cfg.trace, u64::MAX).map_err(|source| ExportError::Io {
+            path: cfg.trace.clone(),
+            source,
+        })?;
     let fitness = crate::audit::recorded_fitness(&cfg.trace)
         .ok()
         .and_then(|v| v.get(rg).copied());

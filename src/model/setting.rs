@@ -299,6 +299,47 @@ impl Setting {
                 format!("{ss} m is not in [0, 1.4]"),
             );
         }
+        // Bounded one by one, margin, separation and station separation can still leave no
+        // room for the robots, and the rejection sampling of the start poses would then
+        // draw forever. It can only stall when the robots already placed (discs of radius
+        // `separation` around each) and the station's disc (radius `station_separation`)
+        // cover the whole start square. Without the station's disc, L. Fejes Tóth's
+        // covering bound says n congruent discs of radius r cover a convex domain only if
+        // its area is at most n · (3√3/2) r²; with it, the discs' areas must at least sum
+        // to the square's. When neither can happen, every draw has a chance to succeed
+        // and placement ends (with probability 1, in a handful of draws at the settings
+        // of `pipelines/`).
+        let robots = crate::model::task::Task::ALL
+            .iter()
+            .map(|t| t.robots())
+            .max()
+            .unwrap_or(1) as f64;
+        let side = crate::model::world::ARENA - 2.0 * m;
+        let square = side * side;
+        let placed = robots - 1.0;
+        let (covered, how) = if ss == 0.0 {
+            (
+                placed * 1.5 * 3f64.sqrt() * s * s,
+                "their hexagons (Fejes Tóth's covering bound)",
+            )
+        } else {
+            (
+                placed * std::f64::consts::PI * s * s + std::f64::consts::PI * ss * ss,
+                "their discs and the station's",
+            )
+        };
+        if covered >= square {
+            return bad(
+                "placement.margin",
+                format!(
+                    "placement.margin = {m} m, placement.separation = {s} m and \
+                     placement.station_separation = {ss} m leave too little room for {robots} \
+                     robots: {placed} placed robots could cover the {side:.3} m wide start \
+                     square ({how}: {covered:.3} m² of {square:.3} m²), and placement would \
+                     never end (lower the margin or a separation)"
+                ),
+            );
+        }
         Ok(())
     }
 

@@ -9,7 +9,6 @@
 //! directory without a single complete generation ([`ReportError::NoRuns`]).
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use arrow_array::{Array, Float64Array, RecordBatch, UInt32Array};
@@ -152,7 +151,7 @@ pub fn load(dir: &Path) -> Result<ExperimentData, ReportError> {
                 .into()
         }));
     }
-    let text = std::fs::read_to_string(&ej).map_err(|source| ReportError::Io {
+    let text = crate::store::read_text(&ej).map_err(|source| ReportError::Io {
         path: ej.clone(),
         source,
     })?;
@@ -189,7 +188,7 @@ pub fn load(dir: &Path) -> Result<ExperimentData, ReportError> {
         });
     }
     let manifest = dir.join("manifest.json");
-    let manifest_blake3 = match std::fs::read(&manifest) {
+    let manifest_blake3 = match crate::store::read_input(&manifest, crate::store::TEXT_LIMIT) {
         Ok(bytes) => Some(blake3::hash(&bytes).to_hex().to_string()),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
         Err(source) => {
@@ -235,7 +234,7 @@ fn check_one_pipeline(dir: &Path, p: &Pipeline, hash: &str) -> Result<(), Report
                     continue;
                 }
                 let rel = format!("{task}/{treatment}/{run}");
-                let spec = match std::fs::read_to_string(&rj)
+                let spec = match crate::store::read_text(&rj)
                     .ok()
                     .and_then(|t| serde_json::from_str::<RunJson>(&t).ok())
                 {
@@ -318,7 +317,7 @@ fn load_run(dir: &Path, r: &RunRef) -> RunData {
             .push("no run directory: the run has not started".into());
         return data;
     }
-    match std::fs::read_to_string(rd.join("run.json"))
+    match crate::store::read_text(rd.join("run.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<RunJson<RunProvenance>>(&t).ok())
     {
@@ -386,7 +385,7 @@ fn load_run(dir: &Path, r: &RunRef) -> RunData {
 }
 
 pub(crate) fn read_batches(path: &Path) -> Result<Vec<RecordBatch>, String> {
-    let f = File::open(path).map_err(|e| {
+    let f = crate::store::open_input(path).map_err(|e| {
         if e.kind() == std::io::ErrorKind::NotFound {
             "missing".to_string()
         } else {

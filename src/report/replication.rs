@@ -116,25 +116,21 @@ fn read_err(path: &Path, what: String) -> ReportError {
 /// [`INDEX_FILE`] is another replication (e.g. `data/replication/resource-sharing-deceptive/`
 /// inside `data/replication/`) and is not entered.
 fn parquet_files(dir: &Path) -> Vec<String> {
-    fn walk(root: &Path, d: &Path, out: &mut Vec<String>) {
-        let Ok(rd) = std::fs::read_dir(d) else {
-            return;
-        };
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                if p.join(INDEX_FILE).is_file() {
-                    continue;
-                }
-                walk(root, &p, out);
-            } else if p.extension().is_some_and(|x| x == "parquet") {
-                let rel = p.strip_prefix(root).unwrap_or(&p);
-                out.push(rel.to_string_lossy().replace('\\', "/"));
-            }
-        }
-    }
-    let mut out = Vec::new();
-    walk(dir, dir, &mut out);
+    // Links are followed once each and the depth is bounded (`store::walk`); a tree that
+    // cannot be walked holds no summaries the report can use.
+    let found = crate::store::walk::files(
+        dir,
+        |d| !d.join(INDEX_FILE).is_file(),
+        |p| p.extension().is_some_and(|x| x == "parquet"),
+    )
+    .unwrap_or_default();
+    let mut out: Vec<String> = found
+        .iter()
+        .map(|p| {
+            let rel = p.strip_prefix(dir).unwrap_or(p);
+            rel.to_string_lossy().replace('\\', "/")
+        })
+        .collect();
     out.sort();
     out
 }
@@ -142,7 +138,7 @@ fn parquet_files(dir: &Path) -> Vec<String> {
 /// Reads the replication in `dir`: its index, pipelines and summaries.
 pub fn load(dir: &Path) -> Result<Replication, ReportError> {
     let index_path = dir.join(INDEX_FILE);
-    let text = std::fs::read_to_string(&index_path).map_err(|source| ReportError::Io {
+    let text = crate::store::read_text(&index_path).map_err(|source| ReportError::Io {
         path: index_path.clone(),
         source,
     })?;
@@ -273,7 +269,7 @@ fn load_one(
             )));
         }
     }
-    let bytes = std::fs::read(&path).map_err(|source| ReportError::Io {
+    let bytes = crate::store::read_input(&path, u64::MAX).map_err(|source| ReportError::Io {
         path: path.clone(),
         source,
     })?;
@@ -1311,7 +1307,7 @@ pub fn write_replication_report(dir: &Path, out: &Path) -> Result<ReplicationRep
     put("tables.md".into(), &md)?;
     let doc = doc_beside(out).filter(|d| d.is_file());
     if let Some(d) = &doc {
-        let text = std::fs::read_to_string(d).map_err(|source| ReportError::Io {
+        let text = crate::store::read_text(d).map_err(|source| ReportError::Io {
             path: d.clone(),
             source,
         })?;

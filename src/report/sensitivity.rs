@@ -132,6 +132,7 @@ pub fn write_sensitivity_report(dir: &Path, out: &Path) -> Result<SensitivitySum
         out,
         &[dir],
         Some(&super::default_out(dir)),
+        &[],
         "a sensitivity report directory (sensitivity.csv and other .csv, .svg, .md files)",
         |d| {
             d.join(MARK).is_file()
@@ -146,10 +147,13 @@ pub fn write_sensitivity_report(dir: &Path, out: &Path) -> Result<SensitivitySum
         },
     )?;
     let index_path = dir.join(SWEEP_INDEX);
-    let bytes = std::fs::read(&index_path).map_err(|source| ReportError::Io {
-        path: index_path.clone(),
-        source,
-    })?;
+    let bytes =
+        crate::store::read_input(&index_path, crate::store::TEXT_LIMIT).map_err(|source| {
+            ReportError::Io {
+                path: index_path.clone(),
+                source,
+            }
+        })?;
     let mut index: SweepIndex = serde_json::from_slice(&bytes)
         .map_err(|e| read_err(&index_path, format!("not a sweep index: {e}")))?;
     index.settings.sort_by(|a, b| a.name.cmp(&b.name));

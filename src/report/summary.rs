@@ -349,7 +349,7 @@ pub fn summarise(dir: &Path, partial: bool) -> Result<Summary, SummaryError> {
                 .into()
         }));
     }
-    let text = std::fs::read_to_string(&rj).map_err(|source| SummaryError::Io {
+    let text = crate::store::read_text(&rj).map_err(|source| SummaryError::Io {
         path: rj.clone(),
         source,
     })?;
@@ -380,10 +380,13 @@ pub fn summarise(dir: &Path, partial: bool) -> Result<Summary, SummaryError> {
         )));
     }
     let manifest = dir.join("manifest.json");
-    let manifest_bytes = std::fs::read(&manifest).map_err(|source| SummaryError::Io {
-        path: manifest.clone(),
-        source,
-    })?;
+    let manifest_bytes =
+        crate::store::read_input(&manifest, crate::store::TEXT_LIMIT).map_err(|source| {
+            SummaryError::Io {
+                path: manifest.clone(),
+                source,
+            }
+        })?;
 
     let measure = spec.treatment.measure;
     let state_count = matches!(measure, Some(Measure::StateCount(_)));
@@ -533,7 +536,7 @@ pub fn write(summary: &Summary, out: &Path) -> Result<(), SummaryError> {
 /// finite. Errors name the file, and the column and row at fault.
 pub fn read(path: &Path) -> Result<Summary, SummaryError> {
     let err = read_err(path.to_path_buf());
-    let f = File::open(path).map_err(|source| SummaryError::Io {
+    let f = crate::store::open_input(path).map_err(|source| SummaryError::Io {
         path: path.to_path_buf(),
         source,
     })?;

@@ -5,6 +5,11 @@
 //! existing ancestor canonicalised, links and `..` seen through) and by file identity
 //! (device and inode), so a symbolic link, a hard link or `d/x/..` naming an input is seen
 //! for what it is.
+//!
+//! Issue 32: an output never lands inside a directory another command owns (a run, an
+//! experiment, a sweep, a report: a directory holding one of [`OWNER_MARKS`]), and never
+//! replaces what is not a regular file. A symbolic link as the output is refused rather
+//! than replaced by a new file or written through (the user names the target instead).
 
 use std::ffi::OsString;
 use std::os::unix::fs::MetadataExt;
@@ -28,6 +33,29 @@ pub enum OutputError {
         out: PathBuf,
         /// The input directory, as given.
         input: PathBuf,
+    },
+    /// The output lies inside a directory that belongs to another command.
+    #[error(
+        "{out}: lies inside {kind} {owner} (it holds {mark}); refusing to write into another command's artefacts (give a path outside it)"
+    )]
+    Owned {
+        /// The output, as given.
+        out: PathBuf,
+        /// The owning directory (resolved).
+        owner: PathBuf,
+        /// What the owner is ("a run directory", …).
+        kind: &'static str,
+        /// The file that marks it.
+        mark: &'static str,
+    },
+    /// The output exists and is not a regular file (or, for a directory output, a
+    /// directory).
+    #[error("{out}: is {what}; refusing to replace it (give a path to a regular file)")]
+    NotRegular {
+        /// The output, as given.
+        out: PathBuf,
+        /// What it is ("a FIFO (named pipe)", "a symbolic link", …).
+        what: &'static str,
     },
     /// A file output names an existing directory.
     #[error("{out}: is a directory, expected a file path")]
@@ -122,6 +150,42 @@ pub fn resolve(path: &Path) -> Result<PathBuf, OutputError> {
     Ok(base)
 }
 
+/// The files that mark a directory as another command's, with what they make it: an
+/// output is never written below a directory holding one ([`owner_of`]).
+pub const OWNER_MARKS: &[(&str, &str)] = &[
+    ("run.json", "a run directory"),
+    ("experiment.json", "an experiment directory"),
+    ("sweep.json", "a sweep directory"),
+    ("cache.json", "a recharacterise output directory"),
+    ("runs.csv", "a report directory"),
+    ("sensitivity.csv", "a sensitivity report directory"),
+];
+
+/// The nearest strict ancestor of `resolved` (a path from [`resolve`]) that holds one of
+/// [`OWNER_MARKS`]: the directory, what it is and its mark.
+pub fn owner_of(resolved: &Path) -> Option<(PathBuf, &'static str, &'static str)> {
+    resolved.ancestors().skip(1).find_map(|anc| {
+        OWNER_MARKS
+            .iter()
+            .find(|(mark, _)| anc.join(mark).is_file())
+            .map(|&(mark, kind)| (anc.to_path_buf(), kind, mark))
+    })
+}
+
+/// Refuses `out` (resolved) when it lies inside a directory another command owns, unless
+/// that directory's mark is one of `may_live_in`.
+fn check_not_owned(out: &Path, resolved: &Path, may_live_in: &[&str]) -> Result<(), OutputError> {
+    match owner_of(resolved) {
+        Some((owner, kind, mark)) if !may_live_in.contains(&mark) => Err(OutputError::Owned {
+            out: out.to_path_buf(),
+            owner,
+            kind,
+            mark,
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// Device and inode of an existing path (links followed).
 fn identity(path: &Path) -> Option<(u64, u64)> {
     std::fs::metadata(path).ok().map(|m| (m.dev(), m.ino()))
@@ -165,10 +229,35 @@ fn check_not_input(
     Ok(())
 }
 
-/// Checks a file output: not an existing directory, not one of `inputs` nor inside one.
-/// Returns the resolved path (for messages; writers keep writing through `out`, which
-/// names the same file).
+/// Checks a file output: not an existing directory, not one of `inputs` nor inside one,
+/// not inside a directory another command owns ([`owner_of`]), and, when it exists, a
+/// regular file (not a link, a FIFO, a device or a socket). Returns the resolved path
+/// (for messages; writers keep writing through `out`, which names the same file).
 pub fn check_output_file(out: &Path, inputs: &[&Path]) -> Result<PathBuf, OutputError> {
+    check_output_file_in(out, inputs, None)
+}
+
+/// [`check_output_file`] for a command writing into a directory it owns itself (`own`,
+/// e.g. `recharacterise`'s output directory): an owner that is `own` is not refused.
+pub fn check_output_file_in(
+    out: &Path,
+    inputs: &[&Path],
+    own: Option<&Path>,
+) -> Result<PathBuf, OutputError> {
+    if let Ok(m) = std::fs::symlink_metadata(out) {
+        let t = m.file_type();
+        if t.is_symlink() {
+            // An input named through a link is still reported as the input.
+            let resolved = resolve(out)?;
+            check_not_input(out, &resolved, inputs, None)?;
+        }
+        if !t.is_file() && !t.is_dir() {
+            return Err(OutputError::NotRegular {
+                out: out.to_path_buf(),
+                what: super::input::kind_of(&t),
+            });
+        }
+    }
     let resolved = resolve(out)?;
     if resolved.is_dir() {
         return Err(OutputError::IsDirectory {
@@ -176,6 +265,14 @@ pub fn check_output_file(out: &Path, inputs: &[&Path]) -> Result<PathBuf, Output
         });
     }
     check_not_input(out, &resolved, inputs, None)?;
+    let own = match own {
+        Some(d) => Some(resolve(d)?),
+        None => None,
+    };
+    match owner_of(&resolved) {
+        Some((owner, _, _)) if own.as_deref() == Some(owner.as_path()) => {}
+        _ => check_not_owned(out, &resolved, &[])?,
+    }
     Ok(resolved)
 }
 
@@ -203,22 +300,36 @@ pub fn entries(dir: &Path) -> Result<Vec<OsString>, OutputError> {
 }
 
 /// Checks a directory output: not one of `inputs` nor inside one (but for `allowed`, a
-/// path inside an input the command owns, given as the user would), and, when it exists
-/// and holds anything but the store's leftovers, of the command's own `kind` (`own`, given
-/// the directory's resolved path). Returns the resolved path.
+/// path inside an input the command owns, given as the user would), not inside a
+/// directory another command owns ([`owner_of`]; but for `allowed` and owners marked by
+/// one of `may_live_in`), not a symbolic link, and, when it exists and holds anything but
+/// the store's leftovers, of the command's own `kind` (`own`, given the directory's
+/// resolved path). Returns the resolved path.
 pub fn check_output_dir(
     out: &Path,
     inputs: &[&Path],
     allowed: Option<&Path>,
+    may_live_in: &[&str],
     kind: &'static str,
     own: impl Fn(&Path) -> bool,
 ) -> Result<PathBuf, OutputError> {
+    if let Ok(m) = std::fs::symlink_metadata(out)
+        && !m.file_type().is_dir()
+        && !m.file_type().is_symlink()
+    {
+        return Err(OutputError::NotADirectory {
+            out: out.to_path_buf(),
+        });
+    }
     let resolved = resolve(out)?;
     let allowed = match allowed {
         Some(a) => Some(resolve(a)?),
         None => None,
     };
     check_not_input(out, &resolved, inputs, allowed.as_deref())?;
+    if allowed.as_deref() != Some(resolved.as_path()) {
+        check_not_owned(out, &resolved, may_live_in)?;
+    }
     if resolved.exists() {
         if !resolved.is_dir() {
             return Err(OutputError::NotADirectory {
@@ -279,14 +390,14 @@ mod tests {
         let e = check_output_file(&run.join("gen-0000/x.parquet"), &[&run]).unwrap_err();
         assert!(matches!(e, OutputError::InsideInput { .. }), "{e}");
         let own = |p: &Path| p.join("cache.json").exists();
-        let e = check_output_dir(&run, &[&run], None, "k", own).unwrap_err();
+        let e = check_output_dir(&run, &[&run], None, &[], "k", own).unwrap_err();
         assert!(matches!(e, OutputError::IsInput { .. }), "{e}");
-        let e = check_output_dir(&run.join("r"), &[&run], None, "k", own).unwrap_err();
+        let e = check_output_dir(&run.join("r"), &[&run], None, &[], "k", own).unwrap_err();
         assert!(matches!(e, OutputError::InsideInput { .. }), "{e}");
         // The one allowed path inside an input, but nothing below it.
         let rep = run.join("report");
-        assert!(check_output_dir(&rep, &[&run], Some(&rep), "k", own).is_ok());
-        let e = check_output_dir(&rep.join("x"), &[&run], Some(&rep), "k", own).unwrap_err();
+        assert!(check_output_dir(&rep, &[&run], Some(&rep), &[], "k", own).is_ok());
+        let e = check_output_dir(&rep.join("x"), &[&run], Some(&rep), &[], "k", own).unwrap_err();
         assert!(matches!(e, OutputError::InsideInput { .. }), "{e}");
         std::fs::remove_dir_all(&d).unwrap();
     }
@@ -295,19 +406,19 @@ mod tests {
     fn non_empty_directories_of_another_kind_are_refused() {
         let d = tmpdir("kinds");
         let own = |p: &Path| p.join("run.json").exists();
-        assert!(check_output_dir(&d.join("new"), &[], None, "a run", own).is_ok());
+        assert!(check_output_dir(&d.join("new"), &[], None, &[], "a run", own).is_ok());
         std::fs::write(d.join(".lock"), b"").unwrap();
         std::fs::write(d.join(".x.abc123.partial"), b"").unwrap();
         assert!(
-            check_output_dir(&d, &[], None, "a run", own).is_ok(),
+            check_output_dir(&d, &[], None, &[], "a run", own).is_ok(),
             "leftovers only"
         );
         std::fs::write(d.join("notes.txt"), b"mine").unwrap();
-        let e = check_output_dir(&d, &[], None, "a run", own).unwrap_err();
+        let e = check_output_dir(&d, &[], None, &[], "a run", own).unwrap_err();
         assert!(matches!(e, OutputError::Foreign { .. }), "{e}");
         std::fs::write(d.join("run.json"), b"{}").unwrap();
-        assert!(check_output_dir(&d, &[], None, "a run", own).is_ok());
-        let e = check_output_dir(&d.join("notes.txt"), &[], None, "a run", own).unwrap_err();
+        assert!(check_output_dir(&d, &[], None, &[], "a run", own).is_ok());
+        let e = check_output_dir(&d.join("notes.txt"), &[], None, &[], "a run", own).unwrap_err();
         assert!(matches!(e, OutputError::NotADirectory { .. }), "{e}");
         let e = check_output_file(&d, &[]).unwrap_err();
         assert!(matches!(e, OutputError::IsDirectory { .. }), "{e}");
