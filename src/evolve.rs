@@ -199,8 +199,45 @@ pub struct StageTimes {
     pub reproduce: Duration,
     /// Post-evaluation, wall.
     pub post_evaluate: Duration,
-    /// Writing artefacts, wall.
+    /// Writing artefacts, wall (the generation's files and its directory's rename).
     pub write: Duration,
+    /// The checkpoint (`state.json`: population, NEAT state and archive), wall.
+    pub checkpoint: Duration,
+    /// The run manifest (`manifest.json`, every artefact so far), wall.
+    pub manifest: Duration,
+}
+
+impl StageTimes {
+    /// The stages, named as `evolve --profile` prints them, with their times. Simulation
+    /// and characterisation are summed over threads; the rest are wall times.
+    pub fn stages(&self) -> [(&'static str, Duration); 8] {
+        [
+            (
+                "evaluate (simulate + characterise, wall)",
+                self.evaluate_wall,
+            ),
+            ("distances against population and archive", self.distances),
+            ("novelty, archive, reproduce", self.reproduce),
+            ("post-evaluate", self.post_evaluate),
+            ("write the generation's artefacts", self.write),
+            ("checkpoint (state.json)", self.checkpoint),
+            ("run manifest (manifest.json)", self.manifest),
+            ("simulate (summed over threads)", self.simulate),
+        ]
+    }
+
+    /// Adds `o`'s times to these.
+    pub fn add(&mut self, o: &StageTimes) {
+        self.simulate += o.simulate;
+        self.characterise += o.characterise;
+        self.evaluate_wall += o.evaluate_wall;
+        self.distances += o.distances;
+        self.reproduce += o.reproduce;
+        self.post_evaluate += o.post_evaluate;
+        self.write += o.write;
+        self.checkpoint += o.checkpoint;
+        self.manifest += o.manifest;
+    }
 }
 
 /// The summary of one generation, for progress and tests.
@@ -1277,9 +1314,13 @@ pub(crate) fn generation(
         })
         .collect();
     state.next_generation = g + 1;
-    write_json(&dir.join("state.json"), state)?;
-    write_manifest(dir, state)?;
     times.write = t.elapsed();
+    let t = Instant::now();
+    write_json(&dir.join("state.json"), state)?;
+    times.checkpoint = t.elapsed();
+    let t = Instant::now();
+    write_manifest(dir, state)?;
+    times.manifest = t.elapsed();
     Ok(GenerationSummary {
         generation: g,
         best_fitness: fitness[best],

@@ -34,6 +34,57 @@ pub struct BenchEvolveArgs {
     /// generation both without and with them.
     #[arg(long)]
     pub keep_traces: bool,
+    /// Time the next generation of this run directory instead: its spec (`run.json`) and
+    /// its checkpoint (`state.json`: grown genomes, the archive as it stands), so that the
+    /// figure is what a real run spends mid-run. The run directory is only read; the
+    /// generation is written into a temporary directory. The other options are ignored.
+    #[arg(long, value_name = "RUN_DIR")]
+    pub from: Option<std::path::PathBuf>,
+}
+
+/// `bench evolve --from RUN_DIR`: the next generation of a run, from its checkpoint.
+fn from_run(dir: &std::path::Path) -> Result<()> {
+    use anyhow::Context;
+    let rj = dir.join("run.json");
+    let text = crate::store::read_text(&rj).with_context(|| rj.display().to_string())?;
+    let found: crate::store::layout::RunJson<RunSpec> =
+        serde_json::from_str(&text).with_context(|| format!("{}: not a run.json", rj.display()))?;
+    let sp = dir.join("state.json");
+    let text = crate::store::read_text(&sp).with_context(|| sp.display().to_string())?;
+    let mut state: RunState = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a run checkpoint", sp.display()))?;
+    let mut spec = found.spec;
+    if state.spec_hash != spec.hash() {
+        anyhow::bail!("{}: state.json belongs to another run", dir.display());
+    }
+    // One more generation than the checkpoint holds, whatever the run's length.
+    spec.generations = spec.generations.max(state.next_generation + 1);
+    state.spec_hash = spec.hash();
+    let robot_steps = state.population.len() as u64
+        * spec.evaluation.sims as u64
+        * spec.evaluation.steps as u64
+        * spec.task.robots() as u64;
+    crate::outln!(
+        "bench evolve --from {}: generation {} of {} {} run {} ({} individuals, archive {}, {} x {} steps), rayon threads {}",
+        dir.display(),
+        state.next_generation,
+        spec.task,
+        spec.treatment.name,
+        spec.run,
+        state.population.len(),
+        state.archive.len(),
+        spec.evaluation.sims,
+        spec.evaluation.steps,
+        rayon::current_num_threads()
+    );
+    let tmp = tempfile::Builder::new()
+        .prefix("swarmtrace-bench-evolve-from-")
+        .tempdir()?;
+    let t = Instant::now();
+    let s = crate::evolve::generation(&spec, tmp.path(), &mut state)?;
+    let wall = t.elapsed().as_secs_f64();
+    report("mid-run generation", &s.times, wall, robot_steps);
+    Ok(())
 }
 
 fn spec(
@@ -104,6 +155,11 @@ fn report(label: &str, t: &StageTimes, wall: f64, robot_steps: u64) {
         t.write.as_secs_f64()
     );
     crate::outln!(
+        "  checkpoint   {:>7.3} s (state.json); manifest {:.3} s",
+        t.checkpoint.as_secs_f64(),
+        t.manifest.as_secs_f64()
+    );
+    crate::outln!(
         "  characterise + distances + reproduce = {:.1}% of the generation",
         rest * 100.0
     );
@@ -111,6 +167,9 @@ fn report(label: &str, t: &StageTimes, wall: f64, robot_steps: u64) {
 
 /// Runs the benchmark.
 pub fn run(a: BenchEvolveArgs) -> Result<()> {
+    if let Some(dir) = &a.from {
+        return from_run(dir);
+    }
     for (key, v, min) in [
         ("--population", a.population, 2),
         ("--sims", a.sims, 1),

@@ -50,6 +50,69 @@ pub struct BenchArgs {
     /// Also time the ray belts alone: the analytic readings against 1 cm marching.
     #[arg(long)]
     pub rays: bool,
+    /// Also time whole simulations with ray culling off and on, alternated in this process
+    /// (same readings; give a ray setting, e.g. --setting pipelines/paper/resource-sharing.toml).
+    #[arg(long)]
+    pub culling: bool,
+}
+
+/// `bench --culling`: the in-memory simulation rate of one thread with every ray against
+/// every target (off) and with culled belts (on), `repeat` rounds alternated, best of each,
+/// and the fitness of both (which must agree to the bit).
+fn bench_culling(task: Task, setting: &crate::model::setting::Setting, a: &BenchArgs) {
+    let grown = grown_genome(task, 1, 10, 2);
+    let net = Network::new(&grown);
+    let rs = a.sims as u64 * a.steps as u64 * task.robots() as u64;
+    let run = || {
+        let mut bs = vec![TraceBatch::with_capacity(task, a.steps as usize * task.robots()); 1];
+        let mut fit = Vec::new();
+        for k in 0..a.sims {
+            bs[0].clear();
+            simulate_networks(
+                task,
+                setting,
+                &net,
+                &[condition_seed(9, k)],
+                a.steps,
+                &[(0, k)],
+                &mut bs,
+            );
+            fit.push(crate::sim::fitness::fitness(task, &bs[0]).to_bits());
+        }
+        fit
+    };
+    let (mut off, mut on) = (f64::INFINITY, f64::INFINITY);
+    let (mut f_off, mut f_on) = (Vec::new(), Vec::new());
+    for _ in 0..a.repeat.max(1) {
+        for cull in [false, true] {
+            crate::sim::sensors::set_ray_culling(cull);
+            let t = Instant::now();
+            let f = std::hint::black_box(run());
+            let dt = t.elapsed().as_secs_f64();
+            if cull {
+                on = on.min(dt);
+                f_on = f;
+            } else {
+                off = off.min(dt);
+                f_off = f;
+            }
+        }
+    }
+    crate::sim::sensors::set_ray_culling(true);
+    crate::outln!(
+        "{task}: grown genome, in memory, 1 thread, {} sims x {} steps, best of {} alternated: culling off {:.3} M robot-steps/s, on {:.3} M robot-steps/s: {:.2}x; fitness {}",
+        a.sims,
+        a.steps,
+        a.repeat.max(1),
+        rs as f64 / off / 1e6,
+        rs as f64 / on / 1e6,
+        off / on,
+        if f_off == f_on {
+            "identical"
+        } else {
+            "DIFFERS"
+        }
+    );
 }
 
 /// Times the ray belts of the `rays` sensor model on random placements: every robot belt
@@ -445,6 +508,12 @@ pub fn run(a: BenchArgs) -> Result<()> {
     );
     if a.rays {
         bench_rays(a.repeat);
+    }
+    if a.culling {
+        crate::outln!();
+        for &task in &tasks {
+            bench_culling(task, &setting, &a);
+        }
     }
     for task in tasks {
         let initial = Genome::random(task, 1);

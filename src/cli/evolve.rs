@@ -36,6 +36,10 @@ pub struct EvolveArgs {
     /// maximum); the run stays resumable to its full length.
     #[arg(long, value_name = "FITNESS")]
     pub stop_at_post: Option<f64>,
+    /// After the run, print on stderr where its wall time went: each stage summed over the
+    /// generations run, and the rest (start-up, progress) as "other".
+    #[arg(long)]
+    pub profile: bool,
 }
 
 /// The run spec named by `--pipeline`, `--task`, `--treatment`, `--run`.
@@ -73,10 +77,15 @@ pub fn cli(a: EvolveArgs) -> Result<()> {
     } else {
         Box::new(ConsoleProgress::new(&spec, 0))
     };
+    let start = std::time::Instant::now();
     let summaries =
         crate::evolve::run_until(&spec, &a.out, a.resume, progress.as_mut(), a.stop_at_post)
             .with_context(|| format!("evolve {} run {}", spec.treatment.name, spec.run))?;
+    let wall = start.elapsed();
     drop(progress);
+    if a.profile {
+        print_profile(&summaries, wall, &spec);
+    }
     note!(
         "{}: {} generation(s) run, {} of {} complete",
         a.out.display(),
@@ -92,4 +101,42 @@ pub fn cli(a: EvolveArgs) -> Result<()> {
         spec.generations
     );
     Ok(())
+}
+
+/// The stage table of `--profile`: each stage's time summed over the generations run, its
+/// share of the wall time, and what no stage accounts for.
+fn print_profile(
+    summaries: &[crate::evolve::GenerationSummary],
+    wall: std::time::Duration,
+    spec: &RunSpec,
+) {
+    let mut total = crate::evolve::StageTimes::default();
+    for s in summaries {
+        total.add(&s.times);
+    }
+    let w = wall.as_secs_f64().max(1e-9);
+    crate::errln!(
+        "profile: {} {} run {}, {} generation(s) in {:.1} s wall on {} thread(s)",
+        spec.task.name(),
+        spec.treatment.name,
+        spec.run,
+        summaries.len(),
+        w,
+        rayon::current_num_threads()
+    );
+    let stages = total.stages();
+    let mut accounted = 0.0;
+    for (name, d) in &stages[..7] {
+        let x = d.as_secs_f64();
+        accounted += x;
+        crate::errln!("  {name:<44} {x:>9.2} s  {:>5.1} %", 100.0 * x / w);
+    }
+    crate::errln!(
+        "  {:<44} {:>9.2} s  {:>5.1} %",
+        "other (start-up, progress, between stages)",
+        w - accounted,
+        100.0 * (w - accounted) / w
+    );
+    let (name, d) = stages[7];
+    crate::errln!("  {name:<44} {:>9.2} s  (inside evaluate)", d.as_secs_f64());
 }

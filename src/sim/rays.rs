@@ -187,6 +187,134 @@ pub fn belt_sectors(
     }
 }
 
+/// The most rays of a belt [`belt_sectors_culled`] takes (the belts have 8, 16 and 24).
+pub const MAX_RAYS: usize = 32;
+
+/// Angular slack added to every culling interval, rad: far above the error of
+/// [`atan2_approx`] (below 2e-5 rad) and of the rounding of a reading, so that culling
+/// never drops a ray that could hit.
+const CULL_SLACK: f64 = 1e-3;
+
+/// atan2(y, x) in (−π, π] within 2e-5 rad, in plain arithmetic (no libm): octant
+/// reduction and a degree-9 odd polynomial for atan on [0, 1]. Used only to choose which
+/// rays to test (with [`CULL_SLACK`] to spare), never in a reading.
+#[inline]
+pub fn atan2_approx(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    if ax == 0.0 && ay == 0.0 {
+        return 0.0;
+    }
+    let (a, swap) = if ay > ax {
+        (ax / ay, true)
+    } else {
+        (ay / ax, false)
+    };
+    let a2 = a * a;
+    let mut r = a
+        * (0.999_866_0
+            + a2 * (-0.330_299_5 + a2 * (0.180_141_0 + a2 * (-0.085_133_0 + a2 * 0.020_835_1))));
+    if swap {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 { -r } else { r }
+}
+
+/// The rays of an `n`-ray belt (ray r at r·2π/n from the heading) whose half-line from the
+/// robot's centre can meet a disc of radius `r` whose centre is at `v` in the robot's
+/// frame: a circular range `(first, count)` of ray indices (`first` in 0..n). The
+/// half-line meets the disc only within asin(r/d) of the disc's bearing (d = |v|);
+/// asin(x) ≤ x/√(1 − x²) bounds it without libm, and [`CULL_SLACK`] widens it. A disc
+/// holding the centre, or one so near that the interval covers the belt, gives every ray.
+#[inline]
+pub fn rays_toward(n: usize, v: Vector, r: f64) -> (usize, usize) {
+    let d2 = norm2(&v);
+    // Within 1 % of touching centre to centre, test every ray (the bound grows steep).
+    if d2 <= (1.01 * r) * (1.01 * r) {
+        return (0, n);
+    }
+    let x2 = r * r / d2;
+    let half = (x2 / (1.0 - x2)).sqrt() + CULL_SLACK;
+    let step = std::f64::consts::TAU / n as f64;
+    let b = atan2_approx(v.y, v.x);
+    let lo = ((b - half) / step).floor() as i64;
+    let hi = ((b + half) / step).ceil() as i64;
+    let count = hi - lo + 1;
+    if count >= n as i64 {
+        return (0, n);
+    }
+    (lo.rem_euclid(n as i64) as usize, count as usize)
+}
+
+/// [`belt_sectors`] for targets that are the arena's walls (when `walls` gives the side,
+/// for a robot within `wall_reach` of some wall) and discs of radius `r` at `discs`, testing
+/// each ray only against the targets it can reach: a wall only by the rays facing it, a
+/// disc only by the rays of [`rays_toward`]. The readings are those of [`belt_sectors`]
+/// with the first hit over every target, bit for bit: each ray's reading is the least
+/// first sample over the targets, whatever their order, and a culled pair has none.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub fn belt_sectors_culled(
+    belt: &Belt,
+    c: Point,
+    h: &Rotation,
+    out: &mut [f64; SECTORS],
+    walls: Option<(f64, f64)>,
+    discs: &[Point],
+    r: f64,
+) {
+    let n = belt.dirs.len();
+    debug_assert!(n <= MAX_RAYS);
+    let m = belt.samples;
+    let mut us = [Vector::zeros(); MAX_RAYS];
+    let mut ss = [Point::origin(); MAX_RAYS];
+    for (k, d) in belt.dirs.iter().enumerate() {
+        let u = h * d;
+        us[k] = u;
+        ss[k] = c + u * belt.start;
+    }
+    let mut best: [Option<u32>; MAX_RAYS] = [None; MAX_RAYS];
+    if let Some((side, reach)) = walls {
+        let (left, right) = (c.x < reach, side - c.x < reach);
+        let (bottom, top) = (c.y < reach, side - c.y < reach);
+        for k in 0..n {
+            let u = us[k];
+            let faces = (left && u.x < 0.0)
+                || (right && u.x > 0.0)
+                || (bottom && u.y < 0.0)
+                || (top && u.y > 0.0);
+            if faces {
+                best[k] = first_in_walls(ss[k], u, side, m);
+            }
+        }
+    }
+    for &o in discs {
+        let v = h.inverse_transform_vector(&(o - c));
+        let (first, count) = rays_toward(n, v, r);
+        for j in 0..count {
+            let k = (first + j) % n;
+            let cap = best[k].unwrap_or(m);
+            if let Some(hit) = first_in_disc(ss[k], us[k], o, r, cap) {
+                best[k] = Some(hit);
+            }
+        }
+    }
+    for (k, b) in best.iter().enumerate().take(n) {
+        if let Some(hit) = *b {
+            let p = belt.proximity(hit);
+            let mut mask = belt.sectors[k];
+            while mask != 0 {
+                let sec = mask.trailing_zeros() as usize;
+                out[sec] = out[sec].max(p);
+                mask &= mask - 1;
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -311,5 +439,54 @@ mod tests {
             checked += 1;
         }
         assert_eq!(checked, 20_000);
+    }
+
+    #[allow(clippy::disallowed_methods)] // the platform's atan2 as the reference
+    #[test]
+    fn the_culling_bearing_is_within_its_slack_of_atan2() {
+        // The platform's atan2 only as the reference of a test.
+        let mut worst: f64 = 0.0;
+        for i in 0..20_000 {
+            let a = i as f64 * std::f64::consts::TAU / 20_000.0 - std::f64::consts::PI;
+            let (sn, cs) = crate::fmath::sin_cos(a);
+            let (x, y) = (cs * 0.3, sn * 0.3);
+            let e = (atan2_approx(y, x) - y.atan2(x)).abs();
+            let e = e.min((e - std::f64::consts::TAU).abs());
+            worst = worst.max(e);
+        }
+        assert!(worst < 2e-5, "{worst}");
+        assert!(worst < CULL_SLACK / 10.0);
+    }
+
+    #[test]
+    fn rays_toward_keeps_every_ray_that_can_hit() {
+        // Every (ray, disc) pair first_in_disc hits lies in the culled range.
+        let mut rng = 1u64;
+        let mut next = || {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for n in [8usize, 16, 24] {
+            let belt = Belt::new(n, 0.04, 0.25);
+            for _ in 0..20_000 {
+                let d = 0.03 + next() * 0.35;
+                let a = next() * std::f64::consts::TAU;
+                let (sn, cs) = crate::fmath::sin_cos(a);
+                let v = Vector::new(d * cs, d * sn);
+                let (first, count) = rays_toward(n, v, 0.04);
+                for (k, dir) in belt.dirs.iter().enumerate() {
+                    let s = Point::origin() + dir * belt.start;
+                    if first_in_disc(s, *dir, Point::origin() + v, 0.04, 1000).is_some() {
+                        let j = (k + n - first) % n;
+                        assert!(
+                            j < count,
+                            "n {n}, ray {k} hits {v:?} but range {first}+{count}"
+                        );
+                    }
+                }
+            }
+        }
     }
 }

@@ -11,7 +11,7 @@ use crate::model::geometry::{Point, Rotation, Vector, norm2};
 use crate::model::setting::{ChargeRule, NearSensor, ObstacleTargets, SensorModel, Setting};
 use crate::model::task::{SECTORS, Task};
 use crate::model::world::*;
-use crate::sim::rays::{Belt, belt_sectors, first_in_disc, first_in_walls};
+use crate::sim::rays::{Belt, belt_sectors, belt_sectors_culled, first_in_disc, first_in_walls};
 
 /// The robots of one step as the sensors see them (all slices one entry per robot).
 #[derive(Clone, Copy, Debug)]
@@ -35,6 +35,10 @@ pub struct Sensors {
     setting: Setting,
     /// Ray belts of the `rays` sensor model (obstacle, robot, station).
     belts: Option<Box<[Belt; 3]>>,
+    /// Whether each belt tests only the rays that can reach a target
+    /// ([`belt_sectors_culled`]); off, every ray meets every target (the reference the
+    /// culling is tested and benchmarked against). Same readings either way.
+    cull: bool,
 }
 
 /// cos(π/8), written out (const fn trigonometry is unavailable).
@@ -132,6 +136,16 @@ fn wall_sectors(centre: Point, rot: &Rotation, a: Point, u: Vector, out: &mut [f
     }
 }
 
+/// Whether new [`Sensors`] cull their ray belts (on unless a benchmark turns it off).
+static CULLING: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Turns ray culling on or off for the [`Sensors`] made from now on, process-wide: for
+/// `bench --culling`, which times the simulator both ways in one process. The readings,
+/// and so every artefact, are the same bit for bit either way.
+pub fn set_ray_culling(on: bool) {
+    CULLING.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
 impl Sensors {
     /// The sensors of `task` in `setting`.
     pub fn new(task: Task, setting: &Setting) -> Sensors {
@@ -146,7 +160,15 @@ impl Sensors {
             task,
             setting: *setting,
             belts,
+            cull: CULLING.load(std::sync::atomic::Ordering::Relaxed),
         }
+    }
+
+    /// These sensors with ray culling on or off (on by default; the readings are the same
+    /// bit for bit, only the time differs): for tests and `bench sim`.
+    pub fn with_culling(mut self, on: bool) -> Sensors {
+        self.cull = on;
+        self
     }
 
     /// Sensor values of every robot of `sc`: sensor `k` of robot `i` at
@@ -280,7 +302,12 @@ impl Sensors {
                         .filter(|&o| norm2(&(o - c)) < obstacle_reach2),
                 );
             }
-            if by_wall || !close.is_empty() {
+            if self.cull {
+                if by_wall || !close.is_empty() {
+                    let walls = by_wall.then_some((ARENA, wall_reach));
+                    belt_sectors_culled(obstacle, c, h, &mut wall, walls, &close, RADIUS);
+                }
+            } else if by_wall || !close.is_empty() {
                 let m = obstacle.samples;
                 belt_sectors(obstacle, c, h, &mut wall, |s, u| {
                     let mut k = if by_wall {
@@ -296,7 +323,11 @@ impl Sensors {
                 });
             }
             let mut rob = [0.0; SECTORS];
-            if !near.is_empty() {
+            if self.cull {
+                if !near.is_empty() {
+                    belt_sectors_culled(robot, c, h, &mut rob, None, &near, RADIUS);
+                }
+            } else if !near.is_empty() {
                 let m = robot.samples;
                 belt_sectors(robot, c, h, &mut rob, |s, u| {
                     let mut k = None;
@@ -366,10 +397,22 @@ impl Sensors {
                         Some([_, _, belt]) => {
                             if d < RAY_STATION_START + station_range + RAY_STATION_RADIUS {
                                 let mut arr = [0.0; SECTORS];
-                                let m = belt.samples;
-                                belt_sectors(belt, sc.position[i], rot, &mut arr, |p, u| {
-                                    first_in_disc(p, u, STATION, RAY_STATION_RADIUS, m)
-                                });
+                                if self.cull {
+                                    belt_sectors_culled(
+                                        belt,
+                                        sc.position[i],
+                                        rot,
+                                        &mut arr,
+                                        None,
+                                        &[STATION],
+                                        RAY_STATION_RADIUS,
+                                    );
+                                } else {
+                                    let m = belt.samples;
+                                    belt_sectors(belt, sc.position[i], rot, &mut arr, |p, u| {
+                                        first_in_disc(p, u, STATION, RAY_STATION_RADIUS, m)
+                                    });
+                                }
                                 for (sec, v) in arr.into_iter().enumerate() {
                                     inp[rest + sec * st + i] = v;
                                 }
@@ -385,6 +428,149 @@ impl Sensors {
                     inp[rest + (SECTORS + 1) * st + i] = sc.energy[i] / ENERGY_MAX;
                 }
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::geometry::rotation;
+
+    /// A small deterministic stream of uniforms in [0, 1).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// Readings of `sc` with culling on and off.
+    fn both(s: &Sensors, sc: &Scene, task: Task) -> (Vec<u64>, Vec<u64>) {
+        let n = sc.position.len();
+        let mut a = vec![0.0; task.n_inputs() * n];
+        let mut b = a.clone();
+        s.clone().with_culling(true).sense(sc, &mut a, n);
+        s.clone().with_culling(false).sense(sc, &mut b, n);
+        let bits = |v: Vec<f64>| v.into_iter().map(f64::to_bits).collect();
+        (bits(a), bits(b))
+    }
+
+    #[test]
+    fn culled_belts_read_the_same_bits_as_every_ray_against_every_target() {
+        let mut rng = Lcg(7);
+        let mut checked = 0;
+        for task in Task::ALL {
+            for obstacles in [ObstacleTargets::WallsAndRobots, ObstacleTargets::Walls] {
+                let mut setting = Setting::default();
+                setting.sensors.model = SensorModel::Rays;
+                setting.sensors.obstacles = obstacles;
+                let sensors = Sensors::new(task, &setting);
+                for scene in 0..3000 {
+                    let n = task.robots();
+                    let mut pos: Vec<Point> = Vec::new();
+                    // Random scenes, clusters (robots touching or nearly), robots touching
+                    // a wall or a corner, and robots around the station.
+                    let kind = scene % 4;
+                    for i in 0..n {
+                        let p = match kind {
+                            0 => Point::new(
+                                RADIUS + rng.next() * (ARENA - 2.0 * RADIUS),
+                                RADIUS + rng.next() * (ARENA - 2.0 * RADIUS),
+                            ),
+                            1 if i > 0 => {
+                                let prev = pos[i - 1];
+                                let a = rng.next() * std::f64::consts::TAU;
+                                let d = 2.0 * RADIUS * (1.0 + rng.next() * 0.6);
+                                let (sn, cs) = crate::fmath::sin_cos(a);
+                                let q = prev + Vector::new(cs, sn) * d;
+                                Point::new(
+                                    q.x.clamp(RADIUS, ARENA - RADIUS),
+                                    q.y.clamp(RADIUS, ARENA - RADIUS),
+                                )
+                            }
+                            2 => {
+                                let t = RADIUS + rng.next() * 0.15;
+                                match i % 4 {
+                                    0 => Point::new(RADIUS, t + rng.next() * 2.5),
+                                    1 => Point::new(ARENA - RADIUS, t + rng.next() * 2.5),
+                                    2 => Point::new(RADIUS + rng.next() * 0.02, RADIUS),
+                                    _ => Point::new(t + rng.next() * 2.5, ARENA - t),
+                                }
+                            }
+                            _ => {
+                                let a = rng.next() * std::f64::consts::TAU;
+                                let d = rng.next() * 0.4;
+                                let (sn, cs) = crate::fmath::sin_cos(a);
+                                STATION + Vector::new(cs, sn) * d
+                            }
+                        };
+                        pos.push(p);
+                    }
+                    // Headings at exact multiples of the ray spacing now and then, so that
+                    // rays run along walls and graze discs.
+                    let rot: Vec<Rotation> = (0..n)
+                        .map(|_| {
+                            let a = if rng.next() < 0.2 {
+                                (rng.next() * 48.0).floor() * std::f64::consts::TAU / 48.0
+                            } else {
+                                rng.next() * std::f64::consts::TAU
+                            };
+                            rotation(a)
+                        })
+                        .collect();
+                    let alive: Vec<bool> = (0..n).map(|_| rng.next() < 0.9).collect();
+                    let energy: Vec<f64> = (0..n).map(|_| rng.next() * ENERGY_MAX).collect();
+                    let sc = Scene {
+                        position: &pos,
+                        rotation: &rot,
+                        alive: &alive,
+                        energy: &energy,
+                        charger: None,
+                    };
+                    let (a, b) = both(&sensors, &sc, task);
+                    assert_eq!(a, b, "{task:?} {obstacles:?} scene {scene}: {pos:?}");
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, 12_000);
+    }
+
+    #[test]
+    fn a_ray_grazing_a_disc_reads_the_same_culled() {
+        // A robot whose robot-belt ray 0 passes at exactly the disc's radius (tangent) and
+        // just inside and outside it.
+        let setting = Setting {
+            sensors: crate::model::setting::SensorSetting {
+                model: SensorModel::Rays,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let sensors = Sensors::new(Task::Aggregation, &setting);
+        for off in [-1e-12, 0.0, 1e-12, 1e-9, -1e-9] {
+            let mut pos = vec![Point::new(1.0, 1.0); 7];
+            pos[1] = Point::new(1.2, 1.0 + RADIUS + off);
+            for (k, p) in pos.iter_mut().enumerate().skip(2) {
+                *p = Point::new(0.3 * k as f64, 2.5);
+            }
+            let rot = vec![rotation(0.0); 7];
+            let alive = vec![true; 7];
+            let energy = vec![ENERGY_MAX; 7];
+            let sc = Scene {
+                position: &pos,
+                rotation: &rot,
+                alive: &alive,
+                energy: &energy,
+                charger: None,
+            };
+            let (a, b) = both(&sensors, &sc, Task::Aggregation);
+            assert_eq!(a, b, "offset {off}");
         }
     }
 }
