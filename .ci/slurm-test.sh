@@ -21,7 +21,10 @@ if [ -n "${SWARMTRACE_BIN:-}" ]; then
   BIN=$SWARMTRACE_BIN
 else
   cargo build --release
-  BIN=$ROOT/target/release/swarmtrace
+  # The user's target directory, where cargo puts it (CARGO_TARGET_DIR, relative to the root).
+  TARGET=${CARGO_TARGET_DIR:-target}
+  case $TARGET in /*) ;; *) TARGET=$ROOT/$TARGET ;; esac
+  BIN=$TARGET/release/swarmtrace
 fi
 PIPE=$ROOT/pipelines/smoke.toml
 

@@ -107,12 +107,12 @@ Example:
 pub struct Args {
     /// Worker threads for simulation, characterisation and distances (default: every core,
     /// or RAYON_NUM_THREADS). Results are byte-identical for any count. At most 1024.
-    #[arg(short = 'j', long, global = true, value_name = "N",
+    #[arg(short = 'j', long, global = true, value_name = "N", help_heading = "Global options",
           value_parser = clap::value_parser!(u32).range(1..=crate::model::bounds::MAX_THREADS as i64))]
     pub threads: Option<u32>,
     /// Print nothing but errors and the problems a check found: no progress, no summaries,
     /// no report text (a --json report, and an export to standard output, still print).
-    #[arg(short, long, global = true)]
+    #[arg(short, long, global = true, help_heading = "Global options")]
     pub quiet: bool,
     /// The command to run.
     #[command(subcommand)]
@@ -126,7 +126,8 @@ pub enum Command {
     #[command(after_long_help = "Example:
   swarmtrace simulate --task aggregation --genome random:1 --sims 10 --seed 7 --out /tmp/agg.parquet")]
     Simulate(SimulateArgs),
-    /// Characterise every individual of a trace: state-count, average-state or domain.
+    /// Characterise every individual of a trace: state-count, smoothed-state-count,
+    /// average-state, domain or hamming.
     #[command(after_long_help = "Example:
   swarmtrace characterise --traces /tmp/agg.parquet --measure state-count --k 3 --filter 0.01 --out /tmp/sc.parquet")]
     Characterise(crate::cli::characterise::CharacteriseArgs),
@@ -332,6 +333,7 @@ fn simulate_cmd(a: SimulateArgs) -> Result<()> {
     let mut inputs = vec![std::path::Path::new(&a.genome)];
     inputs.extend(a.setting.as_deref());
     crate::store::check_output_file(&out, &inputs)?;
+    let replaced = out.is_file();
     let report = simulate::run(&cfg, &out)?;
     if a.json {
         let j = serde_json::json!({
@@ -360,6 +362,12 @@ fn simulate_cmd(a: SimulateArgs) -> Result<()> {
         report.bytes,
         report.bytes as f64 / report.rows.max(1) as f64
     );
+    if replaced {
+        note!(
+            "note: replaced the trace that was at {}: characterisations or distances made from it no longer match it",
+            out.display()
+        );
+    }
     if let Some(kb) = crate::bench::peak_rss_kb() {
         note!("peak RSS {:.1} MB", kb as f64 / 1024.0);
     }

@@ -567,6 +567,14 @@ pub struct Mismatch {
 /// Re-hashes every artefact of the experiment manifest (and the run manifests against
 /// it); returns the mismatches.
 pub fn verify(dir: &Path) -> Result<(usize, Vec<Mismatch>)> {
+    if dir.join("run.json").is_file() && !dir.join("experiment.json").is_file() {
+        return Err(refused(
+            dir,
+            "is a run directory, not an experiment directory: pass the experiment directory \
+             (run directories sit at DIR/<task>/<treatment>/run-<i>); `audit` checks a run's \
+             traces on their own",
+        ));
+    }
     let mpath = dir.join("manifest.json");
     let text = crate::store::read_text(&mpath)
         .map_err(|e| refused(&mpath, format!("no experiment manifest: {e}")))?;

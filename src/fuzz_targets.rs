@@ -59,6 +59,17 @@ fn scratch() -> PathBuf {
     })
 }
 
+/// Removes this thread's scratch directory (if it made one), so that a replay of the
+/// corpus leaves nothing in the system's temporary directory; the next input makes a new
+/// one.
+pub fn remove_scratch() {
+    SCRATCH.with(|s| {
+        if let Some(dir) = s.borrow_mut().take() {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    });
+}
+
 /// Writes `data` to `name` in the scratch directory and returns its path.
 fn scratch_file(name: &str, data: &[u8]) -> PathBuf {
     let p = scratch().join(name);

@@ -25,6 +25,16 @@ fn every_corpus_file_is_handled_without_a_panic() {
         }
     }
     assert!(replayed >= swarmtrace::fuzz_targets::TARGETS.len());
+    // Nothing is left in the system's temporary directory.
+    swarmtrace::fuzz_targets::remove_scratch();
+    let leftover = format!("swarmtrace-fuzz-{}-", std::process::id());
+    let left: Vec<_> = std::fs::read_dir(std::env::temp_dir())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&leftover))
+        .map(|e| e.path())
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
 }
 
 #[test]

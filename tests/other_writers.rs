@@ -75,8 +75,9 @@ fn characterise(path: &Path, m: &Measure) -> Vec<(u32, Characterisation)> {
 #[test]
 fn pyarrow_duckdb_and_polars_files_read_like_the_originals() {
     let py = python(&["pyarrow", "duckdb", "polars"]);
-    let dir = std::env::temp_dir().join(format!("swarmtrace-writers-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    // Removed on drop, also when an assertion fails.
+    let tmp = common::Tmp::new("writers");
+    let dir = tmp.0.clone();
     std::fs::create_dir_all(&dir).unwrap();
     let p = |n: &str| dir.join(n).to_str().unwrap().to_string();
     for (task, name, seed) in [("aggregation", "agg", "1"), ("resource-sharing", "rs", "2")] {
@@ -201,5 +202,4 @@ fn pyarrow_duckdb_and_polars_files_read_like_the_originals() {
             );
         }
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -52,9 +52,20 @@ pub fn bench_cli(a: BenchAuditArgs) -> Result<()> {
         Some(("--repeat", a.repeat)),
     )?;
     keep_freed_memory();
-    let dir = a.dir.clone().unwrap_or_else(|| {
-        std::env::temp_dir().join(format!("swarmtrace-bench-audit-{}", std::process::id()))
-    });
+    // Without --dir, a temporary directory removed when the benchmark ends, also on an
+    // error.
+    let scratch = match &a.dir {
+        Some(_) => None,
+        None => Some(
+            tempfile::Builder::new()
+                .prefix("swarmtrace-bench-audit-")
+                .tempdir()?,
+        ),
+    };
+    let dir = a
+        .dir
+        .clone()
+        .unwrap_or_else(|| scratch.as_ref().expect("made above").path().to_path_buf());
     // The directory receives `<task>.parquet` for each task: a directory holding anything
     // else is refused.
     crate::store::check_output_dir(

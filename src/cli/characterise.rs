@@ -82,6 +82,9 @@ pub struct CharacteriseArgs {
     pub out: PathBuf,
 }
 
+/// The measures that take `--k`, `--filter` and `--filter-stage`, as an error names them.
+const STATE_COUNTS: &str = "state-count or smoothed-state-count";
+
 impl CharacteriseArgs {
     /// Turns the flags into a validated configuration; flags of another measure are
     /// refused rather than ignored.
@@ -122,9 +125,9 @@ impl CharacteriseArgs {
             }
             MeasureName::Hamming => {
                 for (flag, given, measure) in [
-                    ("--k", self.k.is_some(), "state-count"),
-                    ("--filter", self.filter.is_some(), "state-count"),
-                    ("--filter-stage", self.filter_stage.is_some(), "state-count"),
+                    ("--k", self.k.is_some(), STATE_COUNTS),
+                    ("--filter", self.filter.is_some(), STATE_COUNTS),
+                    ("--filter-stage", self.filter_stage.is_some(), STATE_COUNTS),
                     ("--windows", self.windows.is_some(), "average-state"),
                 ] {
                     if given {
@@ -155,7 +158,7 @@ impl CharacteriseArgs {
                     ("--filter-stage", self.filter_stage.is_some()),
                 ] {
                     if given {
-                        return misuse(flag, "state-count");
+                        return misuse(flag, STATE_COUNTS);
                     }
                 }
                 if self.measure == MeasureName::Domain {

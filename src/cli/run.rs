@@ -235,8 +235,28 @@ pub fn run_cli(a: RunArgs) -> Result<()> {
         dir.join("manifest.json").display()
     );
     let report = crate::report::write_report(&dir, &crate::report::default_out(&dir))?;
+    // Runs that have not started are the expected state of a `--only` invocation (and of
+    // an experiment run piecewise): one line counts them; a started but unfinished run is
+    // named with what it is missing.
+    let not_started = report
+        .incomplete
+        .iter()
+        .filter(|(_, what)| what.contains("no run directory"))
+        .count();
     for (run, what) in &report.incomplete {
-        note!("incomplete run {run}: {what}");
+        if !what.contains("no run directory") {
+            note!("incomplete run {run}: {what}");
+        }
+    }
+    if not_started > 0 {
+        note!(
+            "{not_started} run(s) of the pipeline not started yet{}; the report holds the runs present",
+            if a.only.is_some() {
+                " (outside --only)"
+            } else {
+                ""
+            }
+        );
     }
     note!("report: {}", report.index.display());
     if a.json {

@@ -82,9 +82,24 @@ impl Progress for ConsoleProgress {
         self.best = self.best.max(s.post_fitness);
         let left = spec.generations.saturating_sub(s.generation + 1);
         let eta = self.start.elapsed().as_secs_f64() / self.done as f64 * left as f64;
+        // Under NEAT4J the compatibility threshold can fall to about 3e-17 and then
+        // alternates with 0.1, so every other generation is one species per individual:
+        // said where the count is printed (docs/neat4j.md has the arithmetic).
+        let one_each = spec.neat.flavour == crate::evolve::neat::Flavour::Neat4j
+            && s.species as u32 == spec.neat.population
+            && s.species > 1;
         let msg = format!(
-            "best fitness {:.4} post {:.4} (best so far {:.4}) archive {} species {}",
-            s.best_fitness, s.post_fitness, self.best, s.archive, s.species
+            "best fitness {:.4} post {:.4} (best so far {:.4}) archive {} species {}{}",
+            s.best_fitness,
+            s.post_fitness,
+            self.best,
+            s.archive,
+            s.species,
+            if one_each {
+                " (one per individual: NEAT4J's threshold at ~0, see docs/neat4j.md)"
+            } else {
+                ""
+            }
         );
         match &self.bar {
             Some(b) => {
