@@ -8,7 +8,7 @@
 //! fitness (harmonic mean) among the champions of generations 1..=g.
 
 use super::load::{ExperimentData, RunData};
-use super::stats::{MannWhitney, Summary, mann_whitney_u, summarise};
+use super::stats::{MannWhitney, Summary, holm, mann_whitney_u, summarise, vargha_delaney_a12};
 use crate::characterise::Measure;
 use crate::model::task::Task;
 
@@ -117,6 +117,11 @@ pub struct PairTest {
     pub n: (usize, usize),
     /// The test (`None` when either treatment has no run at this generation).
     pub result: Option<MannWhitney>,
+    /// The Vargha–Delaney Â12 of `a` over `b` (with the test).
+    pub a12: Option<f64>,
+    /// The p-value Holm-corrected over the pairs of this sampled generation (with the
+    /// test).
+    pub p_holm: Option<f64>,
 }
 
 /// Significance level of the tests.
@@ -126,6 +131,11 @@ impl PairTest {
     /// Whether p < [`ALPHA`].
     pub fn significant(&self) -> bool {
         self.result.is_some_and(|r| r.p < ALPHA)
+    }
+
+    /// Whether the Holm-corrected p < [`ALPHA`] (the report's bold mark).
+    pub fn significant_holm(&self) -> bool {
+        self.p_holm.is_some_and(|p| p < ALPHA)
     }
 }
 
@@ -271,6 +281,7 @@ pub fn analyse_with(e: &ExperimentData, statistic: PostStatistic) -> Analysis {
                 })
                 .collect();
             let mut tests = Vec::new();
+            let pairs_per_sample = treatments.len() * treatments.len().saturating_sub(1) / 2;
             for (k, &g) in samples.iter().enumerate() {
                 for a in 0..treatments.len() {
                     for b in a + 1..treatments.len() {
@@ -290,8 +301,21 @@ pub fn analyse_with(e: &ExperimentData, statistic: PostStatistic) -> Analysis {
                             b,
                             n: (va.len(), vb.len()),
                             result: mann_whitney_u(&va, &vb),
+                            a12: vargha_delaney_a12(&va, &vb),
+                            p_holm: None,
                         });
                     }
+                }
+                // Holm over this generation's pairs that could be tested.
+                let family: Vec<usize> = (tests.len() - pairs_per_sample..tests.len())
+                    .filter(|&i| tests[i].result.is_some())
+                    .collect();
+                let ps: Vec<f64> = family
+                    .iter()
+                    .map(|&i| tests[i].result.expect("filtered").p)
+                    .collect();
+                for (&i, ph) in family.iter().zip(holm(&ps)) {
+                    tests[i].p_holm = Some(ph);
                 }
             }
             TaskAnalysis {

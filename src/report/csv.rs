@@ -178,6 +178,10 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
         "z",
         "p_value",
         "significant",
+        "a12",
+        "a12_magnitude",
+        "p_holm",
+        "significant_holm",
     ]);
     let mut sc = Table::new(&[
         "task",
@@ -270,6 +274,16 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
                 opt(r.map(|r| num(r.p))),
                 if r.is_some() {
                     p.significant().to_string()
+                } else {
+                    String::new()
+                },
+                opt(p.a12.map(num)),
+                p.a12
+                    .map(|a| super::stats::a12_magnitude(a).to_string())
+                    .unwrap_or_default(),
+                opt(p.p_holm.map(num)),
+                if p.p_holm.is_some() {
+                    p.significant_holm().to_string()
                 } else {
                     String::new()
                 },

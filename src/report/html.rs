@@ -31,6 +31,7 @@ th { background: #f2f2f2; }
 td.name, th.name { text-align: left; }
 td.sig { font-weight: bold; background: #fde9dc; }
 .dir { display: block; font-weight: normal; font-size: 0.85em; color: #555; }
+.holm, .a12 { display: block; font-weight: normal; font-size: 0.8em; color: #666; }
 tr.incomplete td { background: #fff3e0; }
 dl { display: grid; grid-template-columns: max-content auto; gap: 4px 16px; }
 dt { font-weight: bold; }
@@ -231,11 +232,40 @@ fn summary_table(t: &TaskAnalysis) -> String {
     o
 }
 
+/// The smallest two-sided p-value [`super::stats::mann_whitney_u`] can give samples of
+/// `na` and `nb` values (complete separation).
+fn best_p(na: usize, nb: usize) -> f64 {
+    let x: Vec<f64> = (0..na).map(|i| i as f64).collect();
+    let y: Vec<f64> = (0..nb).map(|i| (na + i) as f64).collect();
+    super::stats::mann_whitney_u(&x, &y).map_or(1.0, |r| r.p)
+}
+
 fn tests_table(t: &TaskAnalysis) -> String {
     let mut o = String::new();
+    // Samples too small for any test to reach α, said before the table shows them.
+    let mut small: Vec<(usize, usize)> = t
+        .tests
+        .iter()
+        .filter(|p| p.result.is_some() && best_p(p.n.0, p.n.1) >= ALPHA)
+        .map(|p| (p.n.0.min(p.n.1), p.n.0.max(p.n.1)))
+        .collect();
+    small.sort_unstable();
+    small.dedup();
+    if let Some(&(na, nb)) = small.first() {
+        let _ = writeln!(
+            o,
+            "<p class=\"note small-samples\">Too few runs to test: with {na} and {nb} runs a side no pair can reach p &lt; {ALPHA} at all (the smallest p-value possible is {}), so the tests below cannot show a difference{}. Run more (4 a side is the least that can).</p>",
+            fmt_p(best_p(na, nb)),
+            if small.len() > 1 {
+                format!(" ({} such sample sizes in this table)", small.len())
+            } else {
+                String::new()
+            }
+        );
+    }
     let _ = write!(
         o,
-        "<table id=\"mwu-{}\" class=\"mann-whitney\">\n<caption>Two-sided Mann-Whitney U tests (normal approximation, tie and continuity correction): p-values of every pair of treatments at each sampled generation; <strong>bold *</strong>: p &lt; {ALPHA}, with the treatment of higher ranks. Data: <a href=\"mann-whitney.csv\">mann-whitney.csv</a>.</caption>\n<thead><tr><th class=\"name\">pair</th>",
+        "<table id=\"mwu-{}\" class=\"mann-whitney\">\n<caption>Two-sided Mann-Whitney U tests (normal approximation, tie and continuity correction) of every pair of treatments at each sampled generation: the p-value, the Holm-corrected p-value over the generation's pairs, and the Vargha–Delaney effect size Â12 of the first treatment over the second (0.5 none; small from 0.56, medium from 0.64, large from 0.71, or as far below 0.5); <strong>bold *</strong>: Holm-corrected p &lt; {ALPHA}, with the treatment of higher ranks. Data: <a href=\"mann-whitney.csv\">mann-whitney.csv</a>.</caption>\n<thead><tr><th class=\"name\">pair</th>",
         t.task.name()
     );
     for g in &t.samples {
@@ -257,17 +287,23 @@ fn tests_table(t: &TaskAnalysis) -> String {
             match p.result {
                 None => o.push_str("<td>–</td>"),
                 Some(r) => {
-                    if p.significant() {
+                    let extra = format!(
+                        "<span class=\"holm\">Holm {}</span><span class=\"a12\">Â12 {:.2} {}</span>",
+                        p.p_holm.map_or("–".to_string(), fmt_p),
+                        p.a12.unwrap_or(0.5),
+                        p.a12.map_or("", super::stats::a12_magnitude)
+                    );
+                    if p.significant_holm() {
                         let mid = p.n.0 as f64 * p.n.1 as f64 / 2.0;
                         let higher = if r.u > mid { p.a } else { p.b };
                         let _ = write!(
                             o,
-                            "<td class=\"sig\">{} *<span class=\"dir\">{} higher</span></td>",
+                            "<td class=\"sig\">{} *<span class=\"dir\">{} higher</span>{extra}</td>",
                             fmt_p(r.p),
                             esc(&t.treatments[higher].name)
                         );
                     } else {
-                        let _ = write!(o, "<td>{}</td>", fmt_p(r.p));
+                        let _ = write!(o, "<td>{}{extra}</td>", fmt_p(r.p));
                     }
                 }
             }

@@ -1029,18 +1029,30 @@ pub fn tables(r: &Replication, a: &Analysis, claims: &[Claim]) -> Vec<(String, S
             )];
             for si in 0..k {
                 let p = &t.tests[si * pairs + pi];
+                // p, then the Holm-corrected p over the generation's pairs and the
+                // Vargha–Delaney Â12 of the first over the second; bold when the corrected
+                // p < α (issue 35 item 7).
+                let extra = |p: &super::analysis::PairTest| {
+                    format!(
+                        "; Holm {}; Â12 {:.2} {}",
+                        p.p_holm.map_or("–".to_string(), fmt_p),
+                        p.a12.unwrap_or(0.5),
+                        p.a12.map_or("", super::stats::a12_magnitude)
+                    )
+                };
                 row.push(match p.result {
                     None => "–".into(),
-                    Some(res) if p.significant() => {
+                    Some(res) if p.significant_holm() => {
                         let mid = p.n.0 as f64 * p.n.1 as f64 / 2.0;
                         let higher = if res.u > mid { p.a } else { p.b };
                         format!(
-                            "**{}** ({} higher)",
+                            "**{}** ({} higher{})",
                             fmt_p(res.p),
-                            t.treatments[higher].name
+                            t.treatments[higher].name,
+                            extra(p)
                         )
                     }
-                    Some(res) => fmt_p(res.p),
+                    Some(res) => format!("{} ({})", fmt_p(res.p), &extra(p)[2..]),
                 });
             }
             rows.push(row);

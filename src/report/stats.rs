@@ -149,6 +149,48 @@ pub fn mann_whitney_u(x: &[f64], y: &[f64]) -> Option<MannWhitney> {
     Some(MannWhitney { u: u1, z, p })
 }
 
+/// The Vargha–Delaney effect size Â12 of `x` over `y`: the probability that a value of
+/// `x` exceeds one of `y`, ties counting one half, `U₁ / (n₁n₂)` with `U₁` the rank-sum
+/// statistic of [`mann_whitney_u`] (SciPy's `mannwhitneyu(x, y).statistic / (n₁n₂)`).
+/// 0.5 is no effect; `None` when either sample is empty.
+pub fn vargha_delaney_a12(x: &[f64], y: &[f64]) -> Option<f64> {
+    let r = mann_whitney_u(x, y)?;
+    Some(r.u / (x.len() as f64 * y.len() as f64))
+}
+
+/// The conventional reading of an Â12 (Vargha & Delaney 2000), symmetric about 0.5:
+/// `large` from 0.71 (or up to 0.29), `medium` from 0.64, `small` from 0.56, else
+/// `negligible`.
+pub fn a12_magnitude(a: f64) -> &'static str {
+    let d = a.max(1.0 - a);
+    if d >= 0.71 {
+        "large"
+    } else if d >= 0.64 {
+        "medium"
+    } else if d >= 0.56 {
+        "small"
+    } else {
+        "negligible"
+    }
+}
+
+/// Holm's step-down adjusted p-values of a family of tests (in the input's order): sorted
+/// ascending, the i-th (0-based) of m becomes `min(1, (m − i)·p)`, made non-decreasing;
+/// compare each with α. Equal p-values keep their input order.
+pub fn holm(p: &[f64]) -> Vec<f64> {
+    let m = p.len();
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&a, &b| p[a].total_cmp(&p[b]));
+    let mut out = vec![0.0; m];
+    let mut running: f64 = 0.0;
+    for (i, &k) in order.iter().enumerate() {
+        let adj = ((m - i) as f64 * p[k]).min(1.0);
+        running = running.max(adj);
+        out[k] = running;
+    }
+    out
+}
+
 /// The result of a two-sided Wilcoxon signed-rank test of paired samples.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Wilcoxon {
@@ -446,5 +488,29 @@ mod tests {
         assert_eq!((s.whisker_low, s.whisker_high), (1.0, 7.0));
         assert_eq!(s.outliers, vec![100.0]);
         assert_eq!((s.min, s.max, s.n), (1.0, 100.0, 8));
+    }
+
+    #[test]
+    fn a12_and_holm_by_hand() {
+        // x all above y: Â12 1; y all above: 0; ties count half.
+        assert_eq!(vargha_delaney_a12(&[3.0, 4.0], &[1.0, 2.0]), Some(1.0));
+        assert_eq!(vargha_delaney_a12(&[1.0, 2.0], &[3.0, 4.0]), Some(0.0));
+        assert_eq!(vargha_delaney_a12(&[1.0, 2.0], &[1.0, 2.0]), Some(0.5));
+        // P(x > y) over the 6 pairs of [1, 3, 5] × [2, 4]: (3,2), (5,2), (5,4) = 3/6.
+        assert_eq!(vargha_delaney_a12(&[1.0, 3.0, 5.0], &[2.0, 4.0]), Some(0.5));
+        assert_eq!(vargha_delaney_a12(&[], &[1.0]), None);
+        assert_eq!(a12_magnitude(0.5), "negligible");
+        assert_eq!(a12_magnitude(0.56), "small");
+        assert_eq!(a12_magnitude(0.36), "medium");
+        assert_eq!(a12_magnitude(0.71), "large");
+        assert_eq!(a12_magnitude(0.0), "large");
+        // Holm: 0.01, 0.04, 0.03 → sorted 0.01·3, 0.03·2, 0.04·1 → 0.03, 0.06, 0.06 (monotone).
+        let h = holm(&[0.01, 0.04, 0.03]);
+        let want = [0.03, 0.06, 0.06];
+        for (a, b) in h.iter().zip(want) {
+            assert!((a - b).abs() < 1e-15, "{h:?}");
+        }
+        assert_eq!(holm(&[0.5, 0.9]), [1.0, 1.0]);
+        assert!(holm(&[]).is_empty());
     }
 }
