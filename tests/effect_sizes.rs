@@ -74,6 +74,8 @@ fn too_small_samples_are_said_above_the_tests() {
         &html[..html.len().min(3000)]
     );
     assert!(html.contains("Holm-corrected p &lt; 0.05"), "caption");
+    // Boxes of fewer than 5 runs draw every run as a point: 2 runs × 2 treatments.
+    assert_eq!(html.matches("<circle class=\"run\"").count(), 4, "points");
     assert!(html.contains("<span class=\"a12\">Â12"), "cells");
     let csv = std::fs::read_to_string(exp.join("report/mann-whitney.csv")).unwrap();
     let header = csv.lines().next().unwrap();

@@ -113,6 +113,7 @@ pub(super) fn boxplot_svg(t: &TaskAnalysis) -> String {
                     colour: colour(i),
                     summary: tr.samples[k].summary.clone(),
                     expected: tr.runs_expected,
+                    values: tr.samples[k].values.iter().map(|&(_, v)| v).collect(),
                 })
                 .collect(),
         })

@@ -195,7 +195,13 @@ pub struct BoxItem {
     pub summary: Option<Summary>,
     /// The sample size expected; a box with fewer values is labelled `n=…`.
     pub expected: usize,
+    /// The values summarised, drawn each as a point when there are fewer than
+    /// [`POINTS_BELOW`] (a box of so few says little on its own).
+    pub values: Vec<f64>,
 }
+
+/// Boxes of fewer values than this also draw every value as a point.
+pub const POINTS_BELOW: usize = 5;
 
 /// One panel of boxes sharing the figure's y axis.
 #[derive(Clone, Debug)]
@@ -359,6 +365,25 @@ pub fn boxplots(aria: &str, y_label: &str, panels: &[BoxPanel]) -> String {
                     c(m(v)),
                     b.colour
                 );
+            }
+            if b.values.len() < POINTS_BELOW {
+                // Every run as a dot, spread across the box in run order (no randomness).
+                let k = b.values.len();
+                for (j, &v) in b.values.iter().enumerate() {
+                    let dx = if k > 1 {
+                        (j as f64 / (k - 1) as f64 - 0.5) * bw * 0.6
+                    } else {
+                        0.0
+                    };
+                    let _ = writeln!(
+                        o,
+                        r##"<circle class="run" cx="{}" cy="{}" r="3" fill="{}" stroke="#222" stroke-width="0.5"><title>{}</title></circle>"##,
+                        c(cx + dx),
+                        c(m(v)),
+                        b.colour,
+                        fmt_num(v)
+                    );
+                }
             }
             if s.n < b.expected {
                 let _ = writeln!(
