@@ -519,8 +519,43 @@ impl<'a> At<'a> {
                 } else {
                     String::new()
                 };
-                format!("{a} vs {b}: p = {}{dir}", fmt_p(r.p))
+                format!(
+                    "{a} vs {b}: p = {}{dir}{}",
+                    fmt_p(r.p),
+                    self.effect_text(a, b)
+                )
             }
+        }
+    }
+
+    /// ", Â12 …, Holm p = …" of `a` over `b` from the report's table of tests (Holm over the
+    /// generation's pairs), for the unpaired reading; empty for the paired one.
+    fn effect_text(&self, a: &str, b: &str) -> String {
+        if self.paired {
+            return String::new();
+        }
+        let (Some(ia), Some(ib)) = (self.index(a), self.index(b)) else {
+            return String::new();
+        };
+        let g = self.g();
+        let found = self
+            .t
+            .tests
+            .iter()
+            .find(|p| p.generation == g && ((p.a, p.b) == (ia, ib) || (p.a, p.b) == (ib, ia)));
+        match found {
+            Some(p) => match (p.a12, p.p_holm) {
+                (Some(a12), Some(ph)) => {
+                    let a12 = if p.a == ia { a12 } else { 1.0 - a12 };
+                    format!(
+                        ", Â12 {a12:.2} {}, Holm p = {}",
+                        super::stats::a12_magnitude(a12),
+                        fmt_p(ph)
+                    )
+                }
+                _ => String::new(),
+            },
+            None => String::new(),
         }
     }
 
