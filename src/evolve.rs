@@ -821,24 +821,28 @@ pub(crate) fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunSt
             }],
         }
     };
+    // One listing of the directory serves both checks below.
+    let mut names: Vec<String> = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(io_err(dir))? {
+        names.push(
+            entry
+                .map_err(io_err(dir))?
+                .file_name()
+                .to_string_lossy()
+                .into_owned(),
+        );
+    }
+    let generation_of = |n: &str| n.strip_prefix("gen-").and_then(|r| r.parse::<u32>().ok());
     // A complete generation beyond the checkpoint's next one cannot come from an
     // interruption (a generation is renamed into place just before `state.json` is
     // rewritten, so at most generation `next_generation` can be complete without it): the
     // checkpoint is missing or older than the generations. Refused, nothing deleted.
-    let mut ahead: Vec<u32> = Vec::new();
-    for entry in std::fs::read_dir(dir).map_err(io_err(dir))? {
-        let name = entry.map_err(io_err(dir))?.file_name();
-        if let Some(g) = name
-            .to_str()
-            .and_then(|n| n.strip_prefix("gen-"))
-            .and_then(|r| r.parse::<u32>().ok())
-            && g > state.next_generation
-        {
-            ahead.push(g);
-        }
-    }
-    if !ahead.is_empty() {
-        ahead.sort_unstable();
+    if let Some(last) = names
+        .iter()
+        .filter_map(|n| generation_of(n))
+        .filter(|&g| g > state.next_generation)
+        .max()
+    {
         let what = if state_path.exists() {
             format!(
                 "state.json continues from generation {}",
@@ -849,24 +853,15 @@ pub(crate) fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunSt
         };
         return Err(bad(format!(
             "holds complete generations up to {} but {what}; refusing to resume and delete them (restore state.json, or move the run directory away to start it again)",
-            generation_dir(*ahead.last().expect("not empty")),
+            generation_dir(last),
         )));
     }
     // Anything from an interrupted generation is recomputed (identically).
-    for entry in std::fs::read_dir(dir).map_err(io_err(dir))? {
-        let entry = entry.map_err(io_err(dir))?;
-        let name = entry.file_name().to_string_lossy().into_owned();
-        let stale = match name.strip_prefix("gen-") {
-            Some(rest) => {
-                rest.ends_with(".partial")
-                    || rest
-                        .parse::<u32>()
-                        .is_ok_and(|g| g >= state.next_generation)
-            }
-            None => name.ends_with(".partial"),
-        };
+    for name in &names {
+        let stale = name.ends_with(".partial")
+            || generation_of(name).is_some_and(|g| g >= state.next_generation);
         if stale {
-            let p = entry.path();
+            let p = dir.join(name);
             if p.is_dir() {
                 std::fs::remove_dir_all(&p).map_err(io_err(&p))?;
             } else {

@@ -5,12 +5,10 @@
 
 mod common;
 
-use std::collections::BTreeMap;
 use std::fs::File;
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
 
 use common::{BIN, TINY_PIPELINE, Tmp, exit2, ok, root, swarmtrace, text};
 use parquet::arrow::ArrowWriter;
@@ -22,79 +20,15 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// Every entry under `dir` (links not followed): its bytes, a link's target, or the kind
-/// of a special file.
-fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    fn walk(base: &Path, d: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
-        for e in std::fs::read_dir(d).unwrap() {
-            let p = e.unwrap().path();
-            let rel = p.strip_prefix(base).unwrap().to_string_lossy().into_owned();
-            let m = std::fs::symlink_metadata(&p).unwrap();
-            let t = m.file_type();
-            if t.is_dir() {
-                out.insert(format!("{rel}/"), Vec::new());
-                walk(base, &p, out);
-            } else if t.is_symlink() {
-                let target = std::fs::read_link(&p).unwrap();
-                out.insert(rel, target.into_os_string().into_encoded_bytes());
-            } else if t.is_file() {
-                out.insert(rel, std::fs::read(&p).unwrap());
-            } else {
-                out.insert(rel, format!("special {:o}", m.permissions().mode()).into());
-            }
-        }
-    }
-    let mut m = BTreeMap::new();
-    walk(dir, dir, &mut m);
-    m
-}
-
-/// Runs the binary with `args` from the repository root, killing it after `secs` seconds
-/// (a hang is a failure, not a stuck test).
+/// Runs the binary with `args` from the repository root under a watchdog of `secs`.
 fn run_within(args: &[&str], secs: u64) -> std::process::Output {
-    let mut child = Command::new(BIN)
-        .args(args)
-        .current_dir(root())
-        .env("RAYON_NUM_THREADS", "1")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    loop {
-        if child.try_wait().unwrap().is_some() {
-            return child.wait_with_output().unwrap();
-        }
-        if start.elapsed() > Duration::from_secs(secs) {
-            let _ = child.kill();
-            let o = child.wait_with_output().unwrap();
-            panic!(
-                "swarmtrace {args:?} still running after {secs} s (it hangs):\n{}",
-                text(&o.stderr)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    common::run_within(root(), args, secs)
 }
 
-/// `args` must exit 2 (within a minute), with each of `needles` in its message, and leave
-/// every entry of `t` as it was.
+/// `args` must exit 2 with each of `needles` in its message and leave every entry of `t`
+/// as it was.
 fn refused(t: &Tmp, args: &[&str], needles: &[&str]) -> String {
-    let before = snapshot(&t.0);
-    let e = exit2(&run_within(args, 60));
-    for n in needles {
-        assert!(e.contains(n), "{args:?}: expected `{n}` in: {e}");
-    }
-    let after = snapshot(&t.0);
-    let changed: Vec<&String> = after
-        .iter()
-        .filter(|(k, v)| before.get(*k) != Some(v))
-        .map(|(k, _)| k)
-        .chain(before.keys().filter(|k| !after.contains_key(*k)))
-        .collect();
-    assert!(changed.is_empty(), "{args:?} changed {changed:?}");
-    e
+    common::assert_refused(&t.0, args, needles)
 }
 
 fn mkfifo(p: &Path) {

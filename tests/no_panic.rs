@@ -7,8 +7,7 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
 
 use common::{BIN, TINY_PIPELINE, Tmp, exit2, ok, swarmtrace};
 
@@ -16,31 +15,8 @@ const VALUES: [&str; 4] = ["0", "1", "4294967295", "18446744073709551615"];
 
 /// Runs the binary in `dir` with a 120 s watchdog; returns (exit code, stderr).
 fn run_in(dir: &Path, args: &[String]) -> (Option<i32>, String) {
-    let mut child = Command::new(BIN)
-        .args(args)
-        .current_dir(dir)
-        .env("RAYON_NUM_THREADS", "1")
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            let out = child.wait_with_output().unwrap();
-            return (
-                status.code(),
-                String::from_utf8_lossy(&out.stderr).into_owned(),
-            );
-        }
-        if start.elapsed() > Duration::from_secs(120) {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("{args:?}: still running after 120 s");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    let o = common::run_within(dir, args, 120);
+    (o.status.code(), common::text(&o.stderr))
 }
 
 /// The options of `cmd` that take a value, from its `--help` (`--name <VALUE>` or

@@ -5,60 +5,18 @@
 
 mod common;
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
-use common::{TINY_PIPELINE, Tmp, exit2, ok, swarmtrace};
-
-/// Every file under `dir` and its bytes.
-fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    fn walk(base: &Path, d: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
-        for e in std::fs::read_dir(d).unwrap() {
-            let p = e.unwrap().path();
-            let rel = p.strip_prefix(base).unwrap().to_string_lossy().into_owned();
-            let m = std::fs::symlink_metadata(&p).unwrap();
-            if m.is_dir() {
-                out.insert(format!("{rel}/"), Vec::new());
-                walk(base, &p, out);
-            } else if m.file_type().is_symlink() {
-                out.insert(
-                    rel,
-                    std::fs::read_link(&p)
-                        .unwrap()
-                        .into_os_string()
-                        .into_encoded_bytes(),
-                );
-            } else {
-                out.insert(rel, std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    let mut m = BTreeMap::new();
-    walk(dir, dir, &mut m);
-    m
-}
+use common::{TINY_PIPELINE, Tmp, ok, swarmtrace};
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// Runs `args` (in `t`'s snapshot), expects exit 2 with `needle` in the message and no file
-/// of `t` changed, added or removed.
+/// Runs `args`, expects exit 2 with `needle` in the message and no entry of `t` changed,
+/// added or removed ([`common::assert_refused`]).
 fn refused(t: &Tmp, args: &[&str], needle: &str) {
-    let before = snapshot(&t.0);
-    let e = exit2(&swarmtrace(args, "1"));
-    assert!(e.contains(needle), "{args:?}: expected `{needle}` in: {e}");
-    let after = snapshot(&t.0);
-    assert!(
-        before == after,
-        "{args:?} changed files: {:?}",
-        after
-            .iter()
-            .filter(|(k, v)| before.get(*k) != Some(v))
-            .map(|(k, _)| k)
-            .chain(before.keys().filter(|k| !after.contains_key(*k)))
-            .collect::<Vec<_>>()
-    );
+    common::assert_refused(&t.0, args, &[needle]);
 }
 
 /// A trace, its characterisation, a tiny experiment and a few links, in `t`.

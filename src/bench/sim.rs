@@ -56,7 +56,7 @@ pub struct BenchArgs {
     pub culling: bool,
 }
 
-/// `bench --culling`: the in-memory simulation rate of one thread with every ray against
+/// `bench sim --culling`: the in-memory simulation rate of one thread with every ray against
 /// every target (off) and with culled belts (on), `repeat` rounds alternated, best of each,
 /// and the fitness of both (which must agree to the bit).
 fn bench_culling(task: Task, setting: &crate::model::setting::Setting, a: &BenchArgs) {

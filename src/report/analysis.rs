@@ -8,7 +8,7 @@
 //! fitness (harmonic mean) among the champions of generations 1..=g.
 
 use super::load::{ExperimentData, RunData};
-use super::stats::{MannWhitney, Summary, holm, mann_whitney_u, summarise, vargha_delaney_a12};
+use super::stats::{MannWhitney, Summary, holm, mann_whitney_u, summarise};
 use crate::characterise::Measure;
 use crate::model::task::Task;
 
@@ -117,8 +117,6 @@ pub struct PairTest {
     pub n: (usize, usize),
     /// The test (`None` when either treatment has no run at this generation).
     pub result: Option<MannWhitney>,
-    /// The Vargha–Delaney Â12 of `a` over `b` (with the test).
-    pub a12: Option<f64>,
     /// The p-value Holm-corrected over the pairs of this sampled generation (with the
     /// test).
     pub p_holm: Option<f64>,
@@ -131,6 +129,13 @@ impl PairTest {
     /// Whether p < [`ALPHA`].
     pub fn significant(&self) -> bool {
         self.result.is_some_and(|r| r.p < ALPHA)
+    }
+
+    /// The Vargha–Delaney Â12 of `a` over `b`, `U₁ / (n_a n_b)` from the test
+    /// ([`super::stats::vargha_delaney_a12`] of the two samples).
+    pub fn a12(&self) -> Option<f64> {
+        self.result
+            .map(|r| r.u / (self.n.0 as f64 * self.n.1 as f64))
     }
 
     /// Whether the Holm-corrected p < [`ALPHA`] (the report's bold mark).
@@ -301,7 +306,6 @@ pub fn analyse_with(e: &ExperimentData, statistic: PostStatistic) -> Analysis {
                             b,
                             n: (va.len(), vb.len()),
                             result: mann_whitney_u(&va, &vb),
-                            a12: vargha_delaney_a12(&va, &vb),
                             p_holm: None,
                         });
                     }

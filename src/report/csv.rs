@@ -277,8 +277,8 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
                 } else {
                     String::new()
                 },
-                opt(p.a12.map(num)),
-                p.a12
+                opt(p.a12().map(num)),
+                p.a12()
                     .map(|a| super::stats::a12_magnitude(a).to_string())
                     .unwrap_or_default(),
                 opt(p.p_holm.map(num)),

@@ -233,21 +233,13 @@ fn summary_table(t: &TaskAnalysis) -> String {
     o
 }
 
-/// The smallest two-sided p-value [`super::stats::mann_whitney_u`] can give samples of
-/// `na` and `nb` values (complete separation).
-fn best_p(na: usize, nb: usize) -> f64 {
-    let x: Vec<f64> = (0..na).map(|i| i as f64).collect();
-    let y: Vec<f64> = (0..nb).map(|i| (na + i) as f64).collect();
-    super::stats::mann_whitney_u(&x, &y).map_or(1.0, |r| r.p)
-}
-
 fn tests_table(t: &TaskAnalysis) -> String {
     let mut o = String::new();
     // Samples too small for any test to reach α, said before the table shows them.
     let mut small: Vec<(usize, usize)> = t
         .tests
         .iter()
-        .filter(|p| p.result.is_some() && best_p(p.n.0, p.n.1) >= ALPHA)
+        .filter(|p| p.result.is_some() && super::stats::smallest_p(p.n.0, p.n.1) >= ALPHA)
         .map(|p| (p.n.0.min(p.n.1), p.n.0.max(p.n.1)))
         .collect();
     small.sort_unstable();
@@ -256,7 +248,7 @@ fn tests_table(t: &TaskAnalysis) -> String {
         let _ = writeln!(
             o,
             "<p class=\"note small-samples\">Too few runs to test: with {na} and {nb} runs a side no pair can reach p &lt; {ALPHA} at all (the smallest p-value possible is {}), so the tests below cannot show a difference{}. Run more (4 a side is the least that can).</p>",
-            fmt_p(best_p(na, nb)),
+            fmt_p(super::stats::smallest_p(na, nb)),
             if small.len() > 1 {
                 format!(" ({} such sample sizes in this table)", small.len())
             } else {
@@ -291,8 +283,8 @@ fn tests_table(t: &TaskAnalysis) -> String {
                     let extra = format!(
                         "<span class=\"holm\">Holm {}</span><span class=\"a12\">Â12 {:.2} {}</span>",
                         p.p_holm.map_or("–".to_string(), fmt_p),
-                        p.a12.unwrap_or(0.5),
-                        p.a12.map_or("", super::stats::a12_magnitude)
+                        p.a12().unwrap_or(0.5),
+                        p.a12().map_or("", super::stats::a12_magnitude)
                     );
                     if p.significant_holm() {
                         let mid = p.n.0 as f64 * p.n.1 as f64 / 2.0;

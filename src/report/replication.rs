@@ -406,9 +406,7 @@ pub fn min_runs() -> usize {
 
 /// Whether samples of `na` and `nb` values can differ at p < [`ALPHA`] at all.
 pub fn separable(na: usize, nb: usize) -> bool {
-    let x: Vec<f64> = (0..na).map(|i| i as f64).collect();
-    let y: Vec<f64> = (0..nb).map(|i| (na + i) as f64).collect();
-    mann_whitney_u(&x, &y).is_some_and(|r| r.p < ALPHA)
+    super::stats::smallest_p(na, nb) < ALPHA
 }
 
 /// A task's numbers at one sampled generation, by treatment name.
@@ -544,7 +542,7 @@ impl<'a> At<'a> {
             .iter()
             .find(|p| p.generation == g && ((p.a, p.b) == (ia, ib) || (p.a, p.b) == (ib, ia)));
         match found {
-            Some(p) => match (p.a12, p.p_holm) {
+            Some(p) => match (p.a12(), p.p_holm) {
                 (Some(a12), Some(ph)) => {
                     let a12 = if p.a == ia { a12 } else { 1.0 - a12 };
                     format!(
@@ -1071,8 +1069,8 @@ pub fn tables(r: &Replication, a: &Analysis, claims: &[Claim]) -> Vec<(String, S
                     format!(
                         "; Holm {}; Â12 {:.2} {}",
                         p.p_holm.map_or("–".to_string(), fmt_p),
-                        p.a12.unwrap_or(0.5),
-                        p.a12.map_or("", super::stats::a12_magnitude)
+                        p.a12().unwrap_or(0.5),
+                        p.a12().map_or("", super::stats::a12_magnitude)
                     )
                 };
                 row.push(match p.result {

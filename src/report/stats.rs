@@ -158,6 +158,14 @@ pub fn vargha_delaney_a12(x: &[f64], y: &[f64]) -> Option<f64> {
     Some(r.u / (x.len() as f64 * y.len() as f64))
 }
 
+/// The smallest two-sided p-value [`mann_whitney_u`] can give samples of `na` and `nb`
+/// values (complete separation); 1 when either is empty.
+pub fn smallest_p(na: usize, nb: usize) -> f64 {
+    let x: Vec<f64> = (0..na).map(|i| i as f64).collect();
+    let y: Vec<f64> = (0..nb).map(|i| (na + i) as f64).collect();
+    mann_whitney_u(&x, &y).map_or(1.0, |r| r.p)
+}
+
 /// The conventional reading of an Â12 (Vargha & Delaney 2000), symmetric about 0.5:
 /// `large` from 0.71 (or up to 0.29), `medium` from 0.64, `small` from 0.56, else
 /// `negligible`.

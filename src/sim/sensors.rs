@@ -140,7 +140,7 @@ fn wall_sectors(centre: Point, rot: &Rotation, a: Point, u: Vector, out: &mut [f
 static CULLING: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
 
 /// Turns ray culling on or off for the [`Sensors`] made from now on, process-wide: for
-/// `bench --culling`, which times the simulator both ways in one process. The readings,
+/// `bench sim --culling`, which times the simulator both ways in one process. The readings,
 /// and so every artefact, are the same bit for bit either way.
 pub fn set_ray_culling(on: bool) {
     CULLING.store(on, std::sync::atomic::Ordering::Relaxed);

@@ -69,16 +69,6 @@ pub fn open_input(path: impl AsRef<Path>) -> std::io::Result<File> {
     Ok(f)
 }
 
-/// Checks that `path` is a regular file (links followed) without opening it.
-pub fn check_regular(path: &Path) -> std::io::Result<()> {
-    let t = std::fs::metadata(path)?.file_type();
-    if t.is_file() {
-        Ok(())
-    } else {
-        Err(not_regular(&t))
-    }
-}
-
 /// Reads a whole input of at most `limit` bytes ([`open_input`]); a longer file is refused
 /// (`InvalidData`, "is N bytes, over the limit of L") before any of it is read.
 pub fn read_input(path: impl AsRef<Path>, limit: u64) -> std::io::Result<Vec<u8>> {
@@ -127,7 +117,6 @@ mod tests {
         assert!(e.to_string().contains("FIFO"), "{e}");
         let e = read_text(d.path()).unwrap_err();
         assert!(e.to_string().contains("a directory"), "{e}");
-        assert!(check_regular(&fifo).is_err());
         let f = d.path().join("t.txt");
         std::fs::write(&f, "hello").unwrap();
         assert_eq!(read_text(&f).unwrap(), "hello");

@@ -244,11 +244,11 @@ pub fn check_output_file_in(
     inputs: &[&Path],
     own: Option<&Path>,
 ) -> Result<PathBuf, OutputError> {
+    let resolved = resolve(out)?;
     if let Ok(m) = std::fs::symlink_metadata(out) {
         let t = m.file_type();
         if t.is_symlink() {
             // An input named through a link is still reported as the input.
-            let resolved = resolve(out)?;
             check_not_input(out, &resolved, inputs, None)?;
         }
         if !t.is_file() && !t.is_dir() {
@@ -258,20 +258,22 @@ pub fn check_output_file_in(
             });
         }
     }
-    let resolved = resolve(out)?;
     if resolved.is_dir() {
         return Err(OutputError::IsDirectory {
             out: out.to_path_buf(),
         });
     }
     check_not_input(out, &resolved, inputs, None)?;
-    let own = match own {
-        Some(d) => Some(resolve(d)?),
-        None => None,
-    };
-    match owner_of(&resolved) {
-        Some((owner, _, _)) if own.as_deref() == Some(owner.as_path()) => {}
-        _ => check_not_owned(out, &resolved, &[])?,
+    let own = own.map(resolve).transpose()?;
+    if let Some((owner, kind, mark)) = owner_of(&resolved)
+        && own.as_deref() != Some(owner.as_path())
+    {
+        return Err(OutputError::Owned {
+            out: out.to_path_buf(),
+            owner,
+            kind,
+            mark,
+        });
     }
     Ok(resolved)
 }

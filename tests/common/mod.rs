@@ -239,3 +239,84 @@ pub fn tree_bytes(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
         })
         .collect()
 }
+
+/// Runs the binary with `args` in `dir` (one rayon thread, stdin closed), killing it after
+/// `secs` seconds: a command that hangs fails the test, naming the command. Stdout and
+/// stderr are read while it runs, so a long output cannot stall it.
+pub fn run_within<S: AsRef<OsStr> + std::fmt::Debug>(dir: &Path, args: &[S], secs: u64) -> Output {
+    let child = Command::new(BIN)
+        .args(args)
+        .current_dir(dir)
+        .env("RAYON_NUM_THREADS", "1")
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id() as i32;
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    match rx.recv_timeout(std::time::Duration::from_secs(secs)) {
+        Ok(o) => o.unwrap(),
+        Err(_) => {
+            // SAFETY: signalling the child this function started, by its pid.
+            unsafe { libc::kill(pid, libc::SIGKILL) };
+            let o = rx.recv().unwrap().unwrap();
+            panic!(
+                "swarmtrace {args:?} still running after {secs} s (it hangs):\n{}",
+                text(&o.stderr)
+            );
+        }
+    }
+}
+
+/// Every entry under `dir` (links not followed), by relative path: a file's bytes, a
+/// link's target, a directory as `rel/` with nothing, a special file (FIFO, socket) as its
+/// mode.
+pub fn snapshot(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    use std::os::unix::fs::PermissionsExt;
+    fn walk(base: &Path, d: &Path, out: &mut std::collections::BTreeMap<String, Vec<u8>>) {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            let rel = p.strip_prefix(base).unwrap().to_string_lossy().into_owned();
+            let m = std::fs::symlink_metadata(&p).unwrap();
+            let t = m.file_type();
+            if t.is_dir() {
+                out.insert(format!("{rel}/"), Vec::new());
+                walk(base, &p, out);
+            } else if t.is_symlink() {
+                let target = std::fs::read_link(&p).unwrap();
+                out.insert(rel, target.into_os_string().into_encoded_bytes());
+            } else if t.is_file() {
+                out.insert(rel, std::fs::read(&p).unwrap());
+            } else {
+                out.insert(rel, format!("special {:o}", m.permissions().mode()).into());
+            }
+        }
+    }
+    let mut m = std::collections::BTreeMap::new();
+    walk(dir, dir, &mut m);
+    m
+}
+
+/// Runs `args` from the repository root (under a 60 s watchdog), which must exit 2 with
+/// each of `needles` in its message and leave every entry under `dir` as it was
+/// ([`snapshot`]); returns stderr.
+pub fn assert_refused(dir: &Path, args: &[&str], needles: &[&str]) -> String {
+    let before = snapshot(dir);
+    let e = exit2(&run_within(root(), args, 60));
+    for n in needles {
+        assert!(e.contains(n), "{args:?}: expected `{n}` in: {e}");
+    }
+    let after = snapshot(dir);
+    let changed: Vec<&String> = after
+        .iter()
+        .filter(|(k, v)| before.get(*k) != Some(v))
+        .map(|(k, _)| k)
+        .chain(before.keys().filter(|k| !after.contains_key(*k)))
+        .collect();
+    assert!(changed.is_empty(), "{args:?} changed files: {changed:?}");
+    e
+}
