@@ -496,6 +496,20 @@ fn metadata_claims_are_checked_against_the_file() {
         &["claims a 30000 × 30000 matrix", "holds"],
     );
     assert!(e.contains("big.parquet"), "{e}");
+    // Within 1 GB of address space (the bound for an input of at most 1 MB): the
+    // claim is refused, not allocated (an allocation of 7.2 GB would abort, exit 134).
+    assert!(std::fs::metadata(&big).unwrap().len() < 1 << 20);
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 1048576; exec \"$0\" compare \"$1\" \"$2\"")
+        .arg(BIN)
+        .arg(&big)
+        .arg(&d)
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    let e = exit2(&o);
+    assert!(e.contains("claims a 30000 × 30000 matrix"), "{e}");
     // Duplicate individuals.
     let dup = t.join("dup.parquet");
     std::fs::copy(&d, &dup).unwrap();
