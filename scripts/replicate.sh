@@ -11,7 +11,8 @@
 # can be recomputed bit for bit with the same `run --only`.
 # Before each run it prints how many runs have summaries and an estimate of the compute
 # left: per task, the mean wall time of the runs of that task this invocation completed,
-# or until one has, the default below.
+# or until one has, a rate it measures at the start (measure_rates, below), or if the
+# measurement fails, the default below.
 #
 #   scripts/replicate.sh             run what is missing (stop with Ctrl-C; rerun resumes)
 #   scripts/replicate.sh --dry-run   print the order (run or skip) and the estimate only
@@ -57,6 +58,8 @@ case "$MIN_FREE_MB" in ''|*[!0-9]*) echo "error: REPLICATION_MIN_FREE_MB=$MIN_FR
 # machine state took 9.6-16 min (mean 12.2), so the default errs on the long side.
 declare -A DEFAULT_S=([resource-sharing]=720 [aggregation]=960)
 FALLBACK_S=1000   # a task without a default
+# Measured at the start (measure_rates): seconds per run, and how, per task.
+declare -A MEASURED_S MEASURED_HOW
 
 mode=run
 case "${1:-}" in
@@ -64,7 +67,7 @@ case "${1:-}" in
   --dry-run) mode=dry ;;
   --status) mode=status ;;
   --prune) mode=prune ;;
-  -h|--help) sed -n '2,35p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+  -h|--help) sed -n '2,36p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
   *) echo "usage: $0 [--dry-run | --status | --prune]" >&2; exit 2 ;;
 esac
 
@@ -173,6 +176,8 @@ estimate() {               # seconds of compute for the missing runs from plan i
     [ -f "$(summary "$task" "$t" "$r")" ] && continue
     if [ -n "${done_n[$task]:-}" ]; then
       s=$(( s + done_s[$task] / done_n[$task] ))
+    elif [ -n "${MEASURED_S[$task]:-}" ]; then
+      s=$(( s + MEASURED_S[$task] ))
     else
       s=$(( s + ${DEFAULT_S[$task]:-$FALLBACK_S} ))
     fi
@@ -182,6 +187,8 @@ estimate() {               # seconds of compute for the missing runs from plan i
 basis() {                  # how the estimate of task $1 is made
   if [ -n "${done_n[$1]:-}" ]; then
     echo "$1: mean of ${done_n[$1]} run(s) completed now, $(hms $(( done_s[$1] / done_n[$1] ))) each"
+  elif [ -n "${MEASURED_S[$1]:-}" ]; then
+    echo "$1: measured now, $(hms "${MEASURED_S[$1]}") per run (${MEASURED_HOW[$1]})"
   else
     echo "$1: default $(hms "${DEFAULT_S[$1]:-$FALLBACK_S}") per run"
   fi
@@ -190,10 +197,46 @@ existing() { local n=0 line p task t r
   for line in "${plan[@]}"; do read -r p task t r <<< "$line"
     [ -f "$(summary "$task" "$t" "$r")" ] && n=$(( n + 1 )); done; echo $n; }
 
+# The rate of a run of each task with missing runs, measured on this machine now:
+# `bench evolve --pipeline` times the first generation of the task's first missing run as
+# `evolve` runs it, and, when a run directory of the task with a checkpoint exists under
+# OUT (an interrupted or finished run), `bench evolve --from` times its next generation
+# (grown genomes, a full archive). A run is its generations x the mean of the two (the
+# cost grows about linearly over a run: docs/performance.md), or x the first alone, which
+# underestimates (the first generation is the cheapest).
+gen_wall() { sed -n 's/^ *generation wall \([0-9.]*\) s.*/\1/p' | head -1; }
+measure_rates() {
+  local line p task t r g0 late gens d seen=" "
+  for line in "${plan[@]}"; do
+    read -r p task t r <<< "$line"
+    [[ "$seen" == *" $task "* ]] && continue
+    [ -f "$(summary "$task" "$t" "$r")" ] && continue
+    seen="$seen$task "
+    local out
+    out=$("$B" bench evolve --pipeline "$p" --task "$task" --treatment "$t" 2> /dev/null) || continue
+    g0=$(gen_wall <<< "$out")
+    gens=$(sed -n 's/.* generation 0 of \([0-9]*\) .*/\1/p' <<< "$out" | head -1)
+    [ -n "$g0" ] && [ -n "$gens" ] || continue
+    late=""
+    d=$(find "$OUT/$task/$task" -mindepth 3 -maxdepth 3 -name state.json -printf '%h\n' 2> /dev/null | sort | tail -1 || true)
+    if [ -n "$d" ]; then
+      late=$("$B" bench evolve --from "$d" 2> /dev/null | gen_wall) || late=""
+    fi
+    if [ -n "$late" ]; then
+      MEASURED_S[$task]=$(awk -v n="$gens" -v a="$g0" -v b="$late" 'BEGIN {printf "%d", n * (a + b) / 2}')
+      MEASURED_HOW[$task]="$gens generations x the mean of generation 0, ${g0} s, and a late one, ${late} s, of ${d#"$OUT"/}"
+    else
+      MEASURED_S[$task]=$(awk -v n="$gens" -v a="$g0" 'BEGIN {printf "%d", n * a}')
+      MEASURED_HOW[$task]="$gens generations x generation 0, ${g0} s; no run directory to time a late generation, so an underestimate"
+    fi
+  done
+}
+
 total=${#plan[@]}
+if [ -x "$B" ] && [ $mode != status ] && [ $mode != prune ]; then measure_rates; fi
 if [ $mode = dry ]; then
   echo "$(existing) of $total runs summarised; estimated compute left $(hms "$(estimate 0)")" \
-       "($(for task in "${!DEFAULT_S[@]}"; do basis "$task"; done | sort | paste -sd';' | sed 's/;/; /g'))"
+       "($(for line in "${plan[@]}"; do read -r _ task _ _ <<< "$line"; echo "$task"; done | sort -u | while read -r task; do basis "$task"; done | paste -sd';' | sed 's/;/; /g'))"
   i=0
   for line in "${plan[@]}"; do
     read -r p task t r <<< "$line"

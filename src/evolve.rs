@@ -1084,12 +1084,20 @@ pub(crate) fn generation(
             .collect(),
     ];
     let champion = [(genomes[best].0, genomes[best].1)];
-    let mut post_writer = TraceWriter::create(
-        &tmp.join("post-evaluation-traces.parquet"),
-        task,
-        &trace_meta("post-evaluation", &post_conditions, &champion),
-    )
-    .map_err(stage)?;
+    // The last generation's post-evaluation traces are always kept: the run's champion.
+    let keep_post = spec.post_traces.keeps(g) || g + 1 >= spec.generations;
+    let mut post_writer = if keep_post {
+        Some(
+            TraceWriter::create(
+                &tmp.join("post-evaluation-traces.parquet"),
+                task,
+                &trace_meta("post-evaluation", &post_conditions, &champion),
+            )
+            .map_err(stage)?,
+        )
+    } else {
+        None
+    };
     let post = evaluate(
         task,
         &spec.setting,
@@ -1097,13 +1105,15 @@ pub(crate) fn generation(
         &post_conditions,
         ev.steps,
         None,
-        Some(&mut post_writer),
+        post_writer.as_mut(),
     )?;
-    post_writer.append_metadata(
-        crate::sim::simulate::FITNESS_KEY,
-        serde_json::to_string(&post.fitness_sims[0]).expect("floats"),
-    );
-    post_writer.finish().map_err(stage)?;
+    if let Some(mut w) = post_writer {
+        w.append_metadata(
+            crate::sim::simulate::FITNESS_KEY,
+            serde_json::to_string(&post.fitness_sims[0]).expect("floats"),
+        );
+        w.finish().map_err(stage)?;
+    }
     let post_f = &post.fitness_sims[0];
     let post_h = harmonic_mean(post_f);
     let post_a = post_f.iter().sum::<f64>() / post_f.len() as f64;

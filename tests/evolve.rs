@@ -1509,3 +1509,86 @@ fn bad_input_fails_cleanly_and_leaves_an_existing_run_intact() {
         "resume after all the refusals",
     );
 }
+
+#[test]
+fn post_traces_keeps_the_generations_it_names_and_always_the_last() {
+    // Issue 33 item 5: the demo keeps fewer post-evaluation traces; the key is honoured,
+    // the last generation's are kept whatever it says, and a bad value names the key.
+    let dir = Tmp::new("post-traces");
+    let p = Pipe {
+        generations: 4,
+        ..Pipe::small()
+    };
+    let path = dir.path("p.toml");
+    std::fs::write(
+        &path,
+        p.toml().replace(
+            "traces = \"every:2\"",
+            "traces = \"none\"\npost_traces = \"every:3\"",
+        ),
+    )
+    .unwrap();
+    let out = dir.path("run");
+    run_ok(
+        &evolve_args(&path, "Fit", Task::Aggregation, &out, false),
+        Some("2"),
+    );
+    let kept: Vec<String> = generation_dirs(&out)
+        .into_iter()
+        .filter(|g| out.join(g).join("post-evaluation-traces.parquet").is_file())
+        .collect();
+    assert_eq!(
+        kept,
+        ["gen-0000", "gen-0003"],
+        "kept post-evaluation traces"
+    );
+    for g in generation_dirs(&out) {
+        assert!(
+            out.join(&g).join("post-evaluation.parquet").is_file(),
+            "{g}"
+        );
+        assert!(!out.join(&g).join("traces.parquet").exists(), "{g}");
+    }
+    // `every:3` with 4 generations: 0 and 3 by the rule, and 3 is also the last. With
+    // `none`, only the last.
+    std::fs::write(
+        &path,
+        p.toml()
+            .replace("traces = \"every:2\"", "post_traces = \"none\""),
+    )
+    .unwrap();
+    let out2 = dir.path("run2");
+    run_ok(
+        &evolve_args(&path, "Fit", Task::Aggregation, &out2, false),
+        Some("2"),
+    );
+    let kept: Vec<String> = generation_dirs(&out2)
+        .into_iter()
+        .filter(|g| {
+            out2.join(g)
+                .join("post-evaluation-traces.parquet")
+                .is_file()
+        })
+        .collect();
+    assert_eq!(kept, ["gen-0003"]);
+    // The default keeps every generation's, and a pipeline without the key hashes as
+    // one that says `all`.
+    let a = Pipeline::parse(&p.toml(), Path::new("a.toml")).unwrap();
+    let b = Pipeline::parse(
+        &p.toml()
+            .replace("runs = 2", "runs = 2\npost_traces = \"all\""),
+        Path::new("b.toml"),
+    )
+    .unwrap();
+    assert_eq!(a.hash(), b.hash());
+    std::fs::write(
+        &path,
+        p.toml()
+            .replace("runs = 2", "runs = 2\npost_traces = \"often\""),
+    )
+    .unwrap();
+    run_fails(
+        &evolve_args(&path, "Fit", Task::Aggregation, &dir.path("run3"), false),
+        &["post_traces", "often", "every:N"],
+    );
+}

@@ -65,6 +65,15 @@ fn runs_in_order_summarises_prunes_and_skips_what_exists() {
         );
     }
     assert!(plan.starts_with("0 of 4 runs summarised"), "{plan}");
+    // The estimate comes from a rate measured now (issue 33 item 3), not the defaults:
+    // with no run directory yet, from generation 0 alone.
+    let first = plan.lines().next().unwrap();
+    assert!(
+        first.contains("aggregation: measured now")
+            && first.contains("2 generations x generation 0")
+            && !first.contains("default"),
+        "{first}"
+    );
 
     let out = ok(&script(&dir, &p, &[], &[]));
     let next: Vec<&str> = out.lines().filter(|l| l.starts_with("== ")).collect();
@@ -131,6 +140,19 @@ fn runs_in_order_summarises_prunes_and_skips_what_exists() {
         "{status}"
     );
     assert!(status.contains("4 of 4 runs summarised"), "{status}");
+    // With a summary missing and run directories in place, the estimate also times a
+    // late generation of one of them (`bench evolve --from`).
+    let moved = dir.join("sc-1.parquet");
+    std::fs::rename(dir.join("data/aggregation/SC/run-1.parquet"), &moved).unwrap();
+    let plan = ok(&script(&dir, &p, &[], &["--dry-run"]));
+    let first = plan.lines().next().unwrap();
+    assert!(
+        first.starts_with("3 of 4 runs summarised")
+            && first.contains("2 generations x the mean of generation 0")
+            && first.contains("and a late one"),
+        "{first}"
+    );
+    std::fs::rename(&moved, dir.join("data/aggregation/SC/run-1.parquet")).unwrap();
 }
 
 #[test]

@@ -40,6 +40,58 @@ pub struct BenchEvolveArgs {
     /// generation is written into a temporary directory. The other options are ignored.
     #[arg(long, value_name = "RUN_DIR")]
     pub from: Option<std::path::PathBuf>,
+    /// Time the first generation of this pipeline's own run (run 0 of `--task`, every
+    /// parameter from the file), as `evolve` runs it, and print its wall time: the rate
+    /// `scripts/replicate.sh --dry-run` estimates from. The other options but `--task`
+    /// and `--treatment` are ignored.
+    #[arg(long, value_name = "PIPELINE.toml", conflicts_with = "from")]
+    pub pipeline: Option<std::path::PathBuf>,
+    /// With `--pipeline`: the treatment (default: the pipeline's first).
+    #[arg(long, requires = "pipeline")]
+    pub treatment: Option<String>,
+}
+
+/// `bench evolve --pipeline P`: the first generation of run 0 of the pipeline's run
+/// spec for the task, run by `evolve` itself into a temporary directory.
+fn from_pipeline(path: &std::path::Path, task: Task, treatment: Option<&str>) -> Result<()> {
+    let p = crate::experiment::pipeline::Pipeline::read(path)?;
+    let treatment = match treatment {
+        Some(t) => t.to_string(),
+        None => p
+            .treatments
+            .first()
+            .map(|t| t.name.clone())
+            .ok_or_else(|| anyhow::anyhow!("{}: no treatments", path.display()))?,
+    };
+    let mut spec = p
+        .run_spec(task, &treatment, 0)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let generations = spec.generations;
+    spec.generations = 1;
+    let ev = spec.evaluation;
+    let robot_steps =
+        spec.neat.population as u64 * ev.sims as u64 * ev.steps as u64 * task.robots() as u64;
+    let tmp = tempfile::Builder::new()
+        .prefix("swarmtrace-bench-evolve-pipeline-")
+        .tempdir()?;
+    let t = Instant::now();
+    crate::evolve::run(&spec, tmp.path(), false, &mut crate::evolve::Quiet)?;
+    let wall = t.elapsed().as_secs_f64();
+    crate::outln!(
+        "bench evolve --pipeline {}: {task} {treatment} run 0, generation 0 of {generations} ({} individuals x {} sims x {} steps, {} post-evaluations), rayon threads {}",
+        path.display(),
+        spec.neat.population,
+        ev.sims,
+        ev.steps,
+        ev.post_sims,
+        rayon::current_num_threads()
+    );
+    crate::outln!(
+        "generation wall {wall:.3} s for {:.1} M robot-steps; whole run at this rate {:.0} s",
+        robot_steps as f64 / 1e6,
+        wall * generations as f64
+    );
+    Ok(())
 }
 
 /// `bench evolve --from RUN_DIR`: the next generation of a run, from its checkpoint.
@@ -104,6 +156,7 @@ fn spec(
         run: 0,
         seed: 1,
         traces,
+        post_traces: KeepTraces::All,
         evaluation: EvaluationParams {
             sims: a.sims,
             steps: a.steps,
@@ -169,6 +222,9 @@ fn report(label: &str, t: &StageTimes, wall: f64, robot_steps: u64) {
 pub fn run(a: BenchEvolveArgs) -> Result<()> {
     if let Some(dir) = &a.from {
         return from_run(dir);
+    }
+    if let Some(p) = &a.pipeline {
+        return from_pipeline(p, a.task, a.treatment.as_deref());
     }
     for (key, v, min) in [
         ("--population", a.population, 2),

@@ -278,6 +278,14 @@ fn encoding_variants(task: Task) -> Vec<(&'static str, WriterProperties)> {
             chosen_with(task, |b| b.set_data_page_row_count_limit(4096)),
         ),
         (
+            "as chosen, LZ4_RAW",
+            chosen_with(task, |b| b.set_compression(Compression::LZ4_RAW)),
+        ),
+        (
+            "as chosen, SNAPPY",
+            chosen_with(task, |b| b.set_compression(Compression::SNAPPY)),
+        ),
+        (
             "as chosen, uncompressed",
             chosen_with(task, |b| b.set_compression(Compression::UNCOMPRESSED)),
         ),
@@ -334,7 +342,14 @@ fn chosen_with(
 
 /// Encodes the same simulated batches with each variant on one thread (best of
 /// `repeat`); prints rows/s of encoding alone and bytes per row.
-fn encodings(task: Task, sims: u32, steps: u32, repeat: u32, dir: &std::path::Path) -> Result<()> {
+fn encodings(
+    task: Task,
+    setting: &crate::model::setting::Setting,
+    sims: u32,
+    steps: u32,
+    repeat: u32,
+    dir: &std::path::Path,
+) -> Result<()> {
     let net = Network::new(&Genome::random(task, 1));
     let batches: Vec<TraceBatch> = (0..sims)
         .into_par_iter()
@@ -342,7 +357,7 @@ fn encodings(task: Task, sims: u32, steps: u32, repeat: u32, dir: &std::path::Pa
             let mut b = TraceBatch::with_capacity(task, steps as usize * task.robots());
             simulate_network(
                 task,
-                &crate::model::setting::Setting::default(),
+                setting,
                 &net,
                 condition_seed(9, k),
                 steps,
@@ -604,45 +619,65 @@ pub fn run(a: BenchArgs) -> Result<()> {
         let dir = std::env::temp_dir().join(format!("swarmtrace-bench-{}", std::process::id()));
         std::fs::create_dir_all(&dir)?;
         if a.encodings {
-            encodings(task, a.sims, a.steps, a.repeat, &dir)?;
+            encodings(task, &setting, a.sims, a.steps, a.repeat, &dir)?;
         }
         let out = dir.join("bench.parquet");
-        let cfg = SimulateConfig {
-            task,
-            genome: initial.clone(),
-            genome_spec: "random:1".into(),
-            sims: a.sims,
-            seed: 9,
-            steps: a.steps,
-            setting,
-        };
-        let mut bytes = 0;
-        let pool1 = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
-        measure(
-            "initial: written to Parquet, 1 thread",
-            rs,
-            a.repeat,
-            || {
-                bytes = pool1
-                    .install(|| crate::sim::simulate::run(&cfg, &out))
-                    .map(|r| r.bytes)
-                    .unwrap_or(0)
-            },
-        );
-        measure(
-            &format!("initial: written to Parquet, {threads} threads"),
-            rs,
-            a.repeat,
-            || {
-                bytes = crate::sim::simulate::run(&cfg, &out)
-                    .map(|r| r.bytes)
-                    .unwrap_or(0)
-            },
-        );
-        crate::outln!(
-            "initial: {bytes} bytes on disk, {:.2} bytes per robot-step",
-            bytes as f64 / rs as f64
-        );
+        // Recording against the in-memory rate of the same simulations: `simulate`
+        // (lock-step groups, encoding overlapped with the next chunk) and the grouped
+        // in-memory loop, alternated `repeat` times on all threads, each genome.
+        for (name, g) in [("initial", &initial), ("grown", &grown)] {
+            if a.genome.as_deref().is_some_and(|only| only != name) {
+                continue;
+            }
+            let cfg = SimulateConfig {
+                task,
+                genome: g.clone(),
+                genome_spec: format!("bench:{name}"),
+                sims: a.sims,
+                seed: 9,
+                steps: a.steps,
+                setting,
+            };
+            let net = Network::new(g);
+            let in_memory = || {
+                let groups: Vec<(u32, u32)> = (0..a.sims)
+                    .step_by(GROUP as usize)
+                    .map(|s| (s, (s + GROUP).min(a.sims)))
+                    .collect();
+                groups.par_iter().for_each(|&(s, e)| {
+                    let mut bs =
+                        vec![
+                            TraceBatch::with_capacity(task, a.steps as usize * task.robots());
+                            (e - s) as usize
+                        ];
+                    let seeds: Vec<u64> = (s..e).map(|k| condition_seed(9, k)).collect();
+                    let ids: Vec<(u32, u32)> = (s..e).map(|k| (0, k)).collect();
+                    simulate_networks(task, &setting, &net, &seeds, a.steps, &ids, &mut bs);
+                    for b in &bs {
+                        std::hint::black_box(crate::sim::fitness::fitness(task, b));
+                    }
+                })
+            };
+            let (mut mem, mut pq, mut bytes) = (f64::INFINITY, f64::INFINITY, 0);
+            for _ in 0..a.repeat.max(1) {
+                let t = Instant::now();
+                in_memory();
+                mem = mem.min(t.elapsed().as_secs_f64());
+                let t = Instant::now();
+                bytes = crate::sim::simulate::run(&cfg, &out)?.bytes;
+                pq = pq.min(t.elapsed().as_secs_f64());
+            }
+            crate::outln!(
+                "{name}: in memory {:.3} M robot-steps/s, `simulate` to Parquet {:.3} M robot-steps/s \
+                 ({threads} threads, best of {} alternated): Parquet / in memory = {:.2}x; \
+                 {bytes} bytes on disk, {:.2} bytes per robot-step",
+                rs as f64 / mem / 1e6,
+                rs as f64 / pq / 1e6,
+                a.repeat.max(1),
+                mem / pq,
+                bytes as f64 / rs as f64
+            );
+        }
         std::fs::remove_dir_all(&dir)?;
     }
     Ok(())

@@ -23,6 +23,17 @@ pub enum KeepTraces {
 }
 
 impl KeepTraces {
+    /// Every generation's: the default of `post_traces`.
+    pub fn all() -> KeepTraces {
+        KeepTraces::All
+    }
+
+    /// Whether this is [`KeepTraces::All`] (the default of `post_traces`, left out of
+    /// serialised specs so that they keep their hash).
+    pub fn is_all(&self) -> bool {
+        *self == KeepTraces::All
+    }
+
     /// Whether generation `g`'s traces are kept.
     pub fn keeps(self, g: u32) -> bool {
         match self {
@@ -44,7 +55,7 @@ impl TryFrom<String> for KeepTraces {
                 .and_then(|n| n.parse::<u32>().ok())
                 .filter(|&n| n > 0)
                 .map(KeepTraces::Every)
-                .ok_or_else(|| format!("traces = `{s}`: expected none, all or every:N with N ≥ 1")),
+                .ok_or_else(|| format!("`{s}`: expected none, all or every:N with N ≥ 1")),
         }
     }
 }
@@ -134,6 +145,13 @@ pub struct RunSpec {
     pub seed: u64,
     /// Traces kept.
     pub traces: KeepTraces,
+    /// Post-evaluation traces of the champion kept (default every generation's); the
+    /// last generation's are always kept.
+    #[serde(
+        default = "KeepTraces::all",
+        skip_serializing_if = "KeepTraces::is_all"
+    )]
+    pub post_traces: KeepTraces,
     /// Evaluation protocol.
     pub evaluation: EvaluationParams,
     /// NEAT parameters.

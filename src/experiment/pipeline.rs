@@ -181,6 +181,13 @@ pub struct PipelineFile {
     /// Traces to keep.
     #[serde(default = "keep_none")]
     pub traces: KeepTraces,
+    /// Post-evaluation traces of each generation's champion to keep (default all); the
+    /// last generation's are always kept.
+    #[serde(
+        default = "KeepTraces::all",
+        skip_serializing_if = "KeepTraces::is_all"
+    )]
+    pub post_traces: KeepTraces,
     /// Tasks, by name.
     pub tasks: IndexMap<String, TaskSpec>,
     /// Evaluation protocol.
@@ -227,6 +234,13 @@ pub struct Pipeline {
     pub runs: u32,
     /// Traces to keep.
     pub traces: KeepTraces,
+    /// Post-evaluation traces to keep (omitted from the serialised form when `all`, the
+    /// default, so that pipelines written before it existed keep their hash).
+    #[serde(
+        default = "KeepTraces::all",
+        skip_serializing_if = "KeepTraces::is_all"
+    )]
+    pub post_traces: KeepTraces,
     /// Tasks with their generations and steps, in file order.
     pub tasks: Vec<TaskPlan>,
     /// Evaluation protocol.
@@ -313,6 +327,7 @@ impl Pipeline {
             run,
             seed: self.seed,
             traces: self.traces,
+            post_traces: self.post_traces,
             evaluation: EvaluationParams {
                 steps: plan.steps,
                 ..self.evaluation
@@ -579,6 +594,7 @@ impl PipelineFile {
             seed: self.seed,
             runs: self.runs,
             traces: self.traces,
+            post_traces: self.post_traces,
             tasks,
             evaluation: ev,
             neat: self.neat,

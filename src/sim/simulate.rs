@@ -13,7 +13,7 @@ use crate::controller::genome::Genome;
 use crate::controller::network::Network;
 use crate::model::task::{Task, harmonic_mean};
 use crate::rng::{Purpose, stream};
-use crate::sim::{WorldParams, simulate_network};
+use crate::sim::{WorldParams, simulate_networks};
 use crate::trace::{TraceBatch, TraceError, TraceWriter, created_by};
 
 /// File metadata key holding the per-simulation fitness (JSON array).
@@ -103,26 +103,54 @@ impl SimulateConfig {
         })
     }
 
-    fn run_one(&self, net: &Network, k: u32) -> (TraceBatch, f64) {
+    /// Simulations `a..b`, in lock step in groups (one network batch for the robots of a
+    /// group, as evolution runs an individual's simulations), the groups in parallel:
+    /// each simulation's batch and fitness, in order. The rows do not depend on the
+    /// grouping (`tests/physics.rs`), so neither does the file.
+    fn run_range(&self, net: &Network, a: u32, b: u32) -> Vec<(TraceBatch, f64)> {
         let rows = self.steps as usize * self.task.robots();
-        let mut b = TraceBatch::with_capacity(self.task, rows);
-        simulate_network(
-            self.task,
-            &self.setting,
-            net,
-            condition_seed(self.seed, k),
-            self.steps,
-            (0, k),
-            &mut b,
-        );
-        let f = crate::sim::fitness::fitness(self.task, &b);
-        (b, f)
+        let len = (b - a) as usize;
+        // Small enough groups that the cores stay busy beside the writer.
+        let size = len
+            .div_ceil(2 * rayon::current_num_threads().max(1))
+            .clamp(1, GROUP as usize);
+        let groups: Vec<(u32, u32)> = (a..b)
+            .step_by(size)
+            .map(|s| (s, (s + size as u32).min(b)))
+            .collect();
+        groups
+            .into_par_iter()
+            .flat_map_iter(|(s, e)| {
+                let mut batches: Vec<TraceBatch> = (s..e)
+                    .map(|_| TraceBatch::with_capacity(self.task, rows))
+                    .collect();
+                let seeds: Vec<u64> = (s..e).map(|k| condition_seed(self.seed, k)).collect();
+                let ids: Vec<(u32, u32)> = (s..e).map(|k| (0, k)).collect();
+                simulate_networks(
+                    self.task,
+                    &self.setting,
+                    net,
+                    &seeds,
+                    self.steps,
+                    &ids,
+                    &mut batches,
+                );
+                batches.into_iter().map(|b| {
+                    let f = crate::sim::fitness::fitness(self.task, &b);
+                    (b, f)
+                })
+            })
+            .collect()
     }
 }
 
 /// Simulations per parallel chunk (fixed, so memory stays bounded; output does not
 /// depend on it).
-const CHUNK: u32 = 8;
+const CHUNK: u32 = 20;
+
+/// At most this many simulations run in lock step in one group (groups of 5 and 10
+/// simulate equally fast; 5 keeps the cores busy beside the writer).
+const GROUP: u32 = 5;
 
 /// Runs the simulations and streams the trace to `out`. The file appears only when
 /// complete (written to a temporary name, then renamed).
@@ -145,12 +173,7 @@ pub fn run(cfg: &SimulateConfig, out: &std::path::Path) -> Result<SimulateReport
                 }
                 Ok(())
             },
-            || {
-                (a..b)
-                    .into_par_iter()
-                    .map(|k| cfg.run_one(&net, k))
-                    .collect::<Vec<_>>()
-            },
+            || cfg.run_range(&net, a, b),
         );
         written?;
         for (batch, f) in produced {
