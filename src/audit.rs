@@ -22,8 +22,9 @@
 //! auditing runs at several million robot-steps per second on one core, reading included
 //! (`swarmtrace bench-audit`).
 //!
-//! Stage layer: imports the simulator and [`crate::evolve`] (for the genomes of
-//! `--replay`). Must not write any file.
+//! Stage layer: imports the simulator, and [`crate::model::conditions`] for the seeds of
+//! `--replay`'s simulations (not `evolve`: `tests/layers.rs` refuses it). Must not write
+//! any file.
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -723,19 +724,19 @@ fn check_metadata(
                 Some("population") => match (uint("run"), uint("generation")) {
                     (Some(r), Some(g)) if per_individual => {
                         individuals.get(j / sims.max(1)).map(|&id| {
-                            crate::evolve::individual_condition(
+                            crate::model::conditions::individual_condition(
                                 seed, task, r as u32, g as u32, k as u32, id,
                             )
                         })
                     }
-                    (Some(r), Some(g)) => Some(crate::evolve::generation_condition(
+                    (Some(r), Some(g)) => Some(crate::model::conditions::generation_condition(
                         seed, task, r as u32, g as u32, k as u32,
                     )),
                     _ => None,
                 },
-                Some("post-evaluation") => {
-                    Some(crate::evolve::post_condition(seed, task, k as u32))
-                }
+                Some("post-evaluation") => Some(crate::model::conditions::post_condition(
+                    seed, task, k as u32,
+                )),
                 Some(_) => None,
             };
             if let Some(e) = expected

@@ -19,6 +19,9 @@ pub mod novelty;
 pub mod progress;
 pub mod spec;
 
+/// The seeds of the evaluation conditions, a property of the pipeline's seed: in
+/// [`crate::model::conditions`], below every stage that needs them.
+pub use crate::model::conditions::{generation_condition, individual_condition, post_condition};
 pub(crate) use artefacts::props;
 pub use artefacts::{archive_schema, genomes_schema, population_schema, post_schema};
 pub(crate) use generation::generation;
@@ -36,8 +39,6 @@ use crate::distance::{self, DistanceKind};
 use crate::evolve::neat::{GenomeId, NeatState, Origin};
 use crate::evolve::novelty::Archive;
 use crate::evolve::spec::{Conditions, RunSpec};
-use crate::model::task::Task;
-use crate::rng::{Purpose, stream};
 use crate::store::layout::{RunJson, RunManifest, sorted};
 use crate::trace::AtomicFile;
 
@@ -256,29 +257,6 @@ pub struct GenerationSummary {
     pub times: StageTimes,
 }
 
-/// The condition seed of simulation `k` of generation `g` of run `run` (shared by every
-/// treatment: a paired design).
-pub fn generation_condition(seed: u64, task: Task, run: u32, g: u32, k: u32) -> u64 {
-    stream(
-        seed,
-        Purpose::Conditions,
-        &[task as u64, run as u64, g as u64, k as u64],
-    )
-    .next_u64()
-}
-
-/// The condition seed of simulation `k` of the individual with genome id `id` in
-/// generation `g` of run `run`, under `conditions = "per-individual"` (one more index than
-/// [`generation_condition`], so the two families never collide).
-pub fn individual_condition(seed: u64, task: Task, run: u32, g: u32, k: u32, id: u32) -> u64 {
-    stream(
-        seed,
-        Purpose::Conditions,
-        &[task as u64, run as u64, g as u64, k as u64, id as u64],
-    )
-    .next_u64()
-}
-
 /// The condition seeds of every individual of generation `g`, one list of `sims` per
 /// genome in population order: the generation's shared list for each under
 /// [`Conditions::Shared`], each its own under [`Conditions::PerIndividual`].
@@ -303,12 +281,6 @@ pub fn generation_conditions(
             })
             .collect(),
     }
-}
-
-/// The condition seed of post-evaluation simulation `k` (the same for every generation,
-/// run and treatment).
-pub fn post_condition(seed: u64, task: Task, k: u32) -> u64 {
-    stream(seed, Purpose::PostEvaluation, &[task as u64, k as u64]).next_u64()
 }
 
 /// The distance matrix of `pop` against `pop ∪ archive`, by the measure's distance.

@@ -14,10 +14,11 @@
 //! Stage layer: imports [`crate::evolve`] and below. Must not write reports (the `run`
 //! command in [`crate::cli`] does).
 
-pub mod pipeline;
+pub use crate::pipeline;
+pub use crate::pipeline::{RunRef, runs};
 pub mod recharacterise;
 pub mod slurm;
-pub mod sweep;
+pub use crate::pipeline::sweep;
 
 use std::path::{Path, PathBuf};
 
@@ -121,35 +122,6 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
 /// (through [`crate::store::layout::sorted`], so every object's keys are sorted).
 fn pretty(value: &impl Serialize) -> String {
     serde_json::to_string_pretty(&crate::store::layout::sorted(value)).expect("serialises") + "\n"
-}
-
-/// One run of an experiment.
-#[derive(Clone, Debug)]
-pub struct RunRef {
-    /// Its spec.
-    pub spec: RunSpec,
-    /// Its directory, relative to the experiment directory.
-    pub rel: String,
-}
-
-/// Every run of `p`, in pipeline order (task, treatment, run).
-pub fn runs(p: &Pipeline) -> Vec<RunRef> {
-    let mut out = Vec::new();
-    for plan in &p.tasks {
-        let task = &plan.task;
-        for t in &p.treatments {
-            for r in 0..p.runs {
-                let spec = p
-                    .run_spec(*task, &t.name, r)
-                    .expect("runs of the pipeline exist");
-                out.push(RunRef {
-                    rel: format!("{}/{}/run-{r}", task.name(), t.name),
-                    spec,
-                });
-            }
-        }
-    }
-    out
 }
 
 /// A `--only` filter: `treatment=NAME[,run=I][,task=T]`.

@@ -21,6 +21,7 @@ pub mod export;
 pub mod fmath;
 pub mod fuzz_targets;
 pub mod model;
+pub mod pipeline;
 pub mod report;
 pub mod rng;
 pub mod sim;

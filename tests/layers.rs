@@ -19,6 +19,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "evolve",
             "compare",
             "audit",
+            "pipeline",
             "experiment",
             "report",
             "export",
@@ -26,6 +27,12 @@ const LAYERS: &[(&str, &[&str])] = &[
     ),
     ("faces", &["bench", "cli", "fuzz_targets"]),
 ];
+
+/// Imports refused within the stage layer (issue 34 item 6): the report reads experiments
+/// through the pipeline's run specs and the typed files of `store::layout`, not through
+/// `experiment`; the audit takes the evaluation conditions' seeds from `model::conditions`,
+/// not from `evolve`.
+const REFUSED: &[(&str, &str)] = &[("report", "experiment"), ("audit", "evolve")];
 
 fn layer_of(module: &str) -> Option<usize> {
     LAYERS.iter().position(|(_, ms)| ms.contains(&module))
@@ -122,7 +129,9 @@ fn imports_go_down_the_layers_without_cycles() {
             };
             edges.entry(from.clone()).or_default().insert(name.clone());
             let what = format!("{}: `{from}` uses `crate::{name}`", f.display());
-            if lt > lf {
+            if REFUSED.contains(&(from.as_str(), name.as_str())) {
+                problems.push(format!("{what}, which is refused"));
+            } else if lt > lf {
                 problems.push(format!(
                     "{what}, which is up a layer ({} → {})",
                     LAYERS[lf].0, LAYERS[lt].0

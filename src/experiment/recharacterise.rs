@@ -289,38 +289,7 @@ fn is_current(out: &Path, cache: &Cache, rel: &str, key: &str) -> bool {
         .is_some_and(|(ck, h)| ck == key && hash_bytes(&out.join(rel)).is_ok_and(|now| &now == h))
 }
 
-/// The index of a sweep (`OUT/sweep.json`): its settings and their files.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SweepIndex {
-    /// The settings, sorted by name.
-    pub settings: Vec<SweepSetting>,
-}
-
-/// One setting of a sweep (fields in sorted order, so the JSON's keys are sorted).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SweepSetting {
-    /// The distance paired with the measure.
-    pub distance: String,
-    /// Per kept generation: its characterisations and distances, relative to `OUT`.
-    pub generations: Vec<SweepFiles>,
-    /// The measure's name.
-    pub measure: String,
-    /// The setting's name (its directory `sweep/NAME/`).
-    pub name: String,
-    /// The measure's parameters.
-    pub params: serde_json::Value,
-}
-
-/// The files of one setting and generation.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SweepFiles {
-    /// `sweep/NAME/gen-NNNN/characterisations.parquet`.
-    pub characterisations: String,
-    /// `sweep/NAME/gen-NNNN/distances.parquet`.
-    pub distances: String,
-    /// `gen-NNNN`.
-    pub generation: String,
-}
+pub use crate::store::layout::{SweepFiles, SweepIndex, SweepSetting};
 
 /// Runs a sweep: every setting (named, as [`crate::experiment::sweep::settings`] gives
 /// them) over every kept trace of the run, into `OUT/sweep/NAME/gen-NNNN/`, through the

@@ -19,9 +19,8 @@ use super::ReportError;
 use crate::characterise::Measure;
 use crate::characterise::io::{Characterisations, read_characterisations};
 use crate::evolve::generation_dir;
-use crate::experiment::pipeline::Pipeline;
-use crate::experiment::{RunRef, runs};
 use crate::model::task::Task;
+use crate::pipeline::{Pipeline, RunRef, runs};
 use crate::store::layout::{ExperimentJson, RunJson};
 
 /// The provenance fields of a run spec the report shows (each optional, so that a run of

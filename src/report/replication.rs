@@ -49,9 +49,8 @@ use super::load::{ExperimentData, PostRow, RunData, StateCountRow, short};
 use super::stats::{Summary, mann_whitney_u, wilcoxon_signed_rank};
 use super::svg::standalone;
 use crate::characterise::Measure;
-use crate::experiment::pipeline::Pipeline;
-use crate::experiment::runs;
 use crate::model::task::Task;
+use crate::pipeline::{Pipeline, runs};
 
 /// The index file of a replication directory.
 pub const INDEX_FILE: &str = "replication.toml";

@@ -29,7 +29,7 @@ use super::svg;
 use crate::characterise::io::{Characterisations, read_characterisations};
 use crate::compare::{off_self, spearman};
 use crate::distance::batch::read_distances;
-use crate::experiment::recharacterise::SweepIndex;
+use crate::store::layout::SweepIndex;
 
 /// The file by which a directory is known as a sweep's.
 pub const SWEEP_INDEX: &str = "sweep.json";

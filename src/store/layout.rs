@@ -150,6 +150,39 @@ pub fn sorted(value: &impl Serialize) -> serde_json::Value {
     serde_json::to_value(value).expect("the layout structs serialise")
 }
 
+/// The index of a sweep (`OUT/sweep.json`): its settings and their files.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepIndex {
+    /// The settings, sorted by name.
+    pub settings: Vec<SweepSetting>,
+}
+
+/// One setting of a sweep (fields in sorted order, so the JSON's keys are sorted).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepSetting {
+    /// The distance paired with the measure.
+    pub distance: String,
+    /// Per kept generation: its characterisations and distances, relative to `OUT`.
+    pub generations: Vec<SweepFiles>,
+    /// The measure's name.
+    pub measure: String,
+    /// The setting's name (its directory `sweep/NAME/`).
+    pub name: String,
+    /// The measure's parameters.
+    pub params: serde_json::Value,
+}
+
+/// The files of one setting and generation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepFiles {
+    /// `sweep/NAME/gen-NNNN/characterisations.parquet`.
+    pub characterisations: String,
+    /// `sweep/NAME/gen-NNNN/distances.parquet`.
+    pub distances: String,
+    /// `gen-NNNN`.
+    pub generation: String,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,11 +1,17 @@
 //! Pipeline files: the TOML description of an experiment (tasks, treatments, NEAT, novelty
 //! and evaluation parameters, generations, seed, traces to keep), validated once when read.
 //!
+//! Stage layer, below `experiment`, `report` and `audit` (they read pipelines; it reads
+//! none of them): the pipeline's run specs ([`Pipeline::run_spec`], [`runs`]) are what
+//! `experiment` runs and `report` reads an experiment by. Its `[sweep]` table is
+//! [`sweep`].
+//!
 //! ```toml
 //! name = "demo"            # experiment and treatment names: ASCII letters, digits, . _ - + (see check_name)
 //! seed = 2013
 //! runs = 2
-//! traces = "none"            # none | all | every:N (post-evaluation traces always kept)
+//! traces = "none"            # none | all | every:N
+//! post_traces = "all"        # the champions' post-evaluation traces: the same values (the last generation's always kept)
 //!
 //! [tasks.aggregation]
 //! generations = 150
@@ -36,10 +42,12 @@
 //! threshold = 0.5
 //! stride = 10
 //!
-//! [sweep]                    # optional: what `recharacterise` sweeps (experiment::sweep)
+//! [sweep]                    # optional: what `recharacterise` sweeps (pipeline::sweep)
 //! state-count = { k = [2, 3, 4], filter = [0.005, 0.01] }
 //! average-state = { windows = [1, 10] }
 //! ```
+
+pub mod sweep;
 
 use std::path::{Path, PathBuf};
 
@@ -216,7 +224,7 @@ pub struct PipelineFile {
     /// `[sweep]`: the settings `recharacterise` sweeps over the kept traces
     /// ([`crate::experiment::sweep`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sweep: Option<crate::experiment::sweep::SweepTable>,
+    pub sweep: Option<crate::pipeline::sweep::SweepTable>,
 }
 
 fn keep_none() -> KeepTraces {
@@ -259,7 +267,7 @@ pub struct Pipeline {
     /// pipeline's serialised form nor of its hash (adding a sweep to an experiment's
     /// pipeline does not make its runs stale).
     #[serde(skip)]
-    pub sweep: Option<crate::experiment::sweep::SweepTable>,
+    pub sweep: Option<crate::pipeline::sweep::SweepTable>,
 }
 
 impl Pipeline {
@@ -604,6 +612,35 @@ impl PipelineFile {
             sweep: self.sweep,
         })
     }
+}
+
+/// One run of an experiment.
+#[derive(Clone, Debug)]
+pub struct RunRef {
+    /// Its spec.
+    pub spec: RunSpec,
+    /// Its directory, relative to the experiment directory.
+    pub rel: String,
+}
+
+/// Every run of `p`, in pipeline order (task, treatment, run).
+pub fn runs(p: &Pipeline) -> Vec<RunRef> {
+    let mut out = Vec::new();
+    for plan in &p.tasks {
+        let task = &plan.task;
+        for t in &p.treatments {
+            for r in 0..p.runs {
+                let spec = p
+                    .run_spec(*task, &t.name, r)
+                    .expect("runs of the pipeline exist");
+                out.push(RunRef {
+                    rel: format!("{}/{}/run-{r}", task.name(), t.name),
+                    spec,
+                });
+            }
+        }
+    }
+    out
 }
 
 #[cfg(test)]
