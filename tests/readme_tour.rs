@@ -110,8 +110,7 @@ fn the_readme_tour_runs_as_written_in_order() {
     let (out, err) = (text(&o.stdout), text(&o.stderr));
     let last = out
         .lines()
-        .filter(|l| l.starts_with("### README tour block"))
-        .next_back()
+        .rfind(|l| l.starts_with("### README tour block"))
         .unwrap_or("none");
     assert!(
         o.status.success(),
