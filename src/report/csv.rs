@@ -25,11 +25,13 @@ fn field(s: &str) -> String {
     }
 }
 
+/// A CSV table being written: its text so far.
 struct Table {
     text: String,
 }
 
 impl Table {
+    /// A table of the header row `header`.
     fn new(header: &[&str]) -> Table {
         let mut t = Table {
             text: String::new(),
@@ -38,6 +40,7 @@ impl Table {
         t
     }
 
+    /// Appends one row (each field quoted when needed).
     fn row(&mut self, fields: Vec<String>) {
         let line: Vec<String> = fields.iter().map(|f| field(f)).collect();
         self.text.push_str(&line.join(","));
@@ -45,10 +48,12 @@ impl Table {
     }
 }
 
+/// A float in Rust's shortest round-trip form.
 fn num(v: f64) -> String {
     format!("{v}")
 }
 
+/// A value, or the empty field.
 fn opt<T: ToString>(v: Option<T>) -> String {
     v.map(|x| x.to_string()).unwrap_or_default()
 }
@@ -67,6 +72,53 @@ pub const CSV_NAMES: [&str; 8] = [
 
 /// Every CSV file of the report.
 pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
+    let files = [
+        (
+            runs_table(e),
+            "every run of the pipeline: generations read, status, what is missing",
+        ),
+        (
+            by_generation_table(e),
+            "per run and generation: the post-evaluated champion and the best so far",
+        ),
+        (
+            curves_table(a),
+            "per treatment and generation: median and quartiles over runs of the best so far (the curves)",
+        ),
+        (
+            boxplots_table(a),
+            "per sampled generation and treatment: the boxplot summary (and the summary table)",
+        ),
+        (
+            samples_table(a),
+            "per sampled generation, treatment and run: the best so far (the boxplots' points)",
+        ),
+        (
+            tests_table(a),
+            "Mann-Whitney U tests between every pair of treatments at each sampled generation",
+        ),
+        (
+            state_counts_table(a),
+            "state-count treatments, per generation: means over runs (the state-count figure)",
+        ),
+        (
+            state_counts_runs_table(e),
+            "state-count treatments, per run and generation: means over individuals",
+        ),
+    ];
+    files
+        .into_iter()
+        .zip(CSV_NAMES)
+        .map(|((t, description), name)| CsvFile {
+            name,
+            description,
+            text: t.text,
+        })
+        .collect()
+}
+
+/// `runs.csv`: every run of the pipeline.
+fn runs_table(e: &ExperimentData) -> Table {
     let mut runs = Table::new(&[
         "task",
         "treatment",
@@ -77,28 +129,6 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
         "generations_read",
         "status",
         "missing",
-    ]);
-    let mut by_gen = Table::new(&[
-        "task",
-        "treatment",
-        "run",
-        "generation",
-        "directory",
-        "genome_id",
-        "post_harmonic_mean",
-        "post_arithmetic_mean",
-        "best_so_far",
-    ]);
-    let mut sc_runs = Table::new(&[
-        "task",
-        "treatment",
-        "run",
-        "generation",
-        "individuals",
-        "archive_size",
-        "mean_states",
-        "mean_shared_population",
-        "mean_shared_archive",
     ]);
     for r in &e.runs {
         runs.row(vec![
@@ -112,6 +142,25 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
             r.status().into(),
             r.missing.join("; "),
         ]);
+    }
+    runs
+}
+
+/// `fitness-by-generation.csv`: per run and generation, the post-evaluated champion and
+/// the best so far.
+fn by_generation_table(e: &ExperimentData) -> Table {
+    let mut by_gen = Table::new(&[
+        "task",
+        "treatment",
+        "run",
+        "generation",
+        "directory",
+        "genome_id",
+        "post_harmonic_mean",
+        "post_arithmetic_mean",
+        "best_so_far",
+    ]);
+    for r in &e.runs {
         let mut best = f64::NEG_INFINITY;
         for (i, p) in r.post.iter().enumerate() {
             best = best.max(p.harmonic_mean);
@@ -127,6 +176,24 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
                 num(best),
             ]);
         }
+    }
+    by_gen
+}
+
+/// `state-counts-runs.csv`: per state-count run and generation, means over individuals.
+fn state_counts_runs_table(e: &ExperimentData) -> Table {
+    let mut sc_runs = Table::new(&[
+        "task",
+        "treatment",
+        "run",
+        "generation",
+        "individuals",
+        "archive_size",
+        "mean_states",
+        "mean_shared_population",
+        "mean_shared_archive",
+    ]);
+    for r in &e.runs {
         for (i, s) in r.state_counts.iter().enumerate() {
             sc_runs.row(vec![
                 r.task.name().into(),
@@ -141,6 +208,12 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
             ]);
         }
     }
+    sc_runs
+}
+
+/// `fitness-curves.csv`: per treatment and generation, the summary over runs of the best
+/// so far.
+fn curves_table(a: &Analysis) -> Table {
     let mut curves = Table::new(&[
         "task",
         "treatment",
@@ -151,46 +224,6 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
         "q3",
         "min",
         "max",
-    ]);
-    let mut boxes = Table::new(&[
-        "task",
-        "generation",
-        "treatment",
-        "runs",
-        "min",
-        "whisker_low",
-        "q1",
-        "median",
-        "q3",
-        "whisker_high",
-        "max",
-        "mean",
-    ]);
-    let mut samples = Table::new(&["task", "generation", "treatment", "run", "best_so_far"]);
-    let mut tests = Table::new(&[
-        "task",
-        "generation",
-        "treatment_a",
-        "treatment_b",
-        "n_a",
-        "n_b",
-        "u_a",
-        "z",
-        "p_value",
-        "significant",
-        "a12",
-        "a12_magnitude",
-        "p_holm",
-        "significant_holm",
-    ]);
-    let mut sc = Table::new(&[
-        "task",
-        "treatment",
-        "generation",
-        "runs",
-        "mean_states",
-        "mean_shared_population",
-        "mean_shared_archive",
     ]);
     for t in &a.tasks {
         let task = t.task.name().to_string();
@@ -210,6 +243,25 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
                     ]);
                 }
             }
+        }
+    }
+    curves
+}
+
+/// `state-counts.csv`: per state-count treatment and generation, means over runs.
+fn state_counts_table(a: &Analysis) -> Table {
+    let mut sc = Table::new(&[
+        "task",
+        "treatment",
+        "generation",
+        "runs",
+        "mean_states",
+        "mean_shared_population",
+        "mean_shared_archive",
+    ]);
+    for t in &a.tasks {
+        let task = t.task.name().to_string();
+        for tr in &t.treatments {
             for (i, s) in tr.state_counts.iter().enumerate() {
                 if let Some(s) = s {
                     sc.row(vec![
@@ -224,10 +276,32 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
                 }
             }
         }
+    }
+    sc
+}
+
+/// `fitness-boxplots.csv`: per sampled generation and treatment, the boxplot summary
+/// (empty but for the count when no run reached the generation).
+fn boxplots_table(a: &Analysis) -> Table {
+    let mut boxes = Table::new(&[
+        "task",
+        "generation",
+        "treatment",
+        "runs",
+        "min",
+        "whisker_low",
+        "q1",
+        "median",
+        "q3",
+        "whisker_high",
+        "max",
+        "mean",
+    ]);
+    for t in &a.tasks {
+        let task = t.task.name().to_string();
         for (k, &g) in t.samples.iter().enumerate() {
             for tr in &t.treatments {
-                let sv = &tr.samples[k];
-                match &sv.summary {
+                match &tr.samples[k].summary {
                     Some(s) => boxes.row(vec![
                         task.clone(),
                         g.to_string(),
@@ -249,7 +323,20 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
                         boxes.row(row);
                     }
                 }
-                for &(run, v) in &sv.values {
+            }
+        }
+    }
+    boxes
+}
+
+/// `fitness-samples.csv`: per sampled generation, treatment and run, the best so far.
+fn samples_table(a: &Analysis) -> Table {
+    let mut samples = Table::new(&["task", "generation", "treatment", "run", "best_so_far"]);
+    for t in &a.tasks {
+        let task = t.task.name().to_string();
+        for (k, &g) in t.samples.iter().enumerate() {
+            for tr in &t.treatments {
+                for &(run, v) in &tr.samples[k].values {
                     samples.row(vec![
                         task.clone(),
                         g.to_string(),
@@ -260,6 +347,31 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
                 }
             }
         }
+    }
+    samples
+}
+
+/// `mann-whitney.csv`: every test of every task, with its effect size and Holm-corrected
+/// p-value.
+fn tests_table(a: &Analysis) -> Table {
+    let mut tests = Table::new(&[
+        "task",
+        "generation",
+        "treatment_a",
+        "treatment_b",
+        "n_a",
+        "n_b",
+        "u_a",
+        "z",
+        "p_value",
+        "significant",
+        "a12",
+        "a12_magnitude",
+        "p_holm",
+        "significant_holm",
+    ]);
+    for t in &a.tasks {
+        let task = t.task.name().to_string();
         for p in &t.tests {
             let r = p.result;
             tests.row(vec![
@@ -290,49 +402,7 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
             ]);
         }
     }
-    let files = [
-        (
-            runs,
-            "every run of the pipeline: generations read, status, what is missing",
-        ),
-        (
-            by_gen,
-            "per run and generation: the post-evaluated champion and the best so far",
-        ),
-        (
-            curves,
-            "per treatment and generation: median and quartiles over runs of the best so far (the curves)",
-        ),
-        (
-            boxes,
-            "per sampled generation and treatment: the boxplot summary (and the summary table)",
-        ),
-        (
-            samples,
-            "per sampled generation, treatment and run: the best so far (the boxplots' points)",
-        ),
-        (
-            tests,
-            "Mann-Whitney U tests between every pair of treatments at each sampled generation",
-        ),
-        (
-            sc,
-            "state-count treatments, per generation: means over runs (the state-count figure)",
-        ),
-        (
-            sc_runs,
-            "state-count treatments, per run and generation: means over individuals",
-        ),
-    ];
-    files
-        .into_iter()
-        .zip(CSV_NAMES)
-        .map(|((t, description), name)| CsvFile {
-            name,
-            description,
-            text: t.text,
-        })
-        .collect()
+    tests
 }
 
 #[cfg(test)]
