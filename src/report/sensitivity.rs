@@ -85,6 +85,7 @@ fn generation_number(index: &Path, name: &str) -> Result<u32, ReportError> {
         .ok_or_else(|| read_err(index, format!("`{name}` is not a generation (gen-NNNN)")))
 }
 
+/// A value, or the empty field.
 fn opt(v: Option<f64>) -> String {
     v.map(|v| v.to_string()).unwrap_or_default()
 }
@@ -124,28 +125,38 @@ fn states_figure(chars: &Characterisations) -> (&'static str, f64) {
     }
 }
 
-/// Reads the sweep in `dir` and writes its sensitivity section into `out` (created if
-/// needed; by default `DIR/report`). A `sweep.json` that is malformed or names a missing
-/// or foreign file is an error naming the file, and nothing is written.
-pub fn write_sensitivity_report(dir: &Path, out: &Path) -> Result<SensitivitySummary, ReportError> {
-    crate::store::check_output_dir(
-        out,
-        &[dir],
-        Some(&super::default_out(dir)),
-        &[],
-        "a sensitivity report directory (sensitivity.csv and other .csv, .svg, .md files)",
-        |d| {
-            d.join(MARK).is_file()
-                && crate::store::output::entries(d).is_ok_and(|names| {
-                    names.iter().all(|n| {
-                        let p = d.join(n);
-                        p.is_file()
-                            && p.extension()
-                                .is_some_and(|e| ["csv", "svg", "md"].iter().any(|k| e == *k))
-                    })
-                })
-        },
-    )?;
+/// Whether `d` holds a sensitivity report: its [`MARK`], and nothing but `.csv`, `.svg`
+/// and `.md` files.
+fn is_sensitivity_dir(d: &Path) -> bool {
+    d.join(MARK).is_file()
+        && crate::store::output::entries(d).is_ok_and(|names| {
+            names.iter().all(|n| {
+                let p = d.join(n);
+                p.is_file()
+                    && p.extension()
+                        .is_some_and(|e| ["csv", "svg", "md"].iter().any(|k| e == *k))
+            })
+        })
+}
+
+/// A sweep as read from its index: the settings (sorted by name) and their kept
+/// generations.
+struct Sweep {
+    /// The index file.
+    index_path: PathBuf,
+    /// The index, settings sorted by name.
+    index: SweepIndex,
+    /// The kept generations (`gen-NNNN`), the same for every setting.
+    gens: Vec<String>,
+    /// Their generation numbers.
+    numbers: Vec<u32>,
+    /// The settings' names.
+    names: Vec<String>,
+}
+
+/// Reads and checks the index of the sweep in `dir`: at least two settings, all with the
+/// same kept generations, at least one.
+fn read_sweep(dir: &Path) -> Result<Sweep, ReportError> {
     let index_path = dir.join(SWEEP_INDEX);
     let bytes =
         crate::store::read_input(&index_path, crate::store::TEXT_LIMIT).map_err(|source| {
@@ -195,106 +206,142 @@ pub fn write_sensitivity_report(dir: &Path, out: &Path) -> Result<SensitivitySum
         .map(|g| generation_number(&index_path, g))
         .collect::<Result<Vec<_>, _>>()?;
     let names: Vec<String> = index.settings.iter().map(|s| s.name.clone()).collect();
-    let n = names.len();
+    Ok(Sweep {
+        index_path,
+        index,
+        gens,
+        numbers,
+        names,
+    })
+}
 
-    // Per generation: the agreement matrix and each setting's states figure.
-    type GenResult = (Vec<Vec<Option<f64>>>, Vec<(&'static str, f64)>);
-    let per_gen = (0..gens.len())
-        .into_par_iter()
-        .map(|gi| -> Result<GenResult, ReportError> {
-            let mut cells = Vec::with_capacity(n);
-            let mut figures = Vec::with_capacity(n);
-            let mut shape = None;
-            for s in &index.settings {
-                let files = &s.generations[gi];
-                let dpath = dir.join(relative(&index_path, &files.distances)?);
-                let cpath = dir.join(relative(&index_path, &files.characterisations)?);
-                let d = read_distances(&dpath)
-                    .map_err(|e| read_err(&index_path, format!("{}: {e}", files.distances)))?;
-                let c = read_characterisations(&cpath).map_err(|e| {
-                    read_err(&index_path, format!("{}: {e}", files.characterisations))
-                })?;
-                let (rows, cols) = (d.meta.rows as usize, d.meta.cols as usize);
-                match shape {
-                    None => shape = Some((rows, cols, files.distances.clone())),
-                    Some((r, k, ref first)) if (r, k) != (rows, cols) => {
-                        return Err(read_err(
-                            &index_path,
-                            format!(
-                                "{}: a {rows} × {cols} matrix, {first} is {r} × {k}; the settings of a generation are of the same individuals",
-                                files.distances
-                            ),
-                        ));
-                    }
-                    _ => {}
-                }
-                if rows < 2 {
-                    return Err(read_err(
-                        &index_path,
-                        format!("{}: {rows} rows; agreement needs at least 2", files.distances),
-                    ));
-                }
-                cells.push(off_self(&d.values, rows, cols));
-                figures.push(states_figure(&c.chars));
-            }
-            let mut m = vec![vec![None; n]; n];
-            for i in 0..n {
-                m[i][i] = spearman(&cells[i], &cells[i]).map(|_| 1.0);
-                for j in i + 1..n {
-                    let r = spearman(&cells[i], &cells[j]);
-                    m[i][j] = r;
-                    m[j][i] = r;
-                }
-            }
-            Ok((m, figures))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+/// One kept generation: the agreement matrix of the settings and each setting's states
+/// figure.
+type GenResult = (Vec<Vec<Option<f64>>>, Vec<(&'static str, f64)>);
 
-    let mut files = Vec::new();
+/// The numbers of kept generation `gi`: each setting's distance matrix (off the diagonal)
+/// and states figure are read, then every pair's Spearman agreement computed.
+fn generation_result(dir: &Path, sw: &Sweep, gi: usize) -> Result<GenResult, ReportError> {
+    let index_path = &sw.index_path;
+    let n = sw.names.len();
+    let mut cells = Vec::with_capacity(n);
+    let mut figures = Vec::with_capacity(n);
+    let mut shape = None;
+    for s in &sw.index.settings {
+        let files = &s.generations[gi];
+        let dpath = dir.join(relative(index_path, &files.distances)?);
+        let cpath = dir.join(relative(index_path, &files.characterisations)?);
+        let d = read_distances(&dpath)
+            .map_err(|e| read_err(index_path, format!("{}: {e}", files.distances)))?;
+        let c = read_characterisations(&cpath)
+            .map_err(|e| read_err(index_path, format!("{}: {e}", files.characterisations)))?;
+        let (rows, cols) = (d.meta.rows as usize, d.meta.cols as usize);
+        match shape {
+            None => shape = Some((rows, cols, files.distances.clone())),
+            Some((r, k, ref first)) if (r, k) != (rows, cols) => {
+                return Err(read_err(
+                    index_path,
+                    format!(
+                        "{}: a {rows} × {cols} matrix, {first} is {r} × {k}; the settings of a generation are of the same individuals",
+                        files.distances
+                    ),
+                ));
+            }
+            _ => {}
+        }
+        if rows < 2 {
+            return Err(read_err(
+                index_path,
+                format!(
+                    "{}: {rows} rows; agreement needs at least 2",
+                    files.distances
+                ),
+            ));
+        }
+        cells.push(off_self(&d.values, rows, cols));
+        figures.push(states_figure(&c.chars));
+    }
+    Ok((agreement(&cells), figures))
+}
+
+/// The agreement matrix of the settings' off-diagonal cells: the Spearman correlation of
+/// every pair, 1 on the diagonal (`None` where undefined).
+fn agreement(cells: &[Vec<f64>]) -> Vec<Vec<Option<f64>>> {
+    let n = cells.len();
+    let mut m = vec![vec![None; n]; n];
+    for i in 0..n {
+        m[i][i] = spearman(&cells[i], &cells[i]).map(|_| 1.0);
+        for j in i + 1..n {
+            let r = spearman(&cells[i], &cells[j]);
+            m[i][j] = r;
+            m[j][i] = r;
+        }
+    }
+    m
+}
+
+/// `sensitivity.csv`: the agreement of every pair of settings, per kept generation.
+fn agreement_csv(sw: &Sweep, per_gen: &[GenResult]) -> OutFile {
     let mut agreement = String::from("generation,a,b,spearman\n");
     for (gi, (m, _)) in per_gen.iter().enumerate() {
-        for i in 0..n {
-            for j in 0..n {
-                agreement.push_str(&format!(
-                    "{},{},{},{}\n",
-                    gens[gi],
-                    names[i],
-                    names[j],
-                    opt(m[i][j])
-                ));
+        // The matrix is n × n, a row and a column per setting.
+        for (a, row) in sw.names.iter().zip(m) {
+            for (b, v) in sw.names.iter().zip(row) {
+                agreement.push_str(&format!("{},{a},{b},{}\n", sw.gens[gi], opt(*v)));
             }
         }
     }
-    files.push(OutFile {
+    OutFile {
         name: MARK.into(),
         text: agreement,
-    });
-    for (gi, (m, _)) in per_gen.iter().enumerate() {
-        files.push(OutFile {
-            name: format!("sensitivity-{}.svg", gens[gi]),
+    }
+}
+
+/// `sensitivity-gen-NNNN.svg`: the agreement heatmap of each kept generation.
+fn heatmaps(sw: &Sweep, per_gen: &[GenResult]) -> Vec<OutFile> {
+    per_gen
+        .iter()
+        .enumerate()
+        .map(|(gi, (m, _))| OutFile {
+            name: format!("sensitivity-{}.svg", sw.gens[gi]),
             text: svg::standalone(&svg::heatmap(
                 &format!(
                     "Spearman correlation of the distance matrices of every pair of settings, {}",
-                    gens[gi]
+                    sw.gens[gi]
                 ),
-                &names,
+                &sw.names,
                 m,
             )),
-        });
-    }
+        })
+        .collect()
+}
+
+/// `states-by-generation.csv`: each setting's states figure per kept generation.
+fn states_csv(sw: &Sweep, per_gen: &[GenResult]) -> OutFile {
     let mut states = String::from("generation,setting,measure,figure,value\n");
     for (gi, (_, figures)) in per_gen.iter().enumerate() {
-        for (s, (figure, v)) in index.settings.iter().zip(figures) {
+        for (s, (figure, v)) in sw.index.settings.iter().zip(figures) {
             states.push_str(&format!(
                 "{},{},{},{figure},{v}\n",
-                gens[gi], s.name, s.measure
+                sw.gens[gi], s.name, s.measure
             ));
         }
     }
-    files.push(OutFile {
+    OutFile {
         name: "states-by-generation.csv".into(),
         text: states,
-    });
+    }
+}
+
+/// The line charts of the states figures by generation, one per kind of figure that some
+/// setting has (file, figure, axis label): the files, and each chart's file and label.
+fn line_charts(
+    sw: &Sweep,
+    per_gen: &[GenResult],
+) -> (Vec<OutFile>, Vec<(&'static str, &'static str)>) {
+    let n = sw.names.len();
+    let numbers = &sw.numbers;
+    let mut files = Vec::new();
     let mut charts = Vec::new();
     for (file, figure, label) in [
         (
@@ -317,12 +364,12 @@ pub fn write_sensitivity_report(dir: &Path, out: &Path) -> Result<SensitivitySum
             .filter(|&i| per_gen[0].1[i].0 == figure)
             .enumerate()
             .map(|(k, i)| svg::Series {
-                name: names[i].clone(),
+                name: sw.names[i].clone(),
                 colour: svg::colour(k),
                 dash: None,
                 points: per_gen
                     .iter()
-                    .zip(&numbers)
+                    .zip(numbers)
                     .map(|((_, f), &g)| (g as f64, f[i].1))
                     .collect(),
                 band: Vec::new(),
@@ -347,12 +394,18 @@ pub fn write_sensitivity_report(dir: &Path, out: &Path) -> Result<SensitivitySum
         });
         charts.push((file, label));
     }
+    (files, charts)
+}
+
+/// `sensitivity.md`: the page embedding the heatmaps and the line `charts` (file, label).
+fn markdown(sw: &Sweep, charts: &[(&str, &str)]) -> OutFile {
+    let n = sw.names.len();
     let mut md = String::from("# Sensitivity of the behaviour space to the sweep's settings\n\n");
     md.push_str(&format!(
         "{n} settings, {} kept generations. Agreement: the Spearman correlation of two settings' distance matrices (every cell but an individual's own), as `swarmtrace compare` reports it; numbers in [`sensitivity.csv`](sensitivity.csv).\n\n",
-        gens.len()
+        sw.gens.len()
     ));
-    for g in &gens {
+    for g in &sw.gens {
         md.push_str(&format!(
             "## {g}\n\n![Agreement of the settings, {g}](sensitivity-{g}.svg)\n\n"
         ));
@@ -361,10 +414,37 @@ pub fn write_sensitivity_report(dir: &Path, out: &Path) -> Result<SensitivitySum
     for (file, label) in charts {
         md.push_str(&format!("![{label}]({file})\n\n"));
     }
-    files.push(OutFile {
+    OutFile {
         name: "sensitivity.md".into(),
         text: md,
-    });
+    }
+}
+
+/// Reads the sweep in `dir` and writes its sensitivity section into `out` (created if
+/// needed; by default `DIR/report`). A `sweep.json` that is malformed or names a missing
+/// or foreign file is an error naming the file, and nothing is written.
+pub fn write_sensitivity_report(dir: &Path, out: &Path) -> Result<SensitivitySummary, ReportError> {
+    crate::store::check_output_dir(
+        out,
+        &[dir],
+        Some(&super::default_out(dir)),
+        &[],
+        "a sensitivity report directory (sensitivity.csv and other .csv, .svg, .md files)",
+        is_sensitivity_dir,
+    )?;
+    let sw = read_sweep(dir)?;
+    // Per generation: the agreement matrix and each setting's states figure.
+    let per_gen = (0..sw.gens.len())
+        .into_par_iter()
+        .map(|gi| generation_result(dir, &sw, gi))
+        .collect::<Result<Vec<_>, _>>()?;
+
+    let mut files = vec![agreement_csv(&sw, &per_gen)];
+    files.extend(heatmaps(&sw, &per_gen));
+    files.push(states_csv(&sw, &per_gen));
+    let (charts_files, charts) = line_charts(&sw, &per_gen);
+    files.extend(charts_files);
+    files.push(markdown(&sw, &charts));
 
     std::fs::create_dir_all(out).map_err(|source| ReportError::Io {
         path: out.to_path_buf(),
@@ -378,7 +458,7 @@ pub fn write_sensitivity_report(dir: &Path, out: &Path) -> Result<SensitivitySum
     }
     Ok(SensitivitySummary {
         files: written,
-        settings: n,
-        generations: gens.len(),
+        settings: sw.names.len(),
+        generations: sw.gens.len(),
     })
 }
