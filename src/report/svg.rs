@@ -212,49 +212,95 @@ pub struct BoxPanel {
     pub boxes: Vec<BoxItem>,
 }
 
+/// The geometry of a boxplot figure, shared by its panels.
+struct BoxLayout {
+    /// The shared y axis.
+    y: Axis,
+    /// Width of a panel.
+    panel_w: f64,
+    /// Left margin (tick labels and the y axis title).
+    left: f64,
+    /// Top margin (panel titles).
+    top: f64,
+    /// Gap between panels.
+    gap: f64,
+    /// Height of the plot area.
+    plot_h: f64,
+    /// Whether the box labels are rotated (some name is wider than a slot).
+    rotate: bool,
+    /// Figure width.
+    width: f64,
+    /// Figure height.
+    height: f64,
+}
+
+impl BoxLayout {
+    /// The layout of `panels`: slots of 46 px per box of the widest panel, a y axis over
+    /// every summary's range, room below for the (possibly rotated) box labels.
+    fn new(panels: &[BoxPanel]) -> BoxLayout {
+        let n_box = panels
+            .iter()
+            .map(|p| p.boxes.len())
+            .max()
+            .unwrap_or(1)
+            .max(1);
+        let slot = 46.0;
+        let panel_w = (slot * n_box as f64 + 20.0).max(170.0);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for s in panels
+            .iter()
+            .flat_map(|p| &p.boxes)
+            .filter_map(|b| b.summary.as_ref())
+        {
+            lo = lo.min(s.min);
+            hi = hi.max(s.max);
+        }
+        let y = value_axis(lo, hi, false);
+        let (right, top, gap, plot_h) = (14.0, 30.0, 22.0, 260.0);
+        let left = label_margin(&y);
+        let longest = panels
+            .iter()
+            .flat_map(|p| &p.boxes)
+            .map(|b| b.name.chars().count())
+            .max()
+            .unwrap_or(1);
+        let rotate = longest as f64 * 6.6 > slot - 4.0;
+        let bottom = if rotate {
+            14.0 + longest as f64 * 5.2
+        } else {
+            30.0
+        };
+        let width = left
+            + panels.len() as f64 * panel_w
+            + (panels.len().saturating_sub(1)) as f64 * gap
+            + right;
+        let height = top + plot_h + bottom + 8.0;
+        BoxLayout {
+            y,
+            panel_w,
+            left,
+            top,
+            gap,
+            plot_h,
+            rotate,
+            width,
+            height,
+        }
+    }
+
+    /// The pixel y of value `v`.
+    fn my(&self, v: f64) -> f64 {
+        self.y.map(v, self.top + self.plot_h, self.top)
+    }
+}
+
 /// Panels of boxplots side by side with one y axis: Tukey boxes (quartiles, median,
 /// whiskers to the last value within 1.5 IQR, outliers as circles).
 pub fn boxplots(aria: &str, y_label: &str, panels: &[BoxPanel]) -> String {
-    let n_box = panels
-        .iter()
-        .map(|p| p.boxes.len())
-        .max()
-        .unwrap_or(1)
-        .max(1);
-    let slot = 46.0;
-    let panel_w = (slot * n_box as f64 + 20.0).max(170.0);
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for s in panels
-        .iter()
-        .flat_map(|p| &p.boxes)
-        .filter_map(|b| b.summary.as_ref())
-    {
-        lo = lo.min(s.min);
-        hi = hi.max(s.max);
-    }
-    let y = value_axis(lo, hi, false);
-    let (right, top, gap, plot_h) = (14.0, 30.0, 22.0, 260.0);
-    let left = label_margin(&y);
-    let longest = panels
-        .iter()
-        .flat_map(|p| &p.boxes)
-        .map(|b| b.name.chars().count())
-        .max()
-        .unwrap_or(1);
-    let rotate = longest as f64 * 6.6 > slot - 4.0;
-    let bottom = if rotate {
-        14.0 + longest as f64 * 5.2
-    } else {
-        30.0
-    };
-    let width = left
-        + panels.len() as f64 * panel_w
-        + (panels.len().saturating_sub(1)) as f64 * gap
-        + right;
-    let height = top + plot_h + bottom + 8.0;
-    let (y0, y1) = (top + plot_h, top);
+    let l = BoxLayout::new(panels);
+    let (top, plot_h) = (l.top, l.plot_h);
     let mut o = String::new();
-    svg_open(&mut o, width, height, aria);
+    svg_open(&mut o, l.width, l.height, aria);
     let _ = writeln!(
         o,
         r#"<text x="14" y="{}" transform="rotate(-90 14 {})" text-anchor="middle" class="axis-label">{}</text>"#,
@@ -263,66 +309,13 @@ pub fn boxplots(aria: &str, y_label: &str, panels: &[BoxPanel]) -> String {
         esc(y_label)
     );
     for (pi, p) in panels.iter().enumerate() {
-        let x0 = left + pi as f64 * (panel_w + gap);
-        let _ = writeln!(
-            o,
-            r##"<rect x="{}" y="{}" width="{}" height="{}" fill="#fbfbfb" stroke="#bbb"/>"##,
-            c(x0),
-            c(top),
-            c(panel_w),
-            c(plot_h)
-        );
-        let _ = writeln!(
-            o,
-            r#"<text x="{}" y="{}" text-anchor="middle" class="panel-title">{}</text>"#,
-            c(x0 + panel_w / 2.0),
-            c(top - 9.0),
-            esc(&p.title)
-        );
-        for &t in &y.ticks {
-            let ty = y.map(t, y0, y1);
-            let _ = writeln!(
-                o,
-                r##"<line x1="{}" x2="{}" y1="{}" y2="{}" stroke="#e3e3e3"/>"##,
-                c(x0),
-                c(x0 + panel_w),
-                c(ty),
-                c(ty)
-            );
-            if pi == 0 {
-                let _ = writeln!(
-                    o,
-                    r#"<text x="{}" y="{}" text-anchor="end" class="tick">{}</text>"#,
-                    c(x0 - 6.0),
-                    c(ty + 4.0),
-                    y.label(t)
-                );
-            }
-        }
-        let inner = (panel_w - 20.0) / p.boxes.len().max(1) as f64;
+        let x0 = l.left + pi as f64 * (l.panel_w + l.gap);
+        panel_frame(&mut o, &l, pi, p, x0);
+        let inner = (l.panel_w - 20.0) / p.boxes.len().max(1) as f64;
         for (bi, b) in p.boxes.iter().enumerate() {
             let cx = x0 + 10.0 + inner * (bi as f64 + 0.5);
             let bw = (inner * 0.6).min(30.0);
-            if rotate {
-                let ly = top + plot_h + 12.0;
-                let _ = writeln!(
-                    o,
-                    r#"<text x="{}" y="{}" transform="rotate(-40 {} {})" text-anchor="end" class="tick">{}</text>"#,
-                    c(cx + 3.0),
-                    c(ly),
-                    c(cx + 3.0),
-                    c(ly),
-                    esc(&b.name)
-                );
-            } else {
-                let _ = writeln!(
-                    o,
-                    r#"<text x="{}" y="{}" text-anchor="middle" class="tick">{}</text>"#,
-                    c(cx),
-                    c(top + plot_h + 16.0),
-                    esc(&b.name)
-                );
-            }
+            box_label(&mut o, &l, cx, &b.name);
             let Some(s) = &b.summary else {
                 let _ = writeln!(
                     o,
@@ -332,72 +325,145 @@ pub fn boxplots(aria: &str, y_label: &str, panels: &[BoxPanel]) -> String {
                 );
                 continue;
             };
-            let m = |v: f64| y.map(v, y0, y1);
-            let _ = writeln!(
-                o,
-                r##"<g stroke="{col}"><title>{name}: n={n}, median {med}, quartiles {q1} to {q3}, range {min} to {max}</title><line x1="{cx}" x2="{cx}" y1="{wl}" y2="{q1y}"/><line x1="{cx}" x2="{cx}" y1="{q3y}" y2="{wh}"/><line x1="{l4}" x2="{r4}" y1="{wl}" y2="{wl}"/><line x1="{l4}" x2="{r4}" y1="{wh}" y2="{wh}"/><rect x="{bx}" y="{q3y}" width="{bw}" height="{bh}" fill="{col}" fill-opacity="0.3"/><line x1="{bx}" x2="{br}" y1="{my}" y2="{my}" stroke="#222" stroke-width="2"/></g>"##,
-                col = b.colour,
-                name = esc(&b.name),
-                n = s.n,
-                med = fmt_num(s.median),
-                q1 = fmt_num(s.q1),
-                q3 = fmt_num(s.q3),
-                min = fmt_num(s.min),
-                max = fmt_num(s.max),
-                cx = c(cx),
-                wl = c(m(s.whisker_low)),
-                wh = c(m(s.whisker_high)),
-                q1y = c(m(s.q1)),
-                q3y = c(m(s.q3)),
-                l4 = c(cx - bw / 4.0),
-                r4 = c(cx + bw / 4.0),
-                bx = c(cx - bw / 2.0),
-                br = c(cx + bw / 2.0),
-                bw = c(bw),
-                bh = c((m(s.q1) - m(s.q3)).max(0.0)),
-                my = c(m(s.median)),
-            );
-            for &v in &s.outliers {
-                let _ = writeln!(
-                    o,
-                    r#"<circle cx="{}" cy="{}" r="2.5" fill="none" stroke="{}"/>"#,
-                    c(cx),
-                    c(m(v)),
-                    b.colour
-                );
-            }
-            if b.values.len() < POINTS_BELOW {
-                // Every run as a dot, spread across the box in run order (no randomness).
-                let k = b.values.len();
-                for (j, &v) in b.values.iter().enumerate() {
-                    let dx = if k > 1 {
-                        (j as f64 / (k - 1) as f64 - 0.5) * bw * 0.6
-                    } else {
-                        0.0
-                    };
-                    let _ = writeln!(
-                        o,
-                        r##"<circle class="run" cx="{}" cy="{}" r="3" fill="{}" stroke="#222" stroke-width="0.5"><title>{}</title></circle>"##,
-                        c(cx + dx),
-                        c(m(v)),
-                        b.colour,
-                        fmt_num(v)
-                    );
-                }
-            }
-            if s.n < b.expected {
-                let _ = writeln!(
-                    o,
-                    r#"<text x="{}" y="{}" text-anchor="middle" class="note">n={}</text>"#,
-                    c(cx),
-                    c((m(s.whisker_high) - 5.0).max(top + 10.0)),
-                    s.n
-                );
-            }
+            draw_box(&mut o, &l, cx, bw, b, s);
         }
     }
     o.push_str("</svg>\n");
     o
+}
+
+/// The frame of panel `pi` (left edge `x0`): its background, title and grid lines, and the
+/// y axis's tick labels left of the first panel.
+fn panel_frame(o: &mut String, l: &BoxLayout, pi: usize, p: &BoxPanel, x0: f64) {
+    let (top, panel_w, plot_h) = (l.top, l.panel_w, l.plot_h);
+    let _ = writeln!(
+        o,
+        r##"<rect x="{}" y="{}" width="{}" height="{}" fill="#fbfbfb" stroke="#bbb"/>"##,
+        c(x0),
+        c(top),
+        c(panel_w),
+        c(plot_h)
+    );
+    let _ = writeln!(
+        o,
+        r#"<text x="{}" y="{}" text-anchor="middle" class="panel-title">{}</text>"#,
+        c(x0 + panel_w / 2.0),
+        c(top - 9.0),
+        esc(&p.title)
+    );
+    for &t in &l.y.ticks {
+        let ty = l.my(t);
+        let _ = writeln!(
+            o,
+            r##"<line x1="{}" x2="{}" y1="{}" y2="{}" stroke="#e3e3e3"/>"##,
+            c(x0),
+            c(x0 + panel_w),
+            c(ty),
+            c(ty)
+        );
+        if pi == 0 {
+            let _ = writeln!(
+                o,
+                r#"<text x="{}" y="{}" text-anchor="end" class="tick">{}</text>"#,
+                c(x0 - 6.0),
+                c(ty + 4.0),
+                l.y.label(t)
+            );
+        }
+    }
+}
+
+/// The label `name` under the box centred at `cx`, rotated when the layout says so.
+fn box_label(o: &mut String, l: &BoxLayout, cx: f64, name: &str) {
+    let (top, plot_h) = (l.top, l.plot_h);
+    if l.rotate {
+        let ly = top + plot_h + 12.0;
+        let _ = writeln!(
+            o,
+            r#"<text x="{}" y="{}" transform="rotate(-40 {} {})" text-anchor="end" class="tick">{}</text>"#,
+            c(cx + 3.0),
+            c(ly),
+            c(cx + 3.0),
+            c(ly),
+            esc(name)
+        );
+    } else {
+        let _ = writeln!(
+            o,
+            r#"<text x="{}" y="{}" text-anchor="middle" class="tick">{}</text>"#,
+            c(cx),
+            c(top + plot_h + 16.0),
+            esc(name)
+        );
+    }
+}
+
+/// The box of `b` (summary `s`) centred at `cx`, `bw` wide: whiskers, box and median with
+/// a tooltip, the outliers, every run as a dot when there are few, and `n=…` when runs
+/// are missing.
+fn draw_box(o: &mut String, l: &BoxLayout, cx: f64, bw: f64, b: &BoxItem, s: &Summary) {
+    let m = |v: f64| l.my(v);
+    let _ = writeln!(
+        o,
+        r##"<g stroke="{col}"><title>{name}: n={n}, median {med}, quartiles {q1} to {q3}, range {min} to {max}</title><line x1="{cx}" x2="{cx}" y1="{wl}" y2="{q1y}"/><line x1="{cx}" x2="{cx}" y1="{q3y}" y2="{wh}"/><line x1="{l4}" x2="{r4}" y1="{wl}" y2="{wl}"/><line x1="{l4}" x2="{r4}" y1="{wh}" y2="{wh}"/><rect x="{bx}" y="{q3y}" width="{bw}" height="{bh}" fill="{col}" fill-opacity="0.3"/><line x1="{bx}" x2="{br}" y1="{my}" y2="{my}" stroke="#222" stroke-width="2"/></g>"##,
+        col = b.colour,
+        name = esc(&b.name),
+        n = s.n,
+        med = fmt_num(s.median),
+        q1 = fmt_num(s.q1),
+        q3 = fmt_num(s.q3),
+        min = fmt_num(s.min),
+        max = fmt_num(s.max),
+        cx = c(cx),
+        wl = c(m(s.whisker_low)),
+        wh = c(m(s.whisker_high)),
+        q1y = c(m(s.q1)),
+        q3y = c(m(s.q3)),
+        l4 = c(cx - bw / 4.0),
+        r4 = c(cx + bw / 4.0),
+        bx = c(cx - bw / 2.0),
+        br = c(cx + bw / 2.0),
+        bw = c(bw),
+        bh = c((m(s.q1) - m(s.q3)).max(0.0)),
+        my = c(m(s.median)),
+    );
+    for &v in &s.outliers {
+        let _ = writeln!(
+            o,
+            r#"<circle cx="{}" cy="{}" r="2.5" fill="none" stroke="{}"/>"#,
+            c(cx),
+            c(m(v)),
+            b.colour
+        );
+    }
+    if b.values.len() < POINTS_BELOW {
+        // Every run as a dot, spread across the box in run order (no randomness).
+        let k = b.values.len();
+        for (j, &v) in b.values.iter().enumerate() {
+            let dx = if k > 1 {
+                (j as f64 / (k - 1) as f64 - 0.5) * bw * 0.6
+            } else {
+                0.0
+            };
+            let _ = writeln!(
+                o,
+                r##"<circle class="run" cx="{}" cy="{}" r="3" fill="{}" stroke="#222" stroke-width="0.5"><title>{}</title></circle>"##,
+                c(cx + dx),
+                c(m(v)),
+                b.colour,
+                fmt_num(v)
+            );
+        }
+    }
+    if s.n < b.expected {
+        let _ = writeln!(
+            o,
+            r#"<text x="{}" y="{}" text-anchor="middle" class="note">n={}</text>"#,
+            c(cx),
+            c((m(s.whisker_high) - 5.0).max(l.top + 10.0)),
+            s.n
+        );
+    }
 }
 
 /// One line of a line chart, with an optional band.
@@ -434,48 +500,129 @@ pub struct LineChart {
     pub y_from_zero: bool,
 }
 
+/// The geometry of a line chart.
+struct ChartLayout {
+    /// The x axis (the data range, ticks inside it).
+    x: Axis,
+    /// The y axis.
+    y: Axis,
+    /// Top margin.
+    top: f64,
+    /// Width of the plot area.
+    plot_w: f64,
+    /// Height of the plot area.
+    plot_h: f64,
+    /// Left, right, bottom and top edges of the plot area (pixels).
+    x0: f64,
+    /// See `x0`.
+    x1: f64,
+    /// See `x0`.
+    y0: f64,
+    /// See `x0`.
+    y1: f64,
+    /// Figure width.
+    width: f64,
+    /// Figure height.
+    height: f64,
+}
+
+impl ChartLayout {
+    /// The layout of `ch`: a y axis over every point and band, the x axis over its range,
+    /// a legend column at the right.
+    fn new(ch: &LineChart) -> ChartLayout {
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for s in &ch.series {
+            for &(_, v) in &s.points {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+            for &(_, a, b) in &s.band {
+                lo = lo.min(a);
+                hi = hi.max(b);
+            }
+        }
+        let y = value_axis(lo, hi, ch.y_from_zero);
+        let (right, top, bottom, plot_w, plot_h) = (190.0, 16.0, 46.0, 560.0, 280.0);
+        let left = label_margin(&y);
+        let width = left + plot_w + right;
+        let height = top + plot_h + bottom;
+        let (xa, xb) = ch.x_range;
+        let mut x = nice_axis(xa, xb, 8, true);
+        if xb > xa {
+            // Keep the data range; ticks inside it.
+            x.ticks.retain(|&t| t >= xa && t <= xb);
+            x.lo = xa;
+            x.hi = xb;
+        }
+        let (x0, x1, y0, y1) = (left, left + plot_w, top + plot_h, top);
+        ChartLayout {
+            x,
+            y,
+            top,
+            plot_w,
+            plot_h,
+            x0,
+            x1,
+            y0,
+            y1,
+            width,
+            height,
+        }
+    }
+
+    /// The pixel x of value `v`.
+    fn mx(&self, v: f64) -> f64 {
+        self.x.map(v, self.x0, self.x1)
+    }
+
+    /// The pixel y of value `v`.
+    fn my(&self, v: f64) -> f64 {
+        self.y.map(v, self.y0, self.y1)
+    }
+}
+
 /// Draws a line chart: bands, lines, markers (when there are few points), a legend at the
 /// right.
 pub fn line_chart(ch: &LineChart) -> String {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for s in &ch.series {
-        for &(_, v) in &s.points {
-            lo = lo.min(v);
-            hi = hi.max(v);
-        }
-        for &(_, a, b) in &s.band {
-            lo = lo.min(a);
-            hi = hi.max(b);
-        }
-    }
-    let y = value_axis(lo, hi, ch.y_from_zero);
-    let (right, top, bottom, plot_w, plot_h) = (190.0, 16.0, 46.0, 560.0, 280.0);
-    let left = label_margin(&y);
-    let width = left + plot_w + right;
-    let height = top + plot_h + bottom;
-    let (xa, xb) = ch.x_range;
-    let mut x = nice_axis(xa, xb, 8, true);
-    if xb > xa {
-        // Keep the data range; ticks inside it.
-        x.ticks.retain(|&t| t >= xa && t <= xb);
-        x.lo = xa;
-        x.hi = xb;
-    }
-    let (x0, x1, y0, y1) = (left, left + plot_w, top + plot_h, top);
-    let mx = |v: f64| x.map(v, x0, x1);
-    let my = |v: f64| y.map(v, y0, y1);
+    let l = ChartLayout::new(ch);
     let mut o = String::new();
-    svg_open(&mut o, width, height, &ch.aria);
+    svg_open(&mut o, l.width, l.height, &ch.aria);
+    chart_axes(&mut o, &l);
+    chart_vlines(&mut o, &l, &ch.vlines);
+    let _ = writeln!(
+        o,
+        r#"<text x="{}" y="{}" text-anchor="middle" class="axis-label">{}</text><text x="14" y="{}" transform="rotate(-90 14 {})" text-anchor="middle" class="axis-label">{}</text>"#,
+        c(l.x0 + l.plot_w / 2.0),
+        c(l.y0 + 36.0),
+        esc(&ch.x_label),
+        c(l.top + l.plot_h / 2.0),
+        c(l.top + l.plot_h / 2.0),
+        esc(&ch.y_label)
+    );
+    for s in &ch.series {
+        chart_band(&mut o, &l, s);
+    }
+    for s in &ch.series {
+        chart_line(&mut o, &l, s);
+    }
+    chart_legend(&mut o, &l, &ch.series);
+    o.push_str("</svg>\n");
+    o
+}
+
+/// The plot area's background, and the y and x axes' grid lines, ticks and labels.
+fn chart_axes(o: &mut String, l: &ChartLayout) {
+    let (x0, x1, y0, y1) = (l.x0, l.x1, l.y0, l.y1);
     let _ = writeln!(
         o,
         r##"<rect x="{}" y="{}" width="{}" height="{}" fill="#fbfbfb" stroke="#bbb"/>"##,
         c(x0),
         c(y1),
-        c(plot_w),
-        c(plot_h)
+        c(l.plot_w),
+        c(l.plot_h)
     );
-    for &t in &y.ticks {
-        let ty = my(t);
+    for &t in &l.y.ticks {
+        let ty = l.my(t);
         let _ = writeln!(
             o,
             r##"<line x1="{}" x2="{}" y1="{}" y2="{}" stroke="#e3e3e3"/><text x="{}" y="{}" text-anchor="end" class="tick">{}</text>"##,
@@ -485,11 +632,11 @@ pub fn line_chart(ch: &LineChart) -> String {
             c(ty),
             c(x0 - 6.0),
             c(ty + 4.0),
-            y.label(t)
+            l.y.label(t)
         );
     }
-    for &t in &x.ticks {
-        let tx = mx(t);
+    for &t in &l.x.ticks {
+        let tx = l.mx(t);
         let _ = writeln!(
             o,
             r##"<line x1="{}" x2="{}" y1="{}" y2="{}" stroke="#888"/><text x="{}" y="{}" text-anchor="middle" class="tick">{}</text>"##,
@@ -499,13 +646,17 @@ pub fn line_chart(ch: &LineChart) -> String {
             c(y0 + 4.0),
             c(tx),
             c(y0 + 17.0),
-            x.label(t)
+            l.x.label(t)
         );
     }
-    for (vx, label) in &ch.vlines {
-        let tx = mx(*vx);
+}
+
+/// The dashed vertical reference lines with their labels.
+fn chart_vlines(o: &mut String, l: &ChartLayout, vlines: &[(f64, String)]) {
+    for (vx, label) in vlines {
+        let tx = l.mx(*vx);
         // Labels near the right edge go left of their line.
-        let (anchor, lx) = if tx > x1 - 30.0 {
+        let (anchor, lx) = if tx > l.x1 - 30.0 {
             ("end", tx - 3.0)
         } else {
             ("start", tx + 3.0)
@@ -515,80 +666,79 @@ pub fn line_chart(ch: &LineChart) -> String {
             r##"<line x1="{}" x2="{}" y1="{}" y2="{}" stroke="#999" stroke-dasharray="3 3"/><text x="{}" y="{}" text-anchor="{anchor}" class="note">{}</text>"##,
             c(tx),
             c(tx),
-            c(y0),
-            c(y1),
+            c(l.y0),
+            c(l.y1),
             c(lx),
-            c(y1 + 11.0),
+            c(l.y1 + 11.0),
             esc(label)
         );
     }
+}
+
+/// The band of series `s`, a polygon (when it has at least two points).
+fn chart_band(o: &mut String, l: &ChartLayout, s: &Series) {
+    if s.band.len() >= 2 {
+        let mut pts: Vec<String> = s
+            .band
+            .iter()
+            .map(|&(bx, a, _)| format!("{},{}", c(l.mx(bx)), c(l.my(a))))
+            .collect();
+        pts.extend(
+            s.band
+                .iter()
+                .rev()
+                .map(|&(bx, _, b)| format!("{},{}", c(l.mx(bx)), c(l.my(b)))),
+        );
+        let _ = writeln!(
+            o,
+            r#"<polygon points="{}" fill="{}" fill-opacity="0.16" stroke="none"/>"#,
+            pts.join(" "),
+            s.colour
+        );
+    }
+}
+
+/// The `stroke-dasharray` attribute of series `s` (with its leading space), or nothing.
+fn dash_attr(s: &Series) -> String {
+    s.dash
+        .map(|d| format!(r#" stroke-dasharray="{d}""#))
+        .unwrap_or_default()
+}
+
+/// The line of series `s`, with a marker at each point when there are at most 25.
+fn chart_line(o: &mut String, l: &ChartLayout, s: &Series) {
+    let dash = dash_attr(s);
+    let pts: Vec<String> = s
+        .points
+        .iter()
+        .map(|&(px, py)| format!("{},{}", c(l.mx(px)), c(l.my(py))))
+        .collect();
     let _ = writeln!(
         o,
-        r#"<text x="{}" y="{}" text-anchor="middle" class="axis-label">{}</text><text x="14" y="{}" transform="rotate(-90 14 {})" text-anchor="middle" class="axis-label">{}</text>"#,
-        c(x0 + plot_w / 2.0),
-        c(y0 + 36.0),
-        esc(&ch.x_label),
-        c(top + plot_h / 2.0),
-        c(top + plot_h / 2.0),
-        esc(&ch.y_label)
+        r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="2"{dash}><title>{}</title></polyline>"#,
+        pts.join(" "),
+        s.colour,
+        esc(&s.name)
     );
-    for s in &ch.series {
-        if s.band.len() >= 2 {
-            let mut pts: Vec<String> = s
-                .band
-                .iter()
-                .map(|&(bx, a, _)| format!("{},{}", c(mx(bx)), c(my(a))))
-                .collect();
-            pts.extend(
-                s.band
-                    .iter()
-                    .rev()
-                    .map(|&(bx, _, b)| format!("{},{}", c(mx(bx)), c(my(b)))),
-            );
+    if s.points.len() <= 25 {
+        for &(px, py) in &s.points {
             let _ = writeln!(
                 o,
-                r#"<polygon points="{}" fill="{}" fill-opacity="0.16" stroke="none"/>"#,
-                pts.join(" "),
+                r#"<circle cx="{}" cy="{}" r="2.6" fill="{}"/>"#,
+                c(l.mx(px)),
+                c(l.my(py)),
                 s.colour
             );
         }
     }
-    for s in &ch.series {
-        let dash = s
-            .dash
-            .map(|d| format!(r#" stroke-dasharray="{d}""#))
-            .unwrap_or_default();
-        let pts: Vec<String> = s
-            .points
-            .iter()
-            .map(|&(px, py)| format!("{},{}", c(mx(px)), c(my(py))))
-            .collect();
-        let _ = writeln!(
-            o,
-            r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="2"{dash}><title>{}</title></polyline>"#,
-            pts.join(" "),
-            s.colour,
-            esc(&s.name)
-        );
-        if s.points.len() <= 25 {
-            for &(px, py) in &s.points {
-                let _ = writeln!(
-                    o,
-                    r#"<circle cx="{}" cy="{}" r="2.6" fill="{}"/>"#,
-                    c(mx(px)),
-                    c(my(py)),
-                    s.colour
-                );
-            }
-        }
-    }
-    for (i, s) in ch.series.iter().enumerate() {
-        let ly = top + 12.0 + i as f64 * 19.0;
-        let lx = x1 + 14.0;
-        let dash = s
-            .dash
-            .map(|d| format!(r#" stroke-dasharray="{d}""#))
-            .unwrap_or_default();
+}
+
+/// The legend right of the plot area: a line sample and the name of each series.
+fn chart_legend(o: &mut String, l: &ChartLayout, series: &[Series]) {
+    for (i, s) in series.iter().enumerate() {
+        let ly = l.top + 12.0 + i as f64 * 19.0;
+        let lx = l.x1 + 14.0;
+        let dash = dash_attr(s);
         let _ = writeln!(
             o,
             r#"<line x1="{}" x2="{}" y1="{}" y2="{}" stroke="{}" stroke-width="2.5"{dash}/><text x="{}" y="{}" class="legend">{}</text>"#,
@@ -602,8 +752,6 @@ pub fn line_chart(ch: &LineChart) -> String {
             esc(&s.name)
         );
     }
-    o.push_str("</svg>\n");
-    o
 }
 
 /// The style rules of the figures' text classes (`tick`, `note`, `panel-title`,
