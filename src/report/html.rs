@@ -415,7 +415,6 @@ fn slug(name: &str, i: usize) -> String {
 
 /// Renders the page.
 pub fn page(e: &ExperimentData, a: &Analysis, csvs: &[CsvFile], software: &str) -> String {
-    let p = &e.pipeline;
     let mut o = String::new();
     let _ = write!(
         o,
@@ -423,6 +422,22 @@ pub fn page(e: &ExperimentData, a: &Analysis, csvs: &[CsvFile], software: &str) 
         esc(&e.name),
         svg::SVG_CSS
     );
+    page_header(&mut o, e);
+    contents(&mut o, a);
+    for t in &a.tasks {
+        task_section(&mut o, t, e.pipeline.runs);
+    }
+    state_count_section(&mut o, a);
+    runs_section(&mut o, e);
+    o.push_str(METHODS);
+    provenance_section(&mut o, e, software);
+    data_section(&mut o, csvs);
+    o
+}
+
+/// The page's header: the experiment's name, and whether it is complete (naming the
+/// incomplete runs and what they miss).
+fn page_header(o: &mut String, e: &ExperimentData) {
     let _ = writeln!(
         o,
         "<header>\n<h1>Experiment <code>{}</code></h1>",
@@ -454,7 +469,12 @@ pub fn page(e: &ExperimentData, a: &Analysis, csvs: &[CsvFile], software: &str) 
         }
         o.push_str("</ul></div>\n");
     }
-    o.push_str("</header>\n<nav><h2>Contents</h2><ol>\n");
+    o.push_str("</header>\n");
+}
+
+/// The table of contents: one entry per task, then the fixed sections.
+fn contents(o: &mut String, a: &Analysis) {
+    o.push_str("<nav><h2>Contents</h2><ol>\n");
     for t in &a.tasks {
         let _ = writeln!(
             o,
@@ -464,24 +484,29 @@ pub fn page(e: &ExperimentData, a: &Analysis, csvs: &[CsvFile], software: &str) 
         );
     }
     o.push_str("<li><a href=\"#state-counts\">State-count analysis</a></li>\n<li><a href=\"#runs\">Runs</a></li>\n<li><a href=\"#methods\">Methods</a></li>\n<li><a href=\"#provenance\">Provenance</a></li>\n<li><a href=\"#data\">Data files</a></li>\n</ol></nav>\n");
+}
 
-    for t in &a.tasks {
-        let _ = writeln!(
-            o,
-            "<section id=\"task-{}\" class=\"task\">\n<h2>{}</h2>\n<p>{} generations per run, {} runs per treatment; {}.</p>",
-            t.task.name(),
-            task_title(t.task),
-            t.generations,
-            p.runs,
-            esc(&samples_sentence(t))
-        );
-        o.push_str(&boxplot_figure(t));
-        o.push_str(&summary_table(t));
-        o.push_str(&tests_table(t));
-        o.push_str(&curve_figure(t));
-        o.push_str("</section>\n");
-    }
+/// The section of one task (`runs` per treatment): its boxplots, summary table, tests and
+/// curves.
+fn task_section(o: &mut String, t: &TaskAnalysis, runs: u32) {
+    let _ = writeln!(
+        o,
+        "<section id=\"task-{}\" class=\"task\">\n<h2>{}</h2>\n<p>{} generations per run, {} runs per treatment; {}.</p>",
+        t.task.name(),
+        task_title(t.task),
+        t.generations,
+        runs,
+        esc(&samples_sentence(t))
+    );
+    o.push_str(&boxplot_figure(t));
+    o.push_str(&summary_table(t));
+    o.push_str(&tests_table(t));
+    o.push_str(&curve_figure(t));
+    o.push_str("</section>\n");
+}
 
+/// The state-count section: one block per state-count treatment of every task.
+fn state_count_section(o: &mut String, a: &Analysis) {
     o.push_str("<section id=\"state-counts\">\n<h2>State-count analysis</h2>\n<p>The analysis of the paper's Figure 3, for the state-count treatments: does the number of states individuals share grow with the number they visit?</p>\n");
     let mut any = false;
     for t in &a.tasks {
@@ -496,7 +521,10 @@ pub fn page(e: &ExperimentData, a: &Analysis, csvs: &[CsvFile], software: &str) 
         o.push_str("<p id=\"no-state-count\">This pipeline has no state-count treatment.</p>\n");
     }
     o.push_str("</section>\n");
+}
 
+/// The runs section: one row per run of the pipeline.
+fn runs_section(o: &mut String, e: &ExperimentData) {
     o.push_str("<section id=\"runs\">\n<h2>Runs</h2>\n<table class=\"runs\"><thead><tr><th class=\"name\">run directory</th><th>seed</th><th>generations</th><th class=\"name\">status</th><th class=\"name\">missing</th></tr></thead><tbody>\n");
     for r in &e.runs {
         let _ = writeln!(
@@ -516,10 +544,27 @@ pub fn page(e: &ExperimentData, a: &Analysis, csvs: &[CsvFile], software: &str) 
         );
     }
     o.push_str("</tbody></table>\n<p>Data: <a href=\"runs.csv\">runs.csv</a>.</p>\n</section>\n");
+}
 
-    o.push_str(METHODS);
-
+/// The provenance section: [`provenance_rows`] as a definition list, then the resolved
+/// pipeline.
+fn provenance_section(o: &mut String, e: &ExperimentData, software: &str) {
     o.push_str("<section id=\"provenance\">\n<h2>Provenance</h2>\n<dl>\n");
+    for (k, v) in provenance_rows(e, software) {
+        let _ = writeln!(o, "<dt>{k}</dt><dd>{v}</dd>");
+    }
+    let _ = writeln!(
+        o,
+        "</dl>\n<details><summary>The resolved pipeline (hash {})</summary><pre>{}</pre></details>\n</section>",
+        short(&e.pipeline_hash),
+        esc(&serde_json::to_string_pretty(&e.pipeline).expect("pipeline serialises"))
+    );
+}
+
+/// The provenance of the experiment, (term, HTML) pairs: pipeline and hash, seeds, design,
+/// the software of the experiment, its runs and the report, and the manifest.
+fn provenance_rows(e: &ExperimentData, software: &str) -> Vec<(&'static str, String)> {
+    let p = &e.pipeline;
     let seeds: BTreeSet<u64> = e.runs.iter().filter_map(|r| r.seed).collect();
     let run_software: BTreeSet<&str> = e
         .runs
@@ -538,7 +583,7 @@ pub fn page(e: &ExperimentData, a: &Analysis, csvs: &[CsvFile], software: &str) 
             )
         })
         .collect();
-    let rows: Vec<(&str, String)> = vec![
+    vec![
         ("pipeline", format!("<code>{}</code>", esc(&p.name))),
         ("pipeline hash", format!("<code>{}</code>", esc(&e.pipeline_hash))),
         ("experiment seed", p.seed.to_string()),
@@ -576,17 +621,11 @@ pub fn page(e: &ExperimentData, a: &Analysis, csvs: &[CsvFile], software: &str) 
                 None => "none: the experiment has no manifest.json (no <code>swarmtrace run</code> has finished on it)".into(),
             },
         ),
-    ];
-    for (k, v) in rows {
-        let _ = writeln!(o, "<dt>{k}</dt><dd>{v}</dd>");
-    }
-    let _ = writeln!(
-        o,
-        "</dl>\n<details><summary>The resolved pipeline (hash {})</summary><pre>{}</pre></details>\n</section>",
-        short(&e.pipeline_hash),
-        esc(&serde_json::to_string_pretty(p).expect("pipeline serialises"))
-    );
+    ]
+}
 
+/// The data files section, and the end of the page.
+fn data_section(o: &mut String, csvs: &[CsvFile]) {
     o.push_str("<section id=\"data\">\n<h2>Data files</h2>\n<p>Every number plotted or tabulated on this page, as CSV beside it:</p>\n<ul>\n");
     for f in csvs {
         let _ = writeln!(
@@ -597,7 +636,6 @@ pub fn page(e: &ExperimentData, a: &Analysis, csvs: &[CsvFile], software: &str) 
         );
     }
     o.push_str("</ul>\n</section>\n</body>\n</html>\n");
-    o
 }
 
 const METHODS: &str = "<section id=\"methods\">
