@@ -324,8 +324,9 @@ fn read_population(path: &Path, g: u32, novelty: bool) -> Result<PopStats, Summa
     })
 }
 
-/// Summarises the run in `dir`. An incomplete run is refused unless `partial`.
-pub fn summarise(dir: &Path, partial: bool) -> Result<Summary, SummaryError> {
+/// The `run.json` of the run directory `dir`: an error when `dir` is no directory, or
+/// has no `run.json` (saying whether it is an experiment directory instead).
+fn run_json_path(dir: &Path) -> Result<PathBuf, SummaryError> {
     let not_run = |what: String| SummaryError::NotARun {
         dir: dir.to_path_buf(),
         what,
@@ -349,17 +350,31 @@ pub fn summarise(dir: &Path, partial: bool) -> Result<Summary, SummaryError> {
                 .into()
         }));
     }
-    let text = crate::store::read_text(&rj).map_err(|source| SummaryError::Io {
-        path: rj.clone(),
+    Ok(rj)
+}
+
+/// The run's spec and spec hash, from its `run.json` at `rj`.
+fn read_run_json(rj: &Path) -> Result<(RunSpec, String), SummaryError> {
+    let text = crate::store::read_text(rj).map_err(|source| SummaryError::Io {
+        path: rj.to_path_buf(),
         source,
     })?;
-    let rj_err = read_err(rj.clone());
+    let rj_err = read_err(rj.to_path_buf());
     let v: RunJson<serde_json::Value> =
         serde_json::from_str(&text).map_err(|e| rj_err(format!("not valid JSON: {e}")))?;
     let spec: RunSpec = serde_json::from_value(v.spec)
         .map_err(|e| rj_err(format!("field `spec` is not a run spec: {e}")))?;
-    let spec_hash = v.spec_hash;
+    Ok((spec, v.spec_hash))
+}
 
+/// How many generations of the run in `dir` are complete (those before the first missing
+/// one), and whether that is all of them. An incomplete run is refused unless `partial`;
+/// a run without any complete generation always is.
+fn complete_generations(
+    dir: &Path,
+    spec: &RunSpec,
+    partial: bool,
+) -> Result<(u32, bool), SummaryError> {
     let present = generations_present(dir);
     let count = (0..spec.generations)
         .find(|g| !present.contains(g))
@@ -374,11 +389,86 @@ pub fn summarise(dir: &Path, partial: bool) -> Result<Summary, SummaryError> {
         });
     }
     if count == 0 {
-        return Err(not_run(format!(
-            "it has no complete generation ({} is missing), nothing to summarise",
-            generation_dir(0)
+        return Err(SummaryError::NotARun {
+            dir: dir.to_path_buf(),
+            what: format!(
+                "it has no complete generation ({} is missing), nothing to summarise",
+                generation_dir(0)
+            ),
+        });
+    }
+    Ok((count, complete))
+}
+
+/// The summary row of generation `g` of the run in `dir` with `measure`: the population's
+/// statistics, its best's post-evaluation (which must be the population's best), the
+/// archive size, and the state-count statistics (`archive_states`: the archive's states so
+/// far, updated).
+fn summary_row(
+    dir: &Path,
+    g: u32,
+    measure: Option<Measure>,
+    archive_states: &mut BTreeMap<u32, Vec<u32>>,
+) -> Result<SummaryRow, SummaryError> {
+    let state_count = matches!(measure, Some(Measure::StateCount(_)));
+    let gd = dir.join(generation_dir(g));
+    let pp = gd.join("post-evaluation.parquet");
+    let post = read_post(&pp, g).map_err(read_err(pp.clone()))?;
+    let popp = gd.join("population.parquet");
+    let pop = read_population(&popp, g, measure.is_some())?;
+    let n = pop.fitness.len();
+    let best = (0..n).fold(0, |b, i| {
+        if pop.fitness[i] > pop.fitness[b] {
+            i
+        } else {
+            b
+        }
+    });
+    if pop.genome_ids[best] != post.genome_id {
+        return Err(read_err(pp)(format!(
+            "column `genome_id` is {}, but the population's best (population.parquet) is {}",
+            post.genome_id, pop.genome_ids[best]
         )));
     }
+    let archive_size = if measure.is_some() {
+        let ap = gd.join("archive.parquet");
+        let b = read_batches(&ap).map_err(read_err(ap.clone()))?;
+        Some(u32s(&b, "genome_id").map_err(read_err(ap))?.len() as u32)
+    } else {
+        None
+    };
+    let sc = if state_count {
+        Some(
+            state_count_generation(&gd, g, archive_states)
+                .map_err(|what| read_err(gd.clone())(what))?,
+        )
+    } else {
+        None
+    };
+    let nov = pop.novelty.as_ref();
+    Ok(SummaryRow {
+        generation: g,
+        best_fitness: pop.fitness[best],
+        mean_fitness: pop.fitness.iter().sum::<f64>() / n as f64,
+        best_genome_id: post.genome_id,
+        post_harmonic_mean: post.harmonic_mean,
+        post_arithmetic_mean: post.arithmetic_mean,
+        novelty_min: nov.map(|v| v.iter().copied().fold(f64::INFINITY, f64::min)),
+        novelty_mean: nov.map(|v| v.iter().sum::<f64>() / v.len() as f64),
+        novelty_max: nov.map(|v| v.iter().copied().fold(f64::NEG_INFINITY, f64::max)),
+        archive_size,
+        species: pop.species,
+        sc_states: sc.map(|s| s.states),
+        sc_shared_population: sc.map(|s| s.shared_population),
+        sc_shared_archive: sc.map(|s| s.shared_archive),
+    })
+}
+
+/// Summarises the run in `dir`. An incomplete run is refused unless `partial`.
+pub fn summarise(dir: &Path, partial: bool) -> Result<Summary, SummaryError> {
+    let rj = run_json_path(dir)?;
+    let (spec, spec_hash) = read_run_json(&rj)?;
+    let (count, complete) = complete_generations(dir, &spec, partial)?;
     let manifest = dir.join("manifest.json");
     let manifest_bytes =
         crate::store::read_input(&manifest, crate::store::TEXT_LIMIT).map_err(|source| {
@@ -389,61 +479,10 @@ pub fn summarise(dir: &Path, partial: bool) -> Result<Summary, SummaryError> {
         })?;
 
     let measure = spec.treatment.measure;
-    let state_count = matches!(measure, Some(Measure::StateCount(_)));
     let mut archive_states: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
     let mut rows = Vec::with_capacity(count as usize);
     for g in 0..count {
-        let gd = dir.join(generation_dir(g));
-        let pp = gd.join("post-evaluation.parquet");
-        let post = read_post(&pp, g).map_err(read_err(pp.clone()))?;
-        let popp = gd.join("population.parquet");
-        let pop = read_population(&popp, g, measure.is_some())?;
-        let n = pop.fitness.len();
-        let best = (0..n).fold(0, |b, i| {
-            if pop.fitness[i] > pop.fitness[b] {
-                i
-            } else {
-                b
-            }
-        });
-        if pop.genome_ids[best] != post.genome_id {
-            return Err(read_err(pp)(format!(
-                "column `genome_id` is {}, but the population's best (population.parquet) is {}",
-                post.genome_id, pop.genome_ids[best]
-            )));
-        }
-        let archive_size = if measure.is_some() {
-            let ap = gd.join("archive.parquet");
-            let b = read_batches(&ap).map_err(read_err(ap.clone()))?;
-            Some(u32s(&b, "genome_id").map_err(read_err(ap))?.len() as u32)
-        } else {
-            None
-        };
-        let sc = if state_count {
-            Some(
-                state_count_generation(&gd, g, &mut archive_states)
-                    .map_err(|what| read_err(gd.clone())(what))?,
-            )
-        } else {
-            None
-        };
-        let nov = pop.novelty.as_ref();
-        rows.push(SummaryRow {
-            generation: g,
-            best_fitness: pop.fitness[best],
-            mean_fitness: pop.fitness.iter().sum::<f64>() / n as f64,
-            best_genome_id: post.genome_id,
-            post_harmonic_mean: post.harmonic_mean,
-            post_arithmetic_mean: post.arithmetic_mean,
-            novelty_min: nov.map(|v| v.iter().copied().fold(f64::INFINITY, f64::min)),
-            novelty_mean: nov.map(|v| v.iter().sum::<f64>() / v.len() as f64),
-            novelty_max: nov.map(|v| v.iter().copied().fold(f64::NEG_INFINITY, f64::max)),
-            archive_size,
-            species: pop.species,
-            sc_states: sc.map(|s| s.states),
-            sc_shared_population: sc.map(|s| s.shared_population),
-            sc_shared_archive: sc.map(|s| s.shared_archive),
-        });
+        rows.push(summary_row(dir, g, measure, &mut archive_states)?);
     }
     let metadata = SummaryMetadata {
         complete,
@@ -530,21 +569,14 @@ pub fn write(summary: &Summary, out: &Path) -> Result<(), SummaryError> {
     file.commit().map_err(|e| werr(e.to_string()))
 }
 
-/// Reads a run summary written by [`write`]: the schema must be [`summary_schema`]
-/// (names, types and nullability, in order), the metadata must hold [`META_KEY`] with
-/// `"format": FORMAT`, generations must run 0, 1, … without a gap, and every float must be
-/// finite. Errors name the file, and the column and row at fault.
-pub fn read(path: &Path) -> Result<Summary, SummaryError> {
+/// The provenance under [`META_KEY`] of the summary file at `path`: present, JSON, of
+/// format [`FORMAT`], and a [`SummaryMetadata`].
+fn read_metadata(
+    path: &Path,
+    md: &parquet::file::metadata::FileMetaData,
+) -> Result<SummaryMetadata, SummaryError> {
     let err = read_err(path.to_path_buf());
-    let f = crate::store::open_input(path).map_err(|source| SummaryError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let builder = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f)
-        .map_err(|e| err(format!("not readable Parquet: {e}")))?;
-    let metadata = builder
-        .metadata()
-        .file_metadata()
+    let metadata = md
         .key_value_metadata()
         .and_then(|kv| kv.iter().find(|k| k.key == META_KEY))
         .and_then(|k| k.value.clone())
@@ -561,10 +593,14 @@ pub fn read(path: &Path) -> Result<Summary, SummaryError> {
             metadata["format"]
         )));
     }
-    let metadata: SummaryMetadata =
-        serde_json::from_value(metadata).map_err(|e| err(format!("metadata `{META_KEY}`: {e}")))?;
+    serde_json::from_value(metadata).map_err(|e| err(format!("metadata `{META_KEY}`: {e}")))
+}
+
+/// Refuses a schema `have` (of the file at `path`) that is not [`summary_schema`]: the
+/// first column that differs in name, type or nullability, or the column count.
+fn check_schema(path: &Path, have: &Schema) -> Result<(), SummaryError> {
+    let err = read_err(path.to_path_buf());
     let want = summary_schema();
-    let have = builder.schema().clone();
     for (i, w) in want.fields().iter().enumerate() {
         match have.fields().get(i) {
             Some(h)
@@ -591,13 +627,23 @@ pub fn read(path: &Path) -> Result<Summary, SummaryError> {
             want.fields().len()
         )));
     }
-    let batches: Vec<RecordBatch> = builder
-        .build()
-        .and_then(|r| r.collect::<Result<Vec<_>, _>>().map_err(Into::into))
-        .map_err(|e| err(format!("not readable Parquet: {e}")))?;
-    let fcol = |name: &str| -> Result<Vec<Option<f64>>, SummaryError> {
+    Ok(())
+}
+
+/// The record batches of a summary file, read column by column.
+struct Columns<'a> {
+    /// The batches.
+    batches: &'a [RecordBatch],
+    /// The file's errors.
+    err: &'a dyn Fn(String) -> SummaryError,
+}
+
+impl Columns<'_> {
+    /// Float column `name` (nulls as `None`); a non-finite value is an error.
+    fn f64(&self, name: &str) -> Result<Vec<Option<f64>>, SummaryError> {
+        let err = self.err;
         let mut out = Vec::new();
-        for rb in &batches {
+        for rb in self.batches {
             let a = rb
                 .column_by_name(name)
                 .and_then(|c| c.as_any().downcast_ref::<Float64Array>())
@@ -614,10 +660,13 @@ pub fn read(path: &Path) -> Result<Summary, SummaryError> {
             return Err(err(format!("column `{name}` holds {v} (row {row})")));
         }
         Ok(out)
-    };
-    let ucol = |name: &str| -> Result<Vec<Option<u32>>, SummaryError> {
+    }
+
+    /// Unsigned column `name` (nulls as `None`).
+    fn u32(&self, name: &str) -> Result<Vec<Option<u32>>, SummaryError> {
+        let err = self.err;
         let mut out = Vec::new();
-        for rb in &batches {
+        for rb in self.batches {
             let a = rb
                 .column_by_name(name)
                 .and_then(|c| c.as_any().downcast_ref::<UInt32Array>())
@@ -627,47 +676,60 @@ pub fn read(path: &Path) -> Result<Summary, SummaryError> {
             }
         }
         Ok(out)
-    };
-    let required = |name: &str, v: Vec<Option<f64>>| -> Result<Vec<f64>, SummaryError> {
+    }
+
+    /// Float column `name`, which may hold no null.
+    fn required_f64(&self, name: &str) -> Result<Vec<f64>, SummaryError> {
+        self.required(name, self.f64(name)?)
+    }
+
+    /// Unsigned column `name`, which may hold no null.
+    fn required_u32(&self, name: &str) -> Result<Vec<u32>, SummaryError> {
+        self.required(name, self.u32(name)?)
+    }
+
+    /// The values `v` of column `name`; a null is an error naming its row.
+    fn required<T: Copy>(&self, name: &str, v: Vec<Option<T>>) -> Result<Vec<T>, SummaryError> {
         v.iter()
             .enumerate()
-            .map(|(r, x)| x.ok_or_else(|| err(format!("column `{name}` is null in row {r}"))))
+            .map(|(r, x)| {
+                x.ok_or_else(|| (self.err)(format!("column `{name}` is null in row {r}")))
+            })
             .collect()
-    };
-    let required_u = |name: &str, v: Vec<Option<u32>>| -> Result<Vec<u32>, SummaryError> {
-        v.iter()
-            .enumerate()
-            .map(|(r, x)| x.ok_or_else(|| err(format!("column `{name}` is null in row {r}"))))
-            .collect()
-    };
-    let generation = required_u("generation", ucol("generation")?)?;
+    }
+}
+
+/// The rows of a summary file's batches: every column read and checked (generations from
+/// 0 in order, required columns without nulls, floats finite).
+fn read_rows(c: &Columns) -> Result<Vec<SummaryRow>, SummaryError> {
+    let generation = c.required_u32("generation")?;
     if let Some((r, g)) = generation
         .iter()
         .enumerate()
         .find(|&(r, &g)| g as usize != r)
     {
-        return Err(err(format!(
+        return Err((c.err)(format!(
             "column `generation` holds {g} in row {r}, expected {r} (generations from 0, in order)"
         )));
     }
-    let best_fitness = required("best_fitness", fcol("best_fitness")?)?;
-    let mean_fitness = required("mean_fitness", fcol("mean_fitness")?)?;
-    let best_genome_id = required_u("best_genome_id", ucol("best_genome_id")?)?;
-    let post_h = required("post_harmonic_mean", fcol("post_harmonic_mean")?)?;
-    let post_a = required("post_arithmetic_mean", fcol("post_arithmetic_mean")?)?;
+    let best_fitness = c.required_f64("best_fitness")?;
+    let mean_fitness = c.required_f64("mean_fitness")?;
+    let best_genome_id = c.required_u32("best_genome_id")?;
+    let post_h = c.required_f64("post_harmonic_mean")?;
+    let post_a = c.required_f64("post_arithmetic_mean")?;
     let (nmin, nmean, nmax) = (
-        fcol("novelty_min")?,
-        fcol("novelty_mean")?,
-        fcol("novelty_max")?,
+        c.f64("novelty_min")?,
+        c.f64("novelty_mean")?,
+        c.f64("novelty_max")?,
     );
-    let archive = ucol("archive_size")?;
-    let species = required_u("species", ucol("species")?)?;
+    let archive = c.u32("archive_size")?;
+    let species = c.required_u32("species")?;
     let (sc, scp, sca) = (
-        fcol("sc_states")?,
-        fcol("sc_shared_population")?,
-        fcol("sc_shared_archive")?,
+        c.f64("sc_states")?,
+        c.f64("sc_shared_population")?,
+        c.f64("sc_shared_archive")?,
     );
-    let rows = (0..generation.len())
+    Ok((0..generation.len())
         .map(|i| SummaryRow {
             generation: generation[i],
             best_fitness: best_fitness[i],
@@ -684,6 +746,30 @@ pub fn read(path: &Path) -> Result<Summary, SummaryError> {
             sc_shared_population: scp[i],
             sc_shared_archive: sca[i],
         })
-        .collect();
+        .collect())
+}
+
+/// Reads a run summary written by [`write`]: the schema must be [`summary_schema`]
+/// (names, types and nullability, in order), the metadata must hold [`META_KEY`] with
+/// `"format": FORMAT`, generations must run 0, 1, … without a gap, and every float must be
+/// finite. Errors name the file, and the column and row at fault.
+pub fn read(path: &Path) -> Result<Summary, SummaryError> {
+    let err = read_err(path.to_path_buf());
+    let f = crate::store::open_input(path).map_err(|source| SummaryError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let builder = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f)
+        .map_err(|e| err(format!("not readable Parquet: {e}")))?;
+    let metadata = read_metadata(path, builder.metadata().file_metadata())?;
+    check_schema(path, builder.schema())?;
+    let batches: Vec<RecordBatch> = builder
+        .build()
+        .and_then(|r| r.collect::<Result<Vec<_>, _>>().map_err(Into::into))
+        .map_err(|e| err(format!("not readable Parquet: {e}")))?;
+    let rows = read_rows(&Columns {
+        batches: &batches,
+        err: &err,
+    })?;
     Ok(Summary { rows, metadata })
 }
