@@ -9,7 +9,8 @@
 //!
 //! [`genome_export`] writes a genome as JSON or as a Graphviz graph of its network.
 //!
-//! Stage layer: imports [`crate::experiment`] and below; reads artefacts, never simulates.
+//! Stage layer: imports [`crate::pipeline`] and below (not `experiment`: `tests/layers.rs`
+//! refuses it); reads artefacts, never simulates.
 
 pub mod analysis;
 pub mod csv;
