@@ -1,19 +1,20 @@
 //! The `neat4j` flavour: NEAT as the authors' NEAT4J code does it (`docs/neat4j.md`
 //! lists every rule with the NEAT4J source it follows, and the departures).
 //!
-//! Reached through [`super::reproduce`] and [`super::initial_population`] when
-//! `params.flavour` is [`Flavour::Neat4j`]. Determinism as in the rest of [`super`]: all
-//! randomness from the one stream passed in, species in list (creation) order, children
-//! in order, genes by innovation, nodes by id.
+//! Reached through [`reproduce`](fn@super::reproduce) and [`super::initial_population`] when
+//! `params.flavour` is [`Flavour::Neat4j`](super::Flavour::Neat4j): the reproduction loop
+//! both flavours share asks this module's rules (`Neat4j`) for each stage's choice.
+//! Determinism as in the rest of [`super`]: all randomness from the one stream passed in,
+//! species in list (creation) order, children in order, genes by innovation, nodes by id.
 
 use serde::{Deserialize, Serialize};
 
-use super::{
-    Child, Flavour, Genome, Individual, InnovationTracker, LinkGene, NeatParams, NeatState,
-    NodeGene, NodeKind, Origin, Reproduction, Species, SpeciesId, SpeciesSummary,
-    enabled_in_innovation_order, push_split_links,
-};
-use crate::controller::genome::Activation;
+use super::mutate::{enabled_in_innovation_order, push_split_links};
+use super::reproduce::{Allocation, Rules, Speciated};
+use super::select::Group;
+pub use super::select::tournament;
+use super::{Individual, InnovationTracker, NeatParams, NeatState, Species, SpeciesId};
+use crate::controller::genome::{Activation, Genome, LinkGene, NodeGene, NodeKind};
 use crate::rng::Stream;
 
 /// What the `neat4j` flavour keeps of one species between generations (NEAT4J's
@@ -122,20 +123,6 @@ pub fn compatibility(a: &Genome, b: &Genome, params: &NeatParams) -> f64 {
     params.excess_coefficient * e as f64 / n
         + params.disjoint_coefficient * d as f64 / n
         + params.weight_coefficient * w_bar
-}
-
-/// A tournament (`TournamentSelector.performATournament`): `size` draws with replacement
-/// from `pool` (population indices); the winner is the first draw unless a later one
-/// scores strictly higher. Draws `size` numbers.
-pub fn tournament(pool: &[usize], scores: &[f64], size: u32, rng: &mut Stream) -> usize {
-    let mut best = pool[rng.below(pool.len() as u64) as usize];
-    for _ in 1..size {
-        let c = pool[rng.below(pool.len() as u64) as usize];
-        if scores[c] > scores[best] {
-            best = c;
-        }
-    }
-    best
 }
 
 /// NEAT4J's crossover (`NEATCrossover.crossOver`). `fitter` is the fitter parent (higher
@@ -318,43 +305,184 @@ pub fn offspring_counts(averages: &[f64], population: u32) -> Vec<u32> {
         .collect()
 }
 
-/// [`super::reproduce`] for the `neat4j` flavour (scores already checked).
-pub(super) fn reproduce(
-    pop: &[Individual],
-    scores: &[f64],
-    state: &mut NeatState,
-    params: &NeatParams,
-    rng: &mut Stream,
-) -> Reproduction {
-    debug_assert_eq!(params.flavour, Flavour::Neat4j);
-    let q = &params.neat4j;
-    let generation = state.generation;
-    state.innovations.begin_generation(generation);
-    let fresh = |score: f64| SpeciesState {
-        representative_score: score,
-        age: 0,
-        fitness_age: 0,
-        best_average: 0.0,
-        best_fitness: 0.0,
-        extinct: false,
-    };
+impl SpeciesState {
+    /// A new species' state, its representative scoring `score`.
+    fn fresh(score: f64) -> SpeciesState {
+        SpeciesState {
+            representative_score: score,
+            age: 0,
+            fitness_age: 0,
+            best_average: 0.0,
+            best_fitness: 0.0,
+            extinct: false,
+        }
+    }
+}
 
-    // Species.resetSpecies: stagnant species are marked extinct (they still take members).
+/// The `neat4j` flavour's choice at each stage of the shared reproduction loop
+/// ([`reproduce`](fn@super::reproduce), scores already checked):
+/// `NEATGeneticAlgorithm.runEvolutionCycle`.
+pub(super) struct Neat4j;
+
+impl Rules for Neat4j {
+    /// `Species.resetSpecies`, then `NEATGeneticAlgorithm.speciatePopulation`.
+    fn speciate(
+        &self,
+        pop: &[Individual],
+        scores: &[f64],
+        state: &mut NeatState,
+        params: &NeatParams,
+    ) -> Vec<usize> {
+        reset_species(state, params);
+        speciate_population(pop, scores, state, params)
+    }
+
+    /// Marked extinct (by [`reset_species`], before speciation).
+    fn stagnation(&self, state: &NeatState, _params: &NeatParams) -> Vec<bool> {
+        state
+            .species
+            .iter()
+            .map(|s| s.neat4j.as_ref().is_some_and(|n| n.extinct))
+            .collect()
+    }
+
+    /// None drawn: speciation has already replaced each representative by a member that
+    /// scored higher.
+    fn representatives(
+        &self,
+        _pop: &[Individual],
+        _members: &[Vec<usize>],
+        _state: &mut NeatState,
+        _rng: &mut Stream,
+    ) {
+    }
+
+    /// The champion ([`update_champion`]), `Species.removeExtinctSpecies`
+    /// ([`remove_extinct`]), `Species.shareFitness` ([`share_fitness`]), then
+    /// [`offspring_counts`] over the species left, in list order.
+    fn allocate(&self, s: &Speciated<'_>, _stagnant: &[bool], state: &mut NeatState) -> Allocation {
+        let champ_species = update_champion(s, state);
+        let (removed, valid) = remove_extinct(s.members, champ_species, state);
+        let averages = share_fitness(&valid, s, state);
+        let valid_counts = offspring_counts(&averages, s.params.population);
+        let mut counts = vec![0u32; state.species.len()];
+        for (&k, &c) in valid.iter().zip(&valid_counts) {
+            counts[k] = c;
+        }
+        Allocation {
+            breeding: valid,
+            counts,
+            retained: removed.iter().map(|&r| !r).collect(),
+        }
+    }
+
+    /// `NEATSpecie.produceOffspring`: the top `survival_fraction`, rounded up.
+    fn pool_size(&self, size: usize, params: &NeatParams) -> usize {
+        (size as f64 * params.survival_fraction).ceil() as usize
+    }
+
+    /// Every species with offspring has its best member copied.
+    fn elite_min_size(&self, _params: &NeatParams) -> usize {
+        1
+    }
+
+    /// A [`tournament`] of `neat4j.tournament_size` in the pool.
+    fn select(
+        &self,
+        group: &Group,
+        scores: &[f64],
+        params: &NeatParams,
+        rng: &mut Stream,
+    ) -> usize {
+        tournament(group.parents(), scores, params.neat4j.tournament_size, rng)
+    }
+
+    /// No interspecies mating: the mate comes from the parent's pool.
+    fn interspecies_rate(&self, _params: &NeatParams) -> Option<f64> {
+        None
+    }
+
+    fn first_is_fitter(&self, a: &Genome, sa: f64, b: &Genome, sb: f64) -> bool {
+        first_is_fitter(a, sa, b, sb)
+    }
+
+    /// NEAT4J's [`crossover`].
+    fn crossover(
+        &self,
+        fitter: &Genome,
+        other: &Genome,
+        _params: &NeatParams,
+        rng: &mut Stream,
+    ) -> Genome {
+        crossover(fitter, other, rng)
+    }
+
+    /// NEAT4J's [`mutate`].
+    fn mutate(
+        &self,
+        g: &mut Genome,
+        tracker: &mut InnovationTracker,
+        params: &NeatParams,
+        rng: &mut Stream,
+    ) {
+        mutate(g, tracker, params, rng)
+    }
+
+    /// `NEATSpecie.produceOffspring`: a breeding species given no offspring is marked
+    /// extinct; the others age by one.
+    fn bookkeeping(&self, state: &mut NeatState, alloc: &Allocation) {
+        for &k in &alloc.breeding {
+            let n4 = state.species[k].neat4j.as_mut().expect("set above");
+            if alloc.counts[k] == 0 {
+                n4.extinct = true;
+            } else {
+                n4.age += 1;
+            }
+        }
+    }
+
+    /// NEATGeneticAlgorithm.runEvolutionCycle: the threshold moves toward the target
+    /// number of valid species (not extinct, or the champion's, with members).
+    fn move_threshold(&self, state: &mut NeatState, alloc: &Allocation, params: &NeatParams) {
+        let champ_species = state.champion.expect("set by allocate").species;
+        let n_valid = alloc
+            .breeding
+            .iter()
+            .filter(|&&k| alloc.counts[k] > 0 || state.species[k].id == champ_species)
+            .count();
+        let target = params.target_species as usize;
+        if n_valid > target {
+            state.threshold += params.threshold_step;
+        } else if n_valid < target && state.threshold > params.threshold_step {
+            state.threshold -= params.threshold_step;
+        }
+    }
+}
+
+/// `Species.resetSpecies`: stagnant species (`fitness_age` ≥ `stagnation`) are marked
+/// extinct; they still take members.
+fn reset_species(state: &mut NeatState, params: &NeatParams) {
     for s in &mut state.species {
-        let n4 = s.neat4j.get_or_insert_with(|| fresh(s.best_score));
+        let n4 = s
+            .neat4j
+            .get_or_insert_with(|| SpeciesState::fresh(s.best_score));
         if !n4.extinct && n4.fitness_age >= params.stagnation {
             n4.extinct = true;
         }
     }
-    let stagnant: Vec<bool> = state
-        .species
-        .iter()
-        .map(|s| s.neat4j.as_ref().is_some_and(|n| n.extinct))
-        .collect();
+}
 
-    // NEATGeneticAlgorithm.speciatePopulation: first species in list order whose
-    // representative is closer than the threshold; the representative is replaced by a
-    // member that scores higher.
+/// `NEATGeneticAlgorithm.speciatePopulation`: each individual joins the first species in
+/// list order whose representative is closer than the threshold (no species is dropped);
+/// the representative is replaced by a member that scores higher. Returns each
+/// individual's position in `state.species`.
+fn speciate_population(
+    pop: &[Individual],
+    scores: &[f64],
+    state: &mut NeatState,
+    params: &NeatParams,
+) -> Vec<usize> {
+    let generation = state.generation;
     let mut assign = Vec::with_capacity(pop.len());
     for (i, ind) in pop.iter().enumerate() {
         let found = state
@@ -380,43 +508,39 @@ pub(super) fn reproduce(
                     created: generation,
                     best_score: f64::NEG_INFINITY,
                     last_improved: generation,
-                    neat4j: Some(fresh(scores[i])),
+                    neat4j: Some(SpeciesState::fresh(scores[i])),
                 });
                 state.species.len() - 1
             }
         };
         assign.push(k);
     }
-    let n_species = state.species.len();
-    let mut members: Vec<Vec<usize>> = vec![Vec::new(); n_species];
-    for (i, &k) in assign.iter().enumerate() {
-        members[k].push(i);
-    }
-    let mut best_now = vec![f64::NEG_INFINITY; n_species];
-    for (k, m) in members.iter().enumerate() {
-        best_now[k] = m
-            .iter()
-            .map(|&i| scores[i])
-            .fold(f64::NEG_INFINITY, f64::max);
-        let s = &mut state.species[k];
-        if best_now[k] > s.best_score {
-            s.best_score = best_now[k];
-            s.last_improved = generation;
-        }
-    }
+    assign
+}
 
-    // The generation's best (first on ties) and the best ever (a later tie wins).
-    let gen_best = (0..pop.len()).fold(0, |b, i| if scores[i] > scores[b] { i } else { b });
+/// The generation's best (first on ties) and the best ever (a later tie wins): updates
+/// `state.champion` and returns the champion's species.
+fn update_champion(s: &Speciated<'_>, state: &mut NeatState) -> SpeciesId {
+    let scores = s.scores;
+    let gen_best = (0..s.pop.len()).fold(0, |b, i| if scores[i] > scores[b] { i } else { b });
     if state.champion.is_none_or(|c| scores[gen_best] >= c.score) {
         state.champion = Some(Champion {
             score: scores[gen_best],
-            species: state.species[assign[gen_best]].id,
+            species: state.species[s.assign[gen_best]].id,
         });
     }
-    let champ_species = state.champion.expect("set above").species;
+    state.champion.expect("set above").species
+}
 
-    // Species.removeExtinctSpecies: extinct or empty species go, with their members,
-    // unless they hold the champion or are the last in the list; those are reprieved.
+/// `Species.removeExtinctSpecies`: extinct or empty species go, with their members,
+/// unless they hold the champion or are the last in the list; those are reprieved.
+/// Returns which species go and the valid ones (kept, with members), in list order.
+fn remove_extinct(
+    members: &[Vec<usize>],
+    champ_species: SpeciesId,
+    state: &mut NeatState,
+) -> (Vec<bool>, Vec<usize>) {
+    let n_species = state.species.len();
     let mut removed = vec![false; n_species];
     let mut left = n_species;
     for k in 0..n_species {
@@ -444,15 +568,19 @@ pub(super) fn reproduce(
             n4.extinct = false;
         }
     }
+    (removed, valid)
+}
 
-    // Species.shareFitness: the age factor, the mean adjusted score, the fitness age.
+/// `Species.shareFitness`: per valid species the age factor, the mean adjusted score
+/// (returned, in `valid`'s order) and the fitness age.
+fn share_fitness(valid: &[usize], s: &Speciated<'_>, state: &mut NeatState) -> Vec<f64> {
+    let q = &s.params.neat4j;
     let mut averages = Vec::with_capacity(valid.len());
-    for &k in &valid {
-        let s = &mut state.species[k];
-        let n4 = s.neat4j.as_mut().expect("set above");
+    for &k in valid {
+        let n4 = state.species[k].neat4j.as_mut().expect("set above");
         let factor = q.age_factor(n4.age);
-        let m = &members[k];
-        let avg = m.iter().map(|&i| scores[i] * factor).sum::<f64>() / m.len() as f64;
+        let m = &s.members[k];
+        let avg = m.iter().map(|&i| s.scores[i] * factor).sum::<f64>() / m.len() as f64;
         if avg > n4.best_average {
             n4.fitness_age = 0;
             n4.best_average = avg;
@@ -464,107 +592,14 @@ pub(super) fn reproduce(
         }
         averages.push(avg);
     }
-    let valid_counts = offspring_counts(&averages, params.population);
-    let mut counts = vec![0u32; n_species];
-    for (&k, &c) in valid.iter().zip(&valid_counts) {
-        counts[k] = c;
-    }
-
-    // NEATSpecie.produceOffspring: the best member copied, the rest bred from the top
-    // `survival_fraction` by tournament.
-    let mut children = Vec::with_capacity(params.population as usize);
-    for &k in &valid {
-        let count = counts[k];
-        let species = state.species[k].id;
-        let n4 = state.species[k].neat4j.as_mut().expect("set above");
-        if count == 0 {
-            n4.extinct = true;
-            continue;
-        }
-        n4.age += 1;
-        let mut ranked = members[k].clone();
-        ranked.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
-        let pool = ((ranked.len() as f64 * params.survival_fraction).ceil() as usize)
-            .clamp(1, ranked.len());
-        let pool = &ranked[..pool];
-        let champ = ranked[0];
-        children.push(Child {
-            id: state.take_genome_id(),
-            genome: pop[champ].genome.clone(),
-            origin: Origin::Champion,
-            parent: pop[champ].id,
-            mate: None,
-            species,
-        });
-        for _ in 1..count {
-            let parent = tournament(pool, scores, q.tournament_size, rng);
-            let (mut genome, origin, mate) = if rng.chance(params.crossover_rate) {
-                let mate = tournament(pool, scores, q.tournament_size, rng);
-                let (a, b) = (&pop[parent].genome, &pop[mate].genome);
-                let child = if first_is_fitter(a, scores[parent], b, scores[mate]) {
-                    crossover(a, b, rng)
-                } else {
-                    crossover(b, a, rng)
-                };
-                (child, Origin::Crossover, Some(pop[mate].id))
-            } else {
-                (pop[parent].genome.clone(), Origin::Clone, None)
-            };
-            mutate(&mut genome, &mut state.innovations, params, rng);
-            children.push(Child {
-                id: state.take_genome_id(),
-                genome,
-                origin,
-                parent: pop[parent].id,
-                mate,
-                species,
-            });
-        }
-    }
-    debug_assert_eq!(children.len(), params.population as usize);
-
-    // NEATGeneticAlgorithm.runEvolutionCycle: the threshold moves toward the target
-    // number of valid species (not extinct, or the champion's, with members).
-    let n_valid = valid
-        .iter()
-        .filter(|&&k| counts[k] > 0 || state.species[k].id == champ_species)
-        .count();
-    let target = params.target_species as usize;
-    if n_valid > target {
-        state.threshold += params.threshold_step;
-    } else if n_valid < target && state.threshold > params.threshold_step {
-        state.threshold -= params.threshold_step;
-    }
-
-    let summary = (0..n_species)
-        .filter(|&k| !members[k].is_empty())
-        .map(|k| SpeciesSummary {
-            id: state.species[k].id,
-            size: members[k].len() as u32,
-            offspring: counts[k],
-            best_score: best_now[k],
-            stagnant: stagnant.get(k).copied().unwrap_or(false),
-        })
-        .collect();
-    let species_of: Vec<SpeciesId> = assign.iter().map(|&k| state.species[k].id).collect();
-    let mut k = 0;
-    state.species.retain(|_| {
-        k += 1;
-        !removed[k - 1]
-    });
-    state.generation += 1;
-    Reproduction {
-        species: species_of,
-        summary,
-        children,
-    }
+    averages
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::controller::genome::FORMAT;
-    use crate::evolve::neat::{GenomeId, Neat4jParams, initial_population};
+    use crate::evolve::neat::{Child, Flavour, GenomeId, Neat4jParams, Origin, initial_population};
     use crate::model::task::Task;
     use crate::rng::{Purpose, stream};
 
@@ -625,34 +660,6 @@ mod tests {
             link(4, 3, 1, w),
         ]);
         g
-    }
-
-    #[test]
-    fn tournament_picks_the_fitter_draw() {
-        let scores = [0.1, 0.9, 0.5, 0.3];
-        let pool = [0, 1, 2, 3];
-        // Size 1: the draw itself.
-        let mut r = stream(1, Purpose::Reproduction, &[]);
-        let mut check = r.clone();
-        let first = pool[check.below(4) as usize];
-        assert_eq!(tournament(&pool, &scores, 1, &mut r), first);
-        // Size 2: replay the two draws and take the better (the first on ties).
-        for seed in 0..20 {
-            let mut r = stream(seed, Purpose::Reproduction, &[]);
-            let mut check = r.clone();
-            let (a, b) = (check.below(4) as usize, check.below(4) as usize);
-            let want = if scores[b] > scores[a] { b } else { a };
-            assert_eq!(tournament(&pool, &scores, 2, &mut r), want, "seed {seed}");
-            assert_eq!(r.next_u64(), check.next_u64(), "two draws used");
-        }
-        // A fixed population: a big tournament finds the best; ties keep the first draw.
-        let mut r = stream(2, Purpose::Reproduction, &[]);
-        assert_eq!(tournament(&pool, &scores, 64, &mut r), 1);
-        let tied = [0.5, 0.5];
-        let mut r = stream(3, Purpose::Reproduction, &[]);
-        let mut check = r.clone();
-        let first = check.below(2) as usize;
-        assert_eq!(tournament(&[0, 1], &tied, 5, &mut r), first);
     }
 
     #[test]
