@@ -198,3 +198,179 @@ fn the_checker_sees_through_comments_and_strings() {
     assert!(c.contains("crate::a") && !c.contains("crate::b"));
     assert!(!c.contains("crate::c") && !c.contains("crate::d"));
 }
+
+/// The text of a Rust file with its comments, string literals (raw ones included) and
+/// character literals blanked, line breaks kept: what the size limits count.
+fn code_lines(text: &str) -> String {
+    let b = text.as_bytes();
+    let mut out = String::with_capacity(text.len());
+    let newlines = |s: &[u8], out: &mut String| {
+        for _ in s.iter().filter(|&&c| c == b'\n') {
+            out.push('\n');
+        }
+    };
+    let mut i = 0;
+    while i < b.len() {
+        let c = b[i];
+        let word_before = i > 0 && (b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_');
+        if b[i..].starts_with(b"//") {
+            while i < b.len() && b[i] != b'\n' {
+                i += 1;
+            }
+        } else if b[i..].starts_with(b"/*") {
+            let end = text[i + 2..].find("*/").map_or(b.len(), |e| i + 2 + e + 2);
+            newlines(&b[i..end], &mut out);
+            i = end;
+        } else if c == b'r' && !word_before && matches!(b.get(i + 1), Some(b'"' | b'#')) {
+            let hashes = b[i + 1..].iter().take_while(|&&h| h == b'#').count();
+            if b.get(i + 1 + hashes) != Some(&b'"') {
+                out.push('r');
+                i += 1;
+                continue;
+            }
+            let close = format!("\"{}", "#".repeat(hashes));
+            let start = i + 2 + hashes;
+            let end = text[start..]
+                .find(&close)
+                .map_or(b.len(), |e| start + e + close.len());
+            newlines(&b[i..end], &mut out);
+            out.push_str("\"\"");
+            i = end;
+        } else if c == b'"' {
+            let mut j = i + 1;
+            while j < b.len() && b[j] != b'"' {
+                j += if b[j] == b'\\' { 2 } else { 1 };
+            }
+            newlines(&b[i..j.min(b.len())], &mut out);
+            out.push_str("\"\"");
+            i = j + 1;
+        } else if c == b'\'' {
+            // A character literal ('x', '\n', '\u{..}', '"'); otherwise a lifetime.
+            let lit = if b.get(i + 1) == Some(&b'\\') {
+                text[i + 2..].find('\'').map(|e| i + 2 + e + 1)
+            } else {
+                let ch = text[i + 1..].chars().next().map_or(1, char::len_utf8);
+                (b.get(i + 1 + ch) == Some(&b'\'')).then_some(i + 1 + ch + 1)
+            };
+            match lit {
+                Some(end) => {
+                    out.push_str("' '");
+                    i = end;
+                }
+                None => {
+                    out.push('\'');
+                    i += 1;
+                }
+            }
+        } else {
+            let ch = text[i..].chars().next().expect("in bounds");
+            out.push(ch);
+            i += ch.len_utf8();
+        }
+    }
+    out
+}
+
+/// The lines of a file before its `#[cfg(test)] mod tests`, and each function among
+/// them as (name, first line, length in lines).
+fn sizes(text: &str) -> (usize, Vec<(String, usize, usize)>) {
+    let code = code_lines(text);
+    let lines: Vec<&str> = code.lines().collect();
+    let cut = (0..lines.len())
+        .find(|&k| {
+            lines[k].trim() == "#[cfg(test)]"
+                && lines.get(k + 1).is_some_and(|l| {
+                    l.trim_start()
+                        .trim_start_matches("pub ")
+                        .starts_with("mod tests")
+                })
+        })
+        .unwrap_or(lines.len());
+    let mut fns = Vec::new();
+    for k in 0..cut {
+        let mut words = lines[k].split_whitespace().peekable();
+        while let Some(w) = words.peek() {
+            if w.starts_with("pub") || ["const", "unsafe", "async", "extern", "\"\""].contains(w) {
+                words.next();
+            } else {
+                break;
+            }
+        }
+        if words.next() != Some("fn") {
+            continue;
+        }
+        let Some(name) = words.next() else { continue };
+        let name: String = name
+            .chars()
+            .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+            .collect();
+        // The body: from the first `{` to its match (a `;` first: a declaration).
+        let mut depth = 0i32;
+        let mut end = None;
+        'scan: for (j, line) in lines.iter().enumerate().take(cut).skip(k) {
+            for ch in line.chars() {
+                match ch {
+                    '{' => depth += 1,
+                    '}' => {
+                        depth -= 1;
+                        if depth == 0 {
+                            end = Some(j);
+                            break 'scan;
+                        }
+                    }
+                    ';' if depth == 0 => break 'scan,
+                    _ => {}
+                }
+            }
+        }
+        if let Some(j) = end {
+            fns.push((name, k + 1, j - k + 1));
+        }
+    }
+    (cut, fns)
+}
+
+/// Issue 34 item 5: no file of `src/` over 1 000 lines and no function over 120, test
+/// modules excepted, so the rooms stay small.
+#[test]
+fn no_file_over_1000_lines_and_no_function_over_120() {
+    const FILE_LINES: usize = 1000;
+    const FN_LINES: usize = 120;
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    sources(&src, &mut files);
+    files.sort();
+    let mut problems = Vec::new();
+    for f in &files {
+        let (lines, fns) = sizes(&std::fs::read_to_string(f).unwrap());
+        let rel = f.strip_prefix(&src).unwrap().display();
+        if lines > FILE_LINES {
+            problems.push(format!(
+                "src/{rel}: {lines} lines (at most {FILE_LINES} before its tests)"
+            ));
+        }
+        for (name, at, n) in fns {
+            if n > FN_LINES {
+                problems.push(format!(
+                    "src/{rel}:{at}: fn {name} is {n} lines (at most {FN_LINES})"
+                ));
+            }
+        }
+    }
+    assert!(
+        problems.is_empty(),
+        "{} problem(s):\n{}",
+        problems.len(),
+        problems.join("\n")
+    );
+}
+
+#[test]
+fn the_size_checker_counts_code_not_strings_or_tests() {
+    let text = "fn a() {\n    let s = \"}\n}\";\n    let r = r#\"{\"#;\n    let c = '}';\n    x::<'static>();\n}\n\
+                pub(crate) fn b(x: u32) -> u32 {\n    x\n}\nfn decl();\n\
+                #[cfg(test)]\nmod tests {\n    fn t() {\n    }\n}\n";
+    let (lines, fns) = sizes(text);
+    assert_eq!(lines, 11);
+    assert_eq!(fns, vec![("a".to_string(), 1, 7), ("b".to_string(), 8, 3)]);
+}
