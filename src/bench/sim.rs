@@ -17,7 +17,8 @@ use crate::rng::{Purpose, stream};
 use crate::sim::simulate::{SimulateConfig, condition_seed};
 use crate::sim::{simulate_network, simulate_networks};
 use crate::trace::{TraceBatch, TraceWriter};
-use parquet::file::properties::WriterProperties;
+use parquet::file::properties::{WriterProperties, WriterPropertiesBuilder};
+use parquet::schema::types::ColumnPath;
 
 /// Arguments of `swarmtrace bench`.
 #[derive(Debug, clap::Args)]
@@ -203,43 +204,71 @@ ray belts ({} placements x (16-ray robot belt + 24-ray station belt), 1 thread, 
     );
 }
 
-/// The encoding variants compared by `bench --encodings`.
-fn encoding_variants(task: Task) -> Vec<(&'static str, WriterProperties)> {
-    use parquet::basic::{Compression, Encoding, ZstdLevel};
-    use parquet::file::properties::EnabledStatistics;
-    use parquet::schema::types::ColumnPath;
-    let zstd = |l| Compression::ZSTD(ZstdLevel::try_new(l).expect("zstd level"));
-    let base = || {
-        WriterProperties::builder()
-            .set_created_by(crate::trace::created_by())
-            .set_max_row_group_row_count(None)
-    };
-    let floats: Vec<ColumnPath> = crate::trace::schema(task)
+/// A ZSTD compression of level `l`.
+fn zstd(l: i32) -> parquet::basic::Compression {
+    use parquet::basic::{Compression, ZstdLevel};
+    Compression::ZSTD(ZstdLevel::try_new(l).expect("zstd level"))
+}
+
+/// The writer's defaults, with the trace's `created_by` and no row-group row limit.
+fn base_properties() -> WriterPropertiesBuilder {
+    WriterProperties::builder()
+        .set_created_by(crate::trace::created_by())
+        .set_max_row_group_row_count(None)
+}
+
+/// The float columns of the task's trace schema.
+fn float_columns(task: Task) -> Vec<ColumnPath> {
+    crate::trace::schema(task)
         .fields()
         .iter()
         .filter(|f| matches!(f.data_type(), arrow_schema::DataType::Float32))
         .map(|f| ColumnPath::from(f.name().as_str()))
-        .collect();
-    let per_float = |mut b: parquet::file::properties::WriterPropertiesBuilder,
-                     dict: bool,
-                     enc: Option<Encoding>| {
-        for c in &floats {
-            b = b.set_column_dictionary_enabled(c.clone(), dict);
-            if let Some(e) = enc {
-                b = b.set_column_encoding(c.clone(), e);
-            }
+        .collect()
+}
+
+/// `b` with every float column's dictionary `dict` and, when given, its encoding `enc`.
+fn per_float(
+    mut b: WriterPropertiesBuilder,
+    floats: &[ColumnPath],
+    dict: bool,
+    enc: Option<parquet::basic::Encoding>,
+) -> WriterPropertiesBuilder {
+    for c in floats {
+        b = b.set_column_dictionary_enabled(c.clone(), dict);
+        if let Some(e) = enc {
+            b = b.set_column_encoding(c.clone(), e);
         }
-        b
-    };
+    }
+    b
+}
+
+/// The encoding variants compared by `bench --encodings`: [`toward_chosen_variants`],
+/// [`chosen_variants`], then [`split_variants`].
+fn encoding_variants(task: Task) -> Vec<(&'static str, WriterProperties)> {
+    let floats = float_columns(task);
+    let mut v = toward_chosen_variants(task, &floats);
+    v.extend(chosen_variants(task, &floats));
+    v.extend(split_variants(&floats));
+    v
+}
+
+/// The writer's defaults, then the steps from them to the chosen trace properties.
+fn toward_chosen_variants(
+    task: Task,
+    floats: &[ColumnPath],
+) -> Vec<(&'static str, WriterProperties)> {
+    use parquet::basic::Encoding;
     vec![
         (
             "defaults (dictionary everywhere), zstd 1",
-            base().set_compression(zstd(1)).build(),
+            base_properties().set_compression(zstd(1)).build(),
         ),
         (
             "floats PLAIN, no dictionary, zstd 1",
             per_float(
-                base().set_compression(zstd(1)),
+                base_properties().set_compression(zstd(1)),
+                floats,
                 false,
                 Some(Encoding::PLAIN),
             )
@@ -260,6 +289,13 @@ fn encoding_variants(task: Task) -> Vec<(&'static str, WriterProperties)> {
             "as above, ids DELTA_BINARY_PACKED, no dictionary (chosen)",
             crate::trace::writer_properties(task, Vec::new()),
         ),
+    ]
+}
+
+/// The chosen trace properties with one change each.
+fn chosen_variants(task: Task, floats: &[ColumnPath]) -> Vec<(&'static str, WriterProperties)> {
+    use parquet::basic::{Compression, Encoding};
+    vec![
         (
             "as chosen, zstd 3",
             chosen_with(task, |b| b.set_compression(zstd(3))),
@@ -267,7 +303,7 @@ fn encoding_variants(task: Task) -> Vec<(&'static str, WriterProperties)> {
         (
             "as chosen, floats BYTE_STREAM_SPLIT",
             chosen_with(task, |mut b| {
-                for c in &floats {
+                for c in floats {
                     b = b.set_column_encoding(c.clone(), Encoding::BYTE_STREAM_SPLIT);
                 }
                 b
@@ -289,43 +325,35 @@ fn encoding_variants(task: Task) -> Vec<(&'static str, WriterProperties)> {
             "as chosen, uncompressed",
             chosen_with(task, |b| b.set_compression(Compression::UNCOMPRESSED)),
         ),
+    ]
+}
+
+/// The writer's defaults with the floats BYTE_STREAM_SPLIT (no dictionary), under
+/// several compressions.
+fn split_variants(floats: &[ColumnPath]) -> Vec<(&'static str, WriterProperties)> {
+    use parquet::basic::{Compression, Encoding};
+    use parquet::file::properties::EnabledStatistics;
+    let split = |b| per_float(b, floats, false, Some(Encoding::BYTE_STREAM_SPLIT)).build();
+    vec![
         (
             "floats BYTE_STREAM_SPLIT, zstd 1",
-            per_float(
-                base().set_compression(zstd(1)),
-                false,
-                Some(Encoding::BYTE_STREAM_SPLIT),
-            )
-            .build(),
+            split(base_properties().set_compression(zstd(1))),
         ),
         (
             "floats BYTE_STREAM_SPLIT, zstd 3",
-            per_float(
-                base().set_compression(zstd(3)),
-                false,
-                Some(Encoding::BYTE_STREAM_SPLIT),
-            )
-            .build(),
+            split(base_properties().set_compression(zstd(3))),
         ),
         (
             "floats BYTE_STREAM_SPLIT, zstd 1, no statistics",
-            per_float(
-                base()
+            split(
+                base_properties()
                     .set_compression(zstd(1))
                     .set_statistics_enabled(EnabledStatistics::None),
-                false,
-                Some(Encoding::BYTE_STREAM_SPLIT),
-            )
-            .build(),
+            ),
         ),
         (
             "floats BYTE_STREAM_SPLIT, uncompressed",
-            per_float(
-                base().set_compression(Compression::UNCOMPRESSED),
-                false,
-                Some(Encoding::BYTE_STREAM_SPLIT),
-            )
-            .build(),
+            split(base_properties().set_compression(Compression::UNCOMPRESSED)),
         ),
     ]
 }
@@ -333,9 +361,7 @@ fn encoding_variants(task: Task) -> Vec<(&'static str, WriterProperties)> {
 /// The chosen trace properties with one change.
 fn chosen_with(
     task: Task,
-    change: impl FnOnce(
-        parquet::file::properties::WriterPropertiesBuilder,
-    ) -> parquet::file::properties::WriterPropertiesBuilder,
+    change: impl FnOnce(WriterPropertiesBuilder) -> WriterPropertiesBuilder,
 ) -> WriterProperties {
     change(crate::trace::writer_properties(task, Vec::new()).into_builder()).build()
 }
@@ -492,6 +518,29 @@ fn measure(label: &str, robot_steps: u64, repeat: u32, mut f: impl FnMut()) -> (
 /// which evolution runs together.
 const GROUP: u32 = 10;
 
+/// What every figure of one task is measured under: the task, the setting, the options
+/// and the threads available.
+#[derive(Clone, Copy)]
+struct Conditions<'a> {
+    task: Task,
+    setting: &'a crate::model::setting::Setting,
+    a: &'a BenchArgs,
+    threads: usize,
+}
+
+/// The genomes of one task's figures, by name: the initial and the grown genome, or only
+/// the one `--genome` names.
+fn chosen_genomes<'g>(
+    a: &BenchArgs,
+    initial: &'g Genome,
+    grown: &'g Genome,
+) -> Vec<(&'static str, &'g Genome)> {
+    [("initial", initial), ("grown", grown)]
+        .into_iter()
+        .filter(|(name, _)| a.genome.as_deref().is_none_or(|only| only == *name))
+        .collect()
+}
+
 /// Runs the benchmark and prints its figures.
 pub fn run(a: BenchArgs) -> Result<()> {
     // Each figure's simulations are held in memory (one batch per simulation).
@@ -540,145 +589,176 @@ pub fn run(a: BenchArgs) -> Result<()> {
             grown.nodes.len() - task.n_inputs() - 3,
             grown.links.len()
         );
-        let rs = a.sims as u64 * a.steps as u64 * task.robots() as u64;
-        for (name, g) in [("initial", &initial), ("grown", &grown)] {
-            if a.genome.as_deref().is_some_and(|only| only != name) {
-                continue;
-            }
-            let net = Network::new(g);
-            // Simulations run in groups of GROUP, as evolution runs an individual's
-            // (`simulate_networks`), each worker recording into reused batches (cleared,
-            // so their buffers are not freed and faulted in again for every group).
-            let groups: Vec<(u32, u32)> = (0..a.sims)
-                .step_by(GROUP as usize)
-                .map(|s| (s, (s + GROUP).min(a.sims)))
-                .collect();
-            let fresh = || {
-                vec![
-                    TraceBatch::with_capacity(task, a.steps as usize * task.robots());
-                    GROUP as usize
-                ]
-            };
-            let one = |bs: &mut Vec<TraceBatch>, &(s, e): &(u32, u32)| {
-                let bs = &mut bs[..(e - s) as usize];
-                bs.iter_mut().for_each(TraceBatch::clear);
-                let seeds: Vec<u64> = (s..e).map(|k| condition_seed(9, k)).collect();
-                let ids: Vec<(u32, u32)> = (s..e).map(|k| (0, k)).collect();
-                simulate_networks(task, &setting, &net, &seeds, a.steps, &ids, bs);
-                for b in bs.iter() {
-                    std::hint::black_box(crate::sim::fitness::fitness(task, b));
-                }
-            };
-            let r1 = measure(
-                &format!("{name}: in memory, 1 thread"),
-                rs,
-                a.repeat,
-                || {
-                    let mut bs = fresh();
-                    groups.iter().for_each(|g| one(&mut bs, g))
-                },
-            );
-            let rn = measure(
-                &format!("{name}: in memory, {threads} threads"),
-                rs,
-                a.repeat,
-                || groups.par_iter().for_each_init(fresh, one),
-            );
-            crate::outln!(
-                "{name}: parallel speed-up {:.2}x on {threads} threads",
-                rn.0 / r1.0
-            );
-            // The baseline: the same simulations by the plain scalar loop, which records
-            // nothing (see crate::bench::plain).
-            let plain = crate::bench::plain::PlainNet::new(g);
-            let p1 = measure(
-                &format!("{name}: plain scalar loop, 1 thread"),
-                rs,
-                a.repeat,
-                || {
-                    for k in 0..a.sims {
-                        let sim = crate::bench::plain::simulate(
-                            task,
-                            &setting,
-                            &plain,
-                            condition_seed(9, k),
-                            a.steps,
-                        );
-                        std::hint::black_box(sim.fitness);
-                    }
-                },
-            );
-            crate::outln!(
-                "{name}: swarmtrace / plain loop = {:.2}x per core (1-thread CPU-second rates; the plain loop records no trace)",
-                r1.1 / p1.1
-            );
+        let c = Conditions {
+            task,
+            setting: &setting,
+            a: &a,
+            threads,
+        };
+        let genomes = chosen_genomes(&a, &initial, &grown);
+        for &(name, g) in &genomes {
+            in_memory_figures(&c, name, g);
         }
         if a.no_parquet {
             continue;
         }
-        let dir = std::env::temp_dir().join(format!("swarmtrace-bench-{}", std::process::id()));
-        std::fs::create_dir_all(&dir)?;
-        if a.encodings {
-            encodings(task, &setting, a.sims, a.steps, a.repeat, &dir)?;
-        }
-        let out = dir.join("bench.parquet");
-        // Recording against the in-memory rate of the same simulations: `simulate`
-        // (lock-step groups, encoding overlapped with the next chunk) and the grouped
-        // in-memory loop, alternated `repeat` times on all threads, each genome.
-        for (name, g) in [("initial", &initial), ("grown", &grown)] {
-            if a.genome.as_deref().is_some_and(|only| only != name) {
-                continue;
-            }
-            let cfg = SimulateConfig {
-                task,
-                genome: g.clone(),
-                genome_spec: format!("bench:{name}"),
-                sims: a.sims,
-                seed: 9,
-                steps: a.steps,
-                setting,
-            };
-            let net = Network::new(g);
-            let in_memory = || {
-                let groups: Vec<(u32, u32)> = (0..a.sims)
-                    .step_by(GROUP as usize)
-                    .map(|s| (s, (s + GROUP).min(a.sims)))
-                    .collect();
-                groups.par_iter().for_each(|&(s, e)| {
-                    let mut bs =
-                        vec![
-                            TraceBatch::with_capacity(task, a.steps as usize * task.robots());
-                            (e - s) as usize
-                        ];
-                    let seeds: Vec<u64> = (s..e).map(|k| condition_seed(9, k)).collect();
-                    let ids: Vec<(u32, u32)> = (s..e).map(|k| (0, k)).collect();
-                    simulate_networks(task, &setting, &net, &seeds, a.steps, &ids, &mut bs);
-                    for b in &bs {
-                        std::hint::black_box(crate::sim::fitness::fitness(task, b));
-                    }
-                })
-            };
-            let (mut mem, mut pq, mut bytes) = (f64::INFINITY, f64::INFINITY, 0);
-            for _ in 0..a.repeat.max(1) {
-                let t = Instant::now();
-                in_memory();
-                mem = mem.min(t.elapsed().as_secs_f64());
-                let t = Instant::now();
-                bytes = crate::sim::simulate::run(&cfg, &out)?.bytes;
-                pq = pq.min(t.elapsed().as_secs_f64());
-            }
-            crate::outln!(
-                "{name}: in memory {:.3} M robot-steps/s, `simulate` to Parquet {:.3} M robot-steps/s \
-                 ({threads} threads, best of {} alternated): Parquet / in memory = {:.2}x; \
-                 {bytes} bytes on disk, {:.2} bytes per robot-step",
-                rs as f64 / mem / 1e6,
-                rs as f64 / pq / 1e6,
-                a.repeat.max(1),
-                mem / pq,
-                bytes as f64 / rs as f64
-            );
-        }
-        std::fs::remove_dir_all(&dir)?;
+        parquet_figures(&c, &genomes)?;
     }
+    Ok(())
+}
+
+/// The in-memory figures of one genome: its simulations in groups of [`GROUP`] on one
+/// thread and on all, then the plain scalar loop of the same simulations on one thread,
+/// each with its ratio.
+fn in_memory_figures(c: &Conditions, name: &str, g: &Genome) {
+    let Conditions {
+        task,
+        setting,
+        a,
+        threads,
+    } = *c;
+    let rs = a.sims as u64 * a.steps as u64 * task.robots() as u64;
+    let net = Network::new(g);
+    // Simulations run in groups of GROUP, as evolution runs an individual's
+    // (`simulate_networks`), each worker recording into reused batches (cleared,
+    // so their buffers are not freed and faulted in again for every group).
+    let groups: Vec<(u32, u32)> = (0..a.sims)
+        .step_by(GROUP as usize)
+        .map(|s| (s, (s + GROUP).min(a.sims)))
+        .collect();
+    let fresh =
+        || vec![TraceBatch::with_capacity(task, a.steps as usize * task.robots()); GROUP as usize];
+    let one = |bs: &mut Vec<TraceBatch>, &(s, e): &(u32, u32)| {
+        let bs = &mut bs[..(e - s) as usize];
+        bs.iter_mut().for_each(TraceBatch::clear);
+        let seeds: Vec<u64> = (s..e).map(|k| condition_seed(9, k)).collect();
+        let ids: Vec<(u32, u32)> = (s..e).map(|k| (0, k)).collect();
+        simulate_networks(task, setting, &net, &seeds, a.steps, &ids, bs);
+        for b in bs.iter() {
+            std::hint::black_box(crate::sim::fitness::fitness(task, b));
+        }
+    };
+    let r1 = measure(
+        &format!("{name}: in memory, 1 thread"),
+        rs,
+        a.repeat,
+        || {
+            let mut bs = fresh();
+            groups.iter().for_each(|g| one(&mut bs, g))
+        },
+    );
+    let rn = measure(
+        &format!("{name}: in memory, {threads} threads"),
+        rs,
+        a.repeat,
+        || groups.par_iter().for_each_init(fresh, one),
+    );
+    crate::outln!(
+        "{name}: parallel speed-up {:.2}x on {threads} threads",
+        rn.0 / r1.0
+    );
+    // The baseline: the same simulations by the plain scalar loop, which records
+    // nothing (see crate::bench::plain).
+    let plain = crate::bench::plain::PlainNet::new(g);
+    let p1 = measure(
+        &format!("{name}: plain scalar loop, 1 thread"),
+        rs,
+        a.repeat,
+        || {
+            for k in 0..a.sims {
+                let sim = crate::bench::plain::simulate(
+                    task,
+                    setting,
+                    &plain,
+                    condition_seed(9, k),
+                    a.steps,
+                );
+                std::hint::black_box(sim.fitness);
+            }
+        },
+    );
+    crate::outln!(
+        "{name}: swarmtrace / plain loop = {:.2}x per core (1-thread CPU-second rates; the plain loop records no trace)",
+        r1.1 / p1.1
+    );
+}
+
+/// The Parquet figures of one task, in a temporary directory removed after: the
+/// encodings (with `--encodings`), then each genome's [`parquet_figure`].
+fn parquet_figures(c: &Conditions, genomes: &[(&str, &Genome)]) -> Result<()> {
+    let Conditions {
+        task, setting, a, ..
+    } = *c;
+    let dir = std::env::temp_dir().join(format!("swarmtrace-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    if a.encodings {
+        encodings(task, setting, a.sims, a.steps, a.repeat, &dir)?;
+    }
+    let out = dir.join("bench.parquet");
+    for &(name, g) in genomes {
+        parquet_figure(c, name, g, &out)?;
+    }
+    std::fs::remove_dir_all(&dir)?;
+    Ok(())
+}
+
+/// Recording against the in-memory rate of the same simulations: `simulate` (lock-step
+/// groups, encoding overlapped with the next chunk) into `out` and the grouped in-memory
+/// loop, alternated `repeat` times on all threads, for one genome.
+fn parquet_figure(c: &Conditions, name: &str, g: &Genome, out: &std::path::Path) -> Result<()> {
+    let Conditions {
+        task,
+        setting,
+        a,
+        threads,
+    } = *c;
+    let rs = a.sims as u64 * a.steps as u64 * task.robots() as u64;
+    let cfg = SimulateConfig {
+        task,
+        genome: g.clone(),
+        genome_spec: format!("bench:{name}"),
+        sims: a.sims,
+        seed: 9,
+        steps: a.steps,
+        setting: *setting,
+    };
+    let net = Network::new(g);
+    let in_memory = || {
+        let groups: Vec<(u32, u32)> = (0..a.sims)
+            .step_by(GROUP as usize)
+            .map(|s| (s, (s + GROUP).min(a.sims)))
+            .collect();
+        groups.par_iter().for_each(|&(s, e)| {
+            let mut bs = vec![
+                TraceBatch::with_capacity(task, a.steps as usize * task.robots());
+                (e - s) as usize
+            ];
+            let seeds: Vec<u64> = (s..e).map(|k| condition_seed(9, k)).collect();
+            let ids: Vec<(u32, u32)> = (s..e).map(|k| (0, k)).collect();
+            simulate_networks(task, setting, &net, &seeds, a.steps, &ids, &mut bs);
+            for b in &bs {
+                std::hint::black_box(crate::sim::fitness::fitness(task, b));
+            }
+        })
+    };
+    let (mut mem, mut pq, mut bytes) = (f64::INFINITY, f64::INFINITY, 0);
+    for _ in 0..a.repeat.max(1) {
+        let t = Instant::now();
+        in_memory();
+        mem = mem.min(t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        bytes = crate::sim::simulate::run(&cfg, out)?.bytes;
+        pq = pq.min(t.elapsed().as_secs_f64());
+    }
+    crate::outln!(
+        "{name}: in memory {:.3} M robot-steps/s, `simulate` to Parquet {:.3} M robot-steps/s \
+         ({threads} threads, best of {} alternated): Parquet / in memory = {:.2}x; \
+         {bytes} bytes on disk, {:.2} bytes per robot-step",
+        rs as f64 / mem / 1e6,
+        rs as f64 / pq / 1e6,
+        a.repeat.max(1),
+        mem / pq,
+        bytes as f64 / rs as f64
+    );
     Ok(())
 }
