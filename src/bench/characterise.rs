@@ -159,10 +159,10 @@ fn write_trace(
     Ok(w.finish()?)
 }
 
-/// Runs the benchmark and prints its figures.
-pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
-    // Every simulation of the benchmark population is held in memory; the average-state
-    // measures use 10 and 50 windows, which must divide the steps.
+/// Checks the options: every simulation of the benchmark population is held in memory;
+/// the average-state measures use 10 and 50 windows, which must divide the steps; the
+/// matrix and the synthetic maps have their bounds.
+fn check_args(a: &BenchCharacteriseArgs) -> Result<()> {
     crate::bench::check_sizes(
         &[
             ("--individuals", a.individuals as u64, 1),
@@ -196,6 +196,42 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
         1 << 20,
         "a synthetic state-count map of more states than a million is not a benchmark of any measure",
     )?;
+    Ok(())
+}
+
+/// The measures timed on the benchmark trace.
+fn bench_measures() -> [Measure; 7] {
+    [
+        Measure::StateCount(StateCountParams::default()),
+        Measure::AverageState(AverageStateParams { windows: 10 }),
+        Measure::AverageState(AverageStateParams { windows: 50 }),
+        Measure::Domain,
+        Measure::SmoothedStateCount(SmoothedStateCountParams::default()),
+        Measure::Hamming(HammingParams::default()),
+        Measure::Hamming(HammingParams {
+            stride: 1,
+            ..HammingParams::default()
+        }),
+    ]
+}
+
+/// A measure with its parameters, as the figures name it.
+fn label(m: &Measure) -> String {
+    match m {
+        Measure::StateCount(p) => format!("state-count K={} T={}", p.k, p.filter),
+        Measure::SmoothedStateCount(p) => format!(
+            "smoothed-state-count K={} T={} R={}",
+            p.k, p.filter, p.radius
+        ),
+        Measure::AverageState(p) => format!("average-state W={}", p.windows),
+        Measure::Domain => "domain".to_string(),
+        Measure::Hamming(p) => format!("hamming threshold={} stride={}", p.threshold, p.stride),
+    }
+}
+
+/// Runs the benchmark and prints its figures.
+pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
+    check_args(&a)?;
     let tasks: Vec<Task> = match a.task {
         Some(t) => vec![t],
         None => Task::ALL.to_vec(),
@@ -213,28 +249,7 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
     );
     let dir = std::env::temp_dir().join(format!("swarmtrace-bench-char-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    let measures = [
-        Measure::StateCount(StateCountParams::default()),
-        Measure::AverageState(AverageStateParams { windows: 10 }),
-        Measure::AverageState(AverageStateParams { windows: 50 }),
-        Measure::Domain,
-        Measure::SmoothedStateCount(SmoothedStateCountParams::default()),
-        Measure::Hamming(HammingParams::default()),
-        Measure::Hamming(HammingParams {
-            stride: 1,
-            ..HammingParams::default()
-        }),
-    ];
-    let label = |m: &Measure| match m {
-        Measure::StateCount(p) => format!("state-count K={} T={}", p.k, p.filter),
-        Measure::SmoothedStateCount(p) => format!(
-            "smoothed-state-count K={} T={} R={}",
-            p.k, p.filter, p.radius
-        ),
-        Measure::AverageState(p) => format!("average-state W={}", p.windows),
-        Measure::Domain => "domain".to_string(),
-        Measure::Hamming(p) => format!("hamming threshold={} stride={}", p.threshold, p.stride),
-    };
+    let measures = bench_measures();
     for &task in &tasks {
         if a.smoothed {
             bench_smoothed(&a, task, threads, &one);
@@ -272,76 +287,105 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
             rate_line(&format!("{}: in memory, 1 thread", label(m)), rs, s);
         }
         for m in &measures[..2] {
-            let cols = measure_columns(task, m);
-            let pt = ProjectedTrace::open(&trace, task, &cols)?;
-            let s = one.install(|| {
-                best(a.reps, || {
-                    let mut b = TraceBatch::default();
-                    for g in 0..pt.num_row_groups() {
-                        pt.read_row_group(g, &mut b).expect("readable trace");
-                        std::hint::black_box(&b);
-                    }
-                })
-            });
-            rate_line(
-                &format!(
-                    "{}: decoding the {} columns only, 1 thread",
-                    label(m),
-                    cols.len()
-                ),
-                rs,
-                s,
-            );
+            bench_decoding(&a, &trace, task, m, rs, &one)?;
         }
         for m in &measures {
-            let t = Instant::now();
-            let input = TraceInput::open(&trace, m)?;
-            let open_s = t.elapsed().as_secs_f64();
-            let stream = || {
-                input
-                    .for_each(m, |_, c| {
-                        std::hint::black_box(c);
-                        Ok(())
-                    })
-                    .expect("readable trace")
-            };
-            let s1 = one.install(|| {
-                best(a.reps, || {
-                    stream();
-                })
-            });
-            rate_line(&format!("{}: from Parquet, 1 thread", label(m)), rs, s1);
-            let sn = best(a.reps, || {
-                stream();
-            });
-            rate_line(
-                &format!("{}: from Parquet, {threads} threads", label(m)),
-                rs,
-                sn,
-            );
-            let cfg = CharacteriseConfig {
-                traces: trace.clone(),
-                measure: *m,
-                out: dir.join("chars.parquet"),
-            };
-            let sc = one.install(|| {
-                best(a.reps, || {
-                    characterise_run(&cfg).expect("runs");
-                })
-            });
-            crate::outln!(
-                "{:<58} {:>7.1} ms CPU, {:.1} ms wall (open, validate and hash the trace {:.1} ms)",
-                format!("{}: whole command, 1 thread", label(m)),
-                sc.cpu * 1e3,
-                sc.wall * 1e3,
-                open_s * 1e3
-            );
+            bench_from_parquet(&a, &trace, &dir, m, rs, threads, &one)?;
         }
         if !a.sweep {
             bench_matrices(&a, task, threads, &one);
         }
     }
     std::fs::remove_dir_all(&dir)?;
+    Ok(())
+}
+
+/// The decoding of the columns `m` reads from the trace, alone, on one thread: the
+/// ceiling of the measure from Parquet.
+fn bench_decoding(
+    a: &BenchCharacteriseArgs,
+    trace: &Path,
+    task: Task,
+    m: &Measure,
+    rs: u64,
+    one: &rayon::ThreadPool,
+) -> Result<()> {
+    let cols = measure_columns(task, m);
+    let pt = ProjectedTrace::open(trace, task, &cols)?;
+    let s = one.install(|| {
+        best(a.reps, || {
+            let mut b = TraceBatch::default();
+            for g in 0..pt.num_row_groups() {
+                pt.read_row_group(g, &mut b).expect("readable trace");
+                std::hint::black_box(&b);
+            }
+        })
+    });
+    rate_line(
+        &format!(
+            "{}: decoding the {} columns only, 1 thread",
+            label(m),
+            cols.len()
+        ),
+        rs,
+        s,
+    );
+    Ok(())
+}
+
+/// Measure `m` streamed from the Parquet trace on one thread and on all, then the whole
+/// `characterise` command (into `dir`) on one thread.
+fn bench_from_parquet(
+    a: &BenchCharacteriseArgs,
+    trace: &Path,
+    dir: &Path,
+    m: &Measure,
+    rs: u64,
+    threads: usize,
+    one: &rayon::ThreadPool,
+) -> Result<()> {
+    let t = Instant::now();
+    let input = TraceInput::open(trace, m)?;
+    let open_s = t.elapsed().as_secs_f64();
+    let stream = || {
+        input
+            .for_each(m, |_, c| {
+                std::hint::black_box(c);
+                Ok(())
+            })
+            .expect("readable trace")
+    };
+    let s1 = one.install(|| {
+        best(a.reps, || {
+            stream();
+        })
+    });
+    rate_line(&format!("{}: from Parquet, 1 thread", label(m)), rs, s1);
+    let sn = best(a.reps, || {
+        stream();
+    });
+    rate_line(
+        &format!("{}: from Parquet, {threads} threads", label(m)),
+        rs,
+        sn,
+    );
+    let cfg = CharacteriseConfig {
+        traces: trace.to_path_buf(),
+        measure: *m,
+        out: dir.join("chars.parquet"),
+    };
+    let sc = one.install(|| {
+        best(a.reps, || {
+            characterise_run(&cfg).expect("runs");
+        })
+    });
+    crate::outln!(
+        "{:<58} {:>7.1} ms CPU, {:.1} ms wall (open, validate and hash the trace {:.1} ms)",
+        format!("{}: whole command, 1 thread", label(m)),
+        sc.cpu * 1e3,
+        sc.wall * 1e3,
+        open_s * 1e3
+    );
     Ok(())
 }
 
@@ -569,16 +613,40 @@ fn bench_smoothed(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
     crate::outln!("  (the unsmoothed maps: mean {mean:.1} states)");
 }
 
-fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &rayon::ThreadPool) {
-    let (p, arch) = (a.population as usize, a.archive as usize);
-    let mut r = stream(1, Purpose::Reproduction, &[u64::MAX - 1]);
-    // State maps: `map_states` states drawn from a pool of 4 · map_states, so that pairs
-    // share about a quarter of their states; counts uniform.
-    let pool = 4 * a.map_states as u64;
-    let maps: Vec<StateCounts> = (0..p + arch)
+/// Wall and CPU time of a distance matrix, on one thread and on all.
+struct MatrixTimer<'a> {
+    a: &'a BenchCharacteriseArgs,
+    threads: usize,
+    one: &'a rayon::ThreadPool,
+}
+
+impl MatrixTimer<'_> {
+    /// Times `f` on one thread and on all and prints its line, named `name`.
+    fn report(&self, name: String, f: &(dyn Fn() + Sync)) {
+        let s1 = self.one.install(|| best(self.a.reps, f));
+        let sn = best(self.a.reps, f);
+        let threads = self.threads;
+        crate::outln!(
+            "{name:<58} {:>7.2} ms on 1 thread (CPU {:.2} ms), {:>6.2} ms wall on {threads}",
+            s1.wall * 1e3,
+            s1.cpu * 1e3,
+            sn.wall * 1e3
+        );
+    }
+}
+
+/// `n` synthetic state maps of `map_states` states each, drawn from a pool of
+/// `pool` states; counts uniform.
+fn synthetic_maps(
+    n: usize,
+    map_states: u32,
+    pool: u64,
+    r: &mut crate::rng::Stream,
+) -> Vec<StateCounts> {
+    (0..n)
         .map(|_| {
             let mut m = std::collections::BTreeMap::new();
-            while m.len() < a.map_states as usize {
+            while m.len() < map_states as usize {
                 m.insert(
                     r.below(pool) as u32 * 2_654_435_761u32,
                     r.uniform(0.01, 50.0),
@@ -588,7 +656,36 @@ fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
                 states: m.into_iter().collect(),
             }
         })
-        .collect();
+        .collect()
+}
+
+/// `n` random bit sequences of `len` bits each (the bits past `len` clear).
+fn random_bits(n: usize, len: u64, r: &mut crate::rng::Stream) -> Vec<BitSeq> {
+    (0..n)
+        .map(|_| {
+            let mut b = BitSeq::zeros(len);
+            for w in b.words.iter_mut() {
+                *w = r.next_u64();
+            }
+            if !len.is_multiple_of(64)
+                && let Some(last) = b.words.last_mut()
+            {
+                *last &= (1u64 << (len % 64)) - 1;
+            }
+            b
+        })
+        .collect()
+}
+
+/// The time of a population × (population + archive) distance matrix of each kind, on
+/// synthetic characterisations.
+fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &rayon::ThreadPool) {
+    let (p, arch) = (a.population as usize, a.archive as usize);
+    let mut r = stream(1, Purpose::Reproduction, &[u64::MAX - 1]);
+    // State maps: `map_states` states drawn from a pool of 4 · map_states, so that pairs
+    // share about a quarter of their states; counts uniform.
+    let pool = 4 * a.map_states as u64;
+    let maps = synthetic_maps(p + arch, a.map_states, pool, &mut r);
     let vectors = |len: usize, r: &mut crate::rng::Stream| -> Vec<Vec<f64>> {
         (0..p + arch)
             .map(|_| (0..len).map(|_| r.unit()).collect())
@@ -600,17 +697,8 @@ fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
         "{task}: distance matrices {p} x {} (population x (population + archive))",
         p + arch
     );
-    let report = |name: String, f: &(dyn Fn() + Sync)| {
-        let s1 = one.install(|| best(a.reps, f));
-        let sn = best(a.reps, f);
-        crate::outln!(
-            "{name:<58} {:>7.2} ms on 1 thread (CPU {:.2} ms), {:>6.2} ms wall on {threads}",
-            s1.wall * 1e3,
-            s1.cpu * 1e3,
-            sn.wall * 1e3
-        );
-    };
-    report(
+    let timer = MatrixTimer { a, threads, one };
+    timer.report(
         format!(
             "bray-curtis, maps of {} states (pool of {pool})",
             a.map_states
@@ -634,7 +722,7 @@ fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
                 .collect(),
         })
         .collect();
-    report(
+    timer.report(
         format!("bray-curtis, maps of {} states, all shared", a.map_states),
         &|| {
             drop(std::hint::black_box(state_count_matrix(
@@ -643,7 +731,7 @@ fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
             )))
         },
     );
-    report(
+    timer.report(
         format!("manhattan, average-state W=50 ({} values)", as50[0].len()),
         &|| {
             drop(std::hint::black_box(
@@ -654,44 +742,9 @@ fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
     // Hamming: random sequences of the length --sims simulations of --steps steps give
     // (the cost does not depend on the bits).
     for stride in [10u32, 1] {
-        let per_step = hamming_bit_names(task).len() as u64;
-        let len = a.sims as u64
-            * (a.steps as u64).div_ceil(stride as u64)
-            * task.robots() as u64
-            * per_step;
-        let seqs: Vec<BitSeq> = (0..p + arch)
-            .map(|_| {
-                let mut b = BitSeq::zeros(len);
-                for w in b.words.iter_mut() {
-                    *w = r.next_u64();
-                }
-                if !len.is_multiple_of(64)
-                    && let Some(last) = b.words.last_mut()
-                {
-                    *last &= (1u64 << (len % 64)) - 1;
-                }
-                b
-            })
-            .collect();
-        crate::outln!(
-            "hamming stride {stride}: {} sims x {} sampled steps x {} robots x {per_step} bits \
-             = {len} bits per individual = {} bytes in the Parquet column ({} hex characters \
-             per archive member in state.json); the {} sequences hold {:.1} MB",
-            a.sims,
-            (a.steps as u64).div_ceil(stride as u64),
-            task.robots(),
-            len.div_ceil(8),
-            2 * len.div_ceil(8),
-            p + arch,
-            ((p + arch) as u64 * len.div_ceil(8)) as f64 / 1e6
-        );
-        report(format!("hamming, stride {stride} ({len} bits)"), &|| {
-            drop(std::hint::black_box(
-                bits_matrix(&seqs[..p], &seqs[p..]).expect("lengths"),
-            ))
-        });
+        bench_hamming(&timer, task, stride, &mut r);
     }
-    report(
+    timer.report(
         format!("euclidean, domain ({} values)", dd[0].len()),
         &|| {
             drop(std::hint::black_box(
@@ -699,4 +752,32 @@ fn bench_matrices(a: &BenchCharacteriseArgs, task: Task, threads: usize, one: &r
             ))
         },
     );
+}
+
+/// The Hamming matrix of random sequences of the length `--sims` simulations of
+/// `--steps` steps sampled every `stride` steps give, with their sizes.
+fn bench_hamming(timer: &MatrixTimer, task: Task, stride: u32, r: &mut crate::rng::Stream) {
+    let a = timer.a;
+    let (p, arch) = (a.population as usize, a.archive as usize);
+    let per_step = hamming_bit_names(task).len() as u64;
+    let len =
+        a.sims as u64 * (a.steps as u64).div_ceil(stride as u64) * task.robots() as u64 * per_step;
+    let seqs = random_bits(p + arch, len, r);
+    crate::outln!(
+        "hamming stride {stride}: {} sims x {} sampled steps x {} robots x {per_step} bits \
+         = {len} bits per individual = {} bytes in the Parquet column ({} hex characters \
+         per archive member in state.json); the {} sequences hold {:.1} MB",
+        a.sims,
+        (a.steps as u64).div_ceil(stride as u64),
+        task.robots(),
+        len.div_ceil(8),
+        2 * len.div_ceil(8),
+        p + arch,
+        ((p + arch) as u64 * len.div_ceil(8)) as f64 / 1e6
+    );
+    timer.report(format!("hamming, stride {stride} ({len} bits)"), &|| {
+        drop(std::hint::black_box(
+            bits_matrix(&seqs[..p], &seqs[p..]).expect("lengths"),
+        ))
+    });
 }
