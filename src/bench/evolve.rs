@@ -218,14 +218,9 @@ fn report(label: &str, t: &StageTimes, wall: f64, robot_steps: u64) {
     );
 }
 
-/// Runs the benchmark.
-pub fn run(a: BenchEvolveArgs) -> Result<()> {
-    if let Some(dir) = &a.from {
-        return from_run(dir);
-    }
-    if let Some(p) = &a.pipeline {
-        return from_pipeline(p, a.task, a.treatment.as_deref());
-    }
+/// Checks the options: their minimums, then the bounds of the keys of the one-generation
+/// pipeline they make, under the options' names.
+fn check_args(a: &BenchEvolveArgs) -> Result<()> {
     for (key, v, min) in [
         ("--population", a.population, 2),
         ("--sims", a.sims, 1),
@@ -257,6 +252,18 @@ pub fn run(a: BenchEvolveArgs) -> Result<()> {
             ..e
         })
     })?;
+    Ok(())
+}
+
+/// Runs the benchmark.
+pub fn run(a: BenchEvolveArgs) -> Result<()> {
+    if let Some(dir) = &a.from {
+        return from_run(dir);
+    }
+    if let Some(p) = &a.pipeline {
+        return from_pipeline(p, a.task, a.treatment.as_deref());
+    }
+    check_args(&a)?;
     let setting = match &a.setting {
         Some(p) => crate::experiment::pipeline::Pipeline::read(p)?.setting,
         None => crate::model::setting::Setting::default(),
@@ -274,7 +281,6 @@ pub fn run(a: BenchEvolveArgs) -> Result<()> {
             None => "original (default)".into(),
         }
     );
-    let robot_steps = a.population as u64 * a.sims as u64 * a.steps as u64 * robots;
     let keeps: &[KeepTraces] = if a.keep_traces {
         &[KeepTraces::None, KeepTraces::All]
     } else {
@@ -294,46 +300,7 @@ pub fn run(a: BenchEvolveArgs) -> Result<()> {
     ] {
         let mut walls = Vec::new();
         for &keep in keeps {
-            let spec = spec(&a, setting, keep);
-            let dir = std::env::temp_dir()
-                .join(format!("swarmtrace-bench-evolve-{}", std::process::id()));
-            let _ = std::fs::remove_dir_all(&dir);
-            std::fs::create_dir_all(&dir)?;
-            let mut state = RunState {
-                spec_hash: spec.hash(),
-                next_generation: 0,
-                neat: NeatState::new(&pop, &spec.neat),
-                population: pop
-                    .iter()
-                    .map(|i| Member {
-                        id: i.id,
-                        genome: i.genome.clone(),
-                        origin: None,
-                        parent: None,
-                        mate: None,
-                    })
-                    .collect(),
-                archive: Archive::new(),
-                manifest: Vec::new(),
-            };
-            let t = Instant::now();
-            let s = crate::evolve::generation(&spec, &dir, &mut state)?;
-            let wall = t.elapsed().as_secs_f64();
-            let traces = match keep {
-                KeepTraces::None => "traces not kept".to_string(),
-                _ => {
-                    let bytes = std::fs::metadata(dir.join("gen-0000").join("traces.parquet"))
-                        .map(|m| m.len())
-                        .unwrap_or(0);
-                    format!(
-                        "every trace kept: {bytes} bytes, {:.2} bytes per robot-step",
-                        bytes as f64 / robot_steps as f64
-                    )
-                }
-            };
-            report(&format!("{label}, {traces}"), &s.times, wall, robot_steps);
-            walls.push(wall);
-            std::fs::remove_dir_all(&dir)?;
+            walls.push(time_generation(&a, setting, keep, label, &pop)?);
         }
         if let [none, all] = walls[..] {
             crate::outln!(
@@ -346,4 +313,60 @@ pub fn run(a: BenchEvolveArgs) -> Result<()> {
         crate::outln!("peak RSS {:.1} MB", kb as f64 / 1024.0);
     }
     Ok(())
+}
+
+/// The first state of a run of `spec` whose population is `pop`.
+fn initial_state(spec: &RunSpec, pop: &[Individual]) -> RunState {
+    RunState {
+        spec_hash: spec.hash(),
+        next_generation: 0,
+        neat: NeatState::new(pop, &spec.neat),
+        population: pop
+            .iter()
+            .map(|i| Member {
+                id: i.id,
+                genome: i.genome.clone(),
+                origin: None,
+                parent: None,
+                mate: None,
+            })
+            .collect(),
+        archive: Archive::new(),
+        manifest: Vec::new(),
+    }
+}
+
+/// Times one generation of population `pop`, keeping traces as `keep` says, in a
+/// temporary directory removed after; prints its [`report`] and returns its wall time.
+fn time_generation(
+    a: &BenchEvolveArgs,
+    setting: crate::model::setting::Setting,
+    keep: KeepTraces,
+    label: &str,
+    pop: &[Individual],
+) -> Result<f64> {
+    let robot_steps = a.population as u64 * a.sims as u64 * a.steps as u64 * a.task.robots() as u64;
+    let spec = spec(a, setting, keep);
+    let dir = std::env::temp_dir().join(format!("swarmtrace-bench-evolve-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir)?;
+    let mut state = initial_state(&spec, pop);
+    let t = Instant::now();
+    let s = crate::evolve::generation(&spec, &dir, &mut state)?;
+    let wall = t.elapsed().as_secs_f64();
+    let traces = match keep {
+        KeepTraces::None => "traces not kept".to_string(),
+        _ => {
+            let bytes = std::fs::metadata(dir.join("gen-0000").join("traces.parquet"))
+                .map(|m| m.len())
+                .unwrap_or(0);
+            format!(
+                "every trace kept: {bytes} bytes, {:.2} bytes per robot-step",
+                bytes as f64 / robot_steps as f64
+            )
+        }
+    };
+    report(&format!("{label}, {traces}"), &s.times, wall, robot_steps);
+    std::fs::remove_dir_all(&dir)?;
+    Ok(wall)
 }
