@@ -426,12 +426,10 @@ impl PipelineFile {
         check_experiment(self.runs as u64, run_generations).map_err(|e| bad(e, None))
     }
 
+    /// Validates the file into a [`Pipeline`]; the first value out of range is an error
+    /// naming its key.
     fn validate(self, path: &Path) -> Result<Pipeline, PipelineError> {
-        let bad = |key: &str, what: String| PipelineError::Invalid {
-            path: path.to_path_buf(),
-            key: key.to_string(),
-            what,
-        };
+        let bad = |key: &str, what: String| invalid(path, key, what);
         // Names are directory names (`out/<name>`, `DIR/<task>/<treatment>/`): `.` and `..`
         // would name another directory.
         if let Err(what) = check_name(&self.name) {
@@ -440,148 +438,12 @@ impl PipelineFile {
         if self.runs == 0 {
             return Err(bad("runs", "must be at least 1".into()));
         }
-        let mut tasks = Vec::new();
-        for (name, spec) in &self.tasks {
-            let task = Task::from_name(name).ok_or_else(|| {
-                bad(
-                    &format!("tasks.{name}"),
-                    "unknown task: expected aggregation or resource-sharing".into(),
-                )
-            })?;
-            if spec.generations == 0 {
-                return Err(bad(
-                    &format!("tasks.{name}.generations"),
-                    "must be at least 1".into(),
-                ));
-            }
-            if spec.steps == Some(0) {
-                return Err(bad(
-                    &format!("tasks.{name}.steps"),
-                    "must be at least 1".into(),
-                ));
-            }
-            tasks.push(TaskPlan {
-                task,
-                generations: spec.generations,
-                steps: spec.steps.unwrap_or(self.evaluation.steps),
-            });
-        }
-        if tasks.is_empty() {
-            return Err(bad("tasks", "at least one task is needed".into()));
-        }
+        let tasks = self.task_plans(path)?;
         let ev = self.evaluation;
-        for (key, v) in [
-            ("evaluation.sims", ev.sims),
-            ("evaluation.steps", ev.steps),
-            ("evaluation.post_sims", ev.post_sims),
-        ] {
-            if v == 0 {
-                return Err(bad(key, "must be at least 1".into()));
-            }
-        }
-        if self.neat.population < 2 {
-            return Err(bad(
-                "neat.population",
-                format!("{} is under 2", self.neat.population),
-            ));
-        }
-        self.neat
-            .validate()
-            .map_err(|e| bad("neat", e.to_string()))?;
-        self.novelty
-            .validate()
-            .map_err(|e| bad("novelty", e.to_string()))?;
+        self.check_parameters(path)?;
         let mut treatments = Vec::new();
         for (name, t) in &self.treatments {
-            let key = |k: &str| format!("treatments.{name}.{k}");
-            if let Err(what) = check_name(name) {
-                return Err(bad(
-                    &format!("treatments.{}", name.escape_debug()),
-                    format!("treatment name: {what}"),
-                ));
-            }
-            let unknown = || {
-                bad(
-                    &key("measure"),
-                    format!(
-                        "`{}`: expected {}",
-                        t.measure,
-                        TREATMENT_MEASURES.map(|(m, _)| m).join(", ")
-                    ),
-                )
-            };
-            let Some(&(_, applies)) = TREATMENT_MEASURES.iter().find(|(m, _)| *m == t.measure)
-            else {
-                return Err(unknown());
-            };
-            if let Some((f, _)) = t
-                .given_keys()
-                .into_iter()
-                .find(|(f, given)| *given && !applies.contains(f))
-            {
-                return Err(bad(
-                    &key(f),
-                    format!("does not apply to measure `{}`", t.measure),
-                ));
-            }
-            let measure = match t.measure.as_str() {
-                "smoothed-state-count" => {
-                    let d = SmoothedStateCountParams::default();
-                    Some(Measure::SmoothedStateCount(SmoothedStateCountParams {
-                        k: t.k.unwrap_or(d.k),
-                        filter: t.filter.unwrap_or(d.filter),
-                        filter_stage: t.filter_stage.unwrap_or(d.filter_stage),
-                        radius: t.radius.unwrap_or(d.radius),
-                    }))
-                }
-                "state-count" => {
-                    let d = StateCountParams::default();
-                    Some(Measure::StateCount(StateCountParams {
-                        k: t.k.unwrap_or(d.k),
-                        filter: t.filter.unwrap_or(d.filter),
-                        filter_stage: t.filter_stage.unwrap_or(d.filter_stage),
-                    }))
-                }
-                "average-state" => {
-                    let w = t.windows.unwrap_or(AverageStateParams::default().windows);
-                    if let Some(plan) = tasks.iter().find(|p| w == 0 || !p.steps.is_multiple_of(w))
-                    {
-                        return Err(bad(
-                            &key("windows"),
-                            format!(
-                                "W = {w} must be ≥ 1 and divide the steps of task {} ({})",
-                                plan.task, plan.steps
-                            ),
-                        ));
-                    }
-                    Some(Measure::AverageState(AverageStateParams { windows: w }))
-                }
-                m @ ("domain" | "fitness") => (m == "domain").then_some(Measure::Domain),
-                "hamming" => {
-                    let d = HammingParams::default();
-                    let p = HammingParams {
-                        threshold: t.threshold.unwrap_or(d.threshold),
-                        stride: t.stride.unwrap_or(d.stride),
-                    };
-                    if let Err(e) = p.validate() {
-                        let k = match &e {
-                            crate::characterise::ParamError::Range { name, .. } => *name,
-                            crate::characterise::ParamError::NotApplicable { name, .. } => *name,
-                        };
-                        return Err(bad(&key(k), e.to_string()));
-                    }
-                    Some(Measure::Hamming(p))
-                }
-                _ => return Err(unknown()),
-            };
-            if let Some(m) = &measure {
-                m.validate()
-                    .map_err(|e| bad(&format!("treatments.{name}"), e.to_string()))?;
-            }
-            treatments.push(Treatment {
-                name: name.clone(),
-                measure,
-            });
+            treatments.push(treatment(name, t, &tasks, path)?);
         }
         if treatments.is_empty() {
             return Err(bad("treatments", "at least one treatment is needed".into()));
@@ -612,6 +474,196 @@ impl PipelineFile {
             sweep: self.sweep,
         })
     }
+
+    /// The tasks, resolved in file order (at least one): each a known task with at least
+    /// one generation and one step.
+    fn task_plans(&self, path: &Path) -> Result<Vec<TaskPlan>, PipelineError> {
+        let bad = |key: &str, what: String| invalid(path, key, what);
+        let mut tasks = Vec::new();
+        for (name, spec) in &self.tasks {
+            let task = Task::from_name(name).ok_or_else(|| {
+                bad(
+                    &format!("tasks.{name}"),
+                    "unknown task: expected aggregation or resource-sharing".into(),
+                )
+            })?;
+            if spec.generations == 0 {
+                return Err(bad(
+                    &format!("tasks.{name}.generations"),
+                    "must be at least 1".into(),
+                ));
+            }
+            if spec.steps == Some(0) {
+                return Err(bad(
+                    &format!("tasks.{name}.steps"),
+                    "must be at least 1".into(),
+                ));
+            }
+            tasks.push(TaskPlan {
+                task,
+                generations: spec.generations,
+                steps: spec.steps.unwrap_or(self.evaluation.steps),
+            });
+        }
+        if tasks.is_empty() {
+            return Err(bad("tasks", "at least one task is needed".into()));
+        }
+        Ok(tasks)
+    }
+
+    /// The evaluation (every count at least 1), NEAT (a population of at least 2) and
+    /// novelty parameters.
+    fn check_parameters(&self, path: &Path) -> Result<(), PipelineError> {
+        let bad = |key: &str, what: String| invalid(path, key, what);
+        let ev = self.evaluation;
+        for (key, v) in [
+            ("evaluation.sims", ev.sims),
+            ("evaluation.steps", ev.steps),
+            ("evaluation.post_sims", ev.post_sims),
+        ] {
+            if v == 0 {
+                return Err(bad(key, "must be at least 1".into()));
+            }
+        }
+        if self.neat.population < 2 {
+            return Err(bad(
+                "neat.population",
+                format!("{} is under 2", self.neat.population),
+            ));
+        }
+        self.neat
+            .validate()
+            .map_err(|e| bad("neat", e.to_string()))?;
+        self.novelty
+            .validate()
+            .map_err(|e| bad("novelty", e.to_string()))?;
+        Ok(())
+    }
+}
+
+/// The error of a pipeline file `path` at `key`.
+fn invalid(path: &Path, key: &str, what: String) -> PipelineError {
+    PipelineError::Invalid {
+        path: path.to_path_buf(),
+        key: key.to_string(),
+        what,
+    }
+}
+
+/// The error of treatment `name` naming a measure that is not one of
+/// [`TREATMENT_MEASURES`].
+fn unknown_measure(name: &str, t: &TreatmentSpec, path: &Path) -> PipelineError {
+    invalid(
+        path,
+        &format!("treatments.{name}.measure"),
+        format!(
+            "`{}`: expected {}",
+            t.measure,
+            TREATMENT_MEASURES.map(|(m, _)| m).join(", ")
+        ),
+    )
+}
+
+/// Treatment `name` resolved: a safe name, a known measure given only the keys it takes,
+/// and valid parameters (checked against the steps of every task in `tasks`).
+fn treatment(
+    name: &str,
+    t: &TreatmentSpec,
+    tasks: &[TaskPlan],
+    path: &Path,
+) -> Result<Treatment, PipelineError> {
+    let bad = |key: &str, what: String| invalid(path, key, what);
+    let key = |k: &str| format!("treatments.{name}.{k}");
+    if let Err(what) = check_name(name) {
+        return Err(bad(
+            &format!("treatments.{}", name.escape_debug()),
+            format!("treatment name: {what}"),
+        ));
+    }
+    let Some(&(_, applies)) = TREATMENT_MEASURES.iter().find(|(m, _)| *m == t.measure) else {
+        return Err(unknown_measure(name, t, path));
+    };
+    if let Some((f, _)) = t
+        .given_keys()
+        .into_iter()
+        .find(|(f, given)| *given && !applies.contains(f))
+    {
+        return Err(bad(
+            &key(f),
+            format!("does not apply to measure `{}`", t.measure),
+        ));
+    }
+    let measure = treatment_measure(name, t, tasks, path)?;
+    if let Some(m) = &measure {
+        m.validate()
+            .map_err(|e| bad(&format!("treatments.{name}"), e.to_string()))?;
+    }
+    Ok(Treatment {
+        name: name.to_string(),
+        measure,
+    })
+}
+
+/// The measure of treatment `name` from its keys and the measure's defaults (`None` for
+/// `fitness`); the average-state windows must divide the steps of every task in `tasks`,
+/// the Hamming parameters be in range.
+fn treatment_measure(
+    name: &str,
+    t: &TreatmentSpec,
+    tasks: &[TaskPlan],
+    path: &Path,
+) -> Result<Option<Measure>, PipelineError> {
+    let bad = |key: &str, what: String| invalid(path, key, what);
+    let key = |k: &str| format!("treatments.{name}.{k}");
+    Ok(match t.measure.as_str() {
+        "smoothed-state-count" => {
+            let d = SmoothedStateCountParams::default();
+            Some(Measure::SmoothedStateCount(SmoothedStateCountParams {
+                k: t.k.unwrap_or(d.k),
+                filter: t.filter.unwrap_or(d.filter),
+                filter_stage: t.filter_stage.unwrap_or(d.filter_stage),
+                radius: t.radius.unwrap_or(d.radius),
+            }))
+        }
+        "state-count" => {
+            let d = StateCountParams::default();
+            Some(Measure::StateCount(StateCountParams {
+                k: t.k.unwrap_or(d.k),
+                filter: t.filter.unwrap_or(d.filter),
+                filter_stage: t.filter_stage.unwrap_or(d.filter_stage),
+            }))
+        }
+        "average-state" => {
+            let w = t.windows.unwrap_or(AverageStateParams::default().windows);
+            if let Some(plan) = tasks.iter().find(|p| w == 0 || !p.steps.is_multiple_of(w)) {
+                return Err(bad(
+                    &key("windows"),
+                    format!(
+                        "W = {w} must be ≥ 1 and divide the steps of task {} ({})",
+                        plan.task, plan.steps
+                    ),
+                ));
+            }
+            Some(Measure::AverageState(AverageStateParams { windows: w }))
+        }
+        m @ ("domain" | "fitness") => (m == "domain").then_some(Measure::Domain),
+        "hamming" => {
+            let d = HammingParams::default();
+            let p = HammingParams {
+                threshold: t.threshold.unwrap_or(d.threshold),
+                stride: t.stride.unwrap_or(d.stride),
+            };
+            if let Err(e) = p.validate() {
+                let k = match &e {
+                    crate::characterise::ParamError::Range { name, .. } => *name,
+                    crate::characterise::ParamError::NotApplicable { name, .. } => *name,
+                };
+                return Err(bad(&key(k), e.to_string()));
+            }
+            Some(Measure::Hamming(p))
+        }
+        _ => return Err(unknown_measure(name, t, path)),
+    })
 }
 
 /// One run of an experiment.
