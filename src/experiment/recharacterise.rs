@@ -303,7 +303,6 @@ pub fn sweep(
     settings: &[(String, crate::characterise::Measure)],
     out: &Path,
 ) -> Result<(Vec<StageRecord>, SweepIndex)> {
-    use rayon::prelude::*;
     if settings.is_empty() {
         return Err(RecharacteriseError::Run {
             dir: run_dir.to_path_buf(),
@@ -313,6 +312,57 @@ pub fn sweep(
     // Every average-state setting's windows must divide every trace's steps: checked
     // before anything is written.
     let gens = kept_generations(run_dir)?;
+    check_sweep_windows(run_dir, &gens, settings)?;
+    let mut cache = open_output(run_dir, out)?;
+    let mut records = Vec::new();
+    let mut index: Vec<SweepSetting> = settings
+        .iter()
+        .map(|(name, m)| SweepSetting {
+            distance: m.distance().name().into(),
+            generations: Vec::new(),
+            measure: m.name().into(),
+            name: name.clone(),
+            params: m.params_json(),
+        })
+        .collect();
+    for g in gens {
+        let gen_name = g
+            .file_name()
+            .expect("dir name")
+            .to_string_lossy()
+            .into_owned();
+        let trace = g.join("traces.parquet");
+        let char_records = sweep_characterisations(&trace, &gen_name, settings, out, &cache)?;
+        let dist_records = sweep_distances(&gen_name, settings, out, &mut cache, &char_records)?;
+        for ((cr, dr), entry) in char_records.into_iter().zip(dist_records).zip(&mut index) {
+            if dr.action == "ran" {
+                let h = hash_bytes(&out.join(&dr.output))?;
+                cache.outputs.insert(dr.output.clone(), (dr.key.clone(), h));
+            }
+            entry.generations.push(SweepFiles {
+                characterisations: cr.output.clone(),
+                distances: dr.output.clone(),
+                generation: gen_name.clone(),
+            });
+            records.push(cr);
+            records.push(dr);
+        }
+    }
+    let idx = SweepIndex { settings: index };
+    let path = out.join("sweep.json");
+    let text = serde_json::to_string_pretty(&idx).expect("the index serialises") + "\n";
+    crate::store::write_atomic(&path, text.as_bytes()).map_err(io_err(&path))?;
+    finish(out, &cache, &records)?;
+    Ok((records, idx))
+}
+
+/// Refuses a sweep any of whose average-state settings has windows that do not divide the
+/// steps of one of the traces of `gens`.
+fn check_sweep_windows(
+    run_dir: &Path,
+    gens: &[PathBuf],
+    settings: &[(String, crate::characterise::Measure)],
+) -> Result<()> {
     for t in gens.iter().map(|g| g.join("traces.parquet")) {
         let reader = crate::trace::TraceReader::open(&t)
             .map_err(crate::characterise::io::CharacteriseError::from)?;
@@ -334,96 +384,87 @@ pub fn sweep(
             }
         }
     }
-    let mut cache = open_output(run_dir, out)?;
-    let mut records = Vec::new();
-    let mut index: Vec<SweepSetting> = settings
-        .iter()
-        .map(|(name, m)| SweepSetting {
-            distance: m.distance().name().into(),
-            generations: Vec::new(),
-            measure: m.name().into(),
-            name: name.clone(),
-            params: m.params_json(),
-        })
-        .collect();
-    for g in gens {
-        let gen_name = g
-            .file_name()
-            .expect("dir name")
-            .to_string_lossy()
-            .into_owned();
-        let trace = g.join("traces.parquet");
-        let trace_hash = hash_bytes(&trace)?;
-        let rel = |name: &str, file: &str| format!("sweep/{name}/{gen_name}/{file}");
-        // Characterisations: the stale settings, from one read of the trace.
-        let mut stale: Vec<(crate::characterise::Measure, PathBuf)> = Vec::new();
-        let mut char_records = Vec::new();
-        for (name, m) in settings {
-            let r = rel(name, "characterisations.parquet");
-            let key = stage_key("characterise", &trace_hash, m);
-            let current = is_current(out, &cache, &r, &key);
-            if !current {
-                let p = out.join(&r);
-                let dir = p.parent().expect("a parent");
-                std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-                stale.push((*m, p));
-            }
-            char_records.push(StageRecord {
-                stage: "characterise".into(),
-                output: r,
-                action: if current { "skipped" } else { "ran" }.into(),
-                key,
-            });
+    Ok(())
+}
+
+/// The output of setting `name` in generation `gen_name` of a sweep, relative to the
+/// output directory.
+fn sweep_rel(name: &str, gen_name: &str, file: &str) -> String {
+    format!("sweep/{name}/{gen_name}/{file}")
+}
+
+/// A sweep's characterisations of one generation's `trace`: the stale settings', from one
+/// read of the trace. Returns one stage record per setting, in order.
+fn sweep_characterisations(
+    trace: &Path,
+    gen_name: &str,
+    settings: &[(String, crate::characterise::Measure)],
+    out: &Path,
+    cache: &Cache,
+) -> Result<Vec<StageRecord>> {
+    let trace_hash = hash_bytes(trace)?;
+    let mut stale: Vec<(crate::characterise::Measure, PathBuf)> = Vec::new();
+    let mut char_records = Vec::new();
+    for (name, m) in settings {
+        let r = sweep_rel(name, gen_name, "characterisations.parquet");
+        let key = stage_key("characterise", &trace_hash, m);
+        let current = is_current(out, cache, &r, &key);
+        if !current {
+            let p = out.join(&r);
+            let dir = p.parent().expect("a parent");
+            std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+            stale.push((*m, p));
         }
-        if !stale.is_empty() {
-            crate::characterise::batch::run_many_in(&trace, &stale, Some(out))?;
-        }
-        // Distances: every setting whose characterisations changed, in parallel.
-        let mut dist_jobs = Vec::new();
-        let mut dist_records = Vec::new();
-        for ((name, m), cr) in settings.iter().zip(&char_records) {
-            if cr.action == "ran" {
-                let h = hash_bytes(&out.join(&cr.output))?;
-                cache.outputs.insert(cr.output.clone(), (cr.key.clone(), h));
-            }
-            let chars_hash = cache.outputs[&cr.output].1.clone();
-            let r = rel(name, "distances.parquet");
-            let key = stage_key("distances", &chars_hash, m);
-            let current = is_current(out, &cache, &r, &key);
-            if !current {
-                dist_jobs.push((out.join(&cr.output), out.join(&r)));
-            }
-            dist_records.push(StageRecord {
-                stage: "distances".into(),
-                output: r,
-                action: if current { "skipped" } else { "ran" }.into(),
-                key,
-            });
-        }
-        dist_jobs
-            .par_iter()
-            .map(|(chars, dist)| {
-                crate::distance::batch::run_in(chars, None, dist, Some(out)).map(|_| ())
-            })
-            .collect::<Result<Vec<()>, _>>()?;
-        for ((cr, dr), entry) in char_records.into_iter().zip(dist_records).zip(&mut index) {
-            if dr.action == "ran" {
-                let h = hash_bytes(&out.join(&dr.output))?;
-                cache.outputs.insert(dr.output.clone(), (dr.key.clone(), h));
-            }
-            entry.generations.push(SweepFiles {
-                characterisations: cr.output.clone(),
-                distances: dr.output.clone(),
-                generation: gen_name.clone(),
-            });
-            records.push(cr);
-            records.push(dr);
-        }
+        char_records.push(StageRecord {
+            stage: "characterise".into(),
+            output: r,
+            action: if current { "skipped" } else { "ran" }.into(),
+            key,
+        });
     }
-    let idx = SweepIndex { settings: index };
-    let path = out.join("sweep.json");
-    let text = serde_json::to_string_pretty(&idx).expect("the index serialises") + "\n";
-    crate::store::write_atomic(&path, text.as_bytes()).map_err(io_err(&path))?;
-    finish(out, &cache, &records)?;
-    Ok((records, idx))
+    if !stale.is_empty() {
+        crate::characterise::batch::run_many_in(trace, &stale, Some(out))?;
+    }
+    Ok(char_records)
+}
+
+/// A sweep's distances of one generation: every setting whose characterisations changed
+/// (recorded in the cache first), in parallel. Returns one stage record per setting, in
+/// order.
+fn sweep_distances(
+    gen_name: &str,
+    settings: &[(String, crate::characterise::Measure)],
+    out: &Path,
+    cache: &mut Cache,
+    char_records: &[StageRecord],
+) -> Result<Vec<StageRecord>> {
+    use rayon::prelude::*;
+    let mut dist_jobs = Vec::new();
+    let mut dist_records = Vec::new();
+    for ((name, m), cr) in settings.iter().zip(char_records) {
+        if cr.action == "ran" {
+            let h = hash_bytes(&out.join(&cr.output))?;
+            cache.outputs.insert(cr.output.clone(), (cr.key.clone(), h));
+        }
+        let chars_hash = cache.outputs[&cr.output].1.clone();
+        let r = sweep_rel(name, gen_name, "distances.parquet");
+        let key = stage_key("distances", &chars_hash, m);
+        let current = is_current(out, cache, &r, &key);
+        if !current {
+            dist_jobs.push((out.join(&cr.output), out.join(&r)));
+        }
+        dist_records.push(StageRecord {
+            stage: "distances".into(),
+            output: r,
+            action: if current { "skipped" } else { "ran" }.into(),
+            key,
+        });
+    }
+    dist_jobs
+        .par_iter()
+        .map(|(chars, dist)| {
+            crate::distance::batch::run_in(chars, None, dist, Some(out)).map(|_| ())
+        })
+        .collect::<Result<Vec<()>, _>>()?;
+    Ok(dist_records)
 }
