@@ -381,35 +381,82 @@ pub struct DistFile {
 /// and ≥ 0. A file of another kind, a truncated file, a missing or extra cell, or a NaN
 /// is an error naming the file (and the cell).
 pub fn read_distances(path: &Path) -> Result<DistFile, DistanceError> {
-    use arrow_array::Array;
-
     use crate::characterise::io::parquet_err;
-    let schema_err = |what: String| {
-        DistanceError::Chars(CharacteriseError::Schema {
-            path: path.to_path_buf(),
-            what,
-        })
-    };
     let (builder, raw) = crate::characterise::io::open_with_metadata(path, META_KEY)?;
     let raw = raw.ok_or_else(|| {
-        schema_err(format!(
-            "missing file metadata key `{META_KEY}` (not a distances file written by `swarmtrace distances`)"
-        ))
+        schema_err(
+            path,
+            format!(
+                "missing file metadata key `{META_KEY}` (not a distances file written by `swarmtrace distances`)"
+            ),
+        )
     })?;
     let meta: DistMeta = serde_json::from_str(&raw)
-        .map_err(|e| schema_err(format!("file metadata `{META_KEY}`: {e}")))?;
+        .map_err(|e| schema_err(path, format!("file metadata `{META_KEY}`: {e}")))?;
+    check_shape(path, &meta)?;
+    let (rows, cols) = (meta.rows as usize, meta.cols as usize);
+    check_columns(path, builder.schema())?;
+    let total = rows * cols;
+    // The cells the metadata claims are checked against the rows the file holds before
+    // anything is allocated for them.
+    let held = builder.metadata().file_metadata().num_rows();
+    if held != total as i64 {
+        return Err(schema_err(
+            path,
+            format!(
+                "file metadata `{META_KEY}` claims a {rows} × {cols} matrix ({total} cells), but the file holds {held} rows"
+            ),
+        ));
+    }
+    // The rows are what `compare` aligns by individual: each at most once. (Columns may
+    // repeat one: `distances --against` the same file.)
+    let mut seen = std::collections::BTreeSet::new();
+    if let Some(dup) = meta.row_individuals.iter().find(|&&i| !seen.insert(i)) {
+        return Err(schema_err(
+            path,
+            format!(
+                "file metadata `{META_KEY}`: individual {dup} appears twice among the row individuals"
+            ),
+        ));
+    }
+    let reader = builder.build().map_err(|e| parquet_err(path, e))?;
+    let values = read_cells(path, reader, rows, cols)?;
+    Ok(DistFile {
+        path: path.to_path_buf(),
+        meta,
+        values,
+    })
+}
+
+/// The error of a distances file `path` that is not what [`read_distances`] reads.
+fn schema_err(path: &Path, what: String) -> DistanceError {
+    DistanceError::Chars(CharacteriseError::Schema {
+        path: path.to_path_buf(),
+        what,
+    })
+}
+
+/// Checks the metadata's matrix: one row and one column individual per row and column,
+/// the row individuals first among the columns, and a matrix within its bounds.
+fn check_shape(path: &Path, meta: &DistMeta) -> Result<(), DistanceError> {
     let (rows, cols) = (meta.rows as usize, meta.cols as usize);
     if meta.row_individuals.len() != rows || meta.col_individuals.len() != cols {
-        return Err(schema_err(format!(
-            "file metadata `{META_KEY}`: {} row and {} column individuals for a {rows} × {cols} matrix",
-            meta.row_individuals.len(),
-            meta.col_individuals.len()
-        )));
+        return Err(schema_err(
+            path,
+            format!(
+                "file metadata `{META_KEY}`: {} row and {} column individuals for a {rows} × {cols} matrix",
+                meta.row_individuals.len(),
+                meta.col_individuals.len()
+            ),
+        ));
     }
     if cols < rows || meta.col_individuals[..rows] != meta.row_individuals[..] {
-        return Err(schema_err(format!(
-            "file metadata `{META_KEY}`: the first {rows} column individuals are not the row individuals"
-        )));
+        return Err(schema_err(
+            path,
+            format!(
+                "file metadata `{META_KEY}`: the first {rows} column individuals are not the row individuals"
+            ),
+        ));
     }
     crate::model::bounds::check_matrix("matrix rows", rows as u64, cols as u64).map_err(
         |source| DistanceError::TooLarge {
@@ -417,46 +464,52 @@ pub fn read_distances(path: &Path) -> Result<DistFile, DistanceError> {
             source,
         },
     )?;
+    Ok(())
+}
+
+/// Checks that the file's schema `found` holds every column of [`distances_schema`], of
+/// its type.
+fn check_columns(path: &Path, found: &SchemaRef) -> Result<(), DistanceError> {
     let expected = distances_schema();
-    let found = builder.schema().clone();
     for f in expected.fields() {
         let g = found
             .field_with_name(f.name())
-            .map_err(|_| schema_err(format!("missing column `{}`", f.name())))?;
+            .map_err(|_| schema_err(path, format!("missing column `{}`", f.name())))?;
         if g.data_type() != f.data_type() {
-            return Err(schema_err(format!(
-                "column `{}` has type {}, expected {}",
-                f.name(),
-                g.data_type(),
-                f.data_type()
-            )));
+            return Err(schema_err(
+                path,
+                format!(
+                    "column `{}` has type {}, expected {}",
+                    f.name(),
+                    g.data_type(),
+                    f.data_type()
+                ),
+            ));
         }
     }
+    Ok(())
+}
+
+/// Reads the `rows × cols` cells of a distances file: no nulls, every cell once in
+/// row-major order, each finite and ≥ 0.
+fn read_cells(
+    path: &Path,
+    reader: impl Iterator<Item = Result<RecordBatch, arrow_schema::ArrowError>>,
+    rows: usize,
+    cols: usize,
+) -> Result<Vec<f64>, DistanceError> {
+    use arrow_array::Array;
+
+    use crate::characterise::io::parquet_err;
+    let bad = |what: String| schema_err(path, what);
     let total = rows * cols;
-    // The cells the metadata claims are checked against the rows the file holds before
-    // anything is allocated for them.
-    let held = builder.metadata().file_metadata().num_rows();
-    if held != total as i64 {
-        return Err(schema_err(format!(
-            "file metadata `{META_KEY}` claims a {rows} × {cols} matrix ({total} cells), but the file holds {held} rows"
-        )));
-    }
-    // The rows are what `compare` aligns by individual: each at most once. (Columns may
-    // repeat one: `distances --against` the same file.)
-    let mut seen = std::collections::BTreeSet::new();
-    if let Some(dup) = meta.row_individuals.iter().find(|&&i| !seen.insert(i)) {
-        return Err(schema_err(format!(
-            "file metadata `{META_KEY}`: individual {dup} appears twice among the row individuals"
-        )));
-    }
-    let reader = builder.build().map_err(|e| parquet_err(path, e))?;
     let mut values = Vec::with_capacity(total);
     for rb in reader {
         let rb = rb.map_err(|e| parquet_err(path, e))?;
         let col = |name: &str| rb.column_by_name(name).expect("schema checked");
         for name in ["row", "col", "distance"] {
             if col(name).null_count() > 0 {
-                return Err(schema_err(format!("column `{name}` holds nulls")));
+                return Err(bad(format!("column `{name}` holds nulls")));
             }
         }
         let r = col("row")
@@ -474,20 +527,20 @@ pub fn read_distances(path: &Path) -> Result<DistFile, DistanceError> {
         for i in 0..rb.num_rows() {
             let at = values.len();
             if at >= total {
-                return Err(schema_err(format!(
+                return Err(bad(format!(
                     "more than the {total} cells of a {rows} × {cols} matrix"
                 )));
             }
             let (row, cl, v) = (r.value(i) as usize, c.value(i) as usize, d.value(i));
             if (row, cl) != (at / cols, at % cols) {
-                return Err(schema_err(format!(
+                return Err(bad(format!(
                     "cell {at} is (row {row}, col {cl}), expected (row {}, col {}): cells must be in row-major order, each once",
                     at / cols,
                     at % cols
                 )));
             }
             if !(v.is_finite() && v >= 0.0) {
-                return Err(schema_err(format!(
+                return Err(bad(format!(
                     "the distance at row {row}, col {cl} is {v}; expected a finite value ≥ 0"
                 )));
             }
@@ -495,14 +548,10 @@ pub fn read_distances(path: &Path) -> Result<DistFile, DistanceError> {
         }
     }
     if values.len() != total {
-        return Err(schema_err(format!(
+        return Err(bad(format!(
             "{} cells, expected the {total} of a {rows} × {cols} matrix",
             values.len()
         )));
     }
-    Ok(DistFile {
-        path: path.to_path_buf(),
-        meta,
-        values,
-    })
+    Ok(values)
 }
