@@ -428,12 +428,37 @@ pub fn generation_dir(g: u32) -> String {
 pub(crate) fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunState, EvolveError> {
     let run_json = dir.join("run.json");
     let spec_hash = spec.hash();
-    let bad = |what: String| EvolveError::RunDir {
+    open_run_json(spec, dir, &run_json, &spec_hash, resume)?;
+    let state_path = dir.join("state.json");
+    let state = if state_path.exists() {
+        read_state(spec, dir, &state_path, &spec_hash)?
+    } else {
+        initial_state(spec, &run_json, spec_hash)?
+    };
+    clear_interrupted(dir, &state, &state_path)?;
+    Ok(state)
+}
+
+/// The error of run directory `dir`.
+fn run_dir_err(dir: &Path, what: String) -> EvolveError {
+    EvolveError::RunDir {
         path: dir.to_path_buf(),
         what,
-    };
+    }
+}
+
+/// Checks `dir/run.json`: when present it must be this run's (and `resume` given); when
+/// absent the directory must hold nothing to resume, and `run.json` is written.
+fn open_run_json(
+    spec: &RunSpec,
+    dir: &Path,
+    run_json: &Path,
+    spec_hash: &str,
+    resume: bool,
+) -> Result<(), EvolveError> {
+    let bad = |what: String| run_dir_err(dir, what);
     if run_json.exists() {
-        let text = crate::store::read_text(&run_json).map_err(io_err(&run_json))?;
+        let text = crate::store::read_text(run_json).map_err(io_err(run_json))?;
         let found: RunJson = serde_json::from_str(&text)
             .map_err(|e| bad(format!("run.json is not valid JSON: {e}")))?;
         if found.spec_hash != spec_hash {
@@ -465,55 +490,78 @@ pub(crate) fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunSt
         }
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         write_json(
-            &run_json,
+            run_json,
             &sorted(&RunJson {
                 spec,
-                spec_hash: spec_hash.clone(),
+                spec_hash: spec_hash.to_string(),
             }),
         )?;
     }
-    let state_path = dir.join("state.json");
-    let state = if state_path.exists() {
-        let text = crate::store::read_text(&state_path).map_err(io_err(&state_path))?;
-        let s: RunState = serde_json::from_str(&text)
+    Ok(())
+}
+
+/// The checkpoint `state_path` of run `spec`: this run's, every genome of its population
+/// a network of the task (it is evaluated next).
+fn read_state(
+    spec: &RunSpec,
+    dir: &Path,
+    state_path: &Path,
+    spec_hash: &str,
+) -> Result<RunState, EvolveError> {
+    let bad = |what: String| run_dir_err(dir, what);
+    let text = crate::store::read_text(state_path).map_err(io_err(state_path))?;
+    let s: RunState =
+        serde_json::from_str(&text).map_err(|e| bad(format!("state.json is unreadable: {e}")))?;
+    if s.spec_hash != spec_hash {
+        return Err(bad("state.json belongs to another run".into()));
+    }
+    // The population is evaluated next: each genome must make a network of the task.
+    for m in &s.population {
+        m.genome
+            .validate(spec.task, &format!("state.json population member {}", m.id))
             .map_err(|e| bad(format!("state.json is unreadable: {e}")))?;
-        if s.spec_hash != spec_hash {
-            return Err(bad("state.json belongs to another run".into()));
-        }
-        // The population is evaluated next: each genome must make a network of the task.
-        for m in &s.population {
-            m.genome
-                .validate(spec.task, &format!("state.json population member {}", m.id))
-                .map_err(|e| bad(format!("state.json is unreadable: {e}")))?;
-        }
-        s
-    } else {
-        let initial = neat::initial_population(spec.task, &spec.neat, spec.seed, spec.run as u64);
-        let (h, n) = hash_file(&run_json)?;
-        RunState {
-            spec_hash,
-            next_generation: 0,
-            neat: NeatState::new(&initial, &spec.neat),
-            population: initial
-                .into_iter()
-                .map(|i| Member {
-                    id: i.id,
-                    genome: i.genome,
-                    origin: None,
-                    parent: None,
-                    mate: None,
-                })
-                .collect(),
-            archive: Archive::new(),
-            manifest: vec![ManifestEntry {
-                path: "run.json".into(),
-                kind: "run-spec".into(),
-                blake3: h,
-                bytes: n,
-                generation: None,
-            }],
-        }
-    };
+    }
+    Ok(s)
+}
+
+/// The state of a new run: its initial population, an empty archive, and `run.json` in the
+/// manifest.
+fn initial_state(
+    spec: &RunSpec,
+    run_json: &Path,
+    spec_hash: String,
+) -> Result<RunState, EvolveError> {
+    let initial = neat::initial_population(spec.task, &spec.neat, spec.seed, spec.run as u64);
+    let (h, n) = hash_file(run_json)?;
+    Ok(RunState {
+        spec_hash,
+        next_generation: 0,
+        neat: NeatState::new(&initial, &spec.neat),
+        population: initial
+            .into_iter()
+            .map(|i| Member {
+                id: i.id,
+                genome: i.genome,
+                origin: None,
+                parent: None,
+                mate: None,
+            })
+            .collect(),
+        archive: Archive::new(),
+        manifest: vec![ManifestEntry {
+            path: "run.json".into(),
+            kind: "run-spec".into(),
+            blake3: h,
+            bytes: n,
+            generation: None,
+        }],
+    })
+}
+
+/// Refuses a directory holding a complete generation beyond the state's next one
+/// (its checkpoint `state_path` missing or older), then deletes what an interrupted
+/// generation left (recomputed identically).
+fn clear_interrupted(dir: &Path, state: &RunState, state_path: &Path) -> Result<(), EvolveError> {
     // One listing of the directory serves both checks below.
     let mut names: Vec<String> = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(io_err(dir))? {
@@ -544,10 +592,13 @@ pub(crate) fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunSt
         } else {
             "there is no state.json (the checkpoint a resume continues from)".to_string()
         };
-        return Err(bad(format!(
-            "holds complete generations up to {} but {what}; refusing to resume and delete them (restore state.json, or move the run directory away to start it again)",
-            generation_dir(last),
-        )));
+        return Err(run_dir_err(
+            dir,
+            format!(
+                "holds complete generations up to {} but {what}; refusing to resume and delete them (restore state.json, or move the run directory away to start it again)",
+                generation_dir(last),
+            ),
+        ));
     }
     // Anything from an interrupted generation is recomputed (identically).
     for name in &names {
@@ -562,7 +613,7 @@ pub(crate) fn open_run(spec: &RunSpec, dir: &Path, resume: bool) -> Result<RunSt
             }
         }
     }
-    Ok(state)
+    Ok(())
 }
 
 /// Runs (or resumes) one run into `dir`. Returns the summaries of the generations run.
