@@ -37,6 +37,91 @@ pub(super) struct Evaluation {
     pub characterise: Duration,
 }
 
+/// One simulation's outcome: its fitness, its partial characterisation (with a measure),
+/// its trace batch (when traces are kept), its share of its group's simulation time and
+/// its characterisation time.
+type Unit = (
+    f64,
+    Option<SimPartial>,
+    Option<TraceBatch>,
+    Duration,
+    Duration,
+);
+
+impl Evaluation {
+    /// An evaluation of no individual yet, with room for `n`.
+    fn with_capacity(n: usize) -> Evaluation {
+        Evaluation {
+            fitness_sims: Vec::with_capacity(n),
+            chars: Vec::with_capacity(n),
+            simulate: Duration::ZERO,
+            characterise: Duration::ZERO,
+        }
+    }
+}
+
+/// The simulations per genome: one condition list per genome, each as long (panics
+/// otherwise).
+fn simulations_per_genome(genomes: usize, conditions: &[Vec<u64>]) -> usize {
+    assert_eq!(conditions.len(), genomes, "one condition list per genome");
+    let sims = conditions.first().map_or(0, Vec::len);
+    assert!(
+        conditions.iter().all(|c| c.len() == sims),
+        "every genome has the same number of simulations"
+    );
+    sims
+}
+
+/// Individuals per parallel chunk: [`TRACE_CHUNK`] when traces are kept (bounds memory),
+/// else every one of the `individuals` (at least 1).
+fn chunk_size(keep: bool, individuals: usize) -> usize {
+    if keep {
+        TRACE_CHUNK
+    } else {
+        individuals.max(1)
+    }
+}
+
+/// Adds one chunk's units to `out`, in order (`individuals` individuals of `sims`
+/// simulations each): the first error, or their times summed, each individual's fitness
+/// per simulation and its partials merged into its characterisation; the kept trace
+/// batches go to `pending`.
+fn merge_chunk(
+    out: &mut Evaluation,
+    units: Vec<Result<Unit, EvolveError>>,
+    individuals: usize,
+    sims: usize,
+    task: Task,
+    measure: Option<&Measure>,
+    pending: &mut Vec<TraceBatch>,
+) -> Result<(), EvolveError> {
+    let mut fitness = Vec::new();
+    let mut partials = Vec::new();
+    for u in units {
+        let (f, p, b, ts, tc) = u?;
+        out.simulate += ts;
+        out.characterise += tc;
+        fitness.push(f);
+        partials.push(p);
+        pending.extend(b);
+    }
+    for i in 0..individuals {
+        out.fitness_sims
+            .push(fitness[i * sims..(i + 1) * sims].to_vec());
+        out.chars.push(match measure {
+            Some(m) => {
+                let ps: Vec<SimPartial> = partials[i * sims..(i + 1) * sims]
+                    .iter()
+                    .map(|p| p.clone().expect("partial present with a measure"))
+                    .collect();
+                Some(merge_partials(&ps, task, m))
+            }
+            None => None,
+        });
+    }
+    Ok(())
+}
+
 /// Simulates every (individual, simulation) in parallel, characterises each simulation
 /// as soon as it is done, and merges per individual; streams traces to `traces` when
 /// given (one row group per simulation, in order).
@@ -51,35 +136,10 @@ pub(super) fn evaluate(
 ) -> Result<Evaluation, EvolveError> {
     let canon = Canonical::for_task(task);
     let nets: Vec<Network> = genomes.iter().map(|(_, g)| Network::new(g)).collect();
-    assert_eq!(
-        conditions.len(),
-        genomes.len(),
-        "one condition list per genome"
-    );
-    let sims = conditions.first().map_or(0, Vec::len);
-    assert!(
-        conditions.iter().all(|c| c.len() == sims),
-        "every genome has the same number of simulations"
-    );
+    let sims = simulations_per_genome(genomes.len(), conditions);
     let keep = traces.is_some();
-    let chunk = if keep {
-        TRACE_CHUNK
-    } else {
-        genomes.len().max(1)
-    };
-    let mut out = Evaluation {
-        fitness_sims: Vec::with_capacity(genomes.len()),
-        chars: Vec::with_capacity(genomes.len()),
-        simulate: Duration::ZERO,
-        characterise: Duration::ZERO,
-    };
-    type Unit = (
-        f64,
-        Option<SimPartial>,
-        Option<TraceBatch>,
-        Duration,
-        Duration,
-    );
+    let chunk = chunk_size(keep, genomes.len());
+    let mut out = Evaluation::with_capacity(genomes.len());
     let simulate_chunk = |start: usize, end: usize| {
         // One unit per individual and group of up to SIM_GROUP of its simulations: they
         // run together (their robots share the network's evaluation,
@@ -168,30 +228,15 @@ pub(super) fn evaluate(
             || simulate_chunk(start, end),
         );
         written?;
-        let mut fitness = Vec::new();
-        let mut partials = Vec::new();
-        for u in units {
-            let (f, p, b, ts, tc) = u?;
-            out.simulate += ts;
-            out.characterise += tc;
-            fitness.push(f);
-            partials.push(p);
-            pending.extend(b);
-        }
-        for i in 0..end - start {
-            out.fitness_sims
-                .push(fitness[i * sims..(i + 1) * sims].to_vec());
-            out.chars.push(match measure {
-                Some(m) => {
-                    let ps: Vec<SimPartial> = partials[i * sims..(i + 1) * sims]
-                        .iter()
-                        .map(|p| p.clone().expect("partial present with a measure"))
-                        .collect();
-                    Some(merge_partials(&ps, task, m))
-                }
-                None => None,
-            });
-        }
+        merge_chunk(
+            &mut out,
+            units,
+            end - start,
+            sims,
+            task,
+            measure,
+            &mut pending,
+        )?;
     }
     Ok(out)
 }
