@@ -269,25 +269,24 @@ pub fn belt_sectors_culled(
     let n = belt.dirs.len();
     debug_assert!(n <= MAX_RAYS);
     let m = belt.samples;
-    let mut us = [Vector::zeros(); MAX_RAYS];
-    let mut ss = [Point::origin(); MAX_RAYS];
-    for (k, d) in belt.dirs.iter().enumerate() {
-        let u = h * d;
-        us[k] = u;
-        ss[k] = c + u * belt.start;
-    }
+    // A ray's direction and start, computed only for the rays tested (the arithmetic of
+    // `belt_sectors`, so a ray computed twice is the same ray).
+    let ray = |k: usize| {
+        let u = h * belt.dirs[k];
+        (c + u * belt.start, u)
+    };
     let mut best: [Option<u32>; MAX_RAYS] = [None; MAX_RAYS];
     if let Some((side, reach)) = walls {
         let (left, right) = (c.x < reach, side - c.x < reach);
         let (bottom, top) = (c.y < reach, side - c.y < reach);
-        for k in 0..n {
-            let u = us[k];
+        for (k, b) in best.iter_mut().enumerate().take(n) {
+            let (s, u) = ray(k);
             let faces = (left && u.x < 0.0)
                 || (right && u.x > 0.0)
                 || (bottom && u.y < 0.0)
                 || (top && u.y > 0.0);
             if faces {
-                best[k] = first_in_walls(ss[k], u, side, m);
+                *b = first_in_walls(s, u, side, m);
             }
         }
     }
@@ -297,7 +296,8 @@ pub fn belt_sectors_culled(
         for j in 0..count {
             let k = (first + j) % n;
             let cap = best[k].unwrap_or(m);
-            if let Some(hit) = first_in_disc(ss[k], us[k], o, r, cap) {
+            let (s, u) = ray(k);
+            if let Some(hit) = first_in_disc(s, u, o, r, cap) {
                 best[k] = Some(hit);
             }
         }
