@@ -18,9 +18,55 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{Canonical, HammingParams, InputError, check_len, one_individual_sims, sim_spans};
+use super::canonical::Canonical;
+use super::input::{InputError, check_len, one_individual_sims, sim_spans};
+use super::measure::ParamError;
 use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::trace::TraceBatch;
+
+/// Parameters of the Hamming measure over binarised sensor-effector sequences (Doncieux
+/// and Mouret's generic measure).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct HammingParams {
+    /// Binarisation threshold on the normalised value, in [0, 1) (default 0.5): a sensor
+    /// or effector value v gives bit 1 iff (v − min)/(max − min) > threshold.
+    pub threshold: f64,
+    /// Sampling stride in control steps, ≥ 1 (default 10, one sample per simulated
+    /// second): steps 0, stride, 2·stride, … of each simulation are kept; 1 keeps every
+    /// step. The characterisation's size and the distance's cost scale as 1/stride.
+    pub stride: u32,
+}
+
+impl Default for HammingParams {
+    fn default() -> Self {
+        HammingParams {
+            threshold: 0.5,
+            stride: 10,
+        }
+    }
+}
+
+impl HammingParams {
+    /// Checks threshold ∈ [0, 1) and stride ≥ 1.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        if !(0.0..1.0).contains(&self.threshold) {
+            return Err(ParamError::Range {
+                name: "threshold",
+                value: self.threshold.to_string(),
+                expected: "a fraction in [0, 1)",
+            });
+        }
+        if self.stride == 0 {
+            return Err(ParamError::Range {
+                name: "stride",
+                value: "0".into(),
+                expected: "an integer ≥ 1 (control steps between samples)",
+            });
+        }
+        Ok(())
+    }
+}
 
 /// A packed bit sequence: bit i is bit `i % 64` of `words[i / 64]`; bits past `len` are 0.
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
