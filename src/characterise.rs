@@ -7,10 +7,15 @@
 //! part and a merge, so a caller can characterise simulations as they arrive and keep only
 //! their small partial results ([`sim_partials`], [`merge_partials`]).
 //!
-//! One file per concern:
+//! The measures are listed once, in the table at the end of this file, which declares
+//! [`Measure`]; each measure's file implements [`MeasureDef`] (its name, parameters,
+//! distance, columns, per-simulation pass and merge), and everything else (the pipeline's
+//! treatments, `--measure`, the batch pass, the files, the evolution loop) goes through
+//! [`Measure`]'s methods. One file per concern:
 //!
-//! - [`measure`]: the [`Measure`] enum, its parameter errors, the distance paired with each
-//!   measure ([`DistanceKind`]) and the partials and characterisations of any measure;
+//! - [`measure`]: [`MeasureDef`], [`Measure`]'s methods, the parameter keys and errors, the
+//!   distance paired with each measure ([`DistanceKind`]) and the partials and
+//!   characterisations of any measure;
 //! - [`input`]: the checks every measure makes of its rows (row order, column lengths) and
 //!   their errors ([`InputError`]);
 //! - [`canonical`]: the canonical state vector ([`Canonical`]), its columns and
@@ -45,13 +50,15 @@ mod testing;
 
 pub use average_state::{AverageStateParams, average_state, sim_average_states};
 pub use canonical::{Canonical, TRIPLES, canonical_names};
-pub use domain::{DOMAIN_SAMPLES, cluster_count, domain, domain_names, sim_domain_vectors};
+pub use domain::{
+    DOMAIN_SAMPLES, DomainParams, cluster_count, domain, domain_names, sim_domain_vectors,
+};
 pub use hamming::{BitSeq, HammingParams, SimBits, hamming_bit_names, merge_bits, sim_bits};
 pub use input::{InputError, SimSpan, sim_spans};
 pub use jenkins::{dead_state, jenkins_one_at_a_time};
 pub use measure::{
-    Characterisation, DistanceKind, Measure, ParamError, PartialKind, SimPartial, SimVector,
-    characterise, merge_partials, merge_vectors, sim_partials,
+    Characterisation, DistanceKind, MeasureDef, ParamError, ParamKeys, PartialKind, Shape,
+    SimPartial, SimVector, characterise, merge_partials, merge_vectors, sim_partials,
 };
 pub use smoothed::{
     MAX_RADIUS, SimStateLevels, SmoothedStateCountParams, merge_state_levels, sim_state_levels,
@@ -61,3 +68,20 @@ pub use state_count::{
     FilterStage, SimStateCount, StateCountParams, StateCounts, merge_state_counts,
     sim_state_counts, sim_state_counts_direct, state_count,
 };
+
+// The measures, one line each (its doc comment, then `Variant(Params)` or `Variant = Unit`
+// for a measure without parameters); see "Adding a measure" in `docs/architecture.md`.
+// The order is the order of `--measure`'s values and of every list of measures.
+measure::measures! {
+    /// Combined state count ([`state_count()`]); Bray-Curtis distance.
+    StateCount(StateCountParams),
+    /// Sampled average state ([`average_state()`]); Manhattan distance.
+    AverageState(AverageStateParams),
+    /// The task's domain-dependent vector ([`domain()`]); Euclidean distance.
+    Domain = DomainParams,
+    /// The combined state count smoothed by a similarity of states
+    /// ([`smoothed_state_count`]); Bray-Curtis over the smoothed maps.
+    SmoothedStateCount(SmoothedStateCountParams),
+    /// Binarised sensor-effector sequence, compared by Hamming distance ([`hamming`]).
+    Hamming(HammingParams),
+}

@@ -6,7 +6,12 @@ use serde::{Deserialize, Serialize};
 
 use super::canonical::{Canonical, Element, Source, applied, col, norm, stop};
 use super::input::{InputError, one_individual_sims, sim_spans};
-use super::measure::{ParamError, SimVector, merge_vectors};
+use super::measure::{
+    Characterisation, DistanceKind, MeasureDef, ParamError, ParamKeys, PartialKind, Shape,
+    SimPartial, SimVector, merge_vectors, vectors,
+};
+use super::{Measure, canonical::canonical_names};
+use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::trace::TraceBatch;
 
 /// Parameters of the sampled average state.
@@ -35,6 +40,94 @@ impl AverageStateParams {
             });
         }
         Ok(())
+    }
+}
+
+impl MeasureDef for AverageStateParams {
+    fn name(&self) -> &'static str {
+        "average-state"
+    }
+
+    fn help(&self) -> &'static str {
+        "Average state over time windows (flag --windows); Manhattan distance"
+    }
+
+    fn keys(&self) -> &'static [&'static str] {
+        &["windows"]
+    }
+
+    fn with_keys(&self, keys: &ParamKeys) -> Measure {
+        Measure::AverageState(AverageStateParams {
+            windows: keys.windows.unwrap_or(self.windows),
+        })
+    }
+
+    fn params_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).expect("params serialise")
+    }
+
+    fn validate(&self) -> Result<(), ParamError> {
+        AverageStateParams::validate(self)
+    }
+
+    fn setting_name(&self) -> String {
+        format!("average-state-windows{}", self.windows)
+    }
+
+    fn distance(&self) -> DistanceKind {
+        DistanceKind::Manhattan
+    }
+
+    fn shape(&self) -> Shape {
+        Shape::Vector
+    }
+
+    fn element_names(&self, task: Task) -> &'static [&'static str] {
+        canonical_names(task)
+    }
+
+    fn vector_len(&self, task: Task) -> Option<usize> {
+        Some(canonical_names(task).len() * self.windows as usize)
+    }
+
+    fn steps_multiple(&self) -> Option<u32> {
+        Some(self.windows)
+    }
+
+    fn columns(&self, task: Task) -> Vec<&'static str> {
+        let mut cols: Vec<&'static str> = task.sensor_names().to_vec();
+        cols.extend(EFFECTOR_NAMES);
+        cols
+    }
+
+    fn partial_kind(&self) -> PartialKind {
+        PartialKind {
+            pass: "average-state",
+            params: [self.windows as u64, 0],
+        }
+    }
+
+    fn sim_partials(
+        &self,
+        rows: &TraceBatch,
+        canon: &Canonical,
+    ) -> Result<Vec<SimPartial>, InputError> {
+        Ok(sim_average_states(rows, canon, self)?
+            .into_iter()
+            .map(SimPartial::Vector)
+            .collect())
+    }
+
+    fn merge_partials(&self, partials: &[SimPartial], _task: Task) -> Characterisation {
+        Characterisation::Vector(merge_vectors(&vectors(partials)))
+    }
+
+    fn characterise(
+        &self,
+        rows: &TraceBatch,
+        canon: &Canonical,
+    ) -> Result<Characterisation, InputError> {
+        Ok(Characterisation::Vector(average_state(rows, canon, self)?))
     }
 }
 

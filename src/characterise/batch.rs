@@ -107,15 +107,15 @@ impl TraceInput {
                 what: e.to_string(),
             })?;
         for measure in measures {
-            if let Measure::AverageState(p) = measure
+            if let Some(windows) = measure.steps_multiple()
                 && let Some(steps) = reader.metadata().get("steps").and_then(|s| s.as_u64())
-                && steps % p.windows as u64 != 0
+                && steps % windows as u64 != 0
             {
                 return Err(CharacteriseError::Windows {
                     path: path.to_path_buf(),
                     key: TRACE_META_KEY,
                     steps,
-                    windows: p.windows,
+                    windows,
                 });
             }
         }

@@ -2,12 +2,107 @@
 //! section 4), cluster and centre-of-mass samples for aggregation, survival, energy,
 //! movement and station distance for resource sharing.
 
+use super::Measure;
+use super::canonical::Canonical;
 use super::input::{InputError, check_len, one_individual_sims, sim_spans};
-use super::measure::{SimVector, merge_vectors};
+use super::measure::{
+    Characterisation, DistanceKind, MeasureDef, ParamError, ParamKeys, PartialKind, Shape,
+    SimPartial, SimVector, merge_vectors, vectors,
+};
 use crate::model::geometry::{norm2, point_f32};
 use crate::model::task::{EFFECTOR_NAMES, Task, half_diagonal, mean_distance_to_centre};
 use crate::model::world::{ARENA, ENERGY_MAX, MAX_SPEED, RADIUS, ROBOT_RANGE, STATION};
 use crate::trace::TraceBatch;
+
+/// The domain measure's parameters: none. [`Measure::Domain`] carries nothing; this unit
+/// type is what its [`MeasureDef`] is implemented on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DomainParams;
+
+impl MeasureDef for DomainParams {
+    fn name(&self) -> &'static str {
+        "domain"
+    }
+
+    fn help(&self) -> &'static str {
+        "The task's domain measures; Euclidean distance"
+    }
+
+    fn keys(&self) -> &'static [&'static str] {
+        &[]
+    }
+
+    fn with_keys(&self, _keys: &ParamKeys) -> Measure {
+        Measure::Domain
+    }
+
+    fn params_json(&self) -> serde_json::Value {
+        serde_json::json!({})
+    }
+
+    fn validate(&self) -> Result<(), ParamError> {
+        Ok(())
+    }
+
+    fn setting_name(&self) -> String {
+        "domain".to_string()
+    }
+
+    fn distance(&self) -> DistanceKind {
+        DistanceKind::Euclidean
+    }
+
+    fn shape(&self) -> Shape {
+        Shape::Vector
+    }
+
+    fn element_names(&self, task: Task) -> &'static [&'static str] {
+        domain_names(task)
+    }
+
+    fn vector_len(&self, task: Task) -> Option<usize> {
+        Some(domain_names(task).len())
+    }
+
+    fn columns(&self, task: Task) -> Vec<&'static str> {
+        let mut cols = vec!["x", "y"];
+        if task.has_energy() {
+            cols.extend(["alive", "energy"]);
+            cols.extend(EFFECTOR_NAMES);
+        }
+        cols
+    }
+
+    fn partial_kind(&self) -> PartialKind {
+        PartialKind {
+            pass: "domain",
+            params: [0, 0],
+        }
+    }
+
+    fn sim_partials(
+        &self,
+        rows: &TraceBatch,
+        canon: &Canonical,
+    ) -> Result<Vec<SimPartial>, InputError> {
+        Ok(sim_domain_vectors(rows, canon.task)?
+            .into_iter()
+            .map(SimPartial::Vector)
+            .collect())
+    }
+
+    fn merge_partials(&self, partials: &[SimPartial], _task: Task) -> Characterisation {
+        Characterisation::Vector(merge_vectors(&vectors(partials)))
+    }
+
+    fn characterise(
+        &self,
+        rows: &TraceBatch,
+        canon: &Canonical,
+    ) -> Result<Characterisation, InputError> {
+        Ok(Characterisation::Vector(domain(rows, canon.task)?))
+    }
+}
 
 /// Samples of the aggregation domain characterisation.
 pub const DOMAIN_SAMPLES: u32 = 10;

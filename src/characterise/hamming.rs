@@ -18,9 +18,13 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::Measure;
 use super::canonical::Canonical;
 use super::input::{InputError, check_len, one_individual_sims, sim_spans};
-use super::measure::ParamError;
+use super::measure::{
+    Characterisation, DistanceKind, MeasureDef, ParamError, ParamKeys, PartialKind, Shape,
+    SimPartial,
+};
 use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::trace::TraceBatch;
 
@@ -65,6 +69,98 @@ impl HammingParams {
             });
         }
         Ok(())
+    }
+}
+
+impl MeasureDef for HammingParams {
+    fn name(&self) -> &'static str {
+        "hamming"
+    }
+
+    fn help(&self) -> &'static str {
+        "Binarised sensor-effector sequence (flags --threshold, --stride); Hamming distance"
+    }
+
+    fn keys(&self) -> &'static [&'static str] {
+        &["threshold", "stride"]
+    }
+
+    fn with_keys(&self, keys: &ParamKeys) -> Measure {
+        Measure::Hamming(HammingParams {
+            threshold: keys.threshold.unwrap_or(self.threshold),
+            stride: keys.stride.unwrap_or(self.stride),
+        })
+    }
+
+    fn params_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).expect("params serialise")
+    }
+
+    fn validate(&self) -> Result<(), ParamError> {
+        HammingParams::validate(self)
+    }
+
+    fn setting_name(&self) -> String {
+        format!("hamming-threshold{}-stride{}", self.threshold, self.stride)
+    }
+
+    fn distance(&self) -> DistanceKind {
+        DistanceKind::Hamming
+    }
+
+    fn shape(&self) -> Shape {
+        Shape::Bits
+    }
+
+    fn element_names(&self, task: Task) -> &'static [&'static str] {
+        hamming_bit_names(task)
+    }
+
+    fn columns(&self, task: Task) -> Vec<&'static str> {
+        let mut cols = Vec::new();
+        if task.has_energy() {
+            cols.push("alive");
+        }
+        cols.extend(task.sensor_names());
+        cols.extend(EFFECTOR_NAMES);
+        cols
+    }
+
+    fn partial_kind(&self) -> PartialKind {
+        PartialKind {
+            pass: "hamming",
+            params: [self.threshold.to_bits(), self.stride as u64],
+        }
+    }
+
+    fn sim_partials(
+        &self,
+        rows: &TraceBatch,
+        canon: &Canonical,
+    ) -> Result<Vec<SimPartial>, InputError> {
+        Ok(sim_bits(rows, canon, self)?
+            .into_iter()
+            .map(SimPartial::Bits)
+            .collect())
+    }
+
+    fn merge_partials(&self, partials: &[SimPartial], _task: Task) -> Characterisation {
+        let sims: Vec<&SimBits> = partials
+            .iter()
+            .filter_map(|s| match s {
+                SimPartial::Bits(b) => Some(b),
+                _ => None,
+            })
+            .collect();
+        Characterisation::Bits(merge_bits(&sims))
+    }
+
+    fn characterise(
+        &self,
+        rows: &TraceBatch,
+        canon: &Canonical,
+    ) -> Result<Characterisation, InputError> {
+        Ok(Characterisation::Bits(hamming_bits(rows, canon, self)?))
     }
 }
 

@@ -31,7 +31,7 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 use serde::{Deserialize, Serialize};
 
-use super::{BitSeq, Characterisation, Measure, StateCounts};
+use super::{BitSeq, Characterisation, Measure, Shape, StateCounts};
 use crate::characterise::DistanceKind;
 use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::trace::{AtomicFile, ID_COLUMNS, TraceBatch, TraceError, created_by};
@@ -147,35 +147,10 @@ pub fn file_blake3(path: &Path) -> Result<String, CharacteriseError> {
     Ok(crate::store::hash_file(path).map_err(io_err(path))?.0)
 }
 
-/// The trace columns a measure reads.
+/// The trace columns a measure reads: the id columns, then [`Measure::columns`].
 pub fn measure_columns(task: Task, measure: &Measure) -> Vec<&'static str> {
     let mut cols: Vec<&'static str> = ID_COLUMNS.to_vec();
-    match measure {
-        Measure::StateCount(_) | Measure::SmoothedStateCount(_) | Measure::AverageState(_) => {
-            if matches!(
-                measure,
-                Measure::StateCount(_) | Measure::SmoothedStateCount(_)
-            ) {
-                cols.push("alive");
-            }
-            cols.extend(task.sensor_names());
-            cols.extend(EFFECTOR_NAMES);
-        }
-        Measure::Domain => {
-            cols.extend(["x", "y"]);
-            if task.has_energy() {
-                cols.extend(["alive", "energy"]);
-                cols.extend(EFFECTOR_NAMES);
-            }
-        }
-        Measure::Hamming(_) => {
-            if task.has_energy() {
-                cols.push("alive");
-            }
-            cols.extend(task.sensor_names());
-            cols.extend(EFFECTOR_NAMES);
-        }
-    }
+    cols.extend(measure.columns(task));
     cols
 }
 
@@ -554,11 +529,8 @@ impl CharWriter {
         length: Option<usize>,
     ) -> Result<Self, CharacteriseError> {
         let (file, handle) = AtomicFile::create(path)?;
-        let bits = matches!(measure, Measure::Hamming(_));
-        let vectors = !matches!(
-            measure,
-            Measure::StateCount(_) | Measure::SmoothedStateCount(_)
-        ) && !bits;
+        let bits = measure.shape() == Shape::Bits;
+        let vectors = measure.shape() == Shape::Vector;
         let schema = Arc::new(if bits {
             bits_schema()
         } else if vectors {
@@ -801,13 +773,10 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
             meta.measure.distance().name()
         )));
     }
-    if let Measure::Hamming(_) = meta.measure {
+    if meta.measure.shape() == Shape::Bits {
         return read_bits(path, builder, meta);
     }
-    let vectors = !matches!(
-        meta.measure,
-        Measure::StateCount(_) | Measure::SmoothedStateCount(_)
-    );
+    let vectors = meta.measure.shape() == Shape::Vector;
     let expected = if vectors {
         vector_schema()
     } else {

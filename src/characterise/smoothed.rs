@@ -8,11 +8,16 @@ use serde::{Deserialize, Serialize};
 use super::canonical::{Canonical, Element, applied, col, level, norm, stop};
 use super::input::{InputError, check_len, one_individual_sims, sim_spans};
 use super::jenkins::{dead_state, jenkins_finish, jenkins_mix, jenkins_one_at_a_time};
-use super::measure::ParamError;
+use super::measure::{
+    Characterisation, DistanceKind, MeasureDef, ParamError, ParamKeys, PartialKind, Shape,
+    SimPartial,
+};
 use super::state_count::{
     CHUNK, CountTable, FilterStage, Hasher, MAX_THRESHOLDS, SimStateCount, StateCountParams,
     StateCounts, level_elements, merge_state_counts,
 };
+use super::{Measure, canonical::canonical_names};
+use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::trace::TraceBatch;
 
 /// Radii R the smoothed state count accepts: 1..=[`MAX_RADIUS`].
@@ -70,6 +75,107 @@ impl SmoothedStateCountParams {
             });
         }
         Ok(())
+    }
+}
+
+impl MeasureDef for SmoothedStateCountParams {
+    fn name(&self) -> &'static str {
+        "smoothed-state-count"
+    }
+
+    fn help(&self) -> &'static str {
+        "State count smoothed by a state similarity within L1 distance < R (flags --k, \
+         --filter, --filter-stage, --radius); Bray-Curtis over the smoothed maps"
+    }
+
+    fn keys(&self) -> &'static [&'static str] {
+        &["k", "filter", "filter_stage", "radius"]
+    }
+
+    fn with_keys(&self, keys: &ParamKeys) -> Measure {
+        Measure::SmoothedStateCount(SmoothedStateCountParams {
+            k: keys.k.unwrap_or(self.k),
+            filter: keys.filter.unwrap_or(self.filter),
+            filter_stage: keys.filter_stage.unwrap_or(self.filter_stage),
+            radius: keys.radius.unwrap_or(self.radius),
+        })
+    }
+
+    fn params_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).expect("params serialise")
+    }
+
+    fn validate(&self) -> Result<(), ParamError> {
+        SmoothedStateCountParams::validate(self)
+    }
+
+    fn setting_name(&self) -> String {
+        format!(
+            "smoothed-state-count-k{}-filter{}-radius{}{}",
+            self.k,
+            self.filter,
+            self.radius,
+            self.filter_stage.suffix()
+        )
+    }
+
+    fn distance(&self) -> DistanceKind {
+        DistanceKind::BrayCurtis
+    }
+
+    fn shape(&self) -> Shape {
+        Shape::StateCounts
+    }
+
+    fn element_names(&self, task: Task) -> &'static [&'static str] {
+        canonical_names(task)
+    }
+
+    fn columns(&self, task: Task) -> Vec<&'static str> {
+        let mut cols = vec!["alive"];
+        cols.extend(task.sensor_names());
+        cols.extend(EFFECTOR_NAMES);
+        cols
+    }
+
+    fn partial_kind(&self) -> PartialKind {
+        PartialKind {
+            pass: "state-levels",
+            params: [self.k as u64, 0],
+        }
+    }
+
+    fn sim_partials(
+        &self,
+        rows: &TraceBatch,
+        canon: &Canonical,
+    ) -> Result<Vec<SimPartial>, InputError> {
+        Ok(sim_state_levels(rows, canon, self.k)?
+            .into_iter()
+            .map(SimPartial::Levels)
+            .collect())
+    }
+
+    fn merge_partials(&self, partials: &[SimPartial], task: Task) -> Characterisation {
+        let sims: Vec<SimStateLevels> = partials
+            .iter()
+            .filter_map(|s| match s {
+                SimPartial::Levels(s) => Some(s.clone()),
+                _ => None,
+            })
+            .collect();
+        let n = canonical_names(task).len();
+        Characterisation::StateCounts(merge_state_levels(&sims, task.robots(), n, self))
+    }
+
+    fn characterise(
+        &self,
+        rows: &TraceBatch,
+        canon: &Canonical,
+    ) -> Result<Characterisation, InputError> {
+        Ok(Characterisation::StateCounts(smoothed_state_count(
+            rows, canon, self,
+        )?))
     }
 }
 

@@ -10,7 +10,12 @@ use super::canonical::{
 };
 use super::input::{InputError, SimSpan, check_len, one_individual_sims, sim_spans};
 use super::jenkins::{dead_state, jenkins_finish, jenkins_mix};
-use super::measure::ParamError;
+use super::measure::{
+    Characterisation, DistanceKind, MeasureDef, ParamError, ParamKeys, PartialKind, Shape,
+    SimPartial,
+};
+use super::{Measure, canonical::canonical_names};
+use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::trace::TraceBatch;
 
 /// Where the state-count filter is applied.
@@ -25,6 +30,14 @@ pub enum FilterStage {
 }
 
 impl FilterStage {
+    /// The suffix of a sweep setting's name: nothing for merged, `-per-sim`.
+    pub fn suffix(self) -> &'static str {
+        match self {
+            FilterStage::Merged => "",
+            FilterStage::PerSim => "-per-sim",
+        }
+    }
+
     /// The name used on the command line and in file metadata.
     pub fn name(self) -> &'static str {
         match self {
@@ -77,6 +90,103 @@ impl StateCountParams {
             });
         }
         Ok(())
+    }
+}
+
+impl MeasureDef for StateCountParams {
+    fn name(&self) -> &'static str {
+        "state-count"
+    }
+
+    fn help(&self) -> &'static str {
+        "Combined state count (flags --k, --filter, --filter-stage); Bray-Curtis distance"
+    }
+
+    fn keys(&self) -> &'static [&'static str] {
+        &["k", "filter", "filter_stage"]
+    }
+
+    fn with_keys(&self, keys: &ParamKeys) -> Measure {
+        Measure::StateCount(StateCountParams {
+            k: keys.k.unwrap_or(self.k),
+            filter: keys.filter.unwrap_or(self.filter),
+            filter_stage: keys.filter_stage.unwrap_or(self.filter_stage),
+        })
+    }
+
+    fn params_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).expect("params serialise")
+    }
+
+    fn validate(&self) -> Result<(), ParamError> {
+        StateCountParams::validate(self)
+    }
+
+    fn setting_name(&self) -> String {
+        format!(
+            "state-count-k{}-filter{}{}",
+            self.k,
+            self.filter,
+            self.filter_stage.suffix()
+        )
+    }
+
+    fn distance(&self) -> DistanceKind {
+        DistanceKind::BrayCurtis
+    }
+
+    fn shape(&self) -> Shape {
+        Shape::StateCounts
+    }
+
+    fn element_names(&self, task: Task) -> &'static [&'static str] {
+        canonical_names(task)
+    }
+
+    fn columns(&self, task: Task) -> Vec<&'static str> {
+        let mut cols = vec!["alive"];
+        cols.extend(task.sensor_names());
+        cols.extend(EFFECTOR_NAMES);
+        cols
+    }
+
+    fn partial_kind(&self) -> PartialKind {
+        PartialKind {
+            pass: "state-count",
+            params: [self.k as u64, 0],
+        }
+    }
+
+    fn sim_partials(
+        &self,
+        rows: &TraceBatch,
+        canon: &Canonical,
+    ) -> Result<Vec<SimPartial>, InputError> {
+        Ok(sim_state_counts(rows, canon, self.k)?
+            .into_iter()
+            .map(SimPartial::States)
+            .collect())
+    }
+
+    fn merge_partials(&self, partials: &[SimPartial], task: Task) -> Characterisation {
+        let sims: Vec<SimStateCount> = partials
+            .iter()
+            .filter_map(|s| match s {
+                SimPartial::States(s) => Some(s.clone()),
+                _ => None,
+            })
+            .collect();
+        Characterisation::StateCounts(merge_state_counts(&sims, task.robots(), self))
+    }
+
+    fn characterise(
+        &self,
+        rows: &TraceBatch,
+        canon: &Canonical,
+    ) -> Result<Characterisation, InputError> {
+        Ok(Characterisation::StateCounts(state_count(
+            rows, canon, self,
+        )?))
     }
 }
 

@@ -4,28 +4,21 @@
 
 use crate::characterise::batch::*;
 use crate::characterise::io::{CharacteriseError, check_output_path};
-use crate::characterise::{
-    AverageStateParams, FilterStage, HammingParams, Measure, SmoothedStateCountParams,
-    StateCountParams,
-};
+use crate::characterise::{FilterStage, Measure, ParamKeys};
 use crate::cli::note;
 use anyhow::Result;
 use std::path::PathBuf;
 
-/// The `--measure` values.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum MeasureName {
-    /// Combined state count (flags --k, --filter, --filter-stage); Bray-Curtis distance.
-    StateCount,
-    /// Average state over time windows (flag --windows); Manhattan distance.
-    AverageState,
-    /// The task's domain measures; Euclidean distance.
-    Domain,
-    /// State count smoothed by a state similarity within L1 distance < R (flags --k,
-    /// --filter, --filter-stage, --radius); Bray-Curtis over the smoothed maps.
-    SmoothedStateCount,
-    /// Binarised sensor-effector sequence (flags --threshold, --stride); Hamming distance.
-    Hamming,
+/// The `--measure` values: every measure of the table in [`crate::characterise`], in its
+/// order, each with its one-line help; parsed to the measure with its default parameters.
+pub fn measure_parser() -> impl clap::builder::TypedValueParser<Value = Measure> {
+    use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+    PossibleValuesParser::new(
+        Measure::defaults()
+            .iter()
+            .map(|m| PossibleValue::new(m.name()).help(m.help())),
+    )
+    .map(|name| Measure::by_name(&name).expect("a possible value names a measure"))
 }
 
 /// The `--filter-stage` values.
@@ -53,8 +46,8 @@ pub struct CharacteriseArgs {
     #[arg(long)]
     pub traces: PathBuf,
     /// The measure.
-    #[arg(long, value_enum)]
-    pub measure: MeasureName,
+    #[arg(long, value_parser = measure_parser())]
+    pub measure: Measure,
     /// State count: discretisation levels K, 2..=255 [default: 3].
     #[arg(long, allow_negative_numbers = true)]
     pub k: Option<u32>,
@@ -82,99 +75,26 @@ pub struct CharacteriseArgs {
     pub out: PathBuf,
 }
 
-/// The measures that take `--k`, `--filter` and `--filter-stage`, as an error names them.
-const STATE_COUNTS: &str = "state-count or smoothed-state-count";
-
 impl CharacteriseArgs {
+    /// The measure's parameter flags as given.
+    pub fn keys(&self) -> ParamKeys {
+        ParamKeys {
+            k: self.k,
+            filter: self.filter,
+            filter_stage: self.filter_stage.map(FilterStage::from),
+            windows: self.windows,
+            radius: self.radius,
+            threshold: self.threshold,
+            stride: self.stride,
+        }
+    }
+
     /// Turns the flags into a validated configuration; flags of another measure are
-    /// refused rather than ignored.
+    /// refused rather than ignored ([`Measure::check_keys`]).
     pub fn config(&self) -> Result<CharacteriseConfig, CharacteriseError> {
-        let misuse = |flag: &'static str, measure: &'static str| {
-            Err(CharacteriseError::Param(
-                crate::characterise::ParamError::NotApplicable {
-                    name: flag,
-                    measure,
-                },
-            ))
-        };
-        if self.radius.is_some() && self.measure != MeasureName::SmoothedStateCount {
-            return misuse("--radius", "smoothed-state-count");
-        }
-        if self.measure != MeasureName::Hamming {
-            for (flag, given) in [
-                ("--threshold", self.threshold.is_some()),
-                ("--stride", self.stride.is_some()),
-            ] {
-                if given {
-                    return misuse(flag, "hamming");
-                }
-            }
-        }
-        let measure = match self.measure {
-            MeasureName::SmoothedStateCount => {
-                if self.windows.is_some() {
-                    return misuse("--windows", "average-state");
-                }
-                let d = SmoothedStateCountParams::default();
-                Measure::SmoothedStateCount(SmoothedStateCountParams {
-                    k: self.k.unwrap_or(d.k),
-                    filter: self.filter.unwrap_or(d.filter),
-                    filter_stage: self.filter_stage.map_or(d.filter_stage, FilterStage::from),
-                    radius: self.radius.unwrap_or(d.radius),
-                })
-            }
-            MeasureName::Hamming => {
-                for (flag, given, measure) in [
-                    ("--k", self.k.is_some(), STATE_COUNTS),
-                    ("--filter", self.filter.is_some(), STATE_COUNTS),
-                    ("--filter-stage", self.filter_stage.is_some(), STATE_COUNTS),
-                    ("--windows", self.windows.is_some(), "average-state"),
-                ] {
-                    if given {
-                        return misuse(flag, measure);
-                    }
-                }
-                let d = HammingParams::default();
-                Measure::Hamming(HammingParams {
-                    threshold: self.threshold.unwrap_or(d.threshold),
-                    stride: self.stride.unwrap_or(d.stride),
-                })
-            }
-            MeasureName::StateCount => {
-                if self.windows.is_some() {
-                    return misuse("--windows", "average-state");
-                }
-                let d = StateCountParams::default();
-                Measure::StateCount(StateCountParams {
-                    k: self.k.unwrap_or(d.k),
-                    filter: self.filter.unwrap_or(d.filter),
-                    filter_stage: self.filter_stage.map_or(d.filter_stage, FilterStage::from),
-                })
-            }
-            MeasureName::AverageState | MeasureName::Domain => {
-                for (flag, given) in [
-                    ("--k", self.k.is_some()),
-                    ("--filter", self.filter.is_some()),
-                    ("--filter-stage", self.filter_stage.is_some()),
-                ] {
-                    if given {
-                        return misuse(flag, STATE_COUNTS);
-                    }
-                }
-                if self.measure == MeasureName::Domain {
-                    if self.windows.is_some() {
-                        return misuse("--windows", "average-state");
-                    }
-                    Measure::Domain
-                } else {
-                    Measure::AverageState(AverageStateParams {
-                        windows: self
-                            .windows
-                            .unwrap_or(AverageStateParams::default().windows),
-                    })
-                }
-            }
-        };
+        let keys = self.keys();
+        self.measure.check_keys(&keys)?;
+        let measure = self.measure.with_keys(&keys);
         measure.validate()?;
         check_output_path(&self.out)?;
         Ok(CharacteriseConfig {

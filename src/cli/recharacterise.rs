@@ -2,7 +2,8 @@
 //! traces ([`crate::experiment::recharacterise`]), of one measure or of a sweep of
 //! settings ([`crate::experiment::sweep`]).
 
-use crate::cli::characterise::{CharacteriseArgs, FilterStageName, MeasureName};
+use crate::characterise::Measure;
+use crate::cli::characterise::{CharacteriseArgs, FilterStageName, measure_parser};
 use crate::cli::{note, say};
 use crate::experiment::recharacterise::*;
 use crate::experiment::sweep::{MeasureSweep, parse_spec, settings};
@@ -33,8 +34,8 @@ pub struct RecharacteriseArgs {
     /// The measure (one setting into OUT/gen-NNNN/). Without --measure, --sweep or
     /// --pipeline, the `[sweep]` table of the run's experiment pipeline
     /// (RUN/../../../pipeline.toml) is swept.
-    #[arg(long, value_enum, conflicts_with_all = ["sweep", "pipeline"])]
-    pub measure: Option<MeasureName>,
+    #[arg(long, value_parser = measure_parser(), conflicts_with_all = ["sweep", "pipeline"])]
+    pub measure: Option<Measure>,
     /// State count: discretisation levels K, 2..=255 [default: 3].
     #[arg(long, requires = "measure")]
     pub k: Option<u32>,

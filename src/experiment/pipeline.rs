@@ -46,10 +46,7 @@ use std::path::{Path, PathBuf};
 use indexmap::IndexMap;
 use serde::{Deserialize, Serialize};
 
-use crate::characterise::{
-    AverageStateParams, FilterStage, HammingParams, Measure, SmoothedStateCountParams,
-    StateCountParams,
-};
+use crate::characterise::{FilterStage, Measure, ParamError, ParamKeys};
 use crate::evolve::neat::NeatParams;
 use crate::evolve::novelty::NoveltyParams;
 use crate::evolve::spec::{EvaluationParams, KeepTraces, RunSpec, Treatment};
@@ -139,32 +136,35 @@ pub struct TreatmentSpec {
     pub stride: Option<u32>,
 }
 
-/// The measures a treatment may name, each with the parameter keys it takes; a key given
-/// for a measure that does not take it is an error naming it.
-pub const TREATMENT_MEASURES: [(&str, &[&str]); 6] = [
-    ("state-count", &["k", "filter", "filter_stage"]),
-    (
-        "smoothed-state-count",
-        &["k", "filter", "filter_stage", "radius"],
-    ),
-    ("average-state", &["windows"]),
-    ("domain", &[]),
-    ("hamming", &["threshold", "stride"]),
-    ("fitness", &[]),
-];
+/// The measures a treatment may name (every measure of the table in
+/// [`crate::characterise`], then `fitness`), each with the parameter keys it takes; a key
+/// given for a measure that does not take it is an error naming it.
+pub fn treatment_measures() -> Vec<(&'static str, &'static [&'static str])> {
+    let mut v: Vec<(&'static str, &'static [&'static str])> = Measure::defaults()
+        .iter()
+        .map(|m| (m.name(), m.keys()))
+        .collect();
+    v.push(("fitness", &[]));
+    v
+}
 
 impl TreatmentSpec {
+    /// The treatment's parameter keys as given.
+    pub fn keys(&self) -> ParamKeys {
+        ParamKeys {
+            k: self.k,
+            filter: self.filter,
+            filter_stage: self.filter_stage,
+            windows: self.windows,
+            radius: self.radius,
+            threshold: self.threshold,
+            stride: self.stride,
+        }
+    }
+
     /// Every parameter key of a treatment, in file order, and whether it is given.
     fn given_keys(&self) -> [(&'static str, bool); 7] {
-        [
-            ("k", self.k.is_some()),
-            ("filter", self.filter.is_some()),
-            ("filter_stage", self.filter_stage.is_some()),
-            ("windows", self.windows.is_some()),
-            ("radius", self.radius.is_some()),
-            ("threshold", self.threshold.is_some()),
-            ("stride", self.stride.is_some()),
-        ]
+        self.keys().given().map(|(key, _, given)| (key, given))
     }
 }
 
@@ -492,18 +492,18 @@ impl PipelineFile {
                     format!("treatment name: {what}"),
                 ));
             }
+            let names = treatment_measures();
             let unknown = || {
                 bad(
                     &key("measure"),
                     format!(
                         "`{}`: expected {}",
                         t.measure,
-                        TREATMENT_MEASURES.map(|(m, _)| m).join(", ")
+                        names.iter().map(|(m, _)| *m).collect::<Vec<_>>().join(", ")
                     ),
                 )
             };
-            let Some(&(_, applies)) = TREATMENT_MEASURES.iter().find(|(m, _)| *m == t.measure)
-            else {
+            let Some(&(_, applies)) = names.iter().find(|(m, _)| *m == t.measure) else {
                 return Err(unknown());
             };
             if let Some((f, _)) = t
@@ -516,59 +516,28 @@ impl PipelineFile {
                     format!("does not apply to measure `{}`", t.measure),
                 ));
             }
-            let measure = match t.measure.as_str() {
-                "smoothed-state-count" => {
-                    let d = SmoothedStateCountParams::default();
-                    Some(Measure::SmoothedStateCount(SmoothedStateCountParams {
-                        k: t.k.unwrap_or(d.k),
-                        filter: t.filter.unwrap_or(d.filter),
-                        filter_stage: t.filter_stage.unwrap_or(d.filter_stage),
-                        radius: t.radius.unwrap_or(d.radius),
-                    }))
-                }
-                "state-count" => {
-                    let d = StateCountParams::default();
-                    Some(Measure::StateCount(StateCountParams {
-                        k: t.k.unwrap_or(d.k),
-                        filter: t.filter.unwrap_or(d.filter),
-                        filter_stage: t.filter_stage.unwrap_or(d.filter_stage),
-                    }))
-                }
-                "average-state" => {
-                    let w = t.windows.unwrap_or(AverageStateParams::default().windows);
-                    if let Some(plan) = tasks.iter().find(|p| w == 0 || !p.steps.is_multiple_of(w))
-                    {
-                        return Err(bad(
-                            &key("windows"),
-                            format!(
-                                "W = {w} must be ≥ 1 and divide the steps of task {} ({})",
-                                plan.task, plan.steps
-                            ),
-                        ));
-                    }
-                    Some(Measure::AverageState(AverageStateParams { windows: w }))
-                }
-                m @ ("domain" | "fitness") => (m == "domain").then_some(Measure::Domain),
-                "hamming" => {
-                    let d = HammingParams::default();
-                    let p = HammingParams {
-                        threshold: t.threshold.unwrap_or(d.threshold),
-                        stride: t.stride.unwrap_or(d.stride),
-                    };
-                    if let Err(e) = p.validate() {
-                        let k = match &e {
-                            crate::characterise::ParamError::Range { name, .. } => *name,
-                            crate::characterise::ParamError::NotApplicable { name, .. } => *name,
-                        };
-                        return Err(bad(&key(k), e.to_string()));
-                    }
-                    Some(Measure::Hamming(p))
-                }
-                _ => return Err(unknown()),
-            };
+            // `fitness` names no measure.
+            let measure = Measure::by_name(&t.measure).map(|m| m.with_keys(&t.keys()));
             if let Some(m) = &measure {
-                m.validate()
-                    .map_err(|e| bad(&format!("treatments.{name}"), e.to_string()))?;
+                if let Some(w) = m.steps_multiple()
+                    && let Some(plan) = tasks.iter().find(|p| w == 0 || !p.steps.is_multiple_of(w))
+                {
+                    return Err(bad(
+                        &key("windows"),
+                        format!(
+                            "W = {w} must be ≥ 1 and divide the steps of task {} ({})",
+                            plan.task, plan.steps
+                        ),
+                    ));
+                }
+                m.validate().map_err(|e| {
+                    let k = match &e {
+                        ParamError::Range { name, .. } | ParamError::NotApplicable { name, .. } => {
+                            *name
+                        }
+                    };
+                    bad(&key(k), e.to_string())
+                })?;
             }
             treatments.push(Treatment {
                 name: name.clone(),
@@ -609,6 +578,7 @@ impl PipelineFile {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::characterise::{HammingParams, SmoothedStateCountParams};
 
     const GOOD: &str = r#"
 name = "t"
@@ -844,7 +814,7 @@ threshold = 0.25
             "stride" => "5",
             _ => unreachable!("{k}"),
         };
-        for (measure, keys) in TREATMENT_MEASURES {
+        for (measure, keys) in treatment_measures() {
             for (k, _) in all.given_keys() {
                 let text = GOOD.replace(
                     "[treatments.Fit]\nmeasure = \"fitness\"",

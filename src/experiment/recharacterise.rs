@@ -349,15 +349,15 @@ pub fn sweep(
             .map_err(crate::characterise::io::CharacteriseError::from)?;
         if let Some(steps) = reader.metadata().get("steps").and_then(|s| s.as_u64()) {
             for (name, m) in settings {
-                if let crate::characterise::Measure::AverageState(p) = m
-                    && steps % p.windows as u64 != 0
+                if let Some(windows) = m.steps_multiple()
+                    && steps % windows as u64 != 0
                 {
                     return Err(RecharacteriseError::Run {
                         dir: run_dir.to_path_buf(),
                         what: format!(
                             "sweep setting {name}: windows = {} does not divide the {steps} \
                              steps of {}",
-                            p.windows,
+                            windows,
                             t.display()
                         ),
                     });

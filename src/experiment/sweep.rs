@@ -48,15 +48,6 @@ pub struct SweepError {
     pub what: String,
 }
 
-/// The measures a sweep may name.
-pub const MEASURES: &[&str] = &[
-    "state-count",
-    "smoothed-state-count",
-    "average-state",
-    "domain",
-    "hamming",
-];
-
 /// One measure's lists of values (every list non-empty; defaults filled in).
 #[derive(Clone, Debug, PartialEq)]
 pub enum MeasureSweep {
@@ -160,30 +151,10 @@ impl MeasureSweep {
     }
 }
 
-/// The deterministic name of a setting (its directory under `OUT/sweep/`).
+/// The deterministic name of a setting (its directory under `OUT/sweep/`), as its
+/// measure's file gives it ([`Measure::setting_name`]).
 pub fn setting_name(m: &Measure) -> String {
-    match m {
-        Measure::StateCount(p) => {
-            let stage = match p.filter_stage {
-                FilterStage::Merged => "",
-                FilterStage::PerSim => "-per-sim",
-            };
-            format!("state-count-k{}-filter{}{stage}", p.k, p.filter)
-        }
-        Measure::SmoothedStateCount(p) => {
-            let stage = match p.filter_stage {
-                FilterStage::Merged => "",
-                FilterStage::PerSim => "-per-sim",
-            };
-            format!(
-                "smoothed-state-count-k{}-filter{}-radius{}{stage}",
-                p.k, p.filter, p.radius
-            )
-        }
-        Measure::AverageState(p) => format!("average-state-windows{}", p.windows),
-        Measure::Domain => "domain".to_string(),
-        Measure::Hamming(p) => format!("hamming-threshold{}-stride{}", p.threshold, p.stride),
-    }
+    m.setting_name()
 }
 
 /// Every setting of `sweeps`, each once, sorted by name.
@@ -312,7 +283,10 @@ pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
     let measure = words.next().ok_or_else(|| {
         err(
             "measure",
-            format!("empty; expected a measure ({})", MEASURES.join(", ")),
+            format!(
+                "empty; expected a measure ({})",
+                Measure::names().join(", ")
+            ),
         )
     })?;
     let keys: &[&str] = match measure {
@@ -330,7 +304,10 @@ pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
         _ => {
             return Err(err(
                 measure,
-                format!("unknown measure; expected one of {}", MEASURES.join(", ")),
+                format!(
+                    "unknown measure; expected one of {}",
+                    Measure::names().join(", ")
+                ),
             ));
         }
     };
@@ -550,7 +527,10 @@ impl SweepTable {
             return Err(SweepError {
                 source_name: "[sweep]".into(),
                 key: "sweep".into(),
-                what: format!("names no measure (expected {})", MEASURES.join(", ")),
+                what: format!(
+                    "names no measure (expected {})",
+                    Measure::names().join(", ")
+                ),
             });
         }
         Ok(v)
