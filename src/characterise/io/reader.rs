@@ -5,8 +5,10 @@
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use arrow_array::{Array, BinaryArray, Float64Array, ListArray, UInt32Array};
-use arrow_schema::DataType;
+use std::collections::BTreeMap;
+
+use arrow_array::{Array, BinaryArray, Float64Array, ListArray, RecordBatch, UInt32Array};
+use arrow_schema::{DataType, Schema};
 use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::{ArrowReaderOptions, ParquetRecordBatchReaderBuilder};
 
@@ -99,24 +101,7 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
         what,
     };
     let (builder, raw) = open_with_metadata(path, META_KEY)?;
-    let raw = raw.ok_or_else(|| {
-        schema_err(format!(
-            "missing file metadata key `{META_KEY}` (not a characterisation file)"
-        ))
-    })?;
-    let meta: CharMeta = serde_json::from_str(&raw)
-        .map_err(|e| schema_err(format!("file metadata `{META_KEY}`: {e}")))?;
-    meta.measure
-        .validate()
-        .map_err(|e| schema_err(format!("file metadata `{META_KEY}` field `params`: {e}")))?;
-    if meta.distance != meta.measure.distance() {
-        return Err(schema_err(format!(
-            "file metadata `{META_KEY}` field `distance` is {}, but measure {} uses {}",
-            meta.distance.name(),
-            meta.measure.name(),
-            meta.measure.distance().name()
-        )));
-    }
+    let meta = read_meta(path, raw)?;
     if meta.measure.shape() == Shape::Bits {
         return read_bits(path, builder, meta);
     }
@@ -126,30 +111,8 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
     } else {
         state_count_schema()
     };
-    let found = builder.schema().clone();
-    for f in expected.fields() {
-        let g = found.field_with_name(f.name()).map_err(|_| {
-            schema_err(format!(
-                "missing column `{}` of a {} characterisation",
-                f.name(),
-                meta.measure.name()
-            ))
-        })?;
-        if !same_column_type(g.data_type(), f.data_type()) {
-            return Err(schema_err(format!(
-                "column `{}` has type {}, expected {}",
-                f.name(),
-                g.data_type(),
-                f.data_type()
-            )));
-        }
-    }
-    if let Some(w) = meta.individuals.windows(2).find(|w| w[0] >= w[1]) {
-        return Err(schema_err(format!(
-            "file metadata `{META_KEY}` field `individuals` is not strictly increasing ({} then {})",
-            w[0], w[1]
-        )));
-    }
+    check_columns(path, builder.schema(), &expected, meta.measure.name())?;
+    check_individuals(path, &meta)?;
     let length = if vectors {
         let want = meta.measure.vector_len(meta.task);
         if meta.length != want {
@@ -169,7 +132,7 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
         .with_projection(ProjectionMask::all())
         .build()
         .map_err(|e| parquet_err(path, e))?;
-    let index: std::collections::BTreeMap<u32, usize> = meta
+    let index: BTreeMap<u32, usize> = meta
         .individuals
         .iter()
         .enumerate()
@@ -188,93 +151,14 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
                 return Err(schema_err(format!("column `{name}` holds nulls")));
             }
         }
-        let ind = col("individual")
-            .as_any()
-            .downcast_ref::<UInt32Array>()
-            .expect("u32");
-        let slot = |row: u64, id: u32| -> Result<usize, CharacteriseError> {
-            index.get(&id).copied().ok_or_else(|| {
-                schema_err(format!(
-                    "row {row}: column `individual` = {id} is not in file metadata `{META_KEY}` field `individuals`"
-                ))
-            })
-        };
         if vectors {
-            let list = col("values")
-                .as_any()
-                .downcast_ref::<ListArray>()
-                .expect("list");
-            let values = list
-                .values()
-                .as_any()
-                .downcast_ref::<Float64Array>()
-                .ok_or_else(|| schema_err("column `values` items are not float64".into()))?;
-            if values.null_count() > 0 {
-                return Err(schema_err("column `values` holds null items".into()));
-            }
-            let offsets = list.value_offsets();
-            for i in 0..rb.num_rows() {
-                let id = ind.value(i);
-                let k = slot(row, id)?;
-                if vecs[k].is_some() {
-                    return Err(schema_err(format!(
-                        "row {row}: individual {id} appears twice in column `individual`"
-                    )));
-                }
-                let v = &values.values()[offsets[i] as usize..offsets[i + 1] as usize];
-                if Some(v.len()) != length {
-                    return Err(schema_err(format!(
-                        "row {row}: column `values` has {} values, expected {}",
-                        v.len(),
-                        length.unwrap_or(0)
-                    )));
-                }
-                if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-                    return Err(schema_err(format!("row {row}: column `values` holds {x}")));
-                }
-                vecs[k] = Some(v.to_vec());
-                row += 1;
-            }
+            read_vector_rows(path, &rb, &index, length, &mut vecs, &mut row)?;
         } else {
-            let state = col("state")
-                .as_any()
-                .downcast_ref::<UInt32Array>()
-                .expect("u32");
-            let count = col("count")
-                .as_any()
-                .downcast_ref::<Float64Array>()
-                .expect("f64");
-            for i in 0..rb.num_rows() {
-                let (id, h, c) = (ind.value(i), state.value(i), count.value(i));
-                if last.is_some_and(|l| (id, h) <= l) {
-                    return Err(schema_err(format!(
-                        "row {row}: (individual {id}, state {h}) after {:?}; rows must be sorted by individual then state, each state once",
-                        last.expect("some")
-                    )));
-                }
-                if !(c.is_finite() && c > 0.0) {
-                    return Err(schema_err(format!(
-                        "row {row}: column `count` = {c}, expected a positive finite count"
-                    )));
-                }
-                let k = slot(row, id)?;
-                maps[k].states.push((h, c));
-                last = Some((id, h));
-                row += 1;
-            }
+            read_state_rows(path, &rb, &index, &mut maps, &mut last, &mut row)?;
         }
     }
     let chars = if vectors {
-        let mut out = Vec::with_capacity(n);
-        for (k, v) in vecs.into_iter().enumerate() {
-            out.push(v.ok_or_else(|| {
-                schema_err(format!(
-                    "individual {} of file metadata `{META_KEY}` field `individuals` has no row",
-                    meta.individuals[k]
-                ))
-            })?);
-        }
-        Characterisations::Vectors(out)
+        Characterisations::Vectors(every_row(path, &meta, vecs)?)
     } else {
         Characterisations::StateCounts(maps)
     };
@@ -285,6 +169,222 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
         chars,
         blake3,
     })
+}
+
+/// The file metadata under [`META_KEY`], parsed, its parameters valid and its distance the
+/// measure's.
+fn read_meta(path: &Path, raw: Option<String>) -> Result<CharMeta, CharacteriseError> {
+    let schema_err = |what: String| CharacteriseError::Schema {
+        path: path.to_path_buf(),
+        what,
+    };
+    let raw = raw.ok_or_else(|| {
+        schema_err(format!(
+            "missing file metadata key `{META_KEY}` (not a characterisation file)"
+        ))
+    })?;
+    let meta: CharMeta = serde_json::from_str(&raw)
+        .map_err(|e| schema_err(format!("file metadata `{META_KEY}`: {e}")))?;
+    meta.measure
+        .validate()
+        .map_err(|e| schema_err(format!("file metadata `{META_KEY}` field `params`: {e}")))?;
+    if meta.distance != meta.measure.distance() {
+        return Err(schema_err(format!(
+            "file metadata `{META_KEY}` field `distance` is {}, but measure {} uses {}",
+            meta.distance.name(),
+            meta.measure.name(),
+            meta.measure.distance().name()
+        )));
+    }
+    Ok(meta)
+}
+
+/// Checks that the file has every column of `expected`, each of its type
+/// ([`same_column_type`]); `measure` names the characterisation in the error.
+fn check_columns(
+    path: &Path,
+    found: &Schema,
+    expected: &Schema,
+    measure: &str,
+) -> Result<(), CharacteriseError> {
+    let schema_err = |what: String| CharacteriseError::Schema {
+        path: path.to_path_buf(),
+        what,
+    };
+    for f in expected.fields() {
+        let g = found.field_with_name(f.name()).map_err(|_| {
+            schema_err(format!(
+                "missing column `{}` of a {measure} characterisation",
+                f.name(),
+            ))
+        })?;
+        if !same_column_type(g.data_type(), f.data_type()) {
+            return Err(schema_err(format!(
+                "column `{}` has type {}, expected {}",
+                f.name(),
+                g.data_type(),
+                f.data_type()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Checks that the metadata's individuals are strictly increasing.
+fn check_individuals(path: &Path, meta: &CharMeta) -> Result<(), CharacteriseError> {
+    if let Some(w) = meta.individuals.windows(2).find(|w| w[0] >= w[1]) {
+        return Err(CharacteriseError::Schema {
+            path: path.to_path_buf(),
+            what: format!(
+                "file metadata `{META_KEY}` field `individuals` is not strictly increasing ({} then {})",
+                w[0], w[1]
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The characterisation of every listed individual, in metadata order; an individual
+/// without a row is an error.
+fn every_row<T>(
+    path: &Path,
+    meta: &CharMeta,
+    found: Vec<Option<T>>,
+) -> Result<Vec<T>, CharacteriseError> {
+    let mut out = Vec::with_capacity(found.len());
+    for (k, v) in found.into_iter().enumerate() {
+        out.push(v.ok_or_else(|| CharacteriseError::Schema {
+            path: path.to_path_buf(),
+            what: format!(
+                "individual {} of file metadata `{META_KEY}` field `individuals` has no row",
+                meta.individuals[k]
+            ),
+        })?);
+    }
+    Ok(out)
+}
+
+/// The slot in file metadata order of individual `id`, read at `row`.
+fn slot(
+    path: &Path,
+    index: &BTreeMap<u32, usize>,
+    row: u64,
+    id: u32,
+) -> Result<usize, CharacteriseError> {
+    index.get(&id).copied().ok_or_else(|| CharacteriseError::Schema {
+        path: path.to_path_buf(),
+        what: format!(
+            "row {row}: column `individual` = {id} is not in file metadata `{META_KEY}` field `individuals`"
+        ),
+    })
+}
+
+/// Reads the rows of one record batch of a vector file into `vecs` (one per individual,
+/// each once, `length` finite values); `row` counts the file's rows.
+fn read_vector_rows(
+    path: &Path,
+    rb: &RecordBatch,
+    index: &BTreeMap<u32, usize>,
+    length: Option<usize>,
+    vecs: &mut [Option<Vec<f64>>],
+    row: &mut u64,
+) -> Result<(), CharacteriseError> {
+    let schema_err = |what: String| CharacteriseError::Schema {
+        path: path.to_path_buf(),
+        what,
+    };
+    let col = |name: &str| rb.column_by_name(name).expect("schema checked");
+    let ind = col("individual")
+        .as_any()
+        .downcast_ref::<UInt32Array>()
+        .expect("u32");
+    let list = col("values")
+        .as_any()
+        .downcast_ref::<ListArray>()
+        .expect("list");
+    let values = list
+        .values()
+        .as_any()
+        .downcast_ref::<Float64Array>()
+        .ok_or_else(|| schema_err("column `values` items are not float64".into()))?;
+    if values.null_count() > 0 {
+        return Err(schema_err("column `values` holds null items".into()));
+    }
+    let offsets = list.value_offsets();
+    for i in 0..rb.num_rows() {
+        let row_ = *row;
+        let id = ind.value(i);
+        let k = slot(path, index, row_, id)?;
+        if vecs[k].is_some() {
+            return Err(schema_err(format!(
+                "row {row_}: individual {id} appears twice in column `individual`"
+            )));
+        }
+        let v = &values.values()[offsets[i] as usize..offsets[i + 1] as usize];
+        if Some(v.len()) != length {
+            return Err(schema_err(format!(
+                "row {row_}: column `values` has {} values, expected {}",
+                v.len(),
+                length.unwrap_or(0)
+            )));
+        }
+        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+            return Err(schema_err(format!("row {row_}: column `values` holds {x}")));
+        }
+        vecs[k] = Some(v.to_vec());
+        *row += 1;
+    }
+    Ok(())
+}
+
+/// Reads the rows of one record batch of a state-count file into `maps`, checking the
+/// order (by individual, then strictly increasing state, across batches through `last`)
+/// and the counts; `row` counts the file's rows.
+fn read_state_rows(
+    path: &Path,
+    rb: &RecordBatch,
+    index: &BTreeMap<u32, usize>,
+    maps: &mut [StateCounts],
+    last: &mut Option<(u32, u32)>,
+    row: &mut u64,
+) -> Result<(), CharacteriseError> {
+    let schema_err = |what: String| CharacteriseError::Schema {
+        path: path.to_path_buf(),
+        what,
+    };
+    let col = |name: &str| rb.column_by_name(name).expect("schema checked");
+    let ind = col("individual")
+        .as_any()
+        .downcast_ref::<UInt32Array>()
+        .expect("u32");
+    let state = col("state")
+        .as_any()
+        .downcast_ref::<UInt32Array>()
+        .expect("u32");
+    let count = col("count")
+        .as_any()
+        .downcast_ref::<Float64Array>()
+        .expect("f64");
+    for i in 0..rb.num_rows() {
+        let row_ = *row;
+        let (id, h, c) = (ind.value(i), state.value(i), count.value(i));
+        if last.is_some_and(|l| (id, h) <= l) {
+            return Err(schema_err(format!(
+                "row {row_}: (individual {id}, state {h}) after {:?}; rows must be sorted by individual then state, each state once",
+                last.expect("some")
+            )));
+        }
+        if !(c.is_finite() && c > 0.0) {
+            return Err(schema_err(format!(
+                "row {row_}: column `count` = {c}, expected a positive finite count"
+            )));
+        }
+        let k = slot(path, index, row_, id)?;
+        maps[k].states.push((h, c));
+        *last = Some((id, h));
+        *row += 1;
+    }
+    Ok(())
 }
 
 /// The rest of [`read_characterisations`] for a Hamming file: metadata (bit names, bits
@@ -325,30 +425,9 @@ fn read_bits(
             )));
         }
     };
-    if let Some(w) = meta.individuals.windows(2).find(|w| w[0] >= w[1]) {
-        return Err(schema_err(format!(
-            "file metadata `{META_KEY}` field `individuals` is not strictly increasing ({} then {})",
-            w[0], w[1]
-        )));
-    }
-    let expected = bits_schema();
-    let found = builder.schema().clone();
-    for f in expected.fields() {
-        let g = found.field_with_name(f.name()).map_err(|_| {
-            schema_err(format!(
-                "missing column `{}` of a hamming characterisation",
-                f.name()
-            ))
-        })?;
-        if g.data_type() != f.data_type() {
-            return Err(schema_err(format!(
-                "column `{}` has type {}, expected {}",
-                f.name(),
-                g.data_type(),
-                f.data_type()
-            )));
-        }
-    }
+    check_individuals(path, &meta)?;
+    // (The bits schema has no list column, so the type check is equality.)
+    check_columns(path, builder.schema(), &bits_schema(), "hamming")?;
     // First row of every row group, to name the row group of a faulty row.
     let starts: Vec<u64> = builder
         .metadata()
@@ -411,15 +490,7 @@ fn read_bits(
             row += 1;
         }
     }
-    let mut out = Vec::with_capacity(n);
-    for (k, b) in seqs.into_iter().enumerate() {
-        out.push(b.ok_or_else(|| {
-            schema_err(format!(
-                "individual {} of file metadata `{META_KEY}` field `individuals` has no row",
-                meta.individuals[k]
-            ))
-        })?);
-    }
+    let out = every_row(path, &meta, seqs)?;
     let blake3 = file_blake3(path)?;
     Ok(CharFile {
         path: path.to_path_buf(),

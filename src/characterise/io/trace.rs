@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use parquet::arrow::arrow_reader::{ArrowReaderMetadata, ArrowReaderOptions};
+use parquet::column::reader::ColumnReader;
+use parquet::file::reader::RowGroupReader;
 
 use super::{CharacteriseError, io_err, parquet_err};
 use crate::characterise::Measure;
@@ -94,11 +96,10 @@ impl ProjectedTrace {
         index: usize,
         out: &mut TraceBatch,
     ) -> Result<(), CharacteriseError> {
-        use parquet::column::reader::{ColumnReader, get_typed_column_reader};
+        use parquet::column::reader::get_typed_column_reader;
         use parquet::data_type::{BoolType, FloatType, Int32Type};
         use parquet::file::metadata::page_index::RowGroupPageIndex;
         use parquet::file::properties::ReaderProperties;
-        use parquet::file::reader::RowGroupReader;
         use parquet::file::serialized_reader::SerializedRowGroupReader;
 
         let path = &self.path;
@@ -146,36 +147,7 @@ impl ProjectedTrace {
                 dst.resize(rows, v as u32);
                 continue;
             }
-            let chunk = rg.column(leaf);
-            let column = if matches!(chunk.compression(), parquet::basic::Compression::ZSTD(_)) {
-                let (start, len) = chunk.byte_range();
-                if start.checked_add(len).is_none_or(|end| end > self.file_len) {
-                    return Err(serr(format!(
-                        "column `{name}`: its chunk ({len} bytes at {start}) runs past the end \
-                         of the {}-byte file",
-                        self.file_len
-                    )));
-                }
-                let mut data =
-                    vec![0u8; usize::try_from(len).map_err(|_| serr("chunk size".into()))?];
-                let mut f: &File = file.as_ref();
-                f.seek(SeekFrom::Start(start)).map_err(io_err(path))?;
-                f.read_exact(&mut data).map_err(|e| {
-                    serr(format!(
-                        "column `{name}`: cannot read its {len} bytes at {start}: {e}"
-                    ))
-                })?;
-                parquet::column::reader::get_column_reader(
-                    schema.column(leaf),
-                    // Values of these columns take at most 4 bytes, levels 4 more.
-                    Box::new(crate::characterise::pages::ZstdPages::new(
-                        data,
-                        rows.saturating_mul(8).saturating_add(64 << 10),
-                    )),
-                )
-            } else {
-                reader.get_column_reader(leaf).map_err(perr)?
-            };
+            let column = self.column_reader(index, (name, leaf), rows, &file, &reader)?;
             // Reads all rows of a column into `dst`, refusing nulls.
             macro_rules! read_all {
                 ($ty:ty, $col:expr, $dst:expr) => {{
@@ -225,30 +197,10 @@ impl ProjectedTrace {
                     let ColumnReader::FloatColumnReader(_) = column else {
                         return Err(wrong());
                     };
-                    let dst: &mut Vec<f32> = match name {
-                        "x" => &mut out.x,
-                        "y" => &mut out.y,
-                        "heading" => &mut out.heading,
-                        "energy" => &mut out.energy,
-                        _ => {
-                            if let Some(i) =
-                                self.task.sensor_names().iter().position(|&n| n == name)
-                            {
-                                &mut out.sensors[i]
-                            } else if let Some(i) = EFFECTOR_NAMES.iter().position(|&n| n == name) {
-                                &mut out.effectors[i]
-                            } else {
-                                return Err(serr(format!("unexpected column `{name}`")));
-                            }
-                        }
-                    };
+                    let dst = float_column(out, self.task, name)
+                        .ok_or_else(|| serr(format!("unexpected column `{name}`")))?;
                     read_all!(FloatType, column, dst);
-                    if !dst.iter().fold(true, |ok, x| ok & x.is_finite()) {
-                        let (row, x) = dst
-                            .iter()
-                            .enumerate()
-                            .find(|(_, x)| !x.is_finite())
-                            .expect("a non-finite value");
+                    if let Some((row, x)) = first_non_finite(dst) {
                         return Err(serr(format!(
                             "column `{name}` row {row} holds {x}, expected a finite value"
                         )));
@@ -258,6 +210,91 @@ impl ProjectedTrace {
         }
         Ok(())
     }
+
+    /// The reader of column `name` (leaf `leaf`) of row group `index`: a ZSTD chunk is read
+    /// whole, after checking it lies inside the file, and decoded by the own page reader
+    /// ([`crate::characterise::pages::ZstdPages`]); any other chunk by parquet's.
+    fn column_reader(
+        &self,
+        index: usize,
+        (name, leaf): (&str, usize),
+        rows: usize,
+        file: &File,
+        reader: &dyn RowGroupReader,
+    ) -> Result<ColumnReader, CharacteriseError> {
+        let path = &self.path;
+        let serr = |what: String| CharacteriseError::Schema {
+            path: path.clone(),
+            what: format!("row group {index}: {what}"),
+        };
+        let meta = self.meta.metadata();
+        let chunk = meta.row_group(index).column(leaf);
+        if !matches!(chunk.compression(), parquet::basic::Compression::ZSTD(_)) {
+            return reader
+                .get_column_reader(leaf)
+                .map_err(|e| CharacteriseError::Parquet {
+                    path: path.clone(),
+                    message: format!("row group {index}: {e}"),
+                });
+        }
+        let (start, len) = chunk.byte_range();
+        if start.checked_add(len).is_none_or(|end| end > self.file_len) {
+            return Err(serr(format!(
+                "column `{name}`: its chunk ({len} bytes at {start}) runs past the end \
+                 of the {}-byte file",
+                self.file_len
+            )));
+        }
+        let mut data = vec![0u8; usize::try_from(len).map_err(|_| serr("chunk size".into()))?];
+        let mut f: &File = file;
+        f.seek(SeekFrom::Start(start)).map_err(io_err(path))?;
+        f.read_exact(&mut data).map_err(|e| {
+            serr(format!(
+                "column `{name}`: cannot read its {len} bytes at {start}: {e}"
+            ))
+        })?;
+        Ok(parquet::column::reader::get_column_reader(
+            meta.file_metadata().schema_descr().column(leaf),
+            // Values of these columns take at most 4 bytes, levels 4 more.
+            Box::new(crate::characterise::pages::ZstdPages::new(
+                data,
+                rows.saturating_mul(8).saturating_add(64 << 10),
+            )),
+        ))
+    }
+}
+
+/// The f32 column `name` of `out` (a trace of `task`), if it has one.
+fn float_column<'a>(out: &'a mut TraceBatch, task: Task, name: &str) -> Option<&'a mut Vec<f32>> {
+    Some(match name {
+        "x" => &mut out.x,
+        "y" => &mut out.y,
+        "heading" => &mut out.heading,
+        "energy" => &mut out.energy,
+        _ => {
+            if let Some(i) = task.sensor_names().iter().position(|&n| n == name) {
+                &mut out.sensors[i]
+            } else if let Some(i) = EFFECTOR_NAMES.iter().position(|&n| n == name) {
+                &mut out.effectors[i]
+            } else {
+                return None;
+            }
+        }
+    })
+}
+
+/// The first value of `values` that is not finite, with its row (a branch-free check of
+/// the whole column first).
+fn first_non_finite(values: &[f32]) -> Option<(usize, f32)> {
+    if values.iter().fold(true, |ok, x| ok & x.is_finite()) {
+        return None;
+    }
+    let (row, x) = values
+        .iter()
+        .enumerate()
+        .find(|(_, x)| !x.is_finite())
+        .expect("a non-finite value");
+    Some((row, *x))
 }
 
 /// The value of an INT32 column chunk whose statistics say every row holds it.
