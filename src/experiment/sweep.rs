@@ -48,6 +48,16 @@ pub struct SweepError {
     pub what: String,
 }
 
+/// The measures a sweep may name (every measure of the table in [`crate::characterise`];
+/// a test checks it).
+pub const MEASURES: &[&str] = &[
+    "state-count",
+    "smoothed-state-count",
+    "average-state",
+    "domain",
+    "hamming",
+];
+
 /// One measure's lists of values (every list non-empty; defaults filled in).
 #[derive(Clone, Debug, PartialEq)]
 pub enum MeasureSweep {
@@ -283,10 +293,7 @@ pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
     let measure = words.next().ok_or_else(|| {
         err(
             "measure",
-            format!(
-                "empty; expected a measure ({})",
-                Measure::names().join(", ")
-            ),
+            format!("empty; expected a measure ({})", MEASURES.join(", ")),
         )
     })?;
     let keys: &[&str] = match measure {
@@ -304,10 +311,7 @@ pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
         _ => {
             return Err(err(
                 measure,
-                format!(
-                    "unknown measure; expected one of {}",
-                    Measure::names().join(", ")
-                ),
+                format!("unknown measure; expected one of {}", MEASURES.join(", ")),
             ));
         }
     };
@@ -527,10 +531,7 @@ impl SweepTable {
             return Err(SweepError {
                 source_name: "[sweep]".into(),
                 key: "sweep".into(),
-                what: format!(
-                    "names no measure (expected {})",
-                    Measure::names().join(", ")
-                ),
+                what: format!("names no measure (expected {})", MEASURES.join(", ")),
             });
         }
         Ok(v)
@@ -540,6 +541,23 @@ impl SweepTable {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_measure_of_the_table_can_be_swept() {
+        // A measure added to the table in `crate::characterise` needs, here, a
+        // `MeasureSweep` variant, its keys in `parse_spec` and a `SweepTable` entry (and a
+        // line of `SWEEP_HELP` in `cli/recharacterise.rs`).
+        let mut table = Measure::names();
+        table.sort();
+        let mut here = MEASURES.to_vec();
+        here.sort();
+        assert_eq!(here, table);
+        for &m in MEASURES {
+            let settings = parse_spec(m).unwrap().settings();
+            assert_eq!(settings, [Measure::by_name(m).unwrap()], "{m}");
+            assert_eq!(setting_name(&settings[0]), settings[0].setting_name());
+        }
+    }
 
     #[test]
     fn a_spec_expands_to_the_product_with_stable_names() {
