@@ -28,7 +28,7 @@
 //! - [`hamming`]: Doncieux and Mouret's binarised sensor-effector sequences;
 //! - [`io`]: reading a trace's projected columns, writing and reading characterisation
 //!   files; [`pages`]: the own ZSTD page reader; [`batch`]: the `characterise` command's
-//!   streaming pass.
+//!   streaming pass; `testing` (unit tests only): the tests' hand-built batches.
 //!
 //! Stage layer: imports [`crate::sim`] and below. Must not compute distances (that is
 //! [`crate::distance`]) or simulate.
@@ -71,7 +71,7 @@ pub use state_count::{
 
 // The measures, one line each (its doc comment, then `Variant(Params)` or `Variant = Unit`
 // for a measure without parameters); see "Adding a measure" in `docs/architecture.md`.
-// The order is the order of `--measure`'s values and of every list of measures.
+// The order is the order of `--measure`'s values and of the pipeline's list of measures.
 measure::measures! {
     /// Combined state count ([`state_count()`]); Bray-Curtis distance.
     StateCount(StateCountParams),
