@@ -48,7 +48,8 @@ pub struct SweepError {
     pub what: String,
 }
 
-/// The measures a sweep may name.
+/// The measures a sweep may name (every measure of the table in [`crate::characterise`];
+/// a test checks it).
 pub const MEASURES: &[&str] = &[
     "state-count",
     "smoothed-state-count",
@@ -160,30 +161,10 @@ impl MeasureSweep {
     }
 }
 
-/// The deterministic name of a setting (its directory under `OUT/sweep/`).
+/// The deterministic name of a setting (its directory under `OUT/sweep/`), as its
+/// measure's file gives it ([`Measure::setting_name`]).
 pub fn setting_name(m: &Measure) -> String {
-    match m {
-        Measure::StateCount(p) => {
-            let stage = match p.filter_stage {
-                FilterStage::Merged => "",
-                FilterStage::PerSim => "-per-sim",
-            };
-            format!("state-count-k{}-filter{}{stage}", p.k, p.filter)
-        }
-        Measure::SmoothedStateCount(p) => {
-            let stage = match p.filter_stage {
-                FilterStage::Merged => "",
-                FilterStage::PerSim => "-per-sim",
-            };
-            format!(
-                "smoothed-state-count-k{}-filter{}-radius{}{stage}",
-                p.k, p.filter, p.radius
-            )
-        }
-        Measure::AverageState(p) => format!("average-state-windows{}", p.windows),
-        Measure::Domain => "domain".to_string(),
-        Measure::Hamming(p) => format!("hamming-threshold{}-stride{}", p.threshold, p.stride),
-    }
+    m.setting_name()
 }
 
 /// Every setting of `sweeps`, each once, sorted by name.
@@ -560,6 +541,23 @@ impl SweepTable {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_measure_of_the_table_can_be_swept() {
+        // A measure added to the table in `crate::characterise` needs, here, a
+        // `MeasureSweep` variant, its keys in `parse_spec` and a `SweepTable` entry (and a
+        // line of `SWEEP_HELP` in `cli/recharacterise.rs`).
+        let mut table = Measure::names();
+        table.sort();
+        let mut here = MEASURES.to_vec();
+        here.sort();
+        assert_eq!(here, table);
+        for &m in MEASURES {
+            let settings = parse_spec(m).unwrap().settings();
+            assert_eq!(settings, [Measure::by_name(m).unwrap()], "{m}");
+            assert_eq!(setting_name(&settings[0]), settings[0].setting_name());
+        }
+    }
 
     #[test]
     fn a_spec_expands_to_the_product_with_stable_names() {
