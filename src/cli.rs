@@ -321,7 +321,7 @@ fn simulate_cmd(a: SimulateArgs) -> Result<()> {
         seed: a.seed,
         steps: a.steps,
         setting: match &a.setting {
-            Some(p) => crate::experiment::pipeline::Pipeline::read(p)?.setting,
+            Some(p) => crate::pipeline::Pipeline::read(p)?.setting,
             None => crate::model::setting::Setting::default(),
         },
     };

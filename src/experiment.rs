@@ -26,8 +26,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::evolve::spec::{EvaluationParams, KeepTraces, RunSpec, Treatment};
 use crate::evolve::{self, EvolveError};
-use crate::experiment::pipeline::Pipeline;
 use crate::model::task::Task;
+use crate::pipeline::Pipeline;
 pub use crate::store::layout::ExperimentArtefact;
 use crate::store::layout::{ExperimentJson, ExperimentManifest, RunJson, RunManifest};
 use crate::trace::{TraceError, created_by};

@@ -17,8 +17,8 @@ use crate::characterise::{
     AverageStateParams, HammingParams, Measure, SmoothedStateCountParams, StateCountParams,
 };
 use crate::evolve::spec::RunSpec;
-use crate::experiment::pipeline::Pipeline;
 use crate::model::task::Task;
+use crate::pipeline::Pipeline;
 use crate::trace::TraceReader;
 
 /// The entry function of a target: the input's bytes in, nothing out.

@@ -222,7 +222,7 @@ pub struct PipelineFile {
     /// Treatments, by name, in file order.
     pub treatments: IndexMap<String, TreatmentSpec>,
     /// `[sweep]`: the settings `recharacterise` sweeps over the kept traces
-    /// ([`crate::experiment::sweep`]).
+    /// ([`crate::pipeline::sweep`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sweep: Option<crate::pipeline::sweep::SweepTable>,
 }

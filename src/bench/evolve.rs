@@ -54,7 +54,7 @@ pub struct BenchEvolveArgs {
 /// `bench evolve --pipeline P`: the first generation of run 0 of the pipeline's run
 /// spec for the task, run by `evolve` itself into a temporary directory.
 fn from_pipeline(path: &std::path::Path, task: Task, treatment: Option<&str>) -> Result<()> {
-    let p = crate::experiment::pipeline::Pipeline::read(path)?;
+    let p = crate::pipeline::Pipeline::read(path)?;
     let treatment = match treatment {
         Some(t) => t.to_string(),
         None => p
@@ -265,7 +265,7 @@ pub fn run(a: BenchEvolveArgs) -> Result<()> {
     }
     check_args(&a)?;
     let setting = match &a.setting {
-        Some(p) => crate::experiment::pipeline::Pipeline::read(p)?.setting,
+        Some(p) => crate::pipeline::Pipeline::read(p)?.setting,
         None => crate::model::setting::Setting::default(),
     };
     let task = a.task;

@@ -647,7 +647,7 @@ mod tests {
             env!("CARGO_MANIFEST_DIR"),
             task.name()
         );
-        crate::experiment::pipeline::Pipeline::read(std::path::Path::new(&path))
+        crate::pipeline::Pipeline::read(std::path::Path::new(&path))
             .expect("the paper's pipeline")
             .setting
     }

@@ -557,7 +557,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     };
     let threads = rayon::current_num_threads();
     let setting = match &a.setting {
-        Some(p) => crate::experiment::pipeline::Pipeline::read(p)?.setting,
+        Some(p) => crate::pipeline::Pipeline::read(p)?.setting,
         None => crate::model::setting::Setting::default(),
     };
     crate::outln!(

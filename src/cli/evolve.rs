@@ -7,8 +7,8 @@ use anyhow::{Context, Result};
 
 use crate::evolve::progress::ConsoleProgress;
 use crate::evolve::spec::RunSpec;
-use crate::experiment::pipeline::Pipeline;
 use crate::model::task::Task;
+use crate::pipeline::Pipeline;
 
 /// Arguments of `swarmtrace evolve`.
 #[derive(Debug, clap::Args)]

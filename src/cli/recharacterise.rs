@@ -1,12 +1,12 @@
 //! `swarmtrace recharacterise`: new characterisations and distances over a run's kept
 //! traces ([`crate::experiment::recharacterise`]), of one measure or of a sweep of
-//! settings ([`crate::experiment::sweep`]).
+//! settings ([`crate::pipeline::sweep`]).
 
 use crate::characterise::Measure;
 use crate::cli::characterise::{CharacteriseArgs, FilterStageName, measure_parser};
 use crate::cli::{note, say};
 use crate::experiment::recharacterise::*;
-use crate::experiment::sweep::{MeasureSweep, parse_spec, settings};
+use crate::pipeline::sweep::{MeasureSweep, parse_spec, settings};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
@@ -71,7 +71,7 @@ pub struct RecharacteriseArgs {
 
 /// The sweeps of a pipeline file's `[sweep]` table.
 fn pipeline_sweeps(path: &Path) -> Result<Vec<MeasureSweep>> {
-    let p = crate::experiment::pipeline::Pipeline::read(path)?;
+    let p = crate::pipeline::Pipeline::read(path)?;
     let t = p
         .sweep
         .with_context(|| format!("pipeline file {}: no [sweep] table", path.display()))?;

@@ -12,8 +12,8 @@ use crate::cli::{Outcome, note, say};
 use crate::evolve::progress::ConsoleProgress;
 use crate::evolve::spec::RunSpec;
 use crate::evolve::{self, GenerationSummary, Progress};
-use crate::experiment::pipeline::Pipeline;
 use crate::experiment::*;
+use crate::pipeline::Pipeline;
 use anyhow::Result;
 use serde_json::json;
 

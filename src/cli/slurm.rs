@@ -3,8 +3,8 @@
 
 use crate::cli::{note, say};
 use crate::experiment::default_out;
-use crate::experiment::pipeline::Pipeline;
 use crate::experiment::slurm::*;
+use crate::pipeline::Pipeline;
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 

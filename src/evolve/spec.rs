@@ -1,7 +1,7 @@
 //! What one evolution run is: its spec ([`RunSpec`]: task, treatment, seeds, the NEAT,
 //! novelty and evaluation parameters, the setting) and the parts of it a pipeline file
 //! also names. The evolution stage needs nothing else; pipelines
-//! ([`crate::experiment::pipeline`]) resolve into run specs.
+//! ([`crate::pipeline`]) resolve into run specs.
 
 use serde::{Deserialize, Serialize};
 

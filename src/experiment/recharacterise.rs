@@ -291,7 +291,7 @@ fn is_current(out: &Path, cache: &Cache, rel: &str, key: &str) -> bool {
 
 pub use crate::store::layout::{SweepFiles, SweepIndex, SweepSetting};
 
-/// Runs a sweep: every setting (named, as [`crate::experiment::sweep::settings`] gives
+/// Runs a sweep: every setting (named, as [`crate::pipeline::sweep::settings`] gives
 /// them) over every kept trace of the run, into `OUT/sweep/NAME/gen-NNNN/`, through the
 /// stage cache. Each trace is read and decoded once for all the settings it has stale
 /// outputs of ([`crate::characterise::batch::run_many`]); the distance matrices of the

@@ -20,8 +20,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crate::experiment::pipeline::Pipeline;
 use crate::experiment::{ExperimentError, open_experiment, runs};
+use crate::pipeline::Pipeline;
 use crate::trace::created_by;
 
 /// Errors of writing and submitting the Slurm jobs.

@@ -95,7 +95,7 @@ pub struct RunManifest {
 }
 
 /// `experiment.json`: the resolved pipeline of an experiment directory, created once and
-/// never replaced. `P` is the pipeline ([`crate::experiment::pipeline::Pipeline`]);
+/// never replaced. `P` is the pipeline ([`crate::pipeline::Pipeline`]);
 /// readers that can fall back on `pipeline.toml` read it as a JSON value.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ExperimentJson<P = serde_json::Value> {
