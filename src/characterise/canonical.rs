@@ -323,6 +323,15 @@ pub(super) fn level(x: f64) -> u32 {
     t + ((x - t as f64) >= 0.5) as u32
 }
 
+/// The trace columns the canonical vector is made of besides the id columns: `alive`,
+/// every sensor and every effector (the columns the state-count measures read).
+pub(super) fn canonical_columns(task: Task) -> Vec<&'static str> {
+    let mut cols = vec!["alive"];
+    cols.extend(task.sensor_names());
+    cols.extend(EFFECTOR_NAMES);
+    cols
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::canonical::{Canonical, Element, applied, col, level, norm, stop};
+use super::canonical::{Canonical, Element, applied, canonical_columns, col, level, norm, stop};
 use super::input::{InputError, check_len, one_individual_sims, sim_spans};
 use super::jenkins::{dead_state, jenkins_finish, jenkins_mix, jenkins_one_at_a_time};
 use super::measure::{
@@ -17,7 +17,7 @@ use super::state_count::{
     StateCounts, level_elements, merge_state_counts,
 };
 use super::{Measure, canonical::canonical_names};
-use crate::model::task::{EFFECTOR_NAMES, Task};
+use crate::model::task::Task;
 use crate::trace::TraceBatch;
 
 /// Radii R the smoothed state count accepts: 1..=[`MAX_RADIUS`].
@@ -132,10 +132,7 @@ impl MeasureDef for SmoothedStateCountParams {
     }
 
     fn columns(&self, task: Task) -> Vec<&'static str> {
-        let mut cols = vec!["alive"];
-        cols.extend(task.sensor_names());
-        cols.extend(EFFECTOR_NAMES);
-        cols
+        canonical_columns(task)
     }
 
     fn partial_kind(&self) -> PartialKind {

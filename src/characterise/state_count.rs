@@ -6,7 +6,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::canonical::{
-    Canonical, Column, Element, HALT_THRESHOLD, Source, applied, col, level, norm, stop,
+    Canonical, Column, Element, HALT_THRESHOLD, Source, applied, canonical_columns, col, level,
+    norm, stop,
 };
 use super::input::{InputError, SimSpan, check_len, one_individual_sims, sim_spans};
 use super::jenkins::{dead_state, jenkins_finish, jenkins_mix};
@@ -15,7 +16,7 @@ use super::measure::{
     SimPartial,
 };
 use super::{Measure, canonical::canonical_names};
-use crate::model::task::{EFFECTOR_NAMES, Task};
+use crate::model::task::Task;
 use crate::trace::TraceBatch;
 
 /// Where the state-count filter is applied.
@@ -144,10 +145,7 @@ impl MeasureDef for StateCountParams {
     }
 
     fn columns(&self, task: Task) -> Vec<&'static str> {
-        let mut cols = vec!["alive"];
-        cols.extend(task.sensor_names());
-        cols.extend(EFFECTOR_NAMES);
-        cols
+        canonical_columns(task)
     }
 
     fn partial_kind(&self) -> PartialKind {
