@@ -113,6 +113,56 @@ impl ParamKeys {
             ("stride", "--stride", self.stride.is_some()),
         ]
     }
+
+    /// Sets the pipeline key `key` from its text (`3`, `0.01`, `per-sim`, as a sweep spec
+    /// or a `[sweep]` list gives it). The error says what the text is not, or that the key
+    /// is not one of [`ParamKeys::given`]'s.
+    pub fn set_text(&mut self, key: &str, text: &str) -> Result<(), String> {
+        fn num<T: std::str::FromStr>(text: &str, what: &str) -> Result<Option<T>, String> {
+            text.parse::<T>()
+                .map(Some)
+                .map_err(|_| format!("`{text}` is not {what}"))
+        }
+        match key {
+            "k" => self.k = num(text, "an integer")?,
+            "filter" => self.filter = num(text, "a number")?,
+            "windows" => self.windows = num(text, "an integer")?,
+            "radius" => self.radius = num(text, "an integer")?,
+            "threshold" => self.threshold = num(text, "a number")?,
+            "stride" => self.stride = num(text, "an integer")?,
+            "filter_stage" => {
+                let stages = [FilterStage::Merged, FilterStage::PerSim];
+                self.filter_stage =
+                    Some(*stages.iter().find(|s| s.name() == text).ok_or_else(|| {
+                        format!("`{text}` is not {}", ParamKeys::choices(key).join(" or "))
+                    })?);
+            }
+            _ => return Err(format!("`{key}` is not a measure parameter")),
+        }
+        Ok(())
+    }
+
+    /// The values a key takes when it is a choice of names (`merged`, `per-sim` for
+    /// `filter_stage`); empty for a number.
+    pub fn choices(key: &str) -> &'static [&'static str] {
+        match key {
+            "filter_stage" => &["merged", "per-sim"],
+            _ => &[],
+        }
+    }
+
+    /// These keys with every key `over` gives replacing its value.
+    pub fn overlay(self, over: &ParamKeys) -> ParamKeys {
+        ParamKeys {
+            k: over.k.or(self.k),
+            filter: over.filter.or(self.filter),
+            filter_stage: over.filter_stage.or(self.filter_stage),
+            windows: over.windows.or(self.windows),
+            radius: over.radius.or(self.radius),
+            threshold: over.threshold.or(self.threshold),
+            stride: over.stride.or(self.stride),
+        }
+    }
 }
 
 /// What a measure's file provides, implemented by the measure's parameter type (a unit

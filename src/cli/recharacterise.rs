@@ -10,21 +10,26 @@ use crate::pipeline::sweep::{MeasureSweep, parse_spec, settings};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
-const SWEEP_HELP: &str = "A sweep: a measure (state-count, smoothed-state-count, \
-average-state, domain, hamming) followed by key=v1,v2,… lists; every combination of the lists \
-is one setting. Repeat --sweep for several measures (one measure per --sweep). Keys: \
-state-count k, filter, filter-stage (merged, per-sim); smoothed-state-count k, filter, \
-filter-stage, radius (1..=3); average-state windows; domain none; hamming threshold, stride. \
-A key not given takes its default (k=3, filter=0.01, filter-stage=merged, radius=2, \
-windows=10, threshold=0.5, stride=10). Each setting's characterisations and distances go to \
-OUT/sweep/NAME/gen-NNNN/{characterisations,distances}.parquet, NAME as in \
-state-count-k3-filter0.01 (-per-sim appended for that filter stage), \
-smoothed-state-count-k3-filter0.01-radius2 (likewise), average-state-windows10, domain, \
-hamming-threshold0.5-stride10; OUT/sweep.json lists them. Each trace is read once for \
-all settings; what is current is skipped.
-
-Example: --sweep 'state-count k=2,3,4 filter=0.005,0.01,0.02' --sweep 'average-state \
-windows=1,5,10,25,50'";
+/// `--sweep`'s long help, its keys and names from the table of measures.
+fn sweep_help() -> String {
+    let names: Vec<String> = Measure::defaults()
+        .iter()
+        .map(|m| m.setting_name())
+        .collect();
+    format!(
+        "A sweep: a measure ({}) followed by key=v1,v2,… lists; every combination of the \
+         lists is one setting. Repeat --sweep for several measures (one measure per --sweep). \
+         Keys, with the default a key not given takes: {}. Each setting's characterisations \
+         and distances go to OUT/sweep/NAME/gen-NNNN/{{characterisations,distances}}.parquet, \
+         NAME as in {} (the defaults' names; -per-sim appended for that filter stage); \
+         OUT/sweep.json lists them. Each trace is read once for all settings; what is \
+         current is skipped.\n\nExample: --sweep 'state-count k=2,3,4 \
+         filter=0.005,0.01,0.02' --sweep 'average-state windows=1,5,10,25,50'",
+        Measure::names().join(", "),
+        crate::pipeline::sweep::keys_help(),
+        names.join(", ")
+    )
+}
 
 /// Arguments of `swarmtrace recharacterise`.
 #[derive(Debug, clap::Args)]
@@ -58,7 +63,7 @@ pub struct RecharacteriseArgs {
     #[arg(long, requires = "measure")]
     pub stride: Option<u32>,
     /// A sweep of settings of one measure (repeatable), e.g. 'state-count k=2,3 filter=0.01,0.02'.
-    #[arg(long, value_name = "SPEC", long_help = SWEEP_HELP, conflicts_with = "pipeline")]
+    #[arg(long, value_name = "SPEC", long_help = sweep_help(), conflicts_with = "pipeline")]
     pub sweep: Vec<String>,
     /// Sweep the `[sweep]` table of this pipeline file (same meaning as --sweep).
     #[arg(long, value_name = "FILE")]

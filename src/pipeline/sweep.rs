@@ -29,12 +29,11 @@
 //! `smoothed-state-count-k3-filter0.01-radius2` (likewise), `average-state-windows10`,
 //! `domain`, `hamming-threshold0.5-stride10`.
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
-use crate::characterise::{
-    AverageStateParams, FilterStage, HammingParams, Measure, SmoothedStateCountParams,
-    StateCountParams,
-};
+use crate::characterise::{Measure, ParamKeys};
 
 /// A malformed sweep; names the spec (or `sweep` table) and the key at fault.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -48,116 +47,108 @@ pub struct SweepError {
     pub what: String,
 }
 
-/// The measures a sweep may name (every measure of the table in [`crate::characterise`];
-/// a test checks it).
-pub const MEASURES: &[&str] = &[
-    "state-count",
-    "smoothed-state-count",
-    "average-state",
-    "domain",
-    "hamming",
-];
-
-/// One measure's lists of values (every list non-empty; defaults filled in).
+/// One measure's lists of values, checked: the measure at its defaults and, for each
+/// of its keys that is swept, the values (each a [`ParamKeys`] giving that key alone).
+/// Everything comes from the measure's own file ([`crate::characterise::MeasureDef`]:
+/// its keys, `with_keys`, `validate`, `setting_name`), so a measure added to the table
+/// of [`crate::characterise`] can be swept with no change here.
 #[derive(Clone, Debug, PartialEq)]
-pub enum MeasureSweep {
-    /// State count: K × T × filter stage.
-    StateCount {
-        /// Levels K.
-        k: Vec<u32>,
-        /// Thresholds T.
-        filter: Vec<f64>,
-        /// Filter stages.
-        filter_stage: Vec<FilterStage>,
-    },
-    /// Smoothed state count: K × T × filter stage × radius R.
-    SmoothedStateCount {
-        /// Levels K.
-        k: Vec<u32>,
-        /// Thresholds T.
-        filter: Vec<f64>,
-        /// Filter stages.
-        filter_stage: Vec<FilterStage>,
-        /// Radii R.
-        radius: Vec<u32>,
-    },
-    /// Average state: windows W.
-    AverageState {
-        /// Windows W.
-        windows: Vec<u32>,
-    },
-    /// The domain measure (no parameters).
-    Domain,
-    /// Hamming: threshold × stride.
-    Hamming {
-        /// Thresholds.
-        threshold: Vec<f64>,
-        /// Strides.
-        stride: Vec<u32>,
-    },
+pub struct MeasureSweep {
+    /// The measure with its default parameters.
+    measure: Measure,
+    /// `(pipeline key, values)` in the order of the measure's keys; keys not swept are
+    /// absent and keep their default.
+    lists: Vec<(&'static str, Vec<ParamKeys>)>,
+}
+
+/// A sweep key as written (`filter-stage`) from a pipeline key (`filter_stage`).
+fn spelt(key: &str) -> String {
+    key.replace('_', "-")
 }
 
 impl MeasureSweep {
-    /// The settings, in the order of the lists (the last key varies fastest).
+    /// The measure swept (at its defaults).
+    pub fn measure(&self) -> Measure {
+        self.measure
+    }
+
+    /// The settings, in the order of the lists (the measure's last key varies fastest).
     pub fn settings(&self) -> Vec<Measure> {
-        match self {
-            MeasureSweep::StateCount {
-                k,
-                filter,
-                filter_stage,
-            } => {
-                let mut v = Vec::new();
-                for &k in k {
-                    for &filter in filter {
-                        for &filter_stage in filter_stage {
-                            v.push(Measure::StateCount(StateCountParams {
-                                k,
-                                filter,
-                                filter_stage,
-                            }));
-                        }
-                    }
-                }
-                v
-            }
-            MeasureSweep::SmoothedStateCount {
-                k,
-                filter,
-                filter_stage,
-                radius,
-            } => {
-                let mut v = Vec::new();
-                for &k in k {
-                    for &filter in filter {
-                        for &filter_stage in filter_stage {
-                            for &radius in radius {
-                                v.push(Measure::SmoothedStateCount(SmoothedStateCountParams {
-                                    k,
-                                    filter,
-                                    filter_stage,
-                                    radius,
-                                }));
-                            }
-                        }
-                    }
-                }
-                v
-            }
-            MeasureSweep::AverageState { windows } => windows
+        let mut combos = vec![ParamKeys::default()];
+        for (_, values) in &self.lists {
+            combos = combos
                 .iter()
-                .map(|&windows| Measure::AverageState(AverageStateParams { windows }))
-                .collect(),
-            MeasureSweep::Domain => vec![Measure::Domain],
-            MeasureSweep::Hamming { threshold, stride } => {
-                let mut v = Vec::new();
-                for &threshold in threshold {
-                    for &stride in stride {
-                        v.push(Measure::Hamming(HammingParams { threshold, stride }));
-                    }
-                }
-                v
+                .flat_map(|c| values.iter().map(move |v| c.overlay(v)))
+                .collect();
+        }
+        combos.iter().map(|c| self.measure.with_keys(c)).collect()
+    }
+
+    /// Builds and checks the sweep of `measure` from text lists (`key` as written, its
+    /// values' text): every key is one of the measure's, given once, with a non-empty
+    /// list of valid values and no repeats; every combination is valid.
+    fn build(
+        measure: &str,
+        lists: &[(String, Vec<String>)],
+        err: &dyn Fn(&str, String) -> SweepError,
+    ) -> Result<MeasureSweep, SweepError> {
+        let names = Measure::names().join(", ");
+        if measure == "fitness" {
+            return Err(err(
+                measure,
+                "fitness is not a characterisation; nothing to sweep".into(),
+            ));
+        }
+        let m = Measure::by_name(measure)
+            .ok_or_else(|| err(measure, format!("unknown measure; expected one of {names}")))?;
+        for (i, (key, _)) in lists.iter().enumerate() {
+            if !m.keys().iter().any(|k| spelt(k) == *key) {
+                let known = if m.keys().is_empty() {
+                    "it has no parameters".to_string()
+                } else {
+                    let ks: Vec<String> = m.keys().iter().map(|k| spelt(k)).collect();
+                    format!("its keys are {}", ks.join(", "))
+                };
+                return Err(err(key, format!("unknown key of {measure}; {known}")));
+            }
+            if lists[..i].iter().any(|(k, _)| k == key) {
+                return Err(err(key, "given twice".into()));
             }
         }
+        let mut checked = Vec::new();
+        for &key in m.keys() {
+            let Some((written, texts)) = lists.iter().find(|(k, _)| *k == spelt(key)) else {
+                continue;
+            };
+            let e = |what: String| err(written, what);
+            if texts.is_empty() {
+                return Err(e("the list of values is empty".into()));
+            }
+            let mut values: Vec<ParamKeys> = Vec::new();
+            for text in texts {
+                if text.is_empty() {
+                    return Err(e(
+                        "empty value (expected a comma-separated, non-empty list)".into(),
+                    ));
+                }
+                let mut v = ParamKeys::default();
+                v.set_text(key, text).map_err(&e)?;
+                if values.contains(&v) {
+                    return Err(e(format!("value {text} is listed twice")));
+                }
+                m.with_keys(&v).validate().map_err(|x| e(x.to_string()))?;
+                values.push(v);
+            }
+            checked.push((key, values));
+        }
+        let sweep = MeasureSweep {
+            measure: m,
+            lists: checked,
+        };
+        for s in sweep.settings() {
+            s.validate().map_err(|x| err(measure, x.to_string()))?;
+        }
+        Ok(sweep)
     }
 }
 
@@ -169,7 +160,7 @@ pub fn setting_name(m: &Measure) -> String {
 
 /// Every setting of `sweeps`, each once, sorted by name.
 pub fn settings(sweeps: &[MeasureSweep]) -> Vec<(String, Measure)> {
-    let mut all: std::collections::BTreeMap<String, Measure> = Default::default();
+    let mut all: BTreeMap<String, Measure> = Default::default();
     for s in sweeps {
         for m in s.settings() {
             all.insert(setting_name(&m), m);
@@ -178,107 +169,41 @@ pub fn settings(sweeps: &[MeasureSweep]) -> Vec<(String, Measure)> {
     all.into_iter().collect()
 }
 
-/// Checks every value of a list and that the list is non-empty and has no repeats.
-fn check_list<T: PartialEq + std::fmt::Display + Copy>(
-    values: &[T],
-    err: &dyn Fn(String) -> SweepError,
-    validate: impl Fn(T) -> Result<(), crate::characterise::ParamError>,
-) -> Result<(), SweepError> {
-    if values.is_empty() {
-        return Err(err("the list of values is empty".into()));
-    }
-    for (i, &v) in values.iter().enumerate() {
-        if values[..i].contains(&v) {
-            return Err(err(format!("value {v} is listed twice")));
-        }
-        validate(v).map_err(|e| err(e.to_string()))?;
-    }
-    Ok(())
-}
-
-/// Builds and checks a state-count sweep (absent lists take the default).
-fn state_count(
-    k: Option<Vec<u32>>,
-    filter: Option<Vec<f64>>,
-    filter_stage: Option<Vec<FilterStage>>,
-    err: &dyn Fn(&str, String) -> SweepError,
-) -> Result<MeasureSweep, SweepError> {
-    let d = StateCountParams::default();
-    let k = k.unwrap_or(vec![d.k]);
-    let filter = filter.unwrap_or(vec![d.filter]);
-    let filter_stage = filter_stage.unwrap_or(vec![d.filter_stage]);
-    check_list(&k, &|w| err("k", w), |k| {
-        StateCountParams { k, ..d }.validate()
-    })?;
-    check_list(&filter, &|w| err("filter", w), |filter| {
-        StateCountParams { filter, ..d }.validate()
-    })?;
-    let names: Vec<&str> = filter_stage.iter().map(|s| s.name()).collect();
-    check_list(&names, &|w| err("filter-stage", w), |_| Ok(()))?;
-    Ok(MeasureSweep::StateCount {
-        k,
-        filter,
-        filter_stage,
-    })
-}
-
-/// Builds and checks a smoothed state-count sweep (absent lists take the default).
-fn smoothed_state_count(
-    k: Option<Vec<u32>>,
-    filter: Option<Vec<f64>>,
-    filter_stage: Option<Vec<FilterStage>>,
-    radius: Option<Vec<u32>>,
-    err: &dyn Fn(&str, String) -> SweepError,
-) -> Result<MeasureSweep, SweepError> {
-    let MeasureSweep::StateCount {
-        k,
-        filter,
-        filter_stage,
-    } = state_count(k, filter, filter_stage, err)?
-    else {
-        unreachable!("state_count builds a state-count sweep")
-    };
-    let d = SmoothedStateCountParams::default();
-    let radius = radius.unwrap_or(vec![d.radius]);
-    check_list(&radius, &|w| err("radius", w), |radius| {
-        SmoothedStateCountParams { radius, ..d }.validate()
-    })?;
-    Ok(MeasureSweep::SmoothedStateCount {
-        k,
-        filter,
-        filter_stage,
-        radius,
-    })
-}
-
-/// Builds and checks an average-state sweep.
-fn average_state(
-    windows: Option<Vec<u32>>,
-    err: &dyn Fn(&str, String) -> SweepError,
-) -> Result<MeasureSweep, SweepError> {
-    let windows = windows.unwrap_or(vec![AverageStateParams::default().windows]);
-    check_list(&windows, &|w| err("windows", w), |windows| {
-        AverageStateParams { windows }.validate()
-    })?;
-    Ok(MeasureSweep::AverageState { windows })
-}
-
-/// Builds and checks a Hamming sweep.
-fn hamming(
-    threshold: Option<Vec<f64>>,
-    stride: Option<Vec<u32>>,
-    err: &dyn Fn(&str, String) -> SweepError,
-) -> Result<MeasureSweep, SweepError> {
-    let d = HammingParams::default();
-    let threshold = threshold.unwrap_or(vec![d.threshold]);
-    let stride = stride.unwrap_or(vec![d.stride]);
-    check_list(&threshold, &|w| err("threshold", w), |threshold| {
-        HammingParams { threshold, ..d }.validate()
-    })?;
-    check_list(&stride, &|w| err("stride", w), |stride| {
-        HammingParams { stride, ..d }.validate()
-    })?;
-    Ok(MeasureSweep::Hamming { threshold, stride })
+/// What the sweep keys of every measure are and what they default to, one
+/// `measure key (default), …` entry per measure (for `--sweep`'s help).
+pub fn keys_help() -> String {
+    Measure::defaults()
+        .iter()
+        .map(|m| {
+            let params = m.params_json();
+            let keys: Vec<String> = m
+                .keys()
+                .iter()
+                .map(|k| {
+                    // A default the parameters leave out of their JSON (the filter
+                    // stage) is the choice that leaves the measure as it is.
+                    let d = match &params[*k] {
+                        serde_json::Value::String(s) => s.clone(),
+                        serde_json::Value::Null => ParamKeys::choices(k)
+                            .iter()
+                            .find(|c| {
+                                let mut v = ParamKeys::default();
+                                v.set_text(k, c).is_ok() && m.with_keys(&v) == *m
+                            })
+                            .map_or("?".to_string(), |c| c.to_string()),
+                        v => v.to_string(),
+                    };
+                    format!("{} ({d})", spelt(k))
+                })
+                .collect();
+            if keys.is_empty() {
+                format!("{} none", m.name())
+            } else {
+                format!("{} {}", m.name(), keys.join(", "))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 /// Parses a command-line spec: a measure name, then `key=v1,v2,…` words.
@@ -293,29 +218,13 @@ pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
     let measure = words.next().ok_or_else(|| {
         err(
             "measure",
-            format!("empty; expected a measure ({})", MEASURES.join(", ")),
+            format!(
+                "empty; expected a measure ({})",
+                Measure::names().join(", ")
+            ),
         )
     })?;
-    let keys: &[&str] = match measure {
-        "state-count" => &["k", "filter", "filter-stage"],
-        "smoothed-state-count" => &["k", "filter", "filter-stage", "radius"],
-        "average-state" => &["windows"],
-        "domain" => &[],
-        "hamming" => &["threshold", "stride"],
-        "fitness" => {
-            return Err(err(
-                measure,
-                "fitness is not a characterisation; nothing to sweep".into(),
-            ));
-        }
-        _ => {
-            return Err(err(
-                measure,
-                format!("unknown measure; expected one of {}", MEASURES.join(", ")),
-            ));
-        }
-    };
-    let mut lists: Vec<(&str, Vec<&str>)> = Vec::new();
+    let mut lists = Vec::new();
     for w in words {
         let (key, values) = w.split_once('=').ok_or_else(|| {
             err(
@@ -323,173 +232,30 @@ pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
                 "expected key=v1,v2,… (no spaces around `=` or `,`)".into(),
             )
         })?;
-        if !keys.contains(&key) {
-            let known = if keys.is_empty() {
-                "it has no parameters".to_string()
-            } else {
-                format!("its keys are {}", keys.join(", "))
-            };
-            return Err(err(key, format!("unknown key of {measure}; {known}")));
-        }
-        if lists.iter().any(|(k, _)| *k == key) {
-            return Err(err(key, "given twice".into()));
-        }
-        let values: Vec<&str> = values.split(',').collect();
-        if values.iter().any(|v| v.is_empty()) {
-            return Err(err(
-                key,
-                "empty value (expected a comma-separated, non-empty list)".into(),
-            ));
-        }
-        lists.push((key, values));
+        lists.push((
+            key.to_string(),
+            values.split(',').map(str::to_string).collect(),
+        ));
     }
-    fn parse<T: std::str::FromStr>(
-        lists: &[(&str, Vec<&str>)],
-        key: &str,
-        what: &str,
-        err: &dyn Fn(&str, String) -> SweepError,
-    ) -> Result<Option<Vec<T>>, SweepError> {
-        let Some((_, vs)) = lists.iter().find(|(k, _)| *k == key) else {
-            return Ok(None);
-        };
-        vs.iter()
-            .map(|v| {
-                v.parse::<T>()
-                    .map_err(|_| err(key, format!("`{v}` is not {what}")))
-            })
-            .collect::<Result<Vec<T>, _>>()
-            .map(Some)
-    }
-    match measure {
-        "state-count" | "smoothed-state-count" => {
-            let stages = parse::<String>(&lists, "filter-stage", "", &err)?
-                .map(|vs| {
-                    vs.iter()
-                        .map(|v| match v.as_str() {
-                            "merged" => Ok(FilterStage::Merged),
-                            "per-sim" => Ok(FilterStage::PerSim),
-                            _ => Err(err(
-                                "filter-stage",
-                                format!("`{v}` is not merged or per-sim"),
-                            )),
-                        })
-                        .collect::<Result<Vec<_>, _>>()
-                })
-                .transpose()?;
-            if measure == "smoothed-state-count" {
-                return smoothed_state_count(
-                    parse(&lists, "k", "an integer", &err)?,
-                    parse(&lists, "filter", "a number", &err)?,
-                    stages,
-                    parse(&lists, "radius", "an integer", &err)?,
-                    &err,
-                );
-            }
-            state_count(
-                parse(&lists, "k", "an integer", &err)?,
-                parse(&lists, "filter", "a number", &err)?,
-                stages,
-                &err,
-            )
-        }
-        "average-state" => average_state(parse(&lists, "windows", "an integer", &err)?, &err),
-        "hamming" => hamming(
-            parse(&lists, "threshold", "a number", &err)?,
-            parse(&lists, "stride", "an integer", &err)?,
-            &err,
-        ),
-        _ => Ok(MeasureSweep::Domain),
-    }
+    MeasureSweep::build(measure, &lists, &err)
 }
 
-/// `[sweep]` of a pipeline file: one optional entry per measure.
+/// `[sweep]` of a pipeline file: one entry per measure swept, `measure = { key = [v, …],
+/// … }` (checked by [`SweepTable::sweeps`], with errors naming `sweep.<measure>.<key>`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, rename_all = "kebab-case")]
-pub struct SweepTable {
-    /// `state-count = { k = [...], filter = [...], filter-stage = [...] }`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub state_count: Option<StateCountLists>,
-    /// `smoothed-state-count = { k = [...], filter = [...], filter-stage = [...],
-    /// radius = [...] }`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub smoothed_state_count: Option<SmoothedStateCountLists>,
-    /// `average-state = { windows = [...] }`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub average_state: Option<AverageStateLists>,
-    /// `domain = {}`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub domain: Option<DomainLists>,
-    /// `hamming = { threshold = [...], stride = [...] }`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub hamming: Option<HammingLists>,
-}
+#[serde(transparent)]
+pub struct SweepTable(pub BTreeMap<String, BTreeMap<String, toml::Value>>);
 
-/// The Hamming lists of a `[sweep]` table.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, rename_all = "kebab-case")]
-pub struct HammingLists {
-    /// Thresholds.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub threshold: Option<Vec<f64>>,
-    /// Strides.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub stride: Option<Vec<u32>>,
-}
-
-/// The state-count lists of a `[sweep]` table.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, rename_all = "kebab-case")]
-pub struct StateCountLists {
-    /// Levels K.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub k: Option<Vec<u32>>,
-    /// Thresholds T.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub filter: Option<Vec<f64>>,
-    /// Filter stages.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub filter_stage: Option<Vec<FilterStage>>,
-}
-
-/// The smoothed state-count lists of a `[sweep]` table.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, rename_all = "kebab-case")]
-pub struct SmoothedStateCountLists {
-    /// Levels K.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub k: Option<Vec<u32>>,
-    /// Thresholds T.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub filter: Option<Vec<f64>>,
-    /// Filter stages.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub filter_stage: Option<Vec<FilterStage>>,
-    /// Radii R.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub radius: Option<Vec<u32>>,
-}
-
-/// The average-state lists of a `[sweep]` table.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, rename_all = "kebab-case")]
-pub struct AverageStateLists {
-    /// Windows W.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub windows: Option<Vec<u32>>,
-}
-
-/// The domain entry of a `[sweep]` table (no parameters).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DomainLists {}
-
-/// The error maker of the `[sweep]` entry of `measure`: its keys are
-/// `sweep.<measure>.<key>`.
-fn table_err(measure: &'static str) -> impl Fn(&str, String) -> SweepError {
-    move |key, what| SweepError {
-        source_name: "[sweep]".into(),
-        key: format!("sweep.{measure}.{key}"),
-        what,
+/// The text of one value of a `[sweep]` list, as a spec would write it.
+fn value_text(v: &toml::Value) -> Result<String, String> {
+    match v {
+        toml::Value::Integer(i) => Ok(i.to_string()),
+        toml::Value::Float(f) => Ok(f.to_string()),
+        toml::Value::String(s) => Ok(s.clone()),
+        other => Err(format!(
+            "a value must be a number or a string, not {}",
+            other.type_str()
+        )),
     }
 }
 
@@ -497,41 +263,38 @@ impl SweepTable {
     /// The table's sweeps, checked; errors name the dotted key (`sweep.state-count.k`).
     pub fn sweeps(&self) -> Result<Vec<MeasureSweep>, SweepError> {
         let mut v = Vec::new();
-        if let Some(s) = &self.state_count {
-            let err = table_err("state-count");
-            v.push(state_count(
-                s.k.clone(),
-                s.filter.clone(),
-                s.filter_stage.clone(),
-                &err,
-            )?);
-        }
-        if let Some(s) = &self.smoothed_state_count {
-            let err = table_err("smoothed-state-count");
-            v.push(smoothed_state_count(
-                s.k.clone(),
-                s.filter.clone(),
-                s.filter_stage.clone(),
-                s.radius.clone(),
-                &err,
-            )?);
-        }
-        if let Some(s) = &self.average_state {
-            let err = table_err("average-state");
-            v.push(average_state(s.windows.clone(), &err)?);
-        }
-        if self.domain.is_some() {
-            v.push(MeasureSweep::Domain);
-        }
-        if let Some(s) = &self.hamming {
-            let err = table_err("hamming");
-            v.push(hamming(s.threshold.clone(), s.stride.clone(), &err)?);
+        for (measure, entry) in &self.0 {
+            let err = |key: &str, what: String| SweepError {
+                source_name: "[sweep]".into(),
+                key: if key == measure {
+                    format!("sweep.{measure}")
+                } else {
+                    format!("sweep.{measure}.{key}")
+                },
+                what,
+            };
+            let mut lists = Vec::new();
+            for (key, values) in entry {
+                let toml::Value::Array(values) = values else {
+                    return Err(err(key, "expected a list of values, as [1, 2]".into()));
+                };
+                let texts = values
+                    .iter()
+                    .map(value_text)
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|w| err(key, w))?;
+                lists.push((key.clone(), texts));
+            }
+            v.push(MeasureSweep::build(measure, &lists, &err)?);
         }
         if v.is_empty() {
             return Err(SweepError {
                 source_name: "[sweep]".into(),
                 key: "sweep".into(),
-                what: format!("names no measure (expected {})", MEASURES.join(", ")),
+                what: format!(
+                    "names no measure (expected {})",
+                    Measure::names().join(", ")
+                ),
             });
         }
         Ok(v)
@@ -541,22 +304,23 @@ impl SweepTable {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::characterise::SmoothedStateCountParams;
 
     #[test]
     fn every_measure_of_the_table_can_be_swept() {
-        // A measure added to the table in `crate::characterise` needs, here, a
-        // `MeasureSweep` variant, its keys in `parse_spec` and a `SweepTable` entry (and a
-        // line of `SWEEP_HELP` in `cli/recharacterise.rs`).
-        let mut table = Measure::names();
-        table.sort();
-        let mut here = MEASURES.to_vec();
-        here.sort();
-        assert_eq!(here, table);
-        for &m in MEASURES {
-            let settings = parse_spec(m).unwrap().settings();
-            assert_eq!(settings, [Measure::by_name(m).unwrap()], "{m}");
+        // Nothing here names a measure: every measure of the table in
+        // `crate::characterise` is swept through its own file's keys.
+        for m in Measure::defaults() {
+            let settings = parse_spec(m.name()).unwrap().settings();
+            assert_eq!(settings, [m], "{}", m.name());
             assert_eq!(setting_name(&settings[0]), settings[0].setting_name());
+            let help = keys_help();
+            assert!(help.contains(m.name()), "{help}");
+            for k in m.keys() {
+                assert!(help.contains(&spelt(k)), "{help}");
+            }
         }
+        assert!(keys_help().contains("state-count k (3), filter (0.01), filter-stage (merged)"));
     }
 
     #[test]
@@ -574,7 +338,14 @@ mod tests {
         );
         let a = parse_spec("average-state windows=1,10").unwrap();
         assert_eq!(a.settings().len(), 2);
-        assert_eq!(parse_spec("domain").unwrap(), MeasureSweep::Domain);
+        assert_eq!(parse_spec("domain").unwrap().settings(), [Measure::Domain]);
+        assert_eq!(
+            parse_spec("state-count filter-stage=per-sim,merged")
+                .unwrap()
+                .settings()
+                .len(),
+            2
+        );
     }
 
     #[test]
@@ -640,10 +411,34 @@ mod tests {
         );
         let t: SweepTable = toml::from_str("hamming = { stride = [0] }").unwrap();
         assert_eq!(t.sweeps().unwrap_err().key, "sweep.hamming.stride");
-        assert!(toml::from_str::<SweepTable>("hamming = { k = [2] }").is_err());
+        for (table, key) in [
+            ("hamming = { k = [2] }", "sweep.hamming.k"),
+            ("hamming = { stride = 10 }", "sweep.hamming.stride"),
+            ("hamming = { stride = [true] }", "sweep.hamming.stride"),
+            ("hamming = { stride = [2.5] }", "sweep.hamming.stride"),
+            ("novelty = {}", "sweep.novelty"),
+            ("fitness = {}", "sweep.fitness"),
+            (
+                "state-count = { filter_stage = [\"merged\"] }",
+                "sweep.state-count.filter_stage",
+            ),
+            (
+                "state-count = { filter-stage = [\"both\"] }",
+                "sweep.state-count.filter-stage",
+            ),
+        ] {
+            let t: SweepTable = toml::from_str(table).unwrap();
+            assert_eq!(t.sweeps().unwrap_err().key, key, "{table}");
+        }
+        assert_eq!(
+            SweepTable::default().sweeps().unwrap_err().key,
+            "sweep",
+            "an empty table"
+        );
         let t: SweepTable = toml::from_str("state-count = { k = [] }").unwrap();
         assert_eq!(t.sweeps().unwrap_err().key, "sweep.state-count.k");
-        assert!(toml::from_str::<SweepTable>("state-count = { kk = [2] }").is_err());
+        let t: SweepTable = toml::from_str("state-count = { kk = [2] }").unwrap();
+        assert_eq!(t.sweeps().unwrap_err().key, "sweep.state-count.kk");
     }
 
     #[test]
@@ -678,8 +473,8 @@ mod tests {
             t.sweeps().unwrap_err().key,
             "sweep.smoothed-state-count.radius"
         );
-        let e =
-            toml::from_str::<SweepTable>("smoothed-state-count = { windows = [2] }").unwrap_err();
+        let t: SweepTable = toml::from_str("smoothed-state-count = { windows = [2] }").unwrap();
+        let e = t.sweeps().unwrap_err();
         assert!(e.to_string().contains("windows"), "{e}");
     }
 }
