@@ -549,7 +549,11 @@ fn kill_and_resume(task: Task, treatment: &str, points: &[KillPoint]) {
             "{what}: the resume runs only the generations not complete ({complete}):\n{stderr}"
         );
         assert!(
-            lines[0].contains(&format!(" gen {}/{}", complete + 1, pipe.generations)),
+            lines[0].contains(&format!(
+                " gen {complete} ({} of {})",
+                complete + 1,
+                pipe.generations
+            )),
             "{what}: the resume starts after the last complete generation {complete}:\n{stderr}"
         );
         assert_same(
@@ -776,7 +780,7 @@ fn progress_is_one_plain_line_per_generation_off_a_terminal() {
     );
     for (g, line) in lines.iter().enumerate() {
         assert!(
-            line.contains(&format!("gen {}/{}", g + 1, pipe.generations)),
+            line.contains(&format!("gen {g} ({} of {})", g + 1, pipe.generations)),
             "{line}"
         );
         let gd = out.join(evolve::generation_dir(g as u32));

@@ -122,9 +122,11 @@ fn the_smoke_report_has_every_figure_table_and_csv() {
     assert_eq!(html.matches("<svg ").count(), 6);
     assert_eq!(html.matches("</svg>").count(), 6);
     assert!(html.contains("Complete: all 24 runs"));
-    // The three sampled generations (early, middle, last of 3) in each boxplot figure.
-    assert_eq!(html.matches(">generation 1</text>").count(), 2);
-    assert_eq!(html.matches(">generation 3</text>").count(), 2);
+    // The three sampled generations (early, middle, last of 3: 0, 1, 2, counted from 0
+    // as the directories are) in each boxplot figure.
+    assert_eq!(html.matches(">generation 0</text>").count(), 2);
+    assert_eq!(html.matches(">generation 2</text>").count(), 2);
+    assert_eq!(html.matches(">generation 3</text>").count(), 0);
     // Provenance: pipeline, hash, seed, software, manifest hash.
     let ej: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(exp.join("experiment.json")).unwrap())
@@ -366,7 +368,7 @@ fn a_partial_experiment_is_reported_for_what_it_holds() {
     assert_eq!(status["aggregation/SC/run-1"], "partial");
     assert_eq!(status["resource-sharing/Fit/run-0"], "absent");
     assert_eq!(status["aggregation/SC/run-0"], "complete");
-    // The boxes at generations 2 and 3 hold the runs that reached them.
+    // The boxes at generations 1 and 2 hold the runs that reached them.
     let boxes = csv(&rep.join("fitness-boxplots.csv"));
     let n = |task: &str, g: &str, tr: &str| -> String {
         boxes
@@ -375,16 +377,16 @@ fn a_partial_experiment_is_reported_for_what_it_holds() {
             .unwrap()["runs"]
             .clone()
     };
-    assert_eq!(n("aggregation", "1", "SC"), "2");
-    assert_eq!(n("aggregation", "3", "SC"), "1");
-    assert_eq!(n("resource-sharing", "3", "AS-10"), "1");
-    assert_eq!(n("resource-sharing", "1", "Fit"), "1");
+    assert_eq!(n("aggregation", "0", "SC"), "2");
+    assert_eq!(n("aggregation", "2", "SC"), "1");
+    assert_eq!(n("resource-sharing", "2", "AS-10"), "1");
+    assert_eq!(n("resource-sharing", "0", "Fit"), "1");
     let tests = csv(&rep.join("mann-whitney.csv"));
     let t_sc = tests
         .iter()
         .find(|r| {
             r["task"] == "aggregation"
-                && r["generation"] == "3"
+                && r["generation"] == "2"
                 && (r["treatment_a"] == "SC" || r["treatment_b"] == "SC")
                 && (r["treatment_a"] == "AS-1" || r["treatment_b"] == "AS-1")
         })
@@ -406,7 +408,7 @@ fn a_partial_experiment_is_reported_for_what_it_holds() {
             .filter(|r| r["task"] == "resource-sharing")
             .count(),
         2 + 3,
-        "run 0 stops before generation 3"
+        "run 0 stops before generation 2"
     );
     assert!(
         html.contains(">n=1</text>"),
@@ -474,7 +476,7 @@ fn genome_export_writes_json_and_dot() {
             q["task"] == "aggregation"
                 && q["treatment"] == "SC"
                 && q["run"] == "0"
-                && q["generation"] == "3"
+                && q["generation"] == "2"
         })
         .unwrap()["genome_id"]
         .clone();

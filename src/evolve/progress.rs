@@ -106,11 +106,14 @@ impl Progress for ConsoleProgress {
                 b.set_message(msg);
                 b.set_position(s.generation as u64 + 1);
             }
+            // Generations count from 0 (the directory's number); the count done is
+            // beside it.
             None => crate::errln!(
-                "{} {} run {}: gen {}/{} {msg} ({:.1} s, eta {:.0} s)",
+                "{} {} run {}: gen {} ({} of {}) {msg} ({:.1} s, eta {:.0} s)",
                 spec.task,
                 spec.treatment.name,
                 spec.run,
+                s.generation,
                 s.generation + 1,
                 spec.generations,
                 self.start.elapsed().as_secs_f64(),

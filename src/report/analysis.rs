@@ -3,17 +3,19 @@
 //! pairwise Mann-Whitney U tests, and the state-count means (pure functions over
 //! [`ExperimentData`]).
 //!
-//! Generations are numbered from 1 here: "generation g" is the g-th generation evaluated,
-//! directory `gen-(g−1)`, and "the best up to generation g" is the highest post-evaluated
-//! fitness (harmonic mean) among the champions of generations 1..=g.
+//! Generations are numbered from 0, as everywhere in swarmtrace: "generation g" is directory
+//! `gen-g` (the first is 0; a run of G generations ends at G − 1), and "the best up to
+//! generation g" is the highest post-evaluated fitness (harmonic mean) among the champions
+//! of generations 0..=g. The paper counts from 1: its generation 50 is generation 49 here.
 
 use super::load::{ExperimentData, RunData};
 use super::stats::{MannWhitney, Summary, holm, mann_whitney_u, summarise};
 use crate::characterise::Measure;
 use crate::model::task::Task;
 
-/// The paper's sampled generations of a task (DESIGN section 9) and the generation count
-/// they were chosen for.
+/// The paper's sampled generations of a task (DESIGN section 9), as the paper numbers them
+/// (from 1; the last is the generation count they were chosen for). Generation `g` of the
+/// paper is generation `g − 1` here ([`sample_generations`]).
 pub fn paper_samples(task: Task) -> &'static [u32] {
     match task {
         Task::Aggregation => &[20, 75, 150],
@@ -21,25 +23,28 @@ pub fn paper_samples(task: Task) -> &'static [u32] {
     }
 }
 
-/// The generations at which a task's boxplots and tests are drawn: the paper's when the
-/// pipeline has at least as many generations (the last generation added when it has
-/// more); otherwise early, middle and last: `max(1, round(G/5))`, `ceil(G/2)`, `G`,
-/// without repeats.
+/// The generations (from 0) at which a task's boxplots and tests are drawn: the paper's
+/// (each one less than the paper's number) when the pipeline has at least as many
+/// generations (the last generation, G − 1, added when it has more); otherwise early,
+/// middle and last: `max(1, round(G/5)) − 1`, `ceil(G/2) − 1`, `G − 1`, without repeats.
 pub fn sample_generations(task: Task, generations: u32) -> Vec<u32> {
     let paper = paper_samples(task);
     let mut out: Vec<u32> = if generations >= *paper.last().expect("samples") {
-        let mut v = paper.to_vec();
-        v.push(generations);
+        let mut v: Vec<u32> = paper.iter().map(|g| g - 1).collect();
+        v.push(generations - 1);
         v
     } else {
         let g = generations.max(1);
         vec![((g as f64 / 5.0).round() as u32).max(1), g.div_ceil(2), g]
+            .into_iter()
+            .map(|g| g - 1)
+            .collect()
     };
     out.dedup();
     out
 }
 
-/// `best[g − 1]` = the highest of `values[..g]` (a running maximum).
+/// `best[g]` = the highest of `values[..=g]` (a running maximum).
 pub fn best_so_far(values: &[f64]) -> Vec<f64> {
     let mut best = f64::NEG_INFINITY;
     values
@@ -56,15 +61,15 @@ pub fn best_so_far(values: &[f64]) -> Vec<f64> {
 pub struct RunSeries {
     /// Run index.
     pub run: u32,
-    /// `best[g − 1]`: best post-evaluated fitness up to generation g, for the
-    /// generations the run has.
+    /// `best[g]`: best post-evaluated fitness up to generation g, for the generations the
+    /// run has.
     pub best: Vec<f64>,
 }
 
 /// One treatment's values at one sampled generation.
 #[derive(Clone, Debug)]
 pub struct SampleValues {
-    /// The sampled generation (1-based).
+    /// The sampled generation (from 0).
     pub generation: u32,
     /// (run, best up to the generation) of every run that reached it.
     pub values: Vec<(u32, f64)>,
@@ -96,11 +101,11 @@ pub struct TreatmentAnalysis {
     pub runs_expected: usize,
     /// Every run with at least one generation, by run index.
     pub runs: Vec<RunSeries>,
-    /// `curve[g − 1]`: summary over runs of the best up to generation g.
+    /// `curve[g]`: summary over runs of the best up to generation g.
     pub curve: Vec<Option<Summary>>,
     /// Values at each sampled generation, in the order of [`TaskAnalysis::samples`].
     pub samples: Vec<SampleValues>,
-    /// `state_counts[g − 1]` for state-count treatments; empty otherwise.
+    /// `state_counts[g]` for state-count treatments; empty otherwise.
     pub state_counts: Vec<Option<StateCountMean>>,
 }
 
@@ -204,10 +209,10 @@ fn treatment(
     let at = |g: u32| -> Vec<(u32, f64)> {
         series
             .iter()
-            .filter_map(|s| s.best.get(g as usize - 1).map(|&b| (s.run, b)))
+            .filter_map(|s| s.best.get(g as usize).map(|&b| (s.run, b)))
             .collect()
     };
-    let curve = (1..=generations)
+    let curve = (0..generations)
         .map(|g| summarise(&at(g).iter().map(|&(_, v)| v).collect::<Vec<_>>()))
         .collect();
     let samples = samples
@@ -340,22 +345,23 @@ mod tests {
 
     #[test]
     fn samples_follow_the_paper_or_early_middle_last() {
-        assert_eq!(sample_generations(Task::Aggregation, 150), [20, 75, 150]);
+        // From 0: the paper's generation 50 (counted from 1) is generation 49.
+        assert_eq!(sample_generations(Task::Aggregation, 150), [19, 74, 149]);
         assert_eq!(
             sample_generations(Task::ResourceSharing, 250),
-            [50, 125, 250]
+            [49, 124, 249]
         );
         assert_eq!(
             sample_generations(Task::Aggregation, 200),
-            [20, 75, 150, 200]
+            [19, 74, 149, 199]
         );
         assert_eq!(
             sample_generations(Task::ResourceSharing, 150),
-            [30, 75, 150]
+            [29, 74, 149]
         );
-        assert_eq!(sample_generations(Task::Aggregation, 3), [1, 2, 3]);
-        assert_eq!(sample_generations(Task::Aggregation, 1), [1]);
-        assert_eq!(sample_generations(Task::Aggregation, 2), [1, 2]);
+        assert_eq!(sample_generations(Task::Aggregation, 3), [0, 1, 2]);
+        assert_eq!(sample_generations(Task::Aggregation, 1), [0]);
+        assert_eq!(sample_generations(Task::Aggregation, 2), [0, 1]);
     }
 
     #[test]

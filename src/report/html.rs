@@ -79,9 +79,11 @@ fn samples_sentence(t: &TaskAnalysis) -> String {
     let paper = paper_samples(t.task);
     let last = *paper.last().expect("samples");
     if t.generations >= last {
+        let theirs: Vec<String> = paper.iter().map(u32::to_string).collect();
         format!(
-            "sampled at generations {} (the paper's{})",
+            "sampled at generations {} (the paper's {}, which counts from 1{})",
             list.join(", "),
+            theirs.join(", "),
             if t.generations > last {
                 ", and the last"
             } else {
@@ -150,7 +152,7 @@ pub(super) fn curve_svg(t: &TaskAnalysis) -> String {
                 .curve
                 .iter()
                 .enumerate()
-                .filter_map(|(g, s)| s.as_ref().map(|s| (g + 1, s)))
+                .filter_map(|(g, s)| s.as_ref().map(|s| (g, s)))
                 .collect();
             Series {
                 name: tr.name.clone(),
@@ -174,7 +176,7 @@ pub(super) fn curve_svg(t: &TaskAnalysis) -> String {
             .iter()
             .map(|&g| (g as f64, g.to_string()))
             .collect(),
-        x_range: (1.0, t.generations.max(2) as f64),
+        x_range: (0.0, t.generations.saturating_sub(1).max(1) as f64),
         y_from_zero: false,
     };
     svg::line_chart(&chart)
@@ -321,7 +323,7 @@ pub(super) fn state_count_svg(t: &TaskAnalysis, tr: &TreatmentAnalysis) -> Strin
         tr.state_counts
             .iter()
             .enumerate()
-            .filter_map(|(g, s)| s.as_ref().map(|s| ((g + 1) as f64, f(s))))
+            .filter_map(|(g, s)| s.as_ref().map(|s| (g as f64, f(s))))
             .collect()
     };
     let series = vec![
@@ -357,7 +359,7 @@ pub(super) fn state_count_svg(t: &TaskAnalysis, tr: &TreatmentAnalysis) -> Strin
         y_label: "mean number of states".into(),
         series,
         vlines: Vec::new(),
-        x_range: (1.0, t.generations.max(2) as f64),
+        x_range: (0.0, t.generations.saturating_sub(1).max(1) as f64),
         y_from_zero: true,
     };
     svg::line_chart(&chart)
@@ -375,7 +377,7 @@ fn state_count_block(t: &TaskAnalysis, i: usize, tr: &TreatmentAnalysis) -> Stri
     );
     o.push_str("<table class=\"state-count-table\"><thead><tr><th>generation</th><th>runs</th><th>states visited</th><th>shared with population</th><th>shared with archive</th></tr></thead><tbody>\n");
     for &g in &t.samples {
-        match tr.state_counts.get(g as usize - 1).copied().flatten() {
+        match tr.state_counts.get(g as usize).copied().flatten() {
             Some(s) => {
                 let _ = writeln!(
                     o,
@@ -641,11 +643,11 @@ fn data_section(o: &mut String, csvs: &[CsvFile]) {
 const METHODS: &str = "<section id=\"methods\">
 <h2>Methods</h2>
 <ul>
-<li><strong>Generations</strong> are numbered from 1: generation <i>g</i> is the <i>g</i>-th generation evaluated, directory <code>gen-NNNN</code> with NNNN = <i>g</i> − 1.</li>
-<li><strong>Fitness</strong> is the post-evaluated fitness of each generation's highest-fitness individual: the harmonic mean of its fitness on the fixed post-evaluation conditions (each floored at 1e−4). The <strong>best up to generation <i>g</i></strong> is a run's highest such value among generations 1 to <i>g</i>; a run that has not reached <i>g</i> is left out at <i>g</i>.</li>
-<li><strong>Sampled generations</strong>: the paper's 20, 75, 150 (aggregation) and 50, 125, 250 (resource sharing) when the pipeline has that many generations (and the last, when it has more); otherwise early, middle and last: max(1, round(<i>G</i>/5)), ceil(<i>G</i>/2) and <i>G</i>.</li>
+<li><strong>Generations</strong> are numbered from 0, as everywhere in swarmtrace (directories, progress lines, summaries, flags): generation <i>g</i> is directory <code>gen-NNNN</code> with NNNN = <i>g</i>, and a run of <i>G</i> generations ends at <i>G</i> − 1. The paper counts from 1: its generation 50 is generation 49 here.</li>
+<li><strong>Fitness</strong> is the post-evaluated fitness of each generation's highest-fitness individual: the harmonic mean of its fitness on the fixed post-evaluation conditions (each floored at 1e−4). The <strong>best up to generation <i>g</i></strong> is a run's highest such value among generations 0 to <i>g</i>; a run that has not reached <i>g</i> is left out at <i>g</i>.</li>
+<li><strong>Sampled generations</strong>: the paper's 20, 75, 150 (aggregation) and 50, 125, 250 (resource sharing), that is generations 19, 74, 149 and 49, 124, 249 here, when the pipeline has that many generations (and the last, when it has more); otherwise early, middle and last: max(1, round(<i>G</i>/5)) − 1, ceil(<i>G</i>/2) − 1 and <i>G</i> − 1.</li>
 <li><strong>Quartiles and medians</strong> by linear interpolation between order statistics (position (<i>n</i>−1)·<i>p</i>; Hyndman and Fan type 7, numpy's default). Boxplot whiskers reach the furthest values within 1.5 IQR of the quartiles (Tukey).</li>
-<li><strong>Mann-Whitney U</strong>: two-sided, normal approximation with tie correction and continuity correction, as SciPy's <code>mannwhitneyu(x, y, method='asymptotic')</code>: U of the first treatment, σ² = n₁n₂/12·((n+1) − Σ(t³−t)/(n(n−1))), z = (max(U₁, U₂) − n₁n₂/2 − 0.5)/σ, p = min(1, 2·(1−Φ(z))). Significant: p &lt; 0.05, not corrected for multiple comparisons.</li>
+<li><strong>Mann-Whitney U</strong>: two-sided, normal approximation with tie correction and continuity correction, as SciPy's <code>mannwhitneyu(x, y, method='asymptotic')</code>: U of the first treatment, σ² = n₁n₂/12·((n+1) − Σ(t³−t)/(n(n−1))), z = (max(U₁, U₂) − n₁n₂/2 − 0.5)/σ, p = min(1, 2·(1−Φ(z))). Significant (the bold mark): the Holm-corrected p &lt; 0.05, Holm's step-down correction over the pairs of one sampled generation; the uncorrected p and the Vargha–Delaney Â12 are shown beside it.</li>
 <li><strong>State counts</strong> (state-count treatments): per individual, the number of states in its characterisation (after filtering); a state is <em>shared with the population</em> when at least one other individual of the same generation visits it, and <em>shared with the archive</em> when at least one member of the novelty archive the generation's novelty was computed against (the archive at the start of the generation) visits it. Means over the individuals of a generation, then over runs.</li>
 </ul>
 </section>

@@ -218,16 +218,16 @@ fn test_cell(t: &TaskAnalysis, p: &PairTest) -> String {
     }
 }
 
-/// Table `figure3-TASK-TREATMENT`: a state-count treatment's means at generation 1 and the
+/// Table `figure3-TASK-TREATMENT`: a state-count treatment's means at generation 0 and the
 /// sampled generations.
 fn figure3_table(t: &TaskAnalysis, tr: &TreatmentAnalysis) -> String {
-    let mut gens = vec![1];
+    let mut gens = vec![0];
     gens.extend(t.samples.iter().copied());
     gens.dedup();
     let rows: Vec<Vec<String>> = gens
         .iter()
         .map(
-            |&g| match tr.state_counts.get(g as usize - 1).copied().flatten() {
+            |&g| match tr.state_counts.get(g as usize).copied().flatten() {
                 Some(s) => vec![
                     g.to_string(),
                     s.runs.to_string(),

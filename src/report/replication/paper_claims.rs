@@ -11,6 +11,12 @@ use crate::model::task::Task;
 use crate::report::analysis::{ALPHA, Analysis, StateCountMean, TaskAnalysis, TreatmentAnalysis};
 use crate::report::html::task_title;
 
+/// The generation here (counted from 0) of the paper's generation `g` (counted from 1):
+/// the claims quote the paper's numbers, their rules and evidence count as swarmtrace does.
+fn here(paper: u32) -> u32 {
+    paper - 1
+}
+
 /// A verdict on one of the paper's claims.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Verdict {
@@ -177,23 +183,23 @@ fn fit_bands(at: &At) -> (usize, usize, usize) {
 }
 
 /// Claim (a), resource sharing: fitness-only stalls near 0.04 or 0.38. `None` without
-/// generation 50 or a last sampled generation.
+/// generation 49 (the paper's 50) or a last sampled generation.
 fn claim_a(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
-    let early = At::new(rs, 50, paired)?;
-    let last = At::new(rs, *rs.samples.last().unwrap_or(&1), paired)?;
+    let early = At::new(rs, here(50), paired)?;
+    let last = At::new(rs, *rs.samples.last().unwrap_or(&0), paired)?;
     let (n50, low50, _) = fit_bands(&early);
     let (nl, lowl, midl) = fit_bands(&last);
     let testable = early.testable(&[FIT]) && last.testable(&[FIT]);
     let holds =
         low50 as f64 >= ALMOST_ALL * n50 as f64 && (lowl + midl) as f64 >= ALMOST_ALL * nl as f64;
     let mut ev = format!(
-        "generation 50: {low50} of {n50} Fit runs ≤ {NEAR_004}; generation {}: {lowl} of {nl} ≤ {NEAR_004}, {midl} in [{}, {}]",
+        "generation 49: {low50} of {n50} Fit runs ≤ {NEAR_004}; generation {}: {lowl} of {nl} ≤ {NEAR_004}, {midl} in [{}, {}]",
         last.g(),
         NEAR_038.0,
         NEAR_038.1
     );
     if let Some(s) = early.summary(FIT) {
-        let _ = write!(ev, "; Fit median at 50 {:.3}", s.median);
+        let _ = write!(ev, "; Fit median at 49 {:.3}", s.median);
     }
     if !testable {
         ev = format!("{}; {ev}", not_testable(&early, &[FIT]));
@@ -201,7 +207,7 @@ fn claim_a(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
     Some(Claim {
         id: "a".into(),
         claim: "Resource sharing: fitness-only runs stall in two local maxima, robots that never move (≈ 0.04) or one robot that keeps the station (≈ 0.38); at generation 50 almost all are still near 0.04".into(),
-        rule: format!("at generation 50 at least {:.0}% of Fit runs ≤ {NEAR_004}, and at the last generation at least {:.0}% ≤ {NEAR_004} or in [{}, {}]", ALMOST_ALL * 100.0, ALMOST_ALL * 100.0, NEAR_038.0, NEAR_038.1),
+        rule: format!("at generation 49 at least {:.0}% of Fit runs ≤ {NEAR_004}, and at the last generation at least {:.0}% ≤ {NEAR_004} or in [{}, {}]", ALMOST_ALL * 100.0, ALMOST_ALL * 100.0, NEAR_038.0, NEAR_038.1),
         evidence: ev,
         verdict: verdict(testable, holds),
         paired: None,
@@ -210,9 +216,9 @@ fn claim_a(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
 }
 
 /// Claim (b), resource sharing: every novelty treatment beats fitness-only at the end
-/// (generation 250).
+/// (generation 249, the paper's 250).
 fn claim_b(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
-    let last = At::new(rs, 250, paired)?;
+    let last = At::new(rs, here(250), paired)?;
     let mut names = NOVELTY.to_vec();
     names.push(FIT);
     let testable = last.testable(&names);
@@ -220,7 +226,7 @@ fn claim_b(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
     Some(Claim {
         id: "b".into(),
         claim: "Resource sharing: every novelty treatment is superior to fitness-only at generation 250 (p < 0.05)".into(),
-        rule: "each of SC, AS-1, AS-10, AS-50, DD has higher ranks than Fit at generation 250, p < 0.05".into(),
+        rule: "each of SC, AS-1, AS-10, AS-50, DD has higher ranks than Fit at generation 249, p < 0.05".into(),
         evidence: prefix(testable, &last, &names, format!("medians {}; {text}", last.median_text(&names))),
         verdict: verdict(testable, holds),
         paired: None,
@@ -228,9 +234,9 @@ fn claim_b(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
     })
 }
 
-/// Claim (c), aggregation: novelty bootstraps faster early on (generation 20).
+/// Claim (c), aggregation: novelty bootstraps faster early on (generation 19, the paper's 20).
 fn claim_c_aggregation(ag: &TaskAnalysis, paired: bool) -> Option<Claim> {
-    let at = At::new(ag, 20, paired)?;
+    let at = At::new(ag, here(20), paired)?;
     let winners = ["AS-1", "AS-10", "AS-50", "DD"];
     let mut names = winners.to_vec();
     names.push(FIT);
@@ -240,7 +246,7 @@ fn claim_c_aggregation(ag: &TaskAnalysis, paired: bool) -> Option<Claim> {
     Some(Claim {
         id: "c, aggregation".into(),
         claim: "Aggregation, generation 20: every measure except SC is superior to fitness-only (p < 0.05)".into(),
-        rule: "each of AS-1, AS-10, AS-50, DD has higher ranks than Fit at generation 20, p < 0.05 (SC is reported, not required)".into(),
+        rule: "each of AS-1, AS-10, AS-50, DD has higher ranks than Fit at generation 19, p < 0.05 (SC is reported, not required)".into(),
         evidence: prefix(testable, &at, &names, format!("medians {}; {text}; {sc}", at.median_text(&["SC", "AS-1", "AS-10", "AS-50", "DD", FIT]))),
         verdict: verdict(testable, holds),
         paired: None,
@@ -248,9 +254,10 @@ fn claim_c_aggregation(ag: &TaskAnalysis, paired: bool) -> Option<Claim> {
     })
 }
 
-/// Claim (c), resource sharing: every novelty treatment has bootstrapped by generation 50.
+/// Claim (c), resource sharing: every novelty treatment has bootstrapped by generation 49
+/// (the paper's 50).
 fn claim_c_resource_sharing(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
-    let at = At::new(rs, 50, paired)?;
+    let at = At::new(rs, here(50), paired)?;
     let mut names = NOVELTY.to_vec();
     names.push(FIT);
     let testable = at.testable(&names);
@@ -258,7 +265,7 @@ fn claim_c_resource_sharing(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
     Some(Claim {
         id: "c, resource sharing".into(),
         claim: "Resource sharing, generation 50: every novelty treatment has bootstrapped while fitness-only is still stuck".into(),
-        rule: "each of SC, AS-1, AS-10, AS-50, DD has higher ranks than Fit at generation 50, p < 0.05".into(),
+        rule: "each of SC, AS-1, AS-10, AS-50, DD has higher ranks than Fit at generation 49, p < 0.05".into(),
         evidence: prefix(testable, &at, &names, format!("medians {}; {text}", at.median_text(&names))),
         verdict: verdict(testable, holds),
         paired: None,
@@ -284,7 +291,7 @@ fn significant_pairs(at: &At, names: &[&str]) -> Vec<String> {
 /// Claim (d), aggregation: good solutions under every treatment at the last sampled
 /// generation, only DD > SC significant.
 fn claim_d(ag: &TaskAnalysis, paired: bool) -> Option<Claim> {
-    let g = *ag.samples.last().unwrap_or(&1);
+    let g = *ag.samples.last().unwrap_or(&0);
     let at = At::new(ag, g, paired)?;
     let names: Vec<&str> = ag.treatments.iter().map(|t| t.name.as_str()).collect();
     let testable = at.testable(&names);
@@ -305,10 +312,12 @@ fn claim_d(ag: &TaskAnalysis, paired: bool) -> Option<Claim> {
     Some(Claim {
         id: "d".into(),
         claim: format!(
-            "Aggregation, generation {g}: every treatment reaches good solutions (fitness-only almost always does); only DD > SC is significant"
+            "Aggregation, generation {}: every treatment reaches good solutions (fitness-only almost always does); only DD > SC is significant",
+            g + 1
         ),
         rule: format!(
-            "the paper's finding at generation {g}: DD higher than SC (p < {ALPHA}) and no other pair of treatments significantly different; each median against {GOOD_SHARE} × the highest is reported"
+            "the paper's finding at generation {g} (the paper's {}): DD higher than SC (p < {ALPHA}) and no other pair of treatments significantly different; each median against {GOOD_SHARE} × the highest is reported",
+            g + 1
         ),
         evidence: prefix(
             testable,
@@ -340,10 +349,10 @@ fn claim_d(ag: &TaskAnalysis, paired: bool) -> Option<Claim> {
 }
 
 /// Claim (e), resource sharing: AS-50 against AS-1 and the other generic measures
-/// (generations 125 and 250).
+/// (generations 124 and 249, the paper's 125 and 250).
 fn claim_e(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
-    let mid = At::new(rs, 125, paired)?;
-    let last = At::new(rs, 250, paired)?;
+    let mid = At::new(rs, here(125), paired)?;
+    let last = At::new(rs, here(250), paired)?;
     let names = GENERIC.to_vec();
     let testable = last.testable(&names);
     let holds = last.beats("AS-50", "SC") && last.beats("AS-50", "AS-1");
@@ -358,9 +367,9 @@ fn claim_e(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
     Some(Claim {
         id: "e".into(),
         claim: "Resource sharing: no significant differences between the generic measures at generation 125; at 250, AS-50 is superior to SC and AS-1 (p < 0.05)".into(),
-        rule: "AS-50 has higher ranks than SC and than AS-1 at generation 250, p < 0.05 (the pairs at 125 are reported)".into(),
+        rule: "AS-50 has higher ranks than SC and than AS-1 at generation 249, p < 0.05 (the pairs at 124 are reported)".into(),
         evidence: prefix(testable, &last, &names, format!(
-            "generation 250: medians {}; {}; {}; {}; generation 125, significant generic pairs: {}",
+            "generation 249: medians {}; {}; {}; {}; generation 124, significant generic pairs: {}",
             last.median_text(&names),
             last.pair_text("AS-50", "SC"),
             last.pair_text("AS-50", "AS-1"),
@@ -373,9 +382,10 @@ fn claim_e(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
     })
 }
 
-/// Claim (f), resource sharing: DD stands out by the middle (generation 125).
+/// Claim (f), resource sharing: DD stands out by the middle (generation 124, the paper's
+/// 125).
 fn claim_f(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
-    let mid = At::new(rs, 125, paired)?;
+    let mid = At::new(rs, here(125), paired)?;
     let losers = [FIT, "SC", "AS-1", "AS-10"];
     let mut names = losers.to_vec();
     names.push("DD");
@@ -394,7 +404,7 @@ fn claim_f(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
     Some(Claim {
         id: "f".into(),
         claim: "Resource sharing, generation 125: DD is superior to every other treatment (p < 0.05) except AS-50".into(),
-        rule: "DD has higher ranks than Fit, SC, AS-1 and AS-10 at generation 125, p < 0.05 (DD vs AS-50 is reported)".into(),
+        rule: "DD has higher ranks than Fit, SC, AS-1 and AS-10 at generation 124, p < 0.05 (DD vs AS-50 is reported)".into(),
         evidence: prefix(testable, &mid, &names, format!(
             "medians {}; DD higher than {} of 4: {text}",
             mid.median_text(&["DD", "AS-50", "AS-10", "AS-1", "SC", FIT]),
@@ -406,7 +416,7 @@ fn claim_f(rs: &TaskAnalysis, paired: bool) -> Option<Claim> {
     })
 }
 
-/// The evidence of claim (g) from the state-count means at generation 1 and `g`: whether
+/// The evidence of claim (g) from the state-count means at generation 0 and `g`: whether
 /// the claim holds, and its text.
 fn shared_state_evidence(
     sc: &TreatmentAnalysis,
@@ -424,7 +434,7 @@ fn shared_state_evidence(
             (
                 l.states > f.states && l.shared_population <= f.shared_population,
                 format!(
-                    "runs: {}; generation 1: {:.1} states per individual, {:.1} shared with the population ({:.0}%), {:.1} with the archive; generation {g}: {:.1} states, {:.1} shared ({:.0}%), {:.1} with the archive",
+                    "runs: {}; generation 0: {:.1} states per individual, {:.1} shared with the population ({:.0}%), {:.1} with the archive; generation {g}: {:.1} states, {:.1} shared ({:.0}%), {:.1} with the archive",
                     runs,
                     f.states,
                     f.shared_population,
@@ -448,9 +458,9 @@ fn claim_g(t: &TaskAnalysis) -> Option<Claim> {
         .treatments
         .iter()
         .find(|tr| matches!(tr.measure, Some(Measure::StateCount(_))))?;
-    let g = t.generations as usize;
+    let g = t.generations.saturating_sub(1) as usize;
     let first = sc.state_counts.first().copied().flatten();
-    let last = sc.state_counts.get(g.saturating_sub(1)).copied().flatten();
+    let last = sc.state_counts.get(g).copied().flatten();
     let runs = last.map(|l| l.runs).unwrap_or(0);
     let testable = runs >= min_runs();
     let (holds, ev) = shared_state_evidence(sc, g, runs, first, last);
@@ -472,7 +482,7 @@ fn claim_g(t: &TaskAnalysis) -> Option<Claim> {
             sc.name
         ),
         rule: format!(
-            "mean states per individual higher at generation {g} than at 1, and the mean states shared with the population not higher (they do not follow the growth)"
+            "mean states per individual higher at generation {g} than at 0, and the mean states shared with the population not higher (they do not follow the growth)"
         ),
         evidence: ev,
         verdict: verdict(testable, holds),
