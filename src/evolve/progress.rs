@@ -48,7 +48,7 @@ impl ConsoleProgress {
         let b = indicatif::ProgressBar::new(spec.generations as u64);
         b.set_style(
             indicatif::ProgressStyle::with_template(
-                "{prefix} [{bar:30}] gen {pos}/{len} {msg} (eta {eta})",
+                "{prefix} [{bar:30}] {pos}/{len} generations done {msg} (eta {eta})",
             )
             .expect("template")
             .progress_chars("=> "),
