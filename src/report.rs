@@ -14,6 +14,7 @@
 
 pub mod analysis;
 pub mod csv;
+pub mod evolution;
 pub mod html;
 pub mod load;
 pub mod replication;

@@ -71,6 +71,90 @@ fn csv(path: &Path) -> Vec<BTreeMap<String, String>> {
 }
 
 const TASKS: [&str; 2] = ["aggregation", "resource-sharing"];
+
+/// `evolution-by-generation.csv` and `evolution-curves.csv` against the run directories,
+/// read independently with pyarrow: each run's novelty extremes and mean, archive rows and
+/// distinct species per generation, and the curves' medians of them.
+fn evolution_csvs_match_the_run_directories(exp: &Path, rep: &Path) {
+    let py = common::python(&["pyarrow"]);
+    let script = r#"
+import sys, os, pyarrow.parquet as pq
+exp = sys.argv[1]
+def f(x):
+    r = repr(x)
+    return r[:-2] if r.endswith(".0") else r
+for task in sorted(os.listdir(exp)):
+    tdir = os.path.join(exp, task)
+    if not os.path.isdir(tdir) or task == "report":
+        continue
+    for tr in sorted(os.listdir(tdir)):
+        for run in sorted(os.listdir(os.path.join(tdir, tr))):
+            rd = os.path.join(tdir, tr, run)
+            gens = sorted(g for g in os.listdir(rd) if g.startswith("gen-") and "." not in g)
+            for g in gens:
+                pop = pq.read_table(os.path.join(rd, g, "population.parquet")).to_pydict()
+                nov = pop["novelty"]
+                sp = len(set(pop["species"]))
+                ap = os.path.join(rd, g, "archive.parquet")
+                if nov[0] is None:
+                    cells = ["", "", "", ""]
+                else:
+                    cells = [f(min(nov)), f(sum(nov) / len(nov)), f(max(nov)),
+                             str(pq.read_table(ap).num_rows)]
+                print(",".join([task, tr, run[4:], str(int(g[4:]))] + cells + [str(sp)]))
+"#;
+    let o = std::process::Command::new(py)
+        .args(["-c", script, exp.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let want: std::collections::BTreeSet<String> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(str::to_string)
+        .collect();
+    let have_text = std::fs::read_to_string(rep.join("evolution-by-generation.csv")).unwrap();
+    let mut lines = have_text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "task,treatment,run,generation,novelty_min,novelty_mean,novelty_max,archive_size,species"
+    );
+    let have: std::collections::BTreeSet<String> = lines.map(str::to_string).collect();
+    // Python's repr and Rust's shortest round-trip form agree on f64 (but for the `.0` of
+    // whole numbers); the mean is summed in row order in both.
+    assert_eq!(have, want);
+    // The curves' medians: the median over runs of one (task, treatment, generation).
+    let runs = csv(&rep.join("evolution-by-generation.csv"));
+    let curves = csv(&rep.join("evolution-curves.csv"));
+    let sc0: Vec<f64> = runs
+        .iter()
+        .filter(|r| r["task"] == "aggregation" && r["treatment"] == "SC" && r["generation"] == "0")
+        .map(|r| r["species"].parse().unwrap())
+        .collect();
+    let c = curves
+        .iter()
+        .find(|c| {
+            c["task"] == "aggregation"
+                && c["treatment"] == "SC"
+                && c["quantity"] == "species"
+                && c["generation"] == "0"
+        })
+        .unwrap();
+    assert_eq!(c["runs"], sc0.len().to_string());
+    let mut s = sc0.clone();
+    s.sort_by(f64::total_cmp);
+    let median = if s.len() % 2 == 1 {
+        s[s.len() / 2]
+    } else {
+        (s[s.len() / 2 - 1] + s[s.len() / 2]) / 2.0
+    };
+    assert_eq!(c["median"].parse::<f64>().unwrap(), median);
+    assert!(
+        !curves
+            .iter()
+            .any(|c| c["treatment"] == "Fit" && c["quantity"].starts_with("novelty")),
+        "fitness-only has no novelty curve"
+    );
+}
 const TREATMENTS: [&str; 6] = ["SC", "AS-1", "AS-10", "AS-50", "DD", "Fit"];
 
 #[test]
@@ -118,9 +202,32 @@ fn the_smoke_report_has_every_figure_table_and_csv() {
     ] {
         assert!(html.contains(id), "missing {id}");
     }
-    // Two tasks × (boxplots, curves, state counts of SC).
-    assert_eq!(html.matches("<svg ").count(), 6);
-    assert_eq!(html.matches("</svg>").count(), 6);
+    // Two tasks × (boxplots, curves, state counts of SC; novelty min, mean, max, archive,
+    // species; every run's fitness, novelty min, mean, max, archive, species).
+    assert_eq!(html.matches("<svg ").count(), 28);
+    assert_eq!(html.matches("</svg>").count(), 28);
+    for task in TASKS {
+        for q in [
+            "novelty-min",
+            "novelty-mean",
+            "novelty-max",
+            "archive",
+            "species",
+        ] {
+            assert!(
+                html.contains(&format!("id=\"fig-{task}-{q}\"")),
+                "{task} {q}"
+            );
+            assert!(
+                html.contains(&format!("id=\"fig-{task}-runs-{q}\"")),
+                "{task} {q}"
+            );
+        }
+        assert!(html.contains(&format!("id=\"fig-{task}-runs-fitness\"")));
+        // Every run's curves sit behind a toggle, closed when the page opens.
+        assert!(html.contains(&format!("<details id=\"runs-{task}\" class=\"every-run\">")));
+    }
+    evolution_csvs_match_the_run_directories(&exp, &rep);
     assert!(html.contains("Complete: all 24 runs"));
     // The three sampled generations (early, middle, last of 3: 0, 1, 2, counted from 0
     // as the directories are) in each boxplot figure.
@@ -261,7 +368,7 @@ fn the_report_is_deterministic_and_independent_of_where_the_experiment_lies() {
     ]));
     ok(&swarmtrace(&["report", b.to_str().unwrap()]));
     let first = tree_bytes(&a.join("report"));
-    assert_eq!(first.len(), 9);
+    assert_eq!(first.len(), 11);
     assert_eq!(first, tree_bytes(&t.0.join("again")));
     assert_eq!(first, tree_bytes(&b.join("report")));
 }

@@ -8,7 +8,8 @@
 //! generation g" is the highest post-evaluated fitness (harmonic mean) among the champions
 //! of generations 0..=g. The paper counts from 1: its generation 50 is generation 49 here.
 
-use super::load::{ExperimentData, RunData};
+use super::evolution::EvolutionCurve;
+use super::load::{EvolutionRow, ExperimentData, RunData};
 use super::stats::{MannWhitney, Summary, holm, mann_whitney_u, summarise};
 use crate::characterise::Measure;
 use crate::model::task::Task;
@@ -64,6 +65,8 @@ pub struct RunSeries {
     /// `best[g]`: best post-evaluated fitness up to generation g, for the generations the
     /// run has.
     pub best: Vec<f64>,
+    /// `evolution[g]`: its novelty, archive and species at generation g.
+    pub evolution: Vec<EvolutionRow>,
 }
 
 /// One treatment's values at one sampled generation.
@@ -107,6 +110,8 @@ pub struct TreatmentAnalysis {
     pub samples: Vec<SampleValues>,
     /// `state_counts[g]` for state-count treatments; empty otherwise.
     pub state_counts: Vec<Option<StateCountMean>>,
+    /// The novelty, archive and species curves ([`super::evolution`]).
+    pub evolution: Vec<EvolutionCurve>,
 }
 
 /// One Mann-Whitney U test between two treatments at a sampled generation.
@@ -204,6 +209,7 @@ fn treatment(
                     })
                     .collect::<Vec<_>>(),
             ),
+            evolution: r.evolution.clone(),
         })
         .collect();
     let at = |g: u32| -> Vec<(u32, f64)> {
@@ -253,6 +259,7 @@ fn treatment(
         curve,
         samples,
         state_counts,
+        evolution: super::evolution::curves(runs, generations),
     }
 }
 

@@ -59,7 +59,7 @@ fn opt<T: ToString>(v: Option<T>) -> String {
 }
 
 /// Names of the CSV files, in the order [`csv_files`] returns them.
-pub const CSV_NAMES: [&str; 8] = [
+pub const CSV_NAMES: [&str; 10] = [
     "runs.csv",
     "fitness-by-generation.csv",
     "fitness-curves.csv",
@@ -68,6 +68,8 @@ pub const CSV_NAMES: [&str; 8] = [
     "mann-whitney.csv",
     "state-counts.csv",
     "state-counts-runs.csv",
+    "evolution-curves.csv",
+    "evolution-by-generation.csv",
 ];
 
 /// Every CSV file of the report.
@@ -105,6 +107,14 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
             state_counts_runs_table(e),
             "state-count treatments, per run and generation: means over individuals",
         ),
+        (
+            evolution_curves_table(a),
+            "per treatment, quantity (novelty min, mean, max; archive size; species) and generation: median and quartiles over runs",
+        ),
+        (
+            evolution_runs_table(e),
+            "per run and generation: the population's novelty (min, mean, max), the archive size and the species",
+        ),
     ];
     files
         .into_iter()
@@ -115,6 +125,78 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
             text: t.text,
         })
         .collect()
+}
+
+/// `evolution-curves.csv`: per treatment, quantity and generation, the summary over runs
+/// (the novelty, archive and species figures).
+fn evolution_curves_table(a: &Analysis) -> Table {
+    let mut t = Table::new(&[
+        "task",
+        "treatment",
+        "quantity",
+        "generation",
+        "runs",
+        "median",
+        "q1",
+        "q3",
+        "min",
+        "max",
+    ]);
+    for task in &a.tasks {
+        for tr in &task.treatments {
+            for c in &tr.evolution {
+                for (g, s) in c.curve.iter().enumerate() {
+                    if let Some(s) = s {
+                        t.row(vec![
+                            task.task.name().into(),
+                            tr.name.clone(),
+                            c.quantity.name().into(),
+                            g.to_string(),
+                            s.n.to_string(),
+                            num(s.median),
+                            num(s.q1),
+                            num(s.q3),
+                            num(s.min),
+                            num(s.max),
+                        ]);
+                    }
+                }
+            }
+        }
+    }
+    t
+}
+
+/// `evolution-by-generation.csv`: per run and generation, its novelty, archive and
+/// species (empty novelty and archive under fitness-only).
+fn evolution_runs_table(e: &ExperimentData) -> Table {
+    let mut t = Table::new(&[
+        "task",
+        "treatment",
+        "run",
+        "generation",
+        "novelty_min",
+        "novelty_mean",
+        "novelty_max",
+        "archive_size",
+        "species",
+    ]);
+    for r in &e.runs {
+        for (g, v) in r.evolution.iter().enumerate() {
+            t.row(vec![
+                r.task.name().into(),
+                r.treatment.clone(),
+                r.run.to_string(),
+                g.to_string(),
+                opt(v.novelty_min.map(num)),
+                opt(v.novelty_mean.map(num)),
+                opt(v.novelty_max.map(num)),
+                opt(v.archive_size),
+                v.species.to_string(),
+            ]);
+        }
+    }
+    t
 }
 
 /// `runs.csv`: every run of the pipeline.

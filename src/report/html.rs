@@ -504,6 +504,7 @@ fn task_section(o: &mut String, t: &TaskAnalysis, runs: u32) {
     o.push_str(&summary_table(t));
     o.push_str(&tests_table(t));
     o.push_str(&curve_figure(t));
+    o.push_str(&super::evolution::section(t));
     o.push_str("</section>\n");
 }
 

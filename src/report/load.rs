@@ -61,6 +61,37 @@ pub struct PostRow {
     pub arithmetic_mean: f64,
 }
 
+/// What evolution recorded of one generation of one run besides fitness: the population's
+/// novelty (minimum, mean, maximum), the archive size after the generation's update (both
+/// `None` under fitness-only) and the number of species.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EvolutionRow {
+    /// Smallest novelty in the population.
+    pub novelty_min: Option<f64>,
+    /// Mean novelty of the population.
+    pub novelty_mean: Option<f64>,
+    /// Largest novelty in the population.
+    pub novelty_max: Option<f64>,
+    /// Archive members after the generation's update.
+    pub archive_size: Option<u32>,
+    /// Distinct species of the population.
+    pub species: u32,
+}
+
+impl EvolutionRow {
+    /// The row of a population with these novelty scores (`None`: fitness-only), archive
+    /// size and species count.
+    pub fn new(novelty: Option<&[f64]>, archive_size: Option<u32>, species: u32) -> EvolutionRow {
+        EvolutionRow {
+            novelty_min: novelty.map(|v| v.iter().copied().fold(f64::INFINITY, f64::min)),
+            novelty_mean: novelty.map(|v| v.iter().sum::<f64>() / v.len() as f64),
+            novelty_max: novelty.map(|v| v.iter().copied().fold(f64::NEG_INFINITY, f64::max)),
+            archive_size,
+            species,
+        }
+    }
+}
+
 /// The state-count statistics of one generation of one run (the paper's Figure 3).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StateCountRow {
@@ -103,6 +134,8 @@ pub struct RunData {
     /// State-count statistics of generations `0..state_counts.len()` (state-count
     /// treatments only; empty otherwise).
     pub state_counts: Vec<StateCountRow>,
+    /// Novelty, archive and species of generations `0..evolution.len()`.
+    pub evolution: Vec<EvolutionRow>,
     /// What is missing or unreadable, one sentence each; empty for a complete run.
     pub missing: Vec<String>,
 }
@@ -309,6 +342,7 @@ fn load_run(dir: &Path, r: &RunRef) -> RunData {
         expected: r.spec.generations,
         post: Vec::new(),
         state_counts: Vec::new(),
+        evolution: Vec::new(),
         missing: Vec::new(),
     };
     if !rd.is_dir() {
@@ -365,6 +399,18 @@ fn load_run(dir: &Path, r: &RunRef) -> RunData {
             }
         }
     }
+    for g in 0..data.post.len() as u32 {
+        match evolution_row(&rd.join(generation_dir(g)), g, data.measure.is_some()) {
+            Ok(row) => data.evolution.push(row),
+            Err(what) => {
+                data.missing.push(format!(
+                    "{}/{what}; the novelty, archive and species curves stop there",
+                    generation_dir(g)
+                ));
+                break;
+            }
+        }
+    }
     if matches!(data.measure, Some(Measure::StateCount(_))) {
         let mut archive: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
         for g in 0..data.post.len() as u32 {
@@ -381,6 +427,102 @@ fn load_run(dir: &Path, r: &RunRef) -> RunData {
         }
     }
     data
+}
+
+/// The population of one generation: fitness, novelty, species.
+pub(crate) struct PopStats {
+    /// Genome ids, in row order.
+    pub(crate) genome_ids: Vec<u32>,
+    /// Fitness, in row order.
+    pub(crate) fitness: Vec<f64>,
+    /// Novelty, in row order (`None` for fitness-only).
+    pub(crate) novelty: Option<Vec<f64>>,
+    /// Distinct species.
+    pub(crate) species: u32,
+}
+
+/// Reads `population.parquet` of generation `g` (`novelty`: whether the treatment has a
+/// measure, so novelty must be present, else absent).
+pub(crate) fn read_population(path: &Path, g: u32, novelty: bool) -> Result<PopStats, String> {
+    let err = |w: String| w;
+    let b = read_batches(path).map_err(&err)?;
+    let gens = u32s(&b, "generation").map_err(&err)?;
+    if let Some(x) = gens.iter().find(|&&x| x != g) {
+        return Err(err(format!("column `generation` holds {x}, expected {g}")));
+    }
+    let genome_ids = u32s(&b, "genome_id").map_err(&err)?;
+    let fitness = f64s(&b, "fitness").map_err(&err)?;
+    if fitness.is_empty() {
+        return Err(err("no rows".into()));
+    }
+    let species: BTreeSet<u32> = u32s(&b, "species").map_err(&err)?.into_iter().collect();
+    let mut nov = Vec::with_capacity(fitness.len());
+    for rb in &b {
+        let c = rb
+            .column_by_name("novelty")
+            .ok_or_else(|| err("no column `novelty`".into()))?;
+        let a = c.as_any().downcast_ref::<Float64Array>().ok_or_else(|| {
+            err(format!(
+                "column `novelty` is {}, expected float64",
+                c.data_type()
+            ))
+        })?;
+        for i in 0..a.len() {
+            nov.push(a.is_valid(i).then(|| a.value(i)));
+        }
+    }
+    let novelty = if novelty {
+        let mut v = Vec::with_capacity(nov.len());
+        for (i, x) in nov.iter().enumerate() {
+            match x {
+                Some(x) if x.is_finite() => v.push(*x),
+                Some(x) => return Err(err(format!("column `novelty` holds {x} (row {i})"))),
+                None => {
+                    return Err(err(format!(
+                        "column `novelty` is null in row {i}, but the treatment has a measure"
+                    )));
+                }
+            }
+        }
+        Some(v)
+    } else {
+        if let Some(i) = nov.iter().position(Option::is_some) {
+            return Err(err(format!(
+                "column `novelty` is not null in row {i}, but the treatment is fitness-only"
+            )));
+        }
+        None
+    };
+    Ok(PopStats {
+        genome_ids,
+        fitness,
+        novelty,
+        species: species.len() as u32,
+    })
+}
+
+/// The [`EvolutionRow`] of the generation directory `gd` (generation `g`; `measure`:
+/// whether the treatment has one, so novelty and an archive exist); the error names the
+/// file.
+pub(crate) fn evolution_row(gd: &Path, g: u32, measure: bool) -> Result<EvolutionRow, String> {
+    let pop = read_population(&gd.join("population.parquet"), g, measure)
+        .map_err(|w| format!("population.parquet: {w}"))?;
+    let archive_size = if measure {
+        let b = read_batches(&gd.join("archive.parquet"))
+            .map_err(|w| format!("archive.parquet: {w}"))?;
+        Some(
+            u32s(&b, "genome_id")
+                .map_err(|w| format!("archive.parquet: {w}"))?
+                .len() as u32,
+        )
+    } else {
+        None
+    };
+    Ok(EvolutionRow::new(
+        pop.novelty.as_deref(),
+        archive_size,
+        pop.species,
+    ))
 }
 
 pub(crate) fn read_batches(path: &Path) -> Result<Vec<RecordBatch>, String> {

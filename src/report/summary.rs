@@ -25,7 +25,7 @@
 //! missing one) unless `partial` is asked for, when generations up to the first missing one
 //! are summarised and the metadata says `"complete": false`.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -40,7 +40,8 @@ use crate::characterise::Measure;
 use crate::evolve::generation_dir;
 use crate::evolve::spec::RunSpec;
 use crate::report::load::{
-    generations_present, read_batches, read_post, state_count_generation, u32s,
+    EvolutionRow, generations_present, read_batches, read_population, read_post,
+    state_count_generation, u32s,
 };
 use crate::store::layout::RunJson;
 use crate::trace::{AtomicFile, created_by};
@@ -258,72 +259,6 @@ fn read_err(path: PathBuf) -> impl Fn(String) -> SummaryError {
     }
 }
 
-/// The population of one generation: fitness, novelty, species.
-struct PopStats {
-    genome_ids: Vec<u32>,
-    fitness: Vec<f64>,
-    novelty: Option<Vec<f64>>,
-    species: u32,
-}
-
-fn read_population(path: &Path, g: u32, novelty: bool) -> Result<PopStats, SummaryError> {
-    let err = read_err(path.to_path_buf());
-    let b = read_batches(path).map_err(&err)?;
-    let gens = u32s(&b, "generation").map_err(&err)?;
-    if let Some(x) = gens.iter().find(|&&x| x != g) {
-        return Err(err(format!("column `generation` holds {x}, expected {g}")));
-    }
-    let genome_ids = u32s(&b, "genome_id").map_err(&err)?;
-    let fitness = crate::report::load::f64s(&b, "fitness").map_err(&err)?;
-    if fitness.is_empty() {
-        return Err(err("no rows".into()));
-    }
-    let species: BTreeSet<u32> = u32s(&b, "species").map_err(&err)?.into_iter().collect();
-    let mut nov = Vec::with_capacity(fitness.len());
-    for rb in &b {
-        let c = rb
-            .column_by_name("novelty")
-            .ok_or_else(|| err("no column `novelty`".into()))?;
-        let a = c.as_any().downcast_ref::<Float64Array>().ok_or_else(|| {
-            err(format!(
-                "column `novelty` is {}, expected float64",
-                c.data_type()
-            ))
-        })?;
-        for i in 0..a.len() {
-            nov.push(a.is_valid(i).then(|| a.value(i)));
-        }
-    }
-    let novelty = if novelty {
-        let mut v = Vec::with_capacity(nov.len());
-        for (i, x) in nov.iter().enumerate() {
-            match x {
-                Some(x) if x.is_finite() => v.push(*x),
-                Some(x) => return Err(err(format!("column `novelty` holds {x} (row {i})"))),
-                None => {
-                    return Err(err(format!(
-                        "column `novelty` is null in row {i}, but the treatment has a measure"
-                    )));
-                }
-            }
-        }
-        Some(v)
-    } else {
-        if let Some(i) = nov.iter().position(Option::is_some) {
-            return Err(err(format!(
-                "column `novelty` is not null in row {i}, but the treatment is fitness-only"
-            )));
-        }
-        None
-    };
-    Ok(PopStats {
-        genome_ids,
-        fitness,
-        novelty,
-        species: species.len() as u32,
-    })
-}
-
 /// The `run.json` of the run directory `dir`: an error when `dir` is no directory, or
 /// has no `run.json` (saying whether it is an experiment directory instead).
 fn run_json_path(dir: &Path) -> Result<PathBuf, SummaryError> {
@@ -415,7 +350,7 @@ fn summary_row(
     let pp = gd.join("post-evaluation.parquet");
     let post = read_post(&pp, g).map_err(read_err(pp.clone()))?;
     let popp = gd.join("population.parquet");
-    let pop = read_population(&popp, g, measure.is_some())?;
+    let pop = read_population(&popp, g, measure.is_some()).map_err(read_err(popp.clone()))?;
     let n = pop.fitness.len();
     let best = (0..n).fold(0, |b, i| {
         if pop.fitness[i] > pop.fitness[b] {
@@ -445,7 +380,7 @@ fn summary_row(
     } else {
         None
     };
-    let nov = pop.novelty.as_ref();
+    let ev = EvolutionRow::new(pop.novelty.as_deref(), archive_size, pop.species);
     Ok(SummaryRow {
         generation: g,
         best_fitness: pop.fitness[best],
@@ -453,11 +388,11 @@ fn summary_row(
         best_genome_id: post.genome_id,
         post_harmonic_mean: post.harmonic_mean,
         post_arithmetic_mean: post.arithmetic_mean,
-        novelty_min: nov.map(|v| v.iter().copied().fold(f64::INFINITY, f64::min)),
-        novelty_mean: nov.map(|v| v.iter().sum::<f64>() / v.len() as f64),
-        novelty_max: nov.map(|v| v.iter().copied().fold(f64::NEG_INFINITY, f64::max)),
-        archive_size,
-        species: pop.species,
+        novelty_min: ev.novelty_min,
+        novelty_mean: ev.novelty_mean,
+        novelty_max: ev.novelty_max,
+        archive_size: ev.archive_size,
+        species: ev.species,
         sc_states: sc.map(|s| s.states),
         sc_shared_population: sc.map(|s| s.shared_population),
         sc_shared_archive: sc.map(|s| s.shared_archive),

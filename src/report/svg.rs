@@ -469,7 +469,7 @@ fn draw_box(o: &mut String, l: &BoxLayout, cx: f64, bw: f64, b: &BoxItem, s: &Su
 /// One line of a line chart, with an optional band.
 #[derive(Clone, Debug)]
 pub struct Series {
-    /// Legend label.
+    /// Legend label (empty: no legend entry).
     pub name: String,
     /// Stroke colour.
     pub colour: &'static str,
@@ -735,7 +735,8 @@ fn chart_line(o: &mut String, l: &ChartLayout, s: &Series) {
 
 /// The legend right of the plot area: a line sample and the name of each series.
 fn chart_legend(o: &mut String, l: &ChartLayout, series: &[Series]) {
-    for (i, s) in series.iter().enumerate() {
+    // A series without a name (a further run of a treatment already named) has no entry.
+    for (i, s) in series.iter().filter(|s| !s.name.is_empty()).enumerate() {
         let ly = l.top + 12.0 + i as f64 * 19.0;
         let lx = l.x1 + 14.0;
         let dash = dash_attr(s);

@@ -1,12 +1,15 @@
 //! The replication's figures, standalone SVG files: per task the paper's Figure 2
 //! (`figure2-<task>.svg`, boxplots at the sampled generations), the fitness curves
-//! (`curves-<task>.svg`), and Figure 3 per state-count treatment
-//! (`figure3-<task>-<treatment>.svg`).
+//! (`curves-<task>.svg`), Figure 3 per state-count treatment
+//! (`figure3-<task>-<treatment>.svg`), the novelty, archive and species curves
+//! (`<quantity>-<task>.svg`) and every run's own curves (`runs-<quantity>-<task>.svg`,
+//! `runs-fitness-<task>.svg`).
 
 use super::writer::Out;
 use crate::characterise::Measure;
 use crate::report::ReportError;
 use crate::report::analysis::Analysis;
+use crate::report::evolution::{Quantity, curve_svg as evolution_svg, runs_svg};
 use crate::report::html::{boxplot_svg, curve_svg, state_count_svg};
 use crate::report::svg::standalone;
 
@@ -25,6 +28,17 @@ pub(super) fn write_figures(out: &mut Out, all: &Analysis) -> Result<(), ReportE
                 format!("figure3-{task}-{}.svg", tr.name),
                 &standalone(&state_count_svg(t, tr)),
             )?;
+        }
+        for q in Quantity::ALL {
+            if let Some(svg) = evolution_svg(t, q) {
+                out.put(format!("{}-{task}.svg", q.name()), &standalone(&svg))?;
+            }
+        }
+        for q in std::iter::once(None).chain(Quantity::ALL.map(Some)) {
+            if let Some(svg) = runs_svg(t, q) {
+                let name = q.map_or("fitness", Quantity::name);
+                out.put(format!("runs-{name}-{task}.svg"), &standalone(&svg))?;
+            }
         }
     }
     Ok(())

@@ -12,7 +12,7 @@ use crate::evolve::spec::RunSpec;
 use crate::model::task::Task;
 use crate::pipeline::{Pipeline, runs};
 use crate::report::ReportError;
-use crate::report::load::{ExperimentData, PostRow, RunData, StateCountRow, short};
+use crate::report::load::{EvolutionRow, ExperimentData, PostRow, RunData, StateCountRow, short};
 use crate::report::summary::{META_KEY, Summary, SummaryMetadata};
 
 /// The contents of [`INDEX_FILE`].
@@ -210,6 +210,7 @@ fn empty_run(rel: &str, spec: &RunSpec) -> RunData {
         expected: spec.generations,
         post: Vec::new(),
         state_counts: Vec::new(),
+        evolution: Vec::new(),
         missing: Vec::new(),
     }
 }
@@ -341,6 +342,17 @@ fn load_one(
             genome_id: r.best_genome_id,
             harmonic_mean: r.post_harmonic_mean,
             arithmetic_mean: r.post_arithmetic_mean,
+        })
+        .collect();
+    run.evolution = s
+        .rows
+        .iter()
+        .map(|r| EvolutionRow {
+            novelty_min: r.novelty_min,
+            novelty_mean: r.novelty_mean,
+            novelty_max: r.novelty_max,
+            archive_size: r.archive_size,
+            species: r.species,
         })
         .collect();
     if matches!(spec.treatment.measure, Some(Measure::StateCount(_))) {
