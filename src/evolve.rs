@@ -12,6 +12,7 @@
 //! pipelines, experiments or reports.
 
 mod artefacts;
+pub mod combine;
 mod evaluate;
 mod generation;
 pub mod neat;
@@ -23,7 +24,9 @@ pub mod spec;
 /// [`crate::model::conditions`], below every stage that needs them.
 pub use crate::model::conditions::{generation_condition, individual_condition, post_condition};
 pub(crate) use artefacts::props;
-pub use artefacts::{archive_schema, genomes_schema, population_schema, post_schema};
+pub use artefacts::{
+    archive_schema, genomes_schema, population_schema, population_schema_for, post_schema,
+};
 pub(crate) use generation::generation;
 
 use std::path::{Path, PathBuf};
@@ -171,6 +174,10 @@ pub struct RunState {
     pub neat: NeatState,
     /// The novelty archive (empty for fitness-only).
     pub archive: Archive<StoredChar>,
+    /// What the treatment's combination carries between generations (not written when
+    /// empty: the blend's checkpoints keep their bytes).
+    #[serde(default, skip_serializing_if = "combine::CombineState::is_empty")]
+    pub combine: combine::CombineState,
     /// Artefacts written so far, sorted by path.
     pub manifest: Vec<ManifestEntry>,
 }
@@ -189,6 +196,9 @@ pub struct StageTimes {
     pub distances: Duration,
     /// Novelty, score, archive and NEAT reproduction, wall.
     pub reproduce: Duration,
+    /// Of `reproduce`: the combination of novelty and fitness into scores (and NSGA-II's
+    /// selection), wall.
+    pub combine: Duration,
     /// Post-evaluation, wall.
     pub post_evaluate: Duration,
     /// Writing artefacts, wall (the generation's files and its directory's rename).
@@ -548,6 +558,7 @@ fn initial_state(
             })
             .collect(),
         archive: Archive::new(),
+        combine: combine::CombineState::default(),
         manifest: vec![ManifestEntry {
             path: "run.json".into(),
             kind: "run-spec".into(),

@@ -42,11 +42,19 @@
 //! threshold = 0.5
 //! stride = 10
 //!
+//! [treatments.PMCNS-SC]      # how novelty and fitness make the score (pipeline::combine)
+//! measure = "state-count"
+//! combine = "pmcns"          # blend (default) | pmcns | progressive-blend | nsga2 | random
+//! percentile = 0.5           #   pmcns, progressive-blend: both required, in [0, 1]
+//! smoothing = 0.5
+//! # diversity = "genotypic"  #   nsga2: an optional third objective
+//!
 //! [sweep]                    # optional: what `recharacterise` sweeps (pipeline::sweep)
 //! state-count = { k = [2, 3, 4], filter = [0.005, 0.01] }
 //! average-state = { windows = [1, 10] }
 //! ```
 
+pub mod combine;
 pub mod sweep;
 
 use std::path::{Path, PathBuf};
@@ -142,6 +150,21 @@ pub struct TreatmentSpec {
     /// Hamming: sampling stride in steps, ≥ 1 (default 10).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stride: Option<u32>,
+    /// How novelty and fitness make the score: `blend` (default), `pmcns`,
+    /// `progressive-blend`, `nsga2` or `random` ([`combine`], `docs/combinations.md`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub combine: Option<String>,
+    /// `pmcns`, `progressive-blend`: the fitness percentile the criterion rises toward,
+    /// in [0, 1] (required).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub percentile: Option<f64>,
+    /// `pmcns`, `progressive-blend`: how far the criterion moves toward it each
+    /// generation, in [0, 1] (required).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub smoothing: Option<f64>,
+    /// `nsga2`: a third objective, `genotypic` (optional).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diversity: Option<String>,
 }
 
 /// The measures a treatment may name (every measure of the table in
@@ -599,9 +622,11 @@ fn treatment(
         ));
     }
     let measure = treatment_measure(name, t, tasks, path)?;
+    let combine = combine::treatment_combine(name, t, measure.is_some(), path)?;
     Ok(Treatment {
         name: name.to_string(),
         measure,
+        combine,
     })
 }
 
@@ -888,6 +913,10 @@ threshold = 0.25
             radius: Some(2),
             threshold: Some(0.5),
             stride: Some(10),
+            combine: None,
+            percentile: None,
+            smoothing: None,
+            diversity: None,
         };
         let fields: Vec<String> = match toml::Value::try_from(&all).unwrap() {
             toml::Value::Table(t) => t.keys().filter(|k| *k != "measure").cloned().collect(),

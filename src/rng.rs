@@ -32,6 +32,8 @@ pub enum Purpose {
     Replay = 7,
     /// Permutations of the Mantel test of `compare` (one stream per permutation).
     Mantel = 8,
+    /// The random baseline's scores (`combine = "random"`), one stream per generation.
+    RandomScore = 9,
 }
 
 /// A random stream derived from a seed, a purpose and a list of indices.

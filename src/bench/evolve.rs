@@ -5,6 +5,7 @@ use std::time::Instant;
 use anyhow::Result;
 
 use crate::characterise::{Measure, StateCountParams};
+use crate::evolve::combine::Combine;
 use crate::evolve::neat::{GenomeId, Individual, NeatParams, NeatState};
 use crate::evolve::novelty::{Archive, NoveltyParams};
 use crate::evolve::spec::{EvaluationParams, KeepTraces, RunSpec, Treatment};
@@ -152,6 +153,7 @@ fn spec(
         treatment: Treatment {
             name: "SC".into(),
             measure: Some(Measure::StateCount(StateCountParams::default())),
+            combine: Combine::Blend,
         },
         run: 0,
         seed: 1,
@@ -332,6 +334,7 @@ fn initial_state(spec: &RunSpec, pop: &[Individual]) -> RunState {
             })
             .collect(),
         archive: Archive::new(),
+        combine: crate::evolve::combine::CombineState::default(),
         manifest: Vec::new(),
     }
 }

@@ -16,6 +16,7 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 use serde_json::json;
 
+use super::combine::{Combine, Decision};
 use super::generation::PostEvaluation;
 use super::neat::{GenomeId, SpeciesId};
 use super::spec::RunSpec;
@@ -72,15 +73,24 @@ fn list_f64(values: &[Vec<f64>]) -> ArrayRef {
     Arc::new(b.finish())
 }
 
-/// Schema of `population.parquet`.
+/// Schema of `population.parquet` of the blend, fitness-only and random treatments.
 pub fn population_schema() -> Schema {
-    Schema::new(vec![
+    population_schema_for(&Combine::Blend)
+}
+
+/// Schema of `population.parquet` of a treatment combining by `combine`: that of
+/// [`population_schema`], with `criterion` (PMCNS, the progressive blend) or `front`,
+/// `crowding` and, with the genotypic objective, `diversity` (NSGA-II, whose `species` is
+/// null for an individual its selection did not keep) after `score`.
+pub fn population_schema_for(combine: &Combine) -> Schema {
+    let nsga2 = matches!(combine, Combine::Nsga2(_));
+    let mut fields = vec![
         Field::new("generation", DataType::UInt32, false),
         Field::new("genome_id", DataType::UInt32, false),
         Field::new("origin", DataType::Utf8, true),
         Field::new("parent", DataType::UInt32, true),
         Field::new("mate", DataType::UInt32, true),
-        Field::new("species", DataType::UInt32, false),
+        Field::new("species", DataType::UInt32, nsga2),
         Field::new(
             "fitness_sims",
             DataType::List(Arc::new(Field::new("item", DataType::Float64, false))),
@@ -89,7 +99,21 @@ pub fn population_schema() -> Schema {
         Field::new("fitness", DataType::Float64, false),
         Field::new("novelty", DataType::Float64, true),
         Field::new("score", DataType::Float64, false),
-    ])
+    ];
+    match combine {
+        Combine::Pmcns(_) | Combine::ProgressiveBlend(_) => {
+            fields.push(Field::new("criterion", DataType::Float64, false));
+        }
+        Combine::Nsga2(p) => {
+            fields.push(Field::new("front", DataType::UInt32, false));
+            fields.push(Field::new("crowding", DataType::Float64, false));
+            if p.diversity.is_some() {
+                fields.push(Field::new("diversity", DataType::Float64, false));
+            }
+        }
+        Combine::Blend | Combine::Random => {}
+    }
+    Schema::new(fields)
 }
 
 /// Schema of `genomes.parquet`.
@@ -143,10 +167,11 @@ pub(super) struct GenerationTables<'a> {
     pub fitness: &'a [f64],
     /// Per individual, its novelty (with a measure).
     pub novelty: Option<&'a [f64]>,
-    /// Per individual, the score selection used.
-    pub score: &'a [f64],
-    /// Per individual, its species.
-    pub species: &'a [SpeciesId],
+    /// What the combination decided: per individual the score selection used, and the
+    /// columns that recompute it.
+    pub decision: &'a Decision,
+    /// Per individual, its species (`None`: not kept by NSGA-II's selection).
+    pub species: &'a [Option<SpeciesId>],
     /// The champion's post-evaluation.
     pub post: &'a PostEvaluation,
     /// Per individual, its characterisation (empty for fitness-only).
@@ -171,12 +196,18 @@ impl GenerationTables<'_> {
     /// characterisations' source.
     fn meta(&self) -> serde_json::Value {
         let measure = self.spec.treatment.measure.as_ref();
-        json!({
+        let mut v = json!({
             "experiment": self.spec.experiment, "treatment": self.spec.treatment.name,
             "run": self.spec.run, "generation": self.g, "task": self.spec.task.name(),
             "software": created_by(),
             "measure": measure.map(|m| m.name()), "params": measure.map(|m| m.params_json()),
-        })
+        });
+        // The blend's files keep their bytes: its combination is not written.
+        let combine = &self.spec.treatment.combine;
+        if !combine.is_blend() {
+            v["combine"] = serde_json::to_value(combine).expect("combine serialises");
+        }
+        v
     }
 }
 
@@ -224,45 +255,66 @@ pub(super) fn write_generation(
     Ok(())
 }
 
-/// `population.parquet`: per individual its lineage, species, fitness, novelty, score.
+/// `population.parquet`: per individual its lineage, species, fitness, novelty, score,
+/// and what the combination decided ([`population_schema_for`]).
 fn write_population(t: &GenerationTables<'_>, tmp: &Path) -> Result<(), EvolveError> {
     let n = t.population.len();
     let members = &t.state.population;
+    let combine = &t.spec.treatment.combine;
+    let species: UInt32Array = if matches!(combine, Combine::Nsga2(_)) {
+        t.species.iter().map(|s| s.map(|s| s.0)).collect()
+    } else {
+        UInt32Array::from(
+            t.species
+                .iter()
+                .map(|s| s.map_or(0, |s| s.0))
+                .collect::<Vec<_>>(),
+        )
+    };
+    let mut cols: Vec<ArrayRef> = vec![
+        Arc::new(UInt32Array::from(vec![t.g; n])),
+        Arc::new(t.ids()),
+        Arc::new(StringArray::from(
+            members
+                .iter()
+                .map(|m| m.origin.map(|o| format!("{o:?}").to_lowercase()))
+                .collect::<Vec<_>>(),
+        )),
+        Arc::new(UInt32Array::from(
+            members
+                .iter()
+                .map(|m| m.parent.map(|p| p.0))
+                .collect::<Vec<_>>(),
+        )),
+        Arc::new(UInt32Array::from(
+            members
+                .iter()
+                .map(|m| m.mate.map(|p| p.0))
+                .collect::<Vec<_>>(),
+        )),
+        Arc::new(species),
+        list_f64(t.fitness_sims),
+        Arc::new(Float64Array::from(t.fitness.to_vec())),
+        Arc::new(Float64Array::from(
+            (0..n).map(|i| t.novelty.map(|v| v[i])).collect::<Vec<_>>(),
+        )),
+        Arc::new(Float64Array::from(t.decision.score.to_vec())),
+    ];
+    if let Some(c) = t.decision.criterion {
+        cols.push(Arc::new(Float64Array::from(vec![c; n])));
+    }
+    if let Some(r) = &t.decision.nsga2 {
+        cols.push(Arc::new(UInt32Array::from(r.front.clone())));
+        cols.push(Arc::new(Float64Array::from(r.crowding.clone())));
+        if let Some(d) = &r.diversity {
+            cols.push(Arc::new(Float64Array::from(d.clone())));
+        }
+    }
     write_table(
         &tmp.join("population.parquet"),
         "population",
-        Arc::new(population_schema()),
-        vec![
-            Arc::new(UInt32Array::from(vec![t.g; n])),
-            Arc::new(t.ids()),
-            Arc::new(StringArray::from(
-                members
-                    .iter()
-                    .map(|m| m.origin.map(|o| format!("{o:?}").to_lowercase()))
-                    .collect::<Vec<_>>(),
-            )),
-            Arc::new(UInt32Array::from(
-                members
-                    .iter()
-                    .map(|m| m.parent.map(|p| p.0))
-                    .collect::<Vec<_>>(),
-            )),
-            Arc::new(UInt32Array::from(
-                members
-                    .iter()
-                    .map(|m| m.mate.map(|p| p.0))
-                    .collect::<Vec<_>>(),
-            )),
-            Arc::new(UInt32Array::from(
-                t.species.iter().map(|s| s.0).collect::<Vec<_>>(),
-            )),
-            list_f64(t.fitness_sims),
-            Arc::new(Float64Array::from(t.fitness.to_vec())),
-            Arc::new(Float64Array::from(
-                (0..n).map(|i| t.novelty.map(|v| v[i])).collect::<Vec<_>>(),
-            )),
-            Arc::new(Float64Array::from(t.score.to_vec())),
-        ],
+        Arc::new(population_schema_for(combine)),
+        cols,
         t.meta(),
     )
 }

@@ -4,7 +4,8 @@
 //! 1–2. simulate the population and characterise its traces ([`simulate_and_characterise`],
 //!      one parallel pass: each simulation is characterised as soon as it is done);
 //! 3. distances against population and archive ([`distances`]);
-//! 4. novelty ([`novelty_of`]) and its blend with fitness ([`blend`]);
+//! 4. novelty ([`novelty_of`]) and its combination with fitness ([`combine::decide`]:
+//!    the blend, PMCNS, the progressive blend, NSGA-II or the random baseline);
 //! 5. the archive update ([`update_archive`]);
 //! 6. NEAT's reproduction ([`reproduce`]);
 //! 7. the champion's post-evaluation ([`post_evaluate`]);
@@ -24,8 +25,9 @@ use std::time::Instant;
 use serde_json::json;
 
 use super::artefacts::{self, GenerationTables};
+use super::combine;
 use super::evaluate::{Evaluation, evaluate};
-use super::neat::{self, GenomeId, Individual, NeatState, Reproduction};
+use super::neat::{self, GenomeId, Individual, NeatState, Reproduction, SpeciesId};
 use super::novelty::{self, Archive};
 use super::spec::{Conditions, RunSpec};
 use super::{
@@ -61,11 +63,32 @@ pub(crate) fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Re
     let matrix = distances(spec.treatment.measure.as_ref(), &chars, &state.archive)?;
     let novelty = novelty_of(spec, matrix.as_deref(), fitness.len())?;
     times.distances = t.elapsed();
-    // 4b–6. The blend with fitness; the archive update; reproduction.
+    // 4b–6. The combination with fitness; the archive update; reproduction.
     let t = Instant::now();
-    let score = blend(spec, &fitness, novelty.as_deref())?;
+    let (decision, breeders) = combine::decide(
+        spec,
+        g,
+        &population,
+        &fitness,
+        novelty.as_deref(),
+        &mut state.combine,
+    )
+    .map_err(EvolveError::Stage)?;
+    times.combine = t.elapsed();
     let archive_before = update_archive(spec, g, &population, &chars, &mut state.archive)?;
-    let (repro, neat_state) = reproduce(spec, g, &state.population, &state.neat, &score)?;
+    let (repro, neat_state, species) = match &breeders {
+        None => {
+            let individuals = individuals_of(&state.population);
+            let (r, n) = reproduce(spec, g, &individuals, &state.neat, &decision.score)?;
+            let species = r.species.iter().map(|&s| Some(s)).collect();
+            (r, n, species)
+        }
+        Some(b) => {
+            let (r, n) = reproduce(spec, g, &b.individuals, &state.neat, &b.score)?;
+            let species = species_of_kept(&population, b, &r);
+            (r, n, species)
+        }
+    };
     times.reproduce = t.elapsed();
     // 7. Post-evaluation of the champion (highest fitness, first on ties).
     let t = Instant::now();
@@ -83,8 +106,8 @@ pub(crate) fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Re
         fitness_sims: &eval.fitness_sims,
         fitness: &fitness,
         novelty: novelty.as_deref(),
-        score: &score,
-        species: &repro.species,
+        decision: &decision,
+        species: &species,
         post: &post,
         chars: &chars,
         matrix: matrix.as_deref(),
@@ -319,17 +342,34 @@ fn novelty_of(
         .map_err(stage)
 }
 
-/// Stage 4b: the score selection uses: the blend ρ·novelty + (1 − ρ)·fitness of the
-/// normalised values, or fitness alone.
-fn blend(
-    spec: &RunSpec,
-    fitness: &[f64],
-    novelty: Option<&[f64]>,
-) -> Result<Vec<f64>, EvolveError> {
-    match novelty {
-        Some(nov) => novelty::blend(fitness, nov, spec.novelty.rho).map_err(stage),
-        None => Ok(novelty::fitness_only(fitness)),
-    }
+/// The individuals of a population, in order (what NEAT breeds).
+fn individuals_of(members: &[Member]) -> Vec<Individual> {
+    members
+        .iter()
+        .map(|m| Individual {
+            id: m.id,
+            genome: m.genome.clone(),
+        })
+        .collect()
+}
+
+/// NSGA-II: each evaluated individual's species in the reproduction of the kept parents
+/// `b`, `None` for one not kept.
+fn species_of_kept(
+    population: &[(GenomeId, &Genome)],
+    b: &combine::Breeders,
+    r: &Reproduction,
+) -> Vec<Option<SpeciesId>> {
+    let by_id: std::collections::BTreeMap<GenomeId, SpeciesId> = b
+        .individuals
+        .iter()
+        .zip(&r.species)
+        .map(|(i, s)| (i.id, *s))
+        .collect();
+    population
+        .iter()
+        .map(|(id, _)| by_id.get(id).copied())
+        .collect()
 }
 
 /// Stage 5: the archive update from the population's characterisations (nothing for
@@ -358,22 +398,15 @@ fn update_archive(
     Ok(before)
 }
 
-/// Stage 6: NEAT's speciation, selection by `score` and reproduction; returns the
-/// offspring (with each parent's species) and NEAT's state after it.
+/// Stage 6: NEAT's speciation, selection by `score` and reproduction of `individuals`;
+/// returns the offspring (with each parent's species) and NEAT's state after it.
 fn reproduce(
     spec: &RunSpec,
     g: u32,
-    members: &[Member],
+    individuals: &[Individual],
     neat: &NeatState,
     score: &[f64],
 ) -> Result<(Reproduction, NeatState), EvolveError> {
-    let individuals: Vec<Individual> = members
-        .iter()
-        .map(|m| Individual {
-            id: m.id,
-            genome: m.genome.clone(),
-        })
-        .collect();
     let mut rng = stream(
         spec.seed,
         Purpose::Reproduction,
@@ -381,7 +414,7 @@ fn reproduce(
     );
     let mut state = neat.clone();
     let repro =
-        neat::reproduce(&individuals, score, &mut state, &spec.neat, &mut rng).map_err(stage)?;
+        neat::reproduce(individuals, score, &mut state, &spec.neat, &mut rng).map_err(stage)?;
     Ok((repro, state))
 }
 

@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::characterise::Measure;
+use crate::evolve::combine::Combine;
 use crate::evolve::neat::NeatParams;
 use crate::evolve::novelty::NoveltyParams;
 use crate::model::task::Task;
@@ -123,6 +124,10 @@ pub struct Treatment {
     pub name: String,
     /// Its measure, or `None` for fitness-only.
     pub measure: Option<Measure>,
+    /// How novelty and fitness make the score (default the blend, then not written, so
+    /// that pipelines and runs written before it existed keep their hashes).
+    #[serde(default, skip_serializing_if = "Combine::is_blend")]
+    pub combine: Combine,
 }
 
 /// Everything that determines one run (task × treatment × run index); its hash

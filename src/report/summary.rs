@@ -266,6 +266,22 @@ struct PopStats {
     species: u32,
 }
 
+/// The distinct species of a population's rows, its null entries skipped.
+fn species_of(b: &[arrow_array::RecordBatch]) -> Result<BTreeSet<u32>, String> {
+    let mut out = BTreeSet::new();
+    for rb in b {
+        let c = rb
+            .column_by_name("species")
+            .ok_or_else(|| "no column `species`".to_string())?;
+        let a = c
+            .as_any()
+            .downcast_ref::<arrow_array::UInt32Array>()
+            .ok_or_else(|| format!("column `species` is {}, expected uint32", c.data_type()))?;
+        out.extend((0..a.len()).filter(|&i| a.is_valid(i)).map(|i| a.value(i)));
+    }
+    Ok(out)
+}
+
 fn read_population(path: &Path, g: u32, novelty: bool) -> Result<PopStats, SummaryError> {
     let err = read_err(path.to_path_buf());
     let b = read_batches(path).map_err(&err)?;
@@ -278,7 +294,8 @@ fn read_population(path: &Path, g: u32, novelty: bool) -> Result<PopStats, Summa
     if fitness.is_empty() {
         return Err(err("no rows".into()));
     }
-    let species: BTreeSet<u32> = u32s(&b, "species").map_err(&err)?.into_iter().collect();
+    // NSGA-II leaves `species` null for an individual its selection did not keep.
+    let species = species_of(&b).map_err(&err)?;
     let mut nov = Vec::with_capacity(fitness.len());
     for rb in &b {
         let c = rb
