@@ -50,6 +50,104 @@ pub struct BenchEvolveArgs {
     /// With `--pipeline`: the treatment (default: the pipeline's first).
     #[arg(long, requires = "pipeline")]
     pub treatment: Option<String>,
+    /// Time the generation of the grown population once with the blend (before) and once
+    /// with each of these combinations (after), and print what each adds: a
+    /// comma-separated list of pmcns, progressive-blend, nsga2, nsga2-genotypic, random
+    /// (NSGA-II with a parent population of the same size, so its sort is over 2N).
+    #[arg(long, value_name = "METHODS", conflicts_with_all = ["from", "pipeline"])]
+    pub combine: Option<String>,
+}
+
+/// The combination `name` of `--combine` (PMCNS and the progressive blend at percentile
+/// 0.5, smoothing 0.5).
+fn combine_named(name: &str) -> Result<Combine> {
+    use crate::evolve::combine::{Criterion, Diversity, Nsga2Params};
+    let c = Criterion {
+        percentile: 0.5,
+        smoothing: 0.5,
+    };
+    Ok(match name {
+        "blend" => Combine::Blend,
+        "pmcns" => Combine::Pmcns(c),
+        "progressive-blend" => Combine::ProgressiveBlend(c),
+        "nsga2" => Combine::Nsga2(Nsga2Params::default()),
+        "nsga2-genotypic" => Combine::Nsga2(Nsga2Params {
+            diversity: Some(Diversity::Genotypic),
+        }),
+        "random" => Combine::Random,
+        other => anyhow::bail!(
+            "--combine: `{other}`: expected pmcns, progressive-blend, nsga2, nsga2-genotypic or random"
+        ),
+    })
+}
+
+/// NSGA-II's parent population for the benchmark: `pop` again under fresh ids, with
+/// objectives spread over [0, 1) (no randomness needed), so that the sort is over 2N.
+fn bench_parents(pop: &[Individual], combine: &Combine) -> Vec<crate::evolve::combine::Parent> {
+    let n = pop.len() as u32;
+    let m = match combine {
+        Combine::Nsga2(p) => 2 + p.diversity.is_some() as u32,
+        _ => return Vec::new(),
+    };
+    pop.iter()
+        .enumerate()
+        .map(|(i, ind)| crate::evolve::combine::Parent {
+            id: GenomeId(ind.id.0 + n),
+            generation: 0,
+            genome: ind.genome.clone(),
+            objectives: (0..m)
+                .map(|o| ((i as u32 * (37 + 54 * o) + o) % n) as f64 / n as f64)
+                .collect(),
+        })
+        .collect()
+}
+
+/// `bench evolve --combine LIST`: the grown population's generation with the blend, then
+/// with each combination of the list, each time with its combination stage; the ratios.
+fn time_combinations(
+    a: &BenchEvolveArgs,
+    setting: crate::model::setting::Setting,
+    list: &str,
+    pop: &[Individual],
+) -> Result<()> {
+    let methods: Vec<&str> = std::iter::once("blend")
+        .chain(list.split(',').map(str::trim))
+        .collect();
+    let combines: Vec<Combine> = methods
+        .iter()
+        .map(|m| combine_named(m))
+        .collect::<Result<_>>()?;
+    let mut walls = Vec::new();
+    for (name, combine) in methods.iter().zip(&combines) {
+        let mut spec = spec(a, setting, KeepTraces::None);
+        spec.treatment.combine = *combine;
+        let mut state = initial_state(&spec, pop);
+        state.combine.parents = bench_parents(pop, combine);
+        let dir = tempfile::Builder::new()
+            .prefix("swarmtrace-bench-evolve-combine-")
+            .tempdir()?;
+        let t = Instant::now();
+        let s = crate::evolve::generation(&spec, dir.path(), &mut state)?;
+        let wall = t.elapsed().as_secs_f64();
+        let stage = s.times.combine.as_secs_f64();
+        crate::outln!(
+            "  {name:<18} generation wall {wall:.3} s, combination stage {:.3} ms = {:.3}% of it",
+            stage * 1e3,
+            stage / wall * 100.0
+        );
+        walls.push((wall, stage));
+    }
+    let (blend_wall, blend_stage) = walls[0];
+    for (name, (wall, stage)) in methods.iter().zip(&walls).skip(1) {
+        crate::outln!(
+            "{name}: adds {:.3}% of the blend's generation by its stage ({:.3} ms vs the blend's {:.3} ms); whole generation {:.3}x the blend's (machine noise included)",
+            (stage - blend_stage) / blend_wall * 100.0,
+            stage * 1e3,
+            blend_stage * 1e3,
+            wall / blend_wall
+        );
+    }
+    Ok(())
 }
 
 /// `bench evolve --pipeline P`: the first generation of run 0 of the pipeline's run
@@ -296,6 +394,12 @@ pub fn run(a: BenchEvolveArgs) -> Result<()> {
             genome: crate::bench::sim::grown_genome(task, i as u64 + 1, 10, 2),
         })
         .collect();
+    if let Some(list) = &a.combine {
+        crate::outln!(
+            "grown genomes (10 hidden nodes), traces not kept: the blend, then each combination"
+        );
+        return time_combinations(&a, setting, list, &grown);
+    }
     for (label, pop) in [
         ("initial population", initial),
         ("grown genomes (10 hidden nodes)", grown),

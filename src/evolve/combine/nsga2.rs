@@ -96,18 +96,16 @@ pub fn crowding(objectives: &[Vec<f64>], front: &[u32], ids: &[GenomeId]) -> Vec
     for f in 1..=last {
         let members: Vec<usize> = (0..n).filter(|&i| front[i] == f).collect();
         for o in 0..m {
+            let v: Vec<f64> = objectives.iter().map(|row| row[o]).collect();
             let mut s = members.clone();
-            s.sort_by(|&a, &b| {
-                objectives[a][o]
-                    .total_cmp(&objectives[b][o])
-                    .then(ids[a].cmp(&ids[b]))
-            });
-            let (lo, hi) = (objectives[s[0]][o], objectives[s[s.len() - 1]][o]);
-            c[s[0]] = f64::INFINITY;
-            c[s[s.len() - 1]] = f64::INFINITY;
+            s.sort_by(|&a, &b| v[a].total_cmp(&v[b]).then(ids[a].cmp(&ids[b])));
+            let (first, last) = (s[0], s[s.len() - 1]);
+            let (lo, hi) = (v[first], v[last]);
+            c[first] = f64::INFINITY;
+            c[last] = f64::INFINITY;
             if hi > lo {
                 for w in s.windows(3) {
-                    c[w[1]] += (objectives[w[2]][o] - objectives[w[0]][o]) / (hi - lo);
+                    c[w[1]] += (v[w[2]] - v[w[0]]) / (hi - lo);
                 }
             }
         }
