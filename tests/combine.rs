@@ -333,3 +333,121 @@ fn bad_combinations_are_refused_with_the_file_and_key() {
         );
     }
 }
+
+/// The study's pipeline is the deceptive replication's but for its name and treatments:
+/// run i of each of its treatments has the replication's seed, setting, evaluation, NEAT
+/// and novelty parameters, generations and post-evaluation (so the same initial population
+/// and conditions as run i of Fit, SC and AS-50 there).
+#[test]
+fn the_study_pipeline_is_the_deceptive_replication_but_for_its_treatments() {
+    use swarmtrace::evolve::combine::Combine;
+    use swarmtrace::model::task::Task;
+    use swarmtrace::pipeline::Pipeline;
+    let study =
+        Pipeline::read(&root().join("pipelines/combinations/resource-sharing-deceptive.toml"))
+            .unwrap();
+    let deceptive =
+        Pipeline::read(&root().join("pipelines/paper-deceptive/resource-sharing.toml")).unwrap();
+    let names: Vec<&str> = study.treatments.iter().map(|t| t.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "PMCNS-SC",
+            "PMCNS-AS-50",
+            "NSGA2-SC",
+            "NSGA2-AS-50",
+            "Random"
+        ]
+    );
+    assert_eq!(study.runs, 10);
+    for t in &study.treatments {
+        let method = t.combine.name();
+        assert!(t.name.to_lowercase().starts_with(method), "{}", t.name);
+        assert!(matches!(
+            t.combine,
+            Combine::Pmcns(_) | Combine::Nsga2(_) | Combine::Random
+        ));
+        let same_measure = match t.name.rsplit_once('-').map(|(_, m)| m) {
+            Some("SC") => "SC",
+            Some("50") => "AS-50",
+            _ => "Fit",
+        };
+        assert_eq!(
+            t.measure,
+            deceptive.treatment(same_measure).unwrap().measure,
+            "{}",
+            t.name
+        );
+        for r in 0..study.runs {
+            let a = study.run_spec(Task::ResourceSharing, &t.name, r).unwrap();
+            let b = deceptive
+                .run_spec(Task::ResourceSharing, same_measure, r)
+                .unwrap();
+            assert_eq!(
+                (a.seed, a.run, a.generations, a.traces, a.post_traces),
+                (b.seed, b.run, b.generations, b.traces, b.post_traces)
+            );
+            assert_eq!(a.evaluation, b.evaluation);
+            assert_eq!(
+                (a.neat, a.novelty, a.setting),
+                (b.neat, b.novelty, b.setting)
+            );
+        }
+    }
+}
+
+/// A cut-down copy of the study's pipeline (10 individuals, 3 generations) through
+/// `scripts/replicate.sh` (every run summarised) and `report` of its experiment.
+#[test]
+fn a_cut_down_study_runs_through_the_replication_script_and_the_report() {
+    let dir = Tmp::new("combine-study");
+    let toml = std::fs::read_to_string(
+        root().join("pipelines/combinations/resource-sharing-deceptive.toml"),
+    )
+    .unwrap()
+    .replace("runs = 10", "runs = 1")
+    .replace("generations = 250", "generations = 3")
+    .replace("sims = 10", "sims = 2")
+    .replace("steps = 2500", "steps = 200")
+    .replace("post_sims = 50", "post_sims = 2")
+    .replace("population = 200", "population = 10");
+    let p = dir.path("study.toml");
+    std::fs::write(&p, toml).unwrap();
+    let (data, out) = (dir.path("data"), dir.path("out"));
+    let o = Command::new("bash")
+        .arg(root().join("scripts/replicate.sh"))
+        .env("SWARMTRACE_BIN", common::BIN)
+        .env("REPLICATION_PIPELINES", &p)
+        .env("REPLICATION_DATA", &data)
+        .env("REPLICATION_OUT", &out)
+        .env("REPLICATION_REPORT", "none")
+        .env("REPLICATION_MIN_FREE_MB", "0")
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        text(&o.stdout),
+        text(&o.stderr)
+    );
+    for t in [
+        "PMCNS-SC",
+        "PMCNS-AS-50",
+        "NSGA2-SC",
+        "NSGA2-AS-50",
+        "Random",
+    ] {
+        let summary = data.join(format!("resource-sharing/{t}/run-0.parquet"));
+        assert!(summary.exists(), "{t}: no summary");
+    }
+    let experiment = out.join("resource-sharing");
+    let report = dir.path("report");
+    run_ok(
+        &["report", &s(&experiment), "--out", &s(&report)],
+        Some("2"),
+    );
+    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    for t in ["PMCNS-SC", "NSGA2-AS-50", "Random"] {
+        assert!(html.contains(t), "the report names {t}");
+    }
+}
