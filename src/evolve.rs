@@ -531,6 +531,12 @@ fn read_state(
             .validate(spec.task, &format!("state.json population member {}", m.id))
             .map_err(|e| bad(format!("state.json is unreadable: {e}")))?;
     }
+    // NSGA-II's parents are bred next: the same holds for them.
+    for p in &s.combine.parents {
+        p.genome
+            .validate(spec.task, &format!("state.json parent {}", p.id))
+            .map_err(|e| bad(format!("state.json is unreadable: {e}")))?;
+    }
     Ok(s)
 }
 
