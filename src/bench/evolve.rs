@@ -129,21 +129,23 @@ fn time_combinations(
         let t = Instant::now();
         let s = crate::evolve::generation(&spec, dir.path(), &mut state)?;
         let wall = t.elapsed().as_secs_f64();
-        // The combination stage, and for NSGA-II the larger checkpoint (its parents).
+        // The combination stage, and for NSGA-II the larger checkpoint (its parents):
+        // its size, since its write time is at the mercy of the shared disk.
         let stage = s.times.combine.as_secs_f64();
-        let checkpoint = s.times.checkpoint.as_secs_f64();
+        let bytes = std::fs::metadata(dir.path().join("state.json"))?.len();
         crate::outln!(
-            "  {name:<18} generation wall {wall:.3} s, combination stage {:.3} ms = {:.3}% of it; checkpoint {:.1} ms",
+            "  {name:<18} generation wall {wall:.3} s, combination stage {:.3} ms = {:.3}% of it; checkpoint {:.1} ms, {:.2} MB",
             stage * 1e3,
             stage / wall * 100.0,
-            checkpoint * 1e3
+            s.times.checkpoint.as_secs_f64() * 1e3,
+            bytes as f64 / 1e6
         );
-        walls.push((wall, stage + checkpoint));
+        walls.push((wall, stage));
     }
     let (blend_wall, blend_stage) = walls[0];
     for (name, (wall, stage)) in methods.iter().zip(&walls).skip(1) {
         crate::outln!(
-            "{name}: adds {:.3}% of the blend's generation by its stage and checkpoint ({:.3} ms vs the blend's {:.3} ms); whole generation {:.3}x the blend's (machine noise included)",
+            "{name}: adds {:.3}% of the blend's generation by its combination stage ({:.3} ms vs the blend's {:.3} ms); whole generation {:.3}x the blend's (machine noise included)",
             (stage - blend_stage) / blend_wall * 100.0,
             stage * 1e3,
             blend_stage * 1e3,

@@ -363,7 +363,10 @@ fn nsga2_step(
 }
 
 /// Genotypic diversity: each genome's mean compatibility distance (by `params`'s flavour)
-/// to the other genomes of `genomes` (0 for a single genome), summed in index order.
+/// to the other genomes of `genomes` (0 for a single genome). Each pair's distance is
+/// computed once, as compatibility(genomes[i], genomes[j]) with i < j, and each genome's
+/// sum runs over the others in index order, so the result is the same at any thread
+/// count.
 pub fn genotypic_diversity(genomes: &[&Genome], params: &NeatParams) -> Vec<f64> {
     use rayon::prelude::*;
     let n = genomes.len();
@@ -371,12 +374,24 @@ pub fn genotypic_diversity(genomes: &[&Genome], params: &NeatParams) -> Vec<f64>
         super::neat::Flavour::Stanley => super::neat::compatibility(a, b, params),
         super::neat::Flavour::Neat4j => super::neat::neat4j::compatibility(a, b, params),
     };
-    (0..n)
+    // Row i holds the distances to j > i.
+    let upper: Vec<Vec<f64>> = (0..n)
         .into_par_iter()
+        .map(|i| {
+            (i + 1..n)
+                .map(|j| distance(genomes[i], genomes[j]))
+                .collect()
+        })
+        .collect();
+    let pair = |i: usize, j: usize| {
+        let (a, b) = if i < j { (i, j) } else { (j, i) };
+        upper[a][b - a - 1]
+    };
+    (0..n)
         .map(|i| {
             let mut sum = 0.0;
             for j in (0..n).filter(|&j| j != i) {
-                sum += distance(genomes[i], genomes[j]);
+                sum += pair(i, j);
             }
             if n > 1 { sum / (n - 1) as f64 } else { 0.0 }
         })
@@ -466,6 +481,22 @@ mod tests {
             })
         );
         assert_eq!(j(&Combine::Random), r#"{"method":"random"}"#);
+    }
+
+    #[test]
+    fn genotypic_diversity_is_the_mean_distance_to_the_others() {
+        use crate::evolve::neat::{compatibility, initial_population};
+        let p = NeatParams::default();
+        let pop = initial_population(crate::model::task::Task::Aggregation, &p, 1, 0);
+        let (a, b) = (pop[0].genome.clone(), pop[1].genome.clone());
+        let d = genotypic_diversity(&[&a, &b, &a], &p);
+        let ab = compatibility(&a, &b, &p);
+        assert!(ab > 0.0);
+        assert_eq!(
+            d,
+            vec![ab / 2.0, (ab + compatibility(&b, &a, &p)) / 2.0, ab / 2.0]
+        );
+        assert_eq!(genotypic_diversity(&[&a], &p), vec![0.0]);
     }
 
     #[test]
