@@ -9,6 +9,7 @@ pub mod characterise;
 pub mod compare;
 pub mod distance;
 pub mod evolve;
+pub mod explore;
 pub mod genome;
 pub mod mcap;
 pub mod recharacterise;
@@ -193,6 +194,18 @@ pub enum Command {
   swarmtrace report out/demo
   swarmtrace report data/replication --out docs/replication/")]
     Report(crate::cli::report::ReportArgs),
+    /// Write the explorer of a run: its behaviour space, generation by generation, in a page.
+    ///
+    /// A self-contained index.html (opens from file:// with no network): each generation's
+    /// population and archive mapped by classical MDS of the run's stored distances,
+    /// aligned between generations by Procrustes, coloured by fitness, novelty or
+    /// generation of entry; hover for a point's numbers, click for its robots' paths
+    /// (recorded, or re-simulated where the traces were not kept). With --experiment,
+    /// every treatment's run of one index side by side and the measures compared.
+    #[command(after_long_help = "Examples:
+  swarmtrace explore out/demo/aggregation/SC/run-0 --out /tmp/explore-sc
+  swarmtrace explore --experiment out/demo --task aggregation --run 0")]
+    Explore(crate::cli::explore::ExploreArgs),
     /// Export an artefact for other tools: a trace as MCAP, a genome as JSON or Graphviz.
     #[command(
         subcommand,
@@ -397,6 +410,7 @@ pub fn run(args: Args) -> Result<Outcome> {
         Command::Verify(a) => crate::cli::run::verify_cli(a),
         Command::Summarise(a) => clean(crate::cli::summarise::cli(a)),
         Command::Report(a) => clean(crate::cli::report::cli(a)),
+        Command::Explore(a) => clean(crate::cli::explore::cli(a)),
         Command::Export(ExportCommand::Mcap(a)) => clean(crate::cli::mcap::cli(a)),
         Command::Export(ExportCommand::Genome(a)) => clean(crate::cli::genome::cli(a)),
         Command::Bench(b) => clean(match b.command {

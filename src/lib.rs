@@ -17,6 +17,7 @@ pub mod controller;
 pub mod distance;
 pub mod evolve;
 pub mod experiment;
+pub mod explore;
 pub mod export;
 pub mod fmath;
 pub mod fuzz_targets;

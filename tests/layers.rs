@@ -23,6 +23,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "experiment",
             "report",
             "export",
+            "explore",
         ],
     ),
     ("faces", &["bench", "cli", "fuzz_targets"]),

@@ -8,6 +8,7 @@
 //! RUN/manifest.json       RunManifest   { artefacts, generations_complete, run_spec_hash }
 //! DIR/experiment.json     ExperimentJson     { experiment, pipeline, pipeline_hash, software }
 //! DIR/manifest.json       ExperimentManifest { artefacts, experiment, pipeline_hash, runs, software }
+//! DIR/explore/<task>/run-<i>/index.html   the explorer of run index i (`explorer_rel`)
 //! ```
 //!
 //! Writers pass them through [`sorted`], which sorts the keys of every object (the order
@@ -17,6 +18,13 @@
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
+
+/// Where an experiment's explorer of run index `run` of `task` lives, relative to the
+/// experiment directory (`swarmtrace explore --experiment`'s default output, which the
+/// experiment report links when it exists): `explore/<task>/run-<run>`.
+pub fn explorer_rel(task: &str, run: u32) -> String {
+    format!("explore/{task}/run-{run}")
+}
 
 /// `run.json`: a run's spec and its hash, written once when the run directory is made.
 ///

@@ -1,0 +1,266 @@
+//! Reading a run directory for the explorer: its spec (`run.json`), and for every complete
+//! generation the population, the archive, the post-evaluation, the stored distance
+//! matrix and, where kept, the traces.
+
+use std::path::{Path, PathBuf};
+
+use arrow_array::{Array, Float64Array};
+
+use super::ExploreError;
+use crate::evolve::generation_dir;
+use crate::evolve::spec::RunSpec;
+use crate::report::load::{f64s, read_batches, read_post, u32s};
+use crate::store::layout::RunJson;
+
+/// One individual of a population, as `population.parquet` records it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Individual {
+    /// Genome id (unique in the run).
+    pub id: u32,
+    /// Its species.
+    pub species: u32,
+    /// Harmonic mean of its simulations' fitness.
+    pub fitness: f64,
+    /// Its novelty (`None` for fitness-only).
+    pub novelty: Option<f64>,
+}
+
+/// One complete generation of a run.
+#[derive(Clone, Debug)]
+pub struct Generation {
+    /// Its index.
+    pub g: u32,
+    /// The population, in file order.
+    pub pop: Vec<Individual>,
+    /// The post-evaluation of its best: (genome id, harmonic mean).
+    pub post: (u32, f64),
+    /// The archive at the end of the generation: (genome id, generation it joined).
+    pub archive: Vec<(u32, u32)>,
+    /// The stored distances (`None` for fitness-only).
+    pub dist: Option<Distances>,
+    /// The population's traces, when kept.
+    pub traces: Option<PathBuf>,
+}
+
+/// A run directory read for the explorer.
+#[derive(Clone, Debug)]
+pub struct Run {
+    /// The directory.
+    pub dir: PathBuf,
+    /// Its spec.
+    pub spec: RunSpec,
+    /// Its complete generations, from 0 (those before the first missing one).
+    pub generations: Vec<Generation>,
+}
+
+fn read_err(path: &Path) -> impl Fn(String) -> ExploreError + '_ {
+    move |what| ExploreError::Read {
+        path: path.to_path_buf(),
+        what,
+    }
+}
+
+/// Reads the run in `dir`: every generation directory from `gen-0000` up to the first
+/// missing one (a run still going is explored as far as it got).
+pub fn read_run(dir: &Path) -> Result<Run, ExploreError> {
+    let rj = dir.join("run.json");
+    if !rj.is_file() {
+        return Err(ExploreError::NotARun {
+            dir: dir.to_path_buf(),
+            what: "it has no run.json (not a run directory made by `swarmtrace evolve` or `run`)"
+                .into(),
+        });
+    }
+    let text = crate::store::read_text(&rj).map_err(|e| read_err(&rj)(e.to_string()))?;
+    let v: RunJson<serde_json::Value> =
+        serde_json::from_str(&text).map_err(|e| read_err(&rj)(format!("not valid JSON: {e}")))?;
+    let spec: RunSpec = serde_json::from_value(v.spec)
+        .map_err(|e| read_err(&rj)(format!("field `spec` is not a run spec: {e}")))?;
+    let mut generations = Vec::new();
+    for g in 0..spec.generations {
+        let gd = dir.join(generation_dir(g));
+        if !gd.is_dir() {
+            break;
+        }
+        generations.push(read_generation(&gd, g, spec.treatment.measure.is_some())?);
+    }
+    if generations.is_empty() {
+        return Err(ExploreError::NotARun {
+            dir: dir.to_path_buf(),
+            what: format!(
+                "it has no complete generation ({} is missing)",
+                generation_dir(0)
+            ),
+        });
+    }
+    Ok(Run {
+        dir: dir.to_path_buf(),
+        spec,
+        generations,
+    })
+}
+
+/// Reads generation `g` from its directory `gd`.
+fn read_generation(gd: &Path, g: u32, novelty: bool) -> Result<Generation, ExploreError> {
+    let pp = gd.join("population.parquet");
+    let pop = read_population(&pp, g, novelty)?;
+    let post_path = gd.join("post-evaluation.parquet");
+    let post = read_post(&post_path, g).map_err(read_err(&post_path))?;
+    let (archive, dist) = if novelty {
+        let ap = gd.join("archive.parquet");
+        let b = read_batches(&ap).map_err(read_err(&ap))?;
+        let ids = u32s(&b, "genome_id").map_err(read_err(&ap))?;
+        let joined = u32s(&b, "joined").map_err(read_err(&ap))?;
+        let dp = gd.join("distances.parquet");
+        let d = read_distances(&dp)?;
+        let rows: Vec<u32> = pop.iter().map(|i| i.id).collect();
+        if d.meta.row_individuals != rows {
+            return Err(read_err(&dp)(format!(
+                "its row individuals are not the population of {} in order",
+                pp.display()
+            )));
+        }
+        (ids.into_iter().zip(joined).collect(), Some(d))
+    } else {
+        (Vec::new(), None)
+    };
+    let tp = gd.join("traces.parquet");
+    Ok(Generation {
+        g,
+        pop,
+        post: (post.genome_id, post.harmonic_mean),
+        archive,
+        dist,
+        traces: tp.is_file().then_some(tp),
+    })
+}
+
+/// The metadata of a generation's `distances.parquet` (key `swarmtrace.distances`).
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+pub struct DistancesMeta {
+    /// Matrix rows: the population.
+    pub rows: u32,
+    /// Matrix columns: the population, then the archive at the start of the generation.
+    pub cols: u32,
+    /// The rows' genome ids.
+    pub row_individuals: Vec<u32>,
+    /// The columns' genome ids.
+    pub col_individuals: Vec<u32>,
+    /// The distance's name.
+    pub distance: String,
+}
+
+/// A generation's stored distance matrix.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Distances {
+    /// Its metadata.
+    pub meta: DistancesMeta,
+    /// `rows × cols` cells, row-major.
+    pub values: Vec<f64>,
+}
+
+/// Reads a generation's `distances.parquet`: its metadata, then every cell once, in
+/// row-major order, finite and ≥ 0.
+pub fn read_distances(path: &Path) -> Result<Distances, ExploreError> {
+    let err = read_err(path);
+    let f = crate::store::open_input(path).map_err(|e| err(e.to_string()))?;
+    let builder = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f)
+        .map_err(|e| err(format!("not readable Parquet: {e}")))?;
+    let raw = builder
+        .metadata()
+        .file_metadata()
+        .key_value_metadata()
+        .and_then(|kv| kv.iter().find(|k| k.key == "swarmtrace.distances"))
+        .and_then(|k| k.value.clone())
+        .ok_or_else(|| err("no file metadata `swarmtrace.distances`".into()))?;
+    let meta: DistancesMeta = serde_json::from_str(&raw)
+        .map_err(|e| err(format!("file metadata `swarmtrace.distances`: {e}")))?;
+    let (rows, cols) = (meta.rows as usize, meta.cols as usize);
+    if meta.row_individuals.len() != rows
+        || meta.col_individuals.len() != cols
+        || cols < rows
+        || meta.col_individuals[..rows] != meta.row_individuals[..]
+    {
+        return Err(err(format!(
+            "file metadata `swarmtrace.distances`: not a {rows} × {cols} matrix of the population against population ∪ archive"
+        )));
+    }
+    let b = read_batches(path).map_err(&err)?;
+    let (r, c) = (
+        u32s(&b, "row").map_err(&err)?,
+        u32s(&b, "col").map_err(&err)?,
+    );
+    let values = f64s(&b, "distance").map_err(&err)?;
+    if values.len() != rows * cols {
+        return Err(err(format!(
+            "{} cells, expected {rows} × {cols}",
+            values.len()
+        )));
+    }
+    for (k, ((&ri, &ci), &v)) in r.iter().zip(&c).zip(&values).enumerate() {
+        if ri as usize != k / cols || ci as usize != k % cols {
+            return Err(err(format!(
+                "cell {k} is ({ri}, {ci}), expected ({}, {}) (row-major)",
+                k / cols,
+                k % cols
+            )));
+        }
+        if v < 0.0 {
+            return Err(err(format!("cell ({ri}, {ci}) is negative ({v})")));
+        }
+    }
+    Ok(Distances { meta, values })
+}
+
+/// Reads `population.parquet`: ids, species, fitness and (for a treatment with a measure)
+/// novelty, each finite.
+fn read_population(path: &Path, g: u32, novelty: bool) -> Result<Vec<Individual>, ExploreError> {
+    let err = read_err(path);
+    let b = read_batches(path).map_err(&err)?;
+    let gens = u32s(&b, "generation").map_err(&err)?;
+    if let Some(x) = gens.iter().find(|&&x| x != g) {
+        return Err(err(format!("column `generation` holds {x}, expected {g}")));
+    }
+    let ids = u32s(&b, "genome_id").map_err(&err)?;
+    let species = u32s(&b, "species").map_err(&err)?;
+    let fitness = f64s(&b, "fitness").map_err(&err)?;
+    if ids.is_empty() {
+        return Err(err("no rows".into()));
+    }
+    let mut nov: Vec<Option<f64>> = Vec::with_capacity(ids.len());
+    for rb in &b {
+        let c = rb
+            .column_by_name("novelty")
+            .ok_or_else(|| err("no column `novelty`".into()))?;
+        let a = c.as_any().downcast_ref::<Float64Array>().ok_or_else(|| {
+            err(format!(
+                "column `novelty` is {}, expected float64",
+                c.data_type()
+            ))
+        })?;
+        for i in 0..a.len() {
+            nov.push(a.is_valid(i).then(|| a.value(i)));
+        }
+    }
+    for (i, x) in nov.iter().enumerate() {
+        match x {
+            Some(x) if !x.is_finite() => {
+                return Err(err(format!("column `novelty` holds {x} (row {i})")));
+            }
+            None if novelty => {
+                return Err(err(format!(
+                    "column `novelty` is null in row {i}, but the treatment has a measure"
+                )));
+            }
+            _ => {}
+        }
+    }
+    Ok((0..ids.len())
+        .map(|i| Individual {
+            id: ids[i],
+            species: species[i],
+            fitness: fitness[i],
+            novelty: nov[i],
+        })
+        .collect())
+}
