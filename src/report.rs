@@ -145,11 +145,42 @@ fn write_file(path: &Path, text: &str) -> Result<(), ReportError> {
     })
 }
 
+/// The explorers of the experiment in `dir` that exist, when the report `out` is the
+/// default `dir/report` (the links are relative to it): one per (task, run index).
+fn explorers(
+    dir: &Path,
+    out: &Path,
+    data: &load::ExperimentData,
+) -> std::collections::BTreeSet<String> {
+    let default = std::fs::canonicalize(dir).map(|d| d.join("report"));
+    let here = out
+        .parent()
+        .map(|p| {
+            if p.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                p
+            }
+        })
+        .and_then(|p| std::fs::canonicalize(p).ok())
+        .zip(out.file_name())
+        .map(|(p, n)| p.join(n));
+    if default.ok() != here {
+        return Default::default();
+    }
+    data.runs
+        .iter()
+        .map(|r| crate::store::layout::explorer_rel(r.task.name(), r.run))
+        .filter(|rel| dir.join(rel).join("index.html").is_file())
+        .collect()
+}
+
 /// Reads the experiment in `dir` and writes its report into `out` (created if needed):
 /// `index.html` and the CSV files of [`csv::CSV_NAMES`].
 pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError> {
     check_report_dir(dir, out)?;
-    let data = load::load(dir)?;
+    let mut data = load::load(dir)?;
+    data.explorers = explorers(dir, out, &data);
     let a = analysis::analyse(&data);
     let csvs = csv::csv_files(&data, &a);
     let page = html::page(&data, &a, &csvs, &crate::trace::created_by());

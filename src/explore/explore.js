@@ -87,6 +87,12 @@ function drawMap(ri) {
   const [ox, oy] = toScreen(r.frame, 0, 0);
   el("line", { x1: 0, y1: oy, x2: MAP, y2: oy, stroke: "#eee" }, svg);
   el("line", { x1: ox, y1: 0, x2: ox, y2: MAP, stroke: "#eee" }, svg);
+  if (!r.gens.length) {
+    svg.style.display = "none";
+    $("variance-" + ri).textContent = "Fitness-only: the run stores no distances to map. Its populations of the generations with kept traces are mapped under the other treatments' measures in \u201cMeasures side by side\u201d below.";
+    $("align-" + ri).textContent = "";
+    return;
+  }
   if (!g) {
     $("variance-" + ri).textContent = "no map of generation " + GENS[state.gi] + " in this run";
     $("align-" + ri).textContent = "";

@@ -523,19 +523,35 @@ fn state_count_section(o: &mut String, a: &Analysis) {
     o.push_str("</section>\n");
 }
 
+/// The link to a run's explorer, when the experiment has one (`swarmtrace explore
+/// --experiment`): ` · explorer`, to its panel of the run's treatment.
+fn explorer_link(e: &ExperimentData, r: &crate::report::load::RunData) -> String {
+    let rel = crate::store::layout::explorer_rel(r.task.name(), r.run);
+    if e.explorers.contains(&rel) {
+        format!(
+            " · <a href=\"../{}/index.html#{}\">explorer</a>",
+            esc(&rel),
+            esc(&r.treatment)
+        )
+    } else {
+        String::new()
+    }
+}
+
 /// The runs section: one row per run of the pipeline.
 fn runs_section(o: &mut String, e: &ExperimentData) {
     o.push_str("<section id=\"runs\">\n<h2>Runs</h2>\n<table class=\"runs\"><thead><tr><th class=\"name\">run directory</th><th>seed</th><th>generations</th><th class=\"name\">status</th><th class=\"name\">missing</th></tr></thead><tbody>\n");
     for r in &e.runs {
         let _ = writeln!(
             o,
-            "<tr{}><td class=\"name\"><code>{}</code></td><td>{}</td><td>{} / {}</td><td class=\"name\">{}</td><td class=\"name\">{}</td></tr>",
+            "<tr{}><td class=\"name\"><code>{}</code>{}</td><td>{}</td><td>{} / {}</td><td class=\"name\">{}</td><td class=\"name\">{}</td></tr>",
             if r.complete() {
                 ""
             } else {
                 " class=\"incomplete\""
             },
             esc(&r.rel),
+            explorer_link(e, r),
             r.seed.map(|s| s.to_string()).unwrap_or_else(|| "–".into()),
             r.post.len(),
             r.expected,

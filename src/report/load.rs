@@ -48,6 +48,11 @@ pub struct ExperimentData {
     pub manifest_blake3: Option<String>,
     /// Every run of the pipeline, in pipeline order (task, treatment, run).
     pub runs: Vec<RunData>,
+    /// The explorers of the experiment (`swarmtrace explore --experiment`) the report
+    /// links: their directories relative to the experiment (`store::layout::explorer_rel`),
+    /// those holding an `index.html`. Filled by [`crate::report::write_report`] when the
+    /// report is in its default place (so that the relative links hold).
+    pub explorers: std::collections::BTreeSet<String>,
 }
 
 /// One generation's post-evaluation (DESIGN section 9).
@@ -204,6 +209,7 @@ pub fn load(dir: &Path) -> Result<ExperimentData, ReportError> {
         software,
         manifest_blake3,
         runs: data,
+        explorers: Default::default(),
     })
 }
 

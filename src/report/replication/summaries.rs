@@ -161,6 +161,7 @@ fn read_experiment(
         manifest_blake3: None,
         pipeline,
         runs: data,
+        explorers: Default::default(),
     })
 }
 

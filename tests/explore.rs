@@ -1,0 +1,312 @@
+//! `swarmtrace explore` (issue 37): the maps against an independent NumPy computation,
+//! same run → same bytes at any thread count, re-simulated paths equal to the recorded
+//! ones, the measures compared on an experiment, the report's link, the size bound of a
+//! demo run, and bad input refused with the file named.
+
+mod common;
+use common::{Tmp, exit2, python, root, run, run_ok, text};
+
+use std::path::{Path, PathBuf};
+
+/// A small pipeline whose archive grows fast enough for the maps to be aligned.
+const PIPELINE: &str = r#"name = "explore"
+seed = 3
+runs = 1
+traces = "every:3"
+[tasks.aggregation]
+generations = 7
+[evaluation]
+sims = 2
+steps = 200
+post_sims = 2
+[neat]
+population = 16
+[novelty]
+k = 3
+archive_probability = 0.3
+[treatments.SC]
+measure = "state-count"
+[treatments.AS-10]
+measure = "average-state"
+windows = 10
+[treatments.Fit]
+measure = "fitness"
+"#;
+
+/// The experiment of [`PIPELINE`] in `t`.
+fn experiment(t: &Tmp) -> PathBuf {
+    let p = t.join("explore.toml");
+    std::fs::write(&p, PIPELINE).unwrap();
+    let exp = t.join("exp");
+    run_ok(
+        &[
+            "run",
+            p.to_str().unwrap(),
+            "--out",
+            exp.to_str().unwrap(),
+            "-q",
+        ],
+        Some("2"),
+    );
+    exp
+}
+
+/// The JSON data of an explorer page.
+fn data(page: &Path) -> serde_json::Value {
+    let html = std::fs::read_to_string(page).unwrap();
+    let start = html
+        .find("<script id=\"data\" type=\"application/json\">")
+        .unwrap();
+    let rest = &html[start..];
+    let body = &rest[rest.find('>').unwrap() + 1..rest.find("</script>").unwrap()];
+    serde_json::from_str(&body.replace("<\\/", "</")).unwrap()
+}
+
+fn explore(run_dir: &Path, out: &Path, extra: &[&str], threads: &str) {
+    let mut args = vec![
+        "explore",
+        run_dir.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend(extra);
+    run_ok(&args, Some(threads));
+}
+
+#[test]
+fn maps_equal_numpy_eigenvectors_and_same_run_gives_same_bytes() {
+    let t = Tmp::new("explore-mds");
+    let exp = experiment(&t);
+    let py = python(&["numpy", "pyarrow"]);
+    let script = root().join("tests/python/explore_mds.py");
+    let mut pages = Vec::new();
+    for (treatment, threads) in [("SC", "1"), ("AS-10", "2"), ("SC", "2")] {
+        let rd = exp.join("aggregation").join(treatment).join("run-0");
+        let out = t.join(&format!("ex-{treatment}-{threads}"));
+        explore(&rd, &out, &[], threads);
+        let page = out.join("index.html");
+        let o = std::process::Command::new(&py)
+            .args([script.as_os_str(), rd.as_os_str(), page.as_os_str()])
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{treatment}: {}{}",
+            text(&o.stdout),
+            text(&o.stderr)
+        );
+        let d = data(&page);
+        let gens = d["runs"][0]["gens"].as_array().unwrap();
+        assert_eq!(gens.len(), 7);
+        // The alignment was fitted somewhere (so the check above went through it).
+        assert!(gens.iter().any(|g| g["shared"].as_u64().unwrap() >= 3));
+        pages.push((rd, page));
+    }
+    // The check can fail: the SC page against the AS-10 run's distances.
+    let o = std::process::Command::new(&py)
+        .args([
+            script.as_os_str(),
+            pages[1].0.as_os_str(),
+            pages[0].1.as_os_str(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        !o.status.success(),
+        "a mismatched page passed: {}",
+        text(&o.stdout)
+    );
+    // -j 1 and -j 2: the same bytes.
+    assert_eq!(
+        std::fs::read(&pages[0].1).unwrap(),
+        std::fs::read(&pages[2].1).unwrap()
+    );
+}
+
+#[test]
+fn resimulated_paths_are_the_recorded_ones_and_the_page_says_which() {
+    let t = Tmp::new("explore-resim");
+    let exp = experiment(&t);
+    let rd = exp.join("aggregation/SC/run-0");
+    let copy = t.join("copy");
+    common::copy_tree(&rd, &copy);
+    std::fs::remove_file(copy.join("gen-0003/traces.parquet")).unwrap();
+    let (a, b) = (t.join("a"), t.join("b"));
+    explore(&rd, &a, &[], "2");
+    explore(&copy, &b, &["--resimulate", "all"], "2");
+    let (da, db) = (data(&a.join("index.html")), data(&b.join("index.html")));
+    let gen3 = &da["runs"][0]["gens"][3]["pop"];
+    let mut n = 0;
+    for p in gen3.as_array().unwrap() {
+        let id = p[0].to_string();
+        let (pa, pb) = (&da["runs"][0]["paths"][&id], &db["runs"][0]["paths"][&id]);
+        assert_eq!(pa["src"], "r");
+        assert_eq!(pb["src"], "s");
+        assert_eq!(pa["sims"], pb["sims"], "genome {id}");
+        assert_eq!(pa["sims"].as_array().unwrap().len(), 2);
+        n += 1;
+    }
+    assert_eq!(n, 16);
+    // With the default, a generation without traces has its fittest and most novel only.
+    let d = data(&a.join("index.html"));
+    let pop1: Vec<String> = d["runs"][0]["gens"][1]["pop"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p[0].to_string())
+        .collect();
+    let with: Vec<&String> = pop1
+        .iter()
+        .filter(|id| !d["runs"][0]["paths"][id.as_str()].is_null())
+        .collect();
+    assert!((1..=2).contains(&with.len()), "{with:?}");
+    assert_eq!(d["runs"][0]["paths"][with[0].as_str()]["src"], "s");
+}
+
+#[test]
+fn an_experiment_page_puts_the_treatments_side_by_side_and_the_report_links_it() {
+    let t = Tmp::new("explore-exp");
+    let exp = experiment(&t);
+    let e = exp.to_str().unwrap();
+    run_ok(
+        &[
+            "explore",
+            "--experiment",
+            e,
+            "--task",
+            "aggregation",
+            "--run",
+            "0",
+        ],
+        Some("2"),
+    );
+    let page = exp.join("explore/aggregation/run-0/index.html");
+    let d = data(&page);
+    let names: Vec<&str> = d["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["treatment"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["SC", "AS-10", "Fit"]);
+    assert_eq!(d["cmp"]["measures"], serde_json::json!(["SC", "AS-10"]));
+    // Three runs × the kept generations 0, 3 and 6.
+    let mapped = d["cmp"]["mapped"].as_array().unwrap();
+    assert_eq!(mapped.len(), 9);
+    for m in mapped {
+        let rho = m["rho"][0][2].as_f64().unwrap();
+        assert!((-1.0..=1.0).contains(&rho));
+    }
+    // SC's population under SC's measure, recharacterised from its traces: the map of its
+    // stored distances (the same numbers, the same sign convention).
+    let stored = &d["runs"][0]["gens"][3];
+    let cmp = mapped
+        .iter()
+        .find(|m| m["run"] == 0 && m["g"] == 3)
+        .unwrap();
+    assert_eq!(cmp["maps"][0]["share"], stored["share"]);
+    // The report links the explorer once it exists.
+    run_ok(&["report", e, "-q"], Some("2"));
+    let report = std::fs::read_to_string(exp.join("report/index.html")).unwrap();
+    assert!(
+        report.contains("../explore/aggregation/run-0/index.html"),
+        "no link in the report"
+    );
+    // verify still passes: the explorer is not an artefact of the experiment.
+    run_ok(&["verify", e, "-q"], Some("2"));
+}
+
+#[test]
+fn bad_input_is_refused_naming_the_file() {
+    let t = Tmp::new("explore-bad");
+    let exp = experiment(&t);
+    let rd = exp.join("aggregation/SC/run-0");
+    let out = t.join("out");
+    let o = |args: &[&str]| run(args, Some("2"));
+    // Not a run.
+    let empty = t.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let e = exit2(&o(&[
+        "explore",
+        empty.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    assert!(e.contains("run.json"), "{e}");
+    // Fitness-only.
+    let fit = exp.join("aggregation/Fit/run-0");
+    let e = exit2(&o(&[
+        "explore",
+        fit.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    assert!(e.contains("fitness-only"), "{e}");
+    // A truncated distances file.
+    let copy = t.join("copy");
+    common::copy_tree(&rd, &copy);
+    let dp = copy.join("gen-0002/distances.parquet");
+    let bytes = std::fs::read(&dp).unwrap();
+    std::fs::write(&dp, &bytes[..bytes.len() / 2]).unwrap();
+    let e = exit2(&o(&[
+        "explore",
+        copy.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    assert!(e.contains("gen-0002/distances.parquet"), "{e}");
+    // An output inside the run; no --out.
+    let inside = rd.join("explore");
+    let e = exit2(&o(&[
+        "explore",
+        rd.to_str().unwrap(),
+        "--out",
+        inside.to_str().unwrap(),
+    ]));
+    assert!(e.contains("run"), "{e}");
+    let e = exit2(&o(&["explore", rd.to_str().unwrap()]));
+    assert!(e.contains("--out"), "{e}");
+    // A run index the experiment does not have.
+    let e = exit2(&o(&[
+        "explore",
+        "--experiment",
+        exp.to_str().unwrap(),
+        "--task",
+        "aggregation",
+        "--run",
+        "5",
+    ]));
+    assert!(e.contains("no run 5"), "{e}");
+    assert!(!out.exists());
+}
+
+/// Issue 37 item 5: the explorer of a demo run is at most 20 MB (resource sharing: the
+/// longer task, 50 generations; aggregation's explorer is 2.1 MB).
+#[test]
+fn the_explorer_of_a_demo_run_is_at_most_20_mb() {
+    let t = Tmp::new("explore-size");
+    let rd = t.join("run");
+    run_ok(
+        &[
+            "evolve",
+            "--pipeline",
+            root().join("pipelines/demo.toml").to_str().unwrap(),
+            "--task",
+            "resource-sharing",
+            "--treatment",
+            "SC",
+            "--run",
+            "0",
+            "--out",
+            rd.to_str().unwrap(),
+            "-q",
+        ],
+        None,
+    );
+    let out = t.join("ex");
+    explore(&rd, &out, &[], "2");
+    let bytes = std::fs::metadata(out.join("index.html")).unwrap().len();
+    assert!(bytes <= 20_000_000, "{bytes} bytes");
+    let d = data(&out.join("index.html"));
+    assert_eq!(d["runs"][0]["gens"].as_array().unwrap().len(), 50);
+}
