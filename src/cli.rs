@@ -290,6 +290,10 @@ pub enum BenchCommand {
     #[command(after_long_help = "Example:
   swarmtrace bench audit --sims 40 --repeat 5")]
     Audit(crate::bench::audit::BenchAuditArgs),
+    /// The explorer of a run, timed by stage (read, maps, paths, page).
+    #[command(after_long_help = "Example:
+  swarmtrace -j 2 bench explore out/paper/resource-sharing/SC/run-0")]
+    Explore(crate::bench::explore::BenchExploreArgs),
 }
 
 /// Arguments of `swarmtrace simulate`.
@@ -418,6 +422,7 @@ pub fn run(args: Args) -> Result<Outcome> {
             Some(BenchCommand::Characterise(a)) => crate::bench::characterise::run(a),
             Some(BenchCommand::Evolve(a)) => crate::bench::evolve::run(a),
             Some(BenchCommand::Audit(a)) => crate::bench::audit::bench_cli(a),
+            Some(BenchCommand::Explore(a)) => crate::bench::explore::run(a),
             None => {
                 renamed("bench [FLAGS]", "bench sim [FLAGS]");
                 crate::bench::sim::run(b.sim)

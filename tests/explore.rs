@@ -116,6 +116,21 @@ fn maps_equal_numpy_eigenvectors_and_same_run_gives_same_bytes() {
         "a mismatched page passed: {}",
         text(&o.stdout)
     );
+    // A pruned run (no distances.parquet, as scripts/replicate.sh --prune leaves it): the
+    // distances recomputed from the characterisations give the same page.
+    let pruned = t.join("pruned");
+    common::copy_tree(&pages[0].0, &pruned);
+    for g in 0..7 {
+        std::fs::remove_file(pruned.join(format!("gen-{g:04}/distances.parquet"))).unwrap();
+    }
+    let out = t.join("ex-pruned");
+    explore(&pruned, &out, &[], "2");
+    let again = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(again.contains("\"recomputed\":true"));
+    assert_eq!(
+        again.replace("\"recomputed\":true", "\"recomputed\":false"),
+        std::fs::read_to_string(&pages[0].1).unwrap()
+    );
     // -j 1 and -j 2: the same bytes.
     assert_eq!(
         std::fs::read(&pages[0].1).unwrap(),

@@ -130,6 +130,7 @@ function drawMap(ri) {
   $("align-" + ri).textContent = g.shared > 0
     ? "aligned on generation " + g.prev + " by Procrustes over " + g.shared + " shared archive members"
     : (g.prev === null ? "the first map: axes as computed" : "not aligned (fewer than 3 archive members shared with generation " + g.prev + ")");
+  if (r.recomputed) $("align-" + ri).textContent += "; distances recomputed from the stored characterisations (this run's distances.parquet files were pruned)";
   const [a, b] = r.range[state.colour];
   $("legend-" + ri).textContent = (state.colour === "entry" ? "generation of entry" : state.colour) + ": " + fmt(a) + " → " + fmt(b);
 }

@@ -2,11 +2,13 @@
 //! generation the population, the archive, the post-evaluation, the stored distance
 //! matrix and, where kept, the traces.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use arrow_array::{Array, Float64Array};
 
 use super::ExploreError;
+use crate::characterise::Characterisation;
 use crate::evolve::generation_dir;
 use crate::evolve::spec::RunSpec;
 use crate::report::load::{f64s, read_batches, read_post, u32s};
@@ -76,13 +78,21 @@ pub fn read_run(dir: &Path) -> Result<Run, ExploreError> {
         serde_json::from_str(&text).map_err(|e| read_err(&rj)(format!("not valid JSON: {e}")))?;
     let spec: RunSpec = serde_json::from_value(v.spec)
         .map_err(|e| read_err(&rj)(format!("field `spec` is not a run spec: {e}")))?;
-    let mut generations = Vec::new();
+    let mut generations: Vec<Generation> = Vec::new();
+    let mut archived = BTreeMap::new();
     for g in 0..spec.generations {
         let gd = dir.join(generation_dir(g));
         if !gd.is_dir() {
             break;
         }
-        generations.push(read_generation(&gd, g, spec.treatment.measure.is_some())?);
+        let mut gn = read_generation(&gd, g, spec.treatment.measure.is_some())?;
+        if let Some(m) = spec.treatment.measure
+            && gn.dist.is_none()
+        {
+            let start: &[(u32, u32)] = generations.last().map_or(&[], |p| &p.archive);
+            gn.dist = Some(recompute(&gd, &gn, start, m, &mut archived)?);
+        }
+        generations.push(gn);
     }
     if generations.is_empty() {
         return Err(ExploreError::NotARun {
@@ -100,6 +110,69 @@ pub fn read_run(dir: &Path) -> Result<Run, ExploreError> {
     })
 }
 
+/// The distances of generation `gn` (directory `gd`) against population ∪ the archive at
+/// its start (`start`), recomputed from the stored characterisations as evolution
+/// computed them (`evolve::distance_matrix`); `archived` keeps the characterisations of
+/// the archive's members by genome id, and is updated with those joining in `gn`.
+fn recompute(
+    gd: &Path,
+    gn: &Generation,
+    start: &[(u32, u32)],
+    measure: crate::characterise::Measure,
+    archived: &mut BTreeMap<u32, Characterisation>,
+) -> Result<Distances, ExploreError> {
+    use crate::characterise::io::reader::{Characterisations, read_characterisations};
+    let cp = gd.join("characterisations.parquet");
+    let err = read_err(&cp);
+    let cf = read_characterisations(&cp).map_err(|e| err(e.to_string()))?;
+    let pop: Vec<Characterisation> = match cf.chars {
+        Characterisations::StateCounts(v) => {
+            v.into_iter().map(Characterisation::StateCounts).collect()
+        }
+        Characterisations::Vectors(v) => v.into_iter().map(Characterisation::Vector).collect(),
+        Characterisations::Bits(v) => v.into_iter().map(Characterisation::Bits).collect(),
+    };
+    let rows: Vec<u32> = gn.pop.iter().map(|i| i.id).collect();
+    if cf.meta.individuals != rows {
+        return Err(err(format!(
+            "its individuals are not the population of generation {} in order",
+            gn.g
+        )));
+    }
+    let mut arch = Vec::with_capacity(start.len());
+    let mut cols = rows.clone();
+    for &(id, joined) in start {
+        let c = archived.get(&id).ok_or_else(|| {
+            err(format!(
+                "archive member {id} (joined in generation {joined}) has no characterisation before generation {}",
+                gn.g
+            ))
+        })?;
+        arch.push(c.clone());
+        cols.push(id);
+    }
+    let kind = measure.distance();
+    let values = crate::evolve::distance_matrix(kind, &pop, &arch);
+    let keep: std::collections::BTreeSet<u32> = gn.archive.iter().map(|&(id, _)| id).collect();
+    for (id, c) in rows.iter().zip(pop) {
+        if keep.contains(id) {
+            archived.insert(*id, c);
+        }
+    }
+    archived.retain(|id, _| keep.contains(id));
+    Ok(Distances {
+        meta: DistancesMeta {
+            rows: rows.len() as u32,
+            cols: cols.len() as u32,
+            row_individuals: rows,
+            col_individuals: cols,
+            distance: kind.name().to_string(),
+        },
+        values,
+        recomputed: true,
+    })
+}
+
 /// Reads generation `g` from its directory `gd`.
 fn read_generation(gd: &Path, g: u32, novelty: bool) -> Result<Generation, ExploreError> {
     let pp = gd.join("population.parquet");
@@ -112,15 +185,22 @@ fn read_generation(gd: &Path, g: u32, novelty: bool) -> Result<Generation, Explo
         let ids = u32s(&b, "genome_id").map_err(read_err(&ap))?;
         let joined = u32s(&b, "joined").map_err(read_err(&ap))?;
         let dp = gd.join("distances.parquet");
-        let d = read_distances(&dp)?;
-        let rows: Vec<u32> = pop.iter().map(|i| i.id).collect();
-        if d.meta.row_individuals != rows {
-            return Err(read_err(&dp)(format!(
-                "its row individuals are not the population of {} in order",
-                pp.display()
-            )));
-        }
-        (ids.into_iter().zip(joined).collect(), Some(d))
+        // A pruned run (scripts/replicate.sh --prune) keeps no distances: they are
+        // recomputed from the characterisations by `read_run`.
+        let d = if dp.is_file() || !gd.join("characterisations.parquet").is_file() {
+            let d = read_distances(&dp)?;
+            let rows: Vec<u32> = pop.iter().map(|i| i.id).collect();
+            if d.meta.row_individuals != rows {
+                return Err(read_err(&dp)(format!(
+                    "its row individuals are not the population of {} in order",
+                    pp.display()
+                )));
+            }
+            Some(d)
+        } else {
+            None
+        };
+        (ids.into_iter().zip(joined).collect(), d)
     } else {
         (Vec::new(), None)
     };
@@ -157,6 +237,8 @@ pub struct Distances {
     pub meta: DistancesMeta,
     /// `rows × cols` cells, row-major.
     pub values: Vec<f64>,
+    /// Recomputed from the characterisations (the run's `distances.parquet` was pruned).
+    pub recomputed: bool,
 }
 
 /// Reads a generation's `distances.parquet`: its metadata, then every cell once, in
@@ -209,7 +291,11 @@ pub fn read_distances(path: &Path) -> Result<Distances, ExploreError> {
             return Err(err(format!("cell ({ri}, {ci}) is negative ({v})")));
         }
     }
-    Ok(Distances { meta, values })
+    Ok(Distances {
+        meta,
+        values,
+        recomputed: false,
+    })
 }
 
 /// Reads `population.parquet`: ids, species, fitness and (for a treatment with a measure)

@@ -196,7 +196,7 @@ fn run_json(out: &mut String, v: &RunView) {
         .collect();
     let _ = write!(
         out,
-        "{{\"label\":{},\"treatment\":{},\"task\":{},\"measure\":{},\"generations\":{},\"sims\":{},\"steps\":{},\"robots\":{},\"arena\":{},\"dt\":{},\"station\":{station},\"kept\":[{}],\"gens\":[",
+        "{{\"label\":{},\"treatment\":{},\"task\":{},\"measure\":{},\"generations\":{},\"sims\":{},\"steps\":{},\"robots\":{},\"arena\":{},\"dt\":{},\"station\":{station},\"kept\":[{}],\"recomputed\":{},\"gens\":[",
         string(&super::run_label(&v.run)),
         string(&spec.treatment.name),
         string(spec.task.name()),
@@ -208,6 +208,10 @@ fn run_json(out: &mut String, v: &RunView) {
         num(crate::model::world::ARENA * 1000.0),
         num(crate::model::world::DT),
         kept.join(","),
+        v.run
+            .generations
+            .iter()
+            .any(|g| g.dist.as_ref().is_some_and(|d| d.recomputed)),
     );
     let mut prev = None;
     for (i, m) in v.maps.iter().enumerate() {
