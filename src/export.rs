@@ -1,5 +1,5 @@
 //! Exports for other tools: a trace as MCAP for Foxglove ([`mcap`]) and a genome as JSON or
-//! a Graphviz graph ([`genome`]). The top of the stage layer: reads traces, audits and
+//! a Graphviz graph ([`genome`]). Near the top of the stage layer (only `explore` is above): reads traces, audits and
 //! genomes, and nothing imports it but the command line.
 
 pub mod genome;
