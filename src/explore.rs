@@ -238,18 +238,23 @@ pub fn explore_run(
     policy: Resimulate,
 ) -> Result<ExploreReport, ExploreError> {
     check_out(out, &[dir], None)?;
-    let v = view(dir, policy)?;
-    if v.run.spec.treatment.measure.is_none() {
+    let run = load::read_run(dir)?;
+    if run.spec.treatment.measure.is_none() {
         return Err(ExploreError::NotARun {
             dir: dir.to_path_buf(),
             what: format!(
                 "treatment {} is fitness-only: it stores no distance matrices to map (explore a \
                  novelty treatment's run, or the experiment with --experiment, which maps this \
                  run's kept traces under the novelty measures)",
-                v.run.spec.treatment.name
+                run.spec.treatment.name
             ),
         });
     }
+    let v = RunView {
+        maps: maps(&run),
+        paths: paths(&run, policy)?,
+        run,
+    };
     let title = run_label(&v.run);
     let html = page::page(&title, std::slice::from_ref(&v), None);
     write(out, &html, &[&v])

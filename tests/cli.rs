@@ -567,6 +567,7 @@ fn every_command_has_an_example_in_its_long_help() {
         &["verify"],
         &["summarise"],
         &["report"],
+        &["explore"],
         &["export"],
         &["export", "mcap"],
         &["export", "genome"],
@@ -575,6 +576,7 @@ fn every_command_has_an_example_in_its_long_help() {
         &["bench", "characterise"],
         &["bench", "evolve"],
         &["bench", "audit"],
+        &["bench", "explore"],
     ];
     // The commands in pipeline order, as --help lists them.
     let listed: Vec<&str> = top

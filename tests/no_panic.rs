@@ -112,6 +112,7 @@ fn base(cmd: &str) -> Vec<&'static str> {
         "verify" => vec!["exp"],
         "summarise" => vec![run, "--out", "OUT"],
         "report" => vec!["exp", "--out", "OUT"],
+        "explore" => vec![run, "--out", "OUT"],
         "export mcap" => vec!["t.parquet", "--out", "OUT"],
         "export genome" => vec!["g.json", "--out", "OUT"],
         "bench sim" => vec![
@@ -145,6 +146,7 @@ fn base(cmd: &str) -> Vec<&'static str> {
         ],
         "bench evolve" => vec!["--population", "2", "--sims", "1", "--steps", "50"],
         "bench audit" => vec!["--sims", "1", "--steps", "50", "--repeat", "1"],
+        "bench explore" => vec![run],
         other => panic!("no base invocation for `{other}`: add one to tests/no_panic.rs"),
     }
 }
