@@ -26,6 +26,8 @@
 //! - [`mod@average_state`]: the sampled average state (scalar and AVX2);
 //! - [`mod@domain`]: the task's hand-made domain measures;
 //! - [`hamming`]: Doncieux and Mouret's binarised sensor-effector sequences;
+//! - [`external`]: a measure computed by a program of the researcher's own
+//!   ([`ExternalMeasure`]: not in the table; run once per generation on every individual);
 //! - [`io`]: reading a trace's projected columns, writing and reading characterisation
 //!   files; [`pages`]: the own ZSTD page reader; [`batch`]: the `characterise` command's
 //!   streaming pass; `testing` (unit tests only): the tests' hand-built batches.
@@ -37,6 +39,7 @@ pub mod average_state;
 pub mod batch;
 pub mod canonical;
 pub mod domain;
+pub mod external;
 pub mod hamming;
 pub mod input;
 pub mod io;
@@ -53,6 +56,7 @@ pub use canonical::{Canonical, TRIPLES, canonical_names};
 pub use domain::{
     DOMAIN_SAMPLES, DomainParams, cluster_count, domain, domain_names, sim_domain_vectors,
 };
+pub use external::{ExternalMeasure, ExternalOutput, FileDigest};
 pub use hamming::{BitSeq, HammingParams, SimBits, hamming_bit_names, merge_bits, sim_bits};
 pub use input::{InputError, SimSpan, sim_spans};
 pub use jenkins::{dead_state, jenkins_one_at_a_time};

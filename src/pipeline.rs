@@ -47,6 +47,7 @@
 //! average-state = { windows = [1, 10] }
 //! ```
 
+pub mod external;
 pub mod sweep;
 
 use std::path::{Path, PathBuf};
@@ -115,7 +116,7 @@ pub struct TaskPlan {
 }
 
 /// One treatment as written in the file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TreatmentSpec {
     /// `state-count`, `smoothed-state-count`, `average-state`, `domain`, `hamming` or
@@ -142,7 +143,26 @@ pub struct TreatmentSpec {
     /// Hamming: sampling stride in steps, ≥ 1 (default 10).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stride: Option<u32>,
+    /// External: the program and its arguments (`docs/external-measures.md`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command: Option<Vec<String>>,
+    /// External: what it writes, `vector`, `state-count` or `bits`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output: Option<String>,
+    /// External: the distance swarmtrace applies, `manhattan` or `euclidean` (vectors, the
+    /// first the default), `bray-curtis` (state counts), `hamming` (bits).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distance: Option<String>,
+    /// External: the files the program depends on; their digests enter the hash.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub files: Option<Vec<String>>,
+    /// External: the longest swarmtrace waits for the program, seconds (default 600).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timeout_s: Option<u32>,
 }
+
+/// The keys of an external treatment (`measure = "external"`), which no other takes.
+pub const EXTERNAL_KEYS: [&str; 5] = ["command", "output", "distance", "files", "timeout_s"];
 
 /// The measures a treatment may name (every measure of the table in
 /// [`crate::characterise`], then `fitness`), each with the parameter keys it takes; a key
@@ -153,6 +173,7 @@ pub fn treatment_measures() -> Vec<(&'static str, &'static [&'static str])> {
         .map(|m| (m.name(), m.keys()))
         .collect();
     v.push(("fitness", &[]));
+    v.push((crate::characterise::ExternalMeasure::NAME, &EXTERNAL_KEYS));
     v
 }
 
@@ -173,6 +194,21 @@ impl TreatmentSpec {
     /// Every parameter key of a treatment, in file order, and whether it is given.
     fn given_keys(&self) -> [(&'static str, bool); 7] {
         self.keys().given().map(|(key, _, given)| (key, given))
+    }
+
+    /// The keys of an external treatment, and whether each is given.
+    fn external_keys(&self) -> [(&'static str, bool); 5] {
+        [
+            self.command.is_some(),
+            self.output.is_some(),
+            self.distance.is_some(),
+            self.files.is_some(),
+            self.timeout_s.is_some(),
+        ]
+        .map({
+            let mut k = EXTERNAL_KEYS.into_iter();
+            move |given| (k.next().expect("five keys"), given)
+        })
     }
 }
 
@@ -591,6 +627,7 @@ fn treatment(
     if let Some((f, _)) = t
         .given_keys()
         .into_iter()
+        .chain(t.external_keys())
         .find(|(f, given)| *given && !applies.contains(f))
     {
         return Err(bad(
@@ -598,10 +635,18 @@ fn treatment(
             format!("does not apply to measure `{}`", t.measure),
         ));
     }
+    if t.measure == crate::characterise::ExternalMeasure::NAME {
+        return Ok(Treatment {
+            name: name.to_string(),
+            measure: None,
+            external: Some(external::treatment_external(name, t, path)?),
+        });
+    }
     let measure = treatment_measure(name, t, tasks, path)?;
     Ok(Treatment {
         name: name.to_string(),
         measure,
+        external: None,
     })
 }
 

@@ -152,6 +152,7 @@ fn spec(
         treatment: Treatment {
             name: "SC".into(),
             measure: Some(Measure::StateCount(StateCountParams::default())),
+            external: None,
         },
         run: 0,
         seed: 1,

@@ -20,8 +20,8 @@ use super::generation::PostEvaluation;
 use super::neat::{GenomeId, SpeciesId};
 use super::spec::RunSpec;
 use super::{EvolveError, RunState, io_err, stage};
-use crate::characterise::io::{CharMeta, CharWriter, SourceInfo};
-use crate::characterise::{Characterisation, Measure};
+use crate::characterise::io::{CharMeta, CharWriter, ExternalCharMeta, SourceInfo};
+use crate::characterise::{Characterisation, DistanceKind, ExternalMeasure, Measure};
 use crate::controller::genome::Genome;
 use crate::trace::{AtomicFile, created_by};
 
@@ -170,12 +170,17 @@ impl GenerationTables<'_> {
     /// The metadata of `population.parquet`, `genomes.parquet` and the
     /// characterisations' source.
     fn meta(&self) -> serde_json::Value {
-        let measure = self.spec.treatment.measure.as_ref();
+        let tr = &self.spec.treatment;
+        let (name, params) = match (&tr.measure, &tr.external) {
+            (Some(m), _) => (Some(m.name()), Some(m.params_json())),
+            (None, Some(x)) => (Some(ExternalMeasure::NAME), Some(x.params_json())),
+            (None, None) => (None, None),
+        };
         json!({
-            "experiment": self.spec.experiment, "treatment": self.spec.treatment.name,
+            "experiment": self.spec.experiment, "treatment": tr.name,
             "run": self.spec.run, "generation": self.g, "task": self.spec.task.name(),
             "software": created_by(),
-            "measure": measure.map(|m| m.name()), "params": measure.map(|m| m.params_json()),
+            "measure": name, "params": params,
         })
     }
 }
@@ -216,9 +221,14 @@ pub(super) fn write_generation(
         ],
         json!({"generation": t.g, "condition_seeds": t.post.conditions, "software": created_by()}),
     )?;
-    if let (Some(m), Some(d)) = (t.spec.treatment.measure.as_ref(), t.matrix) {
-        write_characterisations(t, m, &tmp.join("characterisations.parquet"), name)?;
-        write_distances(t, m, d, &tmp.join("distances.parquet"))?;
+    if let (Some(kind), Some(d)) = (t.spec.treatment.distance(), t.matrix) {
+        let path = tmp.join("characterisations.parquet");
+        match (&t.spec.treatment.measure, &t.spec.treatment.external) {
+            (Some(m), _) => write_characterisations(t, m, &path, name)?,
+            (None, Some(x)) => write_external_characterisations(t, x, &path, name)?,
+            (None, None) => unreachable!("a distance without a measure"),
+        }
+        write_distances(t, kind, d, &tmp.join("distances.parquet"))?;
         write_archive(t, &tmp.join("archive.parquet"))?;
     }
     Ok(())
@@ -311,11 +321,45 @@ fn write_characterisations(
     Ok(())
 }
 
+/// `characterisations.parquet` of an external measure: each individual's characterisation
+/// as its program wrote it (checked, in population order).
+fn write_external_characterisations(
+    t: &GenerationTables<'_>,
+    x: &ExternalMeasure,
+    path: &Path,
+    name: &str,
+) -> Result<(), EvolveError> {
+    let length = match t.chars.first() {
+        Some(Characterisation::Vector(v)) => Some(v.len()),
+        _ => None,
+    };
+    let mut w = CharWriter::create_shape(path, x.shape(), length).map_err(stage)?;
+    for ((id, _), c) in t.population.iter().zip(t.chars) {
+        w.push(id.0, c).map_err(stage)?;
+    }
+    w.finish_external(ExternalCharMeta {
+        measure: ExternalMeasure::NAME.into(),
+        params: x.clone(),
+        distance: x.distance,
+        task: t.spec.task,
+        length,
+        individuals: Vec::new(),
+        software: created_by(),
+        source: SourceInfo {
+            file: format!("{name}/traces (in memory, handed to the program)"),
+            blake3: String::new(),
+            metadata: t.meta(),
+        },
+    })
+    .map_err(stage)?;
+    Ok(())
+}
+
 /// `distances.parquet`: the matrix of the population against population ∪ archive (the
 /// archive as it was before the update), one row per cell.
 fn write_distances(
     t: &GenerationTables<'_>,
-    m: &Measure,
+    kind: DistanceKind,
     d: &[f64],
     path: &Path,
 ) -> Result<(), EvolveError> {
@@ -341,7 +385,7 @@ fn write_distances(
             Arc::new(Float64Array::from(d.to_vec())),
         ],
         json!({
-            "distance": m.distance().name(), "rows": n, "cols": cols,
+            "distance": kind.name(), "rows": n, "cols": cols,
             "row_individuals": &col_ids[..n], "col_individuals": col_ids,
             "generation": t.g, "software": created_by(),
         }),

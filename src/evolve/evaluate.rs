@@ -8,6 +8,7 @@ use rayon::prelude::*;
 
 use super::neat::GenomeId;
 use super::{EvolveError, stage};
+use crate::characterise::external::process::ExternalRun;
 use crate::characterise::{
     Canonical, Characterisation, Measure, SimPartial, merge_partials, sim_partials,
 };
@@ -122,9 +123,35 @@ fn merge_chunk(
     Ok(())
 }
 
+/// Writes `batches` (in order) to the trace file and to the external measure's program,
+/// either or both.
+fn hand_over(
+    batches: Vec<TraceBatch>,
+    mut writer: Option<&mut TraceWriter>,
+    mut program: Option<&mut ExternalRun>,
+) -> Result<(), EvolveError> {
+    for b in batches {
+        match (writer.as_deref_mut(), program.as_deref_mut()) {
+            (Some(w), Some(x)) => {
+                x.write(&b.to_record_batch(x.schema()));
+                w.write(b).map_err(stage)?;
+            }
+            (Some(w), None) => w.write(b).map_err(stage)?,
+            (None, Some(x)) => {
+                let schema = x.schema().clone();
+                x.write(&b.into_record_batch(&schema));
+            }
+            (None, None) => {}
+        }
+    }
+    Ok(())
+}
+
 /// Simulates every (individual, simulation) in parallel, characterises each simulation
 /// as soon as it is done, and merges per individual; streams traces to `traces` when
-/// given (one row group per simulation, in order).
+/// given (one row group per simulation, in order), and to an external measure's program
+/// when given (one record batch per simulation, in order; it characterises them).
+#[allow(clippy::too_many_arguments)]
 pub(super) fn evaluate(
     task: Task,
     setting: &crate::model::setting::Setting,
@@ -133,11 +160,12 @@ pub(super) fn evaluate(
     steps: u32,
     measure: Option<&Measure>,
     mut traces: Option<&mut TraceWriter>,
+    mut external: Option<&mut ExternalRun>,
 ) -> Result<Evaluation, EvolveError> {
     let canon = Canonical::for_task(task);
     let nets: Vec<Network> = genomes.iter().map(|(_, g)| Network::new(g)).collect();
     let sims = simulations_per_genome(genomes.len(), conditions);
-    let keep = traces.is_some();
+    let keep = traces.is_some() || external.is_some();
     let chunk = chunk_size(keep, genomes.len());
     let mut out = Evaluation::with_capacity(genomes.len());
     let simulate_chunk = |start: usize, end: usize| {
@@ -216,15 +244,9 @@ pub(super) fn evaluate(
         let end = (start + chunk).min(genomes.len());
         let to_write = std::mem::take(&mut pending);
         let writer = traces.as_deref_mut();
+        let program = external.as_deref_mut();
         let (written, units) = rayon::join(
-            move || -> Result<(), EvolveError> {
-                if let Some(w) = writer {
-                    for b in to_write {
-                        w.write(b).map_err(stage)?;
-                    }
-                }
-                Ok(())
-            },
+            move || hand_over(to_write, writer, program),
             || simulate_chunk(start, end),
         );
         written?;

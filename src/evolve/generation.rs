@@ -33,7 +33,8 @@ use super::{
     StoredChar, distance_matrix, generation_conditions, generation_dir, io_err, post_condition,
     stage,
 };
-use crate::characterise::{Characterisation, Measure};
+use crate::characterise::external::process::{ExternalRun, RunContext};
+use crate::characterise::{Characterisation, DistanceKind, ExternalMeasure, Measure};
 use crate::controller::genome::Genome;
 use crate::model::task::harmonic_mean;
 use crate::rng::{Purpose, stream};
@@ -58,7 +59,7 @@ pub(crate) fn generation(spec: &RunSpec, dir: &Path, state: &mut RunState) -> Re
     let chars: Vec<Characterisation> = eval.chars.iter().flatten().cloned().collect();
     // 3–4a. Distances against population and archive; novelty.
     let t = Instant::now();
-    let matrix = distances(spec.treatment.measure.as_ref(), &chars, &state.archive)?;
+    let matrix = distances(spec.treatment.distance(), &chars, &state.archive)?;
     let novelty = novelty_of(spec, matrix.as_deref(), fitness.len())?;
     times.distances = t.elapsed();
     // 4b–6. The blend with fitness; the archive update; reproduction.
@@ -221,8 +222,20 @@ fn trace_meta(
     md
 }
 
+/// How a simulated batch of individuals is characterised: by a measure of the table, by
+/// an external measure's program, or not at all.
+#[derive(Clone, Copy)]
+enum Characterise<'a> {
+    /// Not characterised (fitness-only, post-evaluation).
+    None,
+    /// By a measure of the table, each simulation as it is done.
+    Measure(&'a Measure),
+    /// By an external program, handed every simulation's traces.
+    External(&'a ExternalMeasure),
+}
+
 /// Simulates `genomes` in `sims` simulations each under `conditions` and characterises
-/// them by `measure`, writing the traces to `path` when given (with the fitness of every
+/// them as `how` says, writing the traces to `path` when given (with the fitness of every
 /// simulation in the file metadata).
 #[allow(clippy::too_many_arguments)]
 fn simulate_recorded(
@@ -231,21 +244,36 @@ fn simulate_recorded(
     what: &str,
     genomes: &[(GenomeId, &Genome)],
     conditions: &[Vec<u64>],
-    measure: Option<&Measure>,
+    how: Characterise<'_>,
     path: Option<PathBuf>,
 ) -> Result<Evaluation, EvolveError> {
+    let meta = trace_meta(spec, g, what, conditions, genomes);
     let mut writer = match path {
-        Some(p) => Some(
-            TraceWriter::create(
-                &p,
-                spec.task,
-                &trace_meta(spec, g, what, conditions, genomes),
-            )
-            .map_err(stage)?,
-        ),
+        Some(p) => Some(TraceWriter::create(&p, spec.task, &meta).map_err(stage)?),
         None => None,
     };
-    let eval = evaluate(
+    let mut program = match how {
+        Characterise::External(m) => {
+            let ctx = RunContext {
+                task: spec.task,
+                generation: g,
+                treatment: spec.treatment.name.clone(),
+                experiment: spec.experiment.clone(),
+                run: spec.run,
+                sims: conditions.first().map_or(0, Vec::len),
+                steps: spec.evaluation.steps,
+                individuals: genomes.iter().map(|(id, _)| id.0).collect(),
+                trace_metadata: without_genomes(meta),
+            };
+            Some(ExternalRun::start(m, &ctx).map_err(stage)?)
+        }
+        _ => None,
+    };
+    let measure = match how {
+        Characterise::Measure(m) => Some(m),
+        _ => None,
+    };
+    let mut eval = evaluate(
         spec.task,
         &spec.setting,
         genomes,
@@ -253,6 +281,7 @@ fn simulate_recorded(
         spec.evaluation.steps,
         measure,
         writer.as_mut(),
+        program.as_mut(),
     )?;
     if let Some(mut w) = writer {
         w.append_metadata(
@@ -261,7 +290,21 @@ fn simulate_recorded(
         );
         w.finish().map_err(stage)?;
     }
+    if let Some(p) = program {
+        let t = Instant::now();
+        let handed = p.handover;
+        eval.chars = p.finish().map_err(stage)?.into_iter().map(Some).collect();
+        eval.characterise += handed + t.elapsed();
+    }
     Ok(eval)
+}
+
+/// A trace's provenance without the genome hashes (the program is handed the ids).
+fn without_genomes(mut meta: serde_json::Value) -> serde_json::Value {
+    if let Some(m) = meta.as_object_mut() {
+        m.remove("genome_hashes");
+    }
+    meta
 }
 
 /// Stages 1–2: the population simulated under the generation's conditions and each
@@ -275,32 +318,29 @@ fn simulate_and_characterise(
 ) -> Result<Evaluation, EvolveError> {
     let conditions = generation_conditions(spec, g, population.iter().map(|(id, _)| *id));
     let path = spec.traces.keeps(g).then(|| out.tmp.join("traces.parquet"));
-    simulate_recorded(
-        spec,
-        g,
-        "population",
-        population,
-        &conditions,
-        spec.treatment.measure.as_ref(),
-        path,
-    )
+    let how = match (&spec.treatment.measure, &spec.treatment.external) {
+        (Some(m), _) => Characterise::Measure(m),
+        (None, Some(x)) => Characterise::External(x),
+        (None, None) => Characterise::None,
+    };
+    simulate_recorded(spec, g, "population", population, &conditions, how, path)
 }
 
 /// Stage 3: the distance matrix of the population against population ∪ archive (row-major,
 /// one row per individual), by the measure's distance; `None` for fitness-only.
 fn distances(
-    measure: Option<&Measure>,
+    distance: Option<DistanceKind>,
     chars: &[Characterisation],
     archive: &Archive<StoredChar>,
 ) -> Result<Option<Vec<f64>>, EvolveError> {
-    let Some(m) = measure else {
+    let Some(d) = distance else {
         return Ok(None);
     };
     let archive_chars: Vec<Characterisation> = archive
         .characterisations()
         .map(StoredChar::try_to_char)
         .collect::<Result<_, _>>()?;
-    Ok(Some(distance_matrix(m.distance(), chars, &archive_chars)))
+    Ok(Some(distance_matrix(d, chars, &archive_chars)))
 }
 
 /// Stage 4a: each individual's novelty, the mean distance to its k nearest in its row of
@@ -343,7 +383,7 @@ fn update_archive(
     archive: &mut Archive<StoredChar>,
 ) -> Result<Vec<GenomeId>, EvolveError> {
     let before: Vec<GenomeId> = archive.members().iter().map(|m| m.id).collect();
-    if spec.treatment.measure.is_some() {
+    if spec.treatment.characterises() {
         let ids: Vec<GenomeId> = population.iter().map(|(id, _)| *id).collect();
         let stored: Vec<StoredChar> = chars.iter().map(StoredChar::from).collect();
         let mut rng = stream(
@@ -424,7 +464,7 @@ fn post_evaluate(
         "post-evaluation",
         &[champion],
         &conditions,
-        None,
+        Characterise::None,
         path,
     )?;
     let f = &eval.fitness_sims[0];

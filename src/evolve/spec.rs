@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::characterise::Measure;
+use crate::characterise::{ExternalMeasure, Measure};
 use crate::evolve::neat::NeatParams;
 use crate::evolve::novelty::NoveltyParams;
 use crate::model::task::Task;
@@ -121,8 +121,40 @@ impl Default for EvaluationParams {
 pub struct Treatment {
     /// Its name.
     pub name: String,
-    /// Its measure, or `None` for fitness-only.
+    /// Its measure, or `None` for fitness-only and for an external measure.
     pub measure: Option<Measure>,
+    /// Its external measure (`measure = "external"`), when it has one. Absent from the
+    /// serialised form otherwise, so the treatments written before it existed keep their
+    /// hashes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub external: Option<ExternalMeasure>,
+}
+
+impl Treatment {
+    /// Whether the treatment characterises its individuals (a measure or an external
+    /// one), so novelty, the archive and the characterisation files apply.
+    pub fn characterises(&self) -> bool {
+        self.measure.is_some() || self.external.is_some()
+    }
+
+    /// The distance between its characterisations (`None` for fitness-only).
+    pub fn distance(&self) -> Option<crate::characterise::DistanceKind> {
+        match (&self.measure, &self.external) {
+            (Some(m), _) => Some(m.distance()),
+            (None, Some(e)) => Some(e.distance),
+            (None, None) => None,
+        }
+    }
+
+    /// The name of its measure (`fitness` for fitness-only, `external` for an external
+    /// one).
+    pub fn measure_name(&self) -> &'static str {
+        match (&self.measure, &self.external) {
+            (Some(m), _) => m.name(),
+            (None, Some(_)) => ExternalMeasure::NAME,
+            (None, None) => "fitness",
+        }
+    }
 }
 
 /// Everything that determines one run (task × treatment × run index); its hash

@@ -11,7 +11,7 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 use serde::{Deserialize, Serialize};
 
-use crate::characterise::{DistanceKind, Measure};
+use crate::characterise::{DistanceKind, ExternalMeasure, Measure};
 use crate::model::task::Task;
 use crate::trace::created_by;
 
@@ -87,6 +87,29 @@ pub struct CharMeta {
     /// Software that wrote the file.
     pub software: String,
     /// The source trace.
+    pub source: SourceInfo,
+}
+
+/// The file metadata of an external measure's characterisation file (a generation's
+/// `characterisations.parquet`): [`CharMeta`]'s fields, with `measure` `external` and
+/// `params` the measure (command, output, distance, files with their digests).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExternalCharMeta {
+    /// `external`.
+    pub measure: String,
+    /// The external measure.
+    pub params: ExternalMeasure,
+    /// The distance to use between these characterisations.
+    pub distance: DistanceKind,
+    /// The task of the source trace.
+    pub task: Task,
+    /// Length of every vector or bit sequence (`null` for state counts).
+    pub length: Option<usize>,
+    /// Every individual characterised, in file order.
+    pub individuals: Vec<u32>,
+    /// Software that wrote the file.
+    pub software: String,
+    /// The source of the traces.
     pub source: SourceInfo,
 }
 

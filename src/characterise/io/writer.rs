@@ -13,7 +13,8 @@ use parquet::arrow::ArrowWriter;
 use parquet::file::metadata::KeyValue;
 
 use super::schema::{
-    CharMeta, bits_schema, output_properties, state_count_schema, values_item_field, vector_schema,
+    CharMeta, ExternalCharMeta, bits_schema, output_properties, state_count_schema,
+    values_item_field, vector_schema,
 };
 use super::{CharacteriseError, META_KEY, io_err, parquet_err};
 use crate::characterise::{Characterisation, Measure, Shape};
@@ -53,9 +54,19 @@ impl CharWriter {
         measure: &Measure,
         length: Option<usize>,
     ) -> Result<Self, CharacteriseError> {
+        CharWriter::create_shape(path, measure.shape(), length)
+    }
+
+    /// Opens `path` for characterisations of `shape` (vectors of length `length`; bit
+    /// sequences take their length from the first one written).
+    pub fn create_shape(
+        path: &Path,
+        shape: Shape,
+        length: Option<usize>,
+    ) -> Result<Self, CharacteriseError> {
         let (file, handle) = AtomicFile::create(path)?;
-        let bits = measure.shape() == Shape::Bits;
-        let vectors = measure.shape() == Shape::Vector;
+        let bits = shape == Shape::Bits;
+        let vectors = shape == Shape::Vector;
         let schema = Arc::new(if bits {
             bits_schema()
         } else if vectors {
@@ -173,17 +184,41 @@ impl CharWriter {
     /// Finishes the file with `meta` (its `individuals` replaced by those written; for a
     /// Hamming file, its `length` by the sequences' bits) and renames it into place;
     /// returns (rows, bytes).
-    pub fn finish(mut self, mut meta: CharMeta) -> Result<(u64, u64), CharacteriseError> {
+    pub fn finish(self, mut meta: CharMeta) -> Result<(u64, u64), CharacteriseError> {
+        self.finish_with(|individuals, bits| {
+            meta.individuals = individuals;
+            if let Some(b) = bits {
+                meta.length = Some(b);
+            }
+            serde_json::to_string(&meta).expect("metadata serialises")
+        })
+    }
+
+    /// Finishes an external measure's file with `meta` (as [`CharWriter::finish`]).
+    pub fn finish_external(
+        self,
+        mut meta: ExternalCharMeta,
+    ) -> Result<(u64, u64), CharacteriseError> {
+        self.finish_with(|individuals, bits| {
+            meta.individuals = individuals;
+            if let Some(b) = bits {
+                meta.length = Some(b);
+            }
+            serde_json::to_string(&meta).expect("metadata serialises")
+        })
+    }
+
+    /// Finishes the file with the metadata `meta` makes of the individuals written and,
+    /// for bit sequences, their bits; renames it into place; returns (rows, bytes).
+    fn finish_with(
+        mut self,
+        meta: impl FnOnce(Vec<u32>, Option<usize>) -> String,
+    ) -> Result<(u64, u64), CharacteriseError> {
         self.flush()?;
-        meta.individuals = std::mem::take(&mut self.individuals);
-        if self.bits {
-            meta.length = Some(self.bit_len.unwrap_or(0) as usize);
-        }
+        let bits = self.bits.then(|| self.bit_len.unwrap_or(0) as usize);
+        let meta = meta(std::mem::take(&mut self.individuals), bits);
         let mut writer = self.writer.take().expect("writer open");
-        writer.append_key_value_metadata(KeyValue::new(
-            META_KEY.to_string(),
-            serde_json::to_string(&meta).expect("metadata serialises"),
-        ));
+        writer.append_key_value_metadata(KeyValue::new(META_KEY.to_string(), meta));
         let path = self.path.clone();
         let handle = writer.into_inner().map_err(|e| parquet_err(&path, e))?;
         handle.sync_all().map_err(io_err(&path))?;

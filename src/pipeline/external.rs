@@ -1,0 +1,117 @@
+//! An external treatment (`measure = "external"`) resolved from its keys: the command, the
+//! output and distance checked against each other, the files' digests taken (they enter
+//! the pipeline's hash), each error naming the file and the key.
+
+use std::path::Path;
+
+use super::{PipelineError, TreatmentSpec, invalid};
+use crate::characterise::external::DEFAULT_TIMEOUT_S;
+use crate::characterise::{DistanceKind, ExternalMeasure, ExternalOutput, FileDigest};
+
+/// Every distance by its pipeline name.
+const DISTANCES: [DistanceKind; 4] = [
+    DistanceKind::BrayCurtis,
+    DistanceKind::Manhattan,
+    DistanceKind::Euclidean,
+    DistanceKind::Hamming,
+];
+
+/// The external measure of treatment `name` of pipeline file `path`. The files are read
+/// relative to the current directory (the one `swarmtrace` runs in, as the command is).
+pub(super) fn treatment_external(
+    name: &str,
+    t: &TreatmentSpec,
+    path: &Path,
+) -> Result<ExternalMeasure, PipelineError> {
+    let key = |k: &str| format!("treatments.{name}.{k}");
+    let bad = |k: &str, what: String| invalid(path, &key(k), what);
+    let command = t.command.clone().unwrap_or_default();
+    if command.is_empty() {
+        return Err(bad(
+            "command",
+            "an external measure needs `command = [\"program\", \"argument\", …]`".into(),
+        ));
+    }
+    if let Some(i) = command
+        .iter()
+        .position(|a| a.is_empty() || a.contains('\0'))
+    {
+        return Err(bad(
+            "command",
+            format!("argument {i} is empty or holds a NUL byte"),
+        ));
+    }
+    let names: Vec<&str> = ExternalOutput::ALL.iter().map(|o| o.name()).collect();
+    let output = match &t.output {
+        None => {
+            return Err(bad(
+                "output",
+                format!("an external measure needs `output`: {}", names.join(", ")),
+            ));
+        }
+        Some(o) => ExternalOutput::by_name(o)
+            .ok_or_else(|| bad("output", format!("`{o}`: expected {}", names.join(", "))))?,
+    };
+    let allowed = output.distances();
+    let distance = match &t.distance {
+        None => allowed[0],
+        Some(d) => {
+            let list = || {
+                allowed
+                    .iter()
+                    .map(|d| d.name())
+                    .collect::<Vec<_>>()
+                    .join(" or ")
+            };
+            let kind = DISTANCES
+                .into_iter()
+                .find(|k| k.name() == d)
+                .ok_or_else(|| {
+                    bad(
+                        "distance",
+                        format!("`{d}`: expected {} for output {}", list(), output.name()),
+                    )
+                })?;
+            if !allowed.contains(&kind) {
+                return Err(bad(
+                    "distance",
+                    format!(
+                        "`{d}` does not apply to output `{}`: expected {}",
+                        output.name(),
+                        list()
+                    ),
+                ));
+            }
+            kind
+        }
+    };
+    let mut files = Vec::new();
+    for f in t.files.iter().flatten() {
+        if files.iter().any(|d: &FileDigest| &d.path == f) {
+            return Err(bad("files", format!("`{f}` is listed twice")));
+        }
+        let digest = FileDigest::of(f).map_err(|e| {
+            bad(
+                "files",
+                format!(
+                    "`{f}` (read relative to the directory swarmtrace runs in, {}): {e}",
+                    std::env::current_dir()
+                        .map(|d| d.display().to_string())
+                        .unwrap_or_else(|_| "unknown".into())
+                ),
+            )
+        })?;
+        files.push(digest);
+    }
+    let timeout_s = t.timeout_s.unwrap_or(DEFAULT_TIMEOUT_S);
+    if timeout_s == 0 {
+        return Err(bad("timeout_s", "must be at least 1".into()));
+    }
+    Ok(ExternalMeasure {
+        command,
+        output,
+        distance,
+        files,
+        timeout_s,
+    })
+}
