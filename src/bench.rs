@@ -1,12 +1,13 @@
 //! The benchmarks (`swarmtrace bench sim|characterise|evolve|audit`): the simulator and
 //! trace writer ([`sim`], against the plain scalar loop of [`plain`]), the
-//! characterisation passes ([`characterise`]), a paper-scale generation ([`evolve`]) and
+//! characterisation passes ([`characterise`]) and external measures' costs ([`external`]), a paper-scale generation ([`evolve`]) and
 //! the audit ([`audit`]), with the timing and memory helpers they share. A face, like
 //! [`crate::cli`]: nothing in the library imports it.
 
 pub mod audit;
 pub mod characterise;
 pub mod evolve;
+pub mod external;
 pub mod plain;
 pub mod sim;
 

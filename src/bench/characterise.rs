@@ -69,6 +69,16 @@ pub struct BenchCharacteriseArgs {
     /// sequences are sized for --sims simulations of --steps steps.
     #[arg(long, conflicts_with_all = ["sweep", "smoothed"])]
     pub matrices: bool,
+    /// Time only the external measures' costs (`docs/external-measures.md`): the handover
+    /// (the traces written for a program that drains them, its output read and checked)
+    /// and the numpy average state's whole stage (`pipelines/external/average_state.py`,
+    /// run from the repository), each against the built-in average state W = 10 on one
+    /// thread, and the same traces written as Parquet for comparison.
+    #[arg(long, conflicts_with_all = ["sweep", "smoothed", "matrices"])]
+    pub external: bool,
+    /// The Python of `--external` (with numpy and pyarrow).
+    #[arg(long, default_value = "python3")]
+    pub python: String,
 }
 
 /// CPU time of the whole process (all threads, user + system), seconds.
@@ -261,6 +271,18 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
         }
         let batches = simulate_batches(task, &a);
         let rs: u64 = batches.iter().map(|b| b.len() as u64).sum();
+        if a.external {
+            crate::outln!("\n{task}: {} robots, {rs} robot-steps", task.robots());
+            super::external::bench_external(
+                task,
+                a.individuals,
+                a.sims,
+                a.steps,
+                &a.python,
+                &batches,
+            )?;
+            continue;
+        }
         let trace = dir.join(format!("{task}.parquet"));
         let bytes = write_trace(&trace, task, &a, &batches)?;
         let canon = Canonical::for_task(task);

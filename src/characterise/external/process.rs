@@ -238,9 +238,27 @@ impl ExternalRun {
         self.handover += t.elapsed();
     }
 
+    /// [`ExternalRun::finish`], with the whole handover's seconds (writing, closing the
+    /// input, reading and checking the output) in `handover`.
+    pub fn finish_timed(self, handover: &mut f64) -> Result<Vec<Characterisation>, ExternalError> {
+        let mut h = Duration::ZERO;
+        let r = self.finish_into(&mut h);
+        *handover = h.as_secs_f64();
+        r
+    }
+
     /// Closes its input, waits for it (at most `timeout_s`), and returns its
     /// characterisations, checked, in the order of the individuals handed over.
-    pub fn finish(mut self) -> Result<Vec<Characterisation>, ExternalError> {
+    pub fn finish(self) -> Result<Vec<Characterisation>, ExternalError> {
+        let mut h = Duration::ZERO;
+        self.finish_into(&mut h)
+    }
+
+    /// [`ExternalRun::finish`], adding the handover's time to `handover`.
+    fn finish_into(
+        mut self,
+        handover: &mut Duration,
+    ) -> Result<Vec<Characterisation>, ExternalError> {
         let t = Instant::now();
         if let Some(mut w) = self.stdin.take() {
             self.watch.0.lock().expect("watch").since = Some(t);
@@ -308,6 +326,7 @@ impl ExternalRun {
         let chars = check_output(self.output, &batches, &self.individuals)
             .map_err(|e| fail(format!("its output: {e}")))?;
         self.handover += t.elapsed();
+        *handover += self.handover;
         Ok(chars)
     }
 
