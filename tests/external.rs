@@ -1,0 +1,531 @@
+//! External measures (issue 36, `docs/external-measures.md`): a treatment `measure =
+//! "external"` runs a program of its own once per generation. The two shipped examples
+//! (`pipelines/external/`): the numpy average state equals the built-in measure's
+//! characterisations within 1e-12 and its run's novelty within 1e-9 in every generation;
+//! the occupancy grid's vectors are shares that sum to 1. Runs are byte-identical at any
+//! thread count; a changed script changes the pipeline's hash; `verify` checks what the
+//! program wrote. Every bad program is refused with exit status 2, naming the treatment,
+//! the generation and the program's last lines of stderr, and the run resumes.
+//!
+//! Needs a Python with numpy and pyarrow (`SWARMTRACE_PYTHON`, else `.venv`; see
+//! `tests/common`): the test fails, naming the way to set one up, without it.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+mod common;
+use common::{BIN, Tmp, exit2, ok, root, snapshot, text};
+
+/// A program of every behaviour the tests need, chosen by its first argument: `good`
+/// (each individual's mean x and y), `exit1`, `hang`, `nan`, `drop`, `add`, `length`,
+/// `schema` (a state-count file where a vector is expected), `garbage` (not Arrow),
+/// `stderr` (good output, and a warning), `fail-if` (exits 1 in generation 1 while the
+/// file named by its second argument exists).
+const PROGRAM: &str = r#"
+import os, sys, time
+mode = sys.argv[1]
+if mode == "exit1":
+    sys.stderr.write("reading the cells\nboom: no cells in this arena\n")
+    sys.exit(1)
+if mode == "hang":
+    time.sleep(120)
+if mode == "fail-if" and os.path.exists(sys.argv[2]) and os.environ["SWARMTRACE_GENERATION"] == "1":
+    sys.stderr.write("the marker file is there\n")
+    sys.exit(1)
+import pyarrow as pa
+r = pa.ipc.open_stream(sys.stdin.buffer)
+sums = {}
+for b in r:
+    ind = b.column("individual")[0].as_py()
+    x = sum(b.column("x").to_pylist()) / b.num_rows
+    y = sum(b.column("y").to_pylist()) / b.num_rows
+    s = sums.setdefault(ind, [0.0, 0.0, 0])
+    s[0] += x; s[1] += y; s[2] += 1
+ids = sorted(sums)
+vals = [[sums[i][0] / sums[i][2], sums[i][1] / sums[i][2]] for i in ids]
+if mode == "nan":
+    vals[1][0] = float("nan")
+if mode == "drop":
+    ids, vals = ids[1:], vals[1:]
+if mode == "add":
+    ids, vals = ids + [99999], vals + [[0.0, 0.0]]
+if mode == "length":
+    vals[2] = vals[2] + [0.5]
+if mode == "garbage":
+    sys.stdout.buffer.write(b"individual,values\n1,0.5\n")
+    sys.exit(0)
+if mode == "schema":
+    t = pa.table({"individual": pa.array(ids, pa.uint32()),
+                  "state": pa.array([1] * len(ids), pa.uint32()),
+                  "count": pa.array([1.0] * len(ids), pa.float64())})
+else:
+    t = pa.table({"individual": pa.array(ids, pa.uint32()),
+                  "values": pa.array(vals, pa.list_(pa.float64()))})
+with pa.ipc.new_stream(sys.stdout.buffer, t.schema) as w:
+    w.write_table(t)
+if mode == "stderr":
+    sys.stderr.write("RuntimeWarning: invalid value encountered in divide\n")
+"#;
+
+/// A pipeline of `tasks` with `treatments` (TOML tables), small.
+fn pipeline(tasks: &[&str], generations: u32, treatments: &str) -> String {
+    let mut s = String::from(
+        "name = \"ext\"\nseed = 11\nruns = 1\ntraces = \"every:2\"\n\
+         [evaluation]\nsims = 2\nsteps = 200\npost_sims = 2\n[neat]\npopulation = 12\n\
+         [novelty]\nk = 3\n",
+    );
+    for t in tasks {
+        s += &format!("[tasks.{t}]\ngenerations = {generations}\n");
+    }
+    s + treatments
+}
+
+/// An external treatment `name` running `PROGRAM` in `mode` (and `extra` arguments).
+fn external(name: &str, python: &Path, mode: &str, extra: &str) -> String {
+    format!(
+        "[treatments.{name}]\nmeasure = \"external\"\n\
+         command = [\"{}\", \"prog.py\", \"{mode}\"{extra}]\noutput = \"vector\"\n\
+         distance = \"euclidean\"\nfiles = [\"prog.py\"]\n",
+        python.display()
+    )
+}
+
+/// `swarmtrace args…` run in `dir` on `threads` threads.
+fn swarmtrace_in(dir: &Path, args: &[&str], threads: &str) -> Output {
+    Command::new(BIN)
+        .args(args)
+        .current_dir(dir)
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .unwrap()
+}
+
+/// A directory with `PROGRAM` as `prog.py` and `p.toml` holding `text`.
+fn setup(name: &str, text: &str) -> Tmp {
+    let t = Tmp::new(name);
+    std::fs::write(t.join("prog.py"), PROGRAM).unwrap();
+    std::fs::write(t.join("p.toml"), text).unwrap();
+    t
+}
+
+fn python() -> PathBuf {
+    common::python(&["pyarrow", "numpy"])
+}
+
+/// A column of a generation's Parquet table, through pyarrow-free Rust: the arrow reader.
+fn read_f64_column(path: &Path, column: &str) -> Vec<f64> {
+    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+    let f = std::fs::File::open(path).unwrap();
+    let r = ParquetRecordBatchReaderBuilder::try_new(f)
+        .unwrap()
+        .build()
+        .unwrap();
+    let mut out = Vec::new();
+    for rb in r {
+        let rb = rb.unwrap();
+        let c = rb.column_by_name(column).unwrap();
+        let a = c
+            .as_any()
+            .downcast_ref::<arrow_array::Float64Array>()
+            .unwrap();
+        out.extend(a.values().iter().copied());
+    }
+    out
+}
+
+/// The `values` lists of a characterisation file, by row.
+fn read_vectors(path: &Path) -> Vec<(u32, Vec<f64>)> {
+    use arrow_array::Array;
+    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+    let f = std::fs::File::open(path).unwrap();
+    let r = ParquetRecordBatchReaderBuilder::try_new(f)
+        .unwrap()
+        .build()
+        .unwrap();
+    let mut out = Vec::new();
+    for rb in r {
+        let rb = rb.unwrap();
+        let ids = rb
+            .column(0)
+            .as_any()
+            .downcast_ref::<arrow_array::UInt32Array>()
+            .unwrap();
+        let lists = rb
+            .column(1)
+            .as_any()
+            .downcast_ref::<arrow_array::ListArray>()
+            .unwrap();
+        for i in 0..rb.num_rows() {
+            let v = lists.value(i);
+            let v = v
+                .as_any()
+                .downcast_ref::<arrow_array::Float64Array>()
+                .unwrap();
+            out.push((ids.value(i), v.values().to_vec()));
+        }
+    }
+    out
+}
+
+#[test]
+fn the_numpy_average_state_equals_the_built_in_one() {
+    let py = python();
+    let script = root().join("pipelines/external/average_state.py");
+    let treatments = format!(
+        "[treatments.AS-10]\nmeasure = \"average-state\"\nwindows = 10\n\
+         [treatments.PyAS-10]\nmeasure = \"external\"\n\
+         command = [\"{}\", \"{}\", \"--windows\", \"10\"]\noutput = \"vector\"\n\
+         distance = \"manhattan\"\nfiles = [\"{}\"]\n",
+        py.display(),
+        script.display(),
+        script.display()
+    );
+    let gens = 4;
+    let t = setup(
+        "ext-as",
+        &pipeline(&["aggregation", "resource-sharing"], gens, &treatments),
+    );
+    ok(&swarmtrace_in(
+        &t.0,
+        &["run", "p.toml", "--out", "out"],
+        "2",
+    ));
+    for task in ["aggregation", "resource-sharing"] {
+        for g in 0..gens {
+            let gen_dir = |tr: &str| t.join(&format!("out/{task}/{tr}/run-0/gen-{g:04}"));
+            let (a, b) = (gen_dir("AS-10"), gen_dir("PyAS-10"));
+            let (ca, cb) = (
+                read_vectors(&a.join("characterisations.parquet")),
+                read_vectors(&b.join("characterisations.parquet")),
+            );
+            assert_eq!(ca.len(), 12);
+            for ((ia, va), (ib, vb)) in ca.iter().zip(&cb) {
+                assert_eq!(ia, ib, "{task} gen {g}: the same individuals in order");
+                assert_eq!(va.len(), vb.len());
+                for (x, y) in va.iter().zip(vb) {
+                    assert!(
+                        (x - y).abs() <= 1e-12,
+                        "{task} gen {g} individual {ia}: {x} vs {y}"
+                    );
+                }
+            }
+            let (na, nb) = (
+                read_f64_column(&a.join("population.parquet"), "novelty"),
+                read_f64_column(&b.join("population.parquet"), "novelty"),
+            );
+            assert_eq!(na.len(), 12);
+            for (x, y) in na.iter().zip(&nb) {
+                assert!((x - y).abs() <= 1e-9, "{task} gen {g}: novelty {x} vs {y}");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_occupancy_grid_writes_shares_of_the_cells() {
+    let py = python();
+    let script = root().join("pipelines/external/occupancy_grid.py");
+    let treatments = format!(
+        "[treatments.GRID]\nmeasure = \"external\"\n\
+         command = [\"{}\", \"{}\", \"--cells\", \"4\"]\noutput = \"vector\"\n\
+         files = [\"{}\"]\n",
+        py.display(),
+        script.display(),
+        script.display()
+    );
+    let t = setup("ext-grid", &pipeline(&["aggregation"], 2, &treatments));
+    ok(&swarmtrace_in(
+        &t.0,
+        &["run", "p.toml", "--out", "out"],
+        "2",
+    ));
+    let c = read_vectors(&t.join("out/aggregation/GRID/run-0/gen-0001/characterisations.parquet"));
+    assert_eq!(c.len(), 12);
+    for (id, v) in &c {
+        assert_eq!(v.len(), 16);
+        let sum: f64 = v.iter().sum();
+        assert!((sum - 1.0).abs() < 1e-12, "individual {id}: {sum}");
+        assert!(v.iter().all(|&x| (0.0..=1.0).contains(&x)));
+    }
+    // Seven robots over 200 steps visit more than one cell.
+    assert!(
+        c.iter()
+            .any(|(_, v)| v.iter().filter(|&&x| x > 0.0).count() > 1)
+    );
+}
+
+#[test]
+fn runs_are_byte_identical_at_any_thread_count_and_verify_checks_the_output() {
+    let py = python();
+    let text = pipeline(&["aggregation"], 3, &external("E", &py, "good", ""));
+    let t = setup("ext-det", &text);
+    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "a"], "1"));
+    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "b"], "2"));
+    assert_eq!(snapshot(&t.join("a")), snapshot(&t.join("b")));
+    let chars = t.join("a/aggregation/E/run-0/gen-0002/characterisations.parquet");
+    assert!(chars.is_file());
+    // The manifest records the command and the file's digest.
+    let m = std::fs::read_to_string(t.join("a/manifest.json")).unwrap();
+    let digest = blake3::hash(PROGRAM.as_bytes()).to_hex().to_string();
+    assert!(m.contains(&digest) && m.contains("prog.py"), "{m}");
+    ok(&swarmtrace_in(&t.0, &["verify", "a"], "1"));
+    // What the program wrote is checked by verify: one byte changed is found.
+    let mut bytes = std::fs::read(&chars).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0xff;
+    std::fs::write(&chars, bytes).unwrap();
+    let o = swarmtrace_in(&t.0, &["verify", "a"], "1");
+    assert_eq!(o.status.code(), Some(1), "{}", text_of(&o));
+    assert!(
+        text_of(&o).contains("E/run-0/gen-0002/characterisations.parquet"),
+        "{}",
+        text_of(&o)
+    );
+}
+
+fn text_of(o: &Output) -> String {
+    format!("{}{}", text(&o.stdout), text(&o.stderr))
+}
+
+#[test]
+fn a_changed_script_or_argument_changes_the_hash_and_the_old_run_is_not_reused() {
+    let py = python();
+    let text = pipeline(&["aggregation"], 1, &external("E", &py, "good", ""));
+    let t = setup("ext-hash", &text);
+    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "a"], "1"));
+    let hash = |t: &Tmp| {
+        let e: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(t.join("a/experiment.json")).unwrap())
+                .unwrap();
+        e.to_string()
+    };
+    let before = hash(&t);
+    // The same script: the run is current and nothing is recomputed.
+    let o = swarmtrace_in(&t.0, &["run", "p.toml", "--out", "a"], "1");
+    assert!(text_of(&o).contains("0 run(s) computed"), "{}", text_of(&o));
+    // The script changed: the pipeline is another, and the directory of the old one is
+    // refused rather than mixed.
+    std::fs::write(t.join("prog.py"), format!("{PROGRAM}\n# changed\n")).unwrap();
+    let o = swarmtrace_in(&t.0, &["run", "p.toml", "--out", "a"], "1");
+    assert_ne!(o.status.code(), Some(0), "{}", text_of(&o));
+    assert_eq!(hash(&t), before);
+    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "b"], "1"));
+    let eb = std::fs::read_to_string(t.join("b/experiment.json")).unwrap();
+    assert_ne!(
+        before,
+        serde_json::from_str::<serde_json::Value>(&eb)
+            .unwrap()
+            .to_string()
+    );
+}
+
+/// Runs the pipeline of one external treatment in `mode`, which must fail with exit 2,
+/// naming the treatment, generation 0 and each of `needles`.
+fn refused(mode: &str, extra_toml: &str, needles: &[&str]) -> String {
+    let py = python();
+    let text = pipeline(
+        &["aggregation"],
+        2,
+        &(external("BAD", &py, mode, "") + extra_toml),
+    );
+    let t = setup(&format!("ext-{mode}"), &text);
+    let o = swarmtrace_in(&t.0, &["run", "p.toml", "--out", "out"], "1");
+    let e = exit2(&o);
+    assert!(e.contains("treatment BAD, generation 0"), "{mode}: {e}");
+    for n in needles {
+        assert!(e.contains(n), "{mode}: `{n}` not in: {e}");
+    }
+    assert!(
+        !t.join("out/aggregation/BAD/run-0/gen-0000").exists(),
+        "{mode}"
+    );
+    e
+}
+
+#[test]
+fn a_program_that_exits_1_is_refused_with_its_stderr() {
+    refused(
+        "exit1",
+        "",
+        &[
+            "exited with status 1",
+            "boom: no cells in this arena",
+            "reading the cells",
+        ],
+    );
+}
+
+#[test]
+fn a_program_that_hangs_is_killed_after_its_timeout() {
+    let t0 = std::time::Instant::now();
+    refused("hang", "timeout_s = 2\n", &["timed out", "timeout_s = 2 s"]);
+    // The program sleeps 120 s; the run ends long before.
+    assert!(t0.elapsed().as_secs() < 100);
+}
+
+#[test]
+fn a_program_that_writes_nan_is_refused() {
+    refused("nan", "", &["value 0 is NaN"]);
+}
+
+#[test]
+fn a_program_that_leaves_out_an_individual_is_refused() {
+    refused(
+        "drop",
+        "",
+        &["no row for individual", "1 of the 12 individuals"],
+    );
+}
+
+#[test]
+fn a_program_that_adds_an_individual_is_refused() {
+    refused(
+        "add",
+        "",
+        &["row for individual 99999, which is not one of the 12"],
+    );
+}
+
+#[test]
+fn a_program_that_writes_a_wrong_length_is_refused() {
+    refused("length", "", &["3 values, but individual", "has 2"]);
+}
+
+#[test]
+fn a_program_that_writes_another_schema_or_garbage_is_refused() {
+    refused(
+        "schema",
+        "",
+        &[
+            "expected the vector schema",
+            "state: UInt32",
+            "characterisation-vector.json",
+        ],
+    );
+    refused("garbage", "", &["is not an Arrow IPC stream"]);
+}
+
+#[test]
+fn a_program_that_writes_to_stderr_is_refused() {
+    refused(
+        "stderr",
+        "",
+        &["wrote to stderr", "RuntimeWarning: invalid value"],
+    );
+}
+
+#[test]
+fn a_program_that_is_not_executable_is_refused() {
+    let t = setup(
+        "ext-noexec",
+        &pipeline(
+            &["aggregation"],
+            1,
+            "[treatments.BAD]\nmeasure = \"external\"\ncommand = [\"./prog.py\", \"good\"]\n\
+             output = \"vector\"\nfiles = [\"prog.py\"]\n",
+        ),
+    );
+    let e = exit2(&swarmtrace_in(
+        &t.0,
+        &["run", "p.toml", "--out", "out"],
+        "1",
+    ));
+    assert!(
+        e.contains("treatment BAD, generation 0")
+            && e.contains("cannot start `./prog.py`")
+            && e.contains("ermission denied"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_failed_generation_leaves_the_run_resumable() {
+    let py = python();
+    let text = pipeline(
+        &["aggregation"],
+        3,
+        &external("E", &py, "fail-if", ", \"marker\""),
+    );
+    let t = setup("ext-resume", &text);
+    ok(&swarmtrace_in(
+        &t.0,
+        &["run", "p.toml", "--out", "ref"],
+        "1",
+    ));
+    // With the marker, generation 1 fails: generation 0 stays as written.
+    std::fs::write(t.join("marker"), "").unwrap();
+    let e = exit2(&swarmtrace_in(
+        &t.0,
+        &["run", "p.toml", "--out", "out"],
+        "1",
+    ));
+    assert!(
+        e.contains("treatment E, generation 1") && e.contains("the marker file is there"),
+        "{e}"
+    );
+    let run = t.join("out/aggregation/E/run-0");
+    assert!(run.join("gen-0000").is_dir() && !run.join("gen-0001").exists());
+    let gen0 = snapshot(&run.join("gen-0000"));
+    assert_eq!(gen0, snapshot(&t.join("ref/aggregation/E/run-0/gen-0000")));
+    // Without it, the run resumes from generation 1 and ends as the one never stopped.
+    std::fs::remove_file(t.join("marker")).unwrap();
+    ok(&swarmtrace_in(
+        &t.0,
+        &["run", "p.toml", "--out", "out"],
+        "1",
+    ));
+    assert_eq!(gen0, snapshot(&run.join("gen-0000")));
+    assert_eq!(snapshot(&run), snapshot(&t.join("ref/aggregation/E/run-0")));
+}
+
+#[test]
+fn bad_external_treatments_name_the_file_and_the_key() {
+    let t = setup("ext-keys", "");
+    let cases = [
+        (
+            "measure = \"external\"\noutput = \"vector\"\n",
+            "treatments.X.command",
+        ),
+        (
+            "measure = \"external\"\ncommand = [\"x\"]\n",
+            "treatments.X.output",
+        ),
+        (
+            "measure = \"external\"\ncommand = [\"x\"]\noutput = \"matrix\"\n",
+            "treatments.X.output",
+        ),
+        (
+            "measure = \"external\"\ncommand = [\"x\"]\noutput = \"vector\"\ndistance = \"hamming\"\n",
+            "treatments.X.distance",
+        ),
+        (
+            "measure = \"external\"\ncommand = [\"x\"]\noutput = \"vector\"\nfiles = [\"nope.py\"]\n",
+            "treatments.X.files",
+        ),
+        (
+            "measure = \"external\"\ncommand = [\"x\"]\noutput = \"vector\"\ntimeout_s = 0\n",
+            "treatments.X.timeout_s",
+        ),
+        (
+            "measure = \"external\"\ncommand = [\"x\"]\noutput = \"vector\"\nwindows = 10\n",
+            "treatments.X.windows",
+        ),
+        (
+            "measure = \"average-state\"\ncommand = [\"x\"]\n",
+            "treatments.X.command",
+        ),
+    ];
+    for (table, key) in cases {
+        std::fs::write(
+            t.join("p.toml"),
+            pipeline(&["aggregation"], 1, &format!("[treatments.X]\n{table}")),
+        )
+        .unwrap();
+        let e = exit2(&swarmtrace_in(
+            &t.0,
+            &["run", "p.toml", "--out", "out"],
+            "1",
+        ));
+        assert!(e.contains("p.toml") && e.contains(key), "{key}: {e}");
+    }
+}
