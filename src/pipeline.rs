@@ -933,6 +933,7 @@ threshold = 0.25
             radius: Some(2),
             threshold: Some(0.5),
             stride: Some(10),
+            ..TreatmentSpec::default()
         };
         let fields: Vec<String> = match toml::Value::try_from(&all).unwrap() {
             toml::Value::Table(t) => t.keys().filter(|k| *k != "measure").cloned().collect(),

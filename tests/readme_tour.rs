@@ -4,13 +4,15 @@
 //! script and run by one `bash -euo pipefail` in a directory laid out as a clone after
 //! `cargo build --release` (`target/release/swarmtrace` is the binary under test).
 //!
-//! Two things differ from a reader's machine, and only these: the pipelines the tour runs
+//! Three things differ from a reader's machine, and only these: the pipelines the tour runs
 //! (`pipelines/demo.toml`, `pipelines/measures.toml`, `pipelines/smoke.toml`) are the
 //! repository's with their sizes cut (one run, population 16, 2 simulations of 100 steps,
 //! 2 post-evaluations; generations, treatments, traces kept, settings and sweeps as in
 //! the file), so the README's paths (`gen-0039`, `gen-0020`) exist; and the tour's
 //! `/tmp/` is a directory of the test's own, so that nothing is left in the system's
-//! temporary directory. The main job the tour starts from (`out/demo/`) is the tour's own
+//! temporary directory; and `python3` (the external measures of `pipelines/measures.toml`)
+//! is the tests' Python with numpy and pyarrow (`tests/common`'s `python`), first on the
+//! `PATH`. The main job the tour starts from (`out/demo/`) is the tour's own
 //! `$B run pipelines/demo.toml`.
 
 use std::path::Path;
@@ -76,6 +78,9 @@ fn clone_dir(t: &Tmp) -> std::path::PathBuf {
         std::fs::write(&p, cut).unwrap();
     }
     std::fs::create_dir_all(t.join("tmp")).unwrap();
+    let bin = t.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    std::os::unix::fs::symlink(common::python(&["numpy", "pyarrow"]), bin.join("python3")).unwrap();
     w
 }
 
@@ -105,6 +110,14 @@ fn the_readme_tour_runs_as_written_in_order() {
         .current_dir(&w)
         .env("RAYON_NUM_THREADS", "2")
         .env("TMPDIR", t.join("tmp"))
+        .env(
+            "PATH",
+            format!(
+                "{}:{}",
+                t.join("bin").display(),
+                std::env::var("PATH").unwrap_or_default()
+            ),
+        )
         .output()
         .unwrap();
     let (out, err) = (text(&o.stdout), text(&o.stderr));

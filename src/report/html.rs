@@ -47,6 +47,21 @@ pub(super) fn task_title(t: Task) -> &'static str {
     }
 }
 
+/// A treatment's measure described: [`measure_desc`], or an external measure's command,
+/// output and distance.
+fn treatment_desc(t: &crate::evolve::spec::Treatment) -> String {
+    match &t.external {
+        Some(x) => format!(
+            "external (command = {}, output = {}, distance = {})",
+            x.command.join(" "),
+            x.output.name(),
+            x.distance.name()
+        ),
+        None => measure_desc(&t.measure),
+    }
+}
+
+/// A measure described with its parameters (`fitness only` for none).
 pub(super) fn measure_desc(m: &Option<Measure>) -> String {
     match m {
         None => "fitness only".into(),
@@ -607,7 +622,7 @@ fn provenance_rows(e: &ExperimentData, software: &str) -> Vec<(&'static str, Str
             "treatments",
             p.treatments
                 .iter()
-                .map(|t| format!("<code>{}</code>: {}", esc(&t.name), esc(&measure_desc(&t.measure))))
+                .map(|t| format!("<code>{}</code>: {}", esc(&t.name), esc(&treatment_desc(t))))
                 .collect::<Vec<_>>()
                 .join("<br>"),
         ),
