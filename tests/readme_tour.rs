@@ -80,7 +80,15 @@ fn clone_dir(t: &Tmp) -> std::path::PathBuf {
     std::fs::create_dir_all(t.join("tmp")).unwrap();
     let bin = t.join("bin");
     std::fs::create_dir_all(&bin).unwrap();
-    std::os::unix::fs::symlink(common::python(&["numpy", "pyarrow"]), bin.join("python3")).unwrap();
+    // A wrapper, not a link: a virtual environment's Python finds its packages from the
+    // path it is started by.
+    let wrapper = format!(
+        "#!/bin/sh\nexec '{}' \"$@\"\n",
+        common::python(&["numpy", "pyarrow"]).display()
+    );
+    std::fs::write(bin.join("python3"), wrapper).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(bin.join("python3"), std::fs::Permissions::from_mode(0o755)).unwrap();
     w
 }
 
