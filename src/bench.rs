@@ -1,6 +1,6 @@
 //! The benchmarks (`swarmtrace bench sim|characterise|evolve|audit|explore`): the simulator and
 //! trace writer ([`sim`], against the plain scalar loop of [`plain`]), the
-//! characterisation passes ([`characterise`]), a paper-scale generation ([`evolve`]) and
+//! characterisation passes ([`characterise`]) and external measures' costs ([`external`]), a paper-scale generation ([`evolve`]) and
 //! the audit ([`audit`]), the explorer of a run ([`explore`]), with the timing and memory helpers they share. A face, like
 //! [`crate::cli`]: nothing in the library imports it.
 
@@ -8,6 +8,7 @@ pub mod audit;
 pub mod characterise;
 pub mod evolve;
 pub mod explore;
+pub mod external;
 pub mod plain;
 pub mod sim;
 

@@ -257,6 +257,7 @@ fn spec(
             name: "SC".into(),
             measure: Some(Measure::StateCount(StateCountParams::default())),
             combine: Combine::Blend,
+            external: None,
         },
         run: 0,
         seed: 1,
