@@ -35,6 +35,17 @@ fn committed_deceptive_report_and_tables_are_what_report_computes() {
     );
 }
 
+/// The same for the combinations study (issue 38 item 5), which joins the deceptive
+/// replication's Fit, SC and AS-50 to its own treatments.
+#[test]
+fn committed_combinations_report_and_table_are_what_report_computes() {
+    committed_report_is_computed(
+        "data/replication/combinations",
+        "docs/combinations",
+        &["combinations-resource-sharing"],
+    );
+}
+
 fn committed_report_is_computed(data: &str, docs: &str, blocks: &[&str]) {
     let tmp = Tmp::new("replication-report");
     let out = tmp.join("replication");
@@ -87,8 +98,14 @@ fn committed_report_is_computed(data: &str, docs: &str, blocks: &[&str]) {
             !dir.join(top).join("replication.toml").is_file()
         })
         .count();
+    // (A baseline's summaries are listed too, under their path from this directory.)
     let summaries = std::fs::read_to_string(out.join("summaries.csv")).unwrap();
-    assert_eq!(summaries.lines().count() - 1, on_disk, "{summaries}");
+    let own = summaries
+        .lines()
+        .skip(1)
+        .filter(|l| !l.split(',').nth(3).unwrap_or("").starts_with("../"))
+        .count();
+    assert_eq!(own, on_disk, "{summaries}");
 }
 
 /// A replication directory of the committed resource-sharing summaries, indexing the paper
@@ -258,5 +275,110 @@ fn a_nested_replication_is_left_to_its_own_index() {
             stdout.contains(&format!("({have} of 60 runs complete)")),
             "{name}: {stdout}"
         );
+    }
+}
+
+/// Issue 38 item 5: a replication whose index names a `[baseline]` reports the baseline's
+/// treatments beside its own, and writes the combinations table: the baseline rows carry
+/// the baseline replication's own numbers (its medians table), and a baseline that does
+/// not pair is refused naming `baseline`.
+#[test]
+fn a_study_joins_its_baselines_treatments_and_tables_the_combinations() {
+    let tmp = Tmp::new("combinations-report");
+    let dir = tmp.join("combinations");
+    std::fs::create_dir_all(&dir).unwrap();
+    let index = |baseline: &str, treatments: &str| {
+        format!(
+            "pipelines = [{:?}]\n[baseline]\ndir = {:?}\ntreatments = {treatments}\n",
+            root()
+                .join("pipelines/combinations/resource-sharing-deceptive.toml")
+                .to_str()
+                .unwrap(),
+            root().join(baseline).to_str().unwrap()
+        )
+    };
+    std::fs::write(
+        dir.join("replication.toml"),
+        index(
+            "data/replication/resource-sharing-deceptive",
+            r#"["Fit", "SC", "AS-50"]"#,
+        ),
+    )
+    .unwrap();
+    let out = tmp.join("out");
+    ok(&report(&dir, &out));
+    let csv = std::fs::read_to_string(out.join("combinations.csv")).unwrap();
+    let tables = std::fs::read_to_string(out.join("tables.md")).unwrap();
+    let block = tables
+        .split("## combinations-resource-sharing\n")
+        .nth(1)
+        .expect("the combinations block");
+    let rows: Vec<Vec<&str>> = block
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| treatment"))
+        .map(|l| l.trim_matches('|').split(" | ").map(str::trim).collect())
+        .collect();
+    let names: Vec<&str> = rows.iter().map(|r| r[0]).collect();
+    assert_eq!(
+        names,
+        [
+            "Fit",
+            "SC",
+            "AS-50",
+            "PMCNS-SC",
+            "PMCNS-AS-50",
+            "NSGA2-SC",
+            "NSGA2-AS-50",
+            "Random"
+        ],
+        "the baseline's treatments first, then the study's"
+    );
+    assert_eq!(rows[3][1], "pmcns");
+    assert_eq!(rows[5][1], "nsga2");
+    assert_eq!(rows[7][2], "fitness-only");
+    // The baseline's numbers are the deceptive replication's own: its medians table at
+    // generation 49 (the second column of its resource-sharing medians).
+    let deceptive =
+        std::fs::read_to_string(root().join("docs/replication-deceptive/tables.md")).unwrap();
+    let medians = deceptive
+        .split("## medians-resource-sharing\n")
+        .nth(1)
+        .unwrap();
+    for (i, name) in ["Fit", "SC", "AS-50"].iter().enumerate() {
+        let line = medians
+            .lines()
+            .find(|l| l.starts_with(&format!("| {name} |")))
+            .unwrap();
+        let cells: Vec<&str> = line.trim_matches('|').split(" | ").map(str::trim).collect();
+        assert_eq!(rows[i][4], cells[1], "{name} at generation 49");
+    }
+    assert_eq!(rows[0][7], "–", "fitness-only is not tested against itself");
+    assert!(
+        rows[1][7].starts_with("p = "),
+        "SC against Fit: {}",
+        rows[1][7]
+    );
+    assert_eq!(csv.lines().count(), 1 + 8);
+    assert!(csv.starts_with("task,treatment,combine,measure,"));
+
+    // A baseline without the treatment, or of another seed, is refused naming `baseline`.
+    let bad = [
+        (
+            index(
+                "data/replication/resource-sharing-deceptive",
+                r#"["Fit", "DD-nope"]"#,
+            ),
+            "DD-nope",
+        ),
+        (
+            index("data/replication", r#"["Fit"]"#),
+            "differs from this replication's in `setting`",
+        ),
+    ];
+    for (text, what) in bad {
+        std::fs::write(dir.join("replication.toml"), text).unwrap();
+        let o = report(&dir, &tmp.join("bad-out"));
+        let e = exit2(&o);
+        assert!(e.contains("`baseline`") && e.contains(what), "{e}");
     }
 }

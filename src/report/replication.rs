@@ -50,6 +50,7 @@
 //! - `replication/csvs.rs`: the CSV files;
 //! - `replication/writer.rs`: the report's files, in order ([`write_replication_report`]).
 
+mod combinations;
 mod csvs;
 mod figures;
 mod markdown;

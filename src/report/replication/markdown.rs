@@ -18,7 +18,7 @@ fn cell(s: &str) -> String {
 }
 
 /// A Markdown table of `header` and `rows`, every cell escaped ([`cell`]).
-fn md_table(header: &[&str], rows: &[Vec<String>]) -> String {
+pub(super) fn md_table(header: &[&str], rows: &[Vec<String>]) -> String {
     let mut o = String::new();
     let _ = writeln!(o, "| {} |", header.join(" | "));
     let _ = writeln!(o, "|{}", "---|".repeat(header.len()));

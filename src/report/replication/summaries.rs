@@ -21,6 +21,123 @@ use crate::report::summary::{META_KEY, Summary, SummaryMetadata};
 struct Index {
     /// Pipeline files, relative to the index file.
     pipelines: Vec<PathBuf>,
+    /// Treatments of another replication to report beside this one's (a study that adds
+    /// treatments to an existing replication, as the combinations study does).
+    #[serde(default)]
+    baseline: Option<Baseline>,
+}
+
+/// `[baseline]` of an index: another replication's directory (relative to the index
+/// file) and the treatments of it that join this one's, task by task.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Baseline {
+    /// The other replication's directory.
+    dir: PathBuf,
+    /// Its treatments to join, in this order, before this replication's own.
+    treatments: Vec<String>,
+}
+
+/// The first top-level key in which two pipelines differ, leaving out what may differ
+/// between a study and its baseline: the name, the treatments and which traces are kept.
+fn differing_key(a: &Pipeline, b: &Pipeline) -> Option<String> {
+    let strip = |p: &Pipeline| {
+        let mut v = serde_json::to_value(p).unwrap_or_default();
+        if let Some(m) = v.as_object_mut() {
+            for k in ["name", "treatments", "traces", "post_traces"] {
+                m.remove(k);
+            }
+        }
+        v
+    };
+    let (va, vb) = (strip(a), strip(b));
+    let (Some(ma), Some(mb)) = (va.as_object(), vb.as_object()) else {
+        return (va != vb).then(|| "the pipeline".to_string());
+    };
+    ma.keys()
+        .chain(mb.keys())
+        .find(|k| ma.get(*k) != mb.get(*k))
+        .cloned()
+}
+
+/// Puts the `b.treatments` of the baseline replication `base` before the treatments of
+/// each experiment of `experiments` with the same task, refusing a treatment the
+/// baseline lacks, a name both have, or a baseline of another seed or run count (its runs
+/// would not pair with these).
+fn join_baseline(
+    index_path: &Path,
+    b: &Baseline,
+    base: Replication,
+    experiments: &mut [ExperimentData],
+    files: &mut Vec<SummaryFile>,
+) -> Result<(), ReportError> {
+    let bad = |what: String| read_err(index_path, format!("`baseline`: {what}"));
+    for e in experiments.iter_mut() {
+        let tasks: Vec<Task> = e.pipeline.tasks.iter().map(|t| t.task).collect();
+        let Some(be) = base
+            .experiments
+            .iter()
+            .find(|x| x.pipeline.tasks.iter().any(|t| tasks.contains(&t.task)))
+        else {
+            return Err(bad(format!(
+                "{} has no experiment of task {}",
+                b.dir.display(),
+                tasks[0].name()
+            )));
+        };
+        if let Some(key) = differing_key(&be.pipeline, &e.pipeline) {
+            return Err(bad(format!(
+                "{}'s pipeline differs from this replication's in `{key}`: its runs would \
+                 not be comparable with these",
+                b.dir.display()
+            )));
+        }
+        if (be.pipeline.seed, be.pipeline.runs) != (e.pipeline.seed, e.pipeline.runs) {
+            return Err(bad(format!(
+                "{} has seed {} and {} runs, this replication seed {} and {} runs: its runs \
+                 do not pair with these",
+                b.dir.display(),
+                be.pipeline.seed,
+                be.pipeline.runs,
+                e.pipeline.seed,
+                e.pipeline.runs
+            )));
+        }
+        let mut joined = Vec::new();
+        let mut runs = Vec::new();
+        for name in &b.treatments {
+            let t = be
+                .pipeline
+                .treatments
+                .iter()
+                .find(|t| &t.name == name)
+                .ok_or_else(|| bad(format!("{} has no treatment {name}", b.dir.display())))?;
+            if e.pipeline.treatments.iter().any(|x| &x.name == name) {
+                return Err(bad(format!("treatment {name} is in both replications")));
+            }
+            joined.push(t.clone());
+            runs.extend(
+                be.runs
+                    .iter()
+                    .filter(|r| &r.treatment == name && tasks.contains(&r.task))
+                    .cloned(),
+            );
+        }
+        joined.append(&mut e.pipeline.treatments);
+        e.pipeline.treatments = joined;
+        runs.append(&mut e.runs);
+        e.runs = runs;
+    }
+    files.extend(
+        base.files
+            .into_iter()
+            .filter(|f| b.treatments.contains(&f.treatment))
+            .map(|mut f| {
+                f.rel = format!("{}/{}", b.dir.display(), f.rel);
+                f
+            }),
+    );
+    Ok(())
 }
 
 /// One summary file as found: its place in the design and its provenance.
@@ -176,6 +293,10 @@ pub fn load(dir: &Path) -> Result<Replication, ReportError> {
     for p in &index.pipelines {
         let pipeline = read_pipeline(dir, &index_path, p, &mut tasks_seen)?;
         experiments.push(read_experiment(dir, pipeline, &mut files, &mut named)?);
+    }
+    if let Some(b) = &index.baseline {
+        let base = load(&dir.join(&b.dir))?;
+        join_baseline(&index_path, b, base, &mut experiments, &mut files)?;
     }
     let foreign: Vec<String> = parquet_files(dir)
         .into_iter()

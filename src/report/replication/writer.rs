@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use super::combinations::combinations;
 use super::csvs::{claims_csv, merged_csvs, summaries_csv};
 use super::figures::write_figures;
 use super::markdown::{fill_blocks, tables, tables_md};
@@ -11,8 +12,9 @@ use super::paper_claims::{Claim, claims};
 use super::read_err;
 use super::summaries::{Replication, load};
 use crate::report::ReportError;
-use crate::report::analysis::{Analysis, PostStatistic, analyse, analyse_with};
+use crate::report::analysis::{Analysis, PostStatistic, TaskAnalysis, analyse, analyse_with};
 use crate::report::csv::CSV_NAMES;
+use crate::report::load::ExperimentData;
 
 /// What [`write_replication_report`] wrote.
 #[derive(Clone, Debug)]
@@ -128,7 +130,17 @@ pub fn write_replication_report(dir: &Path, out: &Path) -> Result<ReplicationRep
     }
     o.put("claims.csv".into(), &claims_csv(&claims))?;
     o.put("summaries.csv".into(), &summaries_csv(&r.files))?;
-    let tables = tables(&r, &a.all, &claims);
+    let mut tables = tables(&r, &a.all, &claims);
+    let each: Vec<(&ExperimentData, &[TaskAnalysis])> = r
+        .experiments
+        .iter()
+        .zip(&a.each)
+        .map(|(e, an)| (e, an.tasks.as_slice()))
+        .collect();
+    if let Some((blocks, csv)) = combinations(&each) {
+        o.put("combinations.csv".into(), &csv)?;
+        tables.extend(blocks);
+    }
     o.put("tables.md".into(), &tables_md(&tables))?;
     let doc = fill_doc(out, &tables)?;
     Ok(ReplicationReport {
