@@ -11,7 +11,7 @@
 //! Stage layer: imports the simulator, characterisations and distances. Must not know about
 //! pipelines, experiments or reports.
 
-mod artefacts;
+pub mod artefacts;
 pub mod combine;
 mod evaluate;
 mod generation;

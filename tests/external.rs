@@ -529,3 +529,76 @@ fn bad_external_treatments_name_the_file_and_the_key() {
         assert!(e.contains("p.toml") && e.contains(key), "{key}: {e}");
     }
 }
+
+/// `recharacterise --pipeline P --treatment NAME` hands each kept trace of a run to the
+/// external measure's program: its characterisations and the population's distances equal
+/// what the run itself wrote in those generations; a rerun is skipped by the stage cache;
+/// a fitness-only or unknown treatment is refused naming it.
+#[test]
+fn recharacterise_hands_the_kept_traces_to_the_program_and_equals_the_run() {
+    let py = python();
+    let script = root().join("pipelines/external/average_state.py");
+    let treatments = format!(
+        "[treatments.PyAS-10]\nmeasure = \"external\"\n\
+         command = [\"{}\", \"{}\", \"--windows\", \"10\"]\noutput = \"vector\"\n\
+         distance = \"manhattan\"\nfiles = [\"{}\"]\n\
+         [treatments.Fit]\nmeasure = \"fitness\"\n",
+        py.display(),
+        script.display(),
+        script.display()
+    );
+    let t = setup("ext-rechar", &pipeline(&["aggregation"], 3, &treatments));
+    ok(&swarmtrace_in(
+        &t.0,
+        &["run", "p.toml", "--out", "out"],
+        "2",
+    ));
+    let run = "out/aggregation/PyAS-10/run-0";
+    let args = [
+        "recharacterise",
+        run,
+        "--pipeline",
+        "p.toml",
+        "--treatment",
+        "PyAS-10",
+        "--out",
+        "re",
+    ];
+    let first = ok(&swarmtrace_in(&t.0, &args, "2"));
+    // traces = "every:2" over 3 generations keeps generations 0 and 2.
+    assert_eq!(first.matches(" ran ").count(), 2, "{first}");
+    for g in ["gen-0000", "gen-0002"] {
+        let own = t.join(&format!("{run}/{g}"));
+        let re = t.join(&format!("re/{g}"));
+        let (a, b) = (
+            read_vectors(&own.join("characterisations.parquet")),
+            read_vectors(&re.join("characterisations.parquet")),
+        );
+        assert_eq!(a.len(), 12);
+        assert_eq!(a, b, "{g}: the same characterisations");
+        let (da, db) = (
+            read_f64_column(&own.join("distances.parquet"), "distance"),
+            read_f64_column(&re.join("distances.parquet"), "distance"),
+        );
+        let n = 12;
+        assert_eq!(db.len(), n * n);
+        let cols = da.len() / n;
+        for i in 0..n {
+            for j in 0..n {
+                assert_eq!(db[i * n + j], da[i * cols + j], "{g}: cell ({i}, {j})");
+            }
+        }
+    }
+    let again = ok(&swarmtrace_in(&t.0, &args, "2"));
+    assert_eq!(again.matches(" skipped ").count(), 2, "{again}");
+    assert!(!again.contains(" ran "), "{again}");
+    for (treatment, needle) in [("Fit", "fitness-only"), ("Nope", "no treatment `Nope`")] {
+        let mut bad = args;
+        bad[5] = treatment;
+        bad[7] = "re-bad";
+        let o = swarmtrace_in(&t.0, &bad, "2");
+        assert_eq!(o.status.code(), Some(2), "{treatment}");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains(needle), "{treatment}: {e}");
+    }
+}

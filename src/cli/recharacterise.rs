@@ -65,9 +65,15 @@ pub struct RecharacteriseArgs {
     /// A sweep of settings of one measure (repeatable), e.g. 'state-count k=2,3 filter=0.01,0.02'.
     #[arg(long, value_name = "SPEC", long_help = sweep_help(), conflicts_with = "pipeline")]
     pub sweep: Vec<String>,
-    /// Sweep the `[sweep]` table of this pipeline file (same meaning as --sweep).
+    /// Sweep the `[sweep]` table of this pipeline file (same meaning as --sweep), or, with
+    /// --treatment, recharacterise with one of its treatments.
     #[arg(long, value_name = "FILE")]
     pub pipeline: Option<PathBuf>,
+    /// With --pipeline: recharacterise with this treatment of the pipeline file, its
+    /// built-in measure and parameters or its external measure (the program is handed each
+    /// kept trace as `evolve` hands it a generation's; docs/external-measures.md).
+    #[arg(long, value_name = "NAME", requires = "pipeline", conflicts_with_all = ["measure", "sweep"])]
+    pub treatment: Option<String>,
     /// Output directory (one gen-NNNN/ per generation with kept traces; a sweep's under
     /// sweep/NAME/).
     #[arg(long)]
@@ -84,9 +90,42 @@ fn pipeline_sweeps(path: &Path) -> Result<Vec<MeasureSweep>> {
         .with_context(|| format!("pipeline file {}", path.display()))
 }
 
+/// The records of `recharacterise --pipeline P --treatment NAME`: NAME's built-in or
+/// external measure over the run's kept traces.
+fn treatment_records(a: &RecharacteriseArgs, name: &str) -> Result<Vec<StageRecord>> {
+    let path = a.pipeline.as_deref().expect("clap requires --pipeline");
+    let p = crate::pipeline::Pipeline::read(path)?;
+    let t = p
+        .treatments
+        .iter()
+        .find(|t| t.name == name)
+        .with_context(|| {
+            let names: Vec<&str> = p.treatments.iter().map(|t| t.name.as_str()).collect();
+            format!(
+                "pipeline file {}: no treatment `{name}` (it has {})",
+                path.display(),
+                names.join(", ")
+            )
+        })?;
+    Ok(match (&t.measure, &t.external) {
+        (Some(m), _) => recharacterise(&a.run_dir, m, &a.out)?,
+        (None, Some(x)) => recharacterise_external(&a.run_dir, name, x, &a.out)?,
+        (None, None) => anyhow::bail!(
+            "pipeline file {}: treatment `{name}` is fitness-only: nothing to characterise",
+            path.display()
+        ),
+    })
+}
+
 /// `swarmtrace recharacterise`.
 pub fn cli(a: RecharacteriseArgs) -> Result<()> {
-    let recs = if let Some(measure) = a.measure {
+    let recs = if let Some(name) = &a.treatment {
+        let recs = treatment_records(&a, name)?;
+        for r in &recs {
+            say!("{:<12} {:<8} {}", r.stage, r.action, r.output);
+        }
+        recs
+    } else if let Some(measure) = a.measure {
         let cfg = CharacteriseArgs {
             traces: a.run_dir.join("unused"),
             measure,

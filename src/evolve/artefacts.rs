@@ -380,30 +380,78 @@ fn write_external_characterisations(
     path: &Path,
     name: &str,
 ) -> Result<(), EvolveError> {
-    let length = match t.chars.first() {
+    let ids: Vec<u32> = t.population.iter().map(|(id, _)| id.0).collect();
+    let source = SourceInfo {
+        file: format!("{name}/traces (in memory, handed to the program)"),
+        blake3: String::new(),
+        metadata: t.meta(),
+    };
+    write_external_chars(path, x, t.spec.task, &ids, t.chars, source)
+}
+
+/// Writes the characterisation file of an external measure `x` at `path`: `chars[i]` of
+/// individual `ids[i]`, from the traces `source` describes (the run's generations, and
+/// `recharacterise` of its kept traces).
+pub fn write_external_chars(
+    path: &Path,
+    x: &ExternalMeasure,
+    task: crate::model::task::Task,
+    ids: &[u32],
+    chars: &[Characterisation],
+    source: SourceInfo,
+) -> Result<(), EvolveError> {
+    let length = match chars.first() {
         Some(Characterisation::Vector(v)) => Some(v.len()),
         _ => None,
     };
     let mut w = CharWriter::create_shape(path, x.shape(), length).map_err(stage)?;
-    for ((id, _), c) in t.population.iter().zip(t.chars) {
-        w.push(id.0, c).map_err(stage)?;
+    for (id, c) in ids.iter().zip(chars) {
+        w.push(*id, c).map_err(stage)?;
     }
     w.finish_external(ExternalCharMeta {
         measure: ExternalMeasure::NAME.into(),
         params: x.clone(),
         distance: x.distance,
-        task: t.spec.task,
+        task,
         length,
         individuals: Vec::new(),
         software: created_by(),
-        source: SourceInfo {
-            file: format!("{name}/traces (in memory, handed to the program)"),
-            blake3: String::new(),
-            metadata: t.meta(),
-        },
+        source,
     })
     .map_err(stage)?;
     Ok(())
+}
+
+/// Writes `distances.parquet` of the square matrix `d` (row-major) of the individuals
+/// `ids` against themselves, in a run directory's form (`recharacterise` of an external
+/// measure's kept traces of generation `generation`).
+pub fn write_square_distances(
+    path: &Path,
+    kind: DistanceKind,
+    d: &[f64],
+    ids: &[u32],
+    generation: u32,
+) -> Result<(), EvolveError> {
+    let n = ids.len();
+    write_table(
+        path,
+        "distances",
+        Arc::new(crate::distance::batch::distances_schema()),
+        vec![
+            Arc::new(UInt32Array::from(
+                (0..n * n).map(|c| (c / n) as u32).collect::<Vec<_>>(),
+            )),
+            Arc::new(UInt32Array::from(
+                (0..n * n).map(|c| (c % n) as u32).collect::<Vec<_>>(),
+            )),
+            Arc::new(Float64Array::from(d.to_vec())),
+        ],
+        json!({
+            "distance": kind.name(), "rows": n, "cols": n,
+            "row_individuals": ids, "col_individuals": ids,
+            "generation": generation, "software": created_by(),
+        }),
+    )
 }
 
 /// `distances.parquet`: the matrix of the population against population ∪ archive (the

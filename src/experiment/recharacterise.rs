@@ -66,6 +66,17 @@ pub enum RecharacteriseError {
     /// The distance pass failed.
     #[error(transparent)]
     Distance(#[from] crate::distance::batch::DistanceError),
+    /// An external measure's program failed or wrote what its contract refuses.
+    #[error(transparent)]
+    External(#[from] crate::characterise::external::process::ExternalError),
+    /// An external measure's kept trace could not be read, or its outputs written.
+    #[error("{path}: {what}")]
+    ExternalFile {
+        /// The trace or output at fault.
+        path: PathBuf,
+        /// What went wrong.
+        what: String,
+    },
 }
 
 type Result<T, E = RecharacteriseError> = std::result::Result<T, E>;
@@ -250,6 +261,139 @@ pub fn recharacterise(
     }
     finish(out, &cache, &records)?;
     Ok(records)
+}
+
+/// The cache key of an external measure's output: as [`stage_key`], with the measure's
+/// command, arguments, output, distance and file digests as its parameters.
+fn external_key(stage: &str, input_hash: &str, m: &crate::characterise::ExternalMeasure) -> String {
+    let params = serde_json::json!({"measure": "external", "params": m.params_json()});
+    blake3::hash(format!("{stage}\n{input_hash}\n{params}\n{}", created_by()).as_bytes())
+        .to_hex()
+        .to_string()
+}
+
+/// Runs the recomputation with the external measure `m` of treatment `treatment`: each
+/// kept trace is handed to its program as `evolve` hands a generation's traces (one record
+/// batch per simulation, in order), its characterisations are checked and written to
+/// `OUT/gen-NNNN/characterisations.parquet`, and the matrix of the population against
+/// itself to `OUT/gen-NNNN/distances.parquet`, both in a run directory's form. One stage
+/// record per generation, `characterise+distances`, cached on the trace's bytes and the
+/// measure (its command, arguments and file digests).
+pub fn recharacterise_external(
+    run_dir: &Path,
+    treatment: &str,
+    m: &crate::characterise::ExternalMeasure,
+    out: &Path,
+) -> Result<Vec<StageRecord>> {
+    let (gens, mut cache) = prepare(run_dir, out)?;
+    let rj = run_dir.join("run.json");
+    let run_json: serde_json::Value =
+        serde_json::from_str(&crate::store::read_text(&rj).map_err(io_err(&rj))?).map_err(|e| {
+            RecharacteriseError::Run {
+                dir: run_dir.to_path_buf(),
+                what: format!("run.json is not valid JSON: {e}"),
+            }
+        })?;
+    let mut records = Vec::new();
+    for g in gens {
+        let name = g
+            .file_name()
+            .expect("dir name")
+            .to_string_lossy()
+            .into_owned();
+        let od = out.join(&name);
+        std::fs::create_dir_all(&od).map_err(io_err(&od))?;
+        let trace = g.join("traces.parquet");
+        let chars_rel = format!("{name}/characterisations.parquet");
+        let dist_rel = format!("{name}/distances.parquet");
+        let key = external_key("characterise+distances", &hash_bytes(&trace)?, m);
+        let current =
+            is_current(out, &cache, &chars_rel, &key) && is_current(out, &cache, &dist_rel, &key);
+        if !current {
+            external_generation(&trace, &name, treatment, m, &run_json["spec"], out)?;
+            for rel in [&chars_rel, &dist_rel] {
+                cache
+                    .outputs
+                    .insert(rel.clone(), (key.clone(), hash_bytes(&out.join(rel))?));
+            }
+        }
+        records.push(StageRecord {
+            stage: "characterise+distances".into(),
+            output: chars_rel,
+            action: if current { "skipped" } else { "ran" }.into(),
+            key,
+        });
+    }
+    finish(out, &cache, &records)?;
+    Ok(records)
+}
+
+/// One kept generation of [`recharacterise_external`]: `trace` (of generation directory
+/// `name`) handed to `m`'s program, its outputs written under `out/name/`.
+fn external_generation(
+    trace: &Path,
+    name: &str,
+    treatment: &str,
+    m: &crate::characterise::ExternalMeasure,
+    spec: &serde_json::Value,
+    out: &Path,
+) -> Result<()> {
+    use crate::characterise::external::process::{ExternalRun, RunContext};
+    let file_err = |path: &Path, what: String| RecharacteriseError::ExternalFile {
+        path: path.to_path_buf(),
+        what,
+    };
+    let reader =
+        crate::trace::TraceReader::open(trace).map_err(|e| file_err(trace, e.to_string()))?;
+    let meta = reader.meta().map_err(|e| file_err(trace, e.to_string()))?;
+    let individuals = meta.individuals.clone().unwrap_or_default();
+    let mut trace_metadata = reader.metadata().clone();
+    if let Some(o) = trace_metadata.as_object_mut() {
+        o.remove("genome_hashes");
+    }
+    let generation = name
+        .strip_prefix("gen-")
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    let ctx = RunContext {
+        task: reader.task(),
+        generation,
+        treatment: treatment.to_string(),
+        experiment: spec["experiment"].as_str().unwrap_or_default().to_string(),
+        run: spec["run"].as_u64().unwrap_or(0) as u32,
+        sims: meta.sims.unwrap_or(0) as usize,
+        steps: meta.steps.unwrap_or(0) as u32,
+        individuals: individuals.clone(),
+        trace_metadata: trace_metadata.clone(),
+    };
+    let mut run = ExternalRun::start(m, &ctx)?;
+    for i in 0..reader.num_row_groups() {
+        let b = reader
+            .read_row_group(i)
+            .map_err(|e| file_err(trace, e.to_string()))?;
+        let schema = run.schema().clone();
+        run.write(&b.into_record_batch(&schema));
+    }
+    let chars = run.finish()?;
+    let source = crate::characterise::io::SourceInfo {
+        file: "traces.parquet".into(),
+        blake3: hash_bytes(trace)?,
+        metadata: trace_metadata,
+    };
+    let cp = out.join(name).join("characterisations.parquet");
+    crate::evolve::artefacts::write_external_chars(
+        &cp,
+        m,
+        reader.task(),
+        &individuals,
+        &chars,
+        source,
+    )
+    .map_err(|e| file_err(&cp, e.to_string()))?;
+    let d = crate::evolve::distance_matrix(m.distance, &chars, &[]);
+    let dp = out.join(name).join("distances.parquet");
+    crate::evolve::artefacts::write_square_distances(&dp, m.distance, &d, &individuals, generation)
+        .map_err(|e| file_err(&dp, e.to_string()))
 }
 
 /// Writes the cache (atomically) and appends the records to the stage log.
