@@ -602,3 +602,57 @@ fn recharacterise_hands_the_kept_traces_to_the_program_and_equals_the_run() {
         assert!(e.contains(needle), "{treatment}: {e}");
     }
 }
+
+/// Issue 38 item 1 with an external measure: PMCNS and NSGA-II over the occupancy grid's
+/// novelty run end to end, record their columns, and their scores recompute exactly from
+/// the stored columns (`tests/python/combine_check.py`, independent of the code).
+#[test]
+fn combinations_work_with_an_external_measure() {
+    let py = python();
+    let script = root().join("pipelines/external/occupancy_grid.py");
+    let grid = |name: &str, combine: &str| {
+        format!(
+            "[treatments.{name}]\nmeasure = \"external\"\n\
+             command = [\"{}\", \"{}\", \"--cells\", \"5\"]\noutput = \"vector\"\n\
+             distance = \"manhattan\"\nfiles = [\"{}\"]\n{combine}\n",
+            py.display(),
+            script.display(),
+            script.display()
+        )
+    };
+    let treatments = grid(
+        "GRID-PMCNS",
+        "combine = \"pmcns\"\npercentile = 0.5\nsmoothing = 0.5",
+    ) + &grid("GRID-NSGA2", "combine = \"nsga2\"");
+    let t = setup("ext-combine", &pipeline(&["aggregation"], 4, &treatments));
+    ok(&swarmtrace_in(
+        &t.0,
+        &["run", "p.toml", "--out", "out"],
+        "2",
+    ));
+    let runs: Vec<String> = ["GRID-PMCNS", "GRID-NSGA2"]
+        .iter()
+        .map(|n| {
+            t.join(&format!("out/aggregation/{n}/run-0"))
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    let criterion = read_f64_column(
+        &t.join("out/aggregation/GRID-PMCNS/run-0/gen-0003/population.parquet"),
+        "criterion",
+    );
+    assert_eq!(criterion.len(), 12);
+    let o = Command::new(&py)
+        .arg(root().join("tests/python/combine_check.py"))
+        .args(&runs)
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(out.lines().count(), 2, "{out}");
+}
