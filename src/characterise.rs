@@ -56,7 +56,7 @@ pub use canonical::{Canonical, TRIPLES, canonical_names};
 pub use domain::{
     DOMAIN_SAMPLES, DomainParams, cluster_count, domain, domain_names, sim_domain_vectors,
 };
-pub use external::{ExternalMeasure, ExternalOutput, FileDigest};
+pub use external::{ExternalInput, ExternalMeasure, ExternalOutput, FileDigest};
 pub use hamming::{BitSeq, HammingParams, SimBits, hamming_bit_names, merge_bits, sim_bits};
 pub use input::{InputError, SimSpan, sim_spans};
 pub use jenkins::{dead_state, jenkins_one_at_a_time};

@@ -182,10 +182,25 @@ pub struct TreatmentSpec {
     /// External: the longest swarmtrace waits for the program, seconds (default 600).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timeout_s: Option<u32>,
+    /// External: how the traces reach the program, `file` (the default) or `stdin`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input: Option<String>,
+    /// External: the trace columns handed to the program besides the ids (names, or
+    /// prefixes ending in `*`); all of them when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub columns: Option<Vec<String>>,
 }
 
 /// The keys of an external treatment (`measure = "external"`), which no other takes.
-pub const EXTERNAL_KEYS: [&str; 5] = ["command", "output", "distance", "files", "timeout_s"];
+pub const EXTERNAL_KEYS: [&str; 7] = [
+    "command",
+    "output",
+    "distance",
+    "files",
+    "timeout_s",
+    "input",
+    "columns",
+];
 
 /// The measures a treatment may name (every measure of the table in
 /// [`crate::characterise`], then `fitness`), each with the parameter keys it takes; a key
@@ -220,17 +235,19 @@ impl TreatmentSpec {
     }
 
     /// The keys of an external treatment, and whether each is given.
-    fn external_keys(&self) -> [(&'static str, bool); 5] {
+    fn external_keys(&self) -> [(&'static str, bool); 7] {
         [
             self.command.is_some(),
             self.output.is_some(),
             self.distance.is_some(),
             self.files.is_some(),
             self.timeout_s.is_some(),
+            self.input.is_some(),
+            self.columns.is_some(),
         ]
         .map({
             let mut k = EXTERNAL_KEYS.into_iter();
-            move |given| (k.next().expect("five keys"), given)
+            move |given| (k.next().expect("seven keys"), given)
         })
     }
 }

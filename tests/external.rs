@@ -20,7 +20,9 @@ use common::{BIN, Tmp, exit2, ok, root, snapshot, text};
 /// (each individual's mean x and y), `exit1`, `hang`, `nan`, `drop`, `add`, `length`,
 /// `schema` (a state-count file where a vector is expected), `garbage` (not Arrow),
 /// `stderr` (good output, and a warning), `fail-if` (exits 1 in generation 1 while the
-/// file named by its second argument exists).
+/// file named by its second argument exists), `columns` (writes the number of columns it
+/// was handed and whether in a file). It reads the traces from the file
+/// `SWARMTRACE_TRACES` names, or from stdin (`input = "stdin"`).
 const PROGRAM: &str = r#"
 import os, sys, time
 mode = sys.argv[1]
@@ -33,7 +35,18 @@ if mode == "fail-if" and os.path.exists(sys.argv[2]) and os.environ["SWARMTRACE_
     sys.stderr.write("the marker file is there\n")
     sys.exit(1)
 import pyarrow as pa
-r = pa.ipc.open_stream(sys.stdin.buffer)
+path = os.environ.get("SWARMTRACE_TRACES")
+r = pa.ipc.open_stream(pa.memory_map(path) if path else sys.stdin.buffer)
+if mode == "columns":
+    # One vector per individual: the number of columns handed, then 1 when handed the
+    # traces in a file.
+    ids = sorted({b.column("individual")[0].as_py() for b in r})
+    t = pa.table({"individual": pa.array(ids, pa.uint32()),
+                  "values": pa.array([[float(len(r.schema)), float(path is not None)]] * len(ids),
+                                     pa.list_(pa.float64()))})
+    with pa.ipc.new_stream(sys.stdout.buffer, t.schema) as w:
+        w.write_table(t)
+    sys.exit(0)
 sums = {}
 for b in r:
     ind = b.column("individual")[0].as_py()
@@ -283,6 +296,65 @@ fn runs_are_byte_identical_at_any_thread_count_and_verify_checks_the_output() {
     );
 }
 
+/// The same run with the traces handed on stdin and in a file (the default) writes the same
+/// characterisations, generation by generation: how the traces travel changes no result.
+#[test]
+fn stdin_and_file_inputs_give_the_same_characterisations() {
+    let py = python();
+    let both =
+        external("F", &py, "good", "") + &external("S", &py, "good", "") + "input = \"stdin\"\n";
+    let t = setup("ext-input", &pipeline(&["resource-sharing"], 3, &both));
+    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "o"], "2"));
+    for g in 0..3 {
+        let at = |name: &str| {
+            read_vectors(&t.join(&format!(
+                "o/resource-sharing/{name}/run-0/gen-{g:04}/characterisations.parquet"
+            )))
+        };
+        let (f, s) = (at("F"), at("S"));
+        assert_eq!(f.len(), 12);
+        assert_eq!(f, s, "generation {g}");
+    }
+}
+
+/// `columns` hands the program the ids and the columns it lists (names and `prefix*`), and
+/// nothing else; a column the task's trace lacks is refused when the program would start,
+/// naming the treatment and the column.
+#[test]
+fn columns_project_what_the_program_is_handed() {
+    let py = python();
+    let grid = external("G", &py, "columns", "") + "columns = [\"x\", \"y\"]\n";
+    let sensors = external("S", &py, "columns", "") + "columns = [\"s_*\"]\ninput = \"stdin\"\n";
+    let all = external("A", &py, "columns", "");
+    let t = setup(
+        "ext-columns",
+        &pipeline(&["aggregation"], 1, &(grid + &sensors + &all)),
+    );
+    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "o"], "2"));
+    let handed = |name: &str| {
+        read_vectors(&t.join(&format!(
+            "o/aggregation/{name}/run-0/gen-0000/characterisations.parquet"
+        )))[0]
+            .1
+            .clone()
+    };
+    let sensor_columns = 8 * 2 + 1; // wall and robot arrays, s_near
+    assert_eq!(handed("G"), vec![6.0, 1.0]);
+    assert_eq!(handed("S"), vec![(4 + sensor_columns) as f64, 0.0]);
+    let full = handed("A")[0];
+    assert_eq!(full, (4 + 3 + 1 + sensor_columns + 3) as f64);
+    // `energy` is a column of resource sharing's traces, not of aggregation's.
+    let energy = external("E", &py, "columns", "") + "columns = [\"energy\"]\n";
+    std::fs::write(t.join("p.toml"), pipeline(&["aggregation"], 1, &energy)).unwrap();
+    let o = swarmtrace_in(&t.0, &["run", "p.toml", "--out", "e"], "1");
+    assert!(!o.status.success());
+    let e = text_of(&o);
+    assert!(
+        e.contains("treatment E") && e.contains("`energy` names no column"),
+        "{e}"
+    );
+}
+
 fn text_of(o: &Output) -> String {
     format!("{}{}", text(&o.stdout), text(&o.stderr))
 }
@@ -513,6 +585,18 @@ fn bad_external_treatments_name_the_file_and_the_key() {
         (
             "measure = \"average-state\"\ncommand = [\"x\"]\n",
             "treatments.X.command",
+        ),
+        (
+            "measure = \"external\"\ncommand = [\"x\"]\noutput = \"vector\"\ninput = \"pipe\"\n",
+            "treatments.X.input",
+        ),
+        (
+            "measure = \"external\"\ncommand = [\"x\"]\noutput = \"vector\"\ncolumns = [\"s_nope*\"]\n",
+            "treatments.X.columns",
+        ),
+        (
+            "measure = \"external\"\ncommand = [\"x\"]\noutput = \"vector\"\ncolumns = []\n",
+            "treatments.X.columns",
         ),
     ];
     for (table, key) in cases {

@@ -3,8 +3,9 @@
 (docs/external-measures.md): the share of each robot-step spent in each cell of a
 CELLS x CELLS grid over the arena, averaged over an individual's simulations (a vector of
 CELLS², summing to 1; the classic behaviour measure of evolutionary robotics). Reads one
-generation's traces as an Arrow IPC stream on stdin, writes the vectors as an Arrow IPC
-stream on stdout. Usage: occupancy_grid.py [--cells CELLS]."""
+generation's traces as an Arrow IPC stream (memory-mapped from the file SWARMTRACE_TRACES
+names, or from stdin with `input = "stdin"`), writes the vectors as an Arrow IPC stream on
+stdout. Usage: occupancy_grid.py [--cells CELLS]."""
 import argparse
 import json
 import os
@@ -19,7 +20,8 @@ def main():
     ap.add_argument("--cells", type=int, default=10)
     cells = ap.parse_args().cells
     arena = json.loads(os.environ["SWARMTRACE_RANGES"])["x"][1]  # x and y span [0, arena]
-    reader = pa.ipc.open_stream(sys.stdin.buffer)
+    path = os.environ.get("SWARMTRACE_TRACES")
+    reader = pa.ipc.open_stream(pa.memory_map(path) if path else sys.stdin.buffer)
     sums, sims = {}, {}
     for batch in reader:  # one simulation of one individual
         xy = [batch.column(c).to_numpy().astype(np.float64) for c in ("x", "y")]

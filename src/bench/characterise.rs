@@ -279,6 +279,7 @@ pub fn run(a: BenchCharacteriseArgs) -> Result<()> {
                 a.sims,
                 a.steps,
                 &a.python,
+                a.reps,
                 &batches,
             )?;
             continue;

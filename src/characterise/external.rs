@@ -13,6 +13,7 @@
 //! evolution uses it; [`process`] runs it ([`process::ExternalRun`]).
 
 pub mod process;
+pub mod shared;
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -129,10 +130,49 @@ pub struct ExternalMeasure {
     pub distance: DistanceKind,
     /// The files it depends on (its script, its data), with their digests.
     pub files: Vec<FileDigest>,
+    /// The trace columns it is handed besides the ids (`individual`, `sim`, `step`,
+    /// `robot`, always handed), as the pipeline lists them: names, or prefixes ending in
+    /// `*` (`"s_*"`); all of them when absent. Part of the hash when given: it changes
+    /// what the program sees.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub columns: Option<Vec<String>>,
     /// Seconds the program may keep swarmtrace waiting, for it to take a batch or to
     /// finish after the last one. Not part of the hash: it changes no result.
     #[serde(skip, default = "default_timeout")]
     pub timeout_s: u32,
+    /// How the traces reach the program: its standard input, or a memory-mapped file.
+    /// Not part of the hash: it changes no result.
+    #[serde(skip, default)]
+    pub input: ExternalInput,
+}
+
+/// How an external program is handed the traces (`input = "stdin" | "file"`): the same
+/// Arrow IPC stream either way.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ExternalInput {
+    /// Streamed into its standard input while the generation is simulated; the program
+    /// runs beside the simulation.
+    Stdin,
+    /// Written to an in-memory file (a `memfd`) whose path is `SWARMTRACE_TRACES`; the
+    /// program is started once every trace is written, and maps the file instead of
+    /// copying it through a pipe (`pyarrow.memory_map`). The default: it costs the
+    /// fewest copies (`docs/external-measures.md`, "Cost").
+    #[default]
+    File,
+}
+
+impl ExternalInput {
+    /// Every input, in the order the pipeline's error lists them.
+    pub const ALL: [ExternalInput; 2] = [ExternalInput::File, ExternalInput::Stdin];
+
+    /// The pipeline's name of the input.
+    pub fn name(self) -> &'static str {
+        match self {
+            ExternalInput::Stdin => "stdin",
+            ExternalInput::File => "file",
+        }
+    }
 }
 
 fn default_timeout() -> u32 {
@@ -151,6 +191,42 @@ impl ExternalMeasure {
     /// The shape of its characterisations.
     pub fn shape(&self) -> Shape {
         self.output.shape()
+    }
+
+    /// The indices, in `schema`, of the columns it is handed: the ids and those `columns`
+    /// lists (a name, or a prefix ending in `*`), in the schema's order; an entry that
+    /// matches no column of `schema` is an error naming it.
+    pub fn projection(&self, schema: &arrow_schema::Schema) -> Result<Vec<usize>, String> {
+        let Some(list) = &self.columns else {
+            return Ok((0..schema.fields().len()).collect());
+        };
+        for entry in list {
+            if !schema
+                .fields()
+                .iter()
+                .any(|f| column_matches(entry, f.name()))
+            {
+                return Err(format!(
+                    "columns: `{entry}` names no column of the trace (its columns: {})",
+                    schema
+                        .fields()
+                        .iter()
+                        .map(|f| f.name().as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ));
+            }
+        }
+        Ok(schema
+            .fields()
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| {
+                crate::trace::ID_COLUMNS.contains(&f.name().as_str())
+                    || list.iter().any(|e| column_matches(e, f.name()))
+            })
+            .map(|(i, _)| i)
+            .collect())
     }
 
     /// The files whose digest differs from the one recorded (or that cannot be read), each
@@ -198,6 +274,15 @@ impl ExternalMeasure {
         }
         name.truncate(120);
         name
+    }
+}
+
+/// Whether `entry` of a `columns` list (a name, or a prefix ending in `*`) names column
+/// `name`.
+pub fn column_matches(entry: &str, name: &str) -> bool {
+    match entry.strip_suffix('*') {
+        Some(prefix) => name.starts_with(prefix),
+        None => entry == name,
     }
 }
 
@@ -511,6 +596,8 @@ mod tests {
                 blake3: "00".into(),
             }],
             timeout_s: 5,
+            input: ExternalInput::File,
+            columns: None,
         };
         assert_eq!(m.setting_name(), "external-cells-10");
         let j = serde_json::to_value(&m).unwrap();

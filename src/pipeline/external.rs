@@ -6,7 +6,11 @@ use std::path::Path;
 
 use super::{PipelineError, TreatmentSpec, invalid};
 use crate::characterise::external::DEFAULT_TIMEOUT_S;
-use crate::characterise::{DistanceKind, ExternalMeasure, ExternalOutput, FileDigest};
+use crate::characterise::external::column_matches;
+use crate::characterise::{
+    DistanceKind, ExternalInput, ExternalMeasure, ExternalOutput, FileDigest,
+};
+use crate::model::task::Task;
 
 /// Every distance by its pipeline name.
 const DISTANCES: [DistanceKind; 4] = [
@@ -107,11 +111,53 @@ pub(super) fn treatment_external(
     if timeout_s == 0 {
         return Err(bad("timeout_s", "must be at least 1".into()));
     }
+    let inputs = || {
+        ExternalInput::ALL
+            .iter()
+            .map(|i| i.name())
+            .collect::<Vec<_>>()
+            .join(" or ")
+    };
+    let input = match &t.input {
+        None => ExternalInput::default(),
+        Some(i) => ExternalInput::ALL
+            .into_iter()
+            .find(|x| x.name() == i)
+            .ok_or_else(|| bad("input", format!("`{i}`: expected {}", inputs())))?,
+    };
+    let columns = t.columns.clone();
+    if let Some(list) = &columns {
+        if list.is_empty() {
+            return Err(bad(
+                "columns",
+                "an empty list hands the ids alone; leave `columns` out to hand every column"
+                    .into(),
+            ));
+        }
+        // Every entry must name a column of some task's trace (each task's own is
+        // checked when the program starts).
+        for entry in list {
+            let named = Task::ALL.iter().any(|&task| {
+                crate::trace::schema(task)
+                    .fields()
+                    .iter()
+                    .any(|f| column_matches(entry, f.name()))
+            });
+            if !named {
+                return Err(bad(
+                    "columns",
+                    format!("`{entry}` names no column of any task's trace"),
+                ));
+            }
+        }
+    }
     Ok(ExternalMeasure {
         command,
         output,
         distance,
         files,
         timeout_s,
+        input,
+        columns,
     })
 }

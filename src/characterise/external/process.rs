@@ -6,7 +6,7 @@
 //! own from the start, so no pipe fills; a watchdog kills it when it keeps swarmtrace
 //! waiting longer than `timeout_s` for a batch to be taken or, after the last, to finish.
 
-use std::io::Read;
+use std::io::{Read, Write};
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
@@ -17,7 +17,8 @@ use arrow_ipc::reader::StreamReader;
 use arrow_ipc::writer::StreamWriter;
 use arrow_schema::SchemaRef;
 
-use super::{ExternalMeasure, check_output};
+use super::shared::SharedFile;
+use super::{ExternalInput, ExternalMeasure, check_output};
 use crate::characterise::Characterisation;
 use crate::model::task::Task;
 
@@ -98,72 +99,21 @@ struct Watch {
     killed: bool,
 }
 
-/// A running external program.
-pub struct ExternalRun {
-    command: String,
-    treatment: String,
-    generation: u32,
-    individuals: Vec<u32>,
-    output: super::ExternalOutput,
-    timeout: Duration,
+/// The program once started: its child process, the threads reading its standard output
+/// and error, and its watchdog.
+struct Program {
     child: Child,
-    stdin: Option<StreamWriter<std::io::BufWriter<ChildStdin>>>,
-    schema: SchemaRef,
     stdout: Option<JoinHandle<std::io::Result<Vec<u8>>>>,
     stderr: Option<JoinHandle<Vec<u8>>>,
     watch: Arc<(Mutex<Watch>, Condvar)>,
     watchdog: Option<JoinHandle<()>>,
-    /// Time spent handing traces over (encoding and writing), and reading and checking
-    /// the output.
-    pub handover: Duration,
-    /// The first failure to hand a batch over (the program closed its input).
-    broken: Option<String>,
 }
 
-impl ExternalRun {
-    /// Starts `m`'s program for `ctx` (its files checked against their digests first).
-    pub fn start(m: &ExternalMeasure, ctx: &RunContext) -> Result<ExternalRun, ExternalError> {
-        let command = m.command.join(" ");
-        let err = |what: String| ExternalError {
-            treatment: ctx.treatment.clone(),
-            generation: ctx.generation,
-            command: command.clone(),
-            what,
-            stderr: String::new(),
-        };
-        let changed = m.changed_files();
-        if !changed.is_empty() {
-            return Err(err(format!(
-                "its files changed since the pipeline was read (run it again to use them): {}",
-                changed.join("; ")
-            )));
-        }
-        let schema = stream_schema(ctx);
-        let ranges = ranges(ctx, &schema);
-        let (program, args) = m
-            .command
-            .split_first()
-            .ok_or_else(|| err("no command".into()))?;
-        let mut child = Command::new(program)
-            .args(args)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .env("SWARMTRACE_TASK", ctx.task.name())
-            .env("SWARMTRACE_GENERATION", ctx.generation.to_string())
-            .env("SWARMTRACE_TREATMENT", &ctx.treatment)
-            .env("SWARMTRACE_EXPERIMENT", &ctx.experiment)
-            .env("SWARMTRACE_RUN", ctx.run.to_string())
-            .env("SWARMTRACE_INDIVIDUALS", ctx.individuals.len().to_string())
-            .env("SWARMTRACE_SIMS", ctx.sims.to_string())
-            .env("SWARMTRACE_STEPS", ctx.steps.to_string())
-            .env("SWARMTRACE_ROBOTS", ctx.task.robots().to_string())
-            .env("SWARMTRACE_OUTPUT", m.output.name())
-            .env("SWARMTRACE_RANGES", ranges.to_string())
-            .spawn()
-            .map_err(|e| err(format!("cannot start `{program}`: {e}")))?;
-        let stdin = child.stdin.take().expect("piped");
-        enlarge_pipe(&stdin);
+impl Program {
+    /// Starts `cmd` (its standard output and error piped, each read by a thread of its
+    /// own from the start, so no pipe fills), watched for waits over `timeout`.
+    fn spawn(cmd: &mut Command, timeout: Duration) -> std::io::Result<Program> {
+        let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn()?;
         let mut out = child.stdout.take().expect("piped");
         let mut errs = child.stderr.take().expect("piped");
         let stdout = std::thread::spawn(move || {
@@ -187,10 +137,158 @@ impl ExternalRun {
             keep
         });
         let watch = Arc::new((Mutex::new(Watch::default()), Condvar::new()));
-        let timeout = Duration::from_secs(u64::from(m.timeout_s.max(1)));
         let watchdog = spawn_watchdog(watch.clone(), child.id(), timeout);
-        let writer =
-            StreamWriter::try_new(std::io::BufWriter::with_capacity(1 << 20, stdin), &schema);
+        Ok(Program {
+            child,
+            stdout: Some(stdout),
+            stderr: Some(stderr),
+            watch,
+            watchdog: Some(watchdog),
+        })
+    }
+
+    /// Marks the start (`Some`) or the end (`None`) of a wait the watchdog times.
+    fn waiting(&self, since: Option<Instant>) {
+        self.watch.0.lock().expect("watch").since = since;
+    }
+
+    /// Stops the watchdog; whether it killed the program.
+    fn stop_watchdog(&mut self) -> bool {
+        {
+            let mut w = self.watch.0.lock().expect("watch");
+            w.stop = true;
+            self.watch.1.notify_all();
+        }
+        if let Some(h) = self.watchdog.take() {
+            let _ = h.join();
+        }
+        self.watch.0.lock().expect("watch").killed
+    }
+}
+
+impl Drop for Program {
+    /// A program abandoned (an error elsewhere in the generation) is killed.
+    fn drop(&mut self) {
+        if self.watchdog.is_some() {
+            self.stop_watchdog();
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// Where the traces are written: the program's standard input, or the in-memory file it
+/// is handed once they are all written.
+enum Sink {
+    Pipe(std::io::BufWriter<ChildStdin>),
+    File(SharedFile),
+}
+
+impl Write for Sink {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        match self {
+            Sink::Pipe(w) => w.write(buf),
+            Sink::File(f) => f.write(buf),
+        }
+    }
+
+    fn write_all(&mut self, buf: &[u8]) -> std::io::Result<()> {
+        match self {
+            Sink::Pipe(w) => w.write_all(buf),
+            Sink::File(f) => f.write_all(buf),
+        }
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        match self {
+            Sink::Pipe(w) => w.flush(),
+            Sink::File(f) => f.flush(),
+        }
+    }
+}
+
+/// A running external program (or, with `input = "file"`, one to be started once its
+/// traces are written).
+pub struct ExternalRun {
+    command: String,
+    treatment: String,
+    generation: u32,
+    individuals: Vec<u32>,
+    output: super::ExternalOutput,
+    timeout: Duration,
+    /// The command to start, until it is started.
+    pending: Option<Command>,
+    program: Option<Program>,
+    sink: Option<StreamWriter<Sink>>,
+    /// The trace's schema, of the batches [`ExternalRun::write`] takes.
+    trace_schema: SchemaRef,
+    /// The columns of `full` handed over, when not all of them.
+    projection: Option<Vec<usize>>,
+    /// The schema of the stream the program reads.
+    stream: SchemaRef,
+    /// Time spent handing traces over (encoding and writing), and reading and checking
+    /// the output.
+    pub handover: Duration,
+    /// The first failure to hand a batch over (the program closed its input).
+    broken: Option<String>,
+    /// The in-memory file of the traces (`input = "file"`), held until the program ends.
+    traces: Option<SharedFile>,
+}
+
+impl Drop for ExternalRun {
+    /// The program is killed (when it still runs) before its file returns to the pool.
+    fn drop(&mut self) {
+        drop(self.program.take());
+        if let Some(f) = self.traces.take() {
+            f.give_back();
+        }
+    }
+}
+
+impl ExternalRun {
+    /// Starts `m`'s program for `ctx` (its files checked against their digests first);
+    /// with `input = "file"`, makes its traces' file and starts it at
+    /// [`ExternalRun::finish`].
+    pub fn start(m: &ExternalMeasure, ctx: &RunContext) -> Result<ExternalRun, ExternalError> {
+        let command = m.command.join(" ");
+        let err = |what: String| ExternalError {
+            treatment: ctx.treatment.clone(),
+            generation: ctx.generation,
+            command: command.clone(),
+            what,
+            stderr: String::new(),
+        };
+        let changed = m.changed_files();
+        if !changed.is_empty() {
+            return Err(err(format!(
+                "its files changed since the pipeline was read (run it again to use them): {}",
+                changed.join("; ")
+            )));
+        }
+        let full = stream_schema(ctx);
+        let projection = m.projection(&full).map_err(err)?;
+        let schema = Arc::new(full.project(&projection).expect("indices of the schema"));
+        let projection = (projection.len() < full.fields().len()).then_some(projection);
+        let ranges = ranges(ctx, &schema);
+        let (program, args) = m
+            .command
+            .split_first()
+            .ok_or_else(|| err("no command".into()))?;
+        let mut cmd = Command::new(program);
+        cmd.args(args)
+            .env("SWARMTRACE_TASK", ctx.task.name())
+            .env("SWARMTRACE_GENERATION", ctx.generation.to_string())
+            .env("SWARMTRACE_TREATMENT", &ctx.treatment)
+            .env("SWARMTRACE_EXPERIMENT", &ctx.experiment)
+            .env("SWARMTRACE_RUN", ctx.run.to_string())
+            .env("SWARMTRACE_INDIVIDUALS", ctx.individuals.len().to_string())
+            .env("SWARMTRACE_SIMS", ctx.sims.to_string())
+            .env("SWARMTRACE_STEPS", ctx.steps.to_string())
+            .env("SWARMTRACE_ROBOTS", ctx.task.robots().to_string())
+            .env("SWARMTRACE_OUTPUT", m.output.name())
+            .env("SWARMTRACE_INPUT", m.input.name())
+            .env("SWARMTRACE_RANGES", ranges.to_string());
+        let timeout = Duration::from_secs(u64::from(m.timeout_s.max(1)));
         let mut run = ExternalRun {
             command: command.clone(),
             treatment: ctx.treatment.clone(),
@@ -198,18 +296,37 @@ impl ExternalRun {
             individuals: ctx.individuals.clone(),
             output: m.output,
             timeout,
-            child,
-            stdin: None,
-            schema,
-            stdout: Some(stdout),
-            stderr: Some(stderr),
-            watch,
-            watchdog: Some(watchdog),
+            pending: None,
+            program: None,
+            sink: None,
+            trace_schema: full,
+            projection,
+            stream: schema,
             handover: Duration::ZERO,
             broken: None,
+            traces: None,
         };
-        match writer {
-            Ok(w) => run.stdin = Some(w),
+        let sink = match m.input {
+            ExternalInput::Stdin => {
+                cmd.stdin(Stdio::piped());
+                let mut p = Program::spawn(&mut cmd, timeout)
+                    .map_err(|e| err(format!("cannot start `{program}`: {e}")))?;
+                let stdin = p.child.stdin.take().expect("piped");
+                enlarge_pipe(&stdin);
+                run.program = Some(p);
+                Sink::Pipe(std::io::BufWriter::with_capacity(1 << 20, stdin))
+            }
+            ExternalInput::File => {
+                let file = SharedFile::take()
+                    .map_err(|e| err(format!("cannot make the traces' in-memory file: {e}")))?;
+                cmd.stdin(Stdio::null())
+                    .env("SWARMTRACE_TRACES", file.path());
+                run.pending = Some(cmd);
+                Sink::File(file)
+            }
+        };
+        match StreamWriter::try_new(sink, &run.stream) {
+            Ok(w) => run.sink = Some(w),
             Err(e) => run.broken = Some(format!("closed its input: {e}")),
         }
         Ok(run)
@@ -217,7 +334,7 @@ impl ExternalRun {
 
     /// The schema of the batches it takes (the trace's, with the provenance metadata).
     pub fn schema(&self) -> &SchemaRef {
-        &self.schema
+        &self.trace_schema
     }
 
     /// Hands one batch of traces over. A program that stops reading is not an error
@@ -226,15 +343,26 @@ impl ExternalRun {
         if self.broken.is_some() {
             return;
         }
-        let Some(w) = self.stdin.as_mut() else {
+        let Some(w) = self.sink.as_mut() else {
             return;
         };
         let t = Instant::now();
-        self.watch.0.lock().expect("watch").since = Some(t);
-        if let Err(e) = w.write(batch) {
+        if let Some(p) = &self.program {
+            p.waiting(Some(t));
+        }
+        let written = match &self.projection {
+            None => w.write(batch),
+            Some(p) => batch
+                .project(p)
+                .and_then(|b| RecordBatch::try_new(self.stream.clone(), b.columns().to_vec()))
+                .and_then(|b| w.write(&b)),
+        };
+        if let Err(e) = written {
             self.broken = Some(format!("closed its input early ({e})"));
         }
-        self.watch.0.lock().expect("watch").since = None;
+        if let Some(p) = &self.program {
+            p.waiting(None);
+        }
         self.handover += t.elapsed();
     }
 
@@ -247,11 +375,40 @@ impl ExternalRun {
         r
     }
 
-    /// Closes its input, waits for it (at most `timeout_s`), and returns its
-    /// characterisations, checked, in the order of the individuals handed over.
+    /// Closes its input (with `input = "file"`, starts it), waits for it (at most
+    /// `timeout_s`), and returns its characterisations, checked, in the order of the
+    /// individuals handed over.
     pub fn finish(self) -> Result<Vec<Characterisation>, ExternalError> {
         let mut h = Duration::ZERO;
         self.finish_into(&mut h)
+    }
+
+    /// Closes the sink: the stream's end written, the buffer flushed, the pipe (or the
+    /// writer's handle of the file) closed.
+    fn close_sink(&mut self) {
+        let Some(mut w) = self.sink.take() else {
+            return;
+        };
+        if let Some(p) = &self.program {
+            p.waiting(Some(Instant::now()));
+        }
+        let closed = w
+            .finish()
+            .and_then(|_| w.into_inner())
+            .map_err(|e| e.to_string())
+            .and_then(|sink| match sink {
+                Sink::Pipe(b) => b.into_inner().map(drop).map_err(|e| e.error().to_string()),
+                Sink::File(mut f) => {
+                    let sealed = f.seal().map_err(|e| e.to_string());
+                    self.traces = Some(f);
+                    sealed
+                }
+            });
+        if let Err(e) = closed
+            && self.broken.is_none()
+        {
+            self.broken = Some(format!("closed its input early ({e})"));
+        }
     }
 
     /// [`ExternalRun::finish`], adding the handover's time to `handover`.
@@ -260,34 +417,38 @@ impl ExternalRun {
         handover: &mut Duration,
     ) -> Result<Vec<Characterisation>, ExternalError> {
         let t = Instant::now();
-        if let Some(mut w) = self.stdin.take() {
-            self.watch.0.lock().expect("watch").since = Some(t);
-            let closed = w
-                .finish()
-                .and_then(|_| w.into_inner())
-                .map_err(|e| e.to_string())
-                .and_then(|b| b.into_inner().map(drop).map_err(|e| e.error().to_string()));
-            if let Err(e) = closed
-                && self.broken.is_none()
-            {
-                self.broken = Some(format!("closed its input early ({e})"));
-            }
-        }
+        self.close_sink();
         self.handover += t.elapsed();
-        // The wait for its exit is timed by the watchdog too: `since` is set.
-        self.watch.0.lock().expect("watch").since = Some(Instant::now());
-        wait_unreaped(self.child.id());
-        let killed = self.stop_watchdog();
-        let status = self.child.wait();
-        let stdout = self.stdout.take().expect("once").join();
-        let stderr = self.stderr.take().expect("once").join().unwrap_or_default();
+        let fail_now = |run: &ExternalRun, what: String| ExternalError {
+            treatment: run.treatment.clone(),
+            generation: run.generation,
+            command: run.command.clone(),
+            what,
+            stderr: String::new(),
+        };
+        if let Some(mut cmd) = self.pending.take() {
+            if let Some(b) = &self.broken {
+                return Err(fail_now(&self, format!("cannot write its traces: {b}")));
+            }
+            let p = Program::spawn(&mut cmd, self.timeout).map_err(|e| {
+                let program = cmd.get_program().to_string_lossy().into_owned();
+                fail_now(&self, format!("cannot start `{program}`: {e}"))
+            })?;
+            self.program = Some(p);
+        }
+        let mut p = self.program.take().expect("started");
+        // The wait for its exit is timed by the watchdog too.
+        p.waiting(Some(Instant::now()));
+        wait_unreaped(p.child.id());
+        let killed = p.stop_watchdog();
+        let status = p.child.wait();
+        let stdout = p.stdout.take().expect("once").join();
+        let stderr = p.stderr.take().expect("once").join().unwrap_or_default();
+        drop(p);
         let stderr = String::from_utf8_lossy(&stderr).into_owned();
         let fail = |what: String| ExternalError {
-            treatment: self.treatment.clone(),
-            generation: self.generation,
-            command: self.command.clone(),
-            what,
             stderr: stderr.clone(),
+            ..fail_now(&self, what)
         };
         if killed {
             return Err(fail(format!(
@@ -328,30 +489,6 @@ impl ExternalRun {
         self.handover += t.elapsed();
         *handover += self.handover;
         Ok(chars)
-    }
-
-    /// Stops the watchdog; whether it killed the program.
-    fn stop_watchdog(&mut self) -> bool {
-        {
-            let mut w = self.watch.0.lock().expect("watch");
-            w.stop = true;
-            self.watch.1.notify_all();
-        }
-        if let Some(h) = self.watchdog.take() {
-            let _ = h.join();
-        }
-        self.watch.0.lock().expect("watch").killed
-    }
-}
-
-impl Drop for ExternalRun {
-    /// A run abandoned (an error elsewhere in the generation) kills its program.
-    fn drop(&mut self) {
-        if self.watchdog.is_some() {
-            self.stop_watchdog();
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
     }
 }
 
