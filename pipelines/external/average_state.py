@@ -14,51 +14,57 @@ import pyarrow as pa
 TRIPLES = [[7, 0, 1], [1, 2, 3], [3, 4, 5], [5, 6, 7]]
 
 
-def ranges(schema):
-    """Each sensor and effector column's (min, max), from the trace's field metadata."""
-    out = {}
-    for f in schema:
-        md = f.metadata or {}
-        if b"min" in md:
-            out[f.name] = (float(md[b"min"]), float(md[b"max"]))
-    return out
+class Layout:
+    """What the average state reads, resolved once from the stream's schema: for each
+    element of the canonical vector, the columns it takes the maximum of (one column for
+    the single sensors and the wheels) and its range, from the field metadata."""
+
+    def __init__(self, schema, task):
+        index = {f.name: i for i, f in enumerate(schema)}
+        rng = {f.name: (float(f.metadata[b"min"]), float(f.metadata[b"max"]))
+               for f in schema if f.metadata and b"min" in f.metadata}
+        arrays = ["wall", "robot"] + (["station"] if task == "resource-sharing" else [])
+        singles = ["s_near"] if task == "aggregation" else ["s_on_station", "s_energy"]
+        groups = [[f"s_{a}_{s}" for s in t] for a in arrays for t in TRIPLES]
+        groups += [[n] for n in singles] + [["e_left"], ["e_right"]]
+        self.elements = []
+        for names in groups:
+            lo, hi = rng[names[0]]
+            self.elements.append(([index[n] for n in names], np.array(lo, np.float32),
+                                  np.array(hi, np.float32), lo, hi - lo))
+        self.halt = index["e_halt"]
+        self.individual = index["individual"]
 
 
-def window_means(batch, task, rng, windows):
+def window_means(batch, layout, windows):
     """The average state of one simulation: per window of rows (rows by step, then robot;
     the last len % W rows left out), the mean of each element of the normalised canonical
-    vector, windows first. Normalising is affine and clamps, so the mean of
+    vector, windows first. The normalisation is affine and clamps, so the mean of
     clamp((v - lo) / (hi - lo), 0, 1) is (mean(clip(v, lo, hi)) - lo) / (hi - lo): the
-    columns are clipped and summed as they are stored (float32, summed in float64) and
-    only the W means are normalised; the maximum over a triple of sectors is taken before
-    (the normalisation is monotone)."""
+    columns are clipped as stored (float32, exactly), summed in float64, and only the W
+    means are normalised. The maximum over a triple of sectors is taken first (the
+    normalisation is monotone). The wheels are taken as applied (0.5, speed 0, when
+    halted), and the last element is the effective stop."""
     per = batch.num_rows // windows
     cut = per * windows
+    ones = np.ones(per)
 
-    def col(name):
-        return batch.column(name).to_numpy()[:cut]
+    def col(i):
+        return batch.column(i).to_numpy()[:cut]
 
-    def mean(name, x):
-        lo, hi = rng[name]
-        x = np.clip(x, np.float32(lo), np.float32(hi))
-        s = x.reshape(windows, per).sum(axis=1, dtype=np.float64)
-        return (s / per - lo) / (hi - lo)
-
-    arrays = ["wall", "robot"] + (["station"] if task == "resource-sharing" else [])
-    cols = []
-    for a in arrays:
-        for t in TRIPLES:
-            names = [f"s_{a}_{s}" for s in t]
-            m = np.maximum(np.maximum(col(names[0]), col(names[1])), col(names[2]))
-            cols.append(mean(names[0], m))
-    singles = ["s_near"] if task == "aggregation" else ["s_on_station", "s_energy"]
-    cols += [mean(n, col(n)) for n in singles]
-    # The wheels as applied (0.5, speed 0, when halted) and the effective stop.
-    halted = col("e_halt") > 0.5
-    for w in ["e_left", "e_right"]:
-        cols.append(mean(w, np.where(halted, np.float32(0.5), col(w))))
-    cols.append(halted.reshape(windows, per).sum(axis=1, dtype=np.float64) / per)
-    return np.stack(cols, axis=1).ravel()
+    halted = col(layout.halt) > 0.5
+    out = np.empty((windows, len(layout.elements) + 1))
+    for e, (cols, lo32, hi32, lo, span) in enumerate(layout.elements):
+        x = col(cols[0])
+        for c in cols[1:]:
+            x = np.maximum(x, col(c))
+        if e >= len(layout.elements) - 2:  # a wheel
+            x = np.where(halted, np.float32(0.5), x)
+        x = np.clip(x, lo32, hi32)
+        sums = x.reshape(windows, per).astype(np.float64) @ ones
+        out[:, e] = (sums / per - lo) / span
+    out[:, -1] = halted.reshape(windows, per).sum(axis=1) / per
+    return out.ravel()
 
 
 def main():
@@ -67,12 +73,11 @@ def main():
     windows = ap.parse_args().windows
     path = os.environ.get("SWARMTRACE_TRACES")
     reader = pa.ipc.open_stream(pa.memory_map(path) if path else sys.stdin.buffer)
-    task = os.environ["SWARMTRACE_TASK"]
-    rng = ranges(reader.schema)
+    layout = Layout(reader.schema, os.environ["SWARMTRACE_TASK"])
     sums, sims = {}, {}
     for batch in reader:  # one simulation
-        vec = window_means(batch, task, rng, windows)
-        ind = int(batch.column("individual")[0].as_py())
+        vec = window_means(batch, layout, windows)
+        ind = int(batch.column(layout.individual)[0].as_py())
         sums[ind] = sums.get(ind, 0.0) + vec
         sims[ind] = sims.get(ind, 0) + 1
     ids = sorted(sums)
