@@ -382,7 +382,7 @@ fn a_distance_matrix_over_the_memory_bound_is_refused_naming_the_file() {
     };
     // 33 000 individuals: 33 000² × 8 bytes = 8.7 GB, over the 8 GiB budget.
     let big = t.join("big.parquet");
-    let mut w = CharWriter::create(&big, &f.meta.measure, Some(one.len())).unwrap();
+    let mut w = CharWriter::create_shape(&big, f.meta.measure.shape(), Some(one.len())).unwrap();
     for i in 0..33_000u32 {
         w.push(
             i,

@@ -315,7 +315,7 @@ pub fn run_many_in(
     for (writer, measure) in writers.into_iter().zip(&measures) {
         let length = measure.vector_len(task);
         let meta = CharMeta {
-            measure: *measure,
+            measure: (*measure).into(),
             distance: measure.distance(),
             task,
             elements: measure

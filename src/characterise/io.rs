@@ -34,8 +34,8 @@ pub mod writer;
 pub(crate) use reader::open_with_metadata;
 pub use reader::{CharFile, Characterisations, read_characterisations};
 pub use schema::{
-    CharMeta, ExternalCharMeta, SourceInfo, bits_schema, output_properties, state_count_schema,
-    values_item_field, vector_schema,
+    CharMeta, ExternalCharMeta, FileMeasure, SourceInfo, bits_schema, output_properties,
+    state_count_schema, values_item_field, vector_schema,
 };
 pub use trace::{ProjectedTrace, ROWS_HINT, measure_columns};
 pub use writer::CharWriter;

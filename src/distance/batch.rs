@@ -21,7 +21,7 @@ use crate::characterise::io::{
     CharFile, Characterisations, CharacteriseError, SourceInfo, check_output_path,
     output_properties, read_characterisations,
 };
-use crate::characterise::{Measure, io::CharMeta};
+use crate::characterise::io::{CharMeta, FileMeasure};
 use crate::distance::{DistanceKind, ShapeError, bits_matrix, state_count_matrix, vector_matrix};
 use crate::model::task::Task;
 use crate::trace::{AtomicFile, TraceError, created_by};
@@ -102,9 +102,10 @@ pub enum DistanceError {
 pub struct DistMeta {
     /// The distance.
     pub distance: DistanceKind,
-    /// The measure and parameters of the characterisations.
+    /// The measure and parameters of the characterisations (a measure of the table's, or
+    /// an external one).
     #[serde(flatten)]
-    pub measure: Measure,
+    pub measure: FileMeasure,
     /// The task.
     pub task: Task,
     /// Number of matrix rows (individuals of `chars`).
@@ -301,7 +302,7 @@ pub fn run_in(
     }
     let meta = DistMeta {
         distance: a.meta.distance,
-        measure: a.meta.measure,
+        measure: a.meta.measure.clone(),
         task: a.meta.task,
         rows: rows as u32,
         cols: cols as u32,

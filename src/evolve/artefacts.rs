@@ -350,7 +350,7 @@ fn write_characterisations(
         w.push(id.0, c).map_err(stage)?;
     }
     w.finish(CharMeta {
-        measure: *m,
+        measure: (*m).into(),
         distance: m.distance(),
         task,
         elements: m

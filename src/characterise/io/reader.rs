@@ -12,7 +12,9 @@ use arrow_schema::{DataType, Schema};
 use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::{ArrowReaderOptions, ParquetRecordBatchReaderBuilder};
 
-use super::schema::{CharMeta, bits_schema, state_count_schema, vector_schema};
+use super::schema::{
+    CharMeta, ExternalCharMeta, FileMeasure, bits_schema, state_count_schema, vector_schema,
+};
 use super::{CharacteriseError, META_KEY, file_blake3, io_err, parquet_err};
 use crate::characterise::{BitSeq, Shape, StateCounts};
 
@@ -114,17 +116,24 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
     check_columns(path, builder.schema(), &expected, meta.measure.name())?;
     check_individuals(path, &meta)?;
     let length = if vectors {
-        let want = meta.measure.vector_len(meta.task);
-        if meta.length != want {
+        let want = match &meta.measure {
+            FileMeasure::Builtin(m) => format!("{:?}", m.vector_len(meta.task)),
+            // An external measure's length is its program's: any, one for every vector.
+            FileMeasure::External(_) => "at least 1".into(),
+        };
+        let ok = match &meta.measure {
+            FileMeasure::Builtin(m) => meta.length == m.vector_len(meta.task),
+            FileMeasure::External(_) => meta.length.is_some_and(|l| l >= 1),
+        };
+        if !ok {
             return Err(schema_err(format!(
-                "file metadata `{META_KEY}` field `length` is {:?}, expected {:?} for {} on {}",
+                "file metadata `{META_KEY}` field `length` is {:?}, expected {want} for {} on {}",
                 meta.length,
-                want,
                 meta.measure.name(),
                 meta.task
             )));
         }
-        want
+        meta.length
     } else {
         None
     };
@@ -143,6 +152,8 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
     let mut vecs: Vec<Option<Vec<f64>>> = vec![None; if vectors { n } else { 0 }];
     let mut last: Option<(u32, u32)> = None;
     let mut row = 0u64;
+    // An external program's counts may be 0 (its contract: finite and non-negative).
+    let zero_ok = meta.measure.builtin().is_none();
     for rb in reader {
         let rb = rb.map_err(|e| parquet_err(path, e))?;
         let col = |name: &str| rb.column_by_name(name).expect("schema checked");
@@ -154,7 +165,7 @@ pub fn read_characterisations(path: &Path) -> Result<CharFile, CharacteriseError
         if vectors {
             read_vector_rows(path, &rb, &index, length, &mut vecs, &mut row)?;
         } else {
-            read_state_rows(path, &rb, &index, &mut maps, &mut last, &mut row)?;
+            read_state_rows(path, &rb, &index, &mut maps, &mut last, &mut row, zero_ok)?;
         }
     }
     let chars = if vectors {
@@ -183,8 +194,16 @@ fn read_meta(path: &Path, raw: Option<String>) -> Result<CharMeta, CharacteriseE
             "missing file metadata key `{META_KEY}` (not a characterisation file)"
         ))
     })?;
-    let meta: CharMeta = serde_json::from_str(&raw)
-        .map_err(|e| schema_err(format!("file metadata `{META_KEY}`: {e}")))?;
+    let parse_err = |e: serde_json::Error| schema_err(format!("file metadata `{META_KEY}`: {e}"));
+    let value: serde_json::Value = serde_json::from_str(&raw).map_err(parse_err)?;
+    // An external measure's file has metadata of its own form (no element names).
+    let meta: CharMeta = if value["measure"] == crate::characterise::ExternalMeasure::NAME {
+        serde_json::from_value::<ExternalCharMeta>(value)
+            .map_err(parse_err)?
+            .into()
+    } else {
+        serde_json::from_value(value).map_err(parse_err)?
+    };
     meta.measure
         .validate()
         .map_err(|e| schema_err(format!("file metadata `{META_KEY}` field `params`: {e}")))?;
@@ -347,6 +366,7 @@ fn read_state_rows(
     maps: &mut [StateCounts],
     last: &mut Option<(u32, u32)>,
     row: &mut u64,
+    zero_ok: bool,
 ) -> Result<(), CharacteriseError> {
     let schema_err = |what: String| CharacteriseError::Schema {
         path: path.to_path_buf(),
@@ -374,9 +394,10 @@ fn read_state_rows(
                 last.expect("some")
             )));
         }
-        if !(c.is_finite() && c > 0.0) {
+        if !(c.is_finite() && (c > 0.0 || (zero_ok && c == 0.0))) {
+            let want = if zero_ok { "non-negative" } else { "positive" };
             return Err(schema_err(format!(
-                "row {row_}: column `count` = {c}, expected a positive finite count"
+                "row {row_}: column `count` = {c}, expected a {want} finite count"
             )));
         }
         let k = slot(path, index, row_, id)?;
@@ -385,6 +406,42 @@ fn read_state_rows(
         *row += 1;
     }
     Ok(())
+}
+
+/// The bits of every sequence of a Hamming file of measure `m`, from its metadata: the bit
+/// names of its task, the bits per robot-step, a length that is a whole number of steps.
+fn builtin_bits_length(
+    path: &Path,
+    m: &crate::characterise::Measure,
+    meta: &CharMeta,
+) -> Result<u64, CharacteriseError> {
+    let schema_err = |what: String| CharacteriseError::Schema {
+        path: path.to_path_buf(),
+        what,
+    };
+    let names = m.element_names(meta.task);
+    if meta.elements != names {
+        return Err(schema_err(format!(
+            "file metadata `{META_KEY}` field `elements` is {:?}, expected the bit names {names:?} of {}",
+            meta.elements, meta.task
+        )));
+    }
+    let per_step = names.len();
+    if meta.bits_per_robot_step != Some(per_step) {
+        return Err(schema_err(format!(
+            "file metadata `{META_KEY}` field `bits_per_robot_step` is {:?}, expected {per_step} for {}",
+            meta.bits_per_robot_step, meta.task
+        )));
+    }
+    let robot_step = per_step * meta.task.robots();
+    match meta.length {
+        Some(l) if l % robot_step == 0 => Ok(l as u64),
+        other => Err(schema_err(format!(
+            "file metadata `{META_KEY}` field `length` is {other:?}, expected a number of \
+             bits divisible by the {robot_step} of one step of {} robots",
+            meta.task.robots()
+        ))),
+    }
 }
 
 /// The rest of [`read_characterisations`] for a Hamming file: metadata (bit names, bits
@@ -400,34 +457,18 @@ fn read_bits(
         path: path.to_path_buf(),
         what,
     };
-    let names = meta.measure.element_names(meta.task);
-    if meta.elements != names {
-        return Err(schema_err(format!(
-            "file metadata `{META_KEY}` field `elements` is {:?}, expected the bit names {names:?} of {}",
-            meta.elements, meta.task
-        )));
-    }
-    let per_step = names.len();
-    if meta.bits_per_robot_step != Some(per_step) {
-        return Err(schema_err(format!(
-            "file metadata `{META_KEY}` field `bits_per_robot_step` is {:?}, expected {per_step} for {}",
-            meta.bits_per_robot_step, meta.task
-        )));
-    }
-    let robot_step = per_step * meta.task.robots();
-    let length = match meta.length {
-        Some(l) if l % robot_step == 0 => l as u64,
-        other => {
-            return Err(schema_err(format!(
-                "file metadata `{META_KEY}` field `length` is {other:?}, expected a number of \
-                 bits divisible by the {robot_step} of one step of {} robots",
-                meta.task.robots()
-            )));
-        }
+    let length = match &meta.measure {
+        FileMeasure::Builtin(m) => builtin_bits_length(path, m, &meta)?,
+        // An external program's sequences: any length, one for every sequence.
+        FileMeasure::External(_) => meta.length.ok_or_else(|| {
+            schema_err(format!(
+                "file metadata `{META_KEY}` field `length` is missing: the bits of every sequence"
+            ))
+        })? as u64,
     };
     check_individuals(path, &meta)?;
     // (The bits schema has no list column, so the type check is equality.)
-    check_columns(path, builder.schema(), &bits_schema(), "hamming")?;
+    check_columns(path, builder.schema(), &bits_schema(), meta.measure.name())?;
     // First row of every row group, to name the row group of a faulty row.
     let starts: Vec<u64> = builder
         .metadata()
@@ -547,6 +588,113 @@ mod tests {
             arrow.schema().fields(),
             vector_schema().fields(),
             "the written schema is the declared one"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[cfg(test)]
+mod external_tests {
+    use super::*;
+    use crate::characterise::io::{CharWriter, ExternalCharMeta, SourceInfo};
+    use crate::characterise::{
+        Characterisation, DistanceKind, ExternalMeasure, ExternalOutput, FileDigest,
+    };
+    use crate::model::task::Task;
+
+    fn measure(output: ExternalOutput, distance: DistanceKind) -> ExternalMeasure {
+        ExternalMeasure {
+            command: vec!["python3".into(), "m.py".into()],
+            output,
+            distance,
+            files: vec![FileDigest {
+                path: "m.py".into(),
+                blake3: "00".into(),
+            }],
+            // Not part of the file (it changes no result): read back as the default.
+            timeout_s: crate::characterise::external::DEFAULT_TIMEOUT_S,
+        }
+    }
+
+    /// Writes `chars` of individuals 1, 2, … as `x`'s file at `p`.
+    fn write(p: &Path, x: &ExternalMeasure, chars: &[Characterisation]) {
+        let length = match &chars[0] {
+            Characterisation::Vector(v) => Some(v.len()),
+            _ => None,
+        };
+        let mut w = CharWriter::create_shape(p, x.shape(), length).unwrap();
+        for (i, c) in chars.iter().enumerate() {
+            w.push(i as u32 + 1, c).unwrap();
+        }
+        w.finish_external(ExternalCharMeta {
+            measure: ExternalMeasure::NAME.into(),
+            params: x.clone(),
+            distance: x.distance,
+            task: Task::Aggregation,
+            length,
+            individuals: Vec::new(),
+            software: "t".into(),
+            source: SourceInfo {
+                file: "traces.parquet".into(),
+                blake3: "00".into(),
+                metadata: serde_json::json!({}),
+            },
+        })
+        .unwrap();
+    }
+
+    #[test]
+    fn an_external_measure_file_reads_like_any_other() {
+        let dir = std::env::temp_dir().join(format!("swarmtrace-extfile-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("v.parquet");
+        let x = measure(ExternalOutput::Vector, DistanceKind::Euclidean);
+        let v = |a: f64| Characterisation::Vector(vec![a, 0.5, 0.25]);
+        write(&p, &x, &[v(0.0), v(1.0)]);
+        let f = read_characterisations(&p).unwrap();
+        assert_eq!(f.meta.measure, FileMeasure::External(x.clone()));
+        assert_eq!(f.meta.distance, DistanceKind::Euclidean);
+        assert_eq!(f.meta.individuals, [1, 2]);
+        assert_eq!(
+            f.chars,
+            Characterisations::Vectors(vec![vec![0.0, 0.5, 0.25], vec![1.0, 0.5, 0.25]])
+        );
+        // The distances' metadata carries the external measure, and reads back.
+        let d = dir.join("d.parquet");
+        crate::distance::batch::run(&p, None, &d).unwrap();
+        let back = crate::distance::batch::read_distances(&d).unwrap();
+        assert_eq!(back.meta.measure, FileMeasure::External(x));
+        assert_eq!(back.values, [0.0, 1.0, 1.0, 0.0]);
+        // A program's state counts may hold a zero count.
+        let p = dir.join("s.parquet");
+        let sc = measure(ExternalOutput::StateCount, DistanceKind::BrayCurtis);
+        let s = |states: Vec<(u32, f64)>| {
+            Characterisation::StateCounts(crate::characterise::StateCounts { states })
+        };
+        write(&p, &sc, &[s(vec![(1, 0.0), (4, 2.0)]), s(vec![(4, 1.0)])]);
+        let f = read_characterisations(&p).unwrap();
+        assert_eq!(f.chars.len(), 2);
+        // Bits of any length, the same for every sequence.
+        let p = dir.join("b.parquet");
+        let bx = measure(ExternalOutput::Bits, DistanceKind::Hamming);
+        let b = |byte: u8| {
+            Characterisation::Bits(crate::characterise::BitSeq::from_bytes(&[byte, 1], 16).unwrap())
+        };
+        write(&p, &bx, &[b(3), b(255)]);
+        let f = read_characterisations(&p).unwrap();
+        assert_eq!(f.meta.length, Some(16));
+        assert!(matches!(f.chars, Characterisations::Bits(ref v) if v.len() == 2));
+        // A distance that does not fit the output is refused, naming the field.
+        let p = dir.join("bad.parquet");
+        write(
+            &p,
+            &measure(ExternalOutput::Vector, DistanceKind::Hamming),
+            &[v(0.0)],
+        );
+        let e = read_characterisations(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("field `params`") && e.contains("does not apply"),
+            "{e}"
         );
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -9,9 +9,9 @@ use arrow_schema::{DataType, Field, Schema};
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use crate::characterise::{DistanceKind, ExternalMeasure, Measure};
+use crate::characterise::{DistanceKind, ExternalMeasure, Measure, Shape};
 use crate::model::task::Task;
 use crate::trace::created_by;
 
@@ -61,12 +61,124 @@ pub struct SourceInfo {
     pub metadata: serde_json::Value,
 }
 
+/// The measure of a characterisation or distances file: one of the table's ([`Measure`],
+/// serialised as it always was, under the keys `"measure"` and `"params"`), or an external
+/// one (`"measure": "external"`, `"params"` the [`ExternalMeasure`]: its command, output,
+/// distance and files with their digests).
+#[derive(Clone, Debug, PartialEq)]
+pub enum FileMeasure {
+    /// A measure of the table.
+    Builtin(Measure),
+    /// An external measure (`docs/external-measures.md`).
+    External(ExternalMeasure),
+}
+
+impl From<Measure> for FileMeasure {
+    fn from(m: Measure) -> Self {
+        FileMeasure::Builtin(m)
+    }
+}
+
+impl FileMeasure {
+    /// The measure's name (`external` for an external one).
+    pub fn name(&self) -> &'static str {
+        match self {
+            FileMeasure::Builtin(m) => m.name(),
+            FileMeasure::External(_) => ExternalMeasure::NAME,
+        }
+    }
+
+    /// The shape of its characterisations.
+    pub fn shape(&self) -> Shape {
+        match self {
+            FileMeasure::Builtin(m) => m.shape(),
+            FileMeasure::External(x) => x.shape(),
+        }
+    }
+
+    /// The distance between its characterisations.
+    pub fn distance(&self) -> DistanceKind {
+        match self {
+            FileMeasure::Builtin(m) => m.distance(),
+            FileMeasure::External(x) => x.distance,
+        }
+    }
+
+    /// Its parameters as JSON (the `params` of the metadata).
+    pub fn params_json(&self) -> serde_json::Value {
+        match self {
+            FileMeasure::Builtin(m) => m.params_json(),
+            FileMeasure::External(x) => x.params_json(),
+        }
+    }
+
+    /// The measure of the table, if it is one.
+    pub fn builtin(&self) -> Option<&Measure> {
+        match self {
+            FileMeasure::Builtin(m) => Some(m),
+            FileMeasure::External(_) => None,
+        }
+    }
+
+    /// Checks the parameters: a measure of the table's ranges, an external measure's
+    /// distance one that applies to its output.
+    pub fn validate(&self) -> Result<(), String> {
+        match self {
+            FileMeasure::Builtin(m) => m.validate().map_err(|e| e.to_string()),
+            FileMeasure::External(x) if !x.output.distances().contains(&x.distance) => {
+                Err(format!(
+                    "distance {} does not apply to output {}",
+                    x.distance.name(),
+                    x.output.name()
+                ))
+            }
+            FileMeasure::External(_) => Ok(()),
+        }
+    }
+}
+
+impl Serialize for FileMeasure {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            FileMeasure::Builtin(m) => m.serialize(s),
+            FileMeasure::External(x) => {
+                use serde::ser::SerializeStruct;
+                let mut st = s.serialize_struct("FileMeasure", 2)?;
+                st.serialize_field("measure", ExternalMeasure::NAME)?;
+                st.serialize_field("params", x)?;
+                st.end()
+            }
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for FileMeasure {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let v = serde_json::Value::deserialize(d)?;
+        if v.get("measure").and_then(|m| m.as_str()) == Some(ExternalMeasure::NAME) {
+            let params = v
+                .get("params")
+                .cloned()
+                .ok_or_else(|| D::Error::missing_field("params"))?;
+            return serde_json::from_value(params)
+                .map(FileMeasure::External)
+                .map_err(D::Error::custom);
+        }
+        serde_json::from_value(v)
+            .map(FileMeasure::Builtin)
+            .map_err(D::Error::custom)
+    }
+}
+
 /// The file metadata of a characterisation file (JSON under [`META_KEY`](super::META_KEY)).
+/// An external measure's file is written with [`ExternalCharMeta`] and read into this form
+/// (no `elements`, no `bits_per_robot_step`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CharMeta {
     /// The measure and its parameters (`"measure"` and `"params"` keys).
     #[serde(flatten)]
-    pub measure: Measure,
+    pub measure: FileMeasure,
     /// The distance to use between these characterisations.
     pub distance: DistanceKind,
     /// The task of the source trace.
@@ -113,6 +225,22 @@ pub struct ExternalCharMeta {
     pub source: SourceInfo,
 }
 
+impl From<ExternalCharMeta> for CharMeta {
+    fn from(x: ExternalCharMeta) -> Self {
+        CharMeta {
+            measure: FileMeasure::External(x.params),
+            distance: x.distance,
+            task: x.task,
+            elements: Vec::new(),
+            length: x.length,
+            bits_per_robot_step: None,
+            individuals: x.individuals,
+            software: x.software,
+            source: x.source,
+        }
+    }
+}
+
 /// Writer properties of the stage's outputs: ZSTD, pinned `created_by`, the metadata.
 pub fn output_properties(kv: Vec<KeyValue>) -> WriterProperties {
     WriterProperties::builder()
@@ -132,7 +260,7 @@ pub(super) mod tests {
             distance: measure.distance(),
             length: measure.vector_len(Task::Aggregation),
             bits_per_robot_step: measure.bits_per_robot_step(Task::Aggregation),
-            measure,
+            measure: measure.into(),
             task: Task::Aggregation,
             elements: vec!["a".into()],
             individuals: vec![],
