@@ -516,7 +516,11 @@ impl PipelineFile {
         setting.validate().map_err(|e| bad(&e.key, e.what))?;
         self.check_bounds(&tasks, treatments.len(), path)?;
         if let Some(t) = &self.sweep {
-            t.sweeps().map_err(|e| bad(&e.key, e.what))?;
+            let of = sweep::Treatments {
+                file: Some(path),
+                list: &treatments,
+            };
+            t.sweeps(&of).map_err(|e| bad(&e.key, e.what))?;
         }
         Ok(Pipeline {
             name: self.name,

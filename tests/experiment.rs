@@ -432,6 +432,16 @@ fn every_shipped_pipeline_parses_and_the_measures_pipeline_has_every_measure() {
         t.measure,
         Some(Measure::StateCount(s)) if s.filter_stage == FilterStage::PerSim
     )));
-    let sweeps = p.sweep.expect("a [sweep] table").sweeps().unwrap();
-    assert_eq!(swarmtrace::experiment::sweep::settings(&sweeps).len(), 17);
+    let of = swarmtrace::experiment::sweep::Treatments {
+        file: None,
+        list: &p.treatments,
+    };
+    let sweeps = p
+        .sweep
+        .as_ref()
+        .expect("a [sweep] table")
+        .sweeps(&of)
+        .unwrap();
+    let settings = swarmtrace::experiment::sweep::settings(&sweeps).unwrap();
+    assert_eq!(settings.len(), 17);
 }

@@ -531,9 +531,10 @@ fn bad_external_treatments_name_the_file_and_the_key() {
 }
 
 /// `recharacterise --pipeline P --treatment NAME` hands each kept trace of a run to the
-/// external measure's program: its characterisations and the population's distances equal
-/// what the run itself wrote in those generations; a rerun is skipped by the stage cache;
-/// a fitness-only or unknown treatment is refused naming it.
+/// external measure's program: its characterisations and the population's distances (in
+/// the batch form `compare` reads) equal what the run itself wrote in those generations; a
+/// rerun is skipped by the stage cache; a fitness-only or unknown treatment is refused
+/// naming it.
 #[test]
 fn recharacterise_hands_the_kept_traces_to_the_program_and_equals_the_run() {
     let py = python();
@@ -565,8 +566,9 @@ fn recharacterise_hands_the_kept_traces_to_the_program_and_equals_the_run() {
         "re",
     ];
     let first = ok(&swarmtrace_in(&t.0, &args, "2"));
-    // traces = "every:2" over 3 generations keeps generations 0 and 2.
-    assert_eq!(first.matches(" ran ").count(), 2, "{first}");
+    // traces = "every:2" over 3 generations keeps generations 0 and 2: characterisations
+    // and distances of each.
+    assert_eq!(first.matches(" ran ").count(), 4, "{first}");
     for g in ["gen-0000", "gen-0002"] {
         let own = t.join(&format!("{run}/{g}"));
         let re = t.join(&format!("re/{g}"));
@@ -590,7 +592,7 @@ fn recharacterise_hands_the_kept_traces_to_the_program_and_equals_the_run() {
         }
     }
     let again = ok(&swarmtrace_in(&t.0, &args, "2"));
-    assert_eq!(again.matches(" skipped ").count(), 2, "{again}");
+    assert_eq!(again.matches(" skipped ").count(), 4, "{again}");
     assert!(!again.contains(" ran "), "{again}");
     for (treatment, needle) in [("Fit", "fitness-only"), ("Nope", "no treatment `Nope`")] {
         let mut bad = args;
@@ -655,4 +657,246 @@ fn combinations_work_with_an_external_measure() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert_eq!(out.lines().count(), 2, "{out}");
+}
+
+/// A pipeline of three treatments (SC, the numpy average state, the occupancy grid as
+/// `grid.py`, a copy of `pipelines/external/occupancy_grid.py` the test may change) and a
+/// `[sweep]` table over both external treatments' arguments beside the built-in average
+/// state's windows; its SC run (the only one run) is the sweep's.
+fn sweep_setup(name: &str) -> (Tmp, &'static str) {
+    let py = python();
+    let script = root().join("pipelines/external/average_state.py");
+    let treatments = format!(
+        "[treatments.SC]\nmeasure = \"state-count\"\n\
+         [treatments.PyAS-10]\nmeasure = \"external\"\n\
+         command = [\"{py}\", \"{s}\", \"--windows\", \"10\"]\noutput = \"vector\"\n\
+         distance = \"manhattan\"\nfiles = [\"{s}\"]\n\
+         [treatments.GRID]\nmeasure = \"external\"\n\
+         command = [\"{py}\", \"grid.py\", \"--cells\", \"4\"]\noutput = \"vector\"\n\
+         files = [\"grid.py\"]\n\
+         [treatments.Fit]\nmeasure = \"fitness\"\n\
+         [sweep]\naverage-state = {{ windows = [5, 10] }}\n\
+         PyAS-10 = {{ windows = [5, 10] }}\nGRID = {{ cells = [2, 4] }}\n",
+        py = py.display(),
+        s = script.display(),
+    );
+    let t = setup(name, &pipeline(&["aggregation"], 3, &treatments));
+    std::fs::copy(
+        root().join("pipelines/external/occupancy_grid.py"),
+        t.join("grid.py"),
+    )
+    .unwrap();
+    let run = ["run", "p.toml", "--out", "out", "--only", "treatment=SC"];
+    ok(&swarmtrace_in(&t.0, &run, "2"));
+    (t, "out/aggregation/SC/run-0")
+}
+
+/// The stage records `recharacterise` printed, as (stage, action, output).
+fn printed(stdout: &str) -> Vec<(String, String, String)> {
+    stdout
+        .lines()
+        .filter_map(|l| {
+            let w: Vec<&str> = l.split_whitespace().collect();
+            (w.len() == 3).then(|| (w[0].into(), w[1].into(), w[2].into()))
+        })
+        .collect()
+}
+
+/// Issue 36 item 1 and 5: `[sweep]` over an external treatment's arguments writes one
+/// setting per value, named `external-TREATMENT-…`, in the files every sweep setting has
+/// (listed in `sweep.json`); the numpy average state's distances equal the built-in
+/// average state's of the same windows within 1e-9, cell for cell; `compare` and the
+/// sensitivity report read them; `recharacterise --treatment` writes the same bytes; a
+/// rerun skips every current setting and a changed script makes its settings stale.
+#[test]
+fn a_sweep_over_an_external_measure_is_a_sweep_like_any_other() {
+    let (t, run) = sweep_setup("ext-sweep");
+    // No --pipeline: the [sweep] of the run's experiment pipeline (out/pipeline.toml).
+    let sweep = ["recharacterise", run, "--out", "sw"];
+    let first = printed(&ok(&swarmtrace_in(&t.0, &sweep, "2")));
+    // 6 settings × 2 kept generations × 2 stages.
+    assert_eq!(first.len(), 24);
+    assert!(first.iter().all(|(_, a, _)| a == "ran"), "{first:?}");
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(t.join("sw/sweep.json")).unwrap()).unwrap();
+    let names: Vec<&str> = index["settings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "average-state-windows10",
+            "average-state-windows5",
+            "external-GRID-cells-2",
+            "external-GRID-cells-4",
+            "external-PyAS-10-windows-10",
+            "external-PyAS-10-windows-5"
+        ]
+    );
+    let grid = &index["settings"][2];
+    assert_eq!(grid["treatment"], "GRID");
+    assert_eq!(grid["measure"], "external");
+    assert_eq!(grid["params"]["command"][3], "2");
+    assert!(index["settings"][0].get("treatment").is_none());
+    let dir = |s: &str, g: &str| t.join(&format!("sw/sweep/{s}/{g}"));
+    for g in ["gen-0000", "gen-0002"] {
+        for w in [5, 10] {
+            let (a, b) = (
+                dir(&format!("average-state-windows{w}"), g),
+                dir(&format!("external-PyAS-10-windows-{w}"), g),
+            );
+            let (da, db) = (
+                read_f64_column(&a.join("distances.parquet"), "distance"),
+                read_f64_column(&b.join("distances.parquet"), "distance"),
+            );
+            assert_eq!(da.len(), 144, "{g} W={w}: 12 × 12");
+            for (i, (x, y)) in da.iter().zip(&db).enumerate() {
+                assert!((x - y).abs() <= 1e-9, "{g} W={w} cell {i}: {x} vs {y}");
+            }
+        }
+        let c = read_vectors(&dir("external-GRID-cells-2", g).join("characterisations.parquet"));
+        assert!(c.iter().all(|(_, v)| v.len() == 4), "2 × 2 cells");
+    }
+    // compare reads them beside the built-in setting's.
+    let d = |s: &str| format!("sw/sweep/{s}/gen-0002/distances.parquet");
+    let files = [
+        d("average-state-windows10"),
+        d("external-PyAS-10-windows-10"),
+        d("external-GRID-cells-4"),
+    ];
+    let mut args = vec!["compare", "--json", "--permutations", "0"];
+    args.extend(files.iter().map(String::as_str));
+    let pairs: serde_json::Value =
+        serde_json::from_str(&ok(&swarmtrace_in(&t.0, &args, "2"))).unwrap();
+    assert_eq!(pairs.as_array().unwrap().len(), 3);
+    let rho = pairs[0]["spearman"].as_f64().unwrap();
+    assert!(
+        rho > 1.0 - 1e-9,
+        "the numpy and built-in average states agree: {rho}"
+    );
+    // The sensitivity report holds them.
+    ok(&swarmtrace_in(&t.0, &["report", "sw"], "2"));
+    let csv = std::fs::read_to_string(t.join("sw/report/sensitivity.csv")).unwrap();
+    assert!(
+        csv.contains("gen-0002,average-state-windows10,external-PyAS-10-windows-10,1\n"),
+        "{csv}"
+    );
+    assert!(
+        csv.contains(",external-GRID-cells-2,external-GRID-cells-4,"),
+        "{csv}"
+    );
+    let states = std::fs::read_to_string(t.join("sw/report/states-by-generation.csv")).unwrap();
+    assert!(
+        states.contains("gen-0000,external-GRID-cells-4,external,vector-spread,"),
+        "{states}"
+    );
+    // recharacterise --treatment writes a setting's bytes.
+    let one = [
+        "recharacterise",
+        run,
+        "--pipeline",
+        "p.toml",
+        "--treatment",
+        "GRID",
+        "--out",
+        "re",
+    ];
+    ok(&swarmtrace_in(&t.0, &one, "2"));
+    for f in ["characterisations.parquet", "distances.parquet"] {
+        assert_eq!(
+            std::fs::read(t.join(&format!("re/gen-0002/{f}"))).unwrap(),
+            std::fs::read(dir("external-GRID-cells-4", "gen-0002").join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // A rerun skips everything; a changed script makes only its settings stale.
+    let again = printed(&ok(&swarmtrace_in(&t.0, &sweep, "1")));
+    assert!(again.iter().all(|(_, a, _)| a == "skipped"), "{again:?}");
+    let mut script = std::fs::read_to_string(t.join("grid.py")).unwrap();
+    script.push_str("\n# changed\n");
+    std::fs::write(t.join("grid.py"), script).unwrap();
+    let changed = printed(&ok(&swarmtrace_in(&t.0, &sweep, "2")));
+    for (stage, action, output) in &changed {
+        let grid = output.starts_with("sweep/external-GRID-");
+        assert_eq!(action == "ran", grid, "{stage} {output}: {action}");
+    }
+    assert_eq!(changed.iter().filter(|(_, a, _)| a == "ran").count(), 8);
+}
+
+/// `--sweep` over an external treatment of the run's experiment pipeline or of
+/// `--pipeline`; bad specs and tables exit 2 naming the spec (or `sweep.NAME.KEY`), the key
+/// and the treatment, and write nothing.
+#[test]
+fn bad_external_sweeps_exit_2_naming_the_key_and_write_nothing() {
+    let (t, run) = sweep_setup("ext-sweep-bad");
+    let spec = [
+        "recharacterise",
+        run,
+        "--sweep",
+        "GRID cells=3",
+        "--out",
+        "one",
+    ];
+    ok(&swarmtrace_in(&t.0, &spec, "2"));
+    assert!(
+        t.join("one/sweep/external-GRID-cells-3/gen-0002/distances.parquet")
+            .is_file()
+    );
+    for (spec, needles) in [
+        (
+            "NOPE cells=5",
+            &[
+                "--sweep 'NOPE cells=5'",
+                "unknown measure or treatment",
+                "PyAS-10, GRID",
+            ][..],
+        ),
+        ("SC k=2", &["key `SC`", "built-in measure state-count"]),
+        ("Fit", &["key `Fit`", "fitness-only"]),
+        (
+            "GRID size=5",
+            &["key `size`", "treatment GRID", "no `--size`"],
+        ),
+        (
+            "PyAS-10 cells=5",
+            &["key `cells`", "treatment PyAS-10", "no `--cells`"],
+        ),
+        ("GRID cells=5,5", &["key `cells`", "listed twice"]),
+    ] {
+        for with_pipeline in [false, true] {
+            let mut args = vec!["recharacterise", run, "--sweep", spec, "--out", "bad"];
+            if with_pipeline {
+                args.extend(["--pipeline", "p.toml"]);
+            }
+            let e = exit2(&swarmtrace_in(&t.0, &args, "2"));
+            for n in needles {
+                assert!(e.contains(n), "{spec}: {n}: {e}");
+            }
+            assert!(!t.join("bad").exists(), "{spec}: nothing written");
+        }
+    }
+    let text = std::fs::read_to_string(t.join("p.toml")).unwrap();
+    for (table, key) in [
+        ("GRID = { cells = [2, 4] }", "GRID = { size = [2] }"),
+        ("GRID = { cells = [2, 4] }", "SC = {}"),
+        ("GRID = { cells = [2, 4] }", "NOPE = {}"),
+    ] {
+        let bad = text.replace(table, key);
+        std::fs::write(t.join("bad.toml"), &bad).unwrap();
+        let args = [
+            "recharacterise",
+            run,
+            "--pipeline",
+            "bad.toml",
+            "--out",
+            "bad",
+        ];
+        let e = exit2(&swarmtrace_in(&t.0, &args, "2"));
+        let dotted = format!("sweep.{}", key.split(' ').next().unwrap());
+        assert!(e.contains("bad.toml") && e.contains(&dotted), "{key}: {e}");
+        assert!(!t.join("bad").exists(), "{key}: nothing written");
+    }
 }

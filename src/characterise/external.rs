@@ -169,10 +169,14 @@ impl ExternalMeasure {
             .collect()
     }
 
-    /// A deterministic directory name of this measure with another command, for sweeps:
-    /// `external-` and the arguments after the program's script, joined by `-` and made
-    /// safe (letters, digits, `.`, `_`, `-`, `+`; others become `_`).
-    pub fn setting_name(&self) -> String {
+    /// The deterministic directory name of this measure as a sweep setting of treatment
+    /// `treatment` (`sweep/NAME/`): `external-`, the treatment's name, then the command's
+    /// arguments after the program but for the files of `files` (its script), each without
+    /// its leading dashes and made safe (letters, digits, `.`, `_`, `+`; others become
+    /// `_`), all joined by `-`, at most 120 bytes: `external-GRID-cells-10` for
+    /// `python3 grid.py --cells 10`. No measure of the table is named `external`, so no
+    /// built-in setting has such a name.
+    pub fn setting_name(&self, treatment: &str) -> String {
         let args: Vec<String> = self
             .command
             .iter()
@@ -192,10 +196,12 @@ impl ExternalMeasure {
             })
             .filter(|a: &String| !a.is_empty())
             .collect();
-        let mut name = format!("external-{}", args.join("-"));
-        if args.is_empty() {
-            name.truncate("external".len());
+        let mut name = format!("{}-{treatment}", Self::NAME);
+        for a in args {
+            name.push('-');
+            name.push_str(&a);
         }
+        // Every character is ASCII, so any length is a character boundary.
         name.truncate(120);
         name
     }
@@ -512,7 +518,15 @@ mod tests {
             }],
             timeout_s: 5,
         };
-        assert_eq!(m.setting_name(), "external-cells-10");
+        assert_eq!(m.setting_name("GRID"), "external-GRID-cells-10");
+        let mut odd = m.clone();
+        odd.command
+            .extend(["--out".into(), "a/b c".into(), "--".into()]);
+        assert_eq!(
+            odd.setting_name("G"),
+            "external-G-cells-10-out-a_b_c",
+            "made safe; an argument of dashes alone is left out"
+        );
         let j = serde_json::to_value(&m).unwrap();
         assert!(j.get("timeout-s").is_none(), "{j}");
         assert_eq!(j["output"], "vector");

@@ -6,7 +6,8 @@ use crate::characterise::Measure;
 use crate::cli::characterise::{CharacteriseArgs, FilterStageName, measure_parser};
 use crate::cli::{note, say};
 use crate::experiment::recharacterise::*;
-use crate::pipeline::sweep::{MeasureSweep, parse_spec, settings};
+use crate::pipeline::Pipeline;
+use crate::pipeline::sweep::{Sweep, Treatments, names_a_measure, parse_spec_in, settings};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
@@ -23,8 +24,14 @@ fn sweep_help() -> String {
          and distances go to OUT/sweep/NAME/gen-NNNN/{{characterisations,distances}}.parquet, \
          NAME as in {} (the defaults' names; -per-sim appended for that filter stage); \
          OUT/sweep.json lists them. Each trace is read once for all settings; what is \
-         current is skipped.\n\nExample: --sweep 'state-count k=2,3,4 \
-         filter=0.005,0.01,0.02' --sweep 'average-state windows=1,5,10,25,50'",
+         current is skipped.\n\nAn external treatment of the pipeline (--pipeline's, else the \
+         run's experiment pipeline.toml) is swept over its command's options: 'GRID \
+         cells=5,10,20' replaces the value after --cells in GRID's command, one setting per \
+         value (a key the command does not have is an error); 'GRID' alone is its command as \
+         it is. Its settings are named external-GRID-cells-5 and so on (the treatment, then \
+         the arguments but the program and its files).\n\nExample: --sweep 'state-count \
+         k=2,3,4 filter=0.005,0.01,0.02' --sweep 'average-state windows=1,5,10,25,50' \
+         --sweep 'GRID cells=5,10'",
         Measure::names().join(", "),
         crate::pipeline::sweep::keys_help(),
         names.join(", ")
@@ -62,10 +69,12 @@ pub struct RecharacteriseArgs {
     /// Hamming: sampling stride in control steps, ≥ 1 [default: 10].
     #[arg(long, requires = "measure")]
     pub stride: Option<u32>,
-    /// A sweep of settings of one measure (repeatable), e.g. 'state-count k=2,3 filter=0.01,0.02'.
-    #[arg(long, value_name = "SPEC", long_help = sweep_help(), conflicts_with = "pipeline")]
+    /// A sweep of settings of one measure or external treatment (repeatable), e.g.
+    /// 'state-count k=2,3 filter=0.01,0.02' or 'GRID cells=5,10'.
+    #[arg(long, value_name = "SPEC", long_help = sweep_help())]
     pub sweep: Vec<String>,
-    /// Sweep the `[sweep]` table of this pipeline file (same meaning as --sweep), or, with
+    /// Sweep the `[sweep]` table of this pipeline file (same meaning as --sweep); with
+    /// --sweep, the pipeline whose external treatments the specs may name; with
     /// --treatment, recharacterise with one of its treatments.
     #[arg(long, value_name = "FILE")]
     pub pipeline: Option<PathBuf>,
@@ -81,20 +90,69 @@ pub struct RecharacteriseArgs {
 }
 
 /// The sweeps of a pipeline file's `[sweep]` table.
-fn pipeline_sweeps(path: &Path) -> Result<Vec<MeasureSweep>> {
-    let p = crate::pipeline::Pipeline::read(path)?;
+fn pipeline_sweeps(path: &Path) -> Result<Vec<Sweep>> {
+    let p = Pipeline::read(path)?;
     let t = p
         .sweep
+        .as_ref()
         .with_context(|| format!("pipeline file {}: no [sweep] table", path.display()))?;
-    t.sweeps()
+    let of = Treatments {
+        file: Some(path),
+        list: &p.treatments,
+    };
+    t.sweeps(&of)
         .with_context(|| format!("pipeline file {}", path.display()))
+}
+
+/// The run's experiment pipeline (`RUN/../../../pipeline.toml`), if it exists.
+fn experiment_pipeline(run_dir: &Path) -> Option<PathBuf> {
+    run_dir
+        .ancestors()
+        .nth(3)
+        .map(|d| d.join("pipeline.toml"))
+        .filter(|p| p.exists())
+}
+
+/// The sweeps of `recharacterise` without --measure or --treatment: the --sweep specs (an
+/// external treatment's looked up in --pipeline, else in the run's experiment pipeline,
+/// read only when a spec names no measure), else the `[sweep]` table of --pipeline, else
+/// of the run's experiment pipeline.
+fn sweeps(a: &RecharacteriseArgs) -> Result<Vec<Sweep>> {
+    if !a.sweep.is_empty() {
+        let file = match &a.pipeline {
+            Some(p) => Some(p.clone()),
+            None if a.sweep.iter().any(|s| !names_a_measure(s)) => experiment_pipeline(&a.run_dir),
+            None => None,
+        };
+        let p = file.as_deref().map(Pipeline::read).transpose()?;
+        let of = Treatments {
+            file: file.as_deref(),
+            list: p.as_ref().map_or(&[], |p| p.treatments.as_slice()),
+        };
+        return Ok(a
+            .sweep
+            .iter()
+            .map(|s| parse_spec_in(s, &of))
+            .collect::<Result<_, _>>()?);
+    }
+    let path = match &a.pipeline {
+        Some(p) => p.clone(),
+        None => experiment_pipeline(&a.run_dir).with_context(|| {
+            format!(
+                "{}: give --measure, --sweep or --pipeline (the run has no experiment \
+                 pipeline.toml three levels up)",
+                a.run_dir.display()
+            )
+        })?,
+    };
+    pipeline_sweeps(&path)
 }
 
 /// The records of `recharacterise --pipeline P --treatment NAME`: NAME's built-in or
 /// external measure over the run's kept traces.
 fn treatment_records(a: &RecharacteriseArgs, name: &str) -> Result<Vec<StageRecord>> {
     let path = a.pipeline.as_deref().expect("clap requires --pipeline");
-    let p = crate::pipeline::Pipeline::read(path)?;
+    let p = Pipeline::read(path)?;
     let t = p
         .treatments
         .iter()
@@ -141,30 +199,8 @@ pub fn cli(a: RecharacteriseArgs) -> Result<()> {
         .config()?;
         recharacterise(&a.run_dir, &cfg.measure, &a.out)?
     } else {
-        let sweeps: Vec<MeasureSweep> = if !a.sweep.is_empty() {
-            a.sweep
-                .iter()
-                .map(|s| parse_spec(s))
-                .collect::<Result<_, _>>()?
-        } else if let Some(p) = &a.pipeline {
-            pipeline_sweeps(p)?
-        } else {
-            let p = a
-                .run_dir
-                .ancestors()
-                .nth(3)
-                .map(|d| d.join("pipeline.toml"))
-                .filter(|p| p.exists())
-                .with_context(|| {
-                    format!(
-                        "{}: give --measure, --sweep or --pipeline (the run has no experiment \
-                         pipeline.toml three levels up)",
-                        a.run_dir.display()
-                    )
-                })?;
-            pipeline_sweeps(&p)?
-        };
-        let settings = settings(&sweeps);
+        let sweeps = sweeps(&a)?;
+        let settings = settings(&sweeps)?;
         let (recs, idx) = sweep(&a.run_dir, &settings, &a.out)?;
         for r in &recs {
             say!("{:<12} {:<8} {}", r.stage, r.action, r.output);

@@ -422,38 +422,6 @@ pub fn write_external_chars(
     Ok(())
 }
 
-/// Writes `distances.parquet` of the square matrix `d` (row-major) of the individuals
-/// `ids` against themselves, in a run directory's form (`recharacterise` of an external
-/// measure's kept traces of generation `generation`).
-pub fn write_square_distances(
-    path: &Path,
-    kind: DistanceKind,
-    d: &[f64],
-    ids: &[u32],
-    generation: u32,
-) -> Result<(), EvolveError> {
-    let n = ids.len();
-    write_table(
-        path,
-        "distances",
-        Arc::new(crate::distance::batch::distances_schema()),
-        vec![
-            Arc::new(UInt32Array::from(
-                (0..n * n).map(|c| (c / n) as u32).collect::<Vec<_>>(),
-            )),
-            Arc::new(UInt32Array::from(
-                (0..n * n).map(|c| (c % n) as u32).collect::<Vec<_>>(),
-            )),
-            Arc::new(Float64Array::from(d.to_vec())),
-        ],
-        json!({
-            "distance": kind.name(), "rows": n, "cols": n,
-            "row_individuals": ids, "col_individuals": ids,
-            "generation": generation, "software": created_by(),
-        }),
-    )
-}
-
 /// `distances.parquet`: the matrix of the population against population ∪ archive (the
 /// archive as it was before the update), one row per cell.
 fn write_distances(

@@ -9,7 +9,10 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::pipeline::sweep::SweptMeasure;
 use crate::trace::created_by;
+
+mod external;
 
 /// One line of the stage log.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -200,7 +203,42 @@ pub fn recharacterise(
     cfg_measure: &crate::characterise::Measure,
     out: &Path,
 ) -> Result<Vec<StageRecord>> {
+    recharacterise_setting(run_dir, &SweptMeasure::Builtin(*cfg_measure), out)
+}
+
+/// Runs the recomputation with the external measure `m` of treatment `treatment`: each
+/// kept trace is handed to its program as `evolve` hands a generation's traces (one record
+/// batch per simulation, in order), its characterisations are checked and written to
+/// `OUT/gen-NNNN/characterisations.parquet` (the external characterisation form), and the
+/// matrix of the population against itself to `OUT/gen-NNNN/distances.parquet` by the
+/// batch `distances` pass, the form `compare` reads, as [`recharacterise`] writes them.
+/// The stages are cached on the trace's bytes and the measure (its command, arguments,
+/// output, distance and file digests).
+pub fn recharacterise_external(
+    run_dir: &Path,
+    treatment: &str,
+    m: &crate::characterise::ExternalMeasure,
+    out: &Path,
+) -> Result<Vec<StageRecord>> {
+    let setting = SweptMeasure::External {
+        treatment: treatment.to_string(),
+        measure: m.clone(),
+    };
+    recharacterise_setting(run_dir, &setting, out)
+}
+
+/// [`recharacterise`] or [`recharacterise_external`] with measure `m`: per kept
+/// generation, its characterisations and then its distances, each through the stage cache.
+fn recharacterise_setting(
+    run_dir: &Path,
+    m: &SweptMeasure,
+    out: &Path,
+) -> Result<Vec<StageRecord>> {
     let (gens, mut cache) = prepare(run_dir, out)?;
+    let spec = match m {
+        SweptMeasure::Builtin(_) => serde_json::Value::Null,
+        SweptMeasure::External { .. } => external::run_spec(run_dir)?,
+    };
     let mut records = Vec::new();
     for g in gens {
         let name = g
@@ -213,17 +251,25 @@ pub fn recharacterise(
         let trace = g.join("traces.parquet");
         let chars_rel = format!("{name}/characterisations.parquet");
         let dist_rel = format!("{name}/distances.parquet");
-        let key = |input_hash: &str, stage: &str| stage_key(stage, input_hash, cfg_measure);
         let current = |cache: &Cache, rel: &str, k: &str| is_current(out, cache, rel, k);
-        let ck = key(&hash_bytes(&trace)?, "characterise");
+        let ck = stage_key("characterise", &hash_bytes(&trace)?, m);
         let action = if current(&cache, &chars_rel, &ck) {
             "skipped"
         } else {
-            crate::characterise::batch::run_many_in(
-                &trace,
-                &[(*cfg_measure, out.join(&chars_rel))],
-                Some(out),
-            )?;
+            let chars = out.join(&chars_rel);
+            match m {
+                SweptMeasure::Builtin(b) => {
+                    crate::characterise::batch::run_many_in(&trace, &[(*b, chars)], Some(out))?;
+                }
+                SweptMeasure::External { treatment, measure } => {
+                    let job = external::Job {
+                        treatment,
+                        measure,
+                        out: chars,
+                    };
+                    external::characterise(&trace, &name, &[job], &spec)?;
+                }
+            }
             cache.outputs.insert(
                 chars_rel.clone(),
                 (ck.clone(), hash_bytes(&out.join(&chars_rel))?),
@@ -236,7 +282,7 @@ pub fn recharacterise(
             action: action.into(),
             key: ck,
         });
-        let dk = key(&hash_bytes(&out.join(&chars_rel))?, "distances");
+        let dk = stage_key("distances", &hash_bytes(&out.join(&chars_rel))?, m);
         let action = if current(&cache, &dist_rel, &dk) {
             "skipped"
         } else {
@@ -263,139 +309,6 @@ pub fn recharacterise(
     Ok(records)
 }
 
-/// The cache key of an external measure's output: as [`stage_key`], with the measure's
-/// command, arguments, output, distance and file digests as its parameters.
-fn external_key(stage: &str, input_hash: &str, m: &crate::characterise::ExternalMeasure) -> String {
-    let params = serde_json::json!({"measure": "external", "params": m.params_json()});
-    blake3::hash(format!("{stage}\n{input_hash}\n{params}\n{}", created_by()).as_bytes())
-        .to_hex()
-        .to_string()
-}
-
-/// Runs the recomputation with the external measure `m` of treatment `treatment`: each
-/// kept trace is handed to its program as `evolve` hands a generation's traces (one record
-/// batch per simulation, in order), its characterisations are checked and written to
-/// `OUT/gen-NNNN/characterisations.parquet`, and the matrix of the population against
-/// itself to `OUT/gen-NNNN/distances.parquet`, both in a run directory's form. One stage
-/// record per generation, `characterise+distances`, cached on the trace's bytes and the
-/// measure (its command, arguments and file digests).
-pub fn recharacterise_external(
-    run_dir: &Path,
-    treatment: &str,
-    m: &crate::characterise::ExternalMeasure,
-    out: &Path,
-) -> Result<Vec<StageRecord>> {
-    let (gens, mut cache) = prepare(run_dir, out)?;
-    let rj = run_dir.join("run.json");
-    let run_json: serde_json::Value =
-        serde_json::from_str(&crate::store::read_text(&rj).map_err(io_err(&rj))?).map_err(|e| {
-            RecharacteriseError::Run {
-                dir: run_dir.to_path_buf(),
-                what: format!("run.json is not valid JSON: {e}"),
-            }
-        })?;
-    let mut records = Vec::new();
-    for g in gens {
-        let name = g
-            .file_name()
-            .expect("dir name")
-            .to_string_lossy()
-            .into_owned();
-        let od = out.join(&name);
-        std::fs::create_dir_all(&od).map_err(io_err(&od))?;
-        let trace = g.join("traces.parquet");
-        let chars_rel = format!("{name}/characterisations.parquet");
-        let dist_rel = format!("{name}/distances.parquet");
-        let key = external_key("characterise+distances", &hash_bytes(&trace)?, m);
-        let current =
-            is_current(out, &cache, &chars_rel, &key) && is_current(out, &cache, &dist_rel, &key);
-        if !current {
-            external_generation(&trace, &name, treatment, m, &run_json["spec"], out)?;
-            for rel in [&chars_rel, &dist_rel] {
-                cache
-                    .outputs
-                    .insert(rel.clone(), (key.clone(), hash_bytes(&out.join(rel))?));
-            }
-        }
-        records.push(StageRecord {
-            stage: "characterise+distances".into(),
-            output: chars_rel,
-            action: if current { "skipped" } else { "ran" }.into(),
-            key,
-        });
-    }
-    finish(out, &cache, &records)?;
-    Ok(records)
-}
-
-/// One kept generation of [`recharacterise_external`]: `trace` (of generation directory
-/// `name`) handed to `m`'s program, its outputs written under `out/name/`.
-fn external_generation(
-    trace: &Path,
-    name: &str,
-    treatment: &str,
-    m: &crate::characterise::ExternalMeasure,
-    spec: &serde_json::Value,
-    out: &Path,
-) -> Result<()> {
-    use crate::characterise::external::process::{ExternalRun, RunContext};
-    let file_err = |path: &Path, what: String| RecharacteriseError::ExternalFile {
-        path: path.to_path_buf(),
-        what,
-    };
-    let reader =
-        crate::trace::TraceReader::open(trace).map_err(|e| file_err(trace, e.to_string()))?;
-    let meta = reader.meta().map_err(|e| file_err(trace, e.to_string()))?;
-    let individuals = meta.individuals.clone().unwrap_or_default();
-    let mut trace_metadata = reader.metadata().clone();
-    if let Some(o) = trace_metadata.as_object_mut() {
-        o.remove("genome_hashes");
-    }
-    let generation = name
-        .strip_prefix("gen-")
-        .and_then(|n| n.parse().ok())
-        .unwrap_or(0);
-    let ctx = RunContext {
-        task: reader.task(),
-        generation,
-        treatment: treatment.to_string(),
-        experiment: spec["experiment"].as_str().unwrap_or_default().to_string(),
-        run: spec["run"].as_u64().unwrap_or(0) as u32,
-        sims: meta.sims.unwrap_or(0) as usize,
-        steps: meta.steps.unwrap_or(0) as u32,
-        individuals: individuals.clone(),
-        trace_metadata: trace_metadata.clone(),
-    };
-    let mut run = ExternalRun::start(m, &ctx)?;
-    for i in 0..reader.num_row_groups() {
-        let b = reader
-            .read_row_group(i)
-            .map_err(|e| file_err(trace, e.to_string()))?;
-        let schema = run.schema().clone();
-        run.write(&b.into_record_batch(&schema));
-    }
-    let chars = run.finish()?;
-    let source = crate::characterise::io::SourceInfo {
-        file: "traces.parquet".into(),
-        blake3: hash_bytes(trace)?,
-        metadata: trace_metadata,
-    };
-    let cp = out.join(name).join("characterisations.parquet");
-    crate::evolve::artefacts::write_external_chars(
-        &cp,
-        m,
-        reader.task(),
-        &individuals,
-        &chars,
-        source,
-    )
-    .map_err(|e| file_err(&cp, e.to_string()))?;
-    let d = crate::evolve::distance_matrix(m.distance, &chars, &[]);
-    let dp = out.join(name).join("distances.parquet");
-    crate::evolve::artefacts::write_square_distances(&dp, m.distance, &d, &individuals, generation)
-        .map_err(|e| file_err(&dp, e.to_string()))
-}
-
 /// Writes the cache (atomically) and appends the records to the stage log.
 fn finish(out: &Path, cache: &Cache, records: &[StageRecord]) -> Result<()> {
     let cache_path = out.join("cache.json");
@@ -416,8 +329,9 @@ fn finish(out: &Path, cache: &Cache, records: &[StageRecord]) -> Result<()> {
 }
 
 /// The cache key of a stage's output: blake3 of (stage, input hash, measure and
-/// parameters, software version).
-fn stage_key(stage: &str, input_hash: &str, measure: &crate::characterise::Measure) -> String {
+/// parameters, software version); an external measure's parameters are its command,
+/// arguments, output, distance and file digests.
+fn stage_key(stage: &str, input_hash: &str, measure: &SweptMeasure) -> String {
     let params =
         serde_json::json!({"measure": measure.name(), "params": measure.params_json()}).to_string();
     blake3::hash(format!("{stage}\n{input_hash}\n{params}\n{}", created_by()).as_bytes())
@@ -437,14 +351,15 @@ pub use crate::store::layout::{SweepFiles, SweepIndex, SweepSetting};
 
 /// Runs a sweep: every setting (named, as [`crate::pipeline::sweep::settings`] gives
 /// them) over every kept trace of the run, into `OUT/sweep/NAME/gen-NNNN/`, through the
-/// stage cache. Each trace is read and decoded once for all the settings it has stale
-/// outputs of ([`crate::characterise::batch::run_many`]); the distance matrices of the
-/// settings are computed in parallel. Every file's bytes equal those of a
-/// [`recharacterise`] with that setting alone. Writes `OUT/sweep.json` (atomically) and
-/// returns the stage records with the index.
+/// stage cache. Each trace is read and decoded once for all the built-in settings it has
+/// stale outputs of ([`crate::characterise::batch::run_many`]), and once more for all the
+/// external ones (handed to their programs at once); the distance matrices of the settings
+/// are computed in parallel. Every file's bytes equal those of a [`recharacterise`] (or
+/// [`recharacterise_external`]) with that setting alone. Writes `OUT/sweep.json`
+/// (atomically) and returns the stage records with the index.
 pub fn sweep(
     run_dir: &Path,
-    settings: &[(String, crate::characterise::Measure)],
+    settings: &[(String, SweptMeasure)],
     out: &Path,
 ) -> Result<(Vec<StageRecord>, SweepIndex)> {
     if settings.is_empty() {
@@ -457,6 +372,11 @@ pub fn sweep(
     // before anything is written.
     let gens = kept_generations(run_dir)?;
     check_sweep_windows(run_dir, &gens, settings)?;
+    let spec = if settings.iter().any(|(_, m)| m.treatment().is_some()) {
+        external::run_spec(run_dir)?
+    } else {
+        serde_json::Value::Null
+    };
     let mut cache = open_output(run_dir, out)?;
     let mut records = Vec::new();
     let mut index: Vec<SweepSetting> = settings
@@ -467,6 +387,7 @@ pub fn sweep(
             measure: m.name().into(),
             name: name.clone(),
             params: m.params_json(),
+            treatment: m.treatment().map(str::to_string),
         })
         .collect();
     for g in gens {
@@ -476,7 +397,8 @@ pub fn sweep(
             .to_string_lossy()
             .into_owned();
         let trace = g.join("traces.parquet");
-        let char_records = sweep_characterisations(&trace, &gen_name, settings, out, &cache)?;
+        let char_records =
+            sweep_characterisations(&trace, &gen_name, settings, out, &cache, &spec)?;
         let dist_records = sweep_distances(&gen_name, settings, out, &mut cache, &char_records)?;
         for ((cr, dr), entry) in char_records.into_iter().zip(dist_records).zip(&mut index) {
             if dr.action == "ran" {
@@ -505,14 +427,15 @@ pub fn sweep(
 fn check_sweep_windows(
     run_dir: &Path,
     gens: &[PathBuf],
-    settings: &[(String, crate::characterise::Measure)],
+    settings: &[(String, SweptMeasure)],
 ) -> Result<()> {
     for t in gens.iter().map(|g| g.join("traces.parquet")) {
         let reader = crate::trace::TraceReader::open(&t)
             .map_err(crate::characterise::io::CharacteriseError::from)?;
         if let Some(steps) = reader.metadata().get("steps").and_then(|s| s.as_u64()) {
             for (name, m) in settings {
-                if let Some(windows) = m.steps_multiple()
+                if let SweptMeasure::Builtin(m) = m
+                    && let Some(windows) = m.steps_multiple()
                     && steps % windows as u64 != 0
                 {
                     return Err(RecharacteriseError::Run {
@@ -537,17 +460,21 @@ fn sweep_rel(name: &str, gen_name: &str, file: &str) -> String {
     format!("sweep/{name}/{gen_name}/{file}")
 }
 
-/// A sweep's characterisations of one generation's `trace`: the stale settings', from one
-/// read of the trace. Returns one stage record per setting, in order.
+/// A sweep's characterisations of one generation's `trace`: the stale built-in settings',
+/// from one read of the trace, then the stale external settings', their programs handed
+/// the trace at once (`spec` the run's spec). Returns one stage record per setting, in
+/// order.
 fn sweep_characterisations(
     trace: &Path,
     gen_name: &str,
-    settings: &[(String, crate::characterise::Measure)],
+    settings: &[(String, SweptMeasure)],
     out: &Path,
     cache: &Cache,
+    spec: &serde_json::Value,
 ) -> Result<Vec<StageRecord>> {
     let trace_hash = hash_bytes(trace)?;
     let mut stale: Vec<(crate::characterise::Measure, PathBuf)> = Vec::new();
+    let mut jobs: Vec<external::Job<'_>> = Vec::new();
     let mut char_records = Vec::new();
     for (name, m) in settings {
         let r = sweep_rel(name, gen_name, "characterisations.parquet");
@@ -557,7 +484,14 @@ fn sweep_characterisations(
             let p = out.join(&r);
             let dir = p.parent().expect("a parent");
             std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-            stale.push((*m, p));
+            match m {
+                SweptMeasure::Builtin(b) => stale.push((*b, p)),
+                SweptMeasure::External { treatment, measure } => jobs.push(external::Job {
+                    treatment,
+                    measure,
+                    out: p,
+                }),
+            }
         }
         char_records.push(StageRecord {
             stage: "characterise".into(),
@@ -569,6 +503,7 @@ fn sweep_characterisations(
     if !stale.is_empty() {
         crate::characterise::batch::run_many_in(trace, &stale, Some(out))?;
     }
+    external::characterise(trace, gen_name, &jobs, spec)?;
     Ok(char_records)
 }
 
@@ -577,7 +512,7 @@ fn sweep_characterisations(
 /// order.
 fn sweep_distances(
     gen_name: &str,
-    settings: &[(String, crate::characterise::Measure)],
+    settings: &[(String, SweptMeasure)],
     out: &Path,
     cache: &mut Cache,
     char_records: &[StageRecord],

@@ -28,12 +28,162 @@
 //! (with `-per-sim` appended when the filter applies per simulation),
 //! `smoothed-state-count-k3-filter0.01-radius2` (likewise), `average-state-windows10`,
 //! `domain`, `hamming-threshold0.5-stride10`.
+//!
+//! An entry that is not a measure names an external treatment of the pipeline (the run's
+//! experiment pipeline, or `--pipeline`'s), and its keys are its command's options
+//! ([`ExternalSweep`]): `GRID cells=5,10,20` or `GRID = { cells = [5, 10, 20] }` replaces
+//! the value after `--cells` in GRID's command, one setting per value; `PyAS-10` (or
+//! `PyAS-10 = {}`) is the treatment's command as it is. Its settings are named
+//! `external-GRID-cells-5` ([`crate::characterise::ExternalMeasure::setting_name`]). A
+//! measure's name that is also an external treatment's is refused as ambiguous.
+
+mod external;
 
 use std::collections::BTreeMap;
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::characterise::{Measure, ParamKeys};
+pub use external::ExternalSweep;
+
+use crate::characterise::{DistanceKind, ExternalMeasure, Measure, ParamKeys};
+use crate::evolve::spec::Treatment;
+
+/// One setting of a sweep: a measure of the table with its parameters, or an external
+/// treatment's measure with its command's swept arguments replaced.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SweptMeasure {
+    /// A measure of the table.
+    Builtin(Measure),
+    /// An external measure.
+    External {
+        /// The pipeline's treatment it is a setting of (the program's
+        /// `SWARMTRACE_TREATMENT`).
+        treatment: String,
+        /// The measure, its command's swept arguments replaced.
+        measure: ExternalMeasure,
+    },
+}
+
+impl SweptMeasure {
+    /// The setting's deterministic name, its directory under `OUT/sweep/`.
+    pub fn setting_name(&self) -> String {
+        match self {
+            SweptMeasure::Builtin(m) => m.setting_name(),
+            SweptMeasure::External { treatment, measure } => measure.setting_name(treatment),
+        }
+    }
+
+    /// The measure's name (`external` for an external one).
+    pub fn name(&self) -> &'static str {
+        match self {
+            SweptMeasure::Builtin(m) => m.name(),
+            SweptMeasure::External { .. } => ExternalMeasure::NAME,
+        }
+    }
+
+    /// The distance between its characterisations.
+    pub fn distance(&self) -> DistanceKind {
+        match self {
+            SweptMeasure::Builtin(m) => m.distance(),
+            SweptMeasure::External { measure, .. } => measure.distance,
+        }
+    }
+
+    /// Its parameters as JSON (a characterisation file's `params`; an external measure's
+    /// command, output, distance and files with their digests).
+    pub fn params_json(&self) -> serde_json::Value {
+        match self {
+            SweptMeasure::Builtin(m) => m.params_json(),
+            SweptMeasure::External { measure, .. } => measure.params_json(),
+        }
+    }
+
+    /// The external treatment it is a setting of, if it is external.
+    pub fn treatment(&self) -> Option<&str> {
+        match self {
+            SweptMeasure::Builtin(_) => None,
+            SweptMeasure::External { treatment, .. } => Some(treatment),
+        }
+    }
+}
+
+/// A sweep of one measure of the table or of one external treatment.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Sweep {
+    /// A measure's sweep.
+    Measure(MeasureSweep),
+    /// An external treatment's sweep.
+    External(ExternalSweep),
+}
+
+impl From<MeasureSweep> for Sweep {
+    fn from(s: MeasureSweep) -> Self {
+        Sweep::Measure(s)
+    }
+}
+
+impl Sweep {
+    /// The settings, in the order of the lists.
+    pub fn settings(&self) -> Vec<SweptMeasure> {
+        match self {
+            Sweep::Measure(s) => s
+                .settings()
+                .into_iter()
+                .map(SweptMeasure::Builtin)
+                .collect(),
+            Sweep::External(s) => s.settings(),
+        }
+    }
+}
+
+/// The treatments a sweep's entries that are not measures are looked up in: those of a
+/// pipeline file.
+#[derive(Clone, Copy, Debug)]
+pub struct Treatments<'a> {
+    /// The pipeline file (named in errors), if there is one.
+    pub file: Option<&'a Path>,
+    /// Its treatments.
+    pub list: &'a [Treatment],
+}
+
+impl Treatments<'static> {
+    /// No pipeline: only measures of the table can be swept.
+    pub const NONE: Treatments<'static> = Treatments {
+        file: None,
+        list: &[],
+    };
+}
+
+/// Whether the first word of a spec (or a `[sweep]` entry) is a measure's name (or
+/// `fitness`), so that the spec needs no pipeline's treatments.
+pub fn names_a_measure(spec: &str) -> bool {
+    spec.split_whitespace()
+        .next()
+        .is_none_or(|w| w == "fitness" || Measure::by_name(w).is_some())
+}
+
+/// Refuses a measure's name that is also an external treatment's name.
+fn not_ambiguous(
+    name: &str,
+    treatments: &Treatments<'_>,
+    err: &dyn Fn(&str, String) -> SweepError,
+) -> Result<(), SweepError> {
+    if treatments
+        .list
+        .iter()
+        .any(|t| t.name == name && t.external.is_some())
+    {
+        return Err(err(
+            name,
+            format!(
+                "ambiguous: {name} is a measure and an external treatment of the pipeline; \
+                 rename the treatment to sweep it"
+            ),
+        ));
+    }
+    Ok(())
+}
 
 /// A malformed sweep; names the spec (or `sweep` table) and the key at fault.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -158,15 +308,33 @@ pub fn setting_name(m: &Measure) -> String {
     m.setting_name()
 }
 
-/// Every setting of `sweeps`, each once, sorted by name.
-pub fn settings(sweeps: &[MeasureSweep]) -> Vec<(String, Measure)> {
-    let mut all: BTreeMap<String, Measure> = Default::default();
+/// Every setting of `sweeps`, each once, sorted by name. Two different settings of one
+/// name (external treatments whose names and arguments join into the same name) are an
+/// error naming it.
+pub fn settings(sweeps: &[Sweep]) -> Result<Vec<(String, SweptMeasure)>, SweepError> {
+    let mut all: BTreeMap<String, SweptMeasure> = Default::default();
     for s in sweeps {
         for m in s.settings() {
-            all.insert(setting_name(&m), m);
+            let name = m.setting_name();
+            match all.get(&name) {
+                Some(other) if *other != m => {
+                    return Err(SweepError {
+                        source_name: "the sweep".into(),
+                        key: name,
+                        what: format!(
+                            "two settings have this directory name: {} and {}",
+                            other.params_json(),
+                            m.params_json()
+                        ),
+                    });
+                }
+                _ => {
+                    all.insert(name, m);
+                }
+            }
         }
     }
-    all.into_iter().collect()
+    Ok(all.into_iter().collect())
 }
 
 /// What the sweep keys of every measure are and what they default to, one
@@ -206,20 +374,49 @@ pub fn keys_help() -> String {
         .join("; ")
 }
 
-/// Parses a command-line spec: a measure name, then `key=v1,v2,…` words.
+/// Parses a command-line spec of a measure of the table: its name, then `key=v1,v2,…`
+/// words.
 pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
-    let source_name = format!("--sweep '{spec}'");
-    let err = |key: &str, what: String| SweepError {
-        source_name: source_name.clone(),
+    let err = spec_err(spec);
+    let (measure, lists) = spec_words(spec, &err)?;
+    MeasureSweep::build(measure, &lists, &err)
+}
+
+/// Parses a command-line spec: a measure's name or an external treatment's of
+/// `treatments`, then `key=v1,v2,…` words.
+pub fn parse_spec_in(spec: &str, treatments: &Treatments<'_>) -> Result<Sweep, SweepError> {
+    let err = spec_err(spec);
+    let (name, lists) = spec_words(spec, &err)?;
+    if names_a_measure(spec) {
+        not_ambiguous(name, treatments, &err)?;
+        return MeasureSweep::build(name, &lists, &err).map(Sweep::Measure);
+    }
+    ExternalSweep::build(name, &lists, treatments, &err).map(Sweep::External)
+}
+
+/// The error of spec `spec` at `key`.
+fn spec_err(spec: &str) -> impl Fn(&str, String) -> SweepError + '_ {
+    move |key: &str, what: String| SweepError {
+        source_name: format!("--sweep '{spec}'"),
         key: key.to_string(),
         what,
-    };
+    }
+}
+
+/// A spec's `key=v1,v2,…` lists, as text.
+type Lists = Vec<(String, Vec<String>)>;
+
+/// A spec's first word and its lists.
+fn spec_words<'a>(
+    spec: &'a str,
+    err: &dyn Fn(&str, String) -> SweepError,
+) -> Result<(&'a str, Lists), SweepError> {
     let mut words = spec.split_whitespace();
     let measure = words.next().ok_or_else(|| {
         err(
             "measure",
             format!(
-                "empty; expected a measure ({})",
+                "empty; expected a measure ({}) or an external treatment",
                 Measure::names().join(", ")
             ),
         )
@@ -237,11 +434,12 @@ pub fn parse_spec(spec: &str) -> Result<MeasureSweep, SweepError> {
             values.split(',').map(str::to_string).collect(),
         ));
     }
-    MeasureSweep::build(measure, &lists, &err)
+    Ok((measure, lists))
 }
 
-/// `[sweep]` of a pipeline file: one entry per measure swept, `measure = { key = [v, …],
-/// … }` (checked by [`SweepTable::sweeps`], with errors naming `sweep.<measure>.<key>`).
+/// `[sweep]` of a pipeline file: one entry per measure or external treatment swept,
+/// `measure = { key = [v, …], … }` (checked by [`SweepTable::sweeps`], with errors naming
+/// `sweep.<measure>.<key>`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct SweepTable(pub BTreeMap<String, BTreeMap<String, toml::Value>>);
@@ -260,8 +458,10 @@ fn value_text(v: &toml::Value) -> Result<String, String> {
 }
 
 impl SweepTable {
-    /// The table's sweeps, checked; errors name the dotted key (`sweep.state-count.k`).
-    pub fn sweeps(&self) -> Result<Vec<MeasureSweep>, SweepError> {
+    /// The table's sweeps, checked, an entry that is not a measure looked up among the
+    /// external treatments of `treatments`; errors name the dotted key
+    /// (`sweep.state-count.k`, `sweep.GRID.cells`).
+    pub fn sweeps(&self, treatments: &Treatments<'_>) -> Result<Vec<Sweep>, SweepError> {
         let mut v = Vec::new();
         for (measure, entry) in &self.0 {
             let err = |key: &str, what: String| SweepError {
@@ -285,7 +485,12 @@ impl SweepTable {
                     .map_err(|w| err(key, w))?;
                 lists.push((key.clone(), texts));
             }
-            v.push(MeasureSweep::build(measure, &lists, &err)?);
+            v.push(if names_a_measure(measure) {
+                not_ambiguous(measure, treatments, &err)?;
+                MeasureSweep::build(measure, &lists, &err)?.into()
+            } else {
+                Sweep::External(ExternalSweep::build(measure, &lists, treatments, &err)?)
+            });
         }
         if v.is_empty() {
             return Err(SweepError {
@@ -305,6 +510,12 @@ impl SweepTable {
 mod tests {
     use super::*;
     use crate::characterise::SmoothedStateCountParams;
+
+    /// The named settings of measures' sweeps.
+    fn named(sweeps: Vec<MeasureSweep>) -> Vec<(String, SweptMeasure)> {
+        let sweeps: Vec<Sweep> = sweeps.into_iter().map(Sweep::from).collect();
+        settings(&sweeps).unwrap()
+    }
 
     #[test]
     fn every_measure_of_the_table_can_be_swept() {
@@ -326,7 +537,7 @@ mod tests {
     #[test]
     fn a_spec_expands_to_the_product_with_stable_names() {
         let s = parse_spec("state-count k=2,3 filter=0.005,0.01").unwrap();
-        let names: Vec<String> = settings(&[s]).into_iter().map(|(n, _)| n).collect();
+        let names: Vec<String> = named(vec![s]).into_iter().map(|(n, _)| n).collect();
         assert_eq!(
             names,
             [
@@ -387,18 +598,20 @@ mod tests {
         )
         .unwrap();
         assert_eq!(
-            settings(&t.sweeps().unwrap()),
-            settings(&[
+            settings(&t.sweeps(&Treatments::NONE).unwrap()).unwrap(),
+            named(vec![
                 parse_spec("state-count k=2,3 filter=0.005,0.01").unwrap(),
                 parse_spec("average-state windows=1,10").unwrap()
             ])
         );
         let t: SweepTable =
             toml::from_str("hamming = { threshold = [0.25, 0.5], stride = [1, 10] }").unwrap();
-        let h = settings(&t.sweeps().unwrap());
+        let h = settings(&t.sweeps(&Treatments::NONE).unwrap()).unwrap();
         assert_eq!(
             h,
-            settings(&[parse_spec("hamming threshold=0.25,0.5 stride=1,10").unwrap()])
+            named(vec![
+                parse_spec("hamming threshold=0.25,0.5 stride=1,10").unwrap()
+            ])
         );
         assert_eq!(
             h.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>(),
@@ -410,7 +623,10 @@ mod tests {
             ]
         );
         let t: SweepTable = toml::from_str("hamming = { stride = [0] }").unwrap();
-        assert_eq!(t.sweeps().unwrap_err().key, "sweep.hamming.stride");
+        assert_eq!(
+            t.sweeps(&Treatments::NONE).unwrap_err().key,
+            "sweep.hamming.stride"
+        );
         for (table, key) in [
             ("hamming = { k = [2] }", "sweep.hamming.k"),
             ("hamming = { stride = 10 }", "sweep.hamming.stride"),
@@ -428,26 +644,32 @@ mod tests {
             ),
         ] {
             let t: SweepTable = toml::from_str(table).unwrap();
-            assert_eq!(t.sweeps().unwrap_err().key, key, "{table}");
+            assert_eq!(t.sweeps(&Treatments::NONE).unwrap_err().key, key, "{table}");
         }
         assert_eq!(
-            SweepTable::default().sweeps().unwrap_err().key,
+            SweepTable::default()
+                .sweeps(&Treatments::NONE)
+                .unwrap_err()
+                .key,
             "sweep",
             "an empty table"
         );
         let t: SweepTable = toml::from_str("state-count = { k = [] }").unwrap();
-        assert_eq!(t.sweeps().unwrap_err().key, "sweep.state-count.k");
+        assert_eq!(
+            t.sweeps(&Treatments::NONE).unwrap_err().key,
+            "sweep.state-count.k"
+        );
         let t: SweepTable = toml::from_str("state-count = { kk = [2] }").unwrap();
-        assert_eq!(t.sweeps().unwrap_err().key, "sweep.state-count.kk");
+        assert_eq!(
+            t.sweeps(&Treatments::NONE).unwrap_err().key,
+            "sweep.state-count.kk"
+        );
     }
 
     #[test]
     fn a_smoothed_sweep_spec_and_table_agree() {
         let s = parse_spec("smoothed-state-count k=3 radius=1,2,3").unwrap();
-        let names: Vec<String> = settings(std::slice::from_ref(&s))
-            .into_iter()
-            .map(|(n, _)| n)
-            .collect();
+        let names: Vec<String> = named(vec![s.clone()]).into_iter().map(|(n, _)| n).collect();
         assert_eq!(
             names,
             [
@@ -462,19 +684,22 @@ mod tests {
         );
         let t: SweepTable =
             toml::from_str("smoothed-state-count = { k = [3], radius = [1, 2, 3] }").unwrap();
-        assert_eq!(settings(&t.sweeps().unwrap()), settings(&[s]));
+        assert_eq!(
+            settings(&t.sweeps(&Treatments::NONE).unwrap()).unwrap(),
+            named(vec![s])
+        );
         let per = parse_spec("smoothed-state-count filter-stage=per-sim").unwrap();
         assert_eq!(
-            settings(&[per])[0].0,
+            named(vec![per])[0].0,
             "smoothed-state-count-k3-filter0.01-radius2-per-sim"
         );
         let t: SweepTable = toml::from_str("smoothed-state-count = { radius = [4] }").unwrap();
         assert_eq!(
-            t.sweeps().unwrap_err().key,
+            t.sweeps(&Treatments::NONE).unwrap_err().key,
             "sweep.smoothed-state-count.radius"
         );
         let t: SweepTable = toml::from_str("smoothed-state-count = { windows = [2] }").unwrap();
-        let e = t.sweeps().unwrap_err();
+        let e = t.sweeps(&Treatments::NONE).unwrap_err();
         assert!(e.to_string().contains("windows"), "{e}");
     }
 }

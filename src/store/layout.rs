@@ -178,6 +178,10 @@ pub struct SweepSetting {
     pub name: String,
     /// The measure's parameters.
     pub params: serde_json::Value,
+    /// An external setting's treatment (of the pipeline whose command it varies); absent
+    /// for a built-in measure's setting.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub treatment: Option<String>,
 }
 
 /// The files of one setting and generation.
