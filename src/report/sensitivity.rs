@@ -11,7 +11,10 @@
 //! dimensions of the population standard deviation (divided by the number of individuals)
 //! of that dimension across the individuals; for a Hamming setting, the **fraction of 1
 //! bits** of the population's sequences (`mean-fraction-of-ones`: the sequences of one
-//! file have one length, so it is also the mean over individuals of their fraction).
+//! file have one length, so it is also the mean over individuals of their fraction). An
+//! external measure's setting (`external-…`, `recharacterise --sweep` over an external
+//! treatment) has the figure of its output: `vector` the spread, `state-count` the
+//! states, `bits` the ones; the heatmaps hold it beside the built-in settings.
 //!
 //! Writes `sensitivity.csv`, one heatmap `sensitivity-gen-NNNN.svg` per kept generation,
 //! `states-by-generation.csv`, the line charts `states-by-generation.svg` (state-count
@@ -411,6 +414,9 @@ fn markdown(sw: &Sweep, charts: &[(&str, &str)]) -> OutFile {
         ));
     }
     md.push_str("## States by generation\n\nState count: the mean over individuals of their number of distinct states. Vector measures: the vector spread, the mean over dimensions of the population standard deviation of that dimension across the individuals. Hamming: the population's fraction of 1 bits (all individuals have sequences of one length, so this is also the mean over individuals). Numbers in [`states-by-generation.csv`](states-by-generation.csv).\n\n");
+    if sw.index.settings.iter().any(|s| s.treatment.is_some()) {
+        md.push_str("An external measure's setting (`external-TREATMENT-…`, a variant of that treatment's command) has the figure of its output: the spread for `vector`, the states for `state-count`, the fraction of 1 bits for `bits`.\n\n");
+    }
     for (file, label) in charts {
         md.push_str(&format!("![{label}]({file})\n\n"));
     }
