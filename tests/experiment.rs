@@ -442,6 +442,13 @@ fn every_shipped_pipeline_parses_and_the_measures_pipeline_has_every_measure() {
         .expect("a [sweep] table")
         .sweeps(&of)
         .unwrap();
+    // 17 settings of the built-in measures, 3 of GRID's cells and PyAS-10.
     let settings = swarmtrace::experiment::sweep::settings(&sweeps).unwrap();
-    assert_eq!(settings.len(), 17);
+    assert_eq!(settings.len(), 21);
+    assert!(settings.iter().any(|(n, _)| n == "external-GRID-cells-20"));
+    assert!(
+        settings
+            .iter()
+            .any(|(n, _)| n == "external-PyAS-10-windows-10")
+    );
 }

@@ -154,6 +154,10 @@ fn the_readme_tour_runs_as_written_in_order() {
         "uc-sweep/sweep.json",
         "uc-sensitivity/sensitivity.csv",
         "meas-sweep/sweep.json",
+        "meas-sweep/sweep/external-GRID-cells-5/gen-0020/distances.parquet",
+        "meas-sweep/sweep/external-PyAS-10-windows-10/gen-0020/characterisations.parquet",
+        "meas-sweep/report/sensitivity.csv",
+        "grid-sweep/sweep/external-GRID-cells-8/gen-0020/distances.parquet",
         "champion.mcap",
         "agg-3.mcap",
     ] {
@@ -163,6 +167,15 @@ fn the_readme_tour_runs_as_written_in_order() {
     // is on stderr, the table on stdout).
     assert!(
         err.contains("compared 5 matrices of 16 × 16"),
+        "{}",
+        tail(&err, 20)
+    );
+    // The measures' sweep holds the two external treatments' settings (21 in all), and
+    // its compare line puts two of them beside the paper's measures.
+    let index = std::fs::read_to_string(Path::new(&tmp).join("meas-sweep/sweep.json")).unwrap();
+    assert_eq!(index.matches("\"name\": ").count(), 21, "{index}");
+    assert!(
+        err.contains("compared 6 matrices of 16 × 16"),
         "{}",
         tail(&err, 20)
     );
