@@ -18,8 +18,8 @@ fn sweep_help() -> String {
         .map(|m| m.setting_name())
         .collect();
     format!(
-        "A sweep: a measure ({}) followed by key=v1,v2,… lists; every combination of the \
-         lists is one setting. Repeat --sweep for several measures (one measure per --sweep). \
+        "A sweep: a measure ({}), or an external treatment (below), followed by key=v1,v2,… \
+         lists; every combination of the lists is one setting. Repeat --sweep for several measures (one measure per --sweep). \
          Keys, with the default a key not given takes: {}. Each setting's characterisations \
          and distances go to OUT/sweep/NAME/gen-NNNN/{{characterisations,distances}}.parquet, \
          NAME as in {} (the defaults' names; -per-sim appended for that filter stage); \
