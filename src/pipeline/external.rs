@@ -111,6 +111,24 @@ pub(super) fn treatment_external(
     if timeout_s == 0 {
         return Err(bad("timeout_s", "must be at least 1".into()));
     }
+    let (input, columns) = input_and_columns(t, &bad)?;
+    Ok(ExternalMeasure {
+        command,
+        output,
+        distance,
+        files,
+        timeout_s,
+        input,
+        columns,
+    })
+}
+
+/// The treatment's `input` (default `file`) and `columns` (each entry naming a column of
+/// some task's trace; each task's own is checked when the program starts), checked.
+fn input_and_columns(
+    t: &TreatmentSpec,
+    bad: &dyn Fn(&str, String) -> PipelineError,
+) -> Result<(ExternalInput, Option<Vec<String>>), PipelineError> {
     let inputs = || {
         ExternalInput::ALL
             .iter()
@@ -151,13 +169,5 @@ pub(super) fn treatment_external(
             }
         }
     }
-    Ok(ExternalMeasure {
-        command,
-        output,
-        distance,
-        files,
-        timeout_s,
-        input,
-        columns,
-    })
+    Ok((input, columns))
 }

@@ -611,8 +611,10 @@ mod external_tests {
                 path: "m.py".into(),
                 blake3: "00".into(),
             }],
-            // Not part of the file (it changes no result): read back as the default.
+            // Not part of the file (they change no result): read back as the defaults.
             timeout_s: crate::characterise::external::DEFAULT_TIMEOUT_S,
+            input: Default::default(),
+            columns: Some(vec!["s_*".into()]),
         }
     }
 

@@ -228,6 +228,8 @@ mod tests {
                     blake3: "00".into(),
                 }],
                 timeout_s: 5,
+                input: Default::default(),
+                columns: None,
             }),
         };
         let builtin = |name: &str, measure: Option<Measure>| Treatment {
