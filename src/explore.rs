@@ -239,17 +239,7 @@ pub fn explore_run(
 ) -> Result<ExploreReport, ExploreError> {
     check_out(out, &[dir], None)?;
     let run = load::read_run(dir)?;
-    if run.spec.treatment.external.is_some() {
-        return Err(ExploreError::NotARun {
-            dir: dir.to_path_buf(),
-            what: format!(
-                "treatment {} has an external measure, which the explorer does not map yet \
-                 (it reads the built-in measures' characterisation files)",
-                run.spec.treatment.name
-            ),
-        });
-    }
-    if run.spec.treatment.measure.is_none() {
+    if run.spec.treatment.measure.is_none() && run.spec.treatment.external.is_none() {
         return Err(ExploreError::NotARun {
             dir: dir.to_path_buf(),
             what: format!(

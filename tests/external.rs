@@ -984,3 +984,45 @@ fn bad_external_sweeps_exit_2_naming_the_key_and_write_nothing() {
         assert!(!t.join("bad").exists(), "{key}: nothing written");
     }
 }
+
+/// `explore` maps an external treatment's run as a built-in one's: its stored distances
+/// (checked against numpy's eigenvectors by `tests/python/explore_mds.py`), its measure
+/// named on the page, and, for a pruned run, the distances recomputed from what the
+/// program wrote give the same page.
+#[test]
+fn explore_maps_an_external_treatments_run() {
+    let py = python();
+    let text = pipeline(&["aggregation"], 4, &external("E", &py, "good", ""));
+    let t = setup("ext-explore", &text);
+    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "o"], "2"));
+    let rd = t.join("o/aggregation/E/run-0");
+    let page_of = |dir: &Path, out: &str| {
+        ok(&swarmtrace_in(
+            &t.0,
+            &["explore", dir.to_str().unwrap(), "--out", out],
+            "2",
+        ));
+        std::fs::read_to_string(t.join(out).join("index.html")).unwrap()
+    };
+    let html = page_of(&rd, "ex");
+    assert!(html.contains("external: "), "the page names the measure");
+    let check = root().join("tests/python/explore_mds.py");
+    let o = Command::new(&py)
+        .args([
+            check.as_os_str(),
+            rd.as_os_str(),
+            t.join("ex/index.html").as_os_str(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text_of(&o));
+    let pruned = t.join("pruned");
+    common::copy_tree(&rd, &pruned);
+    for g in 0..4 {
+        std::fs::remove_file(pruned.join(format!("gen-{g:04}/distances.parquet"))).unwrap();
+    }
+    let again = page_of(&pruned, "ex-pruned");
+    assert!(again.contains("\"recomputed\":true"));
+    let again = again.replace("\"recomputed\":true", "\"recomputed\":false");
+    assert!(again == html, "the pruned run's page differs");
+}

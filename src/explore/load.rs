@@ -80,17 +80,23 @@ pub fn read_run(dir: &Path) -> Result<Run, ExploreError> {
         .map_err(|e| read_err(&rj)(format!("field `spec` is not a run spec: {e}")))?;
     let mut generations: Vec<Generation> = Vec::new();
     let mut archived = BTreeMap::new();
+    // The distance of the treatment's measure, built-in or external (none: fitness-only).
+    let kind = spec.treatment.measure.map(|m| m.distance()).or(spec
+        .treatment
+        .external
+        .as_ref()
+        .map(|x| x.distance));
     for g in 0..spec.generations {
         let gd = dir.join(generation_dir(g));
         if !gd.is_dir() {
             break;
         }
-        let mut gn = read_generation(&gd, g, spec.treatment.measure.is_some())?;
-        if let Some(m) = spec.treatment.measure
+        let mut gn = read_generation(&gd, g, kind.is_some())?;
+        if let Some(kind) = kind
             && gn.dist.is_none()
         {
             let start: &[(u32, u32)] = generations.last().map_or(&[], |p| &p.archive);
-            gn.dist = Some(recompute(&gd, &gn, start, m, &mut archived)?);
+            gn.dist = Some(recompute(&gd, &gn, start, kind, &mut archived)?);
         }
         generations.push(gn);
     }
@@ -118,7 +124,7 @@ fn recompute(
     gd: &Path,
     gn: &Generation,
     start: &[(u32, u32)],
-    measure: crate::characterise::Measure,
+    kind: crate::distance::DistanceKind,
     archived: &mut BTreeMap<u32, Characterisation>,
 ) -> Result<Distances, ExploreError> {
     use crate::characterise::io::reader::{Characterisations, read_characterisations};
@@ -151,7 +157,6 @@ fn recompute(
         arch.push(c.clone());
         cols.push(id);
     }
-    let kind = measure.distance();
     let values = crate::evolve::distance_matrix(kind, &pop, &arch);
     let keep: std::collections::BTreeSet<u32> = gn.archive.iter().map(|&(id, _)| id).collect();
     for (id, c) in rows.iter().zip(pop) {

@@ -183,10 +183,11 @@ fn run_json(out: &mut String, v: &RunView) {
         }
         Task::Aggregation => "null".into(),
     };
-    let measure = spec
-        .treatment
-        .measure
-        .map_or_else(|| "null".into(), |m| string(&m.params_json().to_string()));
+    let measure = match (&spec.treatment.measure, &spec.treatment.external) {
+        (Some(m), _) => string(&m.params_json().to_string()),
+        (None, Some(x)) => string(&x.params_json().to_string()),
+        (None, None) => "null".into(),
+    };
     let kept: Vec<String> = v
         .run
         .generations
@@ -305,10 +306,16 @@ fn esc(s: &str) -> String {
 fn panels(views: &[RunView]) -> String {
     let mut out = String::new();
     for (i, v) in views.iter().enumerate() {
-        let measure = v.run.spec.treatment.measure.map_or_else(
-            || "fitness-only: no behaviour space stored".to_string(),
-            |m| format!("{} ({} distance)", m.name(), m.distance().name()),
-        );
+        let t = &v.run.spec.treatment;
+        let measure = match (&t.measure, &t.external) {
+            (Some(m), _) => format!("{} ({} distance)", m.name(), m.distance().name()),
+            (None, Some(x)) => format!(
+                "external: {} ({} distance)",
+                x.command.join(" "),
+                x.distance.name()
+            ),
+            (None, None) => "fitness-only: no behaviour space stored".to_string(),
+        };
         let _ = write!(
             out,
             "<div class=\"panel\" id=\"{}\"><h2>{}</h2><p class=\"measure\">{}</p>\
