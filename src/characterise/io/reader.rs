@@ -661,12 +661,9 @@ mod external_tests {
             f.chars,
             Characterisations::Vectors(vec![vec![0.0, 0.5, 0.25], vec![1.0, 0.5, 0.25]])
         );
-        // The distances' metadata carries the external measure, and reads back.
-        let d = dir.join("d.parquet");
-        crate::distance::batch::run(&p, None, &d).unwrap();
-        let back = crate::distance::batch::read_distances(&d).unwrap();
-        assert_eq!(back.meta.measure, FileMeasure::External(x));
-        assert_eq!(back.values, [0.0, 1.0, 1.0, 0.0]);
+        // (The distances of such a file, whose metadata carries the external measure, are
+        // the distance stage's: `tests/external.rs` runs them through `compare`. This layer
+        // may not import it.)
         // A program's state counts may hold a zero count.
         let p = dir.join("s.parquet");
         let sc = measure(ExternalOutput::StateCount, DistanceKind::BrayCurtis);
