@@ -1,7 +1,9 @@
 //! Issue 8: `swarmtrace slurm` writes a job array (one task per (task, treatment, run)) and
 //! a dependent report job; the tasks write concurrently into one experiment directory and
 //! the result is byte-identical to a local `run`. Without Slurm: the scripts are checked
-//! as text, and the array tasks are executed by hand, all at once.
+//! as text, and the array tasks are executed by hand, all at once. A pipeline with an
+//! external measure (issue 36): its jobs run in the directory `slurm` ran in, with its
+//! program's directory first on PATH, wherever they are started from.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -11,7 +13,7 @@ use swarmtrace::experiment::pipeline::Pipeline;
 use swarmtrace::experiment::runs;
 
 mod common;
-use common::Tmp;
+use common::{Tmp, root, text};
 
 const BIN: &str = env!("CARGO_BIN_EXE_swarmtrace");
 
@@ -134,6 +136,10 @@ fn scripts_one_task_per_run_absolute_paths_and_a_dependent_report_job() {
     assert_eq!(directive(&array, "partition"), Some("batch"));
     let log = directive(&array, "output").unwrap();
     assert_eq!(log, format!("{dir_s}/slurm/logs/%A_%a.out"));
+    // No external measure: the jobs run in the experiment directory, PATH as it is.
+    assert_eq!(directive(&array, "chdir"), Some(dir_s));
+    assert!(array.contains(&format!("\ncd '{dir_s}'\n")), "{array}");
+    assert!(!array.contains("export PATH"), "{array}");
     assert!(Path::new(log).is_absolute());
     let table = run_table(&array);
     assert_eq!(table.len(), expected.len());
@@ -336,4 +342,199 @@ fn concurrent_array_tasks_give_the_local_results() {
         .filter(|n| n.contains(".partial"))
         .collect();
     assert!(left.is_empty(), "{left:?}");
+}
+
+fn external_smoke() -> PathBuf {
+    root().join("pipelines/external/smoke.toml")
+}
+
+/// A directory `DIR/bin` holding a `python3` that runs the tests' Python (numpy, pyarrow),
+/// and a PATH with it first.
+fn python_on_path(t: &Tmp) -> (PathBuf, String) {
+    let python = common::python(&["numpy", "pyarrow"]);
+    let bin = t.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let wrapper = bin.join("python3");
+    std::fs::write(
+        &wrapper,
+        format!("#!/bin/sh\nexec '{}' \"$@\"\n", python.display()),
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&wrapper, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let path = format!(
+        "{}:{}",
+        bin.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    (std::fs::canonicalize(&bin).unwrap(), path)
+}
+
+/// A PATH with the shell's tools and no `python3` of the tests'.
+const BARE_PATH: &str = "/usr/bin:/bin";
+
+/// Issue 36 under Slurm: the scripts of a pipeline with an external treatment run in the
+/// directory `slurm` ran in (where the command's and `files`' relative paths resolve), put
+/// the directory its `python3` was found in first on PATH, and check that the program is
+/// there. Run by hand from `/` with a PATH that lacks that Python, the array tasks and the
+/// report job give the manifest of a local `run`, byte for byte.
+#[test]
+fn external_treatment_jobs_run_in_the_submit_directory_with_its_program() {
+    let t = Tmp::new("external");
+    let (bin, path) = python_on_path(&t);
+    let dir = t.join("exp");
+    let pipe = external_smoke();
+    let slurm = |dir: &Path, path: &str| {
+        Command::new(BIN)
+            .args(["slurm", "pipelines/external/smoke.toml", "--out"])
+            .arg(dir)
+            .current_dir(root())
+            .env("PATH", path)
+            .output()
+            .unwrap()
+    };
+    ok(&slurm(&dir, &path));
+    let root_abs = std::fs::canonicalize(root()).unwrap();
+    let root_s = root_abs.to_str().unwrap();
+    let bin_s = bin.to_str().unwrap();
+    for name in ["array", "report"] {
+        let s = std::fs::read_to_string(dir.join(format!("slurm/{name}.sbatch"))).unwrap();
+        assert_eq!(directive(&s, "chdir"), Some(root_s), "{name}:\n{s}");
+        let lines: Vec<&str> = s.lines().collect();
+        let at = |l: &str| lines.iter().position(|x| *x == l);
+        let cd = at(&format!("cd '{root_s}'")).unwrap_or_else(|| panic!("{name}: no cd:\n{s}"));
+        let export = at(&format!("export PATH='{bin_s}':\"$PATH\""))
+            .unwrap_or_else(|| panic!("{name}: no PATH:\n{s}"));
+        let check = lines
+            .iter()
+            .position(|l| l.starts_with("command -v 'python3' >/dev/null || { echo "))
+            .unwrap_or_else(|| panic!("{name}: no check of python3:\n{s}"));
+        let run = lines
+            .iter()
+            .position(|l| l.contains("' run '"))
+            .expect("the run line");
+        assert!(cd < export && export < check && check < run, "{name}:\n{s}");
+        assert!(
+            s.contains(&format!("#   python3 (treatment GRID): {bin_s}/python3\n")),
+            "{name}:\n{s}"
+        );
+        let o = Command::new("bash")
+            .args(["-n", "-c", &s])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "bash -n: {}", text(&o.stderr));
+    }
+
+    // The array tasks at once, then the report job, each from `/` without the wrapper
+    // on PATH: the scripts' own directory and PATH are what they use.
+    let array = dir.join("slurm/array.sbatch");
+    let p = Pipeline::read(&pipe).unwrap();
+    let n = runs(&p).len();
+    assert_eq!(n, 2);
+    let children: Vec<_> = (0..n)
+        .map(|k| {
+            Command::new("bash")
+                .arg(&array)
+                .current_dir("/")
+                .env("PATH", BARE_PATH)
+                .env("SLURM_ARRAY_TASK_ID", k.to_string())
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for c in children {
+        ok(&c.wait_with_output().unwrap());
+    }
+    let e = ok(&Command::new("bash")
+        .arg(dir.join("slurm/report.sbatch"))
+        .current_dir("/")
+        .env("PATH", BARE_PATH)
+        .output()
+        .unwrap());
+    assert!(e.contains("0 run(s) computed, 2 already current"), "{e}");
+    let local = t.join("local");
+    ok(&Command::new(BIN)
+        .args(["run", "pipelines/external/smoke.toml", "--out"])
+        .arg(&local)
+        .current_dir(root())
+        .env("PATH", &path)
+        .output()
+        .unwrap());
+    assert_eq!(
+        std::fs::read(dir.join("manifest.json")).unwrap(),
+        std::fs::read(local.join("manifest.json")).unwrap(),
+        "the experiment manifest differs from a local run's"
+    );
+
+    // A script whose program has gone from its PATH directory stops before running,
+    // naming it (exit status 2).
+    let lost = Tmp::new("external-lost");
+    let (lost_bin, lost_path) = python_on_path(&lost);
+    std::fs::rename(lost_bin.join("python3"), lost_bin.join("st-lost-python")).unwrap();
+    let lost_pipe = lost.join("lost.toml");
+    std::fs::write(
+        &lost_pipe,
+        std::fs::read_to_string(&pipe)
+            .unwrap()
+            .replace("[\"python3\",", "[\"st-lost-python\","),
+    )
+    .unwrap();
+    let ldir = lost.join("exp");
+    ok(&Command::new(BIN)
+        .arg("slurm")
+        .arg(&lost_pipe)
+        .arg("--out")
+        .arg(&ldir)
+        .current_dir(root())
+        .env("PATH", &lost_path)
+        .output()
+        .unwrap());
+    std::fs::remove_file(lost_bin.join("st-lost-python")).unwrap();
+    let o = Command::new("bash")
+        .arg(ldir.join("slurm/array.sbatch"))
+        .env("PATH", BARE_PATH)
+        .env("SLURM_ARRAY_TASK_ID", "0")
+        .output()
+        .unwrap();
+    let e = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains(
+            "array.sbatch: `st-lost-python`, the program of treatment GRID, is not found (PATH="
+        ),
+        "{e}"
+    );
+    assert!(!ldir.join("aggregation").exists(), "a run started");
+
+    // A program on no directory of PATH is refused before the experiment directory is made.
+    let bad = t.join("bad.toml");
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(&pipe)
+            .unwrap()
+            .replace("[\"python3\",", "[\"no-such-measure-program\","),
+    )
+    .unwrap();
+    let nodir = t.join("nodir");
+    let o = Command::new(BIN)
+        .arg("slurm")
+        .arg(&bad)
+        .arg("--out")
+        .arg(&nodir)
+        .current_dir(root())
+        .env("PATH", &path)
+        .output()
+        .unwrap();
+    let e = failed(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    for needle in [
+        "treatment GRID",
+        "`no-such-measure-program`",
+        "not found on PATH",
+    ] {
+        assert!(e.contains(needle), "{needle}: {e}");
+    }
+    assert!(!nodir.exists(), "the experiment directory was made");
 }

@@ -11,7 +11,8 @@ use std::path::PathBuf;
 /// Arguments of `swarmtrace slurm`.
 #[derive(Debug, clap::Args)]
 pub struct SlurmArgs {
-    /// The pipeline file.
+    /// The pipeline file. With external measures, the jobs run in the current directory
+    /// (where their relative paths resolve), with each program's PATH directory first.
     pub pipeline: PathBuf,
     /// Experiment directory, on storage every node sees (default: out/<pipeline name>).
     #[arg(long)]

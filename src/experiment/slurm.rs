@@ -16,6 +16,13 @@
 //! `pipeline.toml`) before anything is submitted, so the array tasks only ever find an
 //! experiment directory of their pipeline. A failed task is resubmitted alone with
 //! `sbatch --array=K DIR/slurm/array.sbatch`; it resumes where it stopped.
+//!
+//! A pipeline with external measures (`docs/external-measures.md`) has relative paths in
+//! it: its commands and `files` resolve in the directory `swarmtrace` runs in. Its jobs run
+//! in the directory `swarmtrace slurm` ran in ([`JobEnv`]), as a local `run` there would,
+//! and each program named without a path is looked up on `PATH` when the scripts are
+//! written: the directory it was found in is put first on the jobs' `PATH`, so they start
+//! the same program (a virtual environment's `python3`, say) whatever shell submits them.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -51,6 +58,18 @@ pub enum SlurmError {
     /// `sbatch` failed or printed something unexpected.
     #[error("{0}")]
     Sbatch(String),
+    /// An external measure's program cannot be found, so no job could start it.
+    #[error(
+        "treatment {treatment}: external measure program `{program}`: {problem}; the Slurm jobs could not start it"
+    )]
+    Program {
+        /// The treatment.
+        treatment: String,
+        /// The program, as its `command` names it.
+        program: String,
+        /// What is wrong.
+        problem: String,
+    },
     /// Opening the experiment directory failed.
     #[error(transparent)]
     Experiment(#[from] ExperimentError),
@@ -161,6 +180,170 @@ fn absolute(path: &Path, what: &'static str) -> Result<String> {
     Ok(s)
 }
 
+/// Where the jobs run and what they find on `PATH`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct JobEnv {
+    /// The jobs' working directory, absolute: the directory `swarmtrace slurm` runs in when
+    /// the pipeline has external measures (their relative paths resolve there); `None`
+    /// otherwise, for the experiment directory.
+    pub workdir: Option<String>,
+    /// Directories put first on the jobs' `PATH`, in order: where each external program
+    /// named without a path was found.
+    pub path_dirs: Vec<String>,
+    /// Each external program once, with the first treatment that runs it and where it was
+    /// found (the file, for the scripts' comments).
+    pub programs: Vec<(String, String, String)>,
+}
+
+/// The executable file `program` (named without a `/`) in the first directory of `path`
+/// (a `PATH` value) that holds one, as `execvp` finds it.
+fn find_on_path(program: &str, path: &std::ffi::OsStr) -> Option<PathBuf> {
+    std::env::split_paths(path)
+        .map(|d| {
+            if d.as_os_str().is_empty() {
+                PathBuf::from(".")
+            } else {
+                d
+            }
+        })
+        .map(|d| d.join(program))
+        .find(|f| is_executable(f))
+}
+
+/// Whether `f` is a file that may be executed.
+fn is_executable(f: &Path) -> bool {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::metadata(f).is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+}
+
+/// The jobs' environment for `p`: for a pipeline with external measures, the current
+/// directory and, for each program named without a path, the directory of `PATH` it is
+/// found in now; a program found nowhere (or, named by a path, not an executable file
+/// relative to the current directory) is an error.
+pub fn job_env(p: &Pipeline) -> Result<JobEnv> {
+    let externals: Vec<(&str, &str)> = p
+        .treatments
+        .iter()
+        .filter_map(|t| {
+            Some((
+                t.name.as_str(),
+                t.external.as_ref()?.command.first()?.as_str(),
+            ))
+        })
+        .collect();
+    if externals.is_empty() {
+        return Ok(JobEnv {
+            workdir: None,
+            path_dirs: Vec::new(),
+            programs: Vec::new(),
+        });
+    }
+    let cwd = std::env::current_dir().map_err(io_err(Path::new(".")))?;
+    let workdir = absolute(
+        &cwd,
+        "working directory (where the external measures' paths resolve)",
+    )?;
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    let (mut path_dirs, mut programs) = (Vec::new(), Vec::<(String, String, String)>::new());
+    for (treatment, program) in externals {
+        if programs.iter().any(|(p, _, _)| p == program) {
+            continue;
+        }
+        let missing = |problem: String| SlurmError::Program {
+            treatment: treatment.to_string(),
+            program: program.to_string(),
+            problem,
+        };
+        let found = if program.contains('/') {
+            let f = cwd.join(program);
+            if !is_executable(&f) {
+                return Err(missing(format!(
+                    "{} is not an executable file",
+                    f.display()
+                )));
+            }
+            f
+        } else {
+            let f = find_on_path(program, &path).ok_or_else(|| {
+                missing(format!(
+                    "not found on PATH ({}); put it on PATH, or give its path in `command`",
+                    path.to_string_lossy()
+                ))
+            })?;
+            let d = absolute(f.parent().unwrap_or(Path::new(".")), "PATH directory")?;
+            if !path_dirs.contains(&d) {
+                path_dirs.push(d.clone());
+            }
+            Path::new(&d).join(program)
+        };
+        programs.push((
+            program.to_string(),
+            treatment.to_string(),
+            found.to_string_lossy().into_owned(),
+        ));
+    }
+    Ok(JobEnv {
+        workdir: Some(workdir),
+        path_dirs,
+        programs,
+    })
+}
+
+impl JobEnv {
+    /// Header comment lines about the working directory and the programs.
+    fn comment(&self) -> String {
+        let Some(workdir) = &self.workdir else {
+            return String::new();
+        };
+        let mut s = format!(
+            "# External measures: their commands and files resolve in the directory `swarmtrace\n\
+             # slurm` ran in, the jobs' working directory (every node must see it too):\n\
+             #   {workdir}\n\
+             # Their programs, as found then (a directory of PATH comes first on the jobs' PATH):\n"
+        );
+        for (program, treatment, found) in &self.programs {
+            s += &format!("#   {program} (treatment {treatment}): {found}\n");
+        }
+        s
+    }
+
+    /// The script lines that enter the working directory `workdir`, put the programs'
+    /// directories first on `PATH`, and stop (exit 2) when a program is not found there.
+    /// `script` names the script in the message.
+    fn setup(&self, script: &str, workdir: &str) -> String {
+        let mut s = format!("cd {}\n", sh_quote(workdir));
+        if !self.path_dirs.is_empty() {
+            let dirs: Vec<String> = self.path_dirs.iter().map(|d| sh_quote(d)).collect();
+            s += &format!("export PATH={}:\"$PATH\"\n", dirs.join(":"));
+        }
+        for (program, treatment, _) in &self.programs {
+            let msg = format!(
+                "{script}: `{program}`, the program of treatment {treatment}, is not found (PATH="
+            );
+            s += &format!(
+                "command -v {} >/dev/null || {{ echo {}\"$PATH)\" >&2; exit 2; }}\n",
+                sh_quote(program),
+                sh_quote(&msg)
+            );
+        }
+        s
+    }
+}
+
+/// What both scripts share.
+struct Common {
+    header: String,
+    name: String,
+    directives: String,
+    cpus: u32,
+    dir_abs: String,
+    bin_q: String,
+    pipe_q: String,
+    dir_q: String,
+    workdir: String,
+    env: JobEnv,
+}
+
 /// Opens (creates) the experiment directory `dir` of `p`, then writes
 /// `dir/slurm/array.sbatch` and `dir/slurm/report.sbatch` running `binary`.
 pub fn write_scripts(
@@ -180,6 +363,8 @@ pub fn write_scripts(
     }
     let pipeline_abs = absolute(pipeline_file, "pipeline file")?;
     let bin = absolute(binary, "swarmtrace binary")?;
+    // Before the experiment directory is created: a program no job could start is refused.
+    let env = job_env(p)?;
     // Before anything else is written into it: the array tasks then find an experiment
     // directory of this pipeline (a directory of another pipeline is refused here).
     open_experiment(p, Path::new(&pipeline_abs), dir)?;
@@ -198,21 +383,46 @@ pub fn write_scripts(
             )
         })
         .collect();
-    let (bin_q, pipe_q, dir_q) = (sh_quote(&bin), sh_quote(&pipeline_abs), sh_quote(&dir_abs));
-    let header = format!(
-        "# Generated by `swarmtrace slurm` ({}) for experiment `{}` (pipeline hash {}).\n\
-         # Paths are absolute: DIR must be on storage that every node sees.\n",
-        created_by(),
-        p.name,
-        p.hash()
-    );
+    let c = Common {
+        header: format!(
+            "# Generated by `swarmtrace slurm` ({}) for experiment `{}` (pipeline hash {}).\n\
+             # Paths are absolute: DIR must be on storage that every node sees.\n{}",
+            created_by(),
+            p.name,
+            p.hash(),
+            env.comment()
+        ),
+        name: p.name.clone(),
+        directives: opts.directives(),
+        cpus: opts.cpus,
+        bin_q: sh_quote(&bin),
+        pipe_q: sh_quote(&pipeline_abs),
+        dir_q: sh_quote(&dir_abs),
+        workdir: env.workdir.clone().unwrap_or_else(|| dir_abs.clone()),
+        dir_abs,
+        env,
+    };
     let array_path = sdir.join("array.sbatch");
     let report_path = sdir.join("report.sbatch");
+    write_script(
+        &array_path,
+        &array_script(&c, &tasks, &array_path, &report_path),
+    )?;
+    write_script(&report_path, &report_script(&c))?;
+    Ok(Scripts {
+        array: array_path,
+        report: report_path,
+        tasks,
+    })
+}
+
+/// The job array's script: index K runs `swarmtrace run --only RUNS[K]`.
+fn array_script(c: &Common, tasks: &[String], array_path: &Path, report_path: &Path) -> String {
     let mut table = String::new();
     for (k, t) in tasks.iter().enumerate() {
         table += &format!("  {}  # {k}\n", sh_quote(t));
     }
-    let array = format!(
+    format!(
         "#!/bin/bash\n\
          {header}\
          # One array task per (task, treatment, run): index K runs `swarmtrace run --only RUNS[K]`.\n\
@@ -221,9 +431,10 @@ pub fn write_scripts(
          #SBATCH --job-name=swarmtrace-{name}\n\
          #SBATCH --array=0-{last}\n\
          {directives}\
-         #SBATCH --chdir={dir_abs}\n\
+         #SBATCH --chdir={workdir}\n\
          #SBATCH --output={dir_abs}/slurm/logs/%A_%a.out\n\
          set -euo pipefail\n\
+         {setup}\
          RUNS=(\n{table})\n\
          K=\"${{SLURM_ARRAY_TASK_ID:-}}\"\n\
          if ! [[ \"$K\" =~ ^[0-9]+$ ]] || [ \"$K\" -ge \"${{#RUNS[@]}}\" ]; then\n\
@@ -233,14 +444,25 @@ pub fn write_scripts(
          export RAYON_NUM_THREADS={cpus}\n\
          echo \"swarmtrace array task $K on $(hostname): ${{RUNS[$K]}}\"\n\
          exec {bin_q} run {pipe_q} --out {dir_q} --only \"${{RUNS[$K]}}\"\n",
+        header = c.header,
         array_q = sh_quote(&array_path.to_string_lossy()),
         report_q = sh_quote(&report_path.to_string_lossy()),
-        name = p.name,
+        name = c.name,
         last = tasks.len() - 1,
-        directives = opts.directives(),
-        cpus = opts.cpus,
-    );
-    let report = format!(
+        directives = c.directives,
+        workdir = c.workdir,
+        dir_abs = c.dir_abs,
+        setup = c.env.setup("array.sbatch", &c.workdir),
+        cpus = c.cpus,
+        bin_q = c.bin_q,
+        pipe_q = c.pipe_q,
+        dir_q = c.dir_q,
+    )
+}
+
+/// The dependent job's script: the whole pipeline again, then the report.
+fn report_script(c: &Common) -> String {
+    format!(
         "#!/bin/bash\n\
          {header}\
          # Runs after every array task succeeded (sbatch --dependency=afterok:ARRAY_JOB_ID).\n\
@@ -248,26 +470,27 @@ pub fn write_scripts(
          # job's manifest is the authoritative one. Then the report, if this binary has it.\n\
          #SBATCH --job-name=swarmtrace-{name}-report\n\
          {directives}\
-         #SBATCH --chdir={dir_abs}\n\
+         #SBATCH --chdir={workdir}\n\
          #SBATCH --output={dir_abs}/slurm/logs/report_%j.out\n\
          set -euo pipefail\n\
+         {setup}\
          export RAYON_NUM_THREADS={cpus}\n\
          {bin_q} run {pipe_q} --out {dir_q}\n\
          help=\"$({bin_q} --help)\"\n\
          if grep -qE '^ +report( |$)' <<<\"$help\"; then\n\
          \x20 {bin_q} report {dir_q}\n\
          fi\n",
-        name = p.name,
-        directives = opts.directives(),
-        cpus = opts.cpus,
-    );
-    write_script(&array_path, &array)?;
-    write_script(&report_path, &report)?;
-    Ok(Scripts {
-        array: array_path,
-        report: report_path,
-        tasks,
-    })
+        header = c.header,
+        name = c.name,
+        directives = c.directives,
+        workdir = c.workdir,
+        dir_abs = c.dir_abs,
+        setup = c.env.setup("report.sbatch", &c.workdir),
+        cpus = c.cpus,
+        bin_q = c.bin_q,
+        pipe_q = c.pipe_q,
+        dir_q = c.dir_q,
+    )
 }
 
 fn write_script(path: &Path, text: &str) -> Result<()> {
