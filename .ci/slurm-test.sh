@@ -4,8 +4,10 @@
 # ports, state and logs in a temporary directory), submits the smoke pipeline with
 # `swarmtrace slurm --submit`, waits for the job array and its dependent report job, checks
 # that every task succeeded, and compares the experiment manifest byte for byte with a
-# local `swarmtrace run`. Stops the daemons it started (by pid), also on failure, and
-# fails loudly with the daemons' and jobs' logs.
+# local `swarmtrace run`; then the same for pipelines/external/smoke.toml, whose one
+# treatment is an external measure in numpy (its python3: SWARMTRACE_PYTHON, else .venv's;
+# it must import numpy and pyarrow). Stops the daemons it started (by pid), also on
+# failure, and fails loudly with the daemons' and jobs' logs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -26,7 +28,6 @@ else
   case $TARGET in /*) ;; *) TARGET=$ROOT/$TARGET ;; esac
   BIN=$TARGET/release/swarmtrace
 fi
-PIPE=$ROOT/pipelines/smoke.toml
 
 # --- packages --------------------------------------------------------------------------
 if ! command -v slurmctld >/dev/null || ! command -v slurmd >/dev/null || ! command -v sbatch >/dev/null \
@@ -39,6 +40,7 @@ fi
 T=$(mktemp -d /tmp/swarmtrace-slurm-test.XXXXXX)
 PIDS=()          # daemons this script started, stopped in reverse order
 STARTED_NAMES=()
+JOBS=()          # the jobs this script submitted
 OK=0
 
 dump_logs() {
@@ -52,7 +54,7 @@ dump_logs() {
   done
   # The jobs that did not complete with exit code 0, and their logs.
   local j line out
-  for j in ${JOB:-} ${RJOB:-}; do
+  for j in "${JOBS[@]}"; do
     scontrol -o show job "$j" 2>/dev/null | grep -v 'JobState=COMPLETED .*ExitCode=0:0' | while read -r line; do
       echo "$(grep -oE '\b(JobId|ArrayTaskId|JobName|JobState|Reason|ExitCode)=[^ ]+' <<<"$line" | tr '\n' ' ')" >&2
       out=$(grep -oE 'StdOut=[^ ]+' <<<"$line" | cut -d= -f2)
@@ -71,10 +73,12 @@ cleanup() {
     dump_logs
   fi
   # Jobs still queued or running (a failure): cancel them while slurmd can still end them.
-  if [ -n "${JOB:-}" ] && [ -n "$(squeue -h -j "$JOB,${RJOB:-$JOB}" -o %i 2>/dev/null)" ]; then
-    scancel "$JOB" ${RJOB:+"$RJOB"}
+  local ids
+  ids=$(IFS=,; echo "${JOBS[*]}")
+  if [ -n "$ids" ] && [ -n "$(squeue -h -j "$ids" -o %i 2>/dev/null)" ]; then
+    scancel "${JOBS[@]}"
     for _ in $(seq 20); do
-      [ -z "$(squeue -h -j "$JOB,${RJOB:-$JOB}" -o %i 2>/dev/null)" ] && break
+      [ -z "$(squeue -h -j "$ids" -o %i 2>/dev/null)" ] && break
       sleep 0.5
     done
   fi
@@ -174,43 +178,72 @@ done
 [ "$up" = 1 ] || fail "node $NODE not idle after 60 s (sinfo: '${state:-}')"
 echo "slurm-test: cluster up ($(sinfo -h -o '%P %D %T %c CPUs'))" >&2
 
-# --- submit the smoke pipeline ---------------------------------------------------------
-EXP=$T/exp
-OUT=$("$BIN" slurm "$PIPE" --out "$EXP" --submit --cpus 1)
-echo "$OUT"
-JOB=$(sed -nE 's/^array job ([0-9]+)$/\1/p' <<<"$OUT")
-RJOB=$(sed -nE 's/^report job ([0-9]+)$/\1/p' <<<"$OUT")
-[ -n "$JOB" ] && [ -n "$RJOB" ] || fail "swarmtrace slurm --submit printed no job ids"
-LAST=$(sed -nE 's/^#SBATCH --array=0-([0-9]+)$/\1/p' "$EXP/slurm/array.sbatch")
-N=$((LAST + 1))
-grep -q "afterok:$JOB" <(scontrol -o show job "$RJOB") || fail "report job $RJOB does not depend on afterok:$JOB"
+# --- submit a pipeline and check it against a local run -----------------------------
+# submit_and_check NAME PIPELINE: `swarmtrace slurm PIPELINE --submit` (from the
+# repository root, where an external measure's relative paths resolve), the local
+# reference run meanwhile, the wait, how every task ended, and the manifest byte for byte.
+submit_and_check() {
+  local name=$1 pipe=$2 started
+  started=$(date +%s)
+  local exp=$T/exp-$name local_dir=$T/local-$name out last n states count ndone k log hash
+  out=$("$BIN" slurm "$pipe" --out "$exp" --submit --cpus 1)
+  echo "$out"
+  JOB=$(sed -nE 's/^array job ([0-9]+)$/\1/p' <<<"$out")
+  RJOB=$(sed -nE 's/^report job ([0-9]+)$/\1/p' <<<"$out")
+  [ -n "$JOB" ] && [ -n "$RJOB" ] || fail "$name: swarmtrace slurm --submit printed no job ids"
+  JOBS+=("$JOB" "$RJOB")
+  last=$(sed -nE 's/^#SBATCH --array=0-([0-9]+)$/\1/p' "$exp/slurm/array.sbatch")
+  n=$((last + 1))
+  grep -q "afterok:$JOB" <(scontrol -o show job "$RJOB") || fail "$name: report job $RJOB does not depend on afterok:$JOB"
 
-# Meanwhile, the local reference run.
-"$BIN" run "$PIPE" --out "$T/local" 2>"$T/local.log" || { cat "$T/local.log" >&2; fail "local run failed"; }
+  # Meanwhile, the local reference run.
+  "$BIN" run "$pipe" --out "$local_dir" 2>"$T/local-$name.log" || { cat "$T/local-$name.log" >&2; fail "$name: local run failed"; }
 
-deadline=$(( $(date +%s) + 300 ))
-while [ -n "$(squeue -h -j "$JOB,$RJOB" -o '%i' 2>/dev/null)" ]; do
-  [ "$(date +%s)" -lt "$deadline" ] || fail "jobs still queued after 300 s: $(squeue -h -j "$JOB,$RJOB")"
-  sleep 2
-done
+  local deadline=$(( $(date +%s) + 300 ))
+  while [ -n "$(squeue -h -j "$JOB,$RJOB" -o '%i' 2>/dev/null)" ]; do
+    [ "$(date +%s)" -lt "$deadline" ] || fail "$name: jobs still queued after 300 s: $(squeue -h -j "$JOB,$RJOB")"
+    sleep 2
+  done
 
-# --- check how every task ended --------------------------------------------------------
-STATES=$(scontrol -o show job "$JOB")
-COUNT=$(grep -c 'ArrayTaskId=' <<<"$STATES" || true)
-DONE=$(grep 'ArrayTaskId=' <<<"$STATES" | grep -c 'JobState=COMPLETED .*ExitCode=0:0' || true)
-[ "$COUNT" = "$N" ] || fail "scontrol shows $COUNT array tasks, expected $N"
-[ "$DONE" = "$N" ] || fail "only $DONE of $N array tasks COMPLETED with exit code 0"
-scontrol -o show job "$RJOB" | grep -q 'JobState=COMPLETED .*ExitCode=0:0' || fail "report job $RJOB did not complete"
-for ((k = 0; k < N; k++)); do
-  log=$EXP/slurm/logs/${JOB}_$k.out
-  [ -s "$log" ] || fail "no log $log"
-  grep -q "swarmtrace array task $k on" "$log" || fail "$log does not show task $k"
-done
-[ -s "$EXP/slurm/logs/report_$RJOB.out" ] || fail "no report job log"
+  # How every task ended.
+  states=$(scontrol -o show job "$JOB")
+  count=$(grep -c 'ArrayTaskId=' <<<"$states" || true)
+  ndone=$(grep 'ArrayTaskId=' <<<"$states" | grep -c 'JobState=COMPLETED .*ExitCode=0:0' || true)
+  [ "$count" = "$n" ] || fail "$name: scontrol shows $count array tasks, expected $n"
+  [ "$ndone" = "$n" ] || fail "$name: only $ndone of $n array tasks COMPLETED with exit code 0"
+  scontrol -o show job "$RJOB" | grep -q 'JobState=COMPLETED .*ExitCode=0:0' || fail "$name: report job $RJOB did not complete"
+  for ((k = 0; k < n; k++)); do
+    log=$exp/slurm/logs/${JOB}_$k.out
+    [ -s "$log" ] || fail "$name: no log $log"
+    grep -q "swarmtrace array task $k on" "$log" || fail "$name: $log does not show task $k"
+  done
+  [ -s "$exp/slurm/logs/report_$RJOB.out" ] || fail "$name: no report job log"
 
-# --- byte-identical results ------------------------------------------------------------
-cmp "$EXP/manifest.json" "$T/local/manifest.json" || fail "manifest.json differs from the local run's"
-"$BIN" verify "$EXP" >/dev/null || fail "swarmtrace verify of the Slurm experiment failed"
-HASH=$(sha256sum "$EXP/manifest.json" | cut -d" " -f1)
+  # Byte-identical results.
+  cmp "$exp/manifest.json" "$local_dir/manifest.json" || fail "$name: manifest.json differs from the local run's"
+  "$BIN" verify "$exp" >/dev/null || fail "$name: swarmtrace verify of the Slurm experiment failed"
+  hash=$(sha256sum "$exp/manifest.json" | cut -d" " -f1)
+  echo "slurm-test: $name: $n array tasks and the report job completed; manifest.json identical to the local run's (sha256 $hash); $(( $(date +%s) - started )) s" >&2
+}
+
+# The smoke pipeline: 24 runs of the six built-in treatments.
+submit_and_check smoke "$ROOT/pipelines/smoke.toml"
+
+# A pipeline with an external measure (issue 36): the occupancy grid in numpy, whose
+# `python3` must import numpy and pyarrow: SWARMTRACE_PYTHON's (.ci/run sets it to the
+# venv's), else .venv's, else the one on PATH, put first on PATH as `python3`. The jobs run
+# in the directory `swarmtrace slurm` ran in, with that directory first on their PATH.
+PY=${SWARMTRACE_PYTHON:-}
+[ -z "$PY" ] && [ -x "$ROOT/.venv/bin/python" ] && PY=$ROOT/.venv/bin/python
+if [ -n "$PY" ]; then
+  mkdir -p "$T/bin"
+  printf '#!/bin/sh\nexec %q "$@"\n' "$PY" >"$T/bin/python3"
+  chmod +x "$T/bin/python3"
+  export PATH=$T/bin:$PATH
+fi
+python3 -c 'import numpy, pyarrow' 2>"$T/python.log" \
+  || { cat "$T/python.log" >&2; fail "python3 ($(command -v python3)) cannot import numpy and pyarrow: set SWARMTRACE_PYTHON to a Python that can (bash .ci/run makes .venv)"; }
+submit_and_check external "$ROOT/pipelines/external/smoke.toml"
+
 OK=1
-echo "slurm-test: OK: $N array tasks and the report job completed; manifest.json identical to the local run's (sha256 $HASH); $(( $(date +%s) - START )) s" >&2
+echo "slurm-test: OK: both pipelines' array tasks and report jobs completed, manifests identical to local runs'; $(( $(date +%s) - START )) s" >&2
