@@ -146,6 +146,29 @@ fn read_f64_column(path: &Path, column: &str) -> Vec<f64> {
     out
 }
 
+/// A u32 column of a Parquet table (nulls refused).
+fn read_u32_column(path: &Path, column: &str) -> Vec<u32> {
+    use arrow_array::Array;
+    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+    let f = std::fs::File::open(path).unwrap();
+    let r = ParquetRecordBatchReaderBuilder::try_new(f)
+        .unwrap()
+        .build()
+        .unwrap();
+    let mut out = Vec::new();
+    for rb in r {
+        let rb = rb.unwrap();
+        let c = rb.column_by_name(column).unwrap();
+        assert_eq!(c.null_count(), 0, "{column} holds nulls");
+        let a = c
+            .as_any()
+            .downcast_ref::<arrow_array::UInt32Array>()
+            .unwrap();
+        out.extend(a.values().iter().copied());
+    }
+    out
+}
+
 /// The `values` lists of a characterisation file, by row.
 fn read_vectors(path: &Path) -> Vec<(u32, Vec<f64>)> {
     use arrow_array::Array;
@@ -247,11 +270,23 @@ fn the_occupancy_grid_writes_shares_of_the_cells() {
         script.display()
     );
     let t = setup("ext-grid", &pipeline(&["aggregation"], 2, &treatments));
+    let o = swarmtrace_in(&t.0, &["run", "p.toml", "--out", "out"], "2");
+    ok(&o);
+    // The report and `summarise` read the run as one with novelty and an archive.
+    let e = text(&o.stderr);
+    assert!(!e.contains("incomplete run"), "{e}");
     ok(&swarmtrace_in(
         &t.0,
-        &["run", "p.toml", "--out", "out"],
+        &[
+            "summarise",
+            "out/aggregation/GRID/run-0",
+            "--out",
+            "summary.parquet",
+        ],
         "2",
     ));
+    let sizes = read_u32_column(&t.join("summary.parquet"), "archive_size");
+    assert_eq!(sizes.len(), 2);
     let c = read_vectors(&t.join("out/aggregation/GRID/run-0/gen-0001/characterisations.parquet"));
     assert_eq!(c.len(), 12);
     for (id, v) in &c {

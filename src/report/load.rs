@@ -406,7 +406,8 @@ fn load_run(dir: &Path, r: &RunRef) -> RunData {
         }
     }
     for g in 0..data.post.len() as u32 {
-        match evolution_row(&rd.join(generation_dir(g)), g, data.measure.is_some()) {
+        let characterises = r.spec.treatment.characterises();
+        match evolution_row(&rd.join(generation_dir(g)), g, characterises) {
             Ok(row) => data.evolution.push(row),
             Err(what) => {
                 data.missing.push(format!(

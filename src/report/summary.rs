@@ -113,7 +113,7 @@ pub struct SummaryMetadata {
     pub golden: GoldenDigestSet,
     /// blake3 of the run's `manifest.json`.
     pub manifest_blake3: String,
-    /// The treatment's measure (`None` for fitness-only).
+    /// The treatment's measure, `external` for an external one (`None` for fitness-only).
     pub measure: Option<String>,
     /// The pipeline file's hash.
     pub pipeline_hash: String,
@@ -335,22 +335,23 @@ fn complete_generations(
     Ok((count, complete))
 }
 
-/// The summary row of generation `g` of the run in `dir` with `measure`: the population's
+/// The summary row of generation `g` of the run in `dir` of `treatment`: the population's
 /// statistics, its best's post-evaluation (which must be the population's best), the
-/// archive size, and the state-count statistics (`archive_states`: the archive's states so
-/// far, updated).
+/// archive size (a treatment that characterises: a built-in or an external measure), and
+/// the state-count statistics (`archive_states`: the archive's states so far, updated).
 fn summary_row(
     dir: &Path,
     g: u32,
-    measure: Option<Measure>,
+    treatment: &crate::evolve::spec::Treatment,
     archive_states: &mut BTreeMap<u32, Vec<u32>>,
 ) -> Result<SummaryRow, SummaryError> {
-    let state_count = matches!(measure, Some(Measure::StateCount(_)));
+    let state_count = matches!(treatment.measure, Some(Measure::StateCount(_)));
+    let characterises = treatment.characterises();
     let gd = dir.join(generation_dir(g));
     let pp = gd.join("post-evaluation.parquet");
     let post = read_post(&pp, g).map_err(read_err(pp.clone()))?;
     let popp = gd.join("population.parquet");
-    let pop = read_population(&popp, g, measure.is_some()).map_err(read_err(popp.clone()))?;
+    let pop = read_population(&popp, g, characterises).map_err(read_err(popp.clone()))?;
     let n = pop.fitness.len();
     let best = (0..n).fold(0, |b, i| {
         if pop.fitness[i] > pop.fitness[b] {
@@ -365,7 +366,7 @@ fn summary_row(
             post.genome_id, pop.genome_ids[best]
         )));
     }
-    let archive_size = if measure.is_some() {
+    let archive_size = if characterises {
         let ap = gd.join("archive.parquet");
         let b = read_batches(&ap).map_err(read_err(ap.clone()))?;
         Some(u32s(&b, "genome_id").map_err(read_err(ap))?.len() as u32)
@@ -413,12 +414,16 @@ pub fn summarise(dir: &Path, partial: bool) -> Result<Summary, SummaryError> {
             }
         })?;
 
-    let measure = spec.treatment.measure;
     let mut archive_states: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
     let mut rows = Vec::with_capacity(count as usize);
     for g in 0..count {
-        rows.push(summary_row(dir, g, measure, &mut archive_states)?);
+        rows.push(summary_row(dir, g, &spec.treatment, &mut archive_states)?);
     }
+    let measure = match (&spec.treatment.measure, &spec.treatment.external) {
+        (Some(m), _) => Some(m.name().to_string()),
+        (None, Some(_)) => Some(crate::characterise::ExternalMeasure::NAME.to_string()),
+        (None, None) => None,
+    };
     let metadata = SummaryMetadata {
         complete,
         expected_generations: spec.generations,
@@ -427,7 +432,7 @@ pub fn summarise(dir: &Path, partial: bool) -> Result<Summary, SummaryError> {
         generations: count,
         golden: golden_digest_set(),
         manifest_blake3: blake3::hash(&manifest_bytes).to_hex().to_string(),
-        measure: measure.map(|m| m.name().to_string()),
+        measure,
         pipeline_hash: spec.pipeline_hash.clone(),
         run: spec.run,
         run_software: spec.software.clone(),
