@@ -38,7 +38,7 @@ pub use schema::{
     state_count_schema, values_item_field, vector_schema,
 };
 pub use trace::{ProjectedTrace, ROWS_HINT, measure_columns};
-pub use writer::CharWriter;
+pub use writer::{CharWriter, write_external};
 
 /// File metadata key of a characterisation file.
 pub const META_KEY: &str = "swarmtrace.characterisation";

@@ -21,7 +21,7 @@ use super::generation::PostEvaluation;
 use super::neat::{GenomeId, SpeciesId};
 use super::spec::RunSpec;
 use super::{EvolveError, RunState, io_err, stage};
-use crate::characterise::io::{CharMeta, CharWriter, ExternalCharMeta, SourceInfo};
+use crate::characterise::io::{CharMeta, CharWriter, SourceInfo};
 use crate::characterise::{Characterisation, DistanceKind, ExternalMeasure, Measure};
 use crate::controller::genome::Genome;
 use crate::trace::{AtomicFile, created_by};
@@ -400,26 +400,9 @@ pub fn write_external_chars(
     chars: &[Characterisation],
     source: SourceInfo,
 ) -> Result<(), EvolveError> {
-    let length = match chars.first() {
-        Some(Characterisation::Vector(v)) => Some(v.len()),
-        _ => None,
-    };
-    let mut w = CharWriter::create_shape(path, x.shape(), length).map_err(stage)?;
-    for (id, c) in ids.iter().zip(chars) {
-        w.push(*id, c).map_err(stage)?;
-    }
-    w.finish_external(ExternalCharMeta {
-        measure: ExternalMeasure::NAME.into(),
-        params: x.clone(),
-        distance: x.distance,
-        task,
-        length,
-        individuals: Vec::new(),
-        software: created_by(),
-        source,
-    })
-    .map_err(stage)?;
-    Ok(())
+    crate::characterise::io::write_external(path, x, task, ids, chars, source)
+        .map(drop)
+        .map_err(stage)
 }
 
 /// `distances.parquet`: the matrix of the population against population ∪ archive (the

@@ -13,12 +13,13 @@ use parquet::arrow::ArrowWriter;
 use parquet::file::metadata::KeyValue;
 
 use super::schema::{
-    CharMeta, ExternalCharMeta, bits_schema, output_properties, state_count_schema,
+    CharMeta, ExternalCharMeta, SourceInfo, bits_schema, output_properties, state_count_schema,
     values_item_field, vector_schema,
 };
 use super::{CharacteriseError, META_KEY, io_err, parquet_err};
-use crate::characterise::{Characterisation, Measure, Shape};
-use crate::trace::AtomicFile;
+use crate::characterise::{Characterisation, ExternalMeasure, Measure, Shape};
+use crate::model::task::Task;
+use crate::trace::{AtomicFile, created_by};
 
 /// anything but their content).
 const WRITE_ROWS: usize = 1 << 16;
@@ -228,4 +229,36 @@ impl CharWriter {
         self.file.commit()?;
         Ok((rows, bytes))
     }
+}
+
+/// Writes the characterisation file of the external measure `x` at `path` (atomically):
+/// `chars[i]` of individual `ids[i]` (in increasing order), in the schema of its output,
+/// with [`ExternalCharMeta`] from the traces `source` describes, as `evolve` writes a
+/// generation's; returns (rows, bytes).
+pub fn write_external(
+    path: &Path,
+    x: &ExternalMeasure,
+    task: Task,
+    ids: &[u32],
+    chars: &[Characterisation],
+    source: SourceInfo,
+) -> Result<(u64, u64), CharacteriseError> {
+    let length = match chars.first() {
+        Some(Characterisation::Vector(v)) => Some(v.len()),
+        _ => None,
+    };
+    let mut w = CharWriter::create_shape(path, x.shape(), length)?;
+    for (id, c) in ids.iter().zip(chars) {
+        w.push(*id, c)?;
+    }
+    w.finish_external(ExternalCharMeta {
+        measure: ExternalMeasure::NAME.into(),
+        params: x.clone(),
+        distance: x.distance,
+        task,
+        length,
+        individuals: Vec::new(),
+        software: created_by(),
+        source,
+    })
 }
