@@ -14,6 +14,7 @@
 
 pub mod process;
 pub mod shared;
+pub mod trace_file;
 
 use std::collections::HashMap;
 use std::path::Path;
