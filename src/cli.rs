@@ -128,10 +128,15 @@ pub enum Command {
   swarmtrace simulate --task aggregation --genome random:1 --sims 10 --seed 7 --out /tmp/agg.parquet")]
     Simulate(SimulateArgs),
     /// Characterise every individual of a trace: state-count, smoothed-state-count,
-    /// average-state, domain or hamming.
-    #[command(after_long_help = "Example:
-  swarmtrace characterise --traces /tmp/agg.parquet --measure state-count --k 3 --filter 0.01 --out /tmp/sc.parquet")]
-    Characterise(crate::cli::characterise::CharacteriseArgs),
+    /// average-state, domain, hamming, or a pipeline's treatment (an external measure).
+    #[command(
+        override_usage = "swarmtrace characterise --traces <TRACES> --measure <MEASURE> [FLAGS] --out <OUT>
+       swarmtrace characterise --traces <TRACES> --pipeline <FILE> --treatment <NAME> --out <OUT>",
+        after_long_help = "Examples:
+  swarmtrace characterise --traces /tmp/agg.parquet --measure state-count --k 3 --filter 0.01 --out /tmp/sc.parquet
+  swarmtrace characterise --traces /tmp/agg.parquet --pipeline pipelines/measures.toml --treatment GRID --out /tmp/grid.parquet"
+    )]
+    Characterise(crate::cli::characterise::CharacteriseCommand),
     /// Distance matrix between characterisations (and a second file, e.g. an archive).
     #[command(after_long_help = "Example:
   swarmtrace distances --chars /tmp/sc.parquet --out /tmp/sc-dist.parquet")]

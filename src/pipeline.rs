@@ -365,6 +365,19 @@ impl Pipeline {
         file.validate(path)
     }
 
+    /// The treatment called `name`; an error naming the file (`path`, the one it was read
+    /// from) and the treatments it has otherwise.
+    pub fn treatment_in(&self, path: &Path, name: &str) -> Result<&Treatment, PipelineError> {
+        self.treatment(name).ok_or_else(|| {
+            let names: Vec<&str> = self.treatments.iter().map(|t| t.name.as_str()).collect();
+            invalid(
+                path,
+                &format!("treatments.{name}"),
+                format!("no such treatment (it has {})", names.join(", ")),
+            )
+        })
+    }
+
     /// blake3 of the canonical JSON of the validated pipeline.
     pub fn hash(&self) -> String {
         blake3::hash(

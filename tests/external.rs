@@ -1061,3 +1061,307 @@ fn explore_maps_an_external_treatments_run() {
     let again = again.replace("\"recomputed\":true", "\"recomputed\":false");
     assert!(again == html, "the pruned run's page differs");
 }
+
+/// A trace of `individuals` random genomes on `task` (2 simulations of 200 steps each),
+/// as `simulate` writes one: no `individuals` provenance, the row groups name them.
+fn population_trace(path: &Path, task: swarmtrace::model::task::Task, individuals: u32) {
+    use common::traces::{simulate_population, write_trace};
+    write_trace(
+        path,
+        task,
+        200,
+        2,
+        &simulate_population(task, individuals, 2, 200, 40),
+    );
+}
+
+/// `characterise --pipeline P --treatment PyAS-10` (the numpy average state) hands the
+/// trace to the program and writes its characterisations as an external measure's file:
+/// its values equal `characterise --measure average-state --windows 10`'s within 1e-12, on
+/// both tasks, its metadata follows the built-in's (source, individuals, task, distance),
+/// `distances` reads it (the matrix equal to the built-in's within 1e-9), and the bytes do
+/// not depend on the thread count. A built-in treatment is its measure with its
+/// parameters, byte for byte.
+#[test]
+fn characterise_with_an_external_treatment_equals_the_built_in_measure() {
+    use swarmtrace::characterise::io::{FileMeasure, read_characterisations};
+    use swarmtrace::distance::batch::read_distances;
+    let py = python();
+    let script = root().join("pipelines/external/average_state.py");
+    let treatments = format!(
+        "[treatments.AS-10]\nmeasure = \"average-state\"\nwindows = 10\n\
+         [treatments.PyAS-10]\nmeasure = \"external\"\n\
+         command = [\"{}\", \"{}\", \"--windows\", \"10\"]\noutput = \"vector\"\n\
+         distance = \"manhattan\"\nfiles = [\"{}\"]\n",
+        py.display(),
+        script.display(),
+        script.display()
+    );
+    let t = setup(
+        "ext-characterise",
+        &pipeline(&["aggregation"], 1, &treatments),
+    );
+    for (task, n) in [
+        (swarmtrace::model::task::Task::Aggregation, 5),
+        (swarmtrace::model::task::Task::ResourceSharing, 3),
+    ] {
+        let trace = format!("{}.parquet", task.name());
+        population_trace(&t.join(&trace), task, n);
+        let treatment = |name: &str, out: &str, threads: &str| {
+            let args = [
+                "characterise",
+                "--traces",
+                &trace,
+                "--pipeline",
+                "p.toml",
+                "--treatment",
+                name,
+                "--out",
+                out,
+            ];
+            ok(&swarmtrace_in(&t.0, &args, threads));
+        };
+        treatment("PyAS-10", "ext.parquet", "1");
+        treatment("AS-10", "as-treatment.parquet", "2");
+        ok(&swarmtrace_in(
+            &t.0,
+            &[
+                "characterise",
+                "--traces",
+                &trace,
+                "--measure",
+                "average-state",
+                "--windows",
+                "10",
+                "--out",
+                "as.parquet",
+            ],
+            "2",
+        ));
+        let bytes = |f: &str| std::fs::read(t.join(f)).unwrap();
+        assert_eq!(
+            bytes("as-treatment.parquet"),
+            bytes("as.parquet"),
+            "{task}: treatment AS-10 is --measure average-state --windows 10"
+        );
+
+        // The values, and the metadata beside the built-in file's.
+        let (ext, builtin) = (
+            read_vectors(&t.join("ext.parquet")),
+            read_vectors(&t.join("as.parquet")),
+        );
+        assert_eq!(ext.len(), n as usize, "{task}");
+        assert_eq!(ext.len(), builtin.len());
+        for ((ia, va), (ib, vb)) in ext.iter().zip(&builtin) {
+            assert_eq!(ia, ib, "{task}: the same individuals in order");
+            assert_eq!(va.len(), vb.len(), "{task}");
+            for (x, y) in va.iter().zip(vb) {
+                assert!((x - y).abs() <= 1e-12, "{task} individual {ia}: {x} vs {y}");
+            }
+        }
+        let e = read_characterisations(&t.join("ext.parquet")).unwrap();
+        let b = read_characterisations(&t.join("as.parquet")).unwrap();
+        let FileMeasure::External(x) = &e.meta.measure else {
+            panic!("{task}: not read as an external measure's file");
+        };
+        assert_eq!(x.command[2..], ["--windows", "10"]);
+        assert!(e.meta.measure.builtin().is_none() && b.meta.measure.builtin().is_some());
+        assert_eq!(e.meta.distance, b.meta.distance);
+        assert_eq!(e.meta.task, task);
+        assert_eq!(e.meta.length, b.meta.length);
+        assert_eq!(e.meta.individuals, b.meta.individuals);
+        assert_eq!(e.meta.software, b.meta.software);
+        assert_eq!(e.meta.source.file, b.meta.source.file);
+        assert_eq!(e.meta.source.blake3, b.meta.source.blake3);
+        assert_eq!(e.meta.source.metadata["steps"], 200);
+
+        // `distances` reads it like any characterisation file.
+        ok(&swarmtrace_in(
+            &t.0,
+            &[
+                "distances",
+                "--chars",
+                "ext.parquet",
+                "--out",
+                "d-ext.parquet",
+            ],
+            "2",
+        ));
+        ok(&swarmtrace_in(
+            &t.0,
+            &[
+                "distances",
+                "--chars",
+                "as.parquet",
+                "--out",
+                "d-as.parquet",
+            ],
+            "2",
+        ));
+        let (de, da) = (
+            read_distances(&t.join("d-ext.parquet")).unwrap(),
+            read_distances(&t.join("d-as.parquet")).unwrap(),
+        );
+        assert_eq!((de.meta.rows, de.meta.cols), (n, n));
+        assert_eq!(de.meta.row_individuals, da.meta.row_individuals);
+        assert_eq!(de.meta.measure.name(), "external");
+        for (x, y) in de.values.iter().zip(&da.values) {
+            assert!((x - y).abs() <= 1e-9, "{task}: distance {x} vs {y}");
+        }
+        // Against itself, fine; against the built-in file, a mismatch naming `measure`.
+        ok(&swarmtrace_in(
+            &t.0,
+            &[
+                "distances",
+                "--chars",
+                "ext.parquet",
+                "--against",
+                "ext.parquet",
+                "--out",
+                "d2.parquet",
+            ],
+            "2",
+        ));
+        let e = exit2(&swarmtrace_in(
+            &t.0,
+            &[
+                "distances",
+                "--chars",
+                "ext.parquet",
+                "--against",
+                "as.parquet",
+                "--out",
+                "d3.parquet",
+            ],
+            "2",
+        ));
+        assert!(
+            e.contains("field `measure` differs (external vs average-state)"),
+            "{e}"
+        );
+
+        // The same bytes on two threads.
+        treatment("PyAS-10", "ext-2.parquet", "2");
+        assert_eq!(bytes("ext.parquet"), bytes("ext-2.parquet"), "{task}");
+    }
+}
+
+/// `characterise --treatment`'s errors: a fitness-only treatment, an unknown one, a
+/// program that fails (named with its stderr, nothing written), the flags of a measure
+/// beside it, and the trace as the output; each exit status 2.
+#[test]
+fn characterise_with_a_treatment_refuses_clearly() {
+    let py = python();
+    let treatments = external("BOOM", &py, "exit1", "")
+        + &external("GOOD", &py, "good", "")
+        + "[treatments.Fit]\nmeasure = \"fitness\"\n";
+    let t = setup(
+        "ext-characterise-bad",
+        &pipeline(&["aggregation"], 1, &treatments),
+    );
+    population_trace(
+        &t.join("agg.parquet"),
+        swarmtrace::model::task::Task::Aggregation,
+        3,
+    );
+    let run = |args: &[&str]| {
+        let mut all = vec!["characterise", "--traces", "agg.parquet"];
+        all.extend(args);
+        exit2(&swarmtrace_in(&t.0, &all, "2"))
+    };
+    let with = |name: &str| {
+        run(&[
+            "--pipeline",
+            "p.toml",
+            "--treatment",
+            name,
+            "--out",
+            "o.parquet",
+        ])
+    };
+    let cases: [(String, &[&str]); 3] = [
+        (
+            with("Fit"),
+            &["pipeline file p.toml", "treatment `Fit` is fitness-only"],
+        ),
+        (
+            with("NOPE"),
+            &[
+                "pipeline file p.toml",
+                "`treatments.NOPE`",
+                "no such treatment (it has BOOM, GOOD, Fit)",
+            ],
+        ),
+        (
+            with("BOOM"),
+            &[
+                "treatment BOOM, generation 0: external measure",
+                "exited with status 1",
+                "boom: no cells in this arena",
+            ],
+        ),
+    ];
+    for (e, needles) in &cases {
+        for n in *needles {
+            assert!(e.contains(n), "{n}: {e}");
+        }
+    }
+    assert!(
+        !t.join("o.parquet").exists(),
+        "a failed program left an output"
+    );
+    let e = run(&[
+        "--pipeline",
+        "p.toml",
+        "--treatment",
+        "GOOD",
+        "--measure",
+        "domain",
+        "--out",
+        "o.parquet",
+    ]);
+    assert!(e.contains("cannot be used with"), "{e}");
+    let e = run(&[
+        "--pipeline",
+        "p.toml",
+        "--treatment",
+        "GOOD",
+        "--windows",
+        "5",
+        "--out",
+        "o.parquet",
+    ]);
+    assert!(e.contains("cannot be used with"), "{e}");
+    let e = run(&["--treatment", "GOOD", "--out", "o.parquet"]);
+    assert!(e.contains("--pipeline"), "{e}");
+    let e = run(&[
+        "--pipeline",
+        "p.toml",
+        "--treatment",
+        "GOOD",
+        "--out",
+        "agg.parquet",
+    ]);
+    assert!(e.contains("refusing to overwrite an input"), "{e}");
+    // The good program's file is written, its two-value vectors one per individual.
+    ok(&swarmtrace_in(
+        &t.0,
+        &[
+            "characterise",
+            "--traces",
+            "agg.parquet",
+            "--pipeline",
+            "p.toml",
+            "--treatment",
+            "GOOD",
+            "--out",
+            "o.parquet",
+        ],
+        "2",
+    ));
+    let v = read_vectors(&t.join("o.parquet"));
+    assert_eq!(
+        v.iter().map(|(i, x)| (*i, x.len())).collect::<Vec<_>>(),
+        [(0, 2), (1, 2), (2, 2)]
+    );
+}

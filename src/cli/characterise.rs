@@ -1,13 +1,15 @@
 //! `swarmtrace characterise`: the flags of one batch characterisation pass, validated into a
 //! [`CharacteriseConfig`] (flags of another measure are refused), run by
-//! [`crate::characterise::batch`].
+//! [`crate::characterise::batch`]; or a pipeline file's treatment (`--pipeline P
+//! --treatment NAME`): its built-in measure the same way, or its external measure through
+//! [`crate::characterise::external::trace_file`].
 
 use crate::characterise::batch::*;
 use crate::characterise::io::{CharacteriseError, check_output_path};
 use crate::characterise::{FilterStage, Measure, ParamKeys};
 use crate::cli::note;
-use anyhow::Result;
-use std::path::PathBuf;
+use anyhow::{Result, bail};
+use std::path::{Path, PathBuf};
 
 /// The `--measure` values: every measure of the table in [`crate::characterise`], in its
 /// order, each with its one-line help; parsed to the measure with its default parameters.
@@ -45,8 +47,17 @@ pub struct CharacteriseArgs {
     /// The trace (Parquet, as written by `simulate`).
     #[arg(long)]
     pub traces: PathBuf,
-    /// The measure.
-    #[arg(long, value_parser = measure_parser())]
+    /// The measure (or --pipeline and --treatment).
+    // With --treatment the measure is the treatment's: clap then fills this field (it is
+    // not optional, as `recharacterise` builds these arguments with a measure) with a
+    // placeholder that is never read.
+    #[arg(
+        long,
+        value_parser = measure_parser(),
+        required = false,
+        required_unless_present = "treatment",
+        default_value_if("treatment", clap::builder::ArgPredicate::IsPresent, "domain"),
+    )]
     pub measure: Measure,
     /// State count: discretisation levels K, 2..=255 [default: 3].
     #[arg(long, allow_negative_numbers = true)]
@@ -105,8 +116,80 @@ impl CharacteriseArgs {
     }
 }
 
+/// Arguments of `swarmtrace characterise`: a measure's flags, or a pipeline file's
+/// treatment.
+#[derive(Debug, clap::Args)]
+pub struct CharacteriseCommand {
+    /// The trace, the measure and its parameters, the output.
+    #[command(flatten)]
+    pub args: CharacteriseArgs,
+    /// With --treatment: the pipeline file that holds it (an external measure's relative
+    /// paths resolve in the current directory, as in `run`).
+    #[arg(long, value_name = "FILE", requires = "treatment")]
+    pub pipeline: Option<PathBuf>,
+    /// Characterise with this treatment of --pipeline instead of --measure: its built-in
+    /// measure and parameters, or its external measure (the program is handed the trace's
+    /// simulations as `evolve` hands it a generation's, and its characterisations are
+    /// written in its output's schema; docs/external-measures.md).
+    #[arg(long, value_name = "NAME", requires = "pipeline", conflicts_with_all = [
+        "measure", "k", "filter", "filter_stage", "windows", "radius", "threshold", "stride",
+    ])]
+    pub treatment: Option<String>,
+}
+
 /// `swarmtrace characterise`: validate, run, print a summary.
-pub fn cli(a: CharacteriseArgs) -> Result<()> {
+pub fn cli(c: CharacteriseCommand) -> Result<()> {
+    match (&c.pipeline, &c.treatment) {
+        (Some(p), Some(name)) => treatment_cli(&c.args, p, name),
+        _ => builtin_cli(c.args),
+    }
+}
+
+/// `characterise --pipeline P --treatment NAME`: the treatment's built-in measure as
+/// `--measure` with its parameters, or its external measure.
+fn treatment_cli(a: &CharacteriseArgs, path: &Path, name: &str) -> Result<()> {
+    let p = crate::pipeline::Pipeline::read(path)?;
+    let t = p.treatment_in(path, name)?;
+    let x = match (&t.measure, &t.external) {
+        (Some(m), _) => {
+            return builtin_cli(CharacteriseArgs {
+                measure: *m,
+                k: None,
+                filter: None,
+                filter_stage: None,
+                windows: None,
+                radius: None,
+                threshold: None,
+                stride: None,
+                traces: a.traces.clone(),
+                out: a.out.clone(),
+            });
+        }
+        (None, Some(x)) => x,
+        (None, None) => bail!(
+            "pipeline file {}: treatment `{name}` is fitness-only: nothing to characterise",
+            path.display()
+        ),
+    };
+    let t0 = std::time::Instant::now();
+    let w = crate::characterise::external::trace_file::write_characterisations(
+        x, &a.traces, &a.out, name, &p.name,
+    )?;
+    note!(
+        "characterised {} individuals by treatment {name}'s external measure `{}` in {:.3} s; \
+         wrote {} ({} rows, {} bytes)",
+        w.individuals,
+        x.command.join(" "),
+        t0.elapsed().as_secs_f64(),
+        a.out.display(),
+        w.rows,
+        w.bytes
+    );
+    Ok(())
+}
+
+/// `characterise --measure M`: validate, run, print a summary.
+fn builtin_cli(a: CharacteriseArgs) -> Result<()> {
     let cfg = a.config()?;
     let t = std::time::Instant::now();
     let r = run(&cfg)?;
