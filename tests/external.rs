@@ -1204,7 +1204,10 @@ fn characterise_with_an_external_treatment_equals_the_built_in_measure() {
         );
         assert_eq!((de.meta.rows, de.meta.cols), (n, n));
         assert_eq!(de.meta.row_individuals, da.meta.row_individuals);
-        assert_eq!(de.meta.measure.name(), "external");
+        assert_eq!(
+            de.meta.measure, e.meta.measure,
+            "{task}: the distances carry the measure"
+        );
         for (x, y) in de.values.iter().zip(&da.values) {
             assert!((x - y).abs() <= 1e-9, "{task}: distance {x} vs {y}");
         }
