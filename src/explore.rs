@@ -361,7 +361,7 @@ pub fn explore_experiment(
     for d in &dirs {
         views.push(view(d, policy)?);
     }
-    let cmp = measures::compare(&views)?;
+    let cmp = measures::compare(&views, Some(&pipeline))?;
     let title = format!("{} / run {index}: {} treatments", task.name(), views.len());
     let html = page::page(&title, &views, Some(&cmp));
     let refs: Vec<&RunView> = views.iter().collect();

@@ -325,3 +325,77 @@ fn the_explorer_of_a_demo_run_is_at_most_20_mb() {
     let d = data(&out.join("index.html"));
     assert_eq!(d["runs"][0]["gens"].as_array().unwrap().len(), 50);
 }
+
+/// "Measures side by side" with an external treatment: the numpy average state
+/// (`pipelines/external/average_state.py`, W = 10) is handed each kept trace as
+/// `recharacterise --treatment` hands it, and is compared with the built-in measures. It
+/// equals the built-in AS-10 within 1e-12, so the two agree at ρ = 1 on every population
+/// and their maps are the same; and the external treatment's own population, re-handed to
+/// its program, maps as its stored distances do.
+#[test]
+fn an_experiment_page_compares_an_external_treatment_beside_the_built_in_ones() {
+    let py = python(&["numpy", "pyarrow"]);
+    let script = root().join("pipelines/external/average_state.py");
+    let text = PIPELINE.replace(
+        "[treatments.Fit]",
+        &format!(
+            "[treatments.PyAS-10]\nmeasure = \"external\"\n\
+             command = [\"{}\", \"{}\", \"--windows\", \"10\"]\noutput = \"vector\"\n\
+             distance = \"manhattan\"\nfiles = [\"{}\"]\ncolumns = [\"s_*\", \"e_*\"]\n\
+             [treatments.Fit]",
+            py.display(),
+            script.display(),
+            script.display()
+        ),
+    );
+    let t = Tmp::new("explore-ext");
+    let p = t.join("explore.toml");
+    std::fs::write(&p, text).unwrap();
+    let exp = t.join("exp");
+    let e = exp.to_str().unwrap();
+    run_ok(&["run", p.to_str().unwrap(), "--out", e, "-q"], Some("2"));
+    run_ok(
+        &[
+            "explore",
+            "--experiment",
+            e,
+            "--task",
+            "aggregation",
+            "--run",
+            "0",
+        ],
+        Some("2"),
+    );
+    let d = data(&exp.join("explore/aggregation/run-0/index.html"));
+    assert_eq!(
+        d["cmp"]["measures"],
+        serde_json::json!(["SC", "AS-10", "PyAS-10"])
+    );
+    let mapped = d["cmp"]["mapped"].as_array().unwrap();
+    // Four runs × the kept generations 0, 3 and 6.
+    assert_eq!(mapped.len(), 12);
+    for m in mapped {
+        // The pairs in order: (SC, AS-10), (SC, PyAS-10), (AS-10, PyAS-10).
+        let rho = &m["rho"][2];
+        assert_eq!((rho[0].as_u64(), rho[1].as_u64()), (Some(1), Some(2)));
+        let r = rho[2].as_f64().unwrap();
+        assert!(r > 0.999_999, "AS-10 and PyAS-10 disagree: ρ {r}");
+        let (a, b) = (&m["maps"][1]["xy"], &m["maps"][2]["xy"]);
+        let (a, b) = (a.as_array().unwrap(), b.as_array().unwrap());
+        assert_eq!(a.len(), b.len());
+        for (p, q) in a.iter().zip(b) {
+            for k in 0..2 {
+                let (p, q) = (p[k].as_f64().unwrap(), q[k].as_f64().unwrap());
+                assert!((p - q).abs() < 1e-6, "the maps differ: {p} against {q}");
+            }
+        }
+    }
+    // PyAS-10's own run (the page's third): its population re-handed to the program maps
+    // as the run's stored distances do.
+    let stored = &d["runs"][2]["gens"][3];
+    let cmp = mapped
+        .iter()
+        .find(|m| m["run"] == 2 && m["g"] == 3)
+        .unwrap();
+    assert_eq!(cmp["maps"][2]["share"], stored["share"]);
+}

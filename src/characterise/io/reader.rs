@@ -43,6 +43,17 @@ impl Characterisations {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+
+    /// One [`Characterisation`](crate::characterise::Characterisation) per entry, in file
+    /// order: what novelty and the distances take.
+    pub fn into_each(self) -> Vec<crate::characterise::Characterisation> {
+        use crate::characterise::Characterisation as C;
+        match self {
+            Characterisations::StateCounts(v) => v.into_iter().map(C::StateCounts).collect(),
+            Characterisations::Vectors(v) => v.into_iter().map(C::Vector).collect(),
+            Characterisations::Bits(v) => v.into_iter().map(C::Bits).collect(),
+        }
+    }
 }
 
 /// A characterisation file read into memory.
