@@ -58,6 +58,8 @@ pub mod combine;
 pub mod external;
 pub mod sweep;
 
+pub use external::EXTERNAL_KEYS;
+
 use std::path::{Path, PathBuf};
 
 use indexmap::IndexMap;
@@ -191,17 +193,6 @@ pub struct TreatmentSpec {
     pub columns: Option<Vec<String>>,
 }
 
-/// The keys of an external treatment (`measure = "external"`), which no other takes.
-pub const EXTERNAL_KEYS: [&str; 7] = [
-    "command",
-    "output",
-    "distance",
-    "files",
-    "timeout_s",
-    "input",
-    "columns",
-];
-
 /// The measures a treatment may name (every measure of the table in
 /// [`crate::characterise`], then `fitness`), each with the parameter keys it takes; a key
 /// given for a measure that does not take it is an error naming it.
@@ -232,23 +223,6 @@ impl TreatmentSpec {
     /// Every parameter key of a treatment, in file order, and whether it is given.
     fn given_keys(&self) -> [(&'static str, bool); 7] {
         self.keys().given().map(|(key, _, given)| (key, given))
-    }
-
-    /// The keys of an external treatment, and whether each is given.
-    fn external_keys(&self) -> [(&'static str, bool); 7] {
-        [
-            self.command.is_some(),
-            self.output.is_some(),
-            self.distance.is_some(),
-            self.files.is_some(),
-            self.timeout_s.is_some(),
-            self.input.is_some(),
-            self.columns.is_some(),
-        ]
-        .map({
-            let mut k = EXTERNAL_KEYS.into_iter();
-            move |given| (k.next().expect("seven keys"), given)
-        })
     }
 }
 
@@ -693,12 +667,7 @@ fn treatment(
         ));
     }
     if t.measure == crate::characterise::ExternalMeasure::NAME {
-        return Ok(Treatment {
-            name: name.to_string(),
-            measure: None,
-            external: Some(external::treatment_external(name, t, path)?),
-            combine: combine::treatment_combine(name, t, true, path)?,
-        });
+        return external::treatment(name, t, path);
     }
     let measure = treatment_measure(name, t, tasks, path)?;
     let combine = combine::treatment_combine(name, t, measure.is_some(), path)?;

@@ -4,13 +4,25 @@
 
 use std::path::Path;
 
-use super::{PipelineError, TreatmentSpec, invalid};
+use super::{PipelineError, TreatmentSpec, combine, invalid};
 use crate::characterise::external::DEFAULT_TIMEOUT_S;
 use crate::characterise::external::column_matches;
 use crate::characterise::{
     DistanceKind, ExternalInput, ExternalMeasure, ExternalOutput, FileDigest,
 };
+use crate::evolve::spec::Treatment;
 use crate::model::task::Task;
+
+/// The keys of an external treatment (`measure = "external"`), which no other takes.
+pub const EXTERNAL_KEYS: [&str; 7] = [
+    "command",
+    "output",
+    "distance",
+    "files",
+    "timeout_s",
+    "input",
+    "columns",
+];
 
 /// Every distance by its pipeline name.
 const DISTANCES: [DistanceKind; 4] = [
@@ -20,9 +32,43 @@ const DISTANCES: [DistanceKind; 4] = [
     DistanceKind::Hamming,
 ];
 
+impl TreatmentSpec {
+    /// The keys of an external treatment, and whether each is given.
+    pub(super) fn external_keys(&self) -> [(&'static str, bool); 7] {
+        [
+            self.command.is_some(),
+            self.output.is_some(),
+            self.distance.is_some(),
+            self.files.is_some(),
+            self.timeout_s.is_some(),
+            self.input.is_some(),
+            self.columns.is_some(),
+        ]
+        .map({
+            let mut k = EXTERNAL_KEYS.into_iter();
+            move |given| (k.next().expect("seven keys"), given)
+        })
+    }
+}
+
+/// External treatment `name` of pipeline file `path` resolved: its measure and how
+/// novelty and fitness make its score (its keys already checked to be ones it takes).
+pub(super) fn treatment(
+    name: &str,
+    t: &TreatmentSpec,
+    path: &Path,
+) -> Result<Treatment, PipelineError> {
+    Ok(Treatment {
+        name: name.to_string(),
+        measure: None,
+        external: Some(treatment_external(name, t, path)?),
+        combine: combine::treatment_combine(name, t, true, path)?,
+    })
+}
+
 /// The external measure of treatment `name` of pipeline file `path`. The files are read
 /// relative to the current directory (the one `swarmtrace` runs in, as the command is).
-pub(super) fn treatment_external(
+fn treatment_external(
     name: &str,
     t: &TreatmentSpec,
     path: &Path,
