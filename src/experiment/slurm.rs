@@ -344,6 +344,25 @@ struct Common {
     env: JobEnv,
 }
 
+impl Common {
+    /// What both scripts have after their job name: the Slurm directives, the working
+    /// directory and log `DIR/slurm/logs/LOG` of `script`, strict mode, then the jobs'
+    /// setup (`cd`, PATH, each external program checked).
+    fn preamble(&self, script: &str, log: &str) -> String {
+        format!(
+            "{directives}\
+             #SBATCH --chdir={workdir}\n\
+             #SBATCH --output={dir_abs}/slurm/logs/{log}\n\
+             set -euo pipefail\n\
+             {setup}",
+            directives = self.directives,
+            workdir = self.workdir,
+            dir_abs = self.dir_abs,
+            setup = self.env.setup(script, &self.workdir),
+        )
+    }
+}
+
 /// Opens (creates) the experiment directory `dir` of `p`, then writes
 /// `dir/slurm/array.sbatch` and `dir/slurm/report.sbatch` running `binary`.
 pub fn write_scripts(
@@ -430,11 +449,7 @@ fn array_script(c: &Common, tasks: &[String], array_path: &Path, report_path: &P
          # then the report job again: sbatch {report_q}\n\
          #SBATCH --job-name=swarmtrace-{name}\n\
          #SBATCH --array=0-{last}\n\
-         {directives}\
-         #SBATCH --chdir={workdir}\n\
-         #SBATCH --output={dir_abs}/slurm/logs/%A_%a.out\n\
-         set -euo pipefail\n\
-         {setup}\
+         {preamble}\
          RUNS=(\n{table})\n\
          K=\"${{SLURM_ARRAY_TASK_ID:-}}\"\n\
          if ! [[ \"$K\" =~ ^[0-9]+$ ]] || [ \"$K\" -ge \"${{#RUNS[@]}}\" ]; then\n\
@@ -449,10 +464,7 @@ fn array_script(c: &Common, tasks: &[String], array_path: &Path, report_path: &P
         report_q = sh_quote(&report_path.to_string_lossy()),
         name = c.name,
         last = tasks.len() - 1,
-        directives = c.directives,
-        workdir = c.workdir,
-        dir_abs = c.dir_abs,
-        setup = c.env.setup("array.sbatch", &c.workdir),
+        preamble = c.preamble("array.sbatch", "%A_%a.out"),
         cpus = c.cpus,
         bin_q = c.bin_q,
         pipe_q = c.pipe_q,
@@ -469,11 +481,7 @@ fn report_script(c: &Common) -> String {
          # Every run is current, so `run` skips them all and rewrites DIR/manifest.json: this\n\
          # job's manifest is the authoritative one. Then the report, if this binary has it.\n\
          #SBATCH --job-name=swarmtrace-{name}-report\n\
-         {directives}\
-         #SBATCH --chdir={workdir}\n\
-         #SBATCH --output={dir_abs}/slurm/logs/report_%j.out\n\
-         set -euo pipefail\n\
-         {setup}\
+         {preamble}\
          export RAYON_NUM_THREADS={cpus}\n\
          {bin_q} run {pipe_q} --out {dir_q}\n\
          help=\"$({bin_q} --help)\"\n\
@@ -482,10 +490,7 @@ fn report_script(c: &Common) -> String {
          fi\n",
         header = c.header,
         name = c.name,
-        directives = c.directives,
-        workdir = c.workdir,
-        dir_abs = c.dir_abs,
-        setup = c.env.setup("report.sbatch", &c.workdir),
+        preamble = c.preamble("report.sbatch", "report_%j.out"),
         cpus = c.cpus,
         bin_q = c.bin_q,
         pipe_q = c.pipe_q,
