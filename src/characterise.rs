@@ -49,7 +49,7 @@ pub mod pages;
 pub mod smoothed;
 pub mod state_count;
 #[cfg(test)]
-mod testing;
+pub(crate) mod testing;
 
 pub use average_state::{AverageStateParams, average_state, sim_average_states};
 pub use canonical::{Canonical, TRIPLES, canonical_names};

@@ -589,23 +589,7 @@ mod tests {
 
     #[test]
     fn the_setting_name_is_made_of_the_arguments() {
-        let m = ExternalMeasure {
-            command: vec![
-                "python3".into(),
-                "g.py".into(),
-                "--cells".into(),
-                "10".into(),
-            ],
-            output: ExternalOutput::Vector,
-            distance: DistanceKind::Manhattan,
-            files: vec![FileDigest {
-                path: "g.py".into(),
-                blake3: "00".into(),
-            }],
-            timeout_s: 5,
-            input: ExternalInput::File,
-            columns: None,
-        };
+        let m = crate::characterise::testing::grid_measure(&["--cells", "10"]);
         assert_eq!(m.setting_name("GRID"), "external-GRID-cells-10");
         let mut odd = m.clone();
         odd.command

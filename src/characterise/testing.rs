@@ -1,6 +1,7 @@
-//! Helpers of the unit tests of the measures: hand-built batches and simulated ones.
+//! Helpers of the unit tests of the measures: hand-built batches and simulated ones, and
+//! an external measure.
 
-use super::Canonical;
+use super::{Canonical, DistanceKind, ExternalInput, ExternalMeasure, ExternalOutput, FileDigest};
 use crate::model::task::{EFFECTOR_NAMES, Task};
 use crate::trace::TraceBatch;
 
@@ -68,4 +69,26 @@ pub(super) fn bytes_of(c: &Canonical, b: &TraceBatch, row: usize, k: u32) -> Vec
         .iter()
         .map(|v| (v * (k - 1) as f64).round() as u8)
         .collect()
+}
+
+/// The external measure `python3 g.py ARGS…` of the unit tests: a vector compared by the
+/// Manhattan distance, depending on `g.py` (digest `00`), a 5 s timeout, the traces in a
+/// file, every column.
+pub(crate) fn grid_measure(args: &[&str]) -> ExternalMeasure {
+    ExternalMeasure {
+        command: ["python3", "g.py"]
+            .iter()
+            .chain(args)
+            .map(|s| s.to_string())
+            .collect(),
+        output: ExternalOutput::Vector,
+        distance: DistanceKind::Manhattan,
+        files: vec![FileDigest {
+            path: "g.py".into(),
+            blake3: "00".into(),
+        }],
+        timeout_s: 5,
+        input: ExternalInput::File,
+        columns: None,
+    }
 }

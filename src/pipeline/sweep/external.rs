@@ -205,7 +205,7 @@ fn external_of<'a>(name: &str, treatments: &Treatments<'a>) -> Result<&'a Extern
 mod tests {
     use super::super::{SweepTable, parse_spec_in, settings};
     use super::*;
-    use crate::characterise::{DistanceKind, ExternalOutput, FileDigest};
+    use crate::characterise::testing::grid_measure;
     use crate::evolve::spec::Treatment;
 
     /// The treatments of a pipeline: GRID and PyAS (external), SC (built-in), Fit, and an
@@ -215,22 +215,7 @@ mod tests {
             name: name.into(),
             measure: None,
             combine: Default::default(),
-            external: Some(ExternalMeasure {
-                command: ["python3", "g.py"]
-                    .iter()
-                    .chain(args)
-                    .map(|s| s.to_string())
-                    .collect(),
-                output: ExternalOutput::Vector,
-                distance: DistanceKind::Manhattan,
-                files: vec![FileDigest {
-                    path: "g.py".into(),
-                    blake3: "00".into(),
-                }],
-                timeout_s: 5,
-                input: Default::default(),
-                columns: None,
-            }),
+            external: Some(grid_measure(args)),
         };
         let builtin = |name: &str, measure: Option<Measure>| Treatment {
             name: name.into(),
