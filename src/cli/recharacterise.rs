@@ -153,18 +153,16 @@ fn sweeps(a: &RecharacteriseArgs) -> Result<Vec<Sweep>> {
 fn treatment_records(a: &RecharacteriseArgs, name: &str) -> Result<Vec<StageRecord>> {
     let path = a.pipeline.as_deref().expect("clap requires --pipeline");
     let p = Pipeline::read(path)?;
-    let t = p
-        .treatments
-        .iter()
-        .find(|t| t.name == name)
-        .with_context(|| {
-            let names: Vec<&str> = p.treatments.iter().map(|t| t.name.as_str()).collect();
-            format!(
-                "pipeline file {}: no treatment `{name}` (it has {})",
-                path.display(),
-                names.join(", ")
-            )
-        })?;
+    // `Pipeline::treatment_in` would word the error as a key of the file; this command
+    // keeps its own wording, `no treatment `NAME``.
+    let t = p.treatment(name).with_context(|| {
+        let names: Vec<&str> = p.treatments.iter().map(|t| t.name.as_str()).collect();
+        format!(
+            "pipeline file {}: no treatment `{name}` (it has {})",
+            path.display(),
+            names.join(", ")
+        )
+    })?;
     Ok(match (&t.measure, &t.external) {
         (Some(m), _) => recharacterise(&a.run_dir, m, &a.out)?,
         (None, Some(x)) => recharacterise_external(&a.run_dir, name, x, &a.out)?,
