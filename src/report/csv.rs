@@ -3,6 +3,7 @@
 
 use super::analysis::Analysis;
 use super::load::ExperimentData;
+use super::stats::Summary;
 use crate::evolve::generation_dir;
 
 /// A CSV file of the report: name and content.
@@ -46,7 +47,37 @@ impl Table {
         self.text.push_str(&line.join(","));
         self.text.push('\n');
     }
+
+    /// A table of curves: the header row `lead` (the columns naming a curve), then
+    /// [`CURVE_COLUMNS`].
+    fn curves(lead: &[&str]) -> Table {
+        Table::new(&[lead, &CURVE_COLUMNS[..]].concat())
+    }
+
+    /// Appends the rows of one curve of a [`Table::curves`]: per generation with a
+    /// summary, the fields `lead` naming the curve, then the generation and the summary.
+    fn curve_rows(&mut self, lead: &[String], curve: &[Option<Summary>]) {
+        for (g, s) in curve.iter().enumerate() {
+            if let Some(s) = s {
+                let mut row = lead.to_vec();
+                row.extend([
+                    g.to_string(),
+                    s.n.to_string(),
+                    num(s.median),
+                    num(s.q1),
+                    num(s.q3),
+                    num(s.min),
+                    num(s.max),
+                ]);
+                self.row(row);
+            }
+        }
+    }
 }
+
+/// The columns of a curve's rows after those naming the curve: the generation and the
+/// summary over runs there.
+const CURVE_COLUMNS: [&str; 7] = ["generation", "runs", "median", "q1", "q3", "min", "max"];
 
 /// A float in Rust's shortest round-trip form.
 fn num(v: f64) -> String {
@@ -130,37 +161,16 @@ pub fn csv_files(e: &ExperimentData, a: &Analysis) -> Vec<CsvFile> {
 /// `evolution-curves.csv`: per treatment, quantity and generation, the summary over runs
 /// (the novelty, archive and species figures).
 fn evolution_curves_table(a: &Analysis) -> Table {
-    let mut t = Table::new(&[
-        "task",
-        "treatment",
-        "quantity",
-        "generation",
-        "runs",
-        "median",
-        "q1",
-        "q3",
-        "min",
-        "max",
-    ]);
+    let mut t = Table::curves(&["task", "treatment", "quantity"]);
     for task in &a.tasks {
         for tr in &task.treatments {
             for c in &tr.evolution {
-                for (g, s) in c.curve.iter().enumerate() {
-                    if let Some(s) = s {
-                        t.row(vec![
-                            task.task.name().into(),
-                            tr.name.clone(),
-                            c.quantity.name().into(),
-                            g.to_string(),
-                            s.n.to_string(),
-                            num(s.median),
-                            num(s.q1),
-                            num(s.q3),
-                            num(s.min),
-                            num(s.max),
-                        ]);
-                    }
-                }
+                let lead = [
+                    task.task.name().into(),
+                    tr.name.clone(),
+                    c.quantity.name().into(),
+                ];
+                t.curve_rows(&lead, &c.curve);
             }
         }
     }
@@ -296,35 +306,11 @@ fn state_counts_runs_table(e: &ExperimentData) -> Table {
 /// `fitness-curves.csv`: per treatment and generation, the summary over runs of the best
 /// so far.
 fn curves_table(a: &Analysis) -> Table {
-    let mut curves = Table::new(&[
-        "task",
-        "treatment",
-        "generation",
-        "runs",
-        "median",
-        "q1",
-        "q3",
-        "min",
-        "max",
-    ]);
+    let mut curves = Table::curves(&["task", "treatment"]);
     for t in &a.tasks {
         let task = t.task.name().to_string();
         for tr in &t.treatments {
-            for (i, s) in tr.curve.iter().enumerate() {
-                if let Some(s) = s {
-                    curves.row(vec![
-                        task.clone(),
-                        tr.name.clone(),
-                        i.to_string(),
-                        s.n.to_string(),
-                        num(s.median),
-                        num(s.q1),
-                        num(s.q3),
-                        num(s.min),
-                        num(s.max),
-                    ]);
-                }
-            }
+            curves.curve_rows(&[task.clone(), tr.name.clone()], &tr.curve);
         }
     }
     curves
