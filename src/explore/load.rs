@@ -5,13 +5,11 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use arrow_array::{Array, Float64Array};
-
 use super::ExploreError;
 use crate::characterise::Characterisation;
 use crate::evolve::generation_dir;
 use crate::evolve::spec::RunSpec;
-use crate::report::load::{f64s, read_batches, read_post, u32s};
+use crate::report::load::{check_generation, f64s, nullable_f64s, read_batches, read_post, u32s};
 use crate::store::layout::RunJson;
 
 /// One individual of a population, as `population.parquet` records it.
@@ -308,31 +306,14 @@ pub fn read_distances(path: &Path) -> Result<Distances, ExploreError> {
 fn read_population(path: &Path, g: u32, novelty: bool) -> Result<Vec<Individual>, ExploreError> {
     let err = read_err(path);
     let b = read_batches(path).map_err(&err)?;
-    let gens = u32s(&b, "generation").map_err(&err)?;
-    if let Some(x) = gens.iter().find(|&&x| x != g) {
-        return Err(err(format!("column `generation` holds {x}, expected {g}")));
-    }
+    check_generation(&b, g).map_err(&err)?;
     let ids = u32s(&b, "genome_id").map_err(&err)?;
     let species = u32s(&b, "species").map_err(&err)?;
     let fitness = f64s(&b, "fitness").map_err(&err)?;
     if ids.is_empty() {
         return Err(err("no rows".into()));
     }
-    let mut nov: Vec<Option<f64>> = Vec::with_capacity(ids.len());
-    for rb in &b {
-        let c = rb
-            .column_by_name("novelty")
-            .ok_or_else(|| err("no column `novelty`".into()))?;
-        let a = c.as_any().downcast_ref::<Float64Array>().ok_or_else(|| {
-            err(format!(
-                "column `novelty` is {}, expected float64",
-                c.data_type()
-            ))
-        })?;
-        for i in 0..a.len() {
-            nov.push(a.is_valid(i).then(|| a.value(i)));
-        }
-    }
+    let nov = nullable_f64s(&b, "novelty").map_err(&err)?;
     for (i, x) in nov.iter().enumerate() {
         match x {
             Some(x) if !x.is_finite() => {

@@ -469,10 +469,7 @@ fn species_of(b: &[RecordBatch]) -> Result<BTreeSet<u32>, String> {
 pub(crate) fn read_population(path: &Path, g: u32, novelty: bool) -> Result<PopStats, String> {
     let err = |w: String| w;
     let b = read_batches(path).map_err(&err)?;
-    let gens = u32s(&b, "generation").map_err(&err)?;
-    if let Some(x) = gens.iter().find(|&&x| x != g) {
-        return Err(err(format!("column `generation` holds {x}, expected {g}")));
-    }
+    check_generation(&b, g).map_err(&err)?;
     let genome_ids = u32s(&b, "genome_id").map_err(&err)?;
     let fitness = f64s(&b, "fitness").map_err(&err)?;
     if fitness.is_empty() {
@@ -480,21 +477,7 @@ pub(crate) fn read_population(path: &Path, g: u32, novelty: bool) -> Result<PopS
     }
     // NSGA-II leaves `species` null for an individual its selection did not keep.
     let species = species_of(&b).map_err(&err)?;
-    let mut nov = Vec::with_capacity(fitness.len());
-    for rb in &b {
-        let c = rb
-            .column_by_name("novelty")
-            .ok_or_else(|| err("no column `novelty`".into()))?;
-        let a = c.as_any().downcast_ref::<Float64Array>().ok_or_else(|| {
-            err(format!(
-                "column `novelty` is {}, expected float64",
-                c.data_type()
-            ))
-        })?;
-        for i in 0..a.len() {
-            nov.push(a.is_valid(i).then(|| a.value(i)));
-        }
-    }
+    let nov = nullable_f64s(&b, "novelty").map_err(&err)?;
     let novelty = if novelty {
         let mut v = Vec::with_capacity(nov.len());
         for (i, x) in nov.iter().enumerate() {
@@ -595,6 +578,34 @@ pub(crate) fn f64s(batches: &[RecordBatch], name: &str) -> Result<Vec<f64>, Stri
         out.extend_from_slice(v);
     }
     Ok(out)
+}
+
+/// The float64 column `name` of `batches`, its nulls `None` (the values as they are).
+pub(crate) fn nullable_f64s(
+    batches: &[RecordBatch],
+    name: &str,
+) -> Result<Vec<Option<f64>>, String> {
+    let mut out = Vec::new();
+    for rb in batches {
+        let c = rb
+            .column_by_name(name)
+            .ok_or_else(|| format!("no column `{name}`"))?;
+        let a = c
+            .as_any()
+            .downcast_ref::<Float64Array>()
+            .ok_or_else(|| format!("column `{name}` is {}, expected float64", c.data_type()))?;
+        out.extend((0..a.len()).map(|i| a.is_valid(i).then(|| a.value(i))));
+    }
+    Ok(out)
+}
+
+/// Checks that column `generation` of one generation's file (`batches`) holds `g` only.
+pub(crate) fn check_generation(batches: &[RecordBatch], g: u32) -> Result<(), String> {
+    let gens = u32s(batches, "generation")?;
+    if let Some(x) = gens.iter().find(|&&x| x != g) {
+        return Err(format!("column `generation` holds {x}, expected {g}"));
+    }
+    Ok(())
 }
 
 pub(crate) fn read_post(path: &Path, g: u32) -> Result<PostRow, String> {
