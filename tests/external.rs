@@ -13,8 +13,10 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use arrow_array::{Array, Float64Array, ListArray, RecordBatch, UInt32Array};
+
 mod common;
-use common::{BIN, Tmp, exit2, ok, root, snapshot, text};
+use common::{BIN, Tmp, exit2, ok, parquet_batches, root, snapshot, text};
 
 /// A program of every behaviour the tests need, chosen by its first argument: `good`
 /// (each individual's mean x and y), `exit1`, `hang`, `nan`, `drop`, `add`, `length`,
@@ -93,14 +95,65 @@ fn pipeline(tasks: &[&str], generations: u32, treatments: &str) -> String {
     s + treatments
 }
 
-/// An external treatment `name` running `PROGRAM` in `mode` (and `extra` arguments).
-fn external(name: &str, python: &Path, mode: &str, extra: &str) -> String {
+/// An external treatment `name` running `python` on `script` with `args`, its output a
+/// vector (compared by `distance`, else the default) and its one file the script.
+fn script_treatment(
+    name: &str,
+    python: &Path,
+    script: &str,
+    args: &[&str],
+    distance: Option<&str>,
+) -> String {
+    let args: String = args.iter().map(|a| format!(", \"{a}\"")).collect();
+    let distance = distance
+        .map(|d| format!("distance = \"{d}\"\n"))
+        .unwrap_or_default();
     format!(
         "[treatments.{name}]\nmeasure = \"external\"\n\
-         command = [\"{}\", \"prog.py\", \"{mode}\"{extra}]\noutput = \"vector\"\n\
-         distance = \"euclidean\"\nfiles = [\"prog.py\"]\n",
+         command = [\"{}\", \"{script}\"{args}]\noutput = \"vector\"\n\
+         {distance}files = [\"{script}\"]\n",
         python.display()
     )
+}
+
+/// An external treatment `name` running `PROGRAM` with `args` (its mode first), the
+/// Euclidean distance.
+fn external(name: &str, python: &Path, args: &[&str]) -> String {
+    script_treatment(name, python, "prog.py", args, Some("euclidean"))
+}
+
+/// The path of the shipped example `pipelines/external/NAME`.
+fn example(name: &str) -> String {
+    root()
+        .join("pipelines/external")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+/// Treatment `PyAS-10`: the shipped numpy average state, 10 windows, the Manhattan
+/// distance (the built-in average state's).
+fn numpy_average_state(python: &Path) -> String {
+    script_treatment(
+        "PyAS-10",
+        python,
+        &example("average_state.py"),
+        &["--windows", "10"],
+        Some("manhattan"),
+    )
+}
+
+/// Treatments `AS-10` (the built-in average state, 10 windows) and `PyAS-10`
+/// ([`numpy_average_state`]).
+fn both_average_states() -> String {
+    "[treatments.AS-10]\nmeasure = \"average-state\"\nwindows = 10\n".to_string()
+        + &numpy_average_state(&python())
+}
+
+/// Treatment `GRID` running the occupancy grid `script` with `cells` per side, the
+/// default distance.
+fn grid(python: &Path, script: &str, cells: &str) -> String {
+    script_treatment("GRID", python, script, &["--cells", cells], None)
 }
 
 /// `swarmtrace args…` run in `dir` on `threads` threads.
@@ -121,49 +174,47 @@ fn setup(name: &str, text: &str) -> Tmp {
     t
 }
 
+/// [`setup`] with the pipeline of `treatments` on aggregation for `generations`.
+fn aggregation_setup(name: &str, generations: u32, treatments: &str) -> Tmp {
+    setup(name, &pipeline(&["aggregation"], generations, treatments))
+}
+
+/// `swarmtrace run p.toml --out OUT` in `t` on `threads` threads.
+fn run_pipeline(t: &Tmp, out: &str, threads: &str) -> Output {
+    swarmtrace_in(&t.0, &["run", "p.toml", "--out", out], threads)
+}
+
+fn text_of(o: &Output) -> String {
+    format!("{}{}", text(&o.stdout), text(&o.stderr))
+}
+
 fn python() -> PathBuf {
     common::python(&["pyarrow", "numpy"])
 }
 
-/// A column of a generation's Parquet table, through pyarrow-free Rust: the arrow reader.
-fn read_f64_column(path: &Path, column: &str) -> Vec<f64> {
-    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-    let f = std::fs::File::open(path).unwrap();
-    let r = ParquetRecordBatchReaderBuilder::try_new(f)
+/// Column `name` of record batch `rb`, as an `A`.
+fn column<'a, A: 'static>(rb: &'a RecordBatch, name: &str) -> &'a A {
+    rb.column_by_name(name)
         .unwrap()
-        .build()
-        .unwrap();
-    let mut out = Vec::new();
-    for rb in r {
-        let rb = rb.unwrap();
-        let c = rb.column_by_name(column).unwrap();
-        let a = c
-            .as_any()
-            .downcast_ref::<arrow_array::Float64Array>()
-            .unwrap();
-        out.extend(a.values().iter().copied());
-    }
-    out
+        .as_any()
+        .downcast_ref::<A>()
+        .unwrap()
+}
+
+/// A column of a generation's Parquet table, through pyarrow-free Rust: the arrow reader.
+fn read_f64_column(path: &Path, name: &str) -> Vec<f64> {
+    parquet_batches(path)
+        .iter()
+        .flat_map(|rb| column::<Float64Array>(rb, name).values().to_vec())
+        .collect()
 }
 
 /// A u32 column of a Parquet table (nulls refused).
-fn read_u32_column(path: &Path, column: &str) -> Vec<u32> {
-    use arrow_array::Array;
-    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-    let f = std::fs::File::open(path).unwrap();
-    let r = ParquetRecordBatchReaderBuilder::try_new(f)
-        .unwrap()
-        .build()
-        .unwrap();
+fn read_u32_column(path: &Path, name: &str) -> Vec<u32> {
     let mut out = Vec::new();
-    for rb in r {
-        let rb = rb.unwrap();
-        let c = rb.column_by_name(column).unwrap();
-        assert_eq!(c.null_count(), 0, "{column} holds nulls");
-        let a = c
-            .as_any()
-            .downcast_ref::<arrow_array::UInt32Array>()
-            .unwrap();
+    for rb in parquet_batches(path) {
+        let a = column::<UInt32Array>(&rb, name);
+        assert_eq!(a.null_count(), 0, "{name} holds nulls");
         out.extend(a.values().iter().copied());
     }
     out
@@ -171,32 +222,13 @@ fn read_u32_column(path: &Path, column: &str) -> Vec<u32> {
 
 /// The `values` lists of a characterisation file, by row.
 fn read_vectors(path: &Path) -> Vec<(u32, Vec<f64>)> {
-    use arrow_array::Array;
-    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-    let f = std::fs::File::open(path).unwrap();
-    let r = ParquetRecordBatchReaderBuilder::try_new(f)
-        .unwrap()
-        .build()
-        .unwrap();
     let mut out = Vec::new();
-    for rb in r {
-        let rb = rb.unwrap();
-        let ids = rb
-            .column(0)
-            .as_any()
-            .downcast_ref::<arrow_array::UInt32Array>()
-            .unwrap();
-        let lists = rb
-            .column(1)
-            .as_any()
-            .downcast_ref::<arrow_array::ListArray>()
-            .unwrap();
+    for rb in parquet_batches(path) {
+        let ids = rb.column(0).as_any().downcast_ref::<UInt32Array>().unwrap();
+        let lists = rb.column(1).as_any().downcast_ref::<ListArray>().unwrap();
         for i in 0..rb.num_rows() {
             let v = lists.value(i);
-            let v = v
-                .as_any()
-                .downcast_ref::<arrow_array::Float64Array>()
-                .unwrap();
+            let v = v.as_any().downcast_ref::<Float64Array>().unwrap();
             out.push((ids.value(i), v.values().to_vec()));
         }
     }
@@ -205,27 +237,13 @@ fn read_vectors(path: &Path) -> Vec<(u32, Vec<f64>)> {
 
 #[test]
 fn the_numpy_average_state_equals_the_built_in_one() {
-    let py = python();
-    let script = root().join("pipelines/external/average_state.py");
-    let treatments = format!(
-        "[treatments.AS-10]\nmeasure = \"average-state\"\nwindows = 10\n\
-         [treatments.PyAS-10]\nmeasure = \"external\"\n\
-         command = [\"{}\", \"{}\", \"--windows\", \"10\"]\noutput = \"vector\"\n\
-         distance = \"manhattan\"\nfiles = [\"{}\"]\n",
-        py.display(),
-        script.display(),
-        script.display()
-    );
+    let treatments = both_average_states();
     let gens = 4;
     let t = setup(
         "ext-as",
         &pipeline(&["aggregation", "resource-sharing"], gens, &treatments),
     );
-    ok(&swarmtrace_in(
-        &t.0,
-        &["run", "p.toml", "--out", "out"],
-        "2",
-    ));
+    ok(&run_pipeline(&t, "out", "2"));
     for task in ["aggregation", "resource-sharing"] {
         for g in 0..gens {
             let gen_dir = |tr: &str| t.join(&format!("out/{task}/{tr}/run-0/gen-{g:04}"));
@@ -259,18 +277,9 @@ fn the_numpy_average_state_equals_the_built_in_one() {
 
 #[test]
 fn the_occupancy_grid_writes_shares_of_the_cells() {
-    let py = python();
-    let script = root().join("pipelines/external/occupancy_grid.py");
-    let treatments = format!(
-        "[treatments.GRID]\nmeasure = \"external\"\n\
-         command = [\"{}\", \"{}\", \"--cells\", \"4\"]\noutput = \"vector\"\n\
-         files = [\"{}\"]\n",
-        py.display(),
-        script.display(),
-        script.display()
-    );
-    let t = setup("ext-grid", &pipeline(&["aggregation"], 2, &treatments));
-    let o = swarmtrace_in(&t.0, &["run", "p.toml", "--out", "out"], "2");
+    let treatments = grid(&python(), &example("occupancy_grid.py"), "4");
+    let t = aggregation_setup("ext-grid", 2, &treatments);
+    let o = run_pipeline(&t, "out", "2");
     ok(&o);
     // The report and `summarise` read the run as one with novelty and an archive.
     let e = text(&o.stderr);
@@ -304,11 +313,9 @@ fn the_occupancy_grid_writes_shares_of_the_cells() {
 
 #[test]
 fn runs_are_byte_identical_at_any_thread_count_and_verify_checks_the_output() {
-    let py = python();
-    let text = pipeline(&["aggregation"], 3, &external("E", &py, "good", ""));
-    let t = setup("ext-det", &text);
-    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "a"], "1"));
-    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "b"], "2"));
+    let t = aggregation_setup("ext-det", 3, &external("E", &python(), &["good"]));
+    ok(&run_pipeline(&t, "a", "1"));
+    ok(&run_pipeline(&t, "b", "2"));
     assert_eq!(snapshot(&t.join("a")), snapshot(&t.join("b")));
     let chars = t.join("a/aggregation/E/run-0/gen-0002/characterisations.parquet");
     assert!(chars.is_file());
@@ -337,9 +344,9 @@ fn runs_are_byte_identical_at_any_thread_count_and_verify_checks_the_output() {
 fn stdin_and_file_inputs_give_the_same_characterisations() {
     let py = python();
     let both =
-        external("F", &py, "good", "") + &external("S", &py, "good", "") + "input = \"stdin\"\n";
+        external("F", &py, &["good"]) + &external("S", &py, &["good"]) + "input = \"stdin\"\n";
     let t = setup("ext-input", &pipeline(&["resource-sharing"], 3, &both));
-    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "o"], "2"));
+    ok(&run_pipeline(&t, "o", "2"));
     for g in 0..3 {
         let at = |name: &str| {
             read_vectors(&t.join(&format!(
@@ -358,14 +365,11 @@ fn stdin_and_file_inputs_give_the_same_characterisations() {
 #[test]
 fn columns_project_what_the_program_is_handed() {
     let py = python();
-    let grid = external("G", &py, "columns", "") + "columns = [\"x\", \"y\"]\n";
-    let sensors = external("S", &py, "columns", "") + "columns = [\"s_*\"]\ninput = \"stdin\"\n";
-    let all = external("A", &py, "columns", "");
-    let t = setup(
-        "ext-columns",
-        &pipeline(&["aggregation"], 1, &(grid + &sensors + &all)),
-    );
-    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "o"], "2"));
+    let grid = external("G", &py, &["columns"]) + "columns = [\"x\", \"y\"]\n";
+    let sensors = external("S", &py, &["columns"]) + "columns = [\"s_*\"]\ninput = \"stdin\"\n";
+    let all = external("A", &py, &["columns"]);
+    let t = aggregation_setup("ext-columns", 1, &(grid + &sensors + &all));
+    ok(&run_pipeline(&t, "o", "2"));
     let handed = |name: &str| {
         read_vectors(&t.join(&format!(
             "o/aggregation/{name}/run-0/gen-0000/characterisations.parquet"
@@ -379,9 +383,9 @@ fn columns_project_what_the_program_is_handed() {
     let full = handed("A")[0];
     assert_eq!(full, (4 + 3 + 1 + sensor_columns + 3) as f64);
     // `energy` is a column of resource sharing's traces, not of aggregation's.
-    let energy = external("E", &py, "columns", "") + "columns = [\"energy\"]\n";
+    let energy = external("E", &py, &["columns"]) + "columns = [\"energy\"]\n";
     std::fs::write(t.join("p.toml"), pipeline(&["aggregation"], 1, &energy)).unwrap();
-    let o = swarmtrace_in(&t.0, &["run", "p.toml", "--out", "e"], "1");
+    let o = run_pipeline(&t, "e", "1");
     assert!(!o.status.success());
     let e = text_of(&o);
     assert!(
@@ -390,16 +394,10 @@ fn columns_project_what_the_program_is_handed() {
     );
 }
 
-fn text_of(o: &Output) -> String {
-    format!("{}{}", text(&o.stdout), text(&o.stderr))
-}
-
 #[test]
 fn a_changed_script_or_argument_changes_the_hash_and_the_old_run_is_not_reused() {
-    let py = python();
-    let text = pipeline(&["aggregation"], 1, &external("E", &py, "good", ""));
-    let t = setup("ext-hash", &text);
-    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "a"], "1"));
+    let t = aggregation_setup("ext-hash", 1, &external("E", &python(), &["good"]));
+    ok(&run_pipeline(&t, "a", "1"));
     let hash = |t: &Tmp| {
         let e: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(t.join("a/experiment.json")).unwrap())
@@ -408,15 +406,15 @@ fn a_changed_script_or_argument_changes_the_hash_and_the_old_run_is_not_reused()
     };
     let before = hash(&t);
     // The same script: the run is current and nothing is recomputed.
-    let o = swarmtrace_in(&t.0, &["run", "p.toml", "--out", "a"], "1");
+    let o = run_pipeline(&t, "a", "1");
     assert!(text_of(&o).contains("0 run(s) computed"), "{}", text_of(&o));
     // The script changed: the pipeline is another, and the directory of the old one is
     // refused rather than mixed.
     std::fs::write(t.join("prog.py"), format!("{PROGRAM}\n# changed\n")).unwrap();
-    let o = swarmtrace_in(&t.0, &["run", "p.toml", "--out", "a"], "1");
+    let o = run_pipeline(&t, "a", "1");
     assert_ne!(o.status.code(), Some(0), "{}", text_of(&o));
     assert_eq!(hash(&t), before);
-    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "b"], "1"));
+    ok(&run_pipeline(&t, "b", "1"));
     let eb = std::fs::read_to_string(t.join("b/experiment.json")).unwrap();
     assert_ne!(
         before,
@@ -429,14 +427,9 @@ fn a_changed_script_or_argument_changes_the_hash_and_the_old_run_is_not_reused()
 /// Runs the pipeline of one external treatment in `mode`, which must fail with exit 2,
 /// naming the treatment, generation 0 and each of `needles`.
 fn refused(mode: &str, extra_toml: &str, needles: &[&str]) -> String {
-    let py = python();
-    let text = pipeline(
-        &["aggregation"],
-        2,
-        &(external("BAD", &py, mode, "") + extra_toml),
-    );
-    let t = setup(&format!("ext-{mode}"), &text);
-    let o = swarmtrace_in(&t.0, &["run", "p.toml", "--out", "out"], "1");
+    let treatment = external("BAD", &python(), &[mode]) + extra_toml;
+    let t = aggregation_setup(&format!("ext-{mode}"), 2, &treatment);
+    let o = run_pipeline(&t, "out", "1");
     let e = exit2(&o);
     assert!(e.contains("treatment BAD, generation 0"), "{mode}: {e}");
     for n in needles {
@@ -523,20 +516,13 @@ fn a_program_that_writes_to_stderr_is_refused() {
 
 #[test]
 fn a_program_that_is_not_executable_is_refused() {
-    let t = setup(
+    let t = aggregation_setup(
         "ext-noexec",
-        &pipeline(
-            &["aggregation"],
-            1,
-            "[treatments.BAD]\nmeasure = \"external\"\ncommand = [\"./prog.py\", \"good\"]\n\
-             output = \"vector\"\nfiles = [\"prog.py\"]\n",
-        ),
+        1,
+        "[treatments.BAD]\nmeasure = \"external\"\ncommand = [\"./prog.py\", \"good\"]\n\
+         output = \"vector\"\nfiles = [\"prog.py\"]\n",
     );
-    let e = exit2(&swarmtrace_in(
-        &t.0,
-        &["run", "p.toml", "--out", "out"],
-        "1",
-    ));
+    let e = exit2(&run_pipeline(&t, "out", "1"));
     assert!(
         e.contains("treatment BAD, generation 0")
             && e.contains("cannot start `./prog.py`")
@@ -547,25 +533,12 @@ fn a_program_that_is_not_executable_is_refused() {
 
 #[test]
 fn a_failed_generation_leaves_the_run_resumable() {
-    let py = python();
-    let text = pipeline(
-        &["aggregation"],
-        3,
-        &external("E", &py, "fail-if", ", \"marker\""),
-    );
-    let t = setup("ext-resume", &text);
-    ok(&swarmtrace_in(
-        &t.0,
-        &["run", "p.toml", "--out", "ref"],
-        "1",
-    ));
+    let treatment = external("E", &python(), &["fail-if", "marker"]);
+    let t = aggregation_setup("ext-resume", 3, &treatment);
+    ok(&run_pipeline(&t, "ref", "1"));
     // With the marker, generation 1 fails: generation 0 stays as written.
     std::fs::write(t.join("marker"), "").unwrap();
-    let e = exit2(&swarmtrace_in(
-        &t.0,
-        &["run", "p.toml", "--out", "out"],
-        "1",
-    ));
+    let e = exit2(&run_pipeline(&t, "out", "1"));
     assert!(
         e.contains("treatment E, generation 1") && e.contains("the marker file is there"),
         "{e}"
@@ -576,11 +549,7 @@ fn a_failed_generation_leaves_the_run_resumable() {
     assert_eq!(gen0, snapshot(&t.join("ref/aggregation/E/run-0/gen-0000")));
     // Without it, the run resumes from generation 1 and ends as the one never stopped.
     std::fs::remove_file(t.join("marker")).unwrap();
-    ok(&swarmtrace_in(
-        &t.0,
-        &["run", "p.toml", "--out", "out"],
-        "1",
-    ));
+    ok(&run_pipeline(&t, "out", "1"));
     assert_eq!(gen0, snapshot(&run.join("gen-0000")));
     assert_eq!(snapshot(&run), snapshot(&t.join("ref/aggregation/E/run-0")));
 }
@@ -640,11 +609,7 @@ fn bad_external_treatments_name_the_file_and_the_key() {
             pipeline(&["aggregation"], 1, &format!("[treatments.X]\n{table}")),
         )
         .unwrap();
-        let e = exit2(&swarmtrace_in(
-            &t.0,
-            &["run", "p.toml", "--out", "out"],
-            "1",
-        ));
+        let e = exit2(&run_pipeline(&t, "out", "1"));
         assert!(e.contains("p.toml") && e.contains(key), "{key}: {e}");
     }
 }
@@ -656,23 +621,9 @@ fn bad_external_treatments_name_the_file_and_the_key() {
 /// naming it.
 #[test]
 fn recharacterise_hands_the_kept_traces_to_the_program_and_equals_the_run() {
-    let py = python();
-    let script = root().join("pipelines/external/average_state.py");
-    let treatments = format!(
-        "[treatments.PyAS-10]\nmeasure = \"external\"\n\
-         command = [\"{}\", \"{}\", \"--windows\", \"10\"]\noutput = \"vector\"\n\
-         distance = \"manhattan\"\nfiles = [\"{}\"]\n\
-         [treatments.Fit]\nmeasure = \"fitness\"\n",
-        py.display(),
-        script.display(),
-        script.display()
-    );
-    let t = setup("ext-rechar", &pipeline(&["aggregation"], 3, &treatments));
-    ok(&swarmtrace_in(
-        &t.0,
-        &["run", "p.toml", "--out", "out"],
-        "2",
-    ));
+    let treatments = numpy_average_state(&python()) + "[treatments.Fit]\nmeasure = \"fitness\"\n";
+    let t = aggregation_setup("ext-rechar", 3, &treatments);
+    ok(&run_pipeline(&t, "out", "2"));
     let run = "out/aggregation/PyAS-10/run-0";
     let args = [
         "recharacterise",
@@ -730,27 +681,16 @@ fn recharacterise_hands_the_kept_traces_to_the_program_and_equals_the_run() {
 #[test]
 fn combinations_work_with_an_external_measure() {
     let py = python();
-    let script = root().join("pipelines/external/occupancy_grid.py");
+    let script = example("occupancy_grid.py");
     let grid = |name: &str, combine: &str| {
-        format!(
-            "[treatments.{name}]\nmeasure = \"external\"\n\
-             command = [\"{}\", \"{}\", \"--cells\", \"5\"]\noutput = \"vector\"\n\
-             distance = \"manhattan\"\nfiles = [\"{}\"]\n{combine}\n",
-            py.display(),
-            script.display(),
-            script.display()
-        )
+        script_treatment(name, &py, &script, &["--cells", "5"], Some("manhattan")) + combine + "\n"
     };
     let treatments = grid(
         "GRID-PMCNS",
         "combine = \"pmcns\"\npercentile = 0.5\nsmoothing = 0.5",
     ) + &grid("GRID-NSGA2", "combine = \"nsga2\"");
-    let t = setup("ext-combine", &pipeline(&["aggregation"], 4, &treatments));
-    ok(&swarmtrace_in(
-        &t.0,
-        &["run", "p.toml", "--out", "out"],
-        "2",
-    ));
+    let t = aggregation_setup("ext-combine", 4, &treatments);
+    ok(&run_pipeline(&t, "out", "2"));
     let runs: Vec<String> = ["GRID-PMCNS", "GRID-NSGA2"]
         .iter()
         .map(|n| {
@@ -784,27 +724,14 @@ fn combinations_work_with_an_external_measure() {
 /// state's windows; its SC run (the only one run) is the sweep's.
 fn sweep_setup(name: &str) -> (Tmp, &'static str) {
     let py = python();
-    let script = root().join("pipelines/external/average_state.py");
-    let treatments = format!(
-        "[treatments.SC]\nmeasure = \"state-count\"\n\
-         [treatments.PyAS-10]\nmeasure = \"external\"\n\
-         command = [\"{py}\", \"{s}\", \"--windows\", \"10\"]\noutput = \"vector\"\n\
-         distance = \"manhattan\"\nfiles = [\"{s}\"]\n\
-         [treatments.GRID]\nmeasure = \"external\"\n\
-         command = [\"{py}\", \"grid.py\", \"--cells\", \"4\"]\noutput = \"vector\"\n\
-         files = [\"grid.py\"]\n\
-         [treatments.Fit]\nmeasure = \"fitness\"\n\
-         [sweep]\naverage-state = {{ windows = [5, 10] }}\n\
-         PyAS-10 = {{ windows = [5, 10] }}\nGRID = {{ cells = [2, 4] }}\n",
-        py = py.display(),
-        s = script.display(),
-    );
-    let t = setup(name, &pipeline(&["aggregation"], 3, &treatments));
-    std::fs::copy(
-        root().join("pipelines/external/occupancy_grid.py"),
-        t.join("grid.py"),
-    )
-    .unwrap();
+    let treatments = "[treatments.SC]\nmeasure = \"state-count\"\n".to_string()
+        + &numpy_average_state(&py)
+        + &grid(&py, "grid.py", "4")
+        + "[treatments.Fit]\nmeasure = \"fitness\"\n\
+           [sweep]\naverage-state = { windows = [5, 10] }\n\
+           PyAS-10 = { windows = [5, 10] }\nGRID = { cells = [2, 4] }\n";
+    let t = aggregation_setup(name, 3, &treatments);
+    std::fs::copy(example("occupancy_grid.py"), t.join("grid.py")).unwrap();
     let run = ["run", "p.toml", "--out", "out", "--only", "treatment=SC"];
     ok(&swarmtrace_in(&t.0, &run, "2"));
     (t, "out/aggregation/SC/run-0")
@@ -1027,9 +954,8 @@ fn bad_external_sweeps_exit_2_naming_the_key_and_write_nothing() {
 #[test]
 fn explore_maps_an_external_treatments_run() {
     let py = python();
-    let text = pipeline(&["aggregation"], 4, &external("E", &py, "good", ""));
-    let t = setup("ext-explore", &text);
-    ok(&swarmtrace_in(&t.0, &["run", "p.toml", "--out", "o"], "2"));
+    let t = aggregation_setup("ext-explore", 4, &external("E", &py, &["good"]));
+    ok(&run_pipeline(&t, "o", "2"));
     let rd = t.join("o/aggregation/E/run-0");
     let page_of = |dir: &Path, out: &str| {
         ok(&swarmtrace_in(
@@ -1086,21 +1012,8 @@ fn population_trace(path: &Path, task: swarmtrace::model::task::Task, individual
 fn characterise_with_an_external_treatment_equals_the_built_in_measure() {
     use swarmtrace::characterise::io::{FileMeasure, read_characterisations};
     use swarmtrace::distance::batch::read_distances;
-    let py = python();
-    let script = root().join("pipelines/external/average_state.py");
-    let treatments = format!(
-        "[treatments.AS-10]\nmeasure = \"average-state\"\nwindows = 10\n\
-         [treatments.PyAS-10]\nmeasure = \"external\"\n\
-         command = [\"{}\", \"{}\", \"--windows\", \"10\"]\noutput = \"vector\"\n\
-         distance = \"manhattan\"\nfiles = [\"{}\"]\n",
-        py.display(),
-        script.display(),
-        script.display()
-    );
-    let t = setup(
-        "ext-characterise",
-        &pipeline(&["aggregation"], 1, &treatments),
-    );
+    let treatments = both_average_states();
+    let t = aggregation_setup("ext-characterise", 1, &treatments);
     for (task, n) in [
         (swarmtrace::model::task::Task::Aggregation, 5),
         (swarmtrace::model::task::Task::ResourceSharing, 3),
@@ -1255,13 +1168,10 @@ fn characterise_with_an_external_treatment_equals_the_built_in_measure() {
 #[test]
 fn characterise_with_a_treatment_refuses_clearly() {
     let py = python();
-    let treatments = external("BOOM", &py, "exit1", "")
-        + &external("GOOD", &py, "good", "")
+    let treatments = external("BOOM", &py, &["exit1"])
+        + &external("GOOD", &py, &["good"])
         + "[treatments.Fit]\nmeasure = \"fitness\"\n";
-    let t = setup(
-        "ext-characterise-bad",
-        &pipeline(&["aggregation"], 1, &treatments),
-    );
+    let t = aggregation_setup("ext-characterise-bad", 1, &treatments);
     population_trace(
         &t.join("agg.parquet"),
         swarmtrace::model::task::Task::Aggregation,

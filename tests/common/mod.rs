@@ -152,6 +152,17 @@ pub fn run_fails<S: AsRef<OsStr> + std::fmt::Debug>(args: &[S], mentions: &[&str
     stderr
 }
 
+/// Every record batch of the Parquet file at `path`, in order.
+pub fn parquet_batches(path: &Path) -> Vec<arrow_array::RecordBatch> {
+    let f = std::fs::File::open(path).unwrap();
+    parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f)
+        .unwrap()
+        .build()
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap()
+}
+
 /// Bytes as text (lossy).
 pub fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
