@@ -125,17 +125,11 @@ fn recompute(
     kind: crate::distance::DistanceKind,
     archived: &mut BTreeMap<u32, Characterisation>,
 ) -> Result<Distances, ExploreError> {
-    use crate::characterise::io::reader::{Characterisations, read_characterisations};
+    use crate::characterise::io::reader::read_characterisations;
     let cp = gd.join("characterisations.parquet");
     let err = read_err(&cp);
     let cf = read_characterisations(&cp).map_err(|e| err(e.to_string()))?;
-    let pop: Vec<Characterisation> = match cf.chars {
-        Characterisations::StateCounts(v) => {
-            v.into_iter().map(Characterisation::StateCounts).collect()
-        }
-        Characterisations::Vectors(v) => v.into_iter().map(Characterisation::Vector).collect(),
-        Characterisations::Bits(v) => v.into_iter().map(Characterisation::Bits).collect(),
-    };
+    let pop = cf.chars.into_each();
     let rows: Vec<u32> = gn.pop.iter().map(|i| i.id).collect();
     if cf.meta.individuals != rows {
         return Err(err(format!(

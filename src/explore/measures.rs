@@ -73,7 +73,7 @@ fn measures_of(
             (Some(m), _) => Compared::Builtin(m),
             (None, Some(x)) => {
                 let own = pipeline
-                    .and_then(|p| p.treatments.iter().find(|pt| pt.name == t.name))
+                    .and_then(|p| p.treatment(&t.name))
                     .and_then(|pt| pt.external.clone())
                     // The same measure but for what a spec does not record.
                     .filter(|px| {
