@@ -399,3 +399,75 @@ fn an_experiment_page_compares_an_external_treatment_beside_the_built_in_ones() 
         .unwrap();
     assert_eq!(cmp["maps"][2]["share"], stored["share"]);
 }
+
+/// An NSGA-II run (whose `population.parquet` leaves `species` null for the individuals
+/// its selection did not keep) is mapped like any other: its page lists those species as
+/// null, one for each null of the file, and the rest as the file has them.
+#[test]
+fn an_nsga2_run_is_mapped_with_its_unkept_individuals_speciesless() {
+    let t = Tmp::new("explore-nsga2");
+    let text = PIPELINE.replace(
+        "[treatments.Fit]",
+        "[treatments.NSGA2-SC]\nmeasure = \"state-count\"\ncombine = \"nsga2\"\n[treatments.Fit]",
+    );
+    let p = t.join("explore.toml");
+    std::fs::write(&p, text).unwrap();
+    let exp = t.join("exp");
+    run_ok(
+        &[
+            "run",
+            p.to_str().unwrap(),
+            "--out",
+            exp.to_str().unwrap(),
+            "--only",
+            "treatment=NSGA2-SC",
+            "-q",
+        ],
+        Some("2"),
+    );
+    let rd = exp.join("aggregation/NSGA2-SC/run-0");
+    let out = t.join("page");
+    explore(&rd, &out, &[], "2");
+    let d = data(&out.join("index.html"));
+    let gens = d["runs"][0]["gens"].as_array().unwrap();
+    assert_eq!(gens.len(), 7);
+    let mut nulls = 0;
+    for (g, gn) in gens.iter().enumerate() {
+        let path = rd.join(format!("gen-{g:04}/population.parquet"));
+        let file = std::fs::File::open(&path).unwrap();
+        let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+            .unwrap()
+            .build()
+            .unwrap();
+        let mut stored: std::collections::BTreeMap<u32, Option<u32>> = Default::default();
+        for b in reader {
+            let b = b.unwrap();
+            let ids = b["genome_id"]
+                .as_any()
+                .downcast_ref::<arrow_array::UInt32Array>()
+                .unwrap();
+            let sp = b["species"]
+                .as_any()
+                .downcast_ref::<arrow_array::UInt32Array>()
+                .unwrap();
+            for i in 0..b.num_rows() {
+                stored.insert(
+                    ids.value(i),
+                    arrow_array::Array::is_valid(sp, i).then(|| sp.value(i)),
+                );
+            }
+        }
+        let pop = gn["pop"].as_array().unwrap();
+        assert_eq!(pop.len(), stored.len(), "generation {g}");
+        for row in pop {
+            let id = row[0].as_u64().unwrap() as u32;
+            let species = row[5].as_u64().map(|s| s as u32);
+            assert_eq!(species, stored[&id], "generation {g}, genome {id}");
+            nulls += usize::from(species.is_none());
+        }
+    }
+    assert!(
+        nulls > 0,
+        "no individual left speciesless: the test tests nothing"
+    );
+}

@@ -69,14 +69,14 @@ function popTip(r, g, p) {
   const post = p[6] === null ? "– (only the generation's best is post-evaluated)" : fmt(p[6]) + " (the generation's best)";
   return "<b>genome " + p[0] + "</b> · population of generation " + g.g +
     "<br>fitness " + fmt(p[3]) + "<br>post-evaluated fitness " + post +
-    "<br>novelty " + fmt(p[4]) + "<br>species " + p[5] +
+    "<br>novelty " + fmt(p[4]) + "<br>species " + (p[5] === null ? "– (not kept by NSGA-II's selection)" : p[5]) +
     (p[7] ? "<br>joined the archive in this generation" : "") +
     (r.paths[p[0]] ? "" : "<br><i>no paths in this explorer</i>");
 }
 function arcTip(r, a) {
   return "<b>genome " + a[0] + "</b> · archive member since generation " + a[3] +
     "<br>fitness " + fmt(a[4]) + " (in generation " + a[3] + ")<br>post-evaluated fitness " +
-    (a[7] === null ? "–" : fmt(a[7])) + "<br>novelty " + fmt(a[5]) + " (when it joined)<br>species " + a[6] +
+    (a[7] === null ? "–" : fmt(a[7])) + "<br>novelty " + fmt(a[5]) + " (when it joined)<br>species " + (a[6] === null ? "–" : a[6]) +
     (r.paths[a[0]] ? "" : "<br><i>no paths in this explorer</i>");
 }
 

@@ -9,7 +9,9 @@ use super::ExploreError;
 use crate::characterise::Characterisation;
 use crate::evolve::generation_dir;
 use crate::evolve::spec::RunSpec;
-use crate::report::load::{check_generation, f64s, nullable_f64s, read_batches, read_post, u32s};
+use crate::report::load::{
+    check_generation, f64s, nullable_f64s, nullable_u32s, read_batches, read_post, u32s,
+};
 use crate::store::layout::RunJson;
 
 /// One individual of a population, as `population.parquet` records it.
@@ -17,8 +19,8 @@ use crate::store::layout::RunJson;
 pub struct Individual {
     /// Genome id (unique in the run).
     pub id: u32,
-    /// Its species.
-    pub species: u32,
+    /// Its species (`None`: an individual NSGA-II's selection did not keep).
+    pub species: Option<u32>,
     /// Harmonic mean of its simulations' fitness.
     pub fitness: f64,
     /// Its novelty (`None` for fitness-only).
@@ -302,7 +304,8 @@ fn read_population(path: &Path, g: u32, novelty: bool) -> Result<Vec<Individual>
     let b = read_batches(path).map_err(&err)?;
     check_generation(&b, g).map_err(&err)?;
     let ids = u32s(&b, "genome_id").map_err(&err)?;
-    let species = u32s(&b, "species").map_err(&err)?;
+    // NSGA-II leaves `species` null for an individual its selection did not keep.
+    let species = nullable_u32s(&b, "species").map_err(&err)?;
     let fitness = f64s(&b, "fitness").map_err(&err)?;
     if ids.is_empty() {
         return Err(err("no rows".into()));

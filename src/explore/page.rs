@@ -43,13 +43,17 @@ fn opt(x: Option<f64>) -> String {
     x.map_or_else(|| "null".into(), num)
 }
 
+fn opt_u32(x: Option<u32>) -> String {
+    x.map_or_else(|| "null".into(), |v| v.to_string())
+}
+
 fn string(s: &str) -> String {
     serde_json::to_string(s).expect("a string serialises")
 }
 
 /// What is known of an individual of a run, by genome id: (generation evaluated, fitness,
 /// novelty, species, post-evaluated fitness).
-type Known = BTreeMap<u32, (u32, f64, Option<f64>, u32, Option<f64>)>;
+type Known = BTreeMap<u32, (u32, f64, Option<f64>, Option<u32>, Option<f64>)>;
 
 fn known(v: &RunView) -> (Known, BTreeMap<u32, u32>) {
     let mut k = Known::new();
@@ -108,7 +112,7 @@ fn gen_json(out: &mut String, v: &RunView, m: &super::GenMap, prev: Option<u32>,
             num(p[1]),
             num(ind.fitness),
             opt(ind.novelty),
-            ind.species,
+            opt_u32(ind.species),
             opt(post),
             u8::from(joined_here.contains(&ind.id))
         );
@@ -117,15 +121,18 @@ fn gen_json(out: &mut String, v: &RunView, m: &super::GenMap, prev: Option<u32>,
     for (i, (id, c)) in m.archive.iter().enumerate() {
         let p = t.apply(*c);
         let (g, fit, nov, species, post) =
-            k.get(id).copied().unwrap_or((0, f64::NAN, None, 0, None));
+            k.get(id)
+                .copied()
+                .unwrap_or((0, f64::NAN, None, None, None));
         let _ = write!(
             out,
-            "{}[{id},{},{},{g},{},{},{species},{}]",
+            "{}[{id},{},{},{g},{},{},{},{}]",
             if i > 0 { "," } else { "" },
             num(p[0]),
             num(p[1]),
             num(fit),
             opt(nov),
+            opt_u32(species),
             opt(post)
         );
     }

@@ -450,18 +450,7 @@ pub(crate) struct PopStats {
 
 /// The distinct species of a population's rows, its null entries skipped.
 fn species_of(b: &[RecordBatch]) -> Result<BTreeSet<u32>, String> {
-    let mut out = BTreeSet::new();
-    for rb in b {
-        let c = rb
-            .column_by_name("species")
-            .ok_or_else(|| "no column `species`".to_string())?;
-        let a = c
-            .as_any()
-            .downcast_ref::<UInt32Array>()
-            .ok_or_else(|| format!("column `species` is {}, expected uint32", c.data_type()))?;
-        out.extend((0..a.len()).filter(|&i| a.is_valid(i)).map(|i| a.value(i)));
-    }
-    Ok(out)
+    Ok(nullable_u32s(b, "species")?.into_iter().flatten().collect())
 }
 
 /// Reads `population.parquet` of generation `g` (`novelty`: whether the treatment has a
@@ -576,6 +565,25 @@ pub(crate) fn f64s(batches: &[RecordBatch], name: &str) -> Result<Vec<f64>, Stri
             return Err(format!("column `{name}` holds {x}"));
         }
         out.extend_from_slice(v);
+    }
+    Ok(out)
+}
+
+/// The uint32 column `name` of `batches`, its nulls `None`.
+pub(crate) fn nullable_u32s(
+    batches: &[RecordBatch],
+    name: &str,
+) -> Result<Vec<Option<u32>>, String> {
+    let mut out = Vec::new();
+    for rb in batches {
+        let c = rb
+            .column_by_name(name)
+            .ok_or_else(|| format!("no column `{name}`"))?;
+        let a = c
+            .as_any()
+            .downcast_ref::<UInt32Array>()
+            .ok_or_else(|| format!("column `{name}` is {}, expected uint32", c.data_type()))?;
+        out.extend((0..a.len()).map(|i| a.is_valid(i).then(|| a.value(i))));
     }
     Ok(out)
 }
