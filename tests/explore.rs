@@ -400,74 +400,122 @@ fn an_experiment_page_compares_an_external_treatment_beside_the_built_in_ones() 
     assert_eq!(cmp["maps"][2]["share"], stored["share"]);
 }
 
+/// The columns of a population file: genome ids, and per id its species, NSGA-II front
+/// and crowding (null when the column is absent or the value null), and its criterion.
+#[allow(clippy::type_complexity)]
+fn population_columns(
+    path: &Path,
+) -> std::collections::BTreeMap<u32, (Option<u32>, Option<u32>, Option<f64>, Option<f64>)> {
+    use arrow_array::{Array, Float64Array, UInt32Array};
+    let file = std::fs::File::open(path).unwrap();
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .unwrap()
+        .build()
+        .unwrap();
+    let mut out = std::collections::BTreeMap::new();
+    for b in reader {
+        let b = b.unwrap();
+        let u = |name: &str, i: usize| {
+            b.column_by_name(name).and_then(|c| {
+                let a = c.as_any().downcast_ref::<UInt32Array>().unwrap();
+                a.is_valid(i).then(|| a.value(i))
+            })
+        };
+        let f = |name: &str, i: usize| {
+            b.column_by_name(name)
+                .map(|c| c.as_any().downcast_ref::<Float64Array>().unwrap().value(i))
+        };
+        for i in 0..b.num_rows() {
+            let id = u("genome_id", i).unwrap();
+            out.insert(
+                id,
+                (
+                    u("species", i),
+                    u("front", i),
+                    f("crowding", i),
+                    f("criterion", i),
+                ),
+            );
+        }
+    }
+    out
+}
+
 /// An NSGA-II run (whose `population.parquet` leaves `species` null for the individuals
 /// its selection did not keep) is mapped like any other: its page lists those species as
-/// null, one for each null of the file, and the rest as the file has them.
+/// null, one for each null of the file, and each individual's front and crowding distance
+/// as the file has them (infinite ones as "inf"); a PMCNS run's page gives each
+/// generation's criterion, and a blend run's none of the three.
 #[test]
-fn an_nsga2_run_is_mapped_with_its_unkept_individuals_speciesless() {
+fn nsga2_and_pmcns_runs_are_mapped_with_what_their_method_decided() {
     let t = Tmp::new("explore-nsga2");
     let text = PIPELINE.replace(
         "[treatments.Fit]",
-        "[treatments.NSGA2-SC]\nmeasure = \"state-count\"\ncombine = \"nsga2\"\n[treatments.Fit]",
+        "[treatments.NSGA2-SC]\nmeasure = \"state-count\"\ncombine = \"nsga2\"\n\
+         [treatments.PMCNS-SC]\nmeasure = \"state-count\"\ncombine = \"pmcns\"\npercentile = 0.5\nsmoothing = 0.5\n\
+         [treatments.Fit]",
     );
     let p = t.join("explore.toml");
     std::fs::write(&p, text).unwrap();
     let exp = t.join("exp");
-    run_ok(
-        &[
-            "run",
-            p.to_str().unwrap(),
-            "--out",
-            exp.to_str().unwrap(),
-            "--only",
-            "treatment=NSGA2-SC",
-            "-q",
-        ],
-        Some("2"),
-    );
-    let rd = exp.join("aggregation/NSGA2-SC/run-0");
-    let out = t.join("page");
-    explore(&rd, &out, &[], "2");
-    let d = data(&out.join("index.html"));
-    let gens = d["runs"][0]["gens"].as_array().unwrap();
-    assert_eq!(gens.len(), 7);
-    let mut nulls = 0;
-    for (g, gn) in gens.iter().enumerate() {
-        let path = rd.join(format!("gen-{g:04}/population.parquet"));
-        let file = std::fs::File::open(&path).unwrap();
-        let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
-            .unwrap()
-            .build()
-            .unwrap();
-        let mut stored: std::collections::BTreeMap<u32, Option<u32>> = Default::default();
-        for b in reader {
-            let b = b.unwrap();
-            let ids = b["genome_id"]
-                .as_any()
-                .downcast_ref::<arrow_array::UInt32Array>()
-                .unwrap();
-            let sp = b["species"]
-                .as_any()
-                .downcast_ref::<arrow_array::UInt32Array>()
-                .unwrap();
-            for i in 0..b.num_rows() {
-                stored.insert(
-                    ids.value(i),
-                    arrow_array::Array::is_valid(sp, i).then(|| sp.value(i)),
-                );
+    for only in ["treatment=NSGA2-SC", "treatment=PMCNS-SC", "treatment=SC"] {
+        run_ok(
+            &[
+                "run",
+                p.to_str().unwrap(),
+                "--out",
+                exp.to_str().unwrap(),
+                "--only",
+                only,
+                "-q",
+            ],
+            Some("2"),
+        );
+    }
+    let (mut nulls, mut ends) = (0, 0);
+    for treatment in ["NSGA2-SC", "PMCNS-SC", "SC"] {
+        let rd = exp.join(format!("aggregation/{treatment}/run-0"));
+        let out = t.join(&format!("page-{treatment}"));
+        explore(&rd, &out, &[], "2");
+        let d = data(&out.join("index.html"));
+        let gens = d["runs"][0]["gens"].as_array().unwrap();
+        assert_eq!(gens.len(), 7);
+        for (g, gn) in gens.iter().enumerate() {
+            let stored = population_columns(&rd.join(format!("gen-{g:04}/population.parquet")));
+            let pop = gn["pop"].as_array().unwrap();
+            assert_eq!(pop.len(), stored.len(), "{treatment} generation {g}");
+            let first = stored.values().next().unwrap();
+            // The page's numbers have six significant digits.
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-5 * b.abs();
+            match (gn["crit"].as_f64(), first.3) {
+                (Some(a), Some(b)) => assert!(close(a, b), "{treatment} generation {g}"),
+                (a, b) => assert_eq!(a, b, "{treatment} generation {g}"),
             }
-        }
-        let pop = gn["pop"].as_array().unwrap();
-        assert_eq!(pop.len(), stored.len(), "generation {g}");
-        for row in pop {
-            let id = row[0].as_u64().unwrap() as u32;
-            let species = row[5].as_u64().map(|s| s as u32);
-            assert_eq!(species, stored[&id], "generation {g}, genome {id}");
-            nulls += usize::from(species.is_none());
+            assert_eq!(first.3.is_some(), treatment == "PMCNS-SC");
+            for row in pop {
+                let id = row[0].as_u64().unwrap() as u32;
+                let (species, front, crowding, _) = stored[&id];
+                let here = || format!("{treatment} generation {g}, genome {id}");
+                assert_eq!(row[5].as_u64().map(|s| s as u32), species, "{}", here());
+                assert_eq!(row[8].as_u64().map(|s| s as u32), front, "{}", here());
+                assert_eq!(front.is_some(), treatment == "NSGA2-SC", "{}", here());
+                match crowding {
+                    None => assert!(row[9].is_null(), "{}", here()),
+                    Some(c) if c.is_infinite() => {
+                        assert_eq!(row[9], "inf", "{}", here());
+                        ends += 1;
+                    }
+                    Some(c) => {
+                        assert!(close(row[9].as_f64().unwrap(), c), "{}", here());
+                    }
+                }
+                nulls += usize::from(species.is_none());
+            }
         }
     }
     assert!(
         nulls > 0,
         "no individual left speciesless: the test tests nothing"
     );
+    assert!(ends > 0, "no front's end: the test tests nothing");
 }

@@ -51,7 +51,8 @@ function colourOf(r, v) {
   const [a, b] = r.range[state.colour];
   return v === null ? "#bbb" : viridis(b > a ? (v - a) / (b - a) : 0.5);
 }
-// The value a point is coloured by: [id, x, y, fitness, novelty, species, post, joinedHere]
+// The value a point is coloured by: [id, x, y, fitness, novelty, species, post, joinedHere,
+// front, crowding] (front and crowding null but under NSGA-II; crowding "inf" at a front's end)
 // for population members, [id, x, y, joined, fitness, novelty, species] for the archive.
 function popValue(p, g) { return state.colour === "fitness" ? p[3] : state.colour === "novelty" ? p[4] : g; }
 function arcValue(a) { return state.colour === "fitness" ? a[4] : state.colour === "novelty" ? a[5] : a[3]; }
@@ -70,6 +71,7 @@ function popTip(r, g, p) {
   return "<b>genome " + p[0] + "</b> · population of generation " + g.g +
     "<br>fitness " + fmt(p[3]) + "<br>post-evaluated fitness " + post +
     "<br>novelty " + fmt(p[4]) + "<br>species " + (p[5] === null ? "– (not kept by NSGA-II's selection)" : p[5]) +
+    (p[8] === null || p[8] === undefined ? "" : "<br>NSGA-II front " + p[8] + ", crowding distance " + (p[9] === "inf" ? "∞ (an end of its front)" : fmt(p[9]))) +
     (p[7] ? "<br>joined the archive in this generation" : "") +
     (r.paths[p[0]] ? "" : "<br><i>no paths in this explorer</i>");
 }
@@ -126,7 +128,8 @@ function drawMap(ri) {
   }
   $("variance-" + ri).textContent = "generation " + g.g + ": the two axes hold " + pct(g.share) +
     " of the variance (λ₁ " + fmt(g.l[0]) + ", λ₂ " + fmt(g.l[1]) + " of Σλ₊ " + fmt(g.pos) +
-    (g.neg > 0 ? "; negative eigenvalues Σ|λ₋| " + fmt(g.neg) + ", the measure is not Euclidean" : "") + ")";
+    (g.neg > 0 ? "; negative eigenvalues Σ|λ₋| " + fmt(g.neg) + ", the measure is not Euclidean" : "") + ")" +
+    (g.crit === null || g.crit === undefined ? "" : "; criterion on fitness " + fmt(g.crit) + " (below it novelty counts for less: PMCNS keeps 1 % of it, the progressive blend scales it by fitness)");
   $("align-" + ri).textContent = g.shared > 0
     ? "aligned on generation " + g.prev + " by Procrustes over " + g.shared + " shared archive members"
     : (g.prev === null ? "the first map: axes as computed" : "not aligned (fewer than 3 archive members shared with generation " + g.prev + ")");

@@ -25,6 +25,9 @@ pub struct Individual {
     pub fitness: f64,
     /// Its novelty (`None` for fitness-only).
     pub novelty: Option<f64>,
+    /// Its NSGA-II front, from 1, and crowding distance within it (infinite at a front's
+    /// ends): `combine = "nsga2"` only.
+    pub front: Option<(u32, f64)>,
 }
 
 /// One complete generation of a run.
@@ -36,6 +39,8 @@ pub struct Generation {
     pub pop: Vec<Individual>,
     /// The post-evaluation of its best: (genome id, harmonic mean).
     pub post: (u32, f64),
+    /// The criterion on fitness of PMCNS or the progressive blend, when the run has one.
+    pub criterion: Option<f64>,
     /// The archive at the end of the generation: (genome id, generation it joined).
     pub archive: Vec<(u32, u32)>,
     /// The stored distances (`None` for fitness-only).
@@ -175,7 +180,7 @@ fn recompute(
 /// Reads generation `g` from its directory `gd`.
 fn read_generation(gd: &Path, g: u32, novelty: bool) -> Result<Generation, ExploreError> {
     let pp = gd.join("population.parquet");
-    let pop = read_population(&pp, g, novelty)?;
+    let (pop, criterion) = read_population(&pp, g, novelty)?;
     let post_path = gd.join("post-evaluation.parquet");
     let post = read_post(&post_path, g).map_err(read_err(&post_path))?;
     let (archive, dist) = if novelty {
@@ -208,6 +213,7 @@ fn read_generation(gd: &Path, g: u32, novelty: bool) -> Result<Generation, Explo
         g,
         pop,
         post: (post.genome_id, post.harmonic_mean),
+        criterion,
         archive,
         dist,
         traces: tp.is_file().then_some(tp),
@@ -299,7 +305,11 @@ pub fn read_distances(path: &Path) -> Result<Distances, ExploreError> {
 
 /// Reads `population.parquet`: ids, species, fitness and (for a treatment with a measure)
 /// novelty, each finite.
-fn read_population(path: &Path, g: u32, novelty: bool) -> Result<Vec<Individual>, ExploreError> {
+fn read_population(
+    path: &Path,
+    g: u32,
+    novelty: bool,
+) -> Result<(Vec<Individual>, Option<f64>), ExploreError> {
     let err = read_err(path);
     let b = read_batches(path).map_err(&err)?;
     check_generation(&b, g).map_err(&err)?;
@@ -324,12 +334,70 @@ fn read_population(path: &Path, g: u32, novelty: bool) -> Result<Vec<Individual>
             _ => {}
         }
     }
-    Ok((0..ids.len())
+    let front = nsga2_front(&b, ids.len()).map_err(&err)?;
+    let criterion = match b.first().and_then(|rb| rb.column_by_name("criterion")) {
+        None => None,
+        Some(_) => {
+            let c = f64s(&b, "criterion").map_err(&err)?;
+            if c.iter().any(|&x| x != c[0]) {
+                return Err(err("column `criterion` differs between rows".into()));
+            }
+            Some(c[0])
+        }
+    };
+    let pop = (0..ids.len())
         .map(|i| Individual {
             id: ids[i],
             species: species[i],
             fitness: fitness[i],
             novelty: nov[i],
+            front: front.as_ref().map(|f| f[i]),
         })
-        .collect())
+        .collect();
+    Ok((pop, criterion))
+}
+
+/// The `front` and `crowding` columns of an NSGA-II run's population (`None` when the
+/// file has neither); crowding may be infinite (a front's ends), never NaN or negative.
+fn nsga2_front(
+    b: &[arrow_array::RecordBatch],
+    n: usize,
+) -> Result<Option<Vec<(u32, f64)>>, String> {
+    let has = |c: &str| b.first().is_some_and(|rb| rb.column_by_name(c).is_some());
+    match (has("front"), has("crowding")) {
+        (false, false) => return Ok(None),
+        (true, true) => {}
+        (f, _) => {
+            let (with, without) = if f {
+                ("front", "crowding")
+            } else {
+                ("crowding", "front")
+            };
+            return Err(format!("column `{with}` without column `{without}`"));
+        }
+    }
+    let front = u32s(b, "front")?;
+    let mut crowding = Vec::with_capacity(n);
+    for rb in b {
+        let c = rb
+            .column_by_name("crowding")
+            .ok_or("no column `crowding`")?;
+        let a = c
+            .as_any()
+            .downcast_ref::<arrow_array::Float64Array>()
+            .ok_or_else(|| format!("column `crowding` is {}, expected float64", c.data_type()))?;
+        if arrow_array::Array::null_count(a) > 0 {
+            return Err("column `crowding` holds nulls".into());
+        }
+        crowding.extend_from_slice(a.values());
+    }
+    if let Some(i) = crowding.iter().position(|x| x.is_nan() || *x < 0.0) {
+        return Err(format!("column `crowding` holds {} (row {i})", crowding[i]));
+    }
+    if let Some(i) = front.iter().position(|&f| f == 0) {
+        return Err(format!(
+            "column `front` holds 0 (row {i}); fronts count from 1"
+        ));
+    }
+    Ok(Some(front.into_iter().zip(crowding).collect()))
 }

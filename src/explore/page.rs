@@ -81,7 +81,7 @@ fn gen_json(out: &mut String, v: &RunView, m: &super::GenMap, prev: Option<u32>,
     let t = &m.transform;
     let _ = write!(
         out,
-        "{{\"g\":{},\"share\":{},\"l\":[{},{}],\"pos\":{},\"neg\":{},\"q\":[{}],\"t\":[{},{}],\"shared\":{},\"prev\":{},\"pop\":[",
+        "{{\"g\":{},\"share\":{},\"l\":[{},{}],\"pos\":{},\"neg\":{},\"q\":[{}],\"t\":[{},{}],\"shared\":{},\"prev\":{},\"crit\":{},\"pop\":[",
         m.g,
         opt(m.map.variance_share()),
         num(m.map.lambda[0]),
@@ -93,6 +93,7 @@ fn gen_json(out: &mut String, v: &RunView, m: &super::GenMap, prev: Option<u32>,
         num(t.t[1]),
         m.shared,
         prev.map_or_else(|| "null".into(), |p| p.to_string()),
+        opt(gn.criterion),
     );
     let joined_here: Vec<u32> = gn
         .archive
@@ -105,7 +106,7 @@ fn gen_json(out: &mut String, v: &RunView, m: &super::GenMap, prev: Option<u32>,
         let post = (gn.post.0 == ind.id).then_some(gn.post.1);
         let _ = write!(
             out,
-            "{}[{},{},{},{},{},{},{},{}]",
+            "{}[{},{},{},{},{},{},{},{},{},{}]",
             if i > 0 { "," } else { "" },
             ind.id,
             num(p[0]),
@@ -114,7 +115,17 @@ fn gen_json(out: &mut String, v: &RunView, m: &super::GenMap, prev: Option<u32>,
             opt(ind.novelty),
             opt_u32(ind.species),
             opt(post),
-            u8::from(joined_here.contains(&ind.id))
+            u8::from(joined_here.contains(&ind.id)),
+            opt_u32(ind.front.map(|f| f.0)),
+            // Infinite at a front's ends, which JSON cannot hold as a number.
+            ind.front.map_or_else(
+                || "null".into(),
+                |(_, c)| if c.is_infinite() {
+                    "\"inf\"".into()
+                } else {
+                    num(c)
+                }
+            ),
         );
     }
     out.push_str("],\"arc\":[");
