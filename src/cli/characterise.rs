@@ -48,17 +48,8 @@ pub struct CharacteriseArgs {
     #[arg(long)]
     pub traces: PathBuf,
     /// The measure (or --pipeline and --treatment).
-    // With --treatment the measure is the treatment's: clap then fills this field (it is
-    // not optional, as `recharacterise` builds these arguments with a measure) with a
-    // placeholder that is never read.
-    #[arg(
-        long,
-        value_parser = measure_parser(),
-        required = false,
-        required_unless_present = "treatment",
-        default_value_if("treatment", clap::builder::ArgPredicate::IsPresent, "domain"),
-    )]
-    pub measure: Measure,
+    #[arg(long, value_parser = measure_parser(), required_unless_present = "treatment")]
+    pub measure: Option<Measure>,
     /// State count: discretisation levels K, 2..=255 [default: 3].
     #[arg(long, allow_negative_numbers = true)]
     pub k: Option<u32>,
@@ -100,13 +91,11 @@ impl CharacteriseArgs {
         }
     }
 
-    /// Turns the flags into a validated configuration; flags of another measure are
-    /// refused rather than ignored ([`Measure::check_keys`]).
-    pub fn config(&self) -> Result<CharacteriseConfig, CharacteriseError> {
-        let keys = self.keys();
-        self.measure.check_keys(&keys)?;
-        let measure = self.measure.with_keys(&keys);
-        measure.validate()?;
+    /// Turns the flags into a validated configuration of `measure` (`--measure`'s, or a
+    /// treatment's); flags of another measure are refused rather than ignored
+    /// ([`Measure::check_keys`]).
+    pub fn config(&self, measure: Measure) -> Result<CharacteriseConfig, CharacteriseError> {
+        let measure = with_flags(measure, &self.keys())?;
         check_output_path(&self.out)?;
         Ok(CharacteriseConfig {
             traces: self.traces.clone(),
@@ -114,6 +103,16 @@ impl CharacteriseArgs {
             out: self.out.clone(),
         })
     }
+}
+
+/// `measure` with the parameter flags `keys` (those not given keep its defaults),
+/// validated; flags of another measure are refused rather than ignored
+/// ([`Measure::check_keys`]).
+pub fn with_flags(measure: Measure, keys: &ParamKeys) -> Result<Measure, CharacteriseError> {
+    measure.check_keys(keys)?;
+    let measure = measure.with_keys(keys);
+    measure.validate()?;
+    Ok(measure)
 }
 
 /// Arguments of `swarmtrace characterise`: a measure's flags, or a pipeline file's
@@ -141,7 +140,13 @@ pub struct CharacteriseCommand {
 pub fn cli(c: CharacteriseCommand) -> Result<()> {
     match (&c.pipeline, &c.treatment) {
         (Some(p), Some(name)) => treatment_cli(&c.args, p, name),
-        _ => builtin_cli(c.args),
+        _ => {
+            // clap requires --measure without --treatment.
+            let m = c.args.measure.ok_or_else(|| {
+                anyhow::anyhow!("--measure (or --pipeline and --treatment) is required")
+            })?;
+            builtin_cli(c.args, m)
+        }
     }
 }
 
@@ -152,18 +157,21 @@ fn treatment_cli(a: &CharacteriseArgs, path: &Path, name: &str) -> Result<()> {
     let t = p.treatment_in(path, name)?;
     let x = match (&t.measure, &t.external) {
         (Some(m), _) => {
-            return builtin_cli(CharacteriseArgs {
-                measure: *m,
-                k: None,
-                filter: None,
-                filter_stage: None,
-                windows: None,
-                radius: None,
-                threshold: None,
-                stride: None,
-                traces: a.traces.clone(),
-                out: a.out.clone(),
-            });
+            return builtin_cli(
+                CharacteriseArgs {
+                    measure: None,
+                    k: None,
+                    filter: None,
+                    filter_stage: None,
+                    windows: None,
+                    radius: None,
+                    threshold: None,
+                    stride: None,
+                    traces: a.traces.clone(),
+                    out: a.out.clone(),
+                },
+                *m,
+            );
         }
         (None, Some(x)) => x,
         (None, None) => bail!(
@@ -188,9 +196,10 @@ fn treatment_cli(a: &CharacteriseArgs, path: &Path, name: &str) -> Result<()> {
     Ok(())
 }
 
-/// `characterise --measure M`: validate, run, print a summary.
-fn builtin_cli(a: CharacteriseArgs) -> Result<()> {
-    let cfg = a.config()?;
+/// `characterise --measure M` (or a treatment's built-in measure `m`, the flags of `a`):
+/// validate, run, print a summary.
+fn builtin_cli(a: CharacteriseArgs, m: Measure) -> Result<()> {
+    let cfg = a.config(m)?;
     let t = std::time::Instant::now();
     let r = run(&cfg)?;
     let s = t.elapsed().as_secs_f64();

@@ -3,7 +3,7 @@
 //! settings ([`crate::pipeline::sweep`]).
 
 use crate::characterise::Measure;
-use crate::cli::characterise::{CharacteriseArgs, FilterStageName, measure_parser};
+use crate::cli::characterise::{FilterStageName, measure_parser, with_flags};
 use crate::cli::{note, say};
 use crate::experiment::recharacterise::*;
 use crate::pipeline::Pipeline;
@@ -182,20 +182,17 @@ pub fn cli(a: RecharacteriseArgs) -> Result<()> {
         }
         recs
     } else if let Some(measure) = a.measure {
-        let cfg = CharacteriseArgs {
-            traces: a.run_dir.join("unused"),
-            measure,
+        let keys = crate::characterise::ParamKeys {
             k: a.k,
             filter: a.filter,
-            filter_stage: a.filter_stage,
+            filter_stage: a.filter_stage.map(crate::characterise::FilterStage::from),
             windows: a.windows,
             radius: a.radius,
             threshold: a.threshold,
             stride: a.stride,
-            out: std::env::temp_dir().join("swarmtrace-recharacterise.parquet"),
-        }
-        .config()?;
-        recharacterise(&a.run_dir, &cfg.measure, &a.out)?
+        };
+        let measure = with_flags(measure, &keys)?;
+        recharacterise(&a.run_dir, &measure, &a.out)?
     } else {
         let sweeps = sweeps(&a)?;
         let settings = settings(&sweeps)?;
