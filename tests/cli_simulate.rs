@@ -10,7 +10,7 @@ use swarmtrace::model::task::{Task, harmonic_mean};
 use swarmtrace::trace::TraceReader;
 
 mod common;
-use common::{Tmp, run as swarmtrace, run_ok, text};
+use common::{Tmp, failed_cleanly, run as swarmtrace, run_ok, text};
 
 fn simulate_args<'a>(task: &'a str, genome: &'a str, sims: &'a str, out: &'a str) -> Vec<&'a str> {
     vec![
@@ -129,21 +129,7 @@ fn prints_each_simulations_fitness_and_the_harmonic_mean() {
 fn expect_failure(args: &[&str], mentions: &[&str], dir: &Tmp, out: &Path) {
     let before = dir.entries();
     let o = swarmtrace(args, None);
-    let stderr = text(&o.stderr);
-    assert!(!o.status.success(), "swarmtrace {args:?} succeeded");
-    assert_ne!(o.status.code(), Some(101), "exit code of a panic: {stderr}");
-    assert!(
-        o.status.code().is_some(),
-        "killed by a signal: {}",
-        o.status
-    );
-    assert!(!stderr.contains("panicked"), "panic: {stderr}");
-    for m in mentions {
-        assert!(
-            stderr.to_lowercase().contains(&m.to_lowercase()),
-            "stderr of {args:?} does not mention `{m}`:\n{stderr}"
-        );
-    }
+    failed_cleanly(&o, args, mentions);
     assert!(!text(&o.stdout).contains("harmonic mean"), "{args:?}");
     assert!(!out.exists(), "{} left behind", out.display());
     if let (Some(parent), Some(name)) = (out.parent(), out.file_name()) {

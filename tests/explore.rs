@@ -407,14 +407,8 @@ fn population_columns(
     path: &Path,
 ) -> std::collections::BTreeMap<u32, (Option<u32>, Option<u32>, Option<f64>, Option<f64>)> {
     use arrow_array::{Array, Float64Array, UInt32Array};
-    let file = std::fs::File::open(path).unwrap();
-    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
-        .unwrap()
-        .build()
-        .unwrap();
     let mut out = std::collections::BTreeMap::new();
-    for b in reader {
-        let b = b.unwrap();
+    for b in common::parquet_batches(path) {
         let u = |name: &str, i: usize| {
             b.column_by_name(name).and_then(|c| {
                 let a = c.as_any().downcast_ref::<UInt32Array>().unwrap();

@@ -432,7 +432,10 @@ fn check_sweep_windows(
     for t in gens.iter().map(|g| g.join("traces.parquet")) {
         let reader = crate::trace::TraceReader::open(&t)
             .map_err(crate::characterise::io::CharacteriseError::from)?;
-        if let Some(steps) = reader.metadata().get("steps").and_then(|s| s.as_u64()) {
+        let meta = reader
+            .meta()
+            .map_err(crate::characterise::io::CharacteriseError::from)?;
+        if let Some(steps) = meta.steps {
             for (name, m) in settings {
                 if let SweptMeasure::Builtin(m) = m
                     && let Some(windows) = m.steps_multiple()

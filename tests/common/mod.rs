@@ -130,7 +130,12 @@ pub fn run_ok<S: AsRef<OsStr> + std::fmt::Debug>(args: &[S], threads: Option<&st
 /// panic's 101), no panic message, and a message on stderr mentioning each of `mentions`
 /// (case-insensitive). Returns stderr.
 pub fn run_fails<S: AsRef<OsStr> + std::fmt::Debug>(args: &[S], mentions: &[&str]) -> String {
-    let o = run(args, None);
+    failed_cleanly(&run(args, None), args, mentions)
+}
+
+/// Checks that `o`, the output of the command with `args`, failed as [`run_fails`] wants;
+/// returns its stderr.
+pub fn failed_cleanly<S: std::fmt::Debug>(o: &Output, args: &[S], mentions: &[&str]) -> String {
     let stderr = text(&o.stderr);
     assert!(
         !o.status.success(),
