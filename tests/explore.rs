@@ -512,4 +512,62 @@ fn nsga2_and_pmcns_runs_are_mapped_with_what_their_method_decided() {
         "no individual left speciesless: the test tests nothing"
     );
     assert!(ends > 0, "no front's end: the test tests nothing");
+    // A population whose NSGA-II columns are broken is refused, naming the file and the
+    // column: `crowding` dropped, then a NaN crowding distance.
+    let rd = exp.join("aggregation/NSGA2-SC/run-0");
+    for (what, needle) in [
+        ("drop", "column `front` without column `crowding`"),
+        ("nan", "column `crowding` holds NaN"),
+    ] {
+        let copy = t.join(&format!("broken-{what}"));
+        common::copy_tree(&rd, &copy);
+        let pp = copy.join("gen-0001/population.parquet");
+        rewrite_crowding(&pp, what == "drop");
+        let out = t.join(&format!("page-broken-{what}"));
+        let e = exit2(&run(
+            &[
+                "explore",
+                copy.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            Some("2"),
+        ));
+        assert!(e.contains("gen-0001/population.parquet"), "{e}");
+        assert!(e.contains(needle), "{e}");
+        assert!(!out.exists());
+    }
+}
+
+/// Rewrites the population file `path` without its `crowding` column (`drop`), or with
+/// the first crowding distance NaN; the rest as it was.
+fn rewrite_crowding(path: &Path, drop: bool) {
+    use arrow_array::{ArrayRef, Float64Array, RecordBatch};
+    use std::sync::Arc;
+    let batches = common::parquet_batches(path);
+    let i = batches[0].schema().index_of("crowding").unwrap();
+    let fixed: Vec<RecordBatch> = batches
+        .into_iter()
+        .enumerate()
+        .map(|(k, mut b)| {
+            if drop {
+                b.remove_column(i);
+                return b;
+            }
+            let c = b.column(i).as_any().downcast_ref::<Float64Array>().unwrap();
+            let mut v: Vec<f64> = c.values().to_vec();
+            if k == 0 {
+                v[0] = f64::NAN;
+            }
+            let mut cols: Vec<ArrayRef> = b.columns().to_vec();
+            cols[i] = Arc::new(Float64Array::from(v));
+            RecordBatch::try_new(b.schema(), cols).unwrap()
+        })
+        .collect();
+    let f = std::fs::File::create(path).unwrap();
+    let mut w = parquet::arrow::ArrowWriter::try_new(f, fixed[0].schema(), None).unwrap();
+    for b in &fixed {
+        w.write(b).unwrap();
+    }
+    w.close().unwrap();
 }
