@@ -512,6 +512,43 @@ fn nsga2_and_pmcns_runs_are_mapped_with_what_their_method_decided() {
         "no individual left speciesless: the test tests nothing"
     );
     assert!(ends > 0, "no front's end: the test tests nothing");
+    // Side by side, the treatments of one measure under three combinations share one
+    // measure entry.
+    for only in ["treatment=AS-10", "treatment=Fit"] {
+        run_ok(
+            &[
+                "run",
+                p.to_str().unwrap(),
+                "--out",
+                exp.to_str().unwrap(),
+                "--only",
+                only,
+                "-q",
+            ],
+            Some("2"),
+        );
+    }
+    let side = t.join("side");
+    run_ok(
+        &[
+            "explore",
+            "--experiment",
+            exp.to_str().unwrap(),
+            "--task",
+            "aggregation",
+            "--run",
+            "0",
+            "--out",
+            side.to_str().unwrap(),
+        ],
+        Some("2"),
+    );
+    let d = data(&side.join("index.html"));
+    assert_eq!(
+        d["cmp"]["measures"],
+        serde_json::json!(["SC = NSGA2-SC = PMCNS-SC", "AS-10"])
+    );
+    assert_eq!(d["runs"].as_array().unwrap().len(), 5);
     // A population whose NSGA-II columns are broken is refused, naming the file and the
     // column: `crowding` dropped, then a NaN crowding distance.
     let rd = exp.join("aggregation/NSGA2-SC/run-0");

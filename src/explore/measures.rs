@@ -50,7 +50,9 @@ pub struct Mapped {
 /// The measure comparison of an experiment page.
 #[derive(Clone, Debug)]
 pub struct Comparison {
-    /// The measures: the treatments with one, by treatment name, in page order.
+    /// The measures: the treatments with one, in page order, by treatment name; the
+    /// treatments of one measure (under different combinations) share an entry named
+    /// `A = B = …`.
     pub measures: Vec<(String, Compared)>,
     /// Every population mapped, by run then generation.
     pub mapped: Vec<Mapped>,
@@ -66,9 +68,6 @@ fn measures_of(
     let mut measures: Vec<(String, Compared)> = Vec::new();
     for v in views {
         let t = &v.run.spec.treatment;
-        if measures.iter().any(|(n, _)| *n == t.name) {
-            continue;
-        }
         let m = match (t.measure, &t.external) {
             (Some(m), _) => Compared::Builtin(m),
             (None, Some(x)) => {
@@ -77,18 +76,38 @@ fn measures_of(
                     .and_then(|pt| pt.external.clone())
                     // The same measure but for what a spec does not record.
                     .filter(|px| {
-                        let mut same = px.clone();
-                        same.input = x.input;
-                        same.timeout_s = x.timeout_s;
-                        same == *x
+                        same_measure(
+                            &Compared::External(Box::new(px.clone())),
+                            &Compared::External(Box::new(x.clone())),
+                        )
                     });
                 Compared::External(Box::new(own.unwrap_or_else(|| x.clone())))
             }
             (None, None) => continue,
         };
-        measures.push((t.name.clone(), m));
+        // Treatments of one measure (SC, PMCNS-SC, NSGA2-SC) characterise alike: one
+        // entry, named after them all.
+        match measures.iter_mut().find(|(_, e)| same_measure(e, &m)) {
+            Some((name, _)) => *name = format!("{name} = {}", t.name),
+            None => measures.push((t.name.clone(), m)),
+        }
     }
     measures
+}
+
+/// Whether two measures characterise alike (an external one's `input` and `timeout_s`
+/// change no result).
+fn same_measure(a: &Compared, b: &Compared) -> bool {
+    match (a, b) {
+        (Compared::Builtin(a), Compared::Builtin(b)) => a == b,
+        (Compared::External(a), Compared::External(b)) => {
+            let mut a = a.as_ref().clone();
+            a.input = b.input;
+            a.timeout_s = b.timeout_s;
+            a == **b
+        }
+        _ => false,
+    }
 }
 
 /// Characterises the kept populations of every view under every measure among them
