@@ -35,8 +35,13 @@ measure = "fitness"
 
 /// The experiment of [`PIPELINE`] in `t`.
 fn experiment(t: &Tmp) -> PathBuf {
+    experiment_of(t, PIPELINE)
+}
+
+/// The experiment of the pipeline `text` in `t` (`t/exp`, its pipeline `t/explore.toml`).
+fn experiment_of(t: &Tmp, text: &str) -> PathBuf {
     let p = t.join("explore.toml");
-    std::fs::write(&p, PIPELINE).unwrap();
+    std::fs::write(&p, text).unwrap();
     let exp = t.join("exp");
     run_ok(
         &[
@@ -60,6 +65,26 @@ fn data(page: &Path) -> serde_json::Value {
     let rest = &html[start..];
     let body = &rest[rest.find('>').unwrap() + 1..rest.find("</script>").unwrap()];
     serde_json::from_str(&body.replace("<\\/", "</")).unwrap()
+}
+
+/// Runs `explore --experiment EXP --task aggregation --run 0` (into `out`, else its
+/// default place) and returns the page's data.
+fn experiment_page(exp: &Path, out: Option<&Path>) -> serde_json::Value {
+    let mut args = vec![
+        "explore",
+        "--experiment",
+        exp.to_str().unwrap(),
+        "--task",
+        "aggregation",
+        "--run",
+        "0",
+    ];
+    if let Some(o) = out {
+        args.extend(["--out", o.to_str().unwrap()]);
+    }
+    run_ok(&args, Some("2"));
+    let dir = out.map_or_else(|| exp.join("explore/aggregation/run-0"), Path::to_path_buf);
+    data(&dir.join("index.html"))
 }
 
 fn explore(run_dir: &Path, out: &Path, extra: &[&str], threads: &str) {
@@ -183,20 +208,7 @@ fn an_experiment_page_puts_the_treatments_side_by_side_and_the_report_links_it()
     let t = Tmp::new("explore-exp");
     let exp = experiment(&t);
     let e = exp.to_str().unwrap();
-    run_ok(
-        &[
-            "explore",
-            "--experiment",
-            e,
-            "--task",
-            "aggregation",
-            "--run",
-            "0",
-        ],
-        Some("2"),
-    );
-    let page = exp.join("explore/aggregation/run-0/index.html");
-    let d = data(&page);
+    let d = experiment_page(&exp, None);
     let names: Vec<&str> = d["runs"]
         .as_array()
         .unwrap()
@@ -349,24 +361,8 @@ fn an_experiment_page_compares_an_external_treatment_beside_the_built_in_ones() 
         ),
     );
     let t = Tmp::new("explore-ext");
-    let p = t.join("explore.toml");
-    std::fs::write(&p, text).unwrap();
-    let exp = t.join("exp");
-    let e = exp.to_str().unwrap();
-    run_ok(&["run", p.to_str().unwrap(), "--out", e, "-q"], Some("2"));
-    run_ok(
-        &[
-            "explore",
-            "--experiment",
-            e,
-            "--task",
-            "aggregation",
-            "--run",
-            "0",
-        ],
-        Some("2"),
-    );
-    let d = data(&exp.join("explore/aggregation/run-0/index.html"));
+    let exp = experiment_of(&t, &text);
+    let d = experiment_page(&exp, None);
     assert_eq!(
         d["cmp"]["measures"],
         serde_json::json!(["SC", "AS-10", "PyAS-10"])
@@ -449,23 +445,7 @@ fn nsga2_and_pmcns_runs_are_mapped_with_what_their_method_decided() {
          [treatments.PMCNS-SC]\nmeasure = \"state-count\"\ncombine = \"pmcns\"\npercentile = 0.5\nsmoothing = 0.5\n\
          [treatments.Fit]",
     );
-    let p = t.join("explore.toml");
-    std::fs::write(&p, text).unwrap();
-    let exp = t.join("exp");
-    for only in ["treatment=NSGA2-SC", "treatment=PMCNS-SC", "treatment=SC"] {
-        run_ok(
-            &[
-                "run",
-                p.to_str().unwrap(),
-                "--out",
-                exp.to_str().unwrap(),
-                "--only",
-                only,
-                "-q",
-            ],
-            Some("2"),
-        );
-    }
+    let exp = experiment_of(&t, &text);
     let (mut nulls, mut ends) = (0, 0);
     for treatment in ["NSGA2-SC", "PMCNS-SC", "SC"] {
         let rd = exp.join(format!("aggregation/{treatment}/run-0"));
@@ -514,36 +494,7 @@ fn nsga2_and_pmcns_runs_are_mapped_with_what_their_method_decided() {
     assert!(ends > 0, "no front's end: the test tests nothing");
     // Side by side, the treatments of one measure under three combinations share one
     // measure entry.
-    for only in ["treatment=AS-10", "treatment=Fit"] {
-        run_ok(
-            &[
-                "run",
-                p.to_str().unwrap(),
-                "--out",
-                exp.to_str().unwrap(),
-                "--only",
-                only,
-                "-q",
-            ],
-            Some("2"),
-        );
-    }
-    let side = t.join("side");
-    run_ok(
-        &[
-            "explore",
-            "--experiment",
-            exp.to_str().unwrap(),
-            "--task",
-            "aggregation",
-            "--run",
-            "0",
-            "--out",
-            side.to_str().unwrap(),
-        ],
-        Some("2"),
-    );
-    let d = data(&side.join("index.html"));
+    let d = experiment_page(&exp, Some(&t.join("side")));
     assert_eq!(
         d["cmp"]["measures"],
         serde_json::json!(["SC = NSGA2-SC = PMCNS-SC", "AS-10"])

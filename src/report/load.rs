@@ -569,11 +569,13 @@ pub(crate) fn f64s(batches: &[RecordBatch], name: &str) -> Result<Vec<f64>, Stri
     Ok(out)
 }
 
-/// The uint32 column `name` of `batches`, its nulls `None`.
-pub(crate) fn nullable_u32s(
+/// The primitive column `name` (of Arrow type `T`, named `ty` in errors) of `batches`,
+/// its nulls `None` (the values as they are).
+fn nullable<T: arrow_array::ArrowPrimitiveType>(
     batches: &[RecordBatch],
     name: &str,
-) -> Result<Vec<Option<u32>>, String> {
+    ty: &str,
+) -> Result<Vec<Option<T::Native>>, String> {
     let mut out = Vec::new();
     for rb in batches {
         let c = rb
@@ -581,11 +583,19 @@ pub(crate) fn nullable_u32s(
             .ok_or_else(|| format!("no column `{name}`"))?;
         let a = c
             .as_any()
-            .downcast_ref::<UInt32Array>()
-            .ok_or_else(|| format!("column `{name}` is {}, expected uint32", c.data_type()))?;
+            .downcast_ref::<arrow_array::PrimitiveArray<T>>()
+            .ok_or_else(|| format!("column `{name}` is {}, expected {ty}", c.data_type()))?;
         out.extend((0..a.len()).map(|i| a.is_valid(i).then(|| a.value(i))));
     }
     Ok(out)
+}
+
+/// The uint32 column `name` of `batches`, its nulls `None`.
+pub(crate) fn nullable_u32s(
+    batches: &[RecordBatch],
+    name: &str,
+) -> Result<Vec<Option<u32>>, String> {
+    nullable::<arrow_array::types::UInt32Type>(batches, name, "uint32")
 }
 
 /// The float64 column `name` of `batches`, its nulls `None` (the values as they are).
@@ -593,18 +603,7 @@ pub(crate) fn nullable_f64s(
     batches: &[RecordBatch],
     name: &str,
 ) -> Result<Vec<Option<f64>>, String> {
-    let mut out = Vec::new();
-    for rb in batches {
-        let c = rb
-            .column_by_name(name)
-            .ok_or_else(|| format!("no column `{name}`"))?;
-        let a = c
-            .as_any()
-            .downcast_ref::<Float64Array>()
-            .ok_or_else(|| format!("column `{name}` is {}, expected float64", c.data_type()))?;
-        out.extend((0..a.len()).map(|i| a.is_valid(i).then(|| a.value(i))));
-    }
-    Ok(out)
+    nullable::<arrow_array::types::Float64Type>(batches, name, "float64")
 }
 
 /// Checks that column `generation` of one generation's file (`batches`) holds `g` only.
