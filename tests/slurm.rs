@@ -308,20 +308,7 @@ fn concurrent_array_tasks_give_the_local_results() {
         dir.to_str().unwrap(),
     ]));
     let script = dir.join("slurm/array.sbatch");
-    let children: Vec<_> = (0..all.len())
-        .map(|k| {
-            Command::new("bash")
-                .arg(&script)
-                .env("SLURM_ARRAY_TASK_ID", k.to_string())
-                .stdout(std::process::Stdio::piped())
-                .stderr(std::process::Stdio::piped())
-                .spawn()
-                .unwrap()
-        })
-        .collect();
-    for c in children {
-        ok(&c.wait_with_output().unwrap());
-    }
+    run_array_at_once(&script, all.len(), |_| {});
     let e = ok(&swarmtrace(&[
         "run",
         smoke().to_str().unwrap(),
@@ -431,22 +418,9 @@ fn external_treatment_jobs_run_in_the_submit_directory_with_its_program() {
     let p = Pipeline::read(&pipe).unwrap();
     let n = runs(&p).len();
     assert_eq!(n, 2);
-    let children: Vec<_> = (0..n)
-        .map(|k| {
-            Command::new("bash")
-                .arg(&array)
-                .current_dir("/")
-                .env("PATH", BARE_PATH)
-                .env("SLURM_ARRAY_TASK_ID", k.to_string())
-                .stdout(std::process::Stdio::piped())
-                .stderr(std::process::Stdio::piped())
-                .spawn()
-                .unwrap()
-        })
-        .collect();
-    for c in children {
-        ok(&c.wait_with_output().unwrap());
-    }
+    run_array_at_once(&array, n, |c| {
+        c.current_dir("/").env("PATH", BARE_PATH);
+    });
     let e = ok(&Command::new("bash")
         .arg(dir.join("slurm/report.sbatch"))
         .current_dir("/")
@@ -537,4 +511,24 @@ fn external_treatment_jobs_run_in_the_submit_directory_with_its_program() {
         assert!(e.contains(needle), "{needle}: {e}");
     }
     assert!(!nodir.exists(), "the experiment directory was made");
+}
+
+/// Runs the tasks `0..n` of the array script `script` at once, as Slurm would, each set up
+/// by `setup` (its directory, its environment); every task must succeed.
+fn run_array_at_once(script: &Path, n: usize, setup: impl Fn(&mut Command)) {
+    let children: Vec<_> = (0..n)
+        .map(|k| {
+            let mut c = Command::new("bash");
+            c.arg(script);
+            setup(&mut c);
+            c.env("SLURM_ARRAY_TASK_ID", k.to_string())
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for c in children {
+        ok(&c.wait_with_output().unwrap());
+    }
 }

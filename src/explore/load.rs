@@ -334,7 +334,7 @@ fn read_population(
             _ => {}
         }
     }
-    let front = nsga2_front(&b, ids.len()).map_err(&err)?;
+    let front = nsga2_front(&b).map_err(&err)?;
     let criterion = match b.first().and_then(|rb| rb.column_by_name("criterion")) {
         None => None,
         Some(_) => {
@@ -359,10 +359,7 @@ fn read_population(
 
 /// The `front` and `crowding` columns of an NSGA-II run's population (`None` when the
 /// file has neither); crowding may be infinite (a front's ends), never NaN or negative.
-fn nsga2_front(
-    b: &[arrow_array::RecordBatch],
-    n: usize,
-) -> Result<Option<Vec<(u32, f64)>>, String> {
+fn nsga2_front(b: &[arrow_array::RecordBatch]) -> Result<Option<Vec<(u32, f64)>>, String> {
     let has = |c: &str| b.first().is_some_and(|rb| rb.column_by_name(c).is_some());
     match (has("front"), has("crowding")) {
         (false, false) => return Ok(None),
@@ -377,20 +374,11 @@ fn nsga2_front(
         }
     }
     let front = u32s(b, "front")?;
-    let mut crowding = Vec::with_capacity(n);
-    for rb in b {
-        let c = rb
-            .column_by_name("crowding")
-            .ok_or("no column `crowding`")?;
-        let a = c
-            .as_any()
-            .downcast_ref::<arrow_array::Float64Array>()
-            .ok_or_else(|| format!("column `crowding` is {}, expected float64", c.data_type()))?;
-        if arrow_array::Array::null_count(a) > 0 {
-            return Err("column `crowding` holds nulls".into());
-        }
-        crowding.extend_from_slice(a.values());
-    }
+    let crowding = nullable_f64s(b, "crowding")?
+        .into_iter()
+        .enumerate()
+        .map(|(i, c)| c.ok_or_else(|| format!("column `crowding` is null in row {i}")))
+        .collect::<Result<Vec<f64>, String>>()?;
     if let Some(i) = crowding.iter().position(|x| x.is_nan() || *x < 0.0) {
         return Err(format!("column `crowding` holds {} (row {i})", crowding[i]));
     }

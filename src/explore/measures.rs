@@ -47,13 +47,23 @@ pub struct Mapped {
     pub spearman: Vec<(usize, usize, Option<f64>)>,
 }
 
+/// One measure of the comparison.
+#[derive(Clone, Debug)]
+pub struct Entry {
+    /// Its label: the treatments with this measure (under different combinations), in
+    /// page order, `A = B = …`.
+    pub label: String,
+    /// The first of them: the treatment an external measure's program is told it runs.
+    pub treatment: String,
+    /// The measure.
+    pub measure: Compared,
+}
+
 /// The measure comparison of an experiment page.
 #[derive(Clone, Debug)]
 pub struct Comparison {
-    /// The measures: the treatments with one, in page order, by treatment name; the
-    /// treatments of one measure (under different combinations) share an entry named
-    /// `A = B = …`.
-    pub measures: Vec<(String, Compared)>,
+    /// The measures of the treatments with one, each once, in page order.
+    pub measures: Vec<Entry>,
     /// Every population mapped, by run then generation.
     pub mapped: Vec<Mapped>,
 }
@@ -61,11 +71,8 @@ pub struct Comparison {
 /// The measures of the views' treatments, in page order, each once. An external
 /// treatment's measure is `pipeline`'s when it has the treatment (its `input` and
 /// `timeout_s`, which a run's spec does not record), else the run's.
-fn measures_of(
-    views: &[RunView],
-    pipeline: Option<&crate::pipeline::Pipeline>,
-) -> Vec<(String, Compared)> {
-    let mut measures: Vec<(String, Compared)> = Vec::new();
+fn measures_of(views: &[RunView], pipeline: Option<&crate::pipeline::Pipeline>) -> Vec<Entry> {
+    let mut measures: Vec<Entry> = Vec::new();
     for v in views {
         let t = &v.run.spec.treatment;
         let m = match (t.measure, &t.external) {
@@ -75,37 +82,31 @@ fn measures_of(
                     .and_then(|p| p.treatment(&t.name))
                     .and_then(|pt| pt.external.clone())
                     // The same measure but for what a spec does not record.
-                    .filter(|px| {
-                        same_measure(
-                            &Compared::External(Box::new(px.clone())),
-                            &Compared::External(Box::new(x.clone())),
-                        )
-                    });
+                    .filter(|px| px.params_json() == x.params_json());
                 Compared::External(Box::new(own.unwrap_or_else(|| x.clone())))
             }
             (None, None) => continue,
         };
         // Treatments of one measure (SC, PMCNS-SC, NSGA2-SC) characterise alike: one
         // entry, named after them all.
-        match measures.iter_mut().find(|(_, e)| same_measure(e, &m)) {
-            Some((name, _)) => *name = format!("{name} = {}", t.name),
-            None => measures.push((t.name.clone(), m)),
+        match measures.iter_mut().find(|e| same_measure(&e.measure, &m)) {
+            Some(e) => e.label = format!("{} = {}", e.label, t.name),
+            None => measures.push(Entry {
+                label: t.name.clone(),
+                treatment: t.name.clone(),
+                measure: m,
+            }),
         }
     }
     measures
 }
 
-/// Whether two measures characterise alike (an external one's `input` and `timeout_s`
-/// change no result).
+/// Whether two measures characterise alike: an external one's serialised form, its hash,
+/// leaves out `input` and `timeout_s`, which change no result.
 fn same_measure(a: &Compared, b: &Compared) -> bool {
     match (a, b) {
         (Compared::Builtin(a), Compared::Builtin(b)) => a == b,
-        (Compared::External(a), Compared::External(b)) => {
-            let mut a = a.as_ref().clone();
-            a.input = b.input;
-            a.timeout_s = b.timeout_s;
-            a == **b
-        }
+        (Compared::External(a), Compared::External(b)) => a.params_json() == b.params_json(),
         _ => false,
     }
 }
@@ -134,7 +135,7 @@ pub fn compare(
             let dists: Vec<Vec<f64>> = measures
                 .iter()
                 .zip(&chars)
-                .map(|((_, m), cs)| crate::evolve::distance_matrix(m.distance(), cs, &[]))
+                .map(|(e, cs)| crate::evolve::distance_matrix(e.measure.distance(), cs, &[]))
                 .collect();
             let maps = dists.iter().map(|d| super::mds::classical(d, n)).collect();
             let cells: Vec<Vec<f64>> = dists
@@ -164,7 +165,7 @@ pub fn compare(
 /// by their programs, all handed the trace at once and written to a temporary directory.
 fn characterise_all(
     tp: &Path,
-    measures: &[(String, Compared)],
+    measures: &[Entry],
     caller: Caller<'_>,
 ) -> Result<(Vec<u32>, Vec<Vec<Characterisation>>), ExploreError> {
     let err = |what: String| ExploreError::Read {
@@ -173,8 +174,8 @@ fn characterise_all(
     };
     let builtin: Vec<Measure> = measures
         .iter()
-        .filter_map(|(_, m)| match m {
-            Compared::Builtin(b) => Some(*b),
+        .filter_map(|e| match e.measure {
+            Compared::Builtin(b) => Some(b),
             Compared::External(_) => None,
         })
         .collect();
@@ -194,45 +195,48 @@ fn characterise_all(
             .map_err(|e| err(e.to_string()))?;
         ids = Some(order);
     }
-    let tmp = tempfile::tempdir().map_err(|e| err(format!("a temporary directory: {e}")))?;
-    let jobs: Vec<Job<'_>> = measures
+    let externals: Vec<(&str, &ExternalMeasure)> = measures
         .iter()
-        .enumerate()
-        .filter_map(|(i, (name, m))| match m {
-            Compared::External(x) => Some(Job {
-                treatment: name,
-                measure: x,
-                out: tmp.path().join(format!("external-{i}.parquet")),
-            }),
+        .filter_map(|e| match &e.measure {
+            Compared::External(x) => Some((e.treatment.as_str(), x.as_ref())),
             Compared::Builtin(_) => None,
         })
         .collect();
-    characterise_trace(tp, &jobs, caller).map_err(|e| err(e.to_string()))?;
-    let mut external = Vec::with_capacity(jobs.len());
-    for (job, (name, _)) in jobs.iter().zip(
-        measures
+    let mut external = Vec::with_capacity(externals.len());
+    if !externals.is_empty() {
+        let tmp = tempfile::tempdir().map_err(|e| err(format!("a temporary directory: {e}")))?;
+        let jobs: Vec<Job<'_>> = externals
             .iter()
-            .filter(|(_, m)| matches!(m, Compared::External(_))),
-    ) {
-        let cf = crate::characterise::io::read_characterisations(&job.out)
-            .map_err(|e| err(format!("treatment {name}: {e}")))?;
-        match &ids {
-            Some(order) if *order != cf.meta.individuals => {
-                return Err(err(format!(
-                    "treatment {name}: its program characterised individuals {:?}, the \
-                     built-in measures {:?}",
-                    cf.meta.individuals, order
-                )));
+            .enumerate()
+            .map(|(i, &(treatment, measure))| Job {
+                treatment,
+                measure,
+                out: tmp.path().join(format!("external-{i}.parquet")),
+            })
+            .collect();
+        characterise_trace(tp, &jobs, caller).map_err(|e| err(e.to_string()))?;
+        for job in &jobs {
+            let name = job.treatment;
+            let cf = crate::characterise::io::read_characterisations(&job.out)
+                .map_err(|e| err(format!("treatment {name}: {e}")))?;
+            match &ids {
+                Some(order) if *order != cf.meta.individuals => {
+                    return Err(err(format!(
+                        "treatment {name}: its program characterised individuals {:?}, the \
+                         built-in measures {:?}",
+                        cf.meta.individuals, order
+                    )));
+                }
+                Some(_) => {}
+                None => ids = Some(cf.meta.individuals.clone()),
             }
-            Some(_) => {}
-            None => ids = Some(cf.meta.individuals.clone()),
+            external.push(cf.chars.into_each());
         }
-        external.push(cf.chars.into_each());
     }
     let (mut built, mut external) = (built.into_iter(), external.into_iter());
     let chars = measures
         .iter()
-        .map(|(_, m)| match m {
+        .map(|e| match e.measure {
             Compared::Builtin(_) => built.next().unwrap_or_default(),
             Compared::External(_) => external.next().unwrap_or_default(),
         })

@@ -264,7 +264,7 @@ fn map_json(m: &Map) -> String {
 }
 
 fn cmp_json(out: &mut String, c: &Comparison) {
-    let names: Vec<String> = c.measures.iter().map(|(n, _)| string(n)).collect();
+    let names: Vec<String> = c.measures.iter().map(|e| string(&e.label)).collect();
     let _ = write!(out, "{{\"measures\":[{}],\"mapped\":[", names.join(","));
     for (i, m) in c.mapped.iter().enumerate() {
         let ids: Vec<String> = m.ids.iter().map(u32::to_string).collect();
