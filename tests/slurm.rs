@@ -270,34 +270,24 @@ fn concurrent_array_tasks_give_the_local_results() {
     let fresh = t.0.join("fresh");
     let p = Pipeline::read(&smoke()).unwrap();
     let all = runs(&p);
-    let children: Vec<_> = all
-        .iter()
-        .take(8)
-        .map(|r| {
-            let only = format!(
-                "task={},treatment={},run={}",
-                r.spec.task.name(),
-                r.spec.treatment.name,
-                r.spec.run
-            );
-            Command::new(BIN)
-                .args([
-                    "run",
-                    smoke().to_str().unwrap(),
-                    "--out",
-                    fresh.to_str().unwrap(),
-                    "--only",
-                    &only,
-                ])
-                .stdout(std::process::Stdio::piped())
-                .stderr(std::process::Stdio::piped())
-                .spawn()
-                .unwrap()
-        })
-        .collect();
-    for c in children {
-        ok(&c.wait_with_output().unwrap());
-    }
+    run_all_at_once(all.iter().take(8).map(|r| {
+        let only = format!(
+            "task={},treatment={},run={}",
+            r.spec.task.name(),
+            r.spec.treatment.name,
+            r.spec.run
+        );
+        let mut c = Command::new(BIN);
+        c.args([
+            "run",
+            smoke().to_str().unwrap(),
+            "--out",
+            fresh.to_str().unwrap(),
+            "--only",
+            &only,
+        ]);
+        c
+    }));
 
     // Every task of the generated array at once, then the dependent job's `run`.
     let dir = t.0.join("exp");
@@ -516,13 +506,22 @@ fn external_treatment_jobs_run_in_the_submit_directory_with_its_program() {
 /// Runs the tasks `0..n` of the array script `script` at once, as Slurm would, each set up
 /// by `setup` (its directory, its environment); every task must succeed.
 fn run_array_at_once(script: &Path, n: usize, setup: impl Fn(&mut Command)) {
-    let children: Vec<_> = (0..n)
-        .map(|k| {
-            let mut c = Command::new("bash");
-            c.arg(script);
-            setup(&mut c);
-            c.env("SLURM_ARRAY_TASK_ID", k.to_string())
-                .stdout(std::process::Stdio::piped())
+    run_all_at_once((0..n).map(|k| {
+        let mut c = Command::new("bash");
+        c.arg(script);
+        setup(&mut c);
+        c.env("SLURM_ARRAY_TASK_ID", k.to_string());
+        c
+    }));
+}
+
+/// Starts every command at once with its output captured, then waits for each; every one
+/// must succeed.
+fn run_all_at_once(commands: impl IntoIterator<Item = Command>) {
+    let children: Vec<_> = commands
+        .into_iter()
+        .map(|mut c| {
+            c.stdout(std::process::Stdio::piped())
                 .stderr(std::process::Stdio::piped())
                 .spawn()
                 .unwrap()
