@@ -18,6 +18,12 @@
                                    post-evaluated harmonic mean), gen0_above_0.6; the record
                                    committed under data/fidelity/ (pyarrow needed)
 
+  fidelity.py contrast THEIRS=DIR NAME=FILE.csv...
+                                   aggregation, their code's runs (DIR of run-*.csv) against
+                                   each swarmtrace study: never reaching 0.66 (Fisher's
+                                   exact), generations to 0.66 and the training best at 20
+                                   (Mann-Whitney, Â12)
+
   fidelity.py fill [DOC]           rewrites the `<!-- table:NAME -->` blocks of DOC (default
                                    docs/fidelity.md) from data/fidelity/ and data/authors-code/
 
@@ -221,6 +227,72 @@ def start(args):
         print(f"| {name} | {len(runs)} | {median(bests):.3f}; {min(bests):.3f}–{max(bests):.3f} | {median(meds):.4f} |")
 
 
+def mann_whitney(x, y):
+    """Two-sided Mann-Whitney U of x against y as `swarmtrace report` computes it (normal
+    approximation, tie and continuity correction; src/report/stats.rs): (p, Â12), Â12 the
+    probability that a value of x exceeds one of y, ties counting one half."""
+    import math
+    allv = sorted((v, i) for i, v in enumerate(list(x) + list(y)))
+    ranks, ties, i = [0.0] * len(allv), 0.0, 0
+    while i < len(allv):
+        j = i + 1
+        while j < len(allv) and allv[j][0] == allv[i][0]:
+            j += 1
+        for _, k in allv[i:j]:
+            ranks[k] = (i + 1 + j) / 2
+        ties += (j - i) ** 3 - (j - i)
+        i = j
+    n1, n2 = len(x), len(y)
+    n = n1 + n2
+    u1 = sum(ranks[:n1]) - n1 * (n1 + 1) / 2
+    sigma = math.sqrt(n1 * n2 / 12 * ((n + 1) - ties / (n * (n - 1))))
+    z = (max(u1, n1 * n2 - u1) - n1 * n2 / 2 - 0.5) / sigma
+    return min(1.0, max(0.0, math.erfc(z / math.sqrt(2)))), u1 / (n1 * n2)
+
+
+def fisher(a, b, c, d):
+    """Two-sided Fisher's exact test of the 2×2 table [[a, b], [c, d]]: the sum of the
+    probabilities of the tables with the same margins no likelier than this one."""
+    from math import comb
+    n1, n2, k = a + b, c + d, a + c
+    p = lambda x: comb(n1, x) * comb(n2, k - x) / comb(n1 + n2, k)
+    p0 = p(a)
+    return sum(p(x) for x in range(max(0, k - n2), min(k, n1) + 1) if p(x) <= p0 * (1 + 1e-7))
+
+
+def contrast(args):
+    """Aggregation, their code against swarmtrace (issue 31, item 1): the first argument is
+    their study (NAME=DIR of data/authors-code/<study>/run-*.csv), the others swarmtrace's
+    (NAME=FILE.csv of data/fidelity/). Per swarmtrace study: the runs whose training best
+    never reaches 0.66 (Fisher's exact, two-sided), the generations to reach it (a run
+    that never does counts as its length, a tie at the censoring point) and the training
+    best at generation 20, each by Mann-Whitney with Â12 (their code over swarmtrace)."""
+    name, d = args[0].split("=", 1)
+    theirs = []
+    for p in sorted(glob.glob(os.path.join(d, "run-*.csv")), key=lambda p: int(os.path.basename(p)[4:-4])):
+        with open(p, newline="") as f:
+            theirs.append([float(r["best"]) for r in csvmod.DictReader(f)])
+
+    def reading(runs):
+        gens = [next((i for i, v in enumerate(b) if v >= 0.66), len(b)) for b in runs]
+        never = sum(not any(v >= 0.66 for v in b) for b in runs)
+        return gens, never, [b[20] for b in runs if len(b) > 20]
+
+    tg, tn, t20 = reading(theirs)
+    print(f"| {name} against | runs | never ≥ 0.66 in {len(theirs[0])} generations (Fisher's exact p) "
+          "| generations to a training best ≥ 0.66, never counted as the run's length (medians; "
+          "Mann-Whitney p; Â12) | training best at generation 20 (medians; Mann-Whitney p; Â12) |")
+    print("|---|---|---|---|---|")
+    for other, runs in studies(args[1:]):
+        og, on, o20 = reading([[x[0] for x in recs] for recs in runs])
+        pg, ag = mann_whitney(tg, og)
+        p20, a20 = mann_whitney(t20, o20)
+        pf = fisher(tn, len(tg) - tn, on, len(og) - on)
+        print(f"| {other} | {len(tg)} / {len(og)} | {tn} / {on} ({pf:.3f}) "
+              f"| {median(tg):.1f} / {median(og):.1f}; {pg:.3f}; {ag:.2f} "
+              f"| {median(t20):.3f} / {median(o20):.3f}; {p20:.3f}; {a20:.2f} |")
+
+
 # The tables of docs/fidelity.md kept between `<!-- table:NAME -->` markers, and how each
 # is computed from data/fidelity/ (and data/authors-code/).
 SENSING = ["rs-range-0.5", "rs-range-0.25", "rs-range-0.1", "rs-range-on-top", "rs-charge-0.02",
@@ -255,6 +327,12 @@ def fill(args):
         tables["authors"] = subprocess.run(
             [sys.executable, "scripts/authors_code_csv.py", "table", *dirs],
             capture_output=True, text=True, check=True).stdout.rstrip("\n")
+    if os.path.isdir("data/authors-code/ag-paper"):
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            contrast(["ag-paper=data/authors-code/ag-paper"]
+                     + [f"{n}=data/fidelity/{n}.csv" for n in BLOCKS["conditions"][1]])
+        tables["authors-aggregation"] = out.getvalue().rstrip("\n")
     for block, t in tables.items():
         pat = re.compile(r"<!-- table:%s -->\n.*?<!-- /table:%s -->" % (re.escape(block), re.escape(block)), re.S)
         if not pat.search(text):
@@ -264,7 +342,7 @@ def fill(args):
 
 
 COMMANDS = {"gen0": gen0, "curve": curve, "table": table, "agg": agg, "csv": to_csv,
-            "reach": reach, "start": start, "fill": fill}
+            "reach": reach, "start": start, "contrast": contrast, "fill": fill}
 
 if __name__ == "__main__":
     cmd, runs = sys.argv[1], sys.argv[2:]

@@ -237,3 +237,128 @@ fn check_record(p: &Path) {
     }
     assert!(!runs.is_empty(), "{}: no rows", p.display());
 }
+
+/// The training best per generation of each run: their code's runs
+/// (`data/authors-code/<study>/run-*.csv`, column `best`, ordered by run number) or a
+/// swarmtrace record (`data/fidelity/<study>.csv`, column 3, runs in order).
+fn training_bests(path: &Path) -> Vec<Vec<f64>> {
+    if path.is_dir() {
+        let mut files: Vec<(u32, std::path::PathBuf)> = std::fs::read_dir(path)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "csv"))
+            .map(|p| {
+                let n = p.file_stem().unwrap().to_string_lossy()[4..]
+                    .parse()
+                    .unwrap();
+                (n, p)
+            })
+            .collect();
+        files.sort();
+        return files
+            .iter()
+            .map(|(_, p)| {
+                let text = std::fs::read_to_string(p).unwrap();
+                text.lines()
+                    .skip(1)
+                    .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+                    .collect()
+            })
+            .collect();
+    }
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut runs: Vec<Vec<f64>> = Vec::new();
+    for line in text.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        if f[1] == "0" {
+            runs.push(Vec::new());
+        }
+        runs.last_mut().unwrap().push(f[2].parse().unwrap());
+    }
+    runs
+}
+
+/// Two-sided Fisher's exact test of `[[a, b], [c, d]]`, summing the tables with the same
+/// margins no likelier than this one (exact integer counts; small samples only).
+fn fisher(a: u64, b: u64, c: u64, d: u64) -> f64 {
+    fn choose(n: u64, k: u64) -> u128 {
+        (1..=k as u128).fold(1, |acc, i| acc * (n as u128 - k as u128 + i) / i)
+    }
+    let (n1, n2, k) = (a + b, c + d, a + c);
+    let ways = |x: u64| choose(n1, x) * choose(n2, k - x);
+    let here = ways(a);
+    let sum: u128 = (k.saturating_sub(n2)..=k.min(n1))
+        .map(ways)
+        .filter(|&w| w <= here)
+        .sum();
+    sum as f64 / choose(n1 + n2, k) as f64
+}
+
+#[test]
+fn the_aggregation_contrast_is_the_reports_statistics_of_the_committed_runs() {
+    use swarmtrace::report::stats::{mann_whitney_u, vargha_delaney_a12};
+    let theirs = training_bests(&root().join("data/authors-code/ag-paper"));
+    assert!(!theirs.is_empty(), "no ag-paper run in data/authors-code/");
+    let reading = |runs: &[Vec<f64>]| {
+        let gens: Vec<f64> = runs
+            .iter()
+            .map(|b| b.iter().position(|&v| v >= 0.66).unwrap_or(b.len()) as f64)
+            .collect();
+        let never = runs.iter().filter(|b| b.iter().all(|&v| v < 0.66)).count() as u64;
+        let at20: Vec<f64> = runs
+            .iter()
+            .filter(|b| b.len() > 20)
+            .map(|b| b[20])
+            .collect();
+        (gens, never, at20)
+    };
+    let (tg, tn, t20) = reading(&theirs);
+    let args: Vec<String> = CONDITIONS
+        .iter()
+        .map(|s| format!("{s}=data/fidelity/{s}.csv"))
+        .collect();
+    let o = Command::new("python3")
+        .current_dir(root())
+        .args([
+            "scripts/fidelity.py",
+            "contrast",
+            "ag-paper=data/authors-code/ag-paper",
+        ])
+        .args(&args)
+        .output()
+        .expect("python3 runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let rows: Vec<&str> = text.lines().skip(2).collect();
+    assert_eq!(rows.len(), CONDITIONS.len(), "{text}");
+    let doc = std::fs::read_to_string(root().join("docs/fidelity.md")).unwrap();
+    for (study, row) in CONDITIONS.iter().zip(&rows) {
+        let runs = training_bests(&root().join(format!("data/fidelity/{study}.csv")));
+        let (og, on, o20) = reading(&runs);
+        let (n1, n2) = (tg.len() as u64, og.len() as u64);
+        let pf = fisher(tn, n1 - tn, on, n2 - on);
+        let pg = mann_whitney_u(&tg, &og).unwrap().p;
+        let ag = vargha_delaney_a12(&tg, &og).unwrap();
+        let p20 = mann_whitney_u(&t20, &o20).unwrap().p;
+        let a20 = vargha_delaney_a12(&t20, &o20).unwrap();
+        let cells: Vec<&str> = row.split(" | ").collect();
+        assert_eq!(cells[0], format!("| {study}"), "{row}");
+        assert_eq!(cells[1], format!("{n1} / {n2}"), "{row}");
+        assert_eq!(cells[2], format!("{tn} / {on} ({pf:.3})"), "{row}");
+        assert!(
+            cells[3].ends_with(&format!("; {pg:.3}; {ag:.2}")),
+            "{row}: Rust gives p {pg:.3}, Â12 {ag:.2}"
+        );
+        assert!(
+            cells[4].ends_with(&format!("; {p20:.3}; {a20:.2} |")),
+            "{row}: Rust gives p {p20:.3}, Â12 {a20:.2}"
+        );
+        assert!(
+            doc.contains(row),
+            "docs/fidelity.md lacks `{row}`: rerun fill"
+        );
+    }
+    // The censoring is what the table says: a run that never reaches 0.66 counts as 25.
+    assert!(tg.iter().all(|&g| g <= 25.0));
+    assert!(fisher(4, 5, 0, 10) > 0.03 && fisher(4, 5, 0, 10) < 0.04);
+}
