@@ -1,0 +1,1 @@
+java -Djava.library.path=/usr/lib/jni -cp driver:build:lib/commons-io-2.1.jar:lib/commons-lang3-3.0.1.jar:lib/j3dcore.jar:lib/j3dutils.jar:lib/jppf-client.jar:lib/jppf-common-node.jar:lib/jppf-common.jar:lib/log4j-1.2.15.jar:lib/opencsv-2.3.jar:lib/slf4j-api-1.6.1.jar:lib/slf4j-log4j12-1.6.1.jar:lib/vecmath.jar: -Dthreads=1 evosimbad.core.AggregationDriver evolve 2022 200 25
