@@ -49,16 +49,20 @@ def load(path):
         return list(csv.DictReader(f))
 
 
-def table(dirs):
+def run_files(d):
+    """The run-*.csv files of a study directory, in run order."""
     import glob
+    import os
+    return sorted(glob.glob(os.path.join(d, "run-*.csv")), key=lambda p: int(os.path.basename(p)[4:-4]))
+
+
+def table(dirs):
     import os
     print("| study | run | generations | first generation post-evaluated ≥ 0.1 | best post-evaluated so far at 10 / 20 / last | training best: first ≥ 0.66 / at 20 | population median at the last generation |")
     print("|---|---|---|---|---|---|---|")
     for d in dirs:
         study = os.path.basename(os.path.normpath(d))
-        files = sorted(glob.glob(os.path.join(d, "run-*.csv")),
-                       key=lambda p: int(os.path.basename(p)[4:-4]))
-        for p in files:
+        for p in run_files(d):
             rows = load(p)
             run = os.path.basename(p)[4:-4]
             n = len(rows)

@@ -197,6 +197,11 @@ def agg(args):
               f"| {', '.join(map(str, above))} | {', '.join(reach)} | {'; '.join(marks)} |")
 
 
+def first_reach(bests, level=0.66):
+    """The first generation whose training best is at least `level`, or None."""
+    return next((i for i, v in enumerate(bests) if v >= level), None)
+
+
 def reach(args):
     """Aggregation, item 1 of issue 31: generations to a training best >= 0.66 and the
     training best at generation 20 (median over runs; a run that never reaches it counts
@@ -207,7 +212,7 @@ def reach(args):
         gens, at20 = [], []
         for recs in runs:
             b = [x[0] for x in recs]
-            gens.append(next((i for i, v in enumerate(b) if v >= 0.66), None))
+            gens.append(first_reach(b))
             if len(b) > 20:
                 at20.append(b[20])
         shown = [str(g) if g is not None else f">{len(r) - 1}" for g, r in zip(gens, runs)]
@@ -267,16 +272,14 @@ def contrast(args):
     never reaches 0.66 (Fisher's exact, two-sided), the generations to reach it (a run
     that never does counts as its length, a tie at the censoring point) and the training
     best at generation 20, each by Mann-Whitney with Â12 (their code over swarmtrace)."""
+    from authors_code_csv import load, run_files
     name, d = args[0].split("=", 1)
-    theirs = []
-    for p in sorted(glob.glob(os.path.join(d, "run-*.csv")), key=lambda p: int(os.path.basename(p)[4:-4])):
-        with open(p, newline="") as f:
-            theirs.append([float(r["best"]) for r in csvmod.DictReader(f)])
+    theirs = [[float(r["best"]) for r in load(p)] for p in run_files(d)]
 
     def reading(runs):
-        gens = [next((i for i, v in enumerate(b) if v >= 0.66), len(b)) for b in runs]
-        never = sum(not any(v >= 0.66 for v in b) for b in runs)
-        return gens, never, [b[20] for b in runs if len(b) > 20]
+        first = [first_reach(b) for b in runs]
+        gens = [len(b) if g is None else g for g, b in zip(first, runs)]
+        return gens, first.count(None), [b[20] for b in runs if len(b) > 20]
 
     tg, tn, t20 = reading(theirs)
     print(f"| {name} against | runs | never ≥ 0.66 in {len(theirs[0])} generations (Fisher's exact p) "
